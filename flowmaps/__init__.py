@@ -1,0 +1,1 @@
+"""FlowMaps: VAE, map encoder, CDiT flow matching, training and sampling."""
