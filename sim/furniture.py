@@ -332,19 +332,34 @@ def place_template(rng, state: FloorState, template: Template, room, walls) -> l
     return None
 
 
-def furnish_room(rng, state: FloorState, room, walls) -> list:
-    """All pieces placed in one room, priority layouts first."""
-    placed = []
-    for alternatives in priority_templates(rng, room.type):
+def furnish_rooms(rng, state: FloorState, rooms, walls, budget: int) -> list[list]:
+    """Pieces placed per room, at most `budget` in all (a scene must fit the model's 32 tokens).
+
+    Priority slots go first, round by round across rooms (every room's first slot, then every
+    room's second...), then optional pieces round by round, so a large home stays evenly furnished.
+    """
+    placed: list[list] = [[] for _ in rooms]
+
+    def place(room, alternatives) -> None:
         for template in alternatives:
+            if len(template.pieces) > budget - sum(map(len, placed)):
+                continue
             pieces = place_template(rng, state, template, room, walls)
             if pieces:
-                placed += pieces
-                break
-    for _ in range(int(np.clip(rng.poisson(room.area / 8.0), 0, 6))):
-        template = optional_template(rng, room.type)
-        if template is not None:
-            placed += place_template(rng, state, template, room, walls) or []
+                placed[room.index] += pieces
+                return
+
+    slots = [priority_templates(rng, room.type) for room in rooms]
+    for k in range(max(map(len, slots))):
+        for room, room_slots in zip(rooms, slots):
+            if k < len(room_slots):
+                place(room, room_slots[k])
+    wishes = [int(np.clip(rng.poisson(room.area / 8.0), 0, 6)) for room in rooms]
+    for k in range(max(wishes)):
+        for room, wish in zip(rooms, wishes):
+            template = optional_template(rng, room.type) if k < wish else None
+            if template is not None:
+                place(room, [template])
     return placed
 
 
@@ -370,17 +385,19 @@ def to_receptacle(index: int, room: int, cls: str, rect, height: float, facing: 
 FLAT_TOPPED = ("CounterTop", "DiningTable", "Dresser", "TVStand", "SideTable", "Desk", "CoffeeTable")
 
 
-def place_small_receptacles(rng, home_rooms, receptacles: list[Receptacle]) -> list[Receptacle]:
-    """Plates, pots and boxes on furniture, each with the catalog's chance per furniture instance."""
+def place_small_receptacles(rng, home_rooms, receptacles: list[Receptacle], limit: int) -> list[Receptacle]:
+    """Plates, pots and boxes on furniture, each with the catalog's chance per furniture instance,
+    until the home holds `limit` receptacles."""
     out = list(receptacles)
     for parent in receptacles:
-        if parent.cls not in FLAT_TOPPED:
+        if parent.cls not in FLAT_TOPPED or len(out) >= limit:
             continue
         room_type = home_rooms[parent.room].type
         taken: list[tuple[float, float, float, float]] = []
         for cls in catalog.SMALL_RECEPTACLES:
             p = catalog.SMALL_RECEPTACLE_SUPPORT[cls].get(parent.cls, 0.0)
-            if catalog.room_weight(catalog.RECEPTACLE_ROOM_WEIGHTS, cls, room_type) == 0 or rng.random() >= p:
+            if catalog.room_weight(catalog.RECEPTACLE_ROOM_WEIGHTS, cls, room_type) == 0 or rng.random() >= p \
+                    or len(out) >= limit:
                 continue
             w, d, h = piece_size(rng, cls)
             sx0, sy0, sx1, sy1, z = parent.surface

@@ -18,12 +18,16 @@ import numpy as np
 
 from sim import catalog
 from sim.floorplan import make_floorplan
-from sim.furniture import FloorState, door_zones, furnish_room, place_small_receptacles, to_receptacle
-from sim.homespec import MAX_OBJECTS, DynamicObject, HomeSpec, HomeSpecError, is_compatible
+from sim.furniture import FloorState, door_zones, furnish_rooms, place_small_receptacles, to_receptacle
+from sim.homespec import MAX_OBJECTS, MAX_TOKENS, DynamicObject, HomeSpec, HomeSpecError, is_compatible
 from sim.raster import Raster, room_index_raster, wall_rect
 
 RESOLUTION = 0.05
 MIN_OBJECTS = 3
+# A scene is at most MAX_TOKENS = 32 tokens (receptacles + objects): floor furniture is capped so
+# that, with plates/pots/boxes, a home keeps room for at least MIN_TOKEN_OBJECTS objects.
+MIN_TOKEN_OBJECTS = 8
+FLOOR_FURNITURE_BUDGET = 22
 
 
 def generate_home(seed: int) -> HomeSpec:
@@ -60,8 +64,8 @@ def _with_furniture(rng: np.random.Generator, home: HomeSpec) -> HomeSpec:
 
     state = _floor_state(home)
     receptacles = []
-    for room in home.rooms:
-        for cls, rect, height, facing, surface in furnish_room(rng, state, room, home.walls):
+    for room, pieces in zip(home.rooms, furnish_rooms(rng, state, home.rooms, home.walls, FLOOR_FURNITURE_BUDGET)):
+        for cls, rect, height, facing, surface in pieces:
             receptacles.append(to_receptacle(len(receptacles), room.index, cls, rect, height, facing, surface))
     # Removing furniture only frees space, so a few rounds settle it.
     while True:
@@ -70,12 +74,13 @@ def _with_furniture(rng: np.random.Generator, home: HomeSpec) -> HomeSpec:
         if ok.all():
             break
         receptacles = [dataclasses.replace(r, index=k) for k, r in enumerate(r for r, keep in zip(receptacles, ok) if keep)]
-    receptacles = place_small_receptacles(rng, home.rooms, receptacles)
+    receptacles = place_small_receptacles(rng, home.rooms, receptacles, MAX_TOKENS - MIN_TOKEN_OBJECTS)
     return dataclasses.replace(home, receptacles=tuple(receptacles))
 
 
 def _choose_objects(rng: np.random.Generator, home: HomeSpec) -> tuple[DynamicObject, ...]:
-    """Up to 15 object classes, each with at least two compatible receptacles in this home."""
+    """Up to 15 object classes (and no more than the tokens left after the receptacles), each with at
+    least two compatible receptacles in this home."""
     candidates, weights = [], []
     for cls in catalog.OBJECT_CLASSES:
         median = catalog.OBJECT_SIZES[cls]
@@ -86,7 +91,7 @@ def _choose_objects(rng: np.random.Generator, home: HomeSpec) -> tuple[DynamicOb
             weights.append(sum(catalog.compatibility(cls, r.cls) for r in compatible))
     if not candidates:
         return ()
-    n = min(MAX_OBJECTS, len(candidates))
+    n = min(MAX_OBJECTS, len(candidates), MAX_TOKENS - len(home.receptacles))
     p = np.array(weights) / sum(weights)
     chosen = sorted(rng.choice(len(candidates), size=n, replace=False, p=p))
     return tuple(candidates[k] for k in chosen)

@@ -21,6 +21,7 @@ Rect = tuple[float, float, float, float]
 
 BOUND_MIN, BOUND_MAX = -0.5, 34.0  # the FlowMaps paper's fixed centre bound, metres
 MAX_OBJECTS = 15
+MAX_TOKENS = 32  # receptacles + objects: the scene must fit the model's S = 32 tokens
 FACINGS = (0, 90, 180, 270)
 DOOR_KINDS = ("door", "open", "exterior")
 
@@ -263,6 +264,9 @@ def validate(home: HomeSpec) -> None:
                     f"home.receptacles[{j}].box: overlaps receptacles[{i}] "
                     f"({recs[j].cls} and {recs[i].cls})"
                 )
+    if len(recs) + len(home.objects) > MAX_TOKENS:
+        raise HomeSpecError(f"home.receptacles: {len(recs)} receptacles + {len(home.objects)} objects exceed "
+                            f"the scene's {MAX_TOKENS} tokens")
     if len(home.objects) > MAX_OBJECTS:
         raise HomeSpecError(f"home.objects: {len(home.objects)} objects, at most {MAX_OBJECTS}")
     seen = set()

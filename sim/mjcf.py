@@ -129,7 +129,8 @@ def home_spec(home: HomeSpec, object_boxes: np.ndarray | None = None) -> mujoco.
     """The MjSpec of a home; dynamic objects sit at `object_boxes` [N_obj, 6] or are parked below the floor."""
     spec = mujoco.MjSpec()
     spec.modelname = f"home_{home.seed}"
-    spec.option.timestep = 0.005
+    spec.option.timestep = 0.005  # divides the 0.2 s control tick
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # the robot's stiff lateral grip needs it
     spec.visual.global_.offwidth = 1600
     spec.visual.global_.offheight = 1600
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]

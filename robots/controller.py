@@ -1,0 +1,442 @@
+"""Base control: regulated pure pursuit along a planned path, stuck recovery, and a scan at goals.
+
+One environment step is one control tick: `advance_tick` applies one command for `tick_s` (0.2 s)
+of simulated time, ramping the base servos' setpoints substep by substep so that the PMB2
+accelerations hold in the physics too, not only between ticks.
+
+Regulated pure pursuit (Macenski et al., 2023), per tick, from the pose (x, y, yaw):
+  s      = arc length of the pose's projection on the path (searched ahead of the last value);
+  L      = clip(|v| * lookahead_time, lookahead_min, lookahead_max); p = path point at s + L;
+  kappa  = 2 y_p / |p|^2 with p in the robot frame (the arc through the robot and p);
+  v      = cruise * min(1, r / r_min) for turn radius r = 1/|kappa| (slow down in tight turns),
+           <= the speed that stops within the remaining arc d at deceleration a (`stopping_speed`),
+           >= min_approach_speed, and lowered so that |v kappa| <= omega_max (keep the arc);
+  omega  = v kappa; both then pass the acceleration rate limiter.
+A heading error to p above `rotate_enter` turns the robot in place until it is below `rotate_exit`.
+Stuck: over `stuck_ticks` the arc progress is below `stuck_progress` while the heading moved less
+than `stuck_turn`, or the best progress has not improved for `stall_ticks`; the follower then backs
+off (`backoff_distance` at `backoff_speed`) and reports NEEDS_REPLAN.
+The paper's third regulation, slowing near obstacles, needs a cost map and is left to the planner's
+inflation margin, which must cover the corner cutting (measured: 0.06 m on a right angle, up to
+0.15 m on sharp reversals of a random polyline).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robots.tiago import (
+    CAMERA_HFOV_DEG, HEAD_PAN_RANGE, PMB2_LIMITS, TORSO_SPEED, BaseLimits, Robot, check_posture,
+)
+import mujoco
+
+TICK_S = 0.2
+
+
+@dataclass(frozen=True)
+class BaseCommand:
+    """Forward speed v (m/s) and yaw rate omega (rad/s) in the robot frame."""
+
+    v: float = 0.0
+    omega: float = 0.0
+
+
+@dataclass(frozen=True)
+class HeadTarget:
+    """Head pan and tilt setpoints (rad; pan positive left, tilt positive up)."""
+
+    pan: float = 0.0
+    tilt: float = 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Pure maths
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def rate_limit(target: float, current: float, max_rate: float, dt: float) -> float:
+    """Move `current` towards `target` by at most max_rate * dt (landing exactly on it)."""
+    step = max_rate * dt
+    if abs(target - current) <= step:
+        return target
+    return current + math.copysign(step, target - current)
+
+
+def limit_command(desired: BaseCommand, previous: BaseCommand, limits: BaseLimits, dt: float) -> BaseCommand:
+    """Clip to the speed ranges, then rate-limit both speeds against the previous command."""
+    v = min(max(desired.v, limits.v_min), limits.v_max)
+    omega = min(max(desired.omega, -limits.omega_max), limits.omega_max)
+    return BaseCommand(rate_limit(v, previous.v, limits.accel, dt),
+                       rate_limit(omega, previous.omega, limits.alpha, dt))
+
+
+def arc_lengths(path: np.ndarray) -> np.ndarray:
+    """Cumulative arc length at each vertex of an (N, 2) polyline, starting at 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+
+
+def point_at(path: np.ndarray, arcs: np.ndarray, s: float) -> np.ndarray:
+    """The point at arc length s along the path (clamped to its ends)."""
+    s = min(max(s, 0.0), arcs[-1])
+    return np.array([np.interp(s, arcs, path[:, 0]), np.interp(s, arcs, path[:, 1])])
+
+
+def project_on_path(path: np.ndarray, arcs: np.ndarray, point: np.ndarray,
+                    s_low: float, s_high: float) -> float:
+    """Arc length of the point of the path nearest to `point`, searched within [s_low, s_high]."""
+    start, end = path[:-1], path[1:]
+    seg = end - start
+    seg_len = np.diff(arcs)
+    t = np.clip(np.einsum("ij,ij->i", point - start, seg) / np.maximum(seg_len**2, 1e-12), 0.0, 1.0)
+    s = np.clip(arcs[:-1] + t * seg_len, s_low, s_high)
+    # Re-evaluate the clipped candidates so the search window is honoured exactly.
+    nearest = np.stack([np.interp(s, arcs, path[:, 0]), np.interp(s, arcs, path[:, 1])], axis=1)
+    return float(s[np.argmin(np.linalg.norm(nearest - point, axis=1))])
+
+
+def to_robot_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """World point expressed in the frame of pose (x, y, yaw): x forward, y left."""
+    dx, dy = point[0] - pose[0], point[1] - pose[1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.array([c * dx + s * dy, -s * dx + c * dy])
+
+
+def pursuit_curvature(local_point: np.ndarray) -> float:
+    """Curvature of the arc from the robot (origin, heading +x) through a point in its frame."""
+    distance_sq = float(local_point @ local_point)
+    return 2.0 * float(local_point[1]) / distance_sq if distance_sq > 1e-12 else 0.0
+
+
+def stopping_speed(distance: float, decel: float, dt: float) -> float:
+    """Highest speed from which braking at `decel` stops within `distance`, allowing one tick dt
+    of latency before the brake acts: the root of s^2 / (2 decel) + s dt = distance."""
+    return decel * (math.sqrt(dt * dt + 2.0 * max(distance, 0.0) / decel) - dt)
+
+
+def rotation_speed(heading_error: float, limits: BaseLimits, gain: float, dt: float) -> float:
+    """Yaw rate for turning in place: proportional, capped, and slow enough to stop on target."""
+    error = abs(heading_error)
+    magnitude = min(limits.omega_max, gain * error, stopping_speed(error, limits.alpha, dt))
+    return math.copysign(magnitude, heading_error)
+
+
+# ---------------------------------------------------------------------------------------------
+# Physics stepping
+
+
+def substeps(model: mujoco.MjModel, tick_s: float = TICK_S) -> int:
+    """Number of mj_step calls in one control tick."""
+    n = round(tick_s / model.opt.timestep)
+    if n < 1 or abs(n * model.opt.timestep - tick_s) > 1e-9:
+        raise ValueError(f"tick_s={tick_s} is not a multiple of the model timestep {model.opt.timestep}; "
+                         "choose a timestep that divides the tick (e.g. 0.002 or 0.005 s)")
+    return n
+
+
+def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base: BaseCommand,
+                 head: HeadTarget | None = None, torso: float | None = None, *,
+                 limits: BaseLimits = PMB2_LIMITS, tick_s: float = TICK_S) -> None:
+    """Simulate one control tick: base setpoints ramp towards `base` at the acceleration limits,
+    the torso setpoint slews at TORSO_SPEED towards `torso`, the head servos get `head`
+    (None keeps the current setpoint)."""
+    if limit_command(base, base, limits, tick_s) != base:
+        raise ValueError(f"{base} is outside the base limits {limits}; pass it through limit_command")
+    if head is not None:
+        check_posture(pan=head.pan, tilt=head.tilt)
+        robot.set_head_ctrl(data, head.pan, head.tilt)
+    check_posture(torso=torso)
+    torso_target = robot.torso_ctrl(data) if torso is None else torso
+    dt = model.opt.timestep
+    n = substeps(model, tick_s)
+    for done in range(n):
+        v, omega = robot.base_ctrl(data)
+        lift = robot.torso_ctrl(data)
+        if v == base.v and omega == base.omega and lift == torso_target:
+            mujoco.mj_step(model, data, nstep=n - done)  # setpoints reached: step the rest at once
+            return
+        robot.set_base_ctrl(data, rate_limit(base.v, v, limits.accel, dt),
+                            rate_limit(base.omega, omega, limits.alpha, dt))
+        robot.set_torso_ctrl(data, rate_limit(torso_target, lift, TORSO_SPEED, dt))
+        mujoco.mj_step(model, data)
+
+
+# ---------------------------------------------------------------------------------------------
+# Path following
+
+
+class FollowStatus(enum.Enum):
+    FOLLOWING = "following"
+    ROTATING = "rotating"
+    RECOVERING = "recovering"
+    NEEDS_REPLAN = "needs_replan"
+    ARRIVED = "arrived"
+    OUT_OF_BUDGET = "out_of_budget"  # only from follow_path: the tick budget ran out
+
+
+@dataclass(frozen=True)
+class FollowerConfig:
+    cruise_speed: float = 0.5
+    lookahead_time: float = 1.0
+    lookahead_min: float = 0.4
+    lookahead_max: float = 0.9
+    min_turn_radius: float = 0.6
+    min_approach_speed: float = 0.05
+    rotate_enter: float = 0.8
+    rotate_exit: float = 0.1
+    rotate_gain: float = 2.0
+    goal_tolerance: float = 0.1
+    projection_window: float = 1.0  # m of path searched ahead of the current progress
+    stuck_ticks: int = 15
+    stuck_progress: float = 0.1
+    stuck_turn: float = 0.5
+    stall_ticks: int = 50
+    backoff_distance: float = 0.15
+    backoff_speed: float = 0.15
+    backoff_max_ticks: int = 15
+    tick_s: float = TICK_S
+
+
+def _check_path(path: np.ndarray) -> np.ndarray:
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 2 or len(path) < 2 or not np.isfinite(path).all():
+        raise ValueError(f"path must be a finite (N, 2) array of world points with N >= 2, got shape "
+                         f"{path.shape}; for a straight move pass [start, goal]")
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
+    path = path[keep]
+    return path if len(path) >= 2 else np.vstack([path, path])
+
+
+class PathFollower:
+    """Regulated pure pursuit on one path; call `tick(pose)` once per control tick."""
+
+    def __init__(self, path: np.ndarray, limits: BaseLimits = PMB2_LIMITS,
+                 config: FollowerConfig = FollowerConfig(), command: BaseCommand = BaseCommand()):
+        self.limits = limits
+        self.config = config
+        self.command = command  # the last command: the rate limiter starts from it
+        self.set_path(path)
+
+    def set_path(self, path: np.ndarray) -> None:
+        """Follow a new path (e.g. after a replan); the current command carries over."""
+        self.path = _check_path(path)
+        self.arcs = arc_lengths(self.path)
+        self.progress = 0.0
+        self.status = FollowStatus.FOLLOWING
+        self._history: deque[tuple[float, float]] = deque(maxlen=self.config.stuck_ticks + 1)
+        self._best_progress = -math.inf
+        self._ticks_since_best = 0
+        self._backoff_start: np.ndarray | None = None
+        self._backoff_ticks = 0
+
+    @property
+    def remaining(self) -> float:
+        return float(self.arcs[-1] - self.progress)
+
+    def tick(self, pose: np.ndarray) -> BaseCommand:
+        """The command for the next tick from the current pose [x, y, yaw]; updates `status`."""
+        pose = np.asarray(pose, dtype=float)
+        if self.status in (FollowStatus.RECOVERING, FollowStatus.NEEDS_REPLAN):
+            desired = self._recover(pose)
+        else:
+            desired = self._pursue(pose)
+            if self.status is not FollowStatus.ARRIVED and self._stuck(pose):
+                self.status = FollowStatus.RECOVERING
+                self._backoff_start, self._backoff_ticks = pose[:2].copy(), 0
+                desired = self._recover(pose)
+        self.command = limit_command(desired, self.command, self.limits, self.config.tick_s)
+        if self.status is FollowStatus.ARRIVED and self.command != BaseCommand():
+            self.status = FollowStatus.FOLLOWING  # braking; arrived only once the command is zero
+        return self.command
+
+    def _pursue(self, pose: np.ndarray) -> BaseCommand:
+        cfg = self.config
+        self.progress = project_on_path(self.path, self.arcs, pose[:2], self.progress,
+                                        self.progress + cfg.projection_window)
+        end = self.path[-1]
+        if np.linalg.norm(end - pose[:2]) < cfg.goal_tolerance:
+            self.status = FollowStatus.ARRIVED
+            return BaseCommand()
+        lookahead = min(max(abs(self.command.v) * cfg.lookahead_time, cfg.lookahead_min), cfg.lookahead_max)
+        local = to_robot_frame(pose, point_at(self.path, self.arcs, self.progress + lookahead))
+        if self.remaining < lookahead:
+            local = to_robot_frame(pose, end)
+        heading_error = math.atan2(local[1], local[0])
+        rotating = self.status is FollowStatus.ROTATING
+        if abs(heading_error) > (cfg.rotate_exit if rotating else cfg.rotate_enter):
+            self.status = FollowStatus.ROTATING
+            return BaseCommand(0.0, rotation_speed(heading_error, self.limits, cfg.rotate_gain, cfg.tick_s))
+        self.status = FollowStatus.FOLLOWING
+        curvature = pursuit_curvature(local)
+        v = cfg.cruise_speed
+        if abs(curvature) > 1.0 / cfg.min_turn_radius:
+            v *= 1.0 / (abs(curvature) * cfg.min_turn_radius)
+        distance_left = max(self.remaining, float(np.linalg.norm(end - pose[:2])))
+        v = min(v, stopping_speed(distance_left, self.limits.accel, cfg.tick_s))
+        v = max(v, cfg.min_approach_speed)
+        if abs(v * curvature) > self.limits.omega_max:
+            v = self.limits.omega_max / abs(curvature)
+        return BaseCommand(v, v * curvature)
+
+    def _stuck(self, pose: np.ndarray) -> bool:
+        cfg = self.config
+        self._history.append((self.progress, float(pose[2])))
+        if self.progress > self._best_progress + cfg.stuck_progress:
+            self._best_progress, self._ticks_since_best = self.progress, 0
+        else:
+            self._ticks_since_best += 1
+        if self._ticks_since_best >= cfg.stall_ticks:
+            return True
+        if len(self._history) <= cfg.stuck_ticks:
+            return False
+        progress = [p for p, _ in self._history]
+        yaws = [y for _, y in self._history]
+        turned = sum(abs(wrap_angle(b - a)) for a, b in zip(yaws, yaws[1:]))
+        return progress[-1] - progress[0] < cfg.stuck_progress and turned < cfg.stuck_turn
+
+    def _recover(self, pose: np.ndarray) -> BaseCommand:
+        cfg = self.config
+        if self.status is FollowStatus.RECOVERING:
+            self._backoff_ticks += 1
+            backed = float(np.linalg.norm(pose[:2] - self._backoff_start))
+            if backed < cfg.backoff_distance and self._backoff_ticks <= cfg.backoff_max_ticks:
+                return BaseCommand(-cfg.backoff_speed, 0.0)
+            self.status = FollowStatus.NEEDS_REPLAN
+        return BaseCommand()
+
+
+@dataclass
+class FollowResult:
+    """What `follow_path` did: final status, and per tick the poses, commands and statuses."""
+
+    status: FollowStatus
+    replans: int
+    poses: np.ndarray  # (ticks + 1, 3) [x, y, yaw], the first row before the first tick
+    commands: np.ndarray  # (ticks, 2) commanded [v, omega]
+    statuses: list[FollowStatus] = field(default_factory=list)
+    max_penetration: float = 0.0  # deepest robot contact seen at the end of a tick (m)
+
+    @property
+    def ticks(self) -> int:
+        return len(self.commands)
+
+    @property
+    def path_length(self) -> float:
+        """Length of the executed base trajectory (m)."""
+        return float(np.linalg.norm(np.diff(self.poses[:, :2], axis=0), axis=1).sum())
+
+
+def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: np.ndarray, *,
+                max_ticks: int, replan: Callable[[np.ndarray], np.ndarray | None] | None = None,
+                max_replans: int = 3, limits: BaseLimits = PMB2_LIMITS,
+                config: FollowerConfig = FollowerConfig()) -> FollowResult:
+    """Drive along `path` until arrival, a failed replan or `max_ticks` ticks.
+
+    On NEEDS_REPLAN, `replan(pose)` is asked for a new path from the current pose (None: no path);
+    without a callback, or after `max_replans`, the run ends with NEEDS_REPLAN.
+    """
+    follower = PathFollower(path, limits, config, BaseCommand(*robot.base_ctrl(data)))
+    poses, commands, statuses = [robot.base_pose(data)], [], []
+    replans, penetration = 0, 0.0
+    while len(commands) < max_ticks:
+        pose = robot.base_pose(data)
+        command = follower.tick(pose)
+        if follower.status is FollowStatus.NEEDS_REPLAN:
+            new_path = replan(pose) if replan is not None and replans < max_replans else None
+            if new_path is None:
+                break
+            replans += 1
+            follower.set_path(new_path)
+            command = follower.tick(pose)
+        if follower.status is FollowStatus.ARRIVED:
+            break
+        advance_tick(model, data, robot, command, limits=limits, tick_s=config.tick_s)
+        poses.append(robot.base_pose(data))
+        commands.append((command.v, command.omega))
+        statuses.append(follower.status)
+        penetration = max(penetration, robot.max_penetration(data))
+    status = follower.status
+    if status not in (FollowStatus.ARRIVED, FollowStatus.NEEDS_REPLAN):
+        status = FollowStatus.OUT_OF_BUDGET
+    return FollowResult(status, replans, np.array(poses), np.array(commands).reshape(-1, 2), statuses,
+                        penetration)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scan at a goal
+
+
+@dataclass(frozen=True)
+class ScanConfig:
+    tilts: tuple[float, ...] = (0.0, -0.7)  # level, then down onto table tops
+    overlap: float = 0.2  # share of the horizontal field of view seen by two neighbouring pan stops
+    turn_around: bool = True  # turn the base by pi and sweep again, to see all around
+    turn_tolerance: float = 0.05
+    rotate_gain: float = 2.0
+    tick_s: float = TICK_S
+
+
+def pan_stops(overlap: float) -> np.ndarray:
+    """Evenly spaced pan angles over the head's range, neighbours at most (1 - overlap) fov apart."""
+    low, high = HEAD_PAN_RANGE
+    spacing = (1.0 - overlap) * math.radians(CAMERA_HFOV_DEG)
+    return np.linspace(low, high, math.ceil((high - low) / spacing) + 1)
+
+
+def head_sweep(config: ScanConfig) -> list[HeadTarget]:
+    """Head setpoints, one per tick: each tilt row pans across, alternating direction."""
+    stops = pan_stops(config.overlap)
+    return [HeadTarget(float(pan), tilt)
+            for row, tilt in enumerate(config.tilts)
+            for pan in (stops if row % 2 == 0 else stops[::-1])]
+
+
+class Scan:
+    """Looking around at a goal, one tick at a time: `next(pose)` gives the base command and head
+    setpoint for the next tick, or None when done. A head sweep, then (with turn_around) a turn in
+    place by pi and the sweep backwards, then the head back to level and forward."""
+
+    def __init__(self, start_yaw: float, limits: BaseLimits = PMB2_LIMITS, config: ScanConfig = ScanConfig(),
+                 command: BaseCommand = BaseCommand()):
+        self.limits = limits
+        self.config = config
+        self.command = command
+        if not config.tilts:
+            raise ValueError("ScanConfig.tilts is empty; give at least one head tilt, e.g. (0.0,)")
+        for tilt in config.tilts:
+            check_posture(tilt=tilt)
+        sweep = head_sweep(config)
+        # The backward sweep starts at the stop the turn was made at, which the last turn tick saw.
+        self._first, self._second = list(sweep), list(reversed(sweep))[1:] if config.turn_around else []
+        self._turn_target = wrap_angle(start_yaw + math.pi) if config.turn_around else None
+        self._head = sweep[0]
+
+    def next(self, pose: np.ndarray) -> tuple[BaseCommand, HeadTarget] | None:
+        desired = BaseCommand()
+        if self._first:
+            self._head = self._first.pop(0)
+        elif self._turn_target is not None:
+            error = wrap_angle(self._turn_target - float(pose[2]))
+            if abs(error) > self.config.turn_tolerance:
+                omega = rotation_speed(error, self.limits, self.config.rotate_gain, self.config.tick_s)
+                desired = BaseCommand(0.0, omega)
+            elif self.command == BaseCommand():
+                self._turn_target = None
+                self._head = self._second.pop(0)
+        elif self._second:
+            self._head = self._second.pop(0)
+        elif self._head != HeadTarget():
+            self._head = HeadTarget()
+        elif self.command == BaseCommand():
+            return None
+        self.command = limit_command(desired, self.command, self.limits, self.config.tick_s)
+        return self.command, self._head

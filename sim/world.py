@@ -1,0 +1,142 @@
+"""The runtime world: a compiled home with the robot attached, objects teleported to their boxes at
+any hour, egocentric renders from the head camera and the visibility test that ends a search.
+
+Visibility (as AI2-THOR defines it, plus pixels): the target is seen when at least `min_pixels` of
+its pixels are in the head camera's segmentation image, its centre is within `visibility_distance`
+of the robot's vertical axis (horizontal distance), and a ray from the camera reaches it first
+(to its centre or to one of eight points inside its box corners).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sim  # noqa: F401  (MUJOCO_GL before mujoco)
+import mujoco
+import numpy as np
+
+from robots.tiago import CAMERA_ASPECT, Robot, attach_robot
+from sim.homespec import HomeSpec
+from sim.mjcf import home_spec
+
+VISIBILITY_DISTANCE = 1.25  # m, ObjectNav success distance of the FlowMaps protocol
+
+
+@dataclass(frozen=True)
+class VisibilityConfig:
+    width: int = 160
+    min_pixels: int = 10
+    distance: float = VISIBILITY_DISTANCE
+
+    @property
+    def height(self) -> int:
+        return round(self.width / CAMERA_ASPECT)
+
+
+class World:
+    """One home, one robot, one reusable offscreen renderer (context creation is costly)."""
+
+    def __init__(self, home: HomeSpec, start: tuple[float, float, float], visibility: VisibilityConfig = VisibilityConfig()):
+        spec = home_spec(home)
+        names = attach_robot(spec, *start)
+        self.home = home
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.robot: Robot = names.bind(self.model)
+        self.visibility = visibility
+        self.object_bodies = np.array([self.model.body(f"obj/{o.cls}").id for o in home.objects], dtype=int)
+        self.mocap = self.model.body_mocapid[self.object_bodies]
+        self.object_boxes = np.zeros((len(home.objects), 6))
+        self._renderer = mujoco.Renderer(self.model, height=visibility.height, width=visibility.width)
+        mujoco.mj_forward(self.model, self.data)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def __enter__(self) -> "World":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def object_index(self, cls: str) -> int:
+        for k, obj in enumerate(self.home.objects):
+            if obj.cls == cls:
+                return k
+        raise KeyError(f"no {cls!r} in home {self.home.seed}; its objects are "
+                       f"{', '.join(o.cls for o in self.home.objects)}")
+
+    def teleport_objects(self, boxes: np.ndarray) -> None:
+        """Move every dynamic object (mocap body) to its box [N_obj, 6]."""
+        boxes = np.asarray(boxes, dtype=float)
+        if boxes.shape != (len(self.home.objects), 6):
+            raise ValueError(f"expected boxes of shape ({len(self.home.objects)}, 6), got {boxes.shape}")
+        self.object_boxes = boxes.copy()
+        self.data.mocap_pos[self.mocap] = boxes[:, :3]
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_time(self, trajectory, tau: int) -> None:
+        """The world at hour tau of a trajectory (its `boxes` array is [T, N_obj, 6])."""
+        self.teleport_objects(trajectory.boxes[tau])
+
+    def render(self, kind: str = "rgb") -> np.ndarray:
+        """Head-camera image: 'rgb' [H, W, 3] uint8, 'depth' [H, W] metres, 'segmentation' [H, W] geom id (-1 none)."""
+        renderer = self._renderer
+        if kind == "depth":
+            renderer.enable_depth_rendering()
+        elif kind == "segmentation":
+            renderer.enable_segmentation_rendering()
+        elif kind != "rgb":
+            raise ValueError(f"unknown render kind {kind!r}; use 'rgb', 'depth' or 'segmentation'")
+        try:
+            renderer.update_scene(self.data, camera=self.robot.camera)
+            image = renderer.render().copy()
+        finally:
+            renderer.disable_depth_rendering()
+            renderer.disable_segmentation_rendering()
+        if kind == "segmentation":
+            ids, types = image[..., 0], image[..., 1]
+            return np.where(types == mujoco.mjtObj.mjOBJ_GEOM, ids, -1)
+        return image
+
+    def target_pixels(self, k: int, segmentation: np.ndarray | None = None) -> int:
+        segmentation = self.render("segmentation") if segmentation is None else segmentation
+        geoms = np.flatnonzero(self.model.geom_bodyid == self.object_bodies[k])
+        return int(np.isin(segmentation, geoms).sum())
+
+    def horizontal_distance(self, k: int) -> float:
+        x, y, _ = self.robot.base_pose(self.data)
+        return float(np.hypot(self.object_boxes[k, 0] - x, self.object_boxes[k, 1] - y))
+
+    def ray_reaches(self, k: int) -> bool:
+        """A ray from the camera hits object k first, aimed at its centre or inside its box corners."""
+        start = self.robot.camera_position(self.data)
+        centre, half = self.object_boxes[k, :3], self.object_boxes[k, 3:] / 2
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.8 * half
+        body = self.object_bodies[k]
+        for target in np.vstack([centre, centre + corners]):
+            if self._first_hit_body(start, target) == body:
+                return True
+        return False
+
+    def _first_hit_body(self, start: np.ndarray, target: np.ndarray) -> int:
+        """Body of the first non-robot geom on the segment start -> target, -1 when nothing is hit."""
+        direction = target - start
+        point = start.copy()
+        geom = np.array([-1], dtype=np.int32)
+        for _ in range(8):  # step past the robot's own geoms (the head holds the camera)
+            distance = mujoco.mj_ray(self.model, self.data, point, direction, None, 1, self.robot.base_body, geom)
+            if distance < 0 or geom[0] < 0:
+                return -1
+            if not np.isin(geom[0], self.robot.geoms):
+                return int(self.model.geom_bodyid[geom[0]])
+            point = point + direction * (distance + 1e-4)
+        return -1
+
+    def visible(self, k: int) -> bool:
+        """Is object k seen now: close enough, enough pixels, and a clear ray."""
+        if self.horizontal_distance(k) > self.visibility.distance:
+            return False
+        if self.target_pixels(k) < self.visibility.min_pixels:
+            return False
+        return self.ray_reaches(k)

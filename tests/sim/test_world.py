@@ -1,0 +1,84 @@
+import math
+
+import numpy as np
+import pytest
+
+import sim  # noqa: F401
+import mujoco
+
+from robots.planner import OccupancyGrid, approach_points
+from sim.homes import generate_home
+from sim.world import World
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """The robot at the front of a table, an object on the table's near half."""
+    home = next(h for h in map(generate_home, range(50)) if any(r.cls == "DiningTable" for r in h.receptacles))
+    grid = OccupancyGrid.from_home(home)
+    rec = next(r for r in home.receptacles if r.cls == "DiningTable")
+    stand = next(p for p in approach_points(rec) if grid.is_free(p))
+    yaw = math.atan2(rec.box[1] - stand[1], rec.box[0] - stand[0])
+    world = World(home, (stand[0], stand[1], yaw))
+    boxes = np.zeros((len(home.objects), 6))
+    boxes[:, 2], boxes[:, 3:] = -5.0, 0.1
+    size = home.objects[0].size
+    towards = (np.array(rec.box[:2]) - stand) / np.linalg.norm(np.array(rec.box[:2]) - stand)
+    xy = np.array(rec.box[:2]) - towards * 0.3
+    boxes[0] = [xy[0], xy[1], rec.surface[4] + size[2] / 2, *size]
+    world.teleport_objects(boxes)
+    world.robot.set_posture(world.data, 0.15, 0.0, -0.5)
+    mujoco.mj_forward(world.model, world.data)
+    yield world, yaw, boxes
+    world.close()
+
+
+def _reset(world, yaw, boxes):
+    x, y, _ = world.robot.base_pose(world.data)
+    world.robot.set_base_pose(world.data, x, y, yaw)
+    world.teleport_objects(boxes)
+
+
+def test_teleport_moves_mocap_bodies(scene):
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    assert np.allclose(world.data.xpos[world.object_bodies[0]], world.object_boxes[0, :3])
+
+
+def test_object_in_front_is_visible(scene):
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    assert world.horizontal_distance(0) <= 1.25
+    assert world.target_pixels(0) >= world.visibility.min_pixels
+    assert world.ray_reaches(0)
+    assert world.visible(0)
+    assert world.render("rgb").shape == (world.visibility.height, world.visibility.width, 3)
+    depth = world.render("depth")
+    assert depth.shape == (world.visibility.height, world.visibility.width) and 0.2 < np.median(depth) < 10
+
+
+def test_turned_away_or_far_is_not_visible(scene):
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    x, y, _ = world.robot.base_pose(world.data)
+    world.robot.set_base_pose(world.data, x, y, yaw + math.pi)
+    mujoco.mj_forward(world.model, world.data)
+    assert world.target_pixels(0) == 0 and not world.visible(0)
+    world.robot.set_base_pose(world.data, x, y, yaw)
+    mujoco.mj_forward(world.model, world.data)
+    boxes = world.object_boxes.copy()
+    boxes[0, :2] += 5.0 * (boxes[0, :2] - [x, y]) / np.linalg.norm(boxes[0, :2] - [x, y])
+    world.teleport_objects(boxes)
+    assert world.horizontal_distance(0) > 1.25 and not world.visible(0)
+
+
+def test_occluded_object_fails_the_ray_check(scene):
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    assert world.visible(0)
+    hidden = boxes.copy()
+    rec = next(r for r in world.home.receptacles if r.cls == "DiningTable")
+    hidden[0, 2] = rec.surface[4] - 0.1  # just under the table top
+    world.teleport_objects(hidden)
+    assert world.horizontal_distance(0) <= 1.25
+    assert not world.ray_reaches(0) and not world.visible(0)
