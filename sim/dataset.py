@@ -1,0 +1,232 @@
+"""The data set: per habit, train and validation homes with their trajectories, the minival list,
+the FreqPrior table, and a loader that streams training samples.
+
+    python -m sim.dataset --habit 1 --train 2706 --val 918 [--out data] [--workers 2]
+
+Layout under `--out` (default `data/`), one compressed NumPy file per home and habit:
+    habit<h>/<split>/<seed:07d>.npz   home_json (str), assignment int16 [T, N_obj] (receptacle index),
+                                      boxes float32 [T, N_obj, 6], receptacle_boxes float32 [N_rec, 6],
+                                      receptacle_classes / object_classes int16, activity int8 [T]
+                                      (latent; never shown to a method), habit, seed
+    habit<h>/minival.json             the 25 validation seeds every evaluation uses
+    habit<h>/freq_prior.json          P(receptacle class | object class) over the train split's hours
+Train seeds are 0..n-1, validation seeds VAL_SEED_BASE + 0..m-1 (disjoint). A home's trajectory is
+drawn from numpy's Generator seeded by (habit, home seed), so any worker count gives the same files.
+A rerun skips the files that exist (writes are atomic), so generation resumes after an interruption.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+from tqdm import tqdm
+
+from sim import catalog
+
+VAL_SEED_BASE = 1_000_000
+MINIVAL_SIZE = 25
+HABIT_IDS = (1, 2, 3)
+
+
+def split_seeds(split: str, n: int) -> list[int]:
+    if split not in ("train", "val"):
+        raise ValueError(f"unknown split {split!r}; use 'train' or 'val'")
+    return list(range(n)) if split == "train" else [VAL_SEED_BASE + k for k in range(n)]
+
+
+def home_path(root: Path, habit: int, split: str, seed: int) -> Path:
+    return Path(root) / f"habit{habit}" / split / f"{seed:07d}.npz"
+
+
+def trajectory_rng(habit: int, seed: int) -> np.random.Generator:
+    return np.random.default_rng([habit, seed])
+
+
+def write_home(root: Path, habit: int, split: str, seed: int) -> Path:
+    """Generate one home and its trajectory under `habit`; atomic write, skipped when present."""
+    from sim.habits import simulate
+    from sim.homes import generate_home
+
+    path = home_path(root, habit, split, seed)
+    if path.exists():
+        return path
+    home = generate_home(seed)
+    trajectory = simulate(home, habit, trajectory_rng(habit, seed))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
+    np.savez_compressed(
+        tmp,
+        home_json=np.array(home.to_json()),
+        assignment=trajectory.assignment.astype(np.int16),
+        boxes=trajectory.boxes.astype(np.float32),
+        receptacle_boxes=trajectory.receptacle_boxes.astype(np.float32),
+        receptacle_classes=np.array([catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles], dtype=np.int16),
+        object_classes=np.array([catalog.OBJECT_ID[o.cls] for o in home.objects], dtype=np.int16),
+        activity=trajectory.activity.astype(np.int8),
+        habit=np.int16(habit),
+        seed=np.int64(seed),
+    )
+    os.replace(tmp, path)
+    return path
+
+
+def _write_job(job) -> int:
+    write_home(*job)
+    return job[3]
+
+
+@dataclass(frozen=True)
+class HomeRecord:
+    """One stored home under one habit, loaded."""
+
+    seed: int
+    home_json: str
+    assignment: np.ndarray
+    boxes: np.ndarray
+    receptacle_boxes: np.ndarray
+    receptacle_classes: np.ndarray
+    object_classes: np.ndarray
+
+    @property
+    def home(self):
+        from sim.homespec import HomeSpec
+
+        return HomeSpec.from_json(self.home_json)
+
+
+def load_home(path: Path) -> HomeRecord:
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"{path}: no such data file; generate it with `python -m sim.dataset`")
+    with np.load(path) as f:
+        return HomeRecord(int(f["seed"]), str(f["home_json"]), f["assignment"], f["boxes"], f["receptacle_boxes"],
+                          f["receptacle_classes"], f["object_classes"])
+
+
+def split_files(root: Path, habit: int, split: str) -> list[Path]:
+    folder = Path(root) / f"habit{habit}" / split
+    files = sorted(folder.glob("*.npz")) if folder.is_dir() else []
+    files = [f for f in files if ".tmp" not in f.name]
+    if not files:
+        raise FileNotFoundError(f"no {split} data for habit {habit} under {root}; run "
+                                f"`python -m sim.dataset --habit {habit}` first")
+    return files
+
+
+def freq_prior(root: Path, habit: int) -> np.ndarray:
+    """P(receptacle class | object class) [41, 17] from the hours of the train split (rows sum to 1)."""
+    counts = np.zeros((len(catalog.OBJECT_CLASSES), len(catalog.RECEPTACLE_CLASSES)))
+    for path in split_files(root, habit, "train"):
+        record = load_home(path)
+        rec_class = record.receptacle_classes[record.assignment]  # [T, N_obj]
+        for j, obj_class in enumerate(record.object_classes):
+            counts[obj_class] += np.bincount(rec_class[:, j], minlength=counts.shape[1])
+    totals = counts.sum(1, keepdims=True)
+    return np.divide(counts, totals, out=np.zeros_like(counts), where=totals > 0)
+
+
+def load_freq_prior(root: Path, habit: int) -> np.ndarray:
+    path = Path(root) / f"habit{habit}" / "freq_prior.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing; run `python -m sim.dataset --habit {habit}`")
+    return np.array(json.loads(path.read_text())["table"])
+
+
+def load_minival(root: Path, habit: int) -> list[int]:
+    path = Path(root) / f"habit{habit}" / "minival.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing; run `python -m sim.dataset --habit {habit}`")
+    return json.loads(path.read_text())["seeds"]
+
+
+def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1) -> None:
+    """Generate (or complete) a habit's data set, then its minival list and FreqPrior table."""
+    jobs = [(root, habit, split, seed) for split, n in (("train", n_train), ("val", n_val))
+            for seed in split_seeds(split, n) if not home_path(root, habit, split, seed).exists()]
+    done = n_train + n_val - len(jobs)
+    with tqdm(total=n_train + n_val, initial=done, desc=f"habit {habit} homes", unit="home") as bar:
+        if workers > 1:
+            with get_context("spawn").Pool(workers) as pool:
+                for _ in pool.imap_unordered(_write_job, jobs, chunksize=4):
+                    bar.update()
+        else:
+            for job in jobs:
+                _write_job(job)
+                bar.update()
+    folder = Path(root) / f"habit{habit}"
+    minival = split_seeds("val", min(MINIVAL_SIZE, n_val))
+    (folder / "minival.json").write_text(json.dumps({"habit": habit, "seeds": minival}) + "\n")
+    table = freq_prior(root, habit)
+    (folder / "freq_prior.json").write_text(json.dumps({
+        "habit": habit, "rows": "object classes (catalog.OBJECT_CLASSES order)",
+        "columns": "receptacle classes (catalog.RECEPTACLE_CLASSES order)",
+        "train_homes": n_train, "table": np.round(table, 6).tolist()}) + "\n")
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One training sample: the scene at tau, a query object and where it is at tau_f."""
+
+    receptacle_boxes: np.ndarray  # [N_rec, 6]
+    receptacle_classes: np.ndarray  # [N_rec]
+    object_boxes: np.ndarray  # [N_obj, 6] at tau
+    object_classes: np.ndarray  # [N_obj]
+    tau: int
+    query: int  # index into the objects
+    tau_f: int
+    target_box: np.ndarray  # [6], the query's box at tau_f
+
+
+def sample_from(record: HomeRecord, rng: np.random.Generator) -> Sample:
+    """tau uniform in [0, T-2], tau_f uniform in (tau, T-1], a uniformly chosen object."""
+    T = record.assignment.shape[0]
+    tau = int(rng.integers(0, T - 1))
+    tau_f = int(rng.integers(tau + 1, T))
+    query = int(rng.integers(record.assignment.shape[1]))
+    return Sample(record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes,
+                  tau, query, tau_f, record.boxes[tau_f, query])
+
+
+def stream_samples(root: Path, habit: int, split: str, rng: np.random.Generator,
+                   samples_per_home: int = 16) -> Iterator[Sample]:
+    """Endless training samples: a random home is loaded, a few samples are drawn from it, and it is
+    dropped again, so memory stays at one home whatever the split's size."""
+    files = split_files(root, habit, split)
+    while True:
+        record = load_home(files[int(rng.integers(len(files)))])
+        for _ in range(samples_per_home):
+            yield sample_from(record, rng)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sim.dataset", description=__doc__.split("\n")[0])
+    parser.add_argument("--habit", required=True, help="1, 2, 3 or all")
+    parser.add_argument("--train", type=int, default=2706, help="train homes (default 2706)")
+    parser.add_argument("--val", type=int, default=918, help="validation homes (default 918)")
+    parser.add_argument("--out", type=Path, default=Path("data"), help="output folder (default data/)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    args = parser.parse_args(argv)
+    habits = HABIT_IDS if args.habit == "all" else None
+    if habits is None:
+        if args.habit not in {str(h) for h in HABIT_IDS}:
+            print(f"error: unknown habit {args.habit!r}; use 1, 2, 3 or all", file=sys.stderr)
+            return 2
+        habits = (int(args.habit),)
+    if args.train < 1 or args.val < 1 or args.workers < 1:
+        print("error: --train, --val and --workers must be positive", file=sys.stderr)
+        return 2
+    for habit in habits:
+        build(args.out, habit, args.train, args.val, args.workers)
+        print(f"habit {habit}: {args.train} train + {args.val} val homes under {args.out / f'habit{habit}'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+import json
+
+import numpy as np
+import pytest
+
+from sim.dataset import (build, freq_prior, load_freq_prior, load_home, load_minival, main, split_files,
+                         stream_samples)
+
+
+@pytest.fixture(scope="module")
+def data_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    build(root, 2, n_train=4, n_val=2, workers=1)
+    return root
+
+
+def test_layout_minival_and_prior(data_root):
+    assert len(split_files(data_root, 2, "train")) == 4 and len(split_files(data_root, 2, "val")) == 2
+    assert load_minival(data_root, 2) == [1_000_000, 1_000_001]
+    table = load_freq_prior(data_root, 2)
+    assert table.shape == (41, 17)
+    used = table.sum(1) > 0
+    assert np.allclose(table[used].sum(1), 1.0, atol=1e-5) and used.any()
+    assert np.allclose(table, freq_prior(data_root, 2), atol=1e-6)
+
+
+def test_worker_count_does_not_change_the_data(data_root, tmp_path):
+    build(tmp_path, 2, n_train=4, n_val=2, workers=2)
+    for a, b in zip(split_files(data_root, 2, "train"), split_files(tmp_path, 2, "train")):
+        ra, rb = load_home(a), load_home(b)
+        assert ra.home_json == rb.home_json
+        assert np.array_equal(ra.assignment, rb.assignment) and np.array_equal(ra.boxes, rb.boxes)
+
+
+def test_rerun_resumes(data_root):
+    files = split_files(data_root, 2, "train")
+    before = load_home(files[1])
+    mtimes = [f.stat().st_mtime_ns for f in files]
+    files[1].unlink()
+    build(data_root, 2, n_train=4, n_val=2)
+    after = load_home(files[1])
+    assert np.array_equal(before.boxes, after.boxes)
+    assert [f.stat().st_mtime_ns for f in files][0] == mtimes[0]  # untouched files are not rewritten
+
+
+def test_stream_samples(data_root):
+    stream = stream_samples(data_root, 2, "train", np.random.default_rng(0), samples_per_home=4)
+    records = {load_home(f).receptacle_boxes.tobytes(): load_home(f) for f in split_files(data_root, 2, "train")}
+    for _ in range(40):
+        s = next(stream)
+        assert 0 <= s.tau < s.tau_f <= 671
+        record = records[s.receptacle_boxes.tobytes()]
+        assert np.array_equal(s.object_boxes, record.boxes[s.tau])
+        assert np.array_equal(s.target_box, record.boxes[s.tau_f, s.query])
+    again = stream_samples(data_root, 2, "train", np.random.default_rng(0), samples_per_home=4)
+    first = next(again)
+    assert first.tau == next(stream_samples(data_root, 2, "train", np.random.default_rng(0), 4)).tau
+
+
+def test_stored_home_matches_its_trajectory(data_root):
+    record = load_home(split_files(data_root, 2, "val")[0])
+    home = record.home
+    assert record.boxes.shape == (672, len(home.objects), 6)
+    assert np.allclose(record.receptacle_boxes, home.receptacle_boxes())
+    json.loads(record.home_json)
+
+
+def test_bad_input(tmp_path, capsys):
+    assert main(["--habit", "7", "--out", str(tmp_path)]) == 2
+    assert "unknown habit" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError, match="python -m sim.dataset --habit 3"):
+        split_files(tmp_path, 3, "train")
