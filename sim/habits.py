@@ -1,0 +1,490 @@
+"""Habits: where each dynamic object is, hour by hour, as a Markov model with an exact posterior.
+
+Time is integer hours tau in [0, T), T = 672 (four weeks); hour of day tau % 24, weekday
+(tau // 24) % 7 with 0 = Monday (5, 6 = the weekend). Every object lives on its candidate receptacles
+C_i = `home.compatible_receptacles(cls)`.
+
+The model (one simulated person, shared by all objects of a home):
+
+* Activity z_t in ACTIVITIES, a time-inhomogeneous Markov chain. Its daily and weekly rhythm
+  pi_t (`RHYTHM`) is a function of the clock; the habit's persistence rho keeps the current activity:
+      A_t[z, z'] = s_t(z) [z = z'] + (1 - s_t(z)) pi_{t+1}(z'),   s_t(z) = rho if pi_{t+1}(z) > 0 else 0.
+  A new *episode* starts whenever z changes.
+* Background place r^i_t of object i (where it lies when nobody uses it), a "stay or redraw" chain,
+  independent of the activity and of the other objects:
+      P_t = sigma_t I + (1 - sigma_t) 1 q_i^T,   sigma_t = 1 - m (1 - pi_{t+1}(sleep)),
+  m = the habit's move rate; nothing is tidied away while the person sleeps.
+* Use: at the start of every episode of activity z, object i is taken into use with probability
+  u_i(z) (`ROUTINES`, per class) and put on y^i ~ h_i(. | z), the places of that activity's stage
+  (`STAGES`); it stays there for the whole episode. The object is seen at
+      x^i_t = y^i_t if in use else r^i_t.
+  So a phone goes to the bedside table for the night, the laptop and the phone to the desk for work.
+
+Class-level routines, home-level layout. q_i and h_i(. | z) are built from one weight per candidate c
+      w(c) = compat(cls, type c) * roomweight(cls, room c) * stage(c) * decay^rank(c)
+where stage(c) is the activity's affinity for c's type and room (1 for the background), and rank(c) is
+c's rank among the candidates of the same type by the layout rule `favour_order` (the side table or
+desk nearest a bed, the counter nearest a sink, the coffee table nearest the sofa, else the largest
+surface); a genuine tie (within FAVOUR_TOLERANCE) is broken by a per-home seeded permutation, so
+irreducible ambiguity of the layout becomes multimodality. The habit then shapes w:
+      q(c) or h(c) proportional to w(c)^k [w(c) >= f max w],
+with k, f and decay per habit (`HABITS`): preference concentrates on one or two favoured instances,
+balanced spreads evenly over the relevant ones, dynamic follows w loosely and moves often. Places a
+surface did not admit the object to (`sim.placement.surface_plan`, so that room is never short) get
+weight 0 and the rest is renormalised.
+
+Exact posterior (`posterior`). Given z_tau the objects are independent: an episode's draws depend only
+on z, and the background chains on nothing but the clock. With m^i_tau the background marginal,
+      L_i(z) = p(x^i_tau | z_tau = z) = u_i(z) h_i(x^i | z) + (1 - u_i(z)) m^i_tau(x^i),
+      p(z_tau = z | scene) proportional to p(z_tau = z) prod_i L_i(z).
+For the query object, P(in use | z, x) = u h(x | z) / L(z). Propagating to tau_f, with
+C(z) = prod_t A_t[z, z] (the episode lasts) and B = prod_t A_t - diag(C) (it ended, z_tau_f = z'):
+      p(x_tau_f) = sum_z p(z | scene) { C(z) [P(use) e_x + P(free) b] + sum_z' B[z, z'] [u(z') h(. | z')
+                   + (1 - u(z')) (P(use) m_tau_f + P(free) b)] },
+where b = S e_x + (1 - S) q is the background propagated from x (S = prod_t sigma_t). Only K x K
+products and closed forms: exact, and cheap enough to answer every query of an evaluation.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim import catalog
+from sim.homespec import HomeSpec
+from sim.placement import surface_plan, trajectory_boxes
+
+T = 672
+HOURS_PER_DAY = 24
+ACTIVITIES: tuple[str, ...] = ("sleep", "wash", "meal", "work", "relax", "away")
+K = len(ACTIVITIES)
+SLEEP = ACTIVITIES.index("sleep")
+
+
+@dataclass(frozen=True)
+class Habit:
+    """One simulated person's way of living; see the module docstring for where each number enters."""
+
+    id: int
+    name: str
+    move_rate: float  # m: chance per awake hour that an unused object is put somewhere (redrawn from q)
+    persistence: float  # rho: chance per hour that the person carries on with the current activity
+    usage: float  # factor on the routine's use probabilities u_i(z)
+    sharpness: float  # k: exponent on the weights w(c)
+    floor: float  # f: places with w(c) < f * max w are not relevant
+    decay: float  # weight factor per rank step among instances of one receptacle type
+
+
+HABITS: dict[int, Habit] = {
+    1: Habit(1, "preference", move_rate=0.02, persistence=0.9, usage=0.6, sharpness=3.0, floor=0.0, decay=0.15),
+    2: Habit(2, "balanced", move_rate=0.12, persistence=0.75, usage=0.8, sharpness=0.0, floor=0.15, decay=1.0),
+    3: Habit(3, "dynamic", move_rate=0.5, persistence=0.4, usage=1.0, sharpness=1.5, floor=0.0, decay=0.5),
+}
+
+# Where each activity takes place: affinity of receptacle types and of room types (missing = never).
+STAGES: dict[str, tuple[dict[str, float], dict[str, float]]] = {
+    "sleep": ({"SideTable": 4, "Bed": 2, "Dresser": 1}, {"Bedroom": 1}),
+    "wash": ({"Sink": 3, "CounterTop": 2, "SideTable": 1, "Dresser": 1, "GarbageCan": 1}, {"Bathroom": 1}),
+    "meal": ({"DiningTable": 3, "CounterTop": 2, "Plate": 2, "Sink": 1, "Pot": 1}, {"Kitchen": 2, "LivingRoom": 1}),
+    "work": ({"Desk": 4, "DiningTable": 1}, {"Bedroom": 2, "LivingRoom": 1, "Kitchen": 1}),
+    "relax": ({"Sofa": 3, "CoffeeTable": 2, "ArmChair": 1, "TVStand": 1, "SideTable": 1, "Bed": 1},
+              {"LivingRoom": 2, "Bedroom": 1}),
+    "away": ({}, {}),
+}
+
+# Per class: the chance of being taken into use during an episode of an activity. Classes left out
+# (or whose stage has no candidate in a home) only follow their background chain.
+ROUTINES: dict[str, dict[str, float]] = {
+    "Apple": {"meal": 0.3}, "Egg": {"meal": 0.4}, "Fork": {"meal": 0.8}, "Kettle": {"meal": 0.5},
+    "Ladle": {"meal": 0.3}, "Lettuce": {"meal": 0.3}, "Pencil": {"work": 0.6}, "Potato": {"meal": 0.3},
+    "SaltShaker": {"meal": 0.6}, "SoapBottle": {"wash": 0.5, "meal": 0.3},
+    "SprayBottle": {"wash": 0.3, "meal": 0.2}, "Tomato": {"meal": 0.3}, "WineBottle": {"meal": 0.3},
+    "Book": {"relax": 0.5, "sleep": 0.4, "work": 0.3}, "Bottle": {"meal": 0.4}, "Knife": {"meal": 0.7},
+    "Spatula": {"meal": 0.5}, "Bread": {"meal": 0.5}, "ButterKnife": {"meal": 0.5},
+    "Candle": {"wash": 0.3, "relax": 0.4}, "CellPhone": {"sleep": 0.9, "work": 0.8, "relax": 0.7, "meal": 0.3},
+    "Newspaper": {"meal": 0.5, "relax": 0.6}, "AlarmClock": {"sleep": 0.3}, "KeyChain": {"relax": 0.3},
+    "Laptop": {"work": 0.9, "relax": 0.4}, "Pen": {"work": 0.6}, "RemoteControl": {"relax": 0.9},
+    "Spoon": {"meal": 0.7}, "Watch": {"sleep": 0.6, "relax": 0.2}, "BasketBall": {"relax": 0.1},
+    "DishSponge": {"meal": 0.6}, "ToiletPaper": {"wash": 0.3}, "TissueBox": {"relax": 0.3, "sleep": 0.2},
+    "TeddyBear": {"sleep": 0.7}, "SoapBar": {"wash": 0.7}, "PaperTowelRoll": {"meal": 0.4},
+    "DeskLamp": {"work": 0.3, "sleep": 0.2}, "Cloth": {"wash": 0.4, "meal": 0.3},
+}
+
+# The person's day: (first hour, end hour, activity weights); weekdays, then Saturday and Sunday.
+_WEEKDAY = (
+    (0, 6, {"sleep": 1}), (6, 7, {"sleep": 0.5, "wash": 0.5}), (7, 8, {"wash": 0.6, "meal": 0.4}),
+    (8, 9, {"meal": 0.6, "away": 0.3, "work": 0.1}), (9, 12, {"work": 0.55, "away": 0.45}),
+    (12, 13, {"meal": 0.6, "work": 0.2, "away": 0.2}), (13, 17, {"work": 0.55, "away": 0.45}),
+    (17, 19, {"relax": 0.4, "away": 0.3, "meal": 0.3}), (19, 20, {"meal": 0.7, "relax": 0.3}),
+    (20, 22, {"relax": 0.8, "work": 0.1, "wash": 0.1}), (22, 23, {"wash": 0.5, "relax": 0.3, "sleep": 0.2}),
+    (23, 24, {"sleep": 0.8, "relax": 0.2}),
+)
+_WEEKEND = (
+    (0, 1, {"sleep": 0.7, "relax": 0.3}), (1, 8, {"sleep": 1}), (8, 9, {"sleep": 0.4, "wash": 0.6}),
+    (9, 11, {"meal": 0.6, "relax": 0.4}), (11, 13, {"relax": 0.4, "away": 0.4, "wash": 0.2}),
+    (13, 14, {"meal": 0.7, "relax": 0.3}), (14, 18, {"away": 0.5, "relax": 0.4, "work": 0.1}),
+    (18, 20, {"meal": 0.7, "relax": 0.3}), (20, 23, {"relax": 0.9, "wash": 0.1}),
+    (23, 24, {"sleep": 0.6, "relax": 0.3, "wash": 0.1}),
+)
+
+# Layout rule for the favoured instance of a type: nearest an instance of the anchor type.
+FAVOUR_ANCHOR: dict[str, str] = {
+    "SideTable": "Bed", "Desk": "Bed", "Dresser": "Bed", "CounterTop": "Sink", "Chair": "DiningTable",
+    "CoffeeTable": "Sofa", "Sofa": "TVStand", "ArmChair": "TVStand", "TVStand": "Sofa",
+}
+FAVOUR_TOLERANCE = 0.05  # metres (anchor gaps) or square metres (surface areas) that count as a tie
+_TIE_STREAM = 0x7AB1E  # keeps the tie-break draws apart from any other use of the home seed
+
+
+def _rhythm_table() -> np.ndarray:
+    """pi_t over ACTIVITIES for every hour of the four weeks, [T, K]."""
+    table = np.zeros((T, K))
+    for tau in range(T):
+        day = (tau // HOURS_PER_DAY) % 7
+        hour = tau % HOURS_PER_DAY
+        for start, end, weights in (_WEEKEND if day >= 5 else _WEEKDAY):
+            if start <= hour < end:
+                for name, w in weights.items():
+                    table[tau, ACTIVITIES.index(name)] = w
+        table[tau] /= table[tau].sum()
+    return table
+
+
+RHYTHM = _rhythm_table()
+
+
+def get_habit(habit: int) -> Habit:
+    if habit not in HABITS:
+        raise ValueError(f"unknown habit {habit!r}; choose one of {', '.join(map(str, HABITS))}")
+    return HABITS[habit]
+
+
+def activity_matrices(habit: int) -> np.ndarray:
+    """A_t [T, K, K]: row z at hour t -> activity at hour t + 1 (the last maps into the next week)."""
+    rho = get_habit(habit).persistence
+    nxt = RHYTHM[(np.arange(T) + 1) % T]  # pi_{t+1}, [T, K]
+    stay = np.where(nxt > 0, rho, 0.0)  # s_t(z)
+    return stay[:, :, None] * np.eye(K) + (1 - stay)[:, :, None] * nxt[:, None, :]
+
+
+def background_stay(habit: int) -> np.ndarray:
+    """sigma_t [T]: chance that an unused object is left where it is from hour t to t + 1."""
+    awake = 1 - RHYTHM[(np.arange(T) + 1) % T, SLEEP]
+    return 1 - get_habit(habit).move_rate * awake
+
+
+def _rect_gap(a, b) -> float:
+    """Euclidean gap between two boxes' floor rectangles (0 when they touch or overlap)."""
+    dx = max(0.0, abs(a[0] - b[0]) - (a[3] + b[3]) / 2)
+    dy = max(0.0, abs(a[1] - b[1]) - (a[4] + b[4]) / 2)
+    return float(np.hypot(dx, dy))
+
+
+def favour_order(home: HomeSpec) -> np.ndarray:
+    """A layout score per receptacle, [N_rec]; within one type, a lower score is more favoured.
+
+    The score is the rank in the type of (layout key, tie-break): the key is the gap to the nearest
+    instance of the type's anchor (`FAVOUR_ANCHOR`), else minus the top-surface area; keys within
+    FAVOUR_TOLERANCE of the group's first form a tie, ordered by a permutation seeded by the home.
+    """
+    recs = home.receptacles
+    tie_break = np.random.default_rng([home.seed, _TIE_STREAM]).permutation(len(recs))
+    order = np.zeros(len(recs), dtype=np.int64)
+    for cls in {r.cls for r in recs}:
+        members = [r for r in recs if r.cls == cls]
+        anchors = [a for a in recs if a.cls == FAVOUR_ANCHOR.get(cls)]
+        if anchors:
+            keys = {r.index: min(_rect_gap(r.box, a.box) for a in anchors) for r in members}
+        else:
+            keys = {r.index: -(r.surface[2] - r.surface[0]) * (r.surface[3] - r.surface[1]) for r in members}
+        by_key = sorted(members, key=lambda r: keys[r.index])
+        groups, start = [], None
+        for r in by_key:
+            if start is None or keys[r.index] - start > FAVOUR_TOLERANCE:
+                groups.append([])
+                start = keys[r.index]
+            groups[-1].append(r)
+        ranked = [r for group in groups for r in sorted(group, key=lambda r: tie_break[r.index])]
+        for rank, r in enumerate(ranked):
+            order[r.index] = rank
+    return order
+
+
+def place_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, stage: str | None,
+                  order: np.ndarray) -> np.ndarray:
+    """The habit-shaped distribution q (stage None) or h(. | stage) over `candidates`; zeros if none.
+
+    `order` is `favour_order(home)`.
+    """
+    type_affinity, room_affinity = STAGES[stage] if stage is not None else (None, None)
+    base = np.zeros(len(candidates))
+    for k, index in enumerate(candidates):
+        rec = home.receptacles[index]
+        room_type = home.rooms[rec.room].type
+        w = catalog.compatibility(object_cls, rec.cls) * catalog.room_weight(catalog.OBJECT_ROOM_WEIGHTS, object_cls, room_type)
+        if stage is not None:
+            w *= type_affinity.get(rec.cls, 0.0) * room_affinity.get(room_type, 0.0)
+        base[k] = w
+    # Rank among the candidates of the same type that this context uses at all.
+    for k, index in enumerate(candidates):
+        if base[k] > 0:
+            cls = home.receptacles[index].cls
+            rank = sum(1 for j, other in enumerate(candidates) if base[j] > 0
+                       and home.receptacles[other].cls == cls and order[other] < order[index])
+            base[k] *= habit.decay ** rank
+    if not base.any():
+        return base
+    relevant = base >= habit.floor * base.max()
+    w = np.where(relevant, np.where(base > 0, base, 1.0) ** habit.sharpness, 0.0) * (base > 0)
+    return w / w.sum()
+
+
+@dataclass(frozen=True)
+class HabitModel:
+    """Everything the chains of one home under one habit need; built once by `habit_model`."""
+
+    habit: Habit
+    classes: tuple[str, ...]  # object classes in home order
+    candidates: tuple[np.ndarray, ...]  # per object, its candidate receptacle indices [n_i]
+    activity_kernels: np.ndarray  # A_t [T, K, K]
+    activity_marginals: np.ndarray  # p(z_t) [T, K]
+    stay: np.ndarray  # sigma_t [T]
+    home_dist: tuple[np.ndarray, ...]  # per object, q_i [n_i]
+    usage: np.ndarray  # u_i(z) [N_obj, K]
+    use_dist: tuple[np.ndarray, ...]  # per object, h_i(. | z) [K, n_i] (zero rows where u_i(z) = 0)
+
+    def object_index(self, object_cls: str) -> int:
+        if object_cls not in self.classes:
+            raise ValueError(f"this home has no {object_cls!r}; its objects are {', '.join(self.classes)}")
+        return self.classes.index(object_cls)
+
+    def background_marginal(self, i: int, tau: int) -> np.ndarray:
+        """m^i_tau = q_0 P_0 ... P_{tau-1} = q_i: the chain starts in q_i, which every P_t keeps."""
+        return self.home_dist[i]
+
+    def background_from(self, i: int, local: int, tau: int, tau_f: int) -> np.ndarray:
+        """Background at tau_f when it was at candidate `local` at tau: S e_x + (1 - S) q_i."""
+        survive = float(np.prod(self.stay[tau:tau_f]))
+        out = (1 - survive) * self.home_dist[i]
+        out[local] += survive
+        return out
+
+
+@functools.lru_cache(maxsize=64)
+def habit_model(home: HomeSpec, habit: int) -> HabitModel:
+    """The chains of `home` under `habit` (cached: homes are immutable and hashable)."""
+    h = get_habit(habit)
+    classes = tuple(o.cls for o in home.objects)
+    candidates, home_dist, use_dist = [], [], []
+    usage = np.zeros((len(classes), K))
+    order = favour_order(home)
+    for i, cls in enumerate(classes):
+        cand = np.array(home.compatible_receptacles(cls), dtype=np.int64)
+        if len(cand) == 0:
+            raise ValueError(f"{cls} has no compatible receptacle in home {home.seed}; validate the home "
+                             f"(sim.homespec.validate) before simulating it")
+        candidates.append(cand)
+        home_dist.append(place_weights(home, h, cls, cand, None, order))
+        rows = np.zeros((K, len(cand)))
+        for name, u in ROUTINES.get(cls, {}).items():
+            z = ACTIVITIES.index(name)
+            rows[z] = place_weights(home, h, cls, cand, name, order)
+            usage[i, z] = min(1.0, u * h.usage) if rows[z].any() else 0.0
+        use_dist.append(rows)
+    plan = surface_plan(home)
+    allowed = [np.array([(i, int(rec)) in plan.slots for rec in cand]) for i, cand in enumerate(candidates)]
+    home_dist = [_restrict(q, ok) for q, ok in zip(home_dist, allowed)]
+    use_dist = [_restrict(rows, ok) for rows, ok in zip(use_dist, allowed)]
+    usage *= np.array([rows.any(axis=1) for rows in use_dist])
+    for cls, q in zip(classes, home_dist):
+        if not q.any():
+            raise ValueError(f"{cls} has no place left under habit {habit} in home {home.seed}: its "
+                             f"relevant receptacles are reserved by other objects (sim.placement.surface_plan)")
+    kernels = activity_matrices(habit)
+    marginals = np.zeros((T, K))
+    marginals[0] = RHYTHM[0]
+    for t in range(1, T):
+        marginals[t] = marginals[t - 1] @ kernels[t - 1]
+    return HabitModel(h, classes, tuple(candidates), kernels, marginals, background_stay(habit),
+                      tuple(home_dist), usage, tuple(use_dist))
+
+
+def _restrict(p: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Zero the places not admitted (per row) and renormalise what is left."""
+    p = p * ok
+    total = p.sum(axis=-1, keepdims=True)
+    return np.divide(p, total, out=np.zeros_like(p), where=total > 0)
+
+
+def transition_matrices(home: HomeSpec, habit: int, object_cls: str) -> np.ndarray:
+    """Background chain of one object, P_t [T, n_cand, n_cand] = sigma_t I + (1 - sigma_t) 1 q^T.
+
+    The seen place also depends on the activity chain (`activity_matrices`); see the module docstring.
+    """
+    model = habit_model(home, habit)
+    q = model.home_dist[model.object_index(object_cls)]
+    n = len(q)
+    s = model.stay[:, None, None]
+    return s * np.eye(n) + (1 - s) * np.broadcast_to(q, (n, n))
+
+
+def _categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Index k with cum[k-1] < u <= cum[k] along the last axis; u in (0, 1], cum ends in exactly 1."""
+    return (cum < u[..., None]).sum(-1)
+
+
+def _cumulative(p: np.ndarray) -> np.ndarray:
+    """Cumulative sums along the last axis that end in exactly 1 wherever a row has mass."""
+    cum = np.cumsum(p, axis=-1)
+    total = cum[..., -1:]
+    cum = np.where(total > 0, cum / np.where(total > 0, total, 1.0), 1.0)
+    cum[..., -1] = 1.0
+    return cum
+
+
+def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_rollouts: int = 1,
+                       hours: int = T) -> tuple[np.ndarray, np.ndarray]:
+    """Draw `n_rollouts` independent runs of the model over the first `hours` hours.
+
+    Returns (assignment [n_rollouts, hours, N_obj] receptacle indices, activity [n_rollouts, hours]).
+    """
+    if not 1 <= hours <= T:
+        raise ValueError(f"hours must be in 1..{T}, got {hours}")
+    model = habit_model(home, habit)
+    n_obj = len(model.classes)
+    width = max(len(c) for c in model.candidates)
+    cand = np.zeros((n_obj, width), dtype=np.int64)
+    q = np.zeros((n_obj, width))
+    h = np.zeros((n_obj, K, width))
+    for i in range(n_obj):
+        n = len(model.candidates[i])
+        cand[i, :n] = model.candidates[i]
+        q[i, :n] = model.home_dist[i]
+        h[i, :, :n] = model.use_dist[i]
+    q_cum, h_cum = _cumulative(q), _cumulative(h)
+    a_cum = _cumulative(model.activity_kernels)
+    objects = np.arange(n_obj)
+
+    def uniform(*shape):
+        return 1.0 - rng.random(shape)  # in (0, 1]
+
+    def start_episode(z):
+        use = uniform(n_rollouts, n_obj) <= model.usage[:, z].T
+        y = _categorical(h_cum[objects, z[:, None]], uniform(n_rollouts, n_obj))
+        return use, y
+
+    z = _categorical(_cumulative(RHYTHM[0]), uniform(n_rollouts))
+    use, y = start_episode(z)
+    r = _categorical(q_cum, uniform(n_rollouts, n_obj))
+    assignment = np.zeros((n_rollouts, hours, n_obj), dtype=np.int64)
+    activity = np.zeros((n_rollouts, hours), dtype=np.int64)
+    for t in range(hours):
+        assignment[:, t] = cand[objects, np.where(use, y, r)]
+        activity[:, t] = z
+        if t == hours - 1:
+            break
+        z_next = _categorical(a_cum[t, z], uniform(n_rollouts))
+        new_use, new_y = start_episode(z_next)
+        changed = (z_next != z)[:, None]
+        use, y = np.where(changed, new_use, use), np.where(changed, new_y, y)
+        moved = uniform(n_rollouts, n_obj) > model.stay[t]
+        r = np.where(moved, _categorical(q_cum, uniform(n_rollouts, n_obj)), r)
+        z = z_next
+    return assignment, activity
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One home under one habit over T hours (the data contract), plus the latent activity."""
+
+    habit: int
+    seed: int  # the home's seed (layout, tie-breaks, placement hotspots)
+    assignment: np.ndarray  # [T, N_obj] receptacle index per hour and object
+    boxes: np.ndarray  # [T, N_obj, 6] object boxes (cx, cy, cz, sx, sy, sz), metres
+    receptacle_boxes: np.ndarray  # [N_rec, 6]
+    activity: np.ndarray  # [T] index into ACTIVITIES; latent, never shown to a method
+
+
+def simulate(home: HomeSpec, habit: int, rng: np.random.Generator) -> Trajectory:
+    """Simulate `home` under `habit` for T hours; the same generator state gives the same trajectory."""
+    assignment, activity = sample_assignments(home, habit, rng)
+    return Trajectory(habit, home.seed, assignment[0], trajectory_boxes(home, assignment[0], rng),
+                      home.receptacle_boxes(), activity[0])
+
+
+def activity_posterior(home: HomeSpec, habit: int, scene_at_tau, tau: int) -> np.ndarray:
+    """p(z_tau | scene at tau) [K], from p(z_tau) prod_i L_i(z); see the module docstring."""
+    model = habit_model(home, habit)
+    scene = _scene_locals(model, scene_at_tau)
+    _check_time(tau, tau)
+    post = model.activity_marginals[tau].copy()
+    for i, local in enumerate(scene):
+        post *= _likelihood(model, i, local, tau)
+    total = post.sum()
+    if total <= 0:
+        raise ValueError(f"the scene at tau={tau} is impossible under habit {habit}: no activity explains "
+                         f"where every object is; pass an assignment produced by this habit's simulate")
+    return post / total
+
+
+def posterior(home: HomeSpec, habit: int, object_cls: str, scene_at_tau, tau: int,
+              tau_f: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exact p(receptacle of `object_cls` at tau_f | every object's receptacle at tau).
+
+    `scene_at_tau` is the receptacle index of every object at tau (`Trajectory.assignment[tau]`).
+    Returns (candidate receptacle indices [n], probabilities [n]) summing to 1.
+    """
+    model = habit_model(home, habit)
+    _check_time(tau, tau_f)
+    i = model.object_index(object_cls)
+    x = _scene_locals(model, scene_at_tau)[i]
+    post_z = activity_posterior(home, habit, scene_at_tau, tau)
+    lik = _likelihood(model, i, x, tau)
+    in_use = np.divide(model.usage[i] * model.use_dist[i][:, x], lik, out=np.zeros(K), where=lik > 0)
+    lasts = np.ones(K)
+    reach = np.eye(K)
+    for t in range(tau, tau_f):
+        lasts *= np.diagonal(model.activity_kernels[t])
+        reach = reach @ model.activity_kernels[t]
+    ended = reach - np.diag(lasts)  # B[z, z']: the episode ended and the activity at tau_f is z'
+    seen = np.zeros(len(model.candidates[i]))
+    seen[x] = 1.0
+    free = model.background_from(i, x, tau, tau_f)
+    hidden = model.background_marginal(i, tau_f)
+    p_lasts = post_z * lasts
+    p = p_lasts @ in_use * seen + p_lasts @ (1 - in_use) * free
+    beta = post_z @ ended  # mass of each activity at tau_f after the episode ended
+    gamma = (post_z * in_use) @ ended  # ... of which the object was in use at tau
+    u = model.usage[i]
+    p = p + (beta * u) @ model.use_dist[i]
+    p = p + ((1 - u) * gamma).sum() * hidden + ((1 - u) * (beta - gamma)).sum() * free
+    return model.candidates[i].copy(), p / p.sum()
+
+
+def _likelihood(model: HabitModel, i: int, local: int, tau: int) -> np.ndarray:
+    """L_i(z) [K] = u_i(z) h_i(x | z) + (1 - u_i(z)) m^i_tau(x)."""
+    u = model.usage[i]
+    return u * model.use_dist[i][:, local] + (1 - u) * model.background_marginal(i, tau)[local]
+
+
+def _scene_locals(model: HabitModel, scene_at_tau) -> list[int]:
+    """Receptacle indices of the scene -> each object's candidate position."""
+    scene = np.asarray(scene_at_tau)
+    if scene.shape != (len(model.classes),):
+        raise ValueError(f"scene_at_tau must hold one receptacle index per object ({len(model.classes)}), "
+                         f"got shape {scene.shape}; pass Trajectory.assignment[tau]")
+    out = []
+    for i, rec in enumerate(scene):
+        hits = np.flatnonzero(model.candidates[i] == rec)
+        if len(hits) == 0:
+            raise ValueError(f"{model.classes[i]} is on receptacle {int(rec)}, which cannot hold it "
+                             f"(candidates: {model.candidates[i].tolist()})")
+        out.append(int(hits[0]))
+    return out
+
+
+def _check_time(tau: int, tau_f: int) -> None:
+    if not 0 <= tau <= tau_f < T:
+        raise ValueError(f"need 0 <= tau <= tau_f < {T}, got tau={tau}, tau_f={tau_f}")

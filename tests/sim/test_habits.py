@@ -1,0 +1,193 @@
+"""Habits: determinism, the exact posterior against Monte Carlo, distinct habits, class-level routines."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim import habits
+from sim.habit_stats import habit_statistics
+from sim.homes import generate_home
+from sim.homespec import DynamicObject, HomeSpec, Receptacle, Room, validate
+
+OBJECTS = {"CellPhone": (0.08, 0.15, 0.01), "Laptop": (0.4, 0.3, 0.29), "Book": (0.22, 0.27, 0.03),
+           "RemoteControl": (0.06, 0.21, 0.02)}
+
+
+def hand_built_home(seed: int, rooms, pieces, objects=tuple(OBJECTS)) -> HomeSpec:
+    """A home from (type, rect) rooms, (cls, room, cx, cy, w, d, h) floor pieces and OBJECTS classes."""
+    recs = []
+    for k, (cls, room, cx, cy, w, d, h) in enumerate(pieces):
+        surface = (cx - w / 2 + 0.03, cy - d / 2 + 0.03, cx + w / 2 - 0.03, cy + d / 2 - 0.03, h)
+        recs.append(Receptacle(k, cls, room, (cx, cy, h / 2, w, d, h), surface, 90))
+    home = HomeSpec(seed, "hand-built", 2.0, 2.7, tuple(Room(i, t, (r,)) for i, (t, r) in enumerate(rooms)), (), (),
+                    tuple(recs), tuple(DynamicObject(c, OBJECTS[c]) for c in objects))
+    validate(home)
+    return home
+
+
+def home_a(seed: int = 11, objects=tuple(OBJECTS)) -> HomeSpec:
+    """Bedroom on the left, living room on the right; side table 1 stands by the bed."""
+    return hand_built_home(seed, [("Bedroom", (0, 0, 5, 4)), ("LivingRoom", (5, 0, 10, 4))], [
+        ("Bed", 0, 1.2, 2.0, 1.4, 2.2, 0.55), ("SideTable", 0, 2.25, 3.6, 0.5, 0.4, 0.6),
+        ("SideTable", 0, 4.5, 0.5, 0.5, 0.4, 0.6), ("Desk", 0, 3.8, 3.6, 1.4, 0.6, 0.78),
+        ("Dresser", 0, 3.5, 0.4, 1.2, 0.5, 0.95), ("Sofa", 1, 7.5, 3.5, 2.2, 0.9, 0.45),
+        ("CoffeeTable", 1, 7.5, 2.2, 1.1, 0.6, 0.44), ("TVStand", 1, 7.5, 0.4, 1.2, 0.5, 0.7),
+    ], objects)
+
+
+def home_b(seed: int = 12) -> HomeSpec:
+    """A different layout: living room first, a second desk, an armchair; side table 2 is by the bed."""
+    return hand_built_home(seed, [("LivingRoom", (0, 0, 6, 5)), ("Bedroom", (6, 0, 11, 5))], [
+        ("Sofa", 0, 3.0, 1.0, 2.4, 0.9, 0.45), ("CoffeeTable", 0, 3.0, 2.3, 1.2, 0.7, 0.42),
+        ("SideTable", 1, 10.25, 3.95, 0.45, 0.38, 0.62), ("Desk", 0, 1.0, 4.6, 1.2, 0.6, 0.76),
+        ("TVStand", 0, 3.0, 4.6, 1.2, 0.6, 0.7), ("Bed", 1, 9.0, 2.5, 1.6, 2.2, 0.55),
+        ("SideTable", 1, 6.5, 0.4, 0.5, 0.4, 0.66), ("Desk", 1, 7.0, 4.6, 1.2, 0.6, 0.8),
+        ("Dresser", 1, 10.3, 0.5, 1.2, 0.5, 1.0), ("ArmChair", 0, 5.0, 2.5, 0.9, 0.9, 0.45),
+    ])
+
+
+def test_same_generator_seed_gives_the_same_trajectory():
+    home = home_a()
+    a = habits.simulate(home, 2, np.random.default_rng(5))
+    b = habits.simulate(home, 2, np.random.default_rng(5))
+    c = habits.simulate(home, 2, np.random.default_rng(6))
+    assert a.assignment.shape == (habits.T, len(home.objects)) and a.boxes.shape == (habits.T, len(home.objects), 6)
+    np.testing.assert_array_equal(a.assignment, b.assignment)
+    np.testing.assert_array_equal(a.boxes, b.boxes)
+    np.testing.assert_array_equal(a.activity, b.activity)
+    assert not np.array_equal(a.assignment, c.assignment)
+    np.testing.assert_array_equal(a.receptacle_boxes, home.receptacle_boxes())
+
+
+def test_every_place_visited_is_a_compatible_receptacle():
+    home = home_b()
+    for habit in habits.HABITS:
+        assignment, _ = habits.sample_assignments(home, habit, np.random.default_rng(habit), n_rollouts=4)
+        for i, obj in enumerate(home.objects):
+            assert set(np.unique(assignment[..., i])) <= set(home.compatible_receptacles(obj.cls))
+
+
+def test_transition_matrices_are_stochastic():
+    home = home_a()
+    for habit in habits.HABITS:
+        p = habits.transition_matrices(home, habit, "Book")
+        n = len(home.compatible_receptacles("Book"))
+        assert p.shape == (habits.T, n, n)
+        np.testing.assert_allclose(p.sum(-1), 1.0)
+        a = habits.activity_matrices(habit)
+        assert a.shape == (habits.T, habits.K, habits.K) and (a >= 0).all()
+        np.testing.assert_allclose(a.sum(-1), 1.0)
+
+
+@pytest.mark.parametrize("habit, tau, horizon, objects", [
+    (1, 2 * 24 + 10, 4, tuple(OBJECTS)), (2, 3 * 24 + 21, 9, ("CellPhone", "Laptop")),
+    (3, 5 * 24 + 9, 30, tuple(OBJECTS)), (3, 2 * 24 + 3, 8, ("CellPhone", "Laptop")),
+])
+def test_posterior_matches_monte_carlo(habit, tau, horizon, objects):
+    """Condition 40 000 rollouts on their scene at tau; the query's place at tau_f must match the posterior."""
+    home = home_a(objects=objects)
+    tau_f = tau + horizon
+    assignment, _ = habits.sample_assignments(home, habit, np.random.default_rng(100 + habit), 40_000, tau_f + 1)
+    scenes, counts = np.unique(assignment[:, tau], axis=0, return_counts=True)
+    checked = 0
+    for scene in scenes[np.argsort(-counts)[:3]]:
+        match = (assignment[:, tau] == scene).all(axis=1)
+        if match.sum() < 500:
+            continue
+        for query in ("CellPhone", "Laptop"):
+            i = [o.cls for o in home.objects].index(query)
+            cand, prob = habits.posterior(home, habit, query, scene, tau, tau_f)
+            assert prob.sum() == pytest.approx(1.0) and (prob >= 0).all()
+            n = match.sum()
+            freq = np.array([(assignment[match, tau_f, i] == c).mean() for c in cand])
+            tolerance = 4.5 * np.sqrt(prob * (1 - prob) / n) + 2e-3
+            assert np.all(np.abs(freq - prob) <= tolerance), (scene, query, freq.round(3), prob.round(3))
+        checked += 1
+    assert checked >= 2
+
+
+def test_other_objects_carry_information_about_the_query():
+    """At 20:00 a laptop on the desk means work, on the sofa relaxing: that moves the phone's posterior."""
+    home = home_a()
+    tau = 2 * 24 + 20
+    recs = {r.cls: r.index for r in home.receptacles}
+    work, relax = habits.ACTIVITIES.index("work"), habits.ACTIVITIES.index("relax")
+    posteriors = []
+    for laptop in (recs["Desk"], recs["Sofa"]):
+        scene = np.array([recs["Desk"], laptop, recs["Desk"], recs["CoffeeTable"]])
+        activity = habits.activity_posterior(home, 2, scene, tau)
+        assert activity[work if laptop == recs["Desk"] else relax] > 0.5
+        posteriors.append(habits.posterior(home, 2, "CellPhone", scene, tau, tau + 3)[1])
+    assert 0.5 * np.abs(posteriors[0] - posteriors[1]).sum() > 0.15
+
+
+def test_posterior_at_the_same_hour_is_the_scene():
+    home = home_b()
+    traj = habits.simulate(home, 3, np.random.default_rng(1))
+    cand, prob = habits.posterior(home, 3, "Laptop", traj.assignment[100], 100, 100)
+    assert cand[np.argmax(prob)] == traj.assignment[100, 1] and prob.max() == pytest.approx(1.0)
+
+
+def test_the_three_habits_are_measurably_distinct():
+    homes = [generate_home(seed) for seed in range(6)]
+    s = {habit: habit_statistics(homes, habit) for habit in habits.HABITS}
+    assert s[1]["dwell_h"] > 2 * s[2]["dwell_h"] > 2 * s[3]["dwell_h"]
+    assert s[1]["moves_per_day"] < s[2]["moves_per_day"] < s[3]["moves_per_day"]
+    assert s[2]["entropy_bits"] > max(s[1]["entropy_bits"], s[3]["entropy_bits"])
+    assert s[1]["moved_24h"] < s[2]["moved_24h"] < s[3]["moved_24h"]
+
+
+def _share_on(home, habit, cls, hours, receptacle_cls, rollouts=200):
+    i = [o.cls for o in home.objects].index(cls)
+    assignment, _ = habits.sample_assignments(home, habit, np.random.default_rng(3), rollouts)
+    on = np.array([r.cls == receptacle_cls for r in home.receptacles])
+    return on[assignment[:, hours, i]].mean()
+
+
+@pytest.mark.parametrize("habit", sorted(habits.HABITS))
+def test_routines_are_per_class_and_the_layout_picks_the_instance(habit):
+    """In two different layouts: the phone goes to the side table by the bed for the night, the laptop to
+    the bedroom desk for work, and their background favourite is of the same type."""
+    sleep, work = habits.ACTIVITIES.index("sleep"), habits.ACTIVITIES.index("work")
+    favourite_types = []
+    for home, bedside in ((home_a(), 1), (home_b(), 2)):
+        model = habits.habit_model(home, habit)
+        phone, laptop = model.object_index("CellPhone"), model.object_index("Laptop")
+        night = model.use_dist[phone][sleep]
+        day = model.use_dist[laptop][work]
+        if habit != 2:  # balanced spreads over the relevant places on purpose
+            assert model.candidates[phone][np.argmax(night)] == bedside
+            desk = home.receptacles[model.candidates[laptop][np.argmax(day)]]
+            assert desk.cls == "Desk" and home.rooms[desk.room].type == "Bedroom"
+        assert night[list(model.candidates[phone]).index(bedside)] > 0
+        favourite_types.append(home.receptacles[model.candidates[phone][np.argmax(model.home_dist[phone])]].cls)
+        nights, mornings = [d * 24 + 3 for d in range(5)], [d * 24 + 10 for d in range(5)]
+        assert _share_on(home, habit, "CellPhone", nights, "SideTable") > _share_on(home, habit, "CellPhone", mornings, "SideTable") + 0.1
+    if habit != 2:
+        assert favourite_types[0] == favourite_types[1] == "Desk"
+
+
+def test_a_layout_tie_is_broken_by_the_home_seed():
+    """Two side tables flanking a bed: which one is favoured differs between homes, not within one."""
+    def flanked(seed):
+        return hand_built_home(seed, [("Bedroom", (0, 0, 6, 4)), ("LivingRoom", (6, 0, 10, 4))], [
+            ("Bed", 0, 3.0, 2.0, 1.4, 2.2, 0.55), ("SideTable", 0, 1.95, 2.9, 0.5, 0.4, 0.6),
+            ("SideTable", 0, 4.05, 2.9, 0.5, 0.4, 0.6), ("Desk", 0, 3.0, 0.4, 1.4, 0.6, 0.78),
+            ("Sofa", 1, 8.0, 3.4, 2.2, 0.9, 0.45), ("CoffeeTable", 1, 8.0, 2.0, 1.1, 0.6, 0.44),
+        ])
+    favourites = {int(np.argmin(habits.favour_order(flanked(seed))[[1, 2]])) for seed in range(12)}
+    assert favourites == {0, 1}
+    np.testing.assert_array_equal(habits.favour_order(flanked(3)), habits.favour_order(flanked(3)))
+
+
+def test_bad_input_says_what_to_change():
+    home = home_a()
+    with pytest.raises(ValueError, match="choose one of 1, 2, 3"):
+        habits.simulate(home, 4, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="has no 'Apple'"):
+        habits.posterior(home, 1, "Apple", np.zeros(4, dtype=int), 0, 1)
+    with pytest.raises(ValueError, match="cannot hold it"):
+        habits.posterior(home, 1, "Laptop", np.array([3, 3, 99, 3]), 0, 1)
+    with pytest.raises(ValueError, match="tau_f"):
+        habits.posterior(home, 1, "Laptop", np.array([3, 3, 3, 3]), 10, 5)

@@ -1,0 +1,100 @@
+"""Placement: objects on their surface, never overlapping, from a stable field with an exact density."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim import habits, placement
+from sim.homes import generate_home
+from sim.homespec import boxes_overlap
+
+
+def _check_boxes(home, assignment, boxes):
+    """Every box inside its receptacle's top surface, resting on it, clear of the others and of the
+    small receptacles standing there."""
+    for t in range(len(assignment)):
+        for i in range(len(home.objects)):
+            rec = home.receptacles[assignment[t, i]]
+            x0, y0, x1, y1, z = rec.surface
+            cx, cy, cz, sx, sy, sz = boxes[t, i]
+            assert x0 - 1e-9 <= cx - sx / 2 and cx + sx / 2 <= x1 + 1e-9, (t, i)
+            assert y0 - 1e-9 <= cy - sy / 2 and cy + sy / 2 <= y1 + 1e-9, (t, i)
+            assert cz - sz / 2 == pytest.approx(z)
+            for j in range(i):
+                if assignment[t, j] == assignment[t, i]:
+                    assert not boxes_overlap(tuple(boxes[t, i]), tuple(boxes[t, j])), (t, i, j)
+            for child in home.receptacles:
+                if child.parent == rec.index:
+                    lifted = (cx, cy, child.box[2], sx, sy, child.box[5])  # compare footprints only
+                    assert not boxes_overlap(lifted, child.box), (t, i, child.index)
+
+
+@pytest.mark.parametrize("seed", [0, 3, 20])
+def test_every_hour_every_object_is_on_its_surface_and_alone(seed):
+    home = generate_home(seed)
+    for habit in habits.HABITS:
+        traj = habits.simulate(home, habit, np.random.default_rng([seed, habit]))
+        _check_boxes(home, traj.assignment, traj.boxes)
+
+
+def test_objects_stay_put_while_on_the_same_receptacle():
+    home = generate_home(3)
+    traj = habits.simulate(home, 3, np.random.default_rng(0))
+    same = traj.assignment[1:] == traj.assignment[:-1]
+    np.testing.assert_array_equal(traj.boxes[1:][same], traj.boxes[:-1][same])
+    assert (~same).any() and not np.allclose(traj.boxes[1:][~same][:, :2], traj.boxes[:-1][~same][:, :2])
+
+
+def test_every_admitted_object_fits_at_once():
+    """The worst case: every object a surface admits stands there together, arriving in random order."""
+    rng = np.random.default_rng(0)
+    for seed in range(8):
+        home = generate_home(seed)
+        plan = placement.surface_plan(home)
+        for rec in {rec for _, rec in plan.slots}:
+            members = plan.admitted(rec)
+            for _ in range(5):
+                placed = []
+                for i in rng.permutation(members):
+                    others = [plan.slots[j, rec] for j in members if j != i]
+                    placed.append(placement.sample_on_receptacle(home, rec, home.objects[i].size, rng, placed, others))
+                for a in range(len(placed)):
+                    for b in range(a):
+                        assert not boxes_overlap(placed[a], placed[b]), (seed, rec)
+
+
+def test_density_is_normalised_and_sampling_follows_it():
+    home = generate_home(0)
+    rec = max(home.receptacles, key=lambda r: (r.surface[2] - r.surface[0]) * (r.surface[3] - r.surface[1]))
+    size = (0.1, 0.12, 0.05)
+    x0, y0, x1, y1, _ = rec.surface
+    xs = np.linspace(x0 + 0.05, x1 - 0.05, 401)
+    ys = np.linspace(y0 + 0.06, y1 - 0.06, 401)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    f = placement.placement_density(home, rec.index, size, np.stack([gx, gy], axis=-1))
+    cell = (xs[1] - xs[0]) * (ys[1] - ys[0])
+    assert f.sum() * cell == pytest.approx(1.0, abs=0.02)
+    rng = np.random.default_rng(1)
+    samples = np.array([placement.sample_on_receptacle(home, rec.index, size, rng)[:2] for _ in range(3000)])
+    expected = np.array([(f * gx).sum(), (f * gy).sum()]) / f.sum()
+    assert np.allclose(samples.mean(axis=0), expected, atol=0.03 * max(x1 - x0, y1 - y0))
+    # A hotspot field is not uniform: the densest tenth of the surface holds well over a tenth of the mass.
+    top = np.sort(f.ravel())[::-1]
+    assert top[: top.size // 10].sum() / top.sum() > 0.2
+
+
+def test_hotspots_are_stable_per_home_and_receptacle():
+    a, b = placement.placement_fields(generate_home(5)), placement.placement_fields(generate_home(5))
+    other = placement.placement_fields(generate_home(6))
+    for fa, fb in zip(a, b):
+        np.testing.assert_array_equal(fa.centres, fb.centres)
+        np.testing.assert_array_equal(fa.weights, fb.weights)
+    assert not np.array_equal(a[0].centres, other[0].centres)
+
+
+def test_too_large_an_object_is_refused_with_the_reason():
+    home = generate_home(0)
+    rec = home.receptacles[0]
+    with pytest.raises(placement.PlacementError, match="does not fit"):
+        placement.sample_on_receptacle(home, rec.index, (5.0, 5.0, 0.1), np.random.default_rng(0))
