@@ -18,9 +18,11 @@ A rerun skips the files that exist (writes are atomic), so generation resumes af
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import sys
+import zipfile
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -32,6 +34,11 @@ from tqdm import tqdm
 from sim import catalog
 
 VAL_SEED_BASE = 1_000_000
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed member timestamps: same data -> byte-identical files
+
+
+class DataError(ValueError):
+    """A data file that cannot be read; the message names the file and the remedy."""
 MINIVAL_SIZE = 25
 HABIT_IDS = (1, 2, 3)
 
@@ -62,20 +69,30 @@ def write_home(root: Path, habit: int, split: str, seed: int) -> Path:
     trajectory = simulate(home, habit, trajectory_rng(habit, seed))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
-    np.savez_compressed(
-        tmp,
-        home_json=np.array(home.to_json()),
-        assignment=trajectory.assignment.astype(np.int16),
-        boxes=trajectory.boxes.astype(np.float32),
-        receptacle_boxes=trajectory.receptacle_boxes.astype(np.float32),
-        receptacle_classes=np.array([catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles], dtype=np.int16),
-        object_classes=np.array([catalog.OBJECT_ID[o.cls] for o in home.objects], dtype=np.int16),
-        activity=trajectory.activity.astype(np.int8),
-        habit=np.int16(habit),
-        seed=np.int64(seed),
-    )
+    save_npz(tmp, {
+        "home_json": np.array(home.to_json()),
+        "assignment": trajectory.assignment.astype(np.int16),
+        "boxes": trajectory.boxes.astype(np.float32),
+        "receptacle_boxes": trajectory.receptacle_boxes.astype(np.float32),
+        "receptacle_classes": np.array([catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles], dtype=np.int16),
+        "object_classes": np.array([catalog.OBJECT_ID[o.cls] for o in home.objects], dtype=np.int16),
+        "activity": trajectory.activity.astype(np.int8),
+        "habit": np.int16(habit),
+        "seed": np.int64(seed),
+    })
     os.replace(tmp, path)
     return path
+
+
+def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """np.savez_compressed with fixed member timestamps, so that equal arrays give equal bytes."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, array in arrays.items():
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.asanyarray(array), allow_pickle=False)
+            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(info, buffer.getvalue())
 
 
 def _write_job(job) -> int:
@@ -105,9 +122,13 @@ class HomeRecord:
 def load_home(path: Path) -> HomeRecord:
     if not Path(path).is_file():
         raise FileNotFoundError(f"{path}: no such data file; generate it with `python -m sim.dataset`")
-    with np.load(path) as f:
-        return HomeRecord(int(f["seed"]), str(f["home_json"]), f["assignment"], f["boxes"], f["receptacle_boxes"],
-                          f["receptacle_classes"], f["object_classes"])
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return HomeRecord(int(f["seed"]), str(f["home_json"]), f["assignment"], f["boxes"],
+                              f["receptacle_boxes"], f["receptacle_classes"], f["object_classes"])
+    except (zipfile.BadZipFile, KeyError, ValueError, EOFError, OSError) as exc:
+        raise DataError(f"{path}: corrupt or truncated data file ({type(exc).__name__}: {exc}); delete it "
+                        "and rerun `python -m sim.dataset` to regenerate it") from None
 
 
 def split_files(root: Path, habit: int, split: str) -> list[Path]:
@@ -222,9 +243,13 @@ def main(argv=None) -> int:
     if args.train < 1 or args.val < 1 or args.workers < 1:
         print("error: --train, --val and --workers must be positive", file=sys.stderr)
         return 2
-    for habit in habits:
-        build(args.out, habit, args.train, args.val, args.workers)
-        print(f"habit {habit}: {args.train} train + {args.val} val homes under {args.out / f'habit{habit}'}")
+    try:
+        for habit in habits:
+            build(args.out, habit, args.train, args.val, args.workers)
+            print(f"habit {habit}: {args.train} train + {args.val} val homes under {args.out / f'habit{habit}'}")
+    except (DataError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from sim.dataset import (build, freq_prior, load_freq_prior, load_home, load_minival, main, split_files,
+from sim.dataset import (DataError, build, freq_prior, load_freq_prior, load_home, load_minival, main, split_files,
                          stream_samples)
 
 
@@ -24,12 +24,12 @@ def test_layout_minival_and_prior(data_root):
     assert np.allclose(table, freq_prior(data_root, 2), atol=1e-6)
 
 
-def test_worker_count_does_not_change_the_data(data_root, tmp_path):
+def test_worker_count_does_not_change_the_bytes(data_root, tmp_path):
     build(tmp_path, 2, n_train=4, n_val=2, workers=2)
-    for a, b in zip(split_files(data_root, 2, "train"), split_files(tmp_path, 2, "train")):
-        ra, rb = load_home(a), load_home(b)
-        assert ra.home_json == rb.home_json
-        assert np.array_equal(ra.assignment, rb.assignment) and np.array_equal(ra.boxes, rb.boxes)
+    for split in ("train", "val"):
+        for a, b in zip(split_files(data_root, 2, split), split_files(tmp_path, 2, split)):
+            assert a.read_bytes() == b.read_bytes()
+    assert (data_root / "habit2" / "freq_prior.json").read_bytes() == (tmp_path / "habit2" / "freq_prior.json").read_bytes()
 
 
 def test_rerun_resumes(data_root):
@@ -70,3 +70,15 @@ def test_bad_input(tmp_path, capsys):
     assert "unknown habit" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError, match="python -m sim.dataset --habit 3"):
         split_files(tmp_path, 3, "train")
+
+
+def test_corrupt_or_truncated_file_is_named(data_root, tmp_path, capsys):
+    source = split_files(data_root, 2, "train")[0].read_bytes()
+    broken = tmp_path / "habit2" / "train" / "0000000.npz"
+    broken.parent.mkdir(parents=True)
+    broken.write_bytes(source[: len(source) // 2])
+    with pytest.raises(DataError, match="0000000.npz: corrupt or truncated"):
+        load_home(broken)
+    assert main(["--habit", "2", "--train", "1", "--val", "1", "--out", str(tmp_path)]) == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar
+    assert last.startswith("error: ") and "0000000.npz: corrupt or truncated" in last

@@ -1,0 +1,177 @@
+"""Checkpoints without pickle: a directory with model.safetensors, training_state.safetensors, checkpoint.json.
+
+model.safetensors holds each named module's state dict under "<name>." and the latent statistics
+under "latent_statistics."; training_state.safetensors the optimiser moments and the generator
+state (to resume); checkpoint.json the configuration, the step and the optimiser's hyper-parameters.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+from torch import Tensor, nn
+
+from flowmaps.configs import FlowMapsConfig
+from flowmaps.vae import LatentStatistics
+
+MODEL_FILE = "model.safetensors"
+TRAINING_STATE_FILE = "training_state.safetensors"
+METADATA_FILE = "checkpoint.json"
+FORMAT_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, corrupt, or does not match the model it is loaded into."""
+
+
+@dataclass
+class Checkpoint:
+    config: FlowMapsConfig
+    step: int
+    latent_statistics: LatentStatistics | None
+
+
+def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict[str, nn.Module], step: int,
+                    latent_statistics: LatentStatistics | None = None,
+                    optimizer: torch.optim.Optimizer | None = None,
+                    generator: torch.Generator | None = None) -> Path:
+    """Write the checkpoint into `directory` (created if needed); returns the directory."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    tensors = {f"{name}.{key}": value.detach().cpu().clone().contiguous()
+               for name, module in modules.items() for key, value in module.state_dict().items()}
+    if latent_statistics is not None:
+        tensors["latent_statistics.mean"] = latent_statistics.mean.detach().cpu().contiguous()
+        tensors["latent_statistics.std"] = latent_statistics.std.detach().cpu().contiguous()
+    training_state: dict[str, Tensor] = {}
+    optimizer_groups = None
+    if optimizer is not None:
+        state = optimizer.state_dict()
+        training_state.update({f"optimizer.{index}.{key}": value.detach().cpu().clone().contiguous()
+                               for index, moments in state["state"].items() for key, value in moments.items()})
+        optimizer_groups = state["param_groups"]
+    if generator is not None:
+        training_state["generator"] = generator.get_state()
+    metadata = {"format_version": FORMAT_VERSION, "config": config.to_dict(), "step": step,
+                "modules": sorted(modules), "latent_statistics": latent_statistics is not None,
+                "optimizer_param_groups": optimizer_groups}
+    # Tensors are cloned because one module may be saved under two names (network and ema).
+    # Write the tensors before the metadata, so a checkpoint.json always describes complete files.
+    save_file(tensors, directory / MODEL_FILE)
+    save_file(training_state, directory / TRAINING_STATE_FILE)
+    (directory / METADATA_FILE).write_text(json.dumps(metadata, indent=1) + "\n")
+    return directory
+
+
+def read_checkpoint_config(directory: str | Path) -> FlowMapsConfig:
+    """The configuration a checkpoint was trained with (to build matching modules before loading)."""
+    return FlowMapsConfig.from_dict(_read_metadata(Path(directory))["config"])
+
+
+def load_checkpoint(directory: str | Path, modules: dict[str, nn.Module],
+                    expected_config: FlowMapsConfig | None = None,
+                    optimizer: torch.optim.Optimizer | None = None,
+                    generator: torch.Generator | None = None) -> Checkpoint:
+    """Load the named modules (and optionally the optimiser and generator) in place; errors name the mismatch."""
+    directory = Path(directory)
+    metadata = _read_metadata(directory)
+    try:
+        config = FlowMapsConfig.from_dict(metadata["config"])
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"{directory / METADATA_FILE}: bad config: {exc}") from None
+    if expected_config is not None and config != expected_config:
+        differences = _config_differences(config.to_dict(), expected_config.to_dict())
+        raise CheckpointError(f"{directory}: config does not match: " + "; ".join(differences))
+    tensors = _load_tensors(directory / MODEL_FILE)
+    missing_modules = sorted(set(modules) - set(metadata["modules"]))
+    if missing_modules:
+        raise CheckpointError(f"{directory}: no weights for modules {missing_modules}; "
+                              f"it holds {metadata['modules']}")
+    for name, module in modules.items():
+        _load_module(directory, name, module, tensors)
+    statistics = None
+    if metadata["latent_statistics"]:
+        statistics = LatentStatistics(mean=tensors["latent_statistics.mean"], std=tensors["latent_statistics.std"])
+    if optimizer is not None or generator is not None:
+        training_state = _load_tensors(directory / TRAINING_STATE_FILE)
+        if optimizer is not None:
+            _load_optimizer(directory, optimizer, metadata["optimizer_param_groups"], training_state)
+        if generator is not None:
+            if "generator" not in training_state:
+                raise CheckpointError(f"{directory}: no generator state saved; cannot resume its random stream")
+            generator.set_state(training_state["generator"])
+    return Checkpoint(config=config, step=int(metadata["step"]), latent_statistics=statistics)
+
+
+def _read_metadata(directory: Path) -> dict:
+    path = directory / METADATA_FILE
+    if not path.is_file():
+        raise CheckpointError(f"{directory}: not a checkpoint (no {METADATA_FILE}); "
+                              f"expected {METADATA_FILE}, {MODEL_FILE} and {TRAINING_STATE_FILE}")
+    try:
+        metadata = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: corrupt JSON ({exc})") from None
+    if metadata.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: format version {metadata.get('format_version')!r}, "
+                              f"this code reads version {FORMAT_VERSION}")
+    return metadata
+
+
+def _load_tensors(path: Path) -> dict[str, Tensor]:
+    if not path.is_file():
+        raise CheckpointError(f"{path}: missing")
+    try:
+        return load_file(path)
+    except (SafetensorError, OSError) as exc:
+        raise CheckpointError(f"{path}: corrupt safetensors file ({exc})") from None
+
+
+def _load_module(directory: Path, name: str, module: nn.Module, tensors: dict[str, Tensor]) -> None:
+    prefix = f"{name}."
+    saved = {key[len(prefix):]: value for key, value in tensors.items() if key.startswith(prefix)}
+    expected = module.state_dict()
+    missing = sorted(set(expected) - set(saved))
+    unexpected = sorted(set(saved) - set(expected))
+    shapes = [f"{prefix}{key}: checkpoint {tuple(saved[key].shape)}, model {tuple(value.shape)}"
+              for key, value in expected.items() if key in saved and saved[key].shape != value.shape]
+    problems = ([f"missing tensors {[prefix + key for key in missing]}"] if missing else []) + \
+               ([f"unexpected tensors {[prefix + key for key in unexpected]}"] if unexpected else []) + \
+               ([f"shape mismatch {shapes}"] if shapes else [])
+    if problems:
+        raise CheckpointError(f"{directory}: module {name!r} does not match the checkpoint: " + "; ".join(problems)
+                              + ". Build the module from read_checkpoint_config(directory).")
+    module.load_state_dict(saved)
+
+
+def _load_optimizer(directory: Path, optimizer: torch.optim.Optimizer, param_groups: list | None,
+                    training_state: dict[str, Tensor]) -> None:
+    if param_groups is None:
+        raise CheckpointError(f"{directory}: no optimiser state saved; cannot resume training from it")
+    state: dict[int, dict[str, Tensor]] = {}
+    for key, value in training_state.items():
+        if key.startswith("optimizer."):
+            _, index, name = key.split(".", 2)
+            state.setdefault(int(index), {})[name] = value
+    for group in param_groups:
+        group["betas"] = tuple(group["betas"])
+    try:
+        optimizer.load_state_dict({"state": state, "param_groups": param_groups})
+    except ValueError as exc:
+        raise CheckpointError(f"{directory}: optimiser state does not match ({exc})") from None
+
+
+def _config_differences(saved: dict, expected: dict, prefix: str = "") -> list[str]:
+    differences = []
+    for key in sorted(set(saved) | set(expected)):
+        a, b = saved.get(key), expected.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            differences += _config_differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            differences.append(f"{prefix}{key}: checkpoint {a!r}, expected {b!r}")
+    return differences

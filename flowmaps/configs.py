@@ -1,0 +1,148 @@
+"""Named configurations: tiny factories gathered in `CONFIGS` (`paper` = the appendix values, `cpu`)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Callable
+
+ABLATIONS = ("no_query_class", "no_scene_class", "no_type_emb", "no_scene_encoder", "linear_bbox_emb")
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Map encoder + CDiT velocity network; the boolean fields are the paper's ablations."""
+
+    width: int = 256
+    encoder_depth: int = 8  # N_T
+    cdit_depth: int = 8  # N_C
+    heads: int = 8
+    mlp_ratio: int = 4
+    dropout: float = 0.1
+    no_query_class: bool = False
+    no_scene_class: bool = False
+    no_type_emb: bool = False
+    no_scene_encoder: bool = False
+    linear_bbox_emb: bool = False
+
+
+@dataclass(frozen=True)
+class VAEConfig:
+    """Residual-MLP VAE over one object's (box, class) and its loss weights."""
+
+    width: int = 256
+    depth: int = 3
+    expansion: int = 4
+    dropout: float = 0.1
+    linear_bbox_emb: bool = False
+    ciou_weight: float = 1.0
+    centre_l1_weight: float = 5.0
+    size_l1_weight: float = 5.0
+    class_weight: float = 1.0
+    kl_beta_max: float = 1e-2
+    kl_warmup_steps: int = 10_000
+
+
+@dataclass(frozen=True)
+class OptimiserConfig:
+    """AdamW with linear warm-up then cosine decay to 0, and the run length."""
+
+    iterations: int = 30_000
+    batch_size: int = 1024
+    lr: float = 1e-4
+    betas: tuple[float, float] = (0.95, 0.999)
+    eps: float = 1e-8
+    weight_decay: float = 1e-6
+    warmup_steps: int = 500
+    validation_every: int = 2500
+    checkpoint_every: int = 2500
+    log_every: int = 50
+
+
+@dataclass(frozen=True)
+class EMAConfig:
+    """decay_k = min(max_decay, 1 - (1 + k / inv_gamma)^(-power)), from step 0 (no delayed start)."""
+
+    max_decay: float = 0.9999
+    inv_gamma: float = 1.0
+    power: float = 0.75
+
+
+@dataclass(frozen=True)
+class FlowMapsConfig:
+    name: str
+    latent_dim: int = 32
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    vae: VAEConfig = field(default_factory=VAEConfig)
+    vae_training: OptimiserConfig = field(default_factory=lambda: OptimiserConfig(batch_size=256))
+    flow_training: OptimiserConfig = field(default_factory=OptimiserConfig)
+    ema: EMAConfig = field(default_factory=EMAConfig)
+
+    def with_ablations(self, *names: str) -> FlowMapsConfig:
+        """This configuration with the named ablation switches turned on."""
+        unknown = sorted(set(names) - set(ABLATIONS))
+        if unknown:
+            raise ValueError(f"unknown ablations {unknown}; choose from {list(ABLATIONS)}")
+        network = dataclasses.replace(self.network, **{name: True for name in names})
+        vae = dataclasses.replace(self.vae, linear_bbox_emb=self.vae.linear_bbox_emb or "linear_bbox_emb" in names)
+        suffix = "".join(f"+{name}" for name in names)
+        return dataclasses.replace(self, name=self.name + suffix, network=network, vae=vae)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_dict(data: dict) -> FlowMapsConfig:
+        """Inverse of `to_dict`; an unknown or missing field raises an error that names it."""
+        nested = {"network": NetworkConfig, "vae": VAEConfig, "vae_training": OptimiserConfig,
+                  "flow_training": OptimiserConfig, "ema": EMAConfig}
+        expected = {f.name for f in dataclasses.fields(FlowMapsConfig)}
+        if set(data) != expected:
+            raise ValueError(f"config fields differ from FlowMapsConfig: missing {sorted(expected - set(data))}, "
+                             f"unknown {sorted(set(data) - expected)}")
+        values = dict(data)
+        for key, cls in nested.items():
+            names = {f.name for f in dataclasses.fields(cls)}
+            if set(values[key]) != names:
+                raise ValueError(f"config.{key} fields differ from {cls.__name__}: missing "
+                                 f"{sorted(names - set(values[key]))}, unknown {sorted(set(values[key]) - names)}")
+            section = dict(values[key])
+            if "betas" in section:
+                section["betas"] = tuple(section["betas"])
+            values[key] = cls(**section)
+        return FlowMapsConfig(**values)
+
+
+def paper() -> FlowMapsConfig:
+    """The appendix: d = 256, N_T = N_C = 8, batch 1024 (flow) / 256 (VAE), 30k iterations each."""
+    return FlowMapsConfig(name="paper")
+
+
+def cpu() -> FlowMapsConfig:
+    """About 30 minutes per habit on a 2-core CPU: VAE ~3 min, flow ~25 min (torch.set_num_threads(2)).
+
+    Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
+    frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
+    machine), in samples/s:
+        d=64  N=4: 1215      d=96 N=4: 787      d=128 N=3: 656 (492 with dropout 0.1)
+        d=128 N=4: 541 (385 with dropout 0.1)  d=256 N=8 (paper): 20-60 (two runs)
+    d = 128 with N_T = N_C = 4 is the widest that still fits ~3000 steps of 256 (~0.8M samples) into
+    25 minutes; d = 64 would see twice the samples with a quarter of the parameters, and the paper
+    size 40k-100k. Dropout is off in the flow network: on CPU the Bernoulli masks cost ~30% of the
+    step, and a run this short sees each sample about once. The VAE (width 128) trains at about
+    9000 samples/s, so 5000 steps of 256 take ~3 minutes. Warm-up and KL annealing are scaled to
+    the shorter runs. The peak learning rates (1e-3 VAE, 3e-4 flow) are a starting point for the smaller widths
+    and short schedules, not yet tuned on the real data set.
+    """
+    return FlowMapsConfig(
+        name="cpu",
+        network=NetworkConfig(width=128, encoder_depth=4, cdit_depth=4, heads=4, dropout=0.0),
+        vae=VAEConfig(width=128, kl_warmup_steps=1500),
+        vae_training=OptimiserConfig(iterations=5000, batch_size=256, lr=1e-3, warmup_steps=200,
+                                     validation_every=500, checkpoint_every=500),
+        flow_training=OptimiserConfig(iterations=3000, batch_size=256, lr=3e-4, warmup_steps=150,
+                                      validation_every=500, checkpoint_every=500),
+    )
+
+
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}

@@ -1,0 +1,205 @@
+"""The flow network: a map encoder over the scene tokens and a CDiT velocity field over the latent.
+
+Shapes: B conditioning rows (one per (scene, query, t)), M latent samples per row, S scene tokens,
+d width, d_z latent size. The M samples of a row share its scene context, its conditioning
+c = emb(t) + emb(tau_f) + emb(l_q), hence its context modulation and cross-attention keys/values:
+those are computed once per row, not per sample (training uses M = 1; sampling uses M = N samples).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from flowmaps.configs import NetworkConfig
+from flowmaps.embeddings import (BoxEmbedding, FlowTimeEmbedding, HourEmbedding, LabelEmbedding,
+                                 SceneClassEmbedding, init_weights, mlp)
+from flowmaps.tokens import NUM_OBJECT_CLASSES, SceneTokens
+
+
+def modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
+    """adaLN: x (1 + scale) + shift."""
+    return x * (1 + scale) + shift
+
+
+@dataclass
+class SceneContext:
+    """Map-encoder output: tokens [B, S, d] and the padding mask [B, S] (True = ignore)."""
+
+    tokens: Tensor
+    padding_mask: Tensor
+
+    def index(self, indices: Tensor) -> SceneContext:
+        """The contexts at `indices` (repeats allowed): reuse one encoded scene for many queries."""
+        return SceneContext(self.tokens[indices], self.padding_mask[indices])
+
+
+class MapEncoder(nn.Module):
+    """Scene tokens -> context tokens: token = box + class + type + emb(tau), then pre-norm Transformer.
+
+    No positional encoding, so permuting the tokens permutes the outputs (the set is what matters).
+    Ablations: no_scene_class, no_type_emb drop those terms; no_scene_encoder skips the Transformer
+    layers (the CDiT then attends to the embedded tokens directly).
+    """
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        width = config.width
+        self.box_embedding = BoxEmbedding(width, linear=config.linear_bbox_emb)
+        self.class_embedding = None if config.no_scene_class else SceneClassEmbedding(width)
+        self.type_embedding = None if config.no_type_emb else LabelEmbedding(2, width)
+        self.tau_embedding = HourEmbedding(width)
+        self.transformer = None
+        if not config.no_scene_encoder:
+            layer = nn.TransformerEncoderLayer(width, config.heads, config.mlp_ratio * width, config.dropout,
+                                               activation="gelu", batch_first=True, norm_first=True)
+            self.transformer = nn.TransformerEncoder(layer, config.encoder_depth, enable_nested_tensor=False)
+        self.output_norm = nn.LayerNorm(width)
+
+    def forward(self, scene: SceneTokens) -> SceneContext:
+        tokens = self.box_embedding(scene.boxes) + self.tau_embedding(scene.tau)[:, None]
+        if self.class_embedding is not None:
+            tokens = tokens + self.class_embedding(scene.class_ids, scene.type_flags)
+        if self.type_embedding is not None:
+            tokens = tokens + self.type_embedding(scene.type_flags)
+        if self.transformer is not None:
+            tokens = self.transformer(tokens, src_key_padding_mask=scene.padding_mask)
+        return SceneContext(self.output_norm(tokens), scene.padding_mask)
+
+
+class CrossAttention(nn.Module):
+    """Multi-head attention of query tokens over context tokens, with one learned extra key/value.
+
+    The extra key/value is nn.MultiheadAttention's add_bias_kv: appended after projection and never
+    masked. Keys/values are projected by `project_keys_values` so a caller can compute them once
+    and attend with many queries.
+    """
+
+    def __init__(self, width: int, heads: int) -> None:
+        super().__init__()
+        if width % heads:
+            raise ValueError(f"width {width} must be divisible by heads {heads}")
+        self.heads = heads
+        self.query, self.key, self.value, self.output = (nn.Linear(width, width) for _ in range(4))
+        self.bias_key = nn.Parameter(torch.empty(1, 1, width))
+        self.bias_value = nn.Parameter(torch.empty(1, 1, width))
+        nn.init.xavier_normal_(self.bias_key)
+        nn.init.xavier_normal_(self.bias_value)
+
+    def _split_heads(self, x: Tensor) -> Tensor:
+        batch, length, width = x.shape
+        return x.view(batch, length, self.heads, width // self.heads).transpose(1, 2)
+
+    def project_keys_values(self, context: Tensor) -> tuple[Tensor, Tensor]:
+        """Context [B, S, d] -> keys, values [B, H, S + 1, d / H] (the learned pair last)."""
+        batch = context.shape[0]
+        keys = torch.cat([self.key(context), self.bias_key.expand(batch, -1, -1)], dim=1)
+        values = torch.cat([self.value(context), self.bias_value.expand(batch, -1, -1)], dim=1)
+        return self._split_heads(keys), self._split_heads(values)
+
+    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, padding_mask: Tensor) -> Tensor:
+        """Queries [B, M, d] over projected keys/values with padding_mask [B, S] -> [B, M, d]."""
+        batch, length, width = queries.shape
+        keep = torch.cat([~padding_mask, padding_mask.new_ones(batch, 1)], dim=1)[:, None, None, :]
+        attended = F.scaled_dot_product_attention(self._split_heads(self.query(queries)), keys, values,
+                                                  attn_mask=keep)
+        return self.output(attended.transpose(1, 2).reshape(batch, length, width))
+
+
+class CDiTBlock(nn.Module):
+    """Cross-attention DiT block with adaLN-Zero; no self-attention (the samples do not interact).
+
+    (g1, b1, a1, g2, b2, a2, g3, b3) = Linear(SiLU(c)):
+        K, V = proj(modulate(LN(context), b3, g3))
+        x <- x + a1 CrossAttn(modulate(LN(x), b1, g1), K, V)
+        x <- x + a2 FFN(modulate(LN(x), b2, g2))
+    """
+
+    def __init__(self, width: int, heads: int, mlp_ratio: int) -> None:
+        super().__init__()
+        self.query_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
+        self.context_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
+        self.ffn_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
+        self.attention = CrossAttention(width, heads)
+        self.ffn = nn.Sequential(nn.Linear(width, mlp_ratio * width), nn.GELU(approximate="tanh"),
+                                 nn.Linear(mlp_ratio * width, width))
+        self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 8 * width))
+
+    def forward(self, x: Tensor, c: Tensor, context: SceneContext) -> Tensor:
+        """x [B, M, d], c [B, d], context tokens [B, S, d] -> [B, M, d]."""
+        g1, b1, a1, g2, b2, a2, g3, b3 = self.modulation(c)[:, None].chunk(8, dim=-1)
+        keys, values = self.attention.project_keys_values(modulate(self.context_norm(context.tokens), b3, g3))
+        x = x + a1 * self.attention.attend(modulate(self.query_norm(x), b1, g1), keys, values,
+                                           context.padding_mask)
+        return x + a2 * self.ffn(modulate(self.ffn_norm(x), b2, g2))
+
+
+class FinalLayer(nn.Module):
+    """adaLN-modulated LayerNorm and a linear head d -> d_z."""
+
+    def __init__(self, width: int, latent_dim: int) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
+        self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 2 * width))
+        self.linear = nn.Linear(width, latent_dim)
+
+    def forward(self, x: Tensor, c: Tensor) -> Tensor:
+        shift, scale = self.modulation(c)[:, None].chunk(2, dim=-1)
+        return self.linear(modulate(self.norm(x), shift, scale))
+
+
+class FlowMapsNetwork(nn.Module):
+    """v_theta(z_t, t | scene, tau_f, l_q): map encoder + N_C CDiT blocks over the lifted latent."""
+
+    def __init__(self, config: NetworkConfig, latent_dim: int) -> None:
+        super().__init__()
+        self.config, self.latent_dim = config, latent_dim
+        width = config.width
+        self.map_encoder = MapEncoder(config)
+        self.latent_lift = mlp(latent_dim, width)
+        self.time_embedding = FlowTimeEmbedding(width)
+        self.tau_f_embedding = HourEmbedding(width)
+        self.query_class_embedding = None if config.no_query_class else LabelEmbedding(NUM_OBJECT_CLASSES, width)
+        self.blocks = nn.ModuleList(CDiTBlock(width, config.heads, config.mlp_ratio)
+                                    for _ in range(config.cdit_depth))
+        self.final_layer = FinalLayer(width, latent_dim)
+        self.apply(init_weights)
+        # adaLN-Zero: every block starts as the identity and the untrained field is v = 0.
+        for block in self.blocks:
+            nn.init.zeros_(block.modulation[-1].weight)
+            nn.init.zeros_(block.modulation[-1].bias)
+        for layer in (self.final_layer.modulation[-1], self.final_layer.linear):
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
+
+    def encode_scene(self, scene: SceneTokens) -> SceneContext:
+        return self.map_encoder(scene)
+
+    def conditioning(self, t: Tensor, tau_f: Tensor, query_class: Tensor) -> Tensor:
+        """c = emb(t) + emb(tau_f) + emb(l_q), [B, d]."""
+        c = self.time_embedding(t) + self.tau_f_embedding(tau_f)
+        if self.query_class_embedding is not None:
+            c = c + self.query_class_embedding(query_class)
+        return c
+
+    def velocity(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor,
+                 context: SceneContext) -> Tensor:
+        """z_t [B, M, d_z]; t [B] in [0, 1]; tau_f, query_class [B] long; context of B rows -> [B, M, d_z]."""
+        batch = context.tokens.shape[0]
+        if z_t.dim() != 3 or z_t.shape[0] != batch or z_t.shape[2] != self.latent_dim:
+            raise ValueError(f"z_t must have shape [B, M, d_z] = [{batch}, M, {self.latent_dim}] to match the "
+                             f"context; got {tuple(z_t.shape)} (add a sample axis with z_t[:, None])")
+        for name, value in (("t", t), ("tau_f", tau_f), ("query_class", query_class)):
+            if tuple(value.shape) != (batch,):
+                raise ValueError(f"{name} must have shape [B] = [{batch}]; got {tuple(value.shape)}")
+        c = self.conditioning(t, tau_f, query_class)
+        x = self.latent_lift(z_t)
+        for block in self.blocks:
+            x = block(x, c, context)
+        return self.final_layer(x, c)
+
+    def forward(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor, scene: SceneTokens) -> Tensor:
+        return self.velocity(z_t, t, tau_f, query_class, self.encode_scene(scene))

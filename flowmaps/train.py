@@ -1,0 +1,211 @@
+"""Training of the VAE and of the flow from an iterator of `TrainingBatch`es.
+
+A command-line entry point only has to build the batch iterators from the data set and call
+`train_vae` then `train_flow`. Each run writes into its output directory:
+    last/          checkpoint (see flowmaps.checkpoints), rewritten every `checkpoint_every` steps
+    metrics.jsonl  one JSON object per logged training step and per validation
+Calling again with the same output directory resumes from last/ (the batch iterator restarts; the
+model, optimiser, EMA, step and generator continue). Dropout draws from torch's global generator:
+seed it (torch.manual_seed) in the entry point for bit-exact reruns.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+import torch
+from torch import Tensor, nn
+from tqdm import tqdm
+
+from flowmaps.checkpoints import METADATA_FILE, Checkpoint, load_checkpoint, save_checkpoint
+from flowmaps.configs import FlowMapsConfig, OptimiserConfig
+from flowmaps.ema import ema_decay, update_ema
+from flowmaps.flow import condot_path, ot_coupling, sample_logit_normal
+from flowmaps.network import FlowMapsNetwork
+from flowmaps.tokens import NUM_OBJECT_CLASSES, T_MAX, SceneTokens
+from flowmaps.vae import VAE, LatentStatistics, compute_latent_statistics, vae_loss
+
+CHECKPOINT_DIR = "last"
+METRICS_FILE = "metrics.jsonl"
+
+
+@dataclass
+class TrainingBatch:
+    """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f."""
+
+    scene: SceneTokens
+    query_class: Tensor
+    tau_f: Tensor
+    target_boxes: Tensor
+
+    def __post_init__(self) -> None:
+        batch = self.scene.batch_size
+        for name in ("query_class", "tau_f"):
+            value = getattr(self, name)
+            if tuple(value.shape) != (batch,) or value.dtype != torch.long:
+                raise ValueError(f"TrainingBatch.{name} must be a torch.long tensor of shape [B] = [{batch}]; "
+                                 f"got {value.dtype} {tuple(value.shape)}")
+        if tuple(self.target_boxes.shape) != (batch, 6):
+            raise ValueError(f"TrainingBatch.target_boxes must have shape [B, 6] = [{batch}, 6] (normalised, "
+                             f"see flowmaps.tokens.normalise_boxes); got {tuple(self.target_boxes.shape)}")
+        if batch and (int(self.query_class.min()) < 0 or int(self.query_class.max()) >= NUM_OBJECT_CLASSES):
+            raise ValueError(f"TrainingBatch.query_class must be object class ids in [0, {NUM_OBJECT_CLASSES})")
+        if batch and (int(self.tau_f.min()) < 0 or int(self.tau_f.max()) >= T_MAX):
+            raise ValueError(f"TrainingBatch.tau_f must be hours in [0, {T_MAX})")
+
+    def to(self, device: torch.device | str) -> TrainingBatch:
+        return TrainingBatch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+
+
+def learning_rate(step: int, config: OptimiserConfig) -> float:
+    """Linear warm-up to lr over warmup_steps, then cosine decay to 0 at `iterations`."""
+    if step < config.warmup_steps:
+        return config.lr * (step + 1) / config.warmup_steps
+    progress = (step - config.warmup_steps) / max(1, config.iterations - config.warmup_steps)
+    return config.lr * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+
+
+def make_optimizer(model: nn.Module, config: OptimiserConfig) -> torch.optim.AdamW:
+    return torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps,
+                             weight_decay=config.weight_decay)
+
+
+def flow_matching_loss(network: FlowMapsNetwork, vae: VAE, statistics: LatentStatistics, batch: TrainingBatch,
+                       generator: torch.Generator) -> Tensor:
+    """E ||v(z_t, t) - (z1 - z0)||^2 with z1 the standardised VAE latent, z0 ~ N(0, I) OT-paired, t logit-normal."""
+    with torch.no_grad():
+        mu, logvar = vae.encode(batch.target_boxes, batch.query_class)
+        z1 = statistics.standardise(VAE.sample_latent(mu, logvar, generator))
+    z0 = torch.randn(z1.shape, generator=generator, device=z1.device)
+    z0 = z0[ot_coupling(z0, z1)]
+    path = condot_path(z0, z1, sample_logit_normal(z1.shape[0], generator, z1.device))
+    predicted = network(path.z_t[:, None], path.t, batch.tau_f, batch.query_class, batch.scene)[:, 0]
+    return (predicted - path.target_velocity).square().mean()
+
+
+def train_vae(vae: VAE, config: FlowMapsConfig, train_batches: Iterator[TrainingBatch], output_dir: str | Path,
+              generator: torch.Generator, validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
+              statistics_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
+              resume: bool = True, progress: bool = True) -> LatentStatistics:
+    """Train the VAE, then compute the latent statistics over `statistics_batches` (default: validation)."""
+    statistics_source = statistics_batches or validation_batches
+    if statistics_source is None:
+        raise ValueError("train_vae needs statistics_batches (the train split) or validation_batches "
+                         "to compute the latent statistics")
+
+    def loss(model: nn.Module, batch: TrainingBatch, step: int, noise: torch.Generator) -> dict[str, Tensor]:
+        terms = vae_loss(model, batch.target_boxes, batch.query_class, step, noise)
+        return {"loss": terms.total, "ciou": terms.ciou, "centre_l1": terms.centre_l1, "size_l1": terms.size_l1,
+                "class_ce": terms.class_ce, "kl": terms.kl}
+
+    checkpoint = _fit(vae, "vae", loss, config, config.vae_training, train_batches, Path(output_dir), generator,
+                      validation_batches, resume, progress)
+    if checkpoint is not None and checkpoint.latent_statistics is not None:
+        return checkpoint.latent_statistics
+    statistics = compute_latent_statistics(
+        vae, ((batch.target_boxes, batch.query_class) for batch in statistics_source()), generator)
+    save_checkpoint(Path(output_dir) / CHECKPOINT_DIR, config, {"vae": vae}, config.vae_training.iterations,
+                    statistics, generator=generator)
+    return statistics
+
+
+def train_flow(network: FlowMapsNetwork, vae: VAE, statistics: LatentStatistics, config: FlowMapsConfig,
+               train_batches: Iterator[TrainingBatch], output_dir: str | Path, generator: torch.Generator,
+               validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
+               resume: bool = True, progress: bool = True) -> FlowMapsNetwork:
+    """Train the flow on a frozen VAE; returns the EMA network (the one to sample from)."""
+    vae.eval().requires_grad_(False)
+
+    def loss(model: nn.Module, batch: TrainingBatch, step: int, noise: torch.Generator) -> dict[str, Tensor]:
+        return {"loss": flow_matching_loss(model, vae, statistics, batch, noise)}
+
+    ema_network = FlowMapsNetwork(config.network, config.latent_dim).to(_device(network))
+    ema_network.load_state_dict(network.state_dict())
+    ema_network.eval().requires_grad_(False)
+    _fit(network, "network", loss, config, config.flow_training, train_batches, Path(output_dir), generator,
+         validation_batches, resume, progress, ema_model=ema_network, frozen={"vae": vae}, statistics=statistics)
+    return ema_network
+
+
+def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]], config: FlowMapsConfig,
+         schedule: OptimiserConfig, train_batches: Iterator[TrainingBatch], output_dir: Path,
+         generator: torch.Generator, validation_batches: Callable[[], Iterable[TrainingBatch]] | None,
+         resume: bool, progress: bool, ema_model: nn.Module | None = None,
+         frozen: dict[str, nn.Module] | None = None,
+         statistics: LatentStatistics | None = None) -> Checkpoint | None:
+    """The loop both trainings share: AdamW + cosine, optional EMA, validation, checkpoints, metrics log.
+
+    Returns the checkpoint resumed from, or None for a fresh run.
+    """
+    optimizer = make_optimizer(model, schedule)
+    modules = {name: model, **({"ema": ema_model} if ema_model is not None else {}), **(frozen or {})}
+    checkpoint_dir = output_dir / CHECKPOINT_DIR
+    checkpoint = None
+    if resume and (checkpoint_dir / METADATA_FILE).is_file():
+        checkpoint = load_checkpoint(checkpoint_dir, modules, expected_config=config, optimizer=optimizer,
+                                     generator=generator)
+    step = checkpoint.step if checkpoint is not None else 0
+    output_dir.mkdir(parents=True, exist_ok=True)
+    device = _device(model)
+    evaluated = ema_model if ema_model is not None else model
+    with open(output_dir / METRICS_FILE, "a") as log, \
+            tqdm(total=schedule.iterations, initial=step, desc=f"train {name}", disable=not progress) as bar:
+        started, samples = time.perf_counter(), 0
+        while step < schedule.iterations:
+            batch = next(train_batches).to(device)
+            model.train()
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(step, schedule)
+            terms = loss_fn(model, batch, step, generator)
+            optimizer.zero_grad(set_to_none=True)
+            terms["loss"].backward()
+            optimizer.step()
+            if ema_model is not None:
+                update_ema(ema_model, model, ema_decay(step, config.ema))
+            step += 1
+            samples += batch.scene.batch_size
+            bar.update(1)
+            if step % schedule.log_every == 0 or step == schedule.iterations:
+                elapsed = time.perf_counter() - started
+                record = {"model": name, "step": step, "lr": optimizer.param_groups[0]["lr"],
+                          "samples_per_s": samples / max(elapsed, 1e-9),
+                          **{key: float(value.detach()) for key, value in terms.items()}}
+                log.write(json.dumps(record) + "\n")
+                log.flush()
+                bar.set_postfix(loss=f"{record['loss']:.4f}")
+                started, samples = time.perf_counter(), 0
+            if validation_batches is not None and (step % schedule.validation_every == 0
+                                                   or step == schedule.iterations):
+                value = _validation_loss(evaluated, loss_fn, validation_batches(), step, device)
+                log.write(json.dumps({"model": name, "step": step, "validation_loss": value}) + "\n")
+                log.flush()
+            if step % schedule.checkpoint_every == 0 or step == schedule.iterations:
+                save_checkpoint(checkpoint_dir, config, modules, step, statistics, optimizer, generator)
+    return checkpoint
+
+
+@torch.no_grad()
+def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]], batches: Iterable[TrainingBatch],
+                     step: int, device: torch.device) -> float:
+    """Sample-weighted mean loss in eval mode, with a fixed noise seed so values compare across steps."""
+    was_training = model.training
+    model.eval()
+    noise = torch.Generator(device=device).manual_seed(0)
+    total, count = 0.0, 0
+    for batch in batches:
+        batch = batch.to(device)
+        total += float(loss_fn(model, batch, step, noise)["loss"]) * batch.scene.batch_size
+        count += batch.scene.batch_size
+    model.train(was_training)
+    if count == 0:
+        raise ValueError("validation_batches() yielded no batches")
+    return total / count
+
+
+def _device(model: nn.Module) -> torch.device:
+    return next(model.parameters()).device

@@ -1,0 +1,44 @@
+import json
+
+import pytest
+
+from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
+
+
+def test_paper_config_holds_the_appendix_values():
+    config = CONFIGS["paper"]()
+    network, vae = config.network, config.vae
+    assert (network.width, network.encoder_depth, network.cdit_depth) == (256, 8, 8)
+    assert (network.heads, network.mlp_ratio) == (8, 4)
+    assert network.dropout == 0.1 and config.latent_dim == 32
+    assert (vae.width, vae.depth, vae.expansion, vae.dropout) == (256, 3, 4, 0.1)
+    assert (vae.ciou_weight, vae.centre_l1_weight, vae.size_l1_weight, vae.class_weight) == (1.0, 5.0, 5.0, 1.0)
+    assert (vae.kl_beta_max, vae.kl_warmup_steps) == (1e-2, 10_000)
+    for schedule, batch in ((config.flow_training, 1024), (config.vae_training, 256)):
+        assert (schedule.iterations, schedule.batch_size, schedule.lr, schedule.betas, schedule.eps,
+                schedule.weight_decay, schedule.warmup_steps) == (30_000, batch, 1e-4, (0.95, 0.999), 1e-8, 1e-6, 500)
+    assert config.flow_training.validation_every == 2500
+    assert (config.ema.max_decay, config.ema.inv_gamma, config.ema.power) == (0.9999, 1.0, 0.75)
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_configs_survive_a_json_round_trip(name):
+    config = CONFIGS[name]().with_ablations("no_query_class")
+    assert FlowMapsConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+
+
+def test_ablations_switch_fields_and_are_named():
+    config = CONFIGS["cpu"]().with_ablations(*ABLATIONS)
+    assert config.name == "cpu+" + "+".join(ABLATIONS)
+    assert all(getattr(config.network, name) for name in ABLATIONS) and config.vae.linear_bbox_emb
+    assert not CONFIGS["cpu"]().network.no_query_class
+    with pytest.raises(ValueError, match=r"unknown ablations \['no_vae'\]"):
+        CONFIGS["cpu"]().with_ablations("no_vae")
+
+
+def test_from_dict_names_unknown_and_missing_fields():
+    data = CONFIGS["paper"]().to_dict()
+    data["network"]["depth"] = 3
+    del data["network"]["heads"]
+    with pytest.raises(ValueError, match=r"config.network fields differ.*missing \['heads'\], unknown \['depth'\]"):
+        FlowMapsConfig.from_dict(data)

@@ -1,0 +1,149 @@
+import dataclasses
+
+import pytest
+import torch
+
+from flowmaps.embeddings import BoxEmbedding, SceneClassEmbedding
+from flowmaps.network import FlowMapsNetwork
+from flowmaps.tokens import OBJECT, RECEPTACLE, SceneTokens
+
+from flowmaps_fixtures import network_with_random_gates, tiny_config
+
+LATENT = 4
+
+
+def velocity_inputs(batch: int, samples: int = 1, seed: int = 0):
+    generator = torch.Generator().manual_seed(seed)
+    return (torch.randn(batch, samples, LATENT, generator=generator), torch.rand(batch, generator=generator),
+            torch.randint(0, 672, (batch,), generator=generator), torch.randint(0, 41, (batch,), generator=generator))
+
+
+def replace(scene: SceneTokens, **changes) -> SceneTokens:
+    return dataclasses.replace(scene, **changes)
+
+
+def test_untrained_network_outputs_zero_velocity(config, scenes):
+    network = FlowMapsNetwork(config.network, config.latent_dim)
+    z, t, tau_f, query = velocity_inputs(scenes.batch_size, samples=3)
+    assert torch.equal(network(z, t, tau_f, query, scenes), torch.zeros_like(z))
+
+
+def test_untrained_network_still_learns_through_the_head(config, scenes):
+    network = FlowMapsNetwork(config.network, config.latent_dim)
+    network(*velocity_inputs(scenes.batch_size), scenes).sum().backward()
+    assert float(network.final_layer.linear.weight.grad.abs().sum()) > 0
+
+
+def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(config, scenes):
+    network = network_with_random_gates(config)
+    permutation = torch.randperm(scenes.boxes.shape[1], generator=torch.Generator().manual_seed(1))
+    shuffled = replace(scenes, boxes=scenes.boxes[:, permutation], class_ids=scenes.class_ids[:, permutation],
+                       type_flags=scenes.type_flags[:, permutation], padding_mask=scenes.padding_mask[:, permutation])
+    with torch.no_grad():
+        context, shuffled_context = network.encode_scene(scenes), network.encode_scene(shuffled)
+        real = ~scenes.padding_mask
+        torch.testing.assert_close(shuffled_context.tokens[:, torch.argsort(permutation)][real],
+                                   context.tokens[real], atol=1e-5, rtol=1e-5)
+        inputs = velocity_inputs(scenes.batch_size, samples=2)
+        velocity = network(*inputs, scenes)
+        torch.testing.assert_close(network(*inputs, shuffled), velocity, atol=1e-5, rtol=1e-5)
+    assert float(velocity.abs().mean()) > 1e-2
+
+
+def test_padding_tokens_do_not_change_the_velocity(config, scenes):
+    network = network_with_random_gates(config)
+    padded = scenes.padding_mask
+    noisy = replace(scenes, boxes=torch.where(padded[..., None], torch.rand_like(scenes.boxes), scenes.boxes))
+    with torch.no_grad():
+        inputs = velocity_inputs(scenes.batch_size)
+        torch.testing.assert_close(network(*inputs, noisy), network(*inputs, scenes), atol=1e-5, rtol=1e-5)
+
+
+def test_shared_keys_values_path_equals_per_sample_path(config, scenes):
+    """Q queries of one scene with M samples each, against Q * M independent rows."""
+    network = network_with_random_gates(config)
+    queries, samples = 3, 5
+    z, t, tau_f, query = velocity_inputs(queries, samples)
+    key_inputs = []
+    hook = network.blocks[0].attention.key.register_forward_hook(lambda m, args, out: key_inputs.append(args[0].shape))
+    with torch.no_grad():
+        context = network.encode_scene(scenes.index(torch.tensor([1])))
+        shared = network.velocity(z, t, tau_f, query, context.index(torch.zeros(queries, dtype=torch.long)))
+        per_sample = network.velocity(
+            z.reshape(queries * samples, 1, LATENT), t.repeat_interleave(samples), tau_f.repeat_interleave(samples),
+            query.repeat_interleave(samples), context.index(torch.zeros(queries * samples, dtype=torch.long)))
+    hook.remove()
+    torch.testing.assert_close(shared, per_sample.reshape(queries, samples, LATENT), atol=1e-5, rtol=1e-5)
+    # The shared path projected keys once per query, the per-sample path once per sample.
+    assert [shape[0] for shape in key_inputs] == [queries, queries * samples]
+    assert float(shared.abs().mean()) > 1e-2
+
+
+def test_velocity_rejects_a_missing_sample_axis_with_a_hint(config, scenes):
+    network = FlowMapsNetwork(config.network, config.latent_dim)
+    z, t, tau_f, query = velocity_inputs(scenes.batch_size)
+    with pytest.raises(ValueError, match=r"z_t must have shape \[B, M, d_z\].*z_t\[:, None\]"):
+        network(z[:, 0], t, tau_f, query, scenes)
+    with pytest.raises(ValueError, match=r"tau_f must have shape \[B\] = \[4\]"):
+        network(z, t, tau_f[:2], query, scenes)
+
+
+def test_query_class_conditions_the_velocity_unless_ablated(scenes):
+    for ablated in (False, True):
+        network = network_with_random_gates(tiny_config(no_query_class=ablated))
+        z, t, tau_f, query = velocity_inputs(scenes.batch_size)
+        with torch.no_grad():
+            change = (network(z, t, tau_f, query, scenes) - network(z, t, tau_f, (query + 1) % 41, scenes)).abs().max()
+        assert (float(change) == 0.0) == ablated
+
+
+def test_scene_classes_matter_unless_ablated(scenes):
+    other_classes = torch.where(scenes.type_flags == RECEPTACLE, (scenes.class_ids + 1) % 17,
+                                (scenes.class_ids + 1) % 41)
+    for ablated in (False, True):
+        network = network_with_random_gates(tiny_config(no_scene_class=ablated))
+        inputs = velocity_inputs(scenes.batch_size)
+        with torch.no_grad():
+            change = (network(*inputs, scenes) - network(*inputs, replace(scenes, class_ids=other_classes))).abs().max()
+        assert (float(change) == 0.0) == ablated
+
+
+def test_type_flags_are_ignored_only_without_type_and_class_embeddings(scenes):
+    flipped = replace(scenes, type_flags=torch.where(scenes.class_ids < 17, 1 - scenes.type_flags, OBJECT))
+    for ablated in (False, True):
+        network = network_with_random_gates(tiny_config(no_type_emb=ablated, no_scene_class=True))
+        inputs = velocity_inputs(scenes.batch_size)
+        with torch.no_grad():
+            change = (network(*inputs, scenes) - network(*inputs, flipped)).abs().max()
+        assert (float(change) == 0.0) == ablated
+
+
+def test_without_scene_encoder_tokens_do_not_see_each_other(scenes):
+    moved = scenes.boxes.clone()
+    moved[:, 0] = torch.rand(scenes.batch_size, 6)
+    for ablated in (False, True):
+        network = network_with_random_gates(tiny_config(no_scene_encoder=ablated))
+        with torch.no_grad():
+            before = network.encode_scene(scenes).tokens[:, 1]
+            after = network.encode_scene(replace(scenes, boxes=moved)).tokens[:, 1]
+        assert (float((before - after).abs().max()) == 0.0) == ablated
+
+
+def test_linear_bbox_embedding_is_affine_and_the_default_is_not():
+    torch.manual_seed(0)
+    a, b = torch.rand(10, 6), torch.rand(10, 6)
+    for linear in (False, True):
+        embedding = BoxEmbedding(16, linear=linear)
+        with torch.no_grad():
+            gap = (embedding(0.3 * a + 0.7 * b) - (0.3 * embedding(a) + 0.7 * embedding(b))).abs().max()
+        assert (float(gap) < 1e-5) == linear
+
+
+def test_scene_class_embedding_uses_separate_tables_by_type():
+    torch.manual_seed(0)
+    embedding = SceneClassEmbedding(8)
+    ids = torch.tensor([[3, 3, 40]])
+    out = embedding(ids, torch.tensor([[RECEPTACLE, OBJECT, OBJECT]]))
+    torch.testing.assert_close(out[0, 0], embedding.receptacle.mlp(embedding.receptacle.table.weight[3]))
+    torch.testing.assert_close(out[0, 1], embedding.object.mlp(embedding.object.table.weight[3]))
+    torch.testing.assert_close(out[0, 2], embedding.object.mlp(embedding.object.table.weight[40]))

@@ -1,0 +1,139 @@
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
+from flowmaps.configs import OptimiserConfig
+from flowmaps.flow import condot_path, euler_solve, ot_coupling, sample_logit_normal
+from flowmaps.network import FlowMapsNetwork
+from flowmaps.tokens import OBJECT, SceneTokens
+from flowmaps.train import TrainingBatch, learning_rate, train_flow, train_vae
+from flowmaps.vae import VAE
+
+from flowmaps_fixtures import random_scene, tiny_config
+
+
+def synthetic_batches(seed: int, batch_size: int = 16, limit: int | None = None):
+    """Batches whose target is the queried object's own box in the scene (enough to exercise training)."""
+    rng = np.random.default_rng(seed)
+    produced = 0
+    while limit is None or produced < limit:
+        scenes = [random_scene(rng, tau=int(rng.integers(0, 600))) for _ in range(batch_size)]
+        picks = [int(rng.choice(np.flatnonzero(s.type_flags[0].numpy() == OBJECT))) for s in scenes]
+        scene = SceneTokens.cat(scenes)
+        rows = torch.arange(batch_size)
+        yield TrainingBatch(scene=scene, query_class=scene.class_ids[rows, picks],
+                            tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
+                            target_boxes=scene.boxes[rows, picks])
+        produced += 1
+
+
+def test_learning_rate_warms_up_linearly_then_decays_by_cosine_to_zero():
+    config = OptimiserConfig(iterations=110, lr=1.0, warmup_steps=10)
+    assert [learning_rate(step, config) for step in (0, 4, 9)] == pytest.approx([0.1, 0.5, 1.0])
+    assert learning_rate(10, config) == pytest.approx(1.0)
+    assert learning_rate(60, config) == pytest.approx(0.5)
+    assert learning_rate(110, config) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_training_batch_shape_errors_explain_the_contract(scenes):
+    with pytest.raises(ValueError, match=r"target_boxes must have shape \[B, 6\] = \[4, 6\] \(normalised"):
+        TrainingBatch(scenes, torch.zeros(4, dtype=torch.long), torch.zeros(4, dtype=torch.long), torch.zeros(4, 3))
+    with pytest.raises(ValueError, match=r"query_class must be a torch.long tensor of shape \[B\] = \[4\]"):
+        TrainingBatch(scenes, torch.zeros(4), torch.zeros(4, dtype=torch.long), torch.zeros(4, 6))
+
+
+def test_cdit_learns_a_two_mode_target_per_query_class(rng):
+    """Class 0 lives at (+-1.5, 0), class 1 at (0, +-1.5): samples must cover both modes of their class."""
+    torch.manual_seed(0)
+    config = tiny_config()
+    network = FlowMapsNetwork(config.network, latent_dim=2)
+    optimizer = torch.optim.AdamW(network.parameters(), lr=2e-3)
+    generator = torch.Generator().manual_seed(0)
+    modes = torch.tensor([[[1.5, 0.0], [-1.5, 0.0]], [[0.0, 1.5], [0.0, -1.5]]])
+    batch = 128
+    scene = random_scene(rng).index(torch.zeros(batch, dtype=torch.long))
+    tau_f = torch.full((batch,), 100)
+    for _ in range(300):
+        query = torch.randint(0, 2, (batch,), generator=generator)
+        z1 = modes[query, torch.randint(0, 2, (batch,), generator=generator)] + 0.1 * torch.randn(
+            batch, 2, generator=generator)
+        z0 = torch.randn(batch, 2, generator=generator)
+        path = condot_path(z0[ot_coupling(z0, z1)], z1, sample_logit_normal(batch, generator))
+        loss = (network(path.z_t[:, None], path.t, tau_f, query, scene)[:, 0] - path.target_velocity).square().mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    network.eval()
+    with torch.no_grad():
+        context = network.encode_scene(scene.index(torch.zeros(2, dtype=torch.long)))
+        z0 = torch.randn(2, 400, 2, generator=generator)
+        queries = torch.tensor([0, 1])
+        samples = euler_solve(lambda z, t: network.velocity(z, t.expand(2), tau_f[:2], queries, context), z0)
+    for query in (0, 1):
+        distances = torch.cdist(samples[query], modes[query])
+        near = distances.min(dim=1).values < 0.5
+        assert float(near.float().mean()) > 0.8
+        share = torch.bincount(distances.argmin(dim=1)[near], minlength=2) / near.sum()
+        assert float(share.min()) > 0.3, share
+
+
+def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path):
+    torch.manual_seed(0)
+    config = tiny_config()
+    vae = VAE(config.vae, config.latent_dim)
+    validation = lambda: synthetic_batches(seed=99, limit=2)
+    statistics = train_vae(vae, config, synthetic_batches(seed=1), tmp_path / "vae", torch.Generator().manual_seed(0),
+                           validation_batches=validation, progress=False)
+    assert statistics.mean.shape == (4,) and bool((statistics.std > 0).all())
+    vae_log = [json.loads(line) for line in (tmp_path / "vae" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in vae_log if "loss" in r] == [5, 10, 15, 20]
+    assert [r["step"] for r in vae_log if "validation_loss" in r] == [10, 20]
+    assert all(math.isfinite(r["loss"]) and r["samples_per_s"] > 0 for r in vae_log if "loss" in r)
+    saved = load_checkpoint(tmp_path / "vae" / "last", {"vae": VAE(config.vae, config.latent_dim)})
+    assert saved.step == 20
+    torch.testing.assert_close(saved.latent_statistics.mean, statistics.mean)
+
+    class Interrupted(Exception):
+        pass
+
+    def interrupted_after(batches, count):
+        for index, batch in enumerate(batches):
+            if index == count:
+                raise Interrupted
+            yield batch
+
+    network = FlowMapsNetwork(config.network, config.latent_dim)
+    with pytest.raises(Interrupted):
+        train_flow(network, vae, statistics, config, interrupted_after(synthetic_batches(seed=2), 13),
+                   tmp_path / "flow", torch.Generator().manual_seed(0), validation_batches=validation, progress=False)
+    assert load_checkpoint(tmp_path / "flow" / "last", {}).step == 10
+    resumed = FlowMapsNetwork(config.network, config.latent_dim)
+    ema = train_flow(resumed, vae, statistics, config, synthetic_batches(seed=3), tmp_path / "flow",
+                     torch.Generator().manual_seed(0), validation_batches=validation, progress=False)
+    log = [json.loads(line) for line in (tmp_path / "flow" / "metrics.jsonl").read_text().splitlines()]
+    # Steps 5, 10 from the first run; the resumed run starts after the checkpoint at 10 (no repeat of 15).
+    assert [r["step"] for r in log if "loss" in r] == [5, 10, 15, 20]
+    assert [r["step"] for r in log if "validation_loss" in r] == [10, 20]
+    final = load_checkpoint(tmp_path / "flow" / "last", {"ema": FlowMapsNetwork(config.network, config.latent_dim)})
+    assert final.step == 20 and final.latent_statistics is not None
+    assert read_checkpoint_config(tmp_path / "flow" / "last") == config
+    assert not torch.equal(ema.final_layer.linear.weight, torch.zeros_like(ema.final_layer.linear.weight))
+    assert not torch.equal(ema.final_layer.linear.weight, resumed.final_layer.linear.weight)
+
+
+def test_resuming_with_a_different_config_names_the_field(tmp_path):
+    torch.manual_seed(0)
+    config = tiny_config()
+    vae = VAE(config.vae, config.latent_dim)
+    train_vae(vae, config, synthetic_batches(seed=1), tmp_path, torch.Generator().manual_seed(0),
+              statistics_batches=lambda: synthetic_batches(seed=5, limit=1), progress=False)
+    changed = dataclasses.replace(config, vae_training=dataclasses.replace(config.vae_training, lr=5e-4))
+    with pytest.raises(ValueError, match=r"vae_training.lr: checkpoint 0.001, expected 0.0005"):
+        train_vae(VAE(config.vae, config.latent_dim), changed, synthetic_batches(seed=1), tmp_path,
+                  torch.Generator().manual_seed(0), statistics_batches=lambda: synthetic_batches(seed=5, limit=1),
+                  progress=False)
