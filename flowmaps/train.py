@@ -1,5 +1,7 @@
 """Training of the VAE and of the flow from an iterator of `TrainingBatch`es.
 
+    python -m flowmaps.train --habit 1 --config cpu [--data data] [--out runs]   (after train_vae)
+
 A command-line entry point only has to build the batch iterators from the data set and call
 `train_vae` then `train_flow`. Each run writes into its output directory:
     last/          checkpoint (see flowmaps.checkpoints), rewritten every `checkpoint_every` steps
@@ -209,3 +211,39 @@ def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]]
 
 def _device(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
+
+
+def main(argv=None) -> int:
+    """Train the flow of one habit on the frozen VAE of `python -m flowmaps.train_vae`."""
+    import sys
+
+    import numpy as np
+
+    from flowmaps.checkpoints import CheckpointError
+    from flowmaps.data import VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
+
+    args = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.").parse_args(argv)
+    config, generator = setup(args)
+    run = run_dir(args.out, args.habit, config)
+    vae = VAE(config.vae, config.latent_dim).to(args.device)
+    try:
+        statistics = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": vae}, expected_config=config).latent_statistics
+        size = config.flow_training.batch_size
+        validation = fixed_batches(args.data, args.habit, "val", size, VALIDATION_BATCHES, seed=1)
+        train = batches(args.data, args.habit, "train", size, np.random.default_rng(args.seed + 1))
+    except (CheckpointError, FileNotFoundError) as exc:
+        print(f"error: {exc}; train the VAE first: python -m flowmaps.train_vae --habit {args.habit} "
+              f"--config {args.config}", file=sys.stderr)
+        return 2
+    if statistics is None:
+        print(f"error: {run / 'vae'} holds no latent statistics; rerun python -m flowmaps.train_vae", file=sys.stderr)
+        return 2
+    network = FlowMapsNetwork(config.network, config.latent_dim).to(args.device)
+    train_flow(network, vae, statistics, config, train, run / "flow", generator,
+               validation_batches=lambda: validation, resume=not args.no_resume)
+    print(f"flow checkpoint: {run / 'flow' / CHECKPOINT_DIR}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""From the data set to the model: samples -> `TrainingBatch`es, run folders, and the shared CLI
+arguments of the training entry points (`python -m flowmaps.train_vae`, `python -m flowmaps.train`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import torch
+
+from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
+from flowmaps.tokens import SceneTokens, normalise_boxes, scene_from_arrays
+from flowmaps.train import TrainingBatch
+from sim.dataset import HABIT_IDS, Sample, stream_samples
+
+VALIDATION_BATCHES = 8
+
+
+def scene_of(sample: Sample) -> SceneTokens:
+    return scene_from_arrays(sample.receptacle_boxes, sample.receptacle_classes, sample.object_boxes,
+                             sample.object_classes, sample.tau)
+
+
+def collate(samples: list[Sample]) -> TrainingBatch:
+    """Stack samples: scene tokens at tau, the query's class, tau_f and its normalised box at tau_f."""
+    targets = torch.from_numpy(np.stack([s.target_box for s in samples]).astype(np.float64))
+    return TrainingBatch(
+        scene=SceneTokens.cat([scene_of(s) for s in samples]),
+        query_class=torch.tensor([int(s.object_classes[s.query]) for s in samples], dtype=torch.long),
+        tau_f=torch.tensor([s.tau_f for s in samples], dtype=torch.long),
+        target_boxes=normalise_boxes(targets).float(),
+    )
+
+
+def batches(root: Path, habit: int, split: str, batch_size: int, rng: np.random.Generator) -> Iterator[TrainingBatch]:
+    stream = stream_samples(root, habit, split, rng)
+    while True:
+        yield collate([next(stream) for _ in range(batch_size)])
+
+
+def fixed_batches(root: Path, habit: int, split: str, batch_size: int, n: int, seed: int) -> list[TrainingBatch]:
+    """The same `n` batches every call (validation losses comparable across steps)."""
+    source = batches(root, habit, split, batch_size, np.random.default_rng(seed))
+    return [next(source) for _ in range(n)]
+
+
+def run_dir(out: Path, habit: int, config: FlowMapsConfig) -> Path:
+    return Path(out) / f"habit{habit}" / config.name
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=description)
+    p.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
+    p.add_argument("--config", default="cpu", choices=sorted(CONFIGS))
+    p.add_argument("--ablation", action="append", default=[], choices=ABLATIONS,
+                   help="turn on an ablation switch (repeatable)")
+    p.add_argument("--data", type=Path, default=Path("data"), help="data set root (python -m sim.dataset)")
+    p.add_argument("--out", type=Path, default=Path("runs"), help="runs root; the run is <out>/habit<h>/<config>")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--no-resume", action="store_true", help="start afresh even if the run folder has a checkpoint")
+    return p
+
+
+def setup(args) -> tuple[FlowMapsConfig, torch.Generator]:
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)  # dropout draws from torch's global generator
+    config = CONFIGS[args.config]().with_ablations(*args.ablation)
+    return config, torch.Generator().manual_seed(args.seed)

@@ -1,0 +1,50 @@
+import numpy as np
+import pytest
+import torch
+
+import flowmaps.data
+from flowmaps import train as train_module
+from flowmaps import train_vae
+from flowmaps.data import collate
+from flowmaps.predict import FlowMapsPredictor
+from flowmaps.tokens import denormalise_boxes
+from flowmaps_fixtures import tiny_config
+from sim.dataset import build, stream_samples
+
+
+@pytest.fixture(scope="module")
+def data_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    build(root, 1, n_train=3, n_val=2)
+    return root
+
+
+def test_collate_keeps_the_sample(data_root):
+    samples = [s for s, _ in zip(stream_samples(data_root, 1, "train", np.random.default_rng(0)), range(5))]
+    batch = collate(samples)
+    assert batch.scene.batch_size == 5
+    assert torch.allclose(denormalise_boxes(batch.target_boxes.double()),
+                          torch.tensor(np.stack([s.target_box for s in samples]), dtype=torch.float64), atol=1e-4)
+    assert batch.tau_f.tolist() == [s.tau_f for s in samples]
+    n_rec = len(samples[0].receptacle_classes)
+    assert (batch.scene.type_flags[0, :n_rec] == 0).all() and (batch.scene.type_flags[0, n_rec] == 1)
+
+
+def test_training_entry_points_end_to_end(data_root, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(flowmaps.data.CONFIGS, "cpu", tiny_config)
+    common = ["--habit", "1", "--data", str(data_root), "--out", str(tmp_path), "--threads", "1"]
+    assert train_module.main(common) == 2  # no VAE yet: a one-line error that says what to run
+    assert "python -m flowmaps.train_vae --habit 1" in capsys.readouterr().err
+    assert train_vae.main(common) == 0
+    assert train_module.main(common) == 0
+    flow = tmp_path / "habit1" / "tiny" / "flow" / "last"
+    predictor = FlowMapsPredictor.from_checkpoint(flow)
+    sample = next(stream_samples(data_root, 1, "val", np.random.default_rng(3)))
+    boxes = predictor.sample_boxes(flowmaps.data.scene_of(sample), torch.tensor([int(sample.object_classes[0])]),
+                                   torch.tensor([sample.tau_f]), 8, torch.Generator().manual_seed(0))
+    assert boxes.shape == (1, 8, 6) and torch.isfinite(boxes).all()
+
+
+def test_missing_data_is_one_line(tmp_path, capsys):
+    assert train_vae.main(["--habit", "2", "--data", str(tmp_path / "none"), "--out", str(tmp_path)]) == 2
+    assert "python -m sim.dataset --habit 2" in capsys.readouterr().err
