@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
-from flowmaps.tokens import SceneTokens, normalise_boxes, scene_from_arrays
+from flowmaps.tokens import SceneTokens, normalise_boxes, scene_from_arrays, scenes_from_arrays
 from flowmaps.train import TrainingBatch
 from sim.dataset import HABIT_IDS, Sample, stream_samples
 
@@ -27,7 +27,8 @@ def collate(samples: list[Sample]) -> TrainingBatch:
     """Stack samples: scene tokens at tau, the query's class, tau_f and its normalised box at tau_f."""
     targets = torch.from_numpy(np.stack([s.target_box for s in samples]).astype(np.float64))
     return TrainingBatch(
-        scene=SceneTokens.cat([scene_of(s) for s in samples]),
+        scene=scenes_from_arrays([(s.receptacle_boxes, s.receptacle_classes, s.object_boxes, s.object_classes, s.tau)
+                                  for s in samples]),
         query_class=torch.tensor([int(s.object_classes[s.query]) for s in samples], dtype=torch.long),
         tau_f=torch.tensor([s.tau_f for s in samples], dtype=torch.long),
         target_boxes=normalise_boxes(targets).float(),

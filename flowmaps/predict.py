@@ -25,6 +25,7 @@ class Goal:
 
     point: np.ndarray
     mass: float
+    receptacle: int | None = None  # set by receptacle-level methods
 
 
 @dataclass

@@ -130,6 +130,22 @@ def scene_from_arrays(receptacle_boxes: np.ndarray, receptacle_classes: np.ndarr
                       object_boxes: np.ndarray, object_classes: np.ndarray, tau: int,
                       max_tokens: int = MAX_TOKENS) -> SceneTokens:
     """One scene (B = 1) from metric boxes [N_rec, 6], [N_obj, 6] and their class ids, padded to max_tokens."""
+    return scenes_from_arrays([(receptacle_boxes, receptacle_classes, object_boxes, object_classes, tau)], max_tokens)
+
+
+def scenes_from_arrays(scenes, max_tokens: int = MAX_TOKENS) -> SceneTokens:
+    """B scenes, each (receptacle_boxes, receptacle_classes, object_boxes, object_classes, tau), in one batch."""
+    rows = [_padded_scene(*scene[:4], max_tokens) for scene in scenes]
+    boxes, class_ids, type_flags, padding_mask = (np.stack(column) for column in zip(*rows))
+    normalised = normalise_boxes(torch.from_numpy(boxes)).float()
+    normalised[torch.from_numpy(padding_mask)] = 0.0
+    return SceneTokens(boxes=normalised, class_ids=torch.from_numpy(class_ids),
+                       type_flags=torch.from_numpy(type_flags), padding_mask=torch.from_numpy(padding_mask),
+                       tau=torch.tensor([int(scene[4]) for scene in scenes], dtype=torch.long))
+
+
+def _padded_scene(receptacle_boxes, receptacle_classes, object_boxes, object_classes, max_tokens: int):
+    """Metric boxes [S, 6], class ids, type flags and padding mask of one scene, as numpy arrays."""
     receptacle_boxes = np.asarray(receptacle_boxes, dtype=np.float64).reshape(-1, 6)
     object_boxes = np.asarray(object_boxes, dtype=np.float64).reshape(-1, 6)
     receptacle_classes = np.asarray(receptacle_classes, dtype=np.int64).reshape(-1)
@@ -144,15 +160,10 @@ def scene_from_arrays(receptacle_boxes: np.ndarray, receptacle_classes: np.ndarr
                          f"tokens exceed max_tokens = {max_tokens}; drop receptacles or raise max_tokens")
     if np.any(np.concatenate([receptacle_boxes, object_boxes])[:, 3:] <= 0):
         raise ValueError("box sizes must be positive (columns 3..5 are sx, sy, sz in metres)")
-    boxes = np.zeros((max_tokens, 6))
+    boxes = np.ones((max_tokens, 6))  # padding: unit boxes, zeroed after normalisation
     boxes[:n_real] = np.concatenate([receptacle_boxes, object_boxes])
     class_ids = np.zeros(max_tokens, dtype=np.int64)
     class_ids[:n_real] = np.concatenate([receptacle_classes, object_classes])
     type_flags = np.full(max_tokens, RECEPTACLE, dtype=np.int64)
     type_flags[len(receptacle_boxes):n_real] = OBJECT
-    padding_mask = np.arange(max_tokens) >= n_real
-    normalised = normalise_boxes(torch.from_numpy(boxes)).float()
-    normalised[torch.from_numpy(padding_mask)] = 0.0
-    return SceneTokens(boxes=normalised[None], class_ids=torch.from_numpy(class_ids)[None],
-                       type_flags=torch.from_numpy(type_flags)[None],
-                       padding_mask=torch.from_numpy(padding_mask)[None], tau=torch.tensor([int(tau)]))
+    return boxes, class_ids, type_flags, np.arange(max_tokens) >= n_real

@@ -215,15 +215,17 @@ def sample_from(record: HomeRecord, rng: np.random.Generator) -> Sample:
                   tau, query, tau_f, record.boxes[tau_f, query])
 
 
-def stream_samples(root: Path, habit: int, split: str, rng: np.random.Generator,
-                   samples_per_home: int = 16) -> Iterator[Sample]:
-    """Endless training samples: a random home is loaded, a few samples are drawn from it, and it is
-    dropped again, so memory stays at one home whatever the split's size."""
+def stream_samples(root: Path, habit: int, split: str, rng: np.random.Generator, pool_size: int = 128,
+                   refresh_every: int = 16) -> Iterator[Sample]:
+    """Endless training samples from a pool of `pool_size` loaded homes; every `refresh_every`
+    samples one home of the pool is swapped for another random file, so memory stays bounded
+    (about 250 kB a home) whatever the split's size, and a batch mixes many homes."""
     files = split_files(root, habit, split)
+    pool = [load_home(files[int(k)]) for k in rng.integers(len(files), size=min(pool_size, len(files)))]
     while True:
-        record = load_home(files[int(rng.integers(len(files)))])
-        for _ in range(samples_per_home):
-            yield sample_from(record, rng)
+        for _ in range(refresh_every):
+            yield sample_from(pool[int(rng.integers(len(pool)))], rng)
+        pool[int(rng.integers(len(pool)))] = load_home(files[int(rng.integers(len(files)))])
 
 
 def main(argv=None) -> int:

@@ -96,7 +96,8 @@ class World:
             renderer.disable_segmentation_rendering()
         if kind == "segmentation":
             ids, types = image[..., 0], image[..., 1]
-            return np.where(types == mujoco.mjtObj.mjOBJ_GEOM, ids, -1)
+            # int(): comparing an array with the pybind enum itself goes element by element in Python (12 ms).
+            return np.where(types == int(mujoco.mjtObj.mjOBJ_GEOM), ids, -1)
         return image
 
     def target_pixels(self, k: int, segmentation: np.ndarray | None = None) -> int:

@@ -1,6 +1,10 @@
-import numpy as np
+import math
 
-from robots.planner import ROBOT_RADIUS, OccupancyGrid
+import numpy as np
+import pytest
+
+from robots.planner import ROBOT_RADIUS, VIEWING_DISTANCE, OccupancyGrid, reachable_receptacles
+from sim.homes import generate_home
 from sim.raster import Raster
 
 
@@ -40,3 +44,102 @@ def test_unreachable_goal():
     blocked.__post_init__()
     assert blocked.shortest_path((1.0, 1.0), (5.0, 1.0)) is None
     assert np.isinf(blocked.distance_field((1.0, 1.0))[blocked.raster.cell_of((5.0, 1.0))])
+
+
+def _length(path):
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def test_simplified_path_is_a_short_free_polyline():
+    grid = _corridor_grid()
+    start, goal = (1.0, 1.0), (5.0, 1.0)
+    raw = grid.shortest_path(start, goal)
+    simple = grid.simplify(raw)
+    assert len(simple) <= 5 < len(raw)
+    assert np.array_equal(simple[0], raw[0]) and np.array_equal(simple[-1], raw[-1])
+    assert all(grid.segment_clear(a, b) for a, b in zip(simple, simple[1:]))
+    # The true geodesic: two straight legs to the corner of the free band at the wall end.
+    corner = (3.0, 2.0 + grid.inflation)
+    geodesic = np.hypot(corner[0] - start[0], corner[1] - start[1]) + np.hypot(goal[0] - corner[0], goal[1] - corner[1])
+    assert geodesic - 0.05 < _length(simple) < min(geodesic * 1.05, _length(raw) - 0.1)
+
+
+def test_plan_starts_at_the_robot_and_snaps_bad_ends():
+    grid = _corridor_grid()
+    path = grid.plan((1.0, 1.0), (5.0, 1.0))
+    assert np.allclose(path[0], (1.0, 1.0)) and np.allclose(path[-1], (5.0, 1.0))
+    assert len(path) <= 6
+    # The robot pressed against the wall, the goal inside it: joined to and ended on free cells.
+    pressed = grid.plan((2.8, 1.0), (3.0, 1.0))
+    assert np.allclose(pressed[0], (2.8, 1.0)) and grid.is_free(pressed[1]) and grid.is_free(pressed[-1])
+    assert np.allclose(pressed[-1], grid.nearest_free((3.0, 1.0)))
+
+
+def test_nearest_free_is_the_closest_free_cell_of_the_main_component():
+    grid = _corridor_grid()
+    inside_wall = grid.nearest_free((3.0, 1.0))
+    assert grid.is_free(inside_wall)
+    assert abs(abs(inside_wall[0] - 3.0) - (0.05 + grid.inflation)) < 0.06
+    far_away = grid.nearest_free((50.0, -20.0))
+    assert grid.component_of(far_away) == grid.main_component
+    assert np.allclose(grid.nearest_free((1.01, 1.01)), (1.025, 1.025))  # a free point: its own cell
+    with pytest.raises(ValueError, match="not finite"):
+        grid.nearest_free((np.nan, 1.0))
+
+
+def _walled_grid():
+    """The corridor grid whose middle wall (and outer walls) hide what is behind them."""
+    grid = _corridor_grid()
+    grid.view_blockers = grid.obstacles.copy()
+    return grid
+
+
+def test_viewing_pose_sees_the_goal_from_its_own_side_of_the_wall():
+    grid = _walled_grid()
+    goal = (3.6, 1.0, 0.8)
+    x, y, yaw = grid.viewing_pose(goal, from_xy=(1.0, 1.0))
+    assert grid.is_free((x, y)) and grid.component_of((x, y)) == grid.main_component
+    assert np.hypot(goal[0] - x, goal[1] - y) <= VIEWING_DISTANCE
+    assert x > 3.05  # not just across the wall, where it is geodesically nearer but cannot see
+    assert abs(yaw - math.atan2(goal[1] - y, goal[0] - x)) < 1e-9
+    # Without view blockers the nearest stand is on the robot's side, through the wall.
+    open_grid = _corridor_grid()
+    assert open_grid.viewing_pose(goal, from_xy=(1.0, 1.0))[0] < 3.0
+
+
+def test_viewing_pose_is_the_geodesically_nearest_candidate():
+    grid = _walled_grid()
+    goal = (4.5, 2.2)
+    near_gap = grid.viewing_pose(goal, from_xy=(1.0, 1.0))
+    from_right = grid.viewing_pose(goal, from_xy=(5.5, 0.5))
+    field = grid.distance_field((1.0, 1.0))
+    assert field[grid.raster.cell_of(near_gap[:2])] < field[grid.raster.cell_of(from_right[:2])]
+    assert np.hypot(*(near_gap[:2] - goal)) <= VIEWING_DISTANCE
+    assert np.hypot(*(from_right[:2] - goal)) <= VIEWING_DISTANCE
+
+
+def test_viewing_pose_bad_input():
+    grid = _walled_grid()
+    # A goal deep inside a 2.4 m block: no free cell within 1 m, so the nearest free cell.
+    grid.obstacles[grid.raster.slices((3.6, 0.0, 6.0, 2.4))] = True
+    grid.__post_init__()
+    pose = grid.viewing_pose((4.8, 0.6))
+    assert grid.is_free(pose[:2]) and np.allclose(pose[:2], grid.nearest_free((4.8, 0.6)))
+    with pytest.raises(ValueError, match="outside the home"):
+        grid.viewing_pose((40.0, 1.0, 0.5))
+    with pytest.raises(ValueError, match="finite"):
+        grid.viewing_pose((np.inf, 1.0))
+
+
+def test_every_receptacle_of_a_home_can_be_viewed():
+    home = generate_home(3)
+    grid = OccupancyGrid.from_home(home)
+    start = grid.nearest_free(home.receptacles[0].box[:2])
+    for rec, ok in zip(home.receptacles, reachable_receptacles(home, grid)):
+        top = (rec.box[0], rec.box[1], rec.surface[4])
+        x, y, _ = grid.viewing_pose(top, from_xy=start)
+        assert grid.component_of((x, y)) == grid.main_component
+        if ok:
+            assert np.hypot(top[0] - x, top[1] - y) <= VIEWING_DISTANCE, rec
+    with pytest.raises(ValueError, match="outside the home"):
+        grid.viewing_pose((grid.raster.origin[0] + 0.1, grid.raster.origin[1] + 0.1))

@@ -44,7 +44,7 @@ def test_rerun_resumes(data_root):
 
 
 def test_stream_samples(data_root):
-    stream = stream_samples(data_root, 2, "train", np.random.default_rng(0), samples_per_home=4)
+    stream = stream_samples(data_root, 2, "train", np.random.default_rng(0), pool_size=2, refresh_every=4)
     records = {load_home(f).receptacle_boxes.tobytes(): load_home(f) for f in split_files(data_root, 2, "train")}
     for _ in range(40):
         s = next(stream)
@@ -52,9 +52,8 @@ def test_stream_samples(data_root):
         record = records[s.receptacle_boxes.tobytes()]
         assert np.array_equal(s.object_boxes, record.boxes[s.tau])
         assert np.array_equal(s.target_box, record.boxes[s.tau_f, s.query])
-    again = stream_samples(data_root, 2, "train", np.random.default_rng(0), samples_per_home=4)
-    first = next(again)
-    assert first.tau == next(stream_samples(data_root, 2, "train", np.random.default_rng(0), 4)).tau
+    a = [next(stream_samples(data_root, 2, "train", np.random.default_rng(5))) for _ in range(2)]
+    assert a[0].tau == a[1].tau and a[0].tau_f == a[1].tau_f and a[0].query == a[1].query
 
 
 def test_stored_home_matches_its_trajectory(data_root):

@@ -1,0 +1,303 @@
+"""Metrics of the FlowMaps appendix: point prediction, distribution shape, object navigation.
+
+Pure functions over numpy arrays; definitions follow `reference/models.md` ("Metrics"). Distances are
+in metres, the floor plane is (x, y), rates are fractions in [0, 1].
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.special import rel_entr
+
+# A histogram's total mass may differ from 1 by rounding; more than this is a caller's mistake.
+_MASS_TOLERANCE = 1e-6
+
+
+def _points(name: str, values, min_width: int, max_width: int | None = None) -> np.ndarray:
+    """`values` as a finite float array [N, d] with N >= 1 and min_width <= d <= max_width."""
+    points = np.asarray(values, dtype=float)
+    widest = np.inf if max_width is None else max_width
+    if points.ndim != 2 or points.shape[0] == 0 or not min_width <= points.shape[1] <= widest:
+        width = f">= {min_width}" if max_width is None else f"in [{min_width}, {max_width}]"
+        raise ValueError(f"{name} must have shape [N, d] with N >= 1 and d {width}, got {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise ValueError(f"{name} contains NaN or inf; drop those rows first")
+    return points
+
+
+def _point(name: str, values, min_width: int, max_width: int) -> np.ndarray:
+    """`values` as a finite float vector [d] with min_width <= d <= max_width."""
+    point = np.asarray(values, dtype=float)
+    if point.ndim != 1 or not min_width <= point.shape[0] <= max_width:
+        raise ValueError(
+            f"{name} must have shape [d] with d in [{min_width}, {max_width}], got {point.shape}"
+        )
+    if not np.all(np.isfinite(point)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return point
+
+
+# ----------------------------------------------------------------------------------------------
+# Point prediction
+
+
+def min_fde(samples, truth) -> float:
+    """minFDE@K = min_k ||s_k - g||_2 in 3-D, for samples s [K, 3] and ground-truth centre g [3]."""
+    samples = _points("samples", samples, 3, 3)
+    truth = _point("truth", truth, 3, 3)
+    return float(np.min(np.linalg.norm(samples - truth, axis=1)))
+
+
+def recall_at_1(samples, truth, radius: float = 1.0) -> float:
+    """Rec@1 = 1[min_k ||s_k[:2] - g[:2]||_2 <= radius]: best-of-K hit on the floor plane.
+
+    samples [K, 2 or 3], truth [2 or 3]; only (x, y) is used. Returns 1.0 or 0.0.
+    """
+    samples = _points("samples", samples, 2, 3)
+    truth = _point("truth", truth, 2, 3)
+    if radius <= 0:
+        raise ValueError(f"radius must be positive, got {radius}")
+    floor_distances = np.linalg.norm(samples[:, :2] - truth[:2], axis=1)
+    return float(np.min(floor_distances) <= radius)
+
+
+# ----------------------------------------------------------------------------------------------
+# Distribution shape
+
+
+def density_coverage(real, fake, k: int = 5, min_radius: float = 0.5) -> tuple[float, float]:
+    """Density and coverage of Naeem et al. (2020) with the FlowMaps radius floor.
+
+    For real points x_i (i = 1..N) and fake points y_j (j = 1..M):
+        r_i      = max(distance from x_i to its k-th nearest other real point, min_radius)
+        density  = 1/(kM) sum_j sum_i 1[||y_j - x_i|| < r_i]
+        coverage = 1/N   sum_i 1[min_j ||x_i - y_j|| < r_i]
+    Inequalities are strict, as in the reference `prdc` package (which has no floor:
+    min_radius = 0 reproduces it). Density is not bounded by 1 (its expectation is 1 when fake and
+    real share a distribution and no radius is floored); coverage is in [0, 1]. Needs N > k, since r_i needs k other real points; raises otherwise.
+    """
+    real = _points("real", real, 1)
+    fake = _points("fake", fake, real.shape[1], real.shape[1])
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    if real.shape[0] <= k:
+        raise ValueError(
+            f"density_coverage needs more than k={k} real points, got {real.shape[0]}; "
+            "pool more queries into the real cloud or pass a smaller k"
+        )
+    if min_radius < 0:
+        raise ValueError(f"min_radius must be >= 0, got {min_radius}")
+
+    # The k + 1 nearest real points of x_i include x_i itself (distance 0), so the last is the k-th
+    # nearest other point. Distances are recomputed below with one formula so that ties (a fake point
+    # on top of a real one) are decided identically for r_i and for ||y_j - x_i||.
+    _, neighbours = cKDTree(real).query(real, k=k + 1)
+    radii = np.linalg.norm(real[neighbours[:, k]] - real, axis=1)
+    radii = np.maximum(radii, min_radius)
+
+    # The tree's inclusive search on slightly inflated radii gives candidates; the strict test is exact.
+    candidates = cKDTree(fake).query_ball_point(real, r=radii * (1 + 1e-9) + 1e-12)
+    real_index = np.repeat(np.arange(real.shape[0]), [len(c) for c in candidates])
+    fake_index = np.fromiter((j for c in candidates for j in c), dtype=int, count=real_index.size)
+    inside = np.linalg.norm(fake[fake_index] - real[real_index], axis=1) < radii[real_index]
+    fakes_inside_ball = np.bincount(real_index[inside], minlength=real.shape[0])
+
+    density = fakes_inside_ball.sum() / (k * fake.shape[0])
+    coverage = np.mean(fakes_inside_ball > 0)
+    return float(density), float(coverage)
+
+
+def floor_histograms(
+    a,
+    b,
+    cell: float = 0.5,
+    bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised histograms (p, q) of two clouds' (x, y) on one shared floor grid.
+
+    Cells are the world-aligned squares [i*cell, (i+1)*cell) x [j*cell, (j+1)*cell). The grid spans
+    the cells touched by either cloud, or with `bounds` = ((x_min, x_max), (y_min, y_max)) (the
+    `range` convention of numpy.histogram2d) the cells that tile those bounds, so that grids of
+    different queries share one shape; points on the upper bound fall in the last cell and points
+    outside the bounds raise. a [N, >=2], b [M, >=2]; p, q have shape [n_x, n_y] and each sums to 1.
+    """
+    a = _points("a", a, 2)[:, :2]
+    b = _points("b", b, 2)[:, :2]
+    if cell <= 0:
+        raise ValueError(f"cell must be positive, got {cell}")
+    cells_a = np.floor(a / cell).astype(np.int64)
+    cells_b = np.floor(b / cell).astype(np.int64)
+    if bounds is None:
+        first_cell = np.minimum(cells_a.min(axis=0), cells_b.min(axis=0))
+        last_cell = np.maximum(cells_a.max(axis=0), cells_b.max(axis=0))
+    else:
+        bounds = np.asarray(bounds, dtype=float)
+        if bounds.shape != (2, 2) or np.any(bounds[:, 1] < bounds[:, 0]):
+            raise ValueError(
+                "bounds must be ((x_min, x_max), (y_min, y_max)) with min <= max, "
+                f"got {bounds.tolist()}"
+            )
+        for name, points in (("a", a), ("b", b)):
+            if np.any(points < bounds[:, 0]) or np.any(points > bounds[:, 1]):
+                raise ValueError(f"{name} has points outside bounds {bounds.tolist()}; widen them")
+        first_cell = np.floor(bounds[:, 0] / cell).astype(np.int64)
+        last_cell = np.maximum(np.ceil(bounds[:, 1] / cell).astype(np.int64) - 1, first_cell)
+        # A point on the upper bound belongs to the last cell, as in numpy.histogram2d.
+        cells_a = np.minimum(cells_a, last_cell)
+        cells_b = np.minimum(cells_b, last_cell)
+    shape = tuple(int(n) for n in last_cell - first_cell + 1)
+
+    def normalised_counts(cells: np.ndarray) -> np.ndarray:
+        flat = np.ravel_multi_index(tuple((cells - first_cell).T), shape)
+        counts = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
+        return counts / cells.shape[0]
+
+    return normalised_counts(cells_a), normalised_counts(cells_b)
+
+
+def _distributions(p, q) -> tuple[np.ndarray, np.ndarray]:
+    """p and q as float arrays of one shape, non-negative, each summing to 1."""
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if p.shape != q.shape:
+        raise ValueError(f"p and q must have the same shape, got {p.shape} and {q.shape}")
+    for name, mass in (("p", p), ("q", q)):
+        if np.any(mass < 0) or not np.all(np.isfinite(mass)):
+            raise ValueError(f"{name} must be finite and non-negative")
+        if abs(mass.sum() - 1.0) > _MASS_TOLERANCE:
+            raise ValueError(
+                f"{name} sums to {mass.sum():.6g}, not 1; normalise it (floor_histograms does)"
+            )
+    return p, q
+
+
+def total_variation(p, q) -> float:
+    """TV(p, q) = 1/2 sum |p - q|, in [0, 1], for distributions over the same cells."""
+    p, q = _distributions(p, q)
+    return float(0.5 * np.abs(p - q).sum())
+
+
+def jensen_shannon(p, q) -> float:
+    """JS(p, q) = 1/2 KL(p || m) + 1/2 KL(q || m), m = (p + q)/2, in nats: in [0, ln 2].
+
+    This is the divergence, the square of scipy.spatial.distance.jensenshannon(p, q) (a distance).
+    """
+    p, q = _distributions(p, q)
+    mixture = 0.5 * (p + q)
+    divergence = 0.5 * rel_entr(p, mixture).sum() + 0.5 * rel_entr(q, mixture).sum()
+    # Rounding can step a hair outside the mathematical range (e.g. above ln 2 for disjoint p, q).
+    return float(np.clip(divergence, 0.0, np.log(2.0)))
+
+
+# ----------------------------------------------------------------------------------------------
+# Object navigation
+
+
+def spl(success: bool, shortest: float, travelled: float) -> float:
+    """Success weighted by path length (Anderson et al. 2018): S * l / max(p, l).
+
+    l is the shortest navigable path from the start to success, p the length travelled. An agent
+    that succeeds without moving where no move was needed (l = p = 0) scores S.
+    """
+    if shortest < 0 or travelled < 0:
+        raise ValueError(f"path lengths must be >= 0, got shortest={shortest}, travelled={travelled}")
+    if not success:
+        return 0.0
+    longest = max(travelled, shortest)
+    return 1.0 if longest == 0 else float(shortest / longest)
+
+
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """What an ObjNav episode leaves for the metrics.
+
+    found_depth: rank (1-based) of the goal at which the agent came within 1.25 m of the target and
+        observed it; None when no visited goal did (modes exhausted or step budget spent).
+    shortest_path: shortest navigable path length (m) from the start to a success position.
+    path_length: length travelled (m). The episode ends when the target is found, so for a success
+        this is the length up to success.
+    steps: control steps used (at most the step budget).
+    """
+
+    found_depth: int | None
+    shortest_path: float
+    path_length: float
+    steps: int
+
+    def __post_init__(self):
+        if self.found_depth is not None and self.found_depth < 1:
+            raise ValueError(f"found_depth is 1-based or None, got {self.found_depth}")
+        if self.shortest_path < 0 or self.path_length < 0:
+            raise ValueError(
+                f"path lengths must be >= 0, got shortest_path={self.shortest_path}, "
+                f"path_length={self.path_length}"
+            )
+        if self.steps < 0:
+            raise ValueError(f"steps must be >= 0, got {self.steps}")
+
+    def succeeded_within(self, depth: int) -> bool:
+        """Whether one of the first `depth` goals found the target."""
+        return self.found_depth is not None and self.found_depth <= depth
+
+
+def _check_depth(depth: int) -> None:
+    if depth < 1:
+        raise ValueError(f"depth K must be >= 1, got {depth}")
+
+
+def _check_nonempty(name: str, values: Sequence) -> None:
+    if len(values) == 0:
+        raise ValueError(f"{name} is empty; a rate needs at least one episode")
+
+
+def success_at_k(found_depths: Sequence[int | None], k: int) -> float:
+    """SR@K = fraction of episodes with found depth d <= K (None: never found)."""
+    _check_depth(k)
+    _check_nonempty("found_depths", found_depths)
+    return float(np.mean([d is not None and d <= k for d in found_depths]))
+
+
+def spl_at_k(episodes: Sequence[EpisodeOutcome], k: int) -> float:
+    """SPL@K = mean over episodes of spl(d <= K, shortest_path, path_length).
+
+    An episode found at depth d <= K scores l / max(p, l) with p the length travelled up to success;
+    an episode found deeper than K, or never, scores 0 at K.
+    """
+    _check_depth(k)
+    _check_nonempty("episodes", episodes)
+    return float(
+        np.mean([spl(e.succeeded_within(k), e.shortest_path, e.path_length) for e in episodes])
+    )
+
+
+def msr(found_depths: Sequence[int | None], max_depth: int = 10) -> float:
+    """mSR = 1/K_max sum_{K=1..K_max} SR@K, the area under the success-versus-depth curve."""
+    _check_depth(max_depth)
+    return float(np.mean([success_at_k(found_depths, k) for k in range(1, max_depth + 1)]))
+
+
+def mspl(episodes: Sequence[EpisodeOutcome], max_depth: int = 10) -> float:
+    """mSPL = 1/K_max sum_{K=1..K_max} SPL@K."""
+    _check_depth(max_depth)
+    return float(np.mean([spl_at_k(episodes, k) for k in range(1, max_depth + 1)]))
+
+
+def objnav_summary(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
+    """The paper's ObjNav columns: SR@1/5/10, mSR, SPL@1/5/10, mSPL, mean path (m), mean steps.
+
+    Rates are fractions; means of path length and steps are over all episodes.
+    """
+    _check_nonempty("outcomes", outcomes)
+    found_depths = [o.found_depth for o in outcomes]
+    summary: dict[str, float] = {"episodes": len(outcomes)}
+    for k in (1, 5, 10):
+        summary[f"SR@{k}"] = success_at_k(found_depths, k)
+    summary["mSR"] = msr(found_depths)
+    for k in (1, 5, 10):
+        summary[f"SPL@{k}"] = spl_at_k(outcomes, k)
+    summary["mSPL"] = mspl(outcomes)
+    summary["path_length_m"] = float(np.mean([o.path_length for o in outcomes]))
+    summary["steps"] = float(np.mean([o.steps for o in outcomes]))
+    return summary
