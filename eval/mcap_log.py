@@ -1,0 +1,619 @@
+"""Episode logs: one MCAP file per episode, written with Foxglove's SDK, and read back for inspection.
+
+Usage (the episode loop; `t` is simulated time in seconds and becomes every message's log time):
+
+    with EpisodeLogger(out / "episode_0001.mcap", image_every=5) as log:
+        log.metadata({"home": 3, "method": "flowmaps", ...})
+        log.scene(home, object_boxes, target_index, t=0.0)
+        log.predictions(0.0, samples, goals)
+        log.path(0.0, "planned", waypoints)
+        for each tick:
+            log.pose(t, x, y, yaw, (data.cam_xpos[cam], data.cam_xmat[cam]))
+            log.image(t, lambda: world.render("rgb"))   # rendered only on the frames that are written
+        log.event(t, "info", "target seen")
+        log.outcome({"success": True, ...})
+
+Topics, all with Foxglove's standard schemas except the two JSON ones:
+    /tf                    foxglove.FrameTransforms  world -> base, base -> camera (optical: z forward, y down)
+    /camera/image          foxglove.CompressedImage  JPEG head-camera frames, every `image_every`-th call
+    /scene                 foxglove.SceneUpdate      floor, walls, receptacles, objects, target (cubes, labels)
+    /predictions/samples   foxglove.SceneUpdate      the method's samples (small spheres)
+    /predictions/goals     foxglove.SceneUpdate      ranked goals: sphere sized by mass, rank label, metadata
+    /paths                 foxglove.SceneUpdate      one line strip per path name (same name replaces)
+    /events                foxglove.Log              goal reached, target seen, failure, crash
+    /episode/metadata      JSON (flowmaps.EpisodeMetadata)
+    /episode/outcome       JSON (flowmaps.EpisodeOutcome)
+
+The file is written in LZ4 chunks (the `mcap` reader has no zstd without the `zstandard` package) and
+flushed at every event; leaving the `with` block on an exception logs the exception on /events and closes
+the file, so a crashed episode still leaves a readable log. Reading needs no protobuf package:
+`FoxgloveDecoder` decodes messages from the descriptors each schema record carries.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import BinaryIO
+
+import cv2
+import foxglove
+import mujoco
+import numpy as np
+from foxglove.channels import CompressedImageChannel, FrameTransformsChannel, LogChannel, SceneUpdateChannel
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+from foxglove.messages import (
+    Color,
+    CompressedImage,
+    CubePrimitive,
+    FrameTransform,
+    FrameTransforms,
+    KeyValuePair,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Log,
+    LogLevel,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneEntityDeletion,
+    SceneEntityDeletionType,
+    SceneUpdate,
+    SpherePrimitive,
+    TextPrimitive,
+    Timestamp,
+    Vector3,
+)
+from mcap.decoder import DecoderFactory
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+
+from sim.homespec import HomeSpec
+from sim.raster import wall_rect
+
+WORLD, BASE, CAMERA = "world", "base", "camera"
+TOPICS = {
+    "/tf": "foxglove.FrameTransforms",
+    "/camera/image": "foxglove.CompressedImage",
+    "/scene": "foxglove.SceneUpdate",
+    "/predictions/samples": "foxglove.SceneUpdate",
+    "/predictions/goals": "foxglove.SceneUpdate",
+    "/paths": "foxglove.SceneUpdate",
+    "/events": "foxglove.Log",
+    "/episode/metadata": "flowmaps.EpisodeMetadata",
+    "/episode/outcome": "flowmaps.EpisodeOutcome",
+}
+LOG_LEVELS = {"debug": LogLevel.Debug, "info": LogLevel.Info, "warning": LogLevel.Warning,
+              "error": LogLevel.Error, "fatal": LogLevel.Fatal}
+
+# MuJoCo cameras look along -z with +y up; Foxglove's camera frames look along +z with +y down.
+_MUJOCO_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
+_PATH_Z = 0.02  # 2-D paths are drawn just above the floor
+_COLORS = {
+    "floor": (0.85, 0.85, 0.85, 0.4), "wall": (0.45, 0.45, 0.5, 1.0), "receptacle": (0.72, 0.55, 0.38, 0.7),
+    "object": (0.2, 0.45, 0.85, 1.0), "target": (0.95, 0.1, 0.1, 1.0), "sample": (0.6, 0.2, 0.8, 0.6),
+    "label": (1.0, 1.0, 1.0, 1.0),
+}
+_PATH_COLORS = ((0.1, 0.5, 1.0, 1.0), (1.0, 0.55, 0.0, 1.0), (0.2, 0.75, 0.3, 1.0), (0.9, 0.2, 0.6, 1.0),
+                (0.5, 0.3, 0.1, 1.0), (0.0, 0.7, 0.7, 1.0))
+
+
+def _nanoseconds(t: float) -> int:
+    return round(t * 1e9)
+
+
+def _timestamp(t: float) -> Timestamp:
+    ns = _nanoseconds(t)
+    return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def _color(rgba) -> Color:
+    return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def _pose(position, quaternion_wxyz=(1.0, 0.0, 0.0, 0.0)) -> Pose:
+    w, x, y, z = (float(v) for v in quaternion_wxyz)
+    return Pose(position=Vector3(x=float(position[0]), y=float(position[1]), z=float(position[2])),
+                orientation=Quaternion(x=x, y=y, z=z, w=w))
+
+
+def _cube(box, rgba) -> CubePrimitive:
+    return CubePrimitive(pose=_pose(box[:3]), size=Vector3(x=float(box[3]), y=float(box[4]), z=float(box[5])),
+                         color=_color(rgba))
+
+
+def _label(position, text: str) -> TextPrimitive:
+    return TextPrimitive(pose=_pose(position), billboard=True, font_size=14.0, scale_invariant=True,
+                         color=_color(_COLORS["label"]), text=text)
+
+
+def _metadata(info: dict) -> list[KeyValuePair]:
+    """Entity metadata, shown by Foxglove on selection: string pairs."""
+    return [KeyValuePair(key=key, value=str(value)) for key, value in info.items()]
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable; pass numbers, strings, lists or dicts")
+
+
+def _quaternion(rotation: np.ndarray) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation, dtype=np.float64).reshape(9))
+    return quat
+
+
+def _goal_fields(goal) -> tuple[np.ndarray, float | None, int | None]:
+    """A ranked goal as (point, mass, receptacle): a `Goal` object or a (point, mass) pair."""
+    if hasattr(goal, "point"):
+        return np.asarray(goal.point, dtype=float), goal.mass, getattr(goal, "receptacle", None)
+    point, mass = goal
+    return np.asarray(point, dtype=float), mass, None
+
+
+class EpisodeLogger:
+    """Writes one episode to one MCAP file; a context manager that closes the file even on exceptions."""
+
+    def __init__(self, path: str | Path, image_every: int = 5, jpeg_quality: int = 85, overwrite: bool = False):
+        if image_every < 1:
+            raise ValueError(f"image_every must be >= 1 (1 = every call), got {image_every}")
+        self.file = Path(path)
+        if self.file.exists() and not overwrite:
+            raise FileExistsError(f"{self.file} exists: delete it or pass overwrite=True to replace it")
+        self.file.parent.mkdir(parents=True, exist_ok=True)
+        self.image_every = image_every
+        self.jpeg_quality = jpeg_quality
+        self.last_time = 0.0
+        self._image_calls = 0
+        self._path_colors: dict[str, tuple] = {}
+        # A context of our own: several loggers (or other SDK users) in one process never share channels.
+        context = self._context = foxglove.Context()  # its channels close when it is dropped
+        self._writer = foxglove.open_mcap(
+            self.file, allow_overwrite=overwrite, context=context,
+            writer_options=MCAPWriteOptions(compression=MCAPCompression.Lz4, profile="foxglove"))
+        self._tf = FrameTransformsChannel("/tf", context=context)
+        self._camera = CompressedImageChannel("/camera/image", context=context)
+        self._scene = SceneUpdateChannel("/scene", context=context)
+        self._samples = SceneUpdateChannel("/predictions/samples", context=context)
+        self._goals = SceneUpdateChannel("/predictions/goals", context=context)
+        self._paths = SceneUpdateChannel("/paths", context=context)
+        self._events = LogChannel("/events", context=context)
+        self._metadata = foxglove.Channel("/episode/metadata", context=context, schema={
+            "title": TOPICS["/episode/metadata"], "type": "object", "description": "episode configuration"})
+        self._outcome = foxglove.Channel("/episode/outcome", context=context, schema={
+            "title": TOPICS["/episode/outcome"], "type": "object", "description": "episode result and metrics"})
+
+    def __enter__(self) -> EpisodeLogger:
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        try:
+            if exc is not None and self._writer is not None:
+                self.event(self.last_time, "fatal", f"episode crashed: {exc_type.__name__}: {exc}")
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Finish the file (summary, indexes); safe to call twice."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def _log_time(self, t: float) -> int:
+        if self._writer is None:
+            raise RuntimeError(f"the episode log {self.file} is closed; open a new EpisodeLogger")
+        if not math.isfinite(t) or t < self.last_time:
+            raise ValueError(f"log time {t} s is before the previous message ({self.last_time} s); "
+                             "pass the simulated time, which never goes back")
+        self.last_time = float(t)
+        return _nanoseconds(t)
+
+    def _json(self, channel: foxglove.Channel, info: dict) -> None:
+        data = json.dumps(info, default=_json_default, sort_keys=True).encode()
+        channel.log(data, log_time=self._log_time(self.last_time))
+
+    def metadata(self, info: dict) -> None:
+        """The episode's configuration (home, habit, method, target, tau, tau_f, seed ...) at the latest time."""
+        self._json(self._metadata, info)
+
+    def outcome(self, info: dict) -> None:
+        """The episode's result and metrics (success, found depth, SPL, failure ...) at the latest time."""
+        self._json(self._outcome, info)
+
+    def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None:
+        """Base pose on the floor; `camera_pose` = (position [3], rotation [3, 3] or MuJoCo's flat [9]) in
+        the world frame with MuJoCo's camera axes (e.g. `data.cam_xpos[i], data.cam_xmat[i]`), or None."""
+        log_time = self._log_time(t)
+        stamp = _timestamp(t)
+        transforms = [FrameTransform(timestamp=stamp, parent_frame_id=WORLD, child_frame_id=BASE,
+                                     translation=Vector3(x=float(x), y=float(y), z=0.0),
+                                     rotation=Quaternion(w=math.cos(yaw / 2), z=math.sin(yaw / 2)))]
+        if camera_pose is not None:
+            position = np.asarray(camera_pose[0], dtype=float).reshape(3)
+            rotation = np.asarray(camera_pose[1], dtype=float).reshape(3, 3) @ _MUJOCO_TO_OPTICAL
+            c, s = math.cos(yaw), math.sin(yaw)
+            base_rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            offset = base_rotation.T @ (position - np.array([x, y, 0.0]))
+            w, qx, qy, qz = _quaternion(base_rotation.T @ rotation)
+            transforms.append(FrameTransform(
+                timestamp=stamp, parent_frame_id=BASE, child_frame_id=CAMERA,
+                translation=Vector3(x=offset[0], y=offset[1], z=offset[2]),
+                rotation=Quaternion(x=qx, y=qy, z=qz, w=w)))
+        self._tf.log(FrameTransforms(transforms=transforms), log_time=log_time)
+
+    def image(self, t: float, rgb: np.ndarray | Callable[[], np.ndarray]) -> bool:
+        """Log every `image_every`-th call's frame (HxWx3 uint8 RGB) as JPEG; `rgb` may be a function that
+        renders it, called only for frames that are written. Returns whether this frame was written."""
+        log_time = self._log_time(t)
+        due = self._image_calls % self.image_every == 0
+        self._image_calls += 1
+        if not due:
+            return False
+        frame = np.asarray(rgb() if callable(rgb) else rgb)
+        if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+            raise ValueError(f"image must be an HxWx3 uint8 RGB array, got {frame.dtype} {frame.shape}")
+        ok, jpeg = cv2.imencode(".jpg", frame[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        if not ok:
+            raise RuntimeError(f"OpenCV could not JPEG-encode a {frame.shape} frame")
+        message = CompressedImage(timestamp=_timestamp(t), frame_id=CAMERA, data=jpeg.tobytes(), format="jpeg")
+        self._camera.log(message, log_time=log_time)
+        return True
+
+    def scene(self, home: HomeSpec, object_boxes, target_index: int, t: float = 0.0) -> None:
+        """Floor, walls, receptacles and objects (boxes [N_obj, 6] in `home.objects` order) as cubes; the
+        target object `target_index` is the red one."""
+        boxes = np.asarray(object_boxes, dtype=float)
+        if boxes.shape != (len(home.objects), 6):
+            raise ValueError(f"object_boxes must have shape [{len(home.objects)}, 6] (one box per home object), "
+                             f"got {boxes.shape}")
+        if not 0 <= target_index < len(home.objects):
+            raise ValueError(f"target_index {target_index} is not an object index (0..{len(home.objects) - 1})")
+        stamp = _timestamp(t)
+
+        def entity(name: str, cubes, texts=(), info=None) -> SceneEntity:
+            return SceneEntity(timestamp=stamp, frame_id=WORLD, id=name, cubes=list(cubes), texts=list(texts),
+                               metadata=_metadata(info or {}))
+
+        floor = [_cube(((x0 + x1) / 2, (y0 + y1) / 2, -0.005, x1 - x0, y1 - y0, 0.01), _COLORS["floor"])
+                 for room in home.rooms for x0, y0, x1, y1 in room.rects]
+        walls = []
+        for wall in home.walls:
+            x0, y0, x1, y1 = wall_rect(wall)
+            walls.append(_cube(((x0 + x1) / 2, (y0 + y1) / 2, wall.bottom + wall.height / 2,
+                                x1 - x0, y1 - y0, wall.height), _COLORS["wall"]))
+        recs = [r.box for r in home.receptacles]
+        rec_labels = [_label((b[0], b[1], b[2] + b[5] / 2 + 0.1), r.cls) for r, b in zip(home.receptacles, recs)]
+        others = [k for k in range(len(boxes)) if k != target_index]
+        target = boxes[target_index]
+        self._scene.log(SceneUpdate(entities=[
+            entity("floor", floor),
+            entity("walls", walls),
+            entity("receptacles", [_cube(b, _COLORS["receptacle"]) for b in recs], rec_labels),
+            entity("objects", [_cube(boxes[k], _COLORS["object"]) for k in others],
+                   [_label((*boxes[k][:2], boxes[k][2] + 0.15), home.objects[k].cls) for k in others]),
+            entity("target", [_cube(target, _COLORS["target"])],
+                   [_label((*target[:2], target[2] + 0.25), f"target: {home.objects[target_index].cls}")],
+                   {"index": target_index, "class": home.objects[target_index].cls}),
+        ]), log_time=self._log_time(t))
+
+    def predictions(self, t: float, samples, goals: Sequence) -> None:
+        """The method's samples (points [N, 3], or boxes [N, 6] whose centres are used; N may be 0) and its
+        ranked goals (best first), each a `Goal` (point, mass, receptacle) or a (point, mass) pair; mass may
+        be None. The ranked list replaces the previous one (online planners pass the list so far)."""
+        points = np.asarray(samples, dtype=float)
+        if points.size == 0:
+            points = points.reshape(0, 3)
+        if points.ndim != 2 or points.shape[1] not in (3, 6):
+            raise ValueError(f"samples must be points [N, 3] or boxes [N, 6] (N may be 0), got {points.shape}")
+        log_time = self._log_time(t)
+        stamp = _timestamp(t)
+        spheres = [SpherePrimitive(pose=_pose(p[:3]), size=Vector3(x=0.08, y=0.08, z=0.08),
+                                   color=_color(_COLORS["sample"])) for p in points]
+        self._samples.log(SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=WORLD, id="samples",
+                                                            spheres=spheres)]), log_time=log_time)
+        entities = []
+        for rank, goal in enumerate(goals, start=1):
+            point, mass, receptacle = _goal_fields(goal)
+            diameter = 0.25 if mass is None else 0.15 + 0.6 * math.sqrt(max(float(mass), 0.0))
+            shade = min((rank - 1) / 9, 1.0)  # rank 1 bright yellow, rank 10 and beyond dark orange
+            info = {"rank": rank, "mass": "" if mass is None else f"{float(mass):.4f}",
+                    "receptacle": "" if receptacle is None else receptacle}
+            label = str(rank) if mass is None else f"{rank} ({float(mass):.2f})"
+            entities.append(SceneEntity(
+                timestamp=stamp, frame_id=WORLD, id=f"goal_{rank}",
+                spheres=[SpherePrimitive(pose=_pose(point), size=Vector3(x=diameter, y=diameter, z=diameter),
+                                         color=_color((1.0, 0.9 - 0.5 * shade, 0.1, 0.8)))],
+                texts=[_label((point[0], point[1], point[2] + diameter / 2 + 0.15), label)],
+                metadata=_metadata(info)))
+        deletion = SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)
+        self._goals.log(SceneUpdate(deletions=[deletion], entities=entities), log_time=log_time)
+
+    def path(self, t: float, name: str, points) -> None:
+        """A path (points [N, 2] on the floor or [N, 3]) as a line strip named `name` ("planned",
+        "executed", "attempt_2" ...); a later path with the same name replaces it."""
+        if not name:
+            raise ValueError("a path needs a non-empty name, e.g. 'planned' or 'executed'")
+        xyz = np.asarray(points, dtype=float)
+        if xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
+            raise ValueError(f"path {name!r}: points must have shape [N, 2] or [N, 3], got {xyz.shape}")
+        if xyz.shape[1] == 2:
+            xyz = np.column_stack([xyz, np.full(len(xyz), _PATH_Z)])
+        rgba = self._path_colors.setdefault(name, _PATH_COLORS[len(self._path_colors) % len(_PATH_COLORS)])
+        line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=_pose((0, 0, 0)), thickness=0.05,
+                             points=[Point3(x=p[0], y=p[1], z=p[2]) for p in xyz], color=_color(rgba))
+        self._paths.log(SceneUpdate(entities=[SceneEntity(timestamp=_timestamp(t), frame_id=WORLD, id=name,
+                                                          lines=[line])]), log_time=self._log_time(t))
+
+    def event(self, t: float, level: str, text: str) -> None:
+        """An episode event ("goal 1 reached", "target seen", "step budget exhausted") as a Foxglove Log;
+        the file is flushed so that everything up to the event survives a hard crash."""
+        if level not in LOG_LEVELS:
+            raise ValueError(f"unknown log level {level!r}; use one of {', '.join(LOG_LEVELS)}")
+        self._events.log(Log(timestamp=_timestamp(t), level=LOG_LEVELS[level], message=text, name="episode"),
+                         log_time=self._log_time(t))
+        self._writer.flush()
+
+
+# ---------------------------------------------------------------------------------------------- reading
+
+
+class LogReadError(Exception):
+    """An episode log that cannot be read; the message names the file and the problem."""
+
+
+# Wire types and scalar kinds of protobuf's FieldDescriptorProto.Type (descriptor.proto).
+_FIXED = {1: "<d", 2: "<f", 6: "<Q", 7: "<I", 15: "<i", 16: "<q"}
+_VARINT_SIGNED = {3, 5, 14}  # int64, int32, enum: 64-bit two's complement on the wire (int32 sign-extended)
+_VARINT_UNSIGNED = {4, 13}
+_ZIGZAG = {17, 18}
+_BOOL, _STRING, _MESSAGE, _BYTES = 8, 9, 11, 12
+_REPEATED = 3
+
+
+@dataclass(frozen=True)
+class _Field:
+    name: str
+    number: int
+    type: int
+    repeated: bool
+    type_name: str
+
+
+def _varint(buf: bytes, i: int) -> tuple[int, int]:
+    result = shift = 0
+    while True:
+        byte = buf[i]
+        i += 1
+        result |= (byte & 0x7F) << shift
+        if byte < 0x80:
+            return result, i
+        shift += 7
+
+
+def _wire_fields(buf: bytes) -> Iterator[tuple[int, int, int | bytes]]:
+    """(field number, wire type, value) of every field in a protobuf message."""
+    i = 0
+    while i < len(buf):
+        key, i = _varint(buf, i)
+        number, wire = key >> 3, key & 7
+        if wire == 0:
+            value, i = _varint(buf, i)
+        elif wire in (1, 5):
+            width = 8 if wire == 1 else 4
+            value, i = buf[i:i + width], i + width
+        elif wire == 2:
+            length, i = _varint(buf, i)
+            value, i = buf[i:i + length], i + length
+        else:
+            raise ValueError(f"unsupported protobuf wire type {wire}")
+        if i > len(buf):
+            raise ValueError("protobuf message ends inside a field")
+        yield number, wire, value
+
+
+def _message_types(file_descriptor_set: bytes) -> dict[str, list[_Field]]:
+    """Fields of every message type in a FileDescriptorSet, by fully qualified name ('.pkg.Name')."""
+    types: dict[str, list[_Field]] = {}
+
+    def add(scope: str, descriptor: bytes) -> None:
+        name, fields, nested = "", [], []
+        for number, _, value in _wire_fields(descriptor):
+            if number == 1:
+                name = value.decode()
+            elif number == 2:
+                fields.append(value)
+            elif number == 3:
+                nested.append(value)
+        full_name = f"{scope}.{name}"
+        types[full_name] = [_field(f) for f in fields]
+        for message in nested:
+            add(full_name, message)
+
+    for number, _, file in _wire_fields(file_descriptor_set):
+        if number != 1:
+            continue
+        package, messages = "", []
+        for n, _, value in _wire_fields(file):
+            if n == 2:
+                package = f".{value.decode()}"
+            elif n == 4:
+                messages.append(value)
+        for message in messages:
+            add(package, message)
+    return types
+
+
+def _field(descriptor: bytes) -> _Field:
+    parts = {number: value for number, _, value in _wire_fields(descriptor)}
+    return _Field(name=parts[1].decode(), number=parts[3], type=parts[5], repeated=parts.get(4) == _REPEATED,
+                  type_name=parts[6].decode() if 6 in parts else "")
+
+
+def _scalar(field: _Field, value):
+    if field.type in _FIXED:
+        return struct.unpack(_FIXED[field.type], value)[0]
+    if field.type in _VARINT_SIGNED:
+        return value - (1 << 64) if value >= 1 << 63 else value
+    if field.type in _VARINT_UNSIGNED:
+        return value
+    if field.type in _ZIGZAG:
+        return (value >> 1) ^ -(value & 1)
+    if field.type == _BOOL:
+        return bool(value)
+    if field.type == _STRING:
+        return value.decode()
+    if field.type == _BYTES:
+        return bytes(value)
+    raise ValueError(f"unsupported protobuf field type {field.type} ({field.name})")
+
+
+def _packed(field: _Field, value: bytes) -> list:
+    if field.type in _FIXED:
+        return [v[0] for v in struct.iter_unpack(_FIXED[field.type], value)]
+    items, i = [], 0
+    while i < len(value):
+        raw, i = _varint(value, i)
+        items.append(_scalar(field, raw))
+    return items
+
+
+_DEFAULTS = {_BOOL: False, _STRING: "", _BYTES: b"", _MESSAGE: None, 1: 0.0, 2: 0.0}
+
+
+def _decode(types: dict[str, list[_Field]], type_name: str, data: bytes) -> dict:
+    """A protobuf message as a dict (field name -> value), with proto3 defaults for absent fields."""
+    fields = types[type_name]
+    by_number = {f.number: f for f in fields}
+    out = {f.name: [] if f.repeated else _DEFAULTS.get(f.type, 0) for f in fields}
+    for number, wire, value in _wire_fields(data):
+        field = by_number.get(number)
+        if field is None:
+            continue
+        if field.type == _MESSAGE:
+            decoded = _decode(types, field.type_name, value)
+        elif field.repeated and wire == 2 and field.type not in (_STRING, _BYTES):
+            out[field.name].extend(_packed(field, value))
+            continue
+        else:
+            decoded = _scalar(field, value)
+        if field.repeated:
+            out[field.name].append(decoded)
+        else:
+            out[field.name] = decoded
+    return out
+
+
+class FoxgloveDecoder(DecoderFactory):
+    """`mcap` decoder for these logs without the protobuf package: Foxglove protobuf messages (typed by the
+    FileDescriptorSet in their schema record) and JSON messages, both as dicts."""
+
+    def decoder_for(self, message_encoding: str, schema) -> Callable[[bytes], dict] | None:
+        if message_encoding == "json":
+            return json.loads
+        if message_encoding == "protobuf" and schema is not None and schema.encoding == "protobuf":
+            return partial(_decode, _message_types(schema.data), f".{schema.name}")
+        return None
+
+
+@dataclass
+class LogSummary:
+    """What `inspect_log` prints: topics with schema and count, sim-time span, metadata and outcome."""
+
+    path: Path
+    topics: dict[str, tuple[str, int]]  # topic -> (schema name, message count)
+    start: float  # seconds of simulated time
+    end: float
+    metadata: dict | None
+    outcome: dict | None
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+    @property
+    def message_count(self) -> int:
+        return sum(count for _, count in self.topics.values())
+
+
+_MAGIC = b"\x89MCAP0\r\n"
+# What the mcap reader raises on a file that is not an MCAP file or ends early.
+_READ_ERRORS = (McapError, struct.error, ValueError, KeyError, IndexError, EOFError, RuntimeError, OSError)
+
+
+def _open_reader(path: Path, handle):
+    try:
+        reader = make_reader(handle, decoder_factories=[FoxgloveDecoder()])
+        summary = reader.get_summary()
+    except _READ_ERRORS as exc:
+        raise LogReadError(_unreadable(path, handle, exc)) from None
+    if summary is None or summary.statistics is None:
+        raise LogReadError(f"{path}: the MCAP file has no summary section with statistics; "
+                           "write episode logs with eval.mcap_log.EpisodeLogger")
+    return reader, summary
+
+
+def _unreadable(path: Path, handle: BinaryIO, exc: Exception) -> str:
+    handle.seek(0)
+    if handle.read(len(_MAGIC)) != _MAGIC:
+        return f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)"
+    handle.seek(0, 2)
+    size = handle.tell()
+    handle.seek(max(size - len(_MAGIC), 0))
+    if size < 2 * len(_MAGIC) or handle.read(len(_MAGIC)) != _MAGIC:
+        return (f"{path}: truncated MCAP file (no end magic: its writer was killed before closing it); "
+                "rerun the episode, or salvage its messages with `mcap recover`")
+    return f"{path}: damaged MCAP file ({type(exc).__name__}: {exc}); rerun the episode"
+
+
+def _open(path: str | Path) -> tuple[Path, BinaryIO]:
+    path = Path(path)
+    if not path.exists():
+        raise LogReadError(f"{path}: no such file")
+    if not path.is_file():
+        raise LogReadError(f"{path}: not a file (pass an .mcap episode log)")
+    try:
+        return path, open(path, "rb")
+    except OSError as exc:
+        raise LogReadError(f"{path}: cannot be opened ({exc.strerror})") from None
+
+
+def read_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, float, dict]]:
+    """(topic, sim time in seconds, decoded message) in log-time order, for `topics` (default all)."""
+    path, handle = _open(path)
+    with handle:
+        reader, _ = _open_reader(path, handle)
+        try:
+            for _, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=None if topics is None else list(topics)):
+                yield channel.topic, message.log_time / 1e9, decoded
+        except _READ_ERRORS as exc:
+            raise LogReadError(_unreadable(path, handle, exc)) from None
+
+
+def read_summary(path: str | Path) -> LogSummary:
+    """Topics, counts, sim-time span, the last metadata and outcome messages of an episode log."""
+    path, handle = _open(path)
+    with handle:
+        _, summary = _open_reader(path, handle)
+    stats = summary.statistics
+    topics = {}
+    for channel_id, channel in sorted(summary.channels.items(), key=lambda item: item[1].topic):
+        schema = summary.schemas.get(channel.schema_id)
+        topics[channel.topic] = (schema.name if schema else "", stats.channel_message_counts.get(channel_id, 0))
+    info = {topic: None for topic in ("/episode/metadata", "/episode/outcome")}
+    for topic, _, message in read_messages(path, [t for t in info if t in topics]):
+        info[topic] = message
+    span = (stats.message_start_time / 1e9, stats.message_end_time / 1e9) if stats.message_count else (0.0, 0.0)
+    return LogSummary(path=path, topics=topics, start=span[0], end=span[1],
+                      metadata=info["/episode/metadata"], outcome=info["/episode/outcome"])
