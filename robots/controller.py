@@ -338,8 +338,10 @@ class FollowResult:
 def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: np.ndarray, *,
                 max_ticks: int, replan: Callable[[np.ndarray], np.ndarray | None] | None = None,
                 max_replans: int = 3, limits: BaseLimits = PMB2_LIMITS,
-                config: FollowerConfig = FollowerConfig()) -> FollowResult:
-    """Drive along `path` until arrival, a failed replan or `max_ticks` ticks.
+                config: FollowerConfig = FollowerConfig(),
+                until: Callable[[], bool] | None = None) -> FollowResult:
+    """Drive along `path` until arrival, a failed replan, `max_ticks` ticks, or `until()` is true
+    after a tick (the episode's "target seen").
 
     On NEEDS_REPLAN, `replan(pose)` is asked for a new path from the current pose (None: no path);
     without a callback, or after `max_replans`, the run ends with NEEDS_REPLAN.
@@ -364,6 +366,8 @@ def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: 
         commands.append((command.v, command.omega))
         statuses.append(follower.status)
         penetration = max(penetration, robot.max_penetration(data))
+        if until is not None and until():
+            break
     status = follower.status
     if status not in (FollowStatus.ARRIVED, FollowStatus.NEEDS_REPLAN):
         status = FollowStatus.OUT_OF_BUDGET

@@ -45,20 +45,25 @@ class Navigation:
 
 
 def navigate(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, grid: OccupancyGrid, goal_xy, *,
-             max_ticks: int = 1000, max_replans: int = 5, config: FollowerConfig = FollowerConfig()) -> Navigation:
-    """Plan from the robot's pose to `goal_xy` and follow, replanning from the current pose when stuck."""
+             max_ticks: int = 1000, max_replans: int = 5, config: FollowerConfig = FollowerConfig(),
+             until=None) -> Navigation:
+    """Plan from the robot's pose to `goal_xy` and follow, replanning from the current pose when stuck;
+    `until()` (checked after every tick) ends the drive early."""
     goal = np.asarray(goal_xy, dtype=float)[:2]
     path = grid.plan(robot.base_pose(data)[:2], goal)
     result = follow_path(model, data, robot, path, max_ticks=max_ticks, max_replans=max_replans, config=config,
-                         replan=lambda pose: grid.plan(pose[:2], path[-1]))
+                         replan=lambda pose: grid.plan(pose[:2], path[-1]), until=until)
     return Navigation(goal, path, result)
 
 
 def turn_to(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, yaw: float, *, max_ticks: int = 50,
-            tolerance: float = 0.05) -> int:
-    """Turn in place to `yaw` under the base limits and stop; returns the ticks used (<= max_ticks)."""
+            tolerance: float = 0.05, until=None) -> int:
+    """Turn in place to `yaw` under the base limits and stop; returns the ticks used (<= max_ticks).
+    `until()` (checked after every tick) ends the turn early."""
     command = BaseCommand(*robot.base_ctrl(data))
     for tick in range(max_ticks):
+        if tick and until is not None and until():
+            return tick
         error = wrap_angle(yaw - float(robot.base_pose(data)[2]))
         if abs(error) <= tolerance and command == BaseCommand():
             return tick
@@ -69,8 +74,9 @@ def turn_to(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, yaw: float
 
 
 def scan(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, config: ScanConfig = ScanConfig(),
-         max_ticks: int = 100) -> list[np.ndarray]:
-    """Run the scan behaviour at the current pose; returns the base pose after every tick."""
+         max_ticks: int = 100, until=None) -> list[np.ndarray]:
+    """Run the scan behaviour at the current pose; returns the base pose after every tick.
+    `until()` (checked after every tick) ends the scan early."""
     behaviour = Scan(float(robot.base_pose(data)[2]), config=config, command=BaseCommand(*robot.base_ctrl(data)))
     poses = []
     for _ in range(max_ticks):
@@ -79,4 +85,6 @@ def scan(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, config: ScanC
             break
         advance_tick(model, data, robot, step[0], step[1])
         poses.append(robot.base_pose(data))
+        if until is not None and until():
+            break
     return poses

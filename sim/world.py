@@ -1,10 +1,13 @@
 """The runtime world: a compiled home with the robot attached, objects teleported to their boxes at
 any hour, egocentric renders from the head camera and the visibility test that ends a search.
 
-Visibility (as AI2-THOR defines it, plus pixels): the target is seen when at least `min_pixels` of
-its pixels are in the head camera's segmentation image, its centre is within `visibility_distance`
-of the robot's vertical axis (horizontal distance), and a ray from the camera reaches it first
-(to its centre or to one of eight points inside its box corners).
+Visibility: the target is seen when at least `min_pixels` of its pixels are in the head camera's
+segmentation image (the renderer resolves every occlusion: walls, furniture, other objects) and its
+centre is within `visibility_distance` of the robot's vertical axis (horizontal distance, as
+AI2-THOR measures it). `ray_reaches` is the ray-cast cross-check (a ray from the camera to the
+target's centre or to one of eight points inside its box corners hits it first); the two agree on
+about 99 % of random views (benchmarks/visibility.py) and differ mainly on partly occluded objects,
+which the pixels count as seen and the rays may miss.
 """
 
 from __future__ import annotations
@@ -135,9 +138,7 @@ class World:
         return -1
 
     def visible(self, k: int) -> bool:
-        """Is object k seen now: close enough, enough pixels, and a clear ray."""
+        """Is object k seen now: close enough and enough of its pixels in the head camera's image."""
         if self.horizontal_distance(k) > self.visibility.distance:
             return False
-        if self.target_pixels(k) < self.visibility.min_pixels:
-            return False
-        return self.ray_reaches(k)
+        return self.target_pixels(k) >= self.visibility.min_pixels

@@ -1,0 +1,150 @@
+"""Distributional evaluation: the FlowMaps appendix protocol on the 25 minival homes.
+
+    python eval/distributional.py --habit 1 --methods flowmaps,freqprior,empirical_mean,mean_flowmaps,oracle_posterior
+    python eval/distributional.py --habit all            # averaged over the three habits
+    python eval/distributional.py --habit all --ablations
+
+Per (home, object): N_TAU evenly spaced tau in [0, T-2], up to 10 evenly spaced tau_f in (tau, T-1],
+at most 30 pairs; K = 50 samples per pair. minFDE@50 and Rec@1 are averaged over pairs; density,
+coverage, TV and JS once per (home, object) on the pooled clouds (all pairs' samples vs all pairs'
+ground truth), left blank for point predictors. Writes <out>/rows.jsonl, summary.json, table.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: python eval/distributional.py
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np
+from tqdm import tqdm
+
+from eval import metrics
+from eval.methods import DISTRIBUTIONAL_METHODS, build_method, query_at
+from sim.dataset import HABIT_IDS, home_path, load_home, load_minival
+
+K_SAMPLES = 50
+N_TAU = 4
+TAU_F_PER_TAU = 10
+MAX_PAIRS = 30
+COLUMNS = ("minFDE", "Rec@1", "Density", "Coverage", "TV", "JS")
+
+
+def query_pairs(T: int) -> list[tuple[int, int]]:
+    """The protocol's (tau, tau_f) pairs for a horizon of T hours."""
+    pairs = []
+    for tau in np.linspace(0, T - 2, N_TAU).round().astype(int):
+        future = np.unique(np.linspace(tau + 1, T - 1, TAU_F_PER_TAU).round().astype(int))
+        pairs += [(int(tau), int(f)) for f in future]
+    return pairs[:MAX_PAIRS]
+
+
+def evaluate_home(method, record, habit: int, seed: int) -> list[dict]:
+    """Rows for every object of one home: per-pair point metrics plus the pooled shape metrics."""
+    home = record.home
+    T = record.assignment.shape[0]
+    pairs = query_pairs(T)
+    queries = [query_at(home, habit, record.assignment, record.boxes, target, tau, tau_f)
+               for target in range(len(home.objects)) for tau, tau_f in pairs]
+    samples = method.sample_many(queries, K_SAMPLES, np.random.default_rng([seed, habit, home.seed]))
+    rows = []
+    for target, obj in enumerate(home.objects):
+        mine = samples[target * len(pairs):(target + 1) * len(pairs)]
+        truths = np.array([record.boxes[tau_f, target, :3] for _, tau_f in pairs], dtype=float)
+        fde = [metrics.min_fde(s, g) for s, g in zip(mine, truths)]
+        rec = [metrics.recall_at_1(s, g) for s, g in zip(mine, truths)]
+        row = {"habit": habit, "home": home.seed, "object": obj.cls, "pairs": len(pairs),
+               "minFDE": float(np.mean(fde)), "Rec@1": float(np.mean(rec))}
+        if not method.is_point:
+            pooled = np.concatenate(mine)
+            row["Density"], row["Coverage"] = metrics.density_coverage(truths, pooled)
+            p, q = metrics.floor_histograms(truths, pooled)
+            row["TV"], row["JS"] = metrics.total_variation(p, q), metrics.jensen_shannon(p, q)
+        rows.append(row)
+    return rows
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Means over (home, object) rows of each column present."""
+    return {c: float(np.mean([r[c] for r in rows])) for c in COLUMNS if rows and c in rows[0]}
+
+
+def markdown_table(summary: dict[str, dict], title: str) -> str:
+    lines = [f"### {title}", "", "| method | " + " | ".join(COLUMNS) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
+    for name, values in summary.items():
+        cells = [f"{values[c]:.3f}" if c in values else "" for c in COLUMNS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def run(methods: list[str], habits: list[int], data: Path, checkpoints: Path, out: Path, seed: int,
+        limit_homes: int | None = None) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, dict] = {}
+    with open(out / "rows.jsonl", "w") as rows_file:
+        for name in methods:
+            per_habit = {}
+            for habit in habits:
+                method = build_method(name, habit, data, checkpoints)
+                seeds = load_minival(data, habit)[:limit_homes]
+                rows = []
+                for home_seed in tqdm(seeds, desc=f"{name} habit {habit}", unit="home"):
+                    record = load_home(home_path(data, habit, "val", home_seed))
+                    for row in evaluate_home(method, record, habit, seed):
+                        rows_file.write(json.dumps({"method": name, **row}) + "\n")
+                        rows.append(row)
+                per_habit[habit] = summarise(rows)
+            summary[name] = {c: float(np.mean([v[c] for v in per_habit.values()])) for c in per_habit[habits[0]]}
+            summary[name]["per_habit"] = {str(h): v for h, v in per_habit.items()}
+    return summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python eval/distributional.py", description=__doc__.split("\n")[0])
+    parser.add_argument("--habit", default="1", help="1, 2, 3 or all")
+    parser.add_argument("--methods", default=",".join(DISTRIBUTIONAL_METHODS))
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--checkpoints", type=Path, action="append",
+                        help="where FlowMaps checkpoints are (default: checkpoints/, then runs/)")
+    parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
+    args = parser.parse_args(argv)
+    habits = list(HABIT_IDS) if args.habit == "all" else None
+    if habits is None:
+        if args.habit not in {str(h) for h in HABIT_IDS}:
+            print(f"error: unknown habit {args.habit!r}; use 1, 2, 3 or all", file=sys.stderr)
+            return 2
+        habits = [int(args.habit)]
+    methods = [m for m in args.methods.split(",") if m]
+    unknown = [m for m in methods if m not in DISTRIBUTIONAL_METHODS]
+    if unknown or not methods:
+        print(f"error: unknown method {unknown[0] if unknown else '(none)'!r}; choose from "
+              f"{', '.join(DISTRIBUTIONAL_METHODS)}", file=sys.stderr)
+        return 2
+    out = args.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
+    started = time.perf_counter()
+    try:
+        summary = run(methods, habits, args.data, args.checkpoints or [Path("checkpoints"), Path("runs")], out,
+                      args.seed, args.homes)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    seconds = time.perf_counter() - started
+    title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
+    table = markdown_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()}, title)
+    (out / "summary.json").write_text(json.dumps({"habits": habits, "seed": args.seed, "seconds": round(seconds, 1),
+                                                  "homes": args.homes or 25, "methods": summary}, indent=1) + "\n")
+    (out / "table.md").write_text(table)
+    print(table)
+    print(f"rows, summary and table in {out} ({seconds:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

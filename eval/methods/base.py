@@ -1,0 +1,110 @@
+"""What every method sees and answers: a `Query` in, samples (distributional) or ranked goals (ObjNav).
+
+A method sees the scene at tau (every receptacle, every object's box and receptacle) and the hours
+tau and tau_f; `history_*` (hours 0..tau) is there for the methods whose definition allows it
+(last_seen, HOMER, SGM). The world at tau_f is never shown.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from flowmaps.predict import Goal, rank_goals
+from sim.homespec import HomeSpec
+
+
+@dataclass(frozen=True)
+class Query:
+    home: HomeSpec
+    habit: int
+    target: int  # index into home.objects
+    tau: int
+    tau_f: int
+    object_boxes: np.ndarray  # [N_obj, 6] at tau
+    assignment: np.ndarray  # [N_obj] receptacle index per object at tau
+    history_assignment: np.ndarray  # [tau + 1, N_obj]
+
+    @property
+    def target_class(self) -> str:
+        return self.home.objects[self.target].cls
+
+    @property
+    def target_size(self):
+        return self.home.objects[self.target].size
+
+
+def query_at(home: HomeSpec, habit: int, assignment: np.ndarray, boxes: np.ndarray, target: int, tau: int,
+             tau_f: int) -> Query:
+    """The query for object `target` from a trajectory's assignment [T, N_obj] and boxes [T, N_obj, 6]."""
+    if not 0 <= tau < tau_f < len(assignment):
+        raise ValueError(f"need 0 <= tau < tau_f < {len(assignment)}; got tau={tau}, tau_f={tau_f}")
+    return Query(home, habit, target, tau, tau_f, np.asarray(boxes[tau], dtype=np.float64),
+                 np.asarray(assignment[tau]), np.asarray(assignment[: tau + 1]))
+
+
+class Method(ABC):
+    """A method draws K object-centre samples [K, 3] for a query; ObjNav ranks goals from them.
+
+    Point predictors (`is_point = True`) repeat one point; receptacle-level methods override `goals`.
+    """
+
+    name = "method"
+    is_point = False
+
+    @abstractmethod
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        """K predicted centres (x, y, z) of the queried object at tau_f."""
+
+    def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
+        """K samples for each of several queries (FlowMaps batches those that share a scene)."""
+        return [self.sample(query, k, rng) for query in queries]
+
+    def goals(self, query: Query, agent_xy: np.ndarray, rng: np.random.Generator, n: int = 25) -> Prediction:
+        """Ranked goals from DBSCAN clusters of n samples (the paper's ObjNav protocol)."""
+        centres = self.sample(query, n, rng)
+        boxes = np.concatenate([centres, np.tile(np.asarray(query.target_size), (len(centres), 1))], axis=1)
+        return Prediction(centres, rank_goals(boxes, agent_xy))
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """What a method answers an ObjNav episode with: ranked goals, and the samples behind them if any."""
+
+    samples: np.ndarray | None  # [N, 3]
+    goals: list[Goal]
+
+
+class OnlineMethod(ABC):
+    """Asked for one goal at a time from where the agent stands, given the receptacles visited so far."""
+
+    name = "online"
+
+    @abstractmethod
+    def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:
+        """The next receptacle to visit; `distance_to(point)` is the geodesic distance from the agent."""
+
+
+def uniform_on_surface(surface, size, rng: np.random.Generator) -> np.ndarray:
+    """A centre drawn uniformly among those that keep the object's footprint on the surface."""
+    from sim.placement import footprint_on
+
+    w, d = footprint_on(size, surface)
+    x0, y0, x1, y1, z = surface
+    return np.array([rng.uniform(x0 + w / 2, max(x0 + w / 2, x1 - w / 2)),
+                     rng.uniform(y0 + d / 2, max(y0 + d / 2, y1 - d / 2)), z + size[2] / 2])
+
+
+def receptacle_point(home: HomeSpec, index: int, size) -> np.ndarray:
+    """Where an object of `size` would stand at the middle of a receptacle's top surface."""
+    x0, y0, x1, y1, z = home.receptacles[index].surface
+    return np.array([(x0 + x1) / 2, (y0 + y1) / 2, z + size[2] / 2])
+
+
+def receptacle_goals(home: HomeSpec, receptacles, probabilities, size, limit: int = 10) -> list[Goal]:
+    """Goals at receptacles ranked by probability (ties by index), at most `limit`."""
+    order = sorted(range(len(receptacles)), key=lambda k: (-probabilities[k], receptacles[k]))
+    return [Goal(receptacle_point(home, int(receptacles[k]), size), float(probabilities[k]), int(receptacles[k]))
+            for k in order[:limit] if probabilities[k] > 0]

@@ -1,0 +1,92 @@
+"""Navigation baselines that rank receptacles: random, last seen, and the online OSG / CEG planners
+with the class co-occurrence prior (SP), as the FlowMaps appendix defines them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eval.methods.base import Method, OnlineMethod, Prediction, Query, receptacle_goals, receptacle_point
+from eval.methods.priors import FreqPrior
+from flowmaps.predict import Goal
+from sim.homespec import fits_on_surface
+
+MAX_RECEPTACLES = 10
+MIN_DISTANCE = 0.25  # m, the CEG guard against dividing by a vanishing distance
+OSG_ALPHA = 0.5
+
+
+def _candidates(query: Query) -> np.ndarray:
+    """Receptacles the target fits on (what any searcher would consider)."""
+    return np.array([r.index for r in query.home.receptacles if fits_on_surface(query.target_size, r.surface)])
+
+
+class RandomOrder(Method):
+    """Receptacles in a uniformly random order."""
+
+    name = "random"
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        picks = rng.choice(_candidates(query), size=k)
+        return np.array([receptacle_point(query.home, int(r), query.target_size) for r in picks])
+
+    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+        order = rng.permutation(_candidates(query))
+        weights = np.linspace(1.0, 0.5, len(order))  # rank only; the values carry no probability
+        return Prediction(None, receptacle_goals(query.home, order, weights, query.target_size))
+
+
+class LastSeen(Method):
+    """Where the object was last seen (at tau), then its earlier places by recency, then FreqPrior."""
+
+    name = "last_seen"
+
+    def __init__(self, prior: FreqPrior):
+        self.prior = prior
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        return np.tile(query.object_boxes[query.target, :3], (k, 1))
+
+    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+        history = query.history_assignment[:, query.target]
+        order: list[int] = []
+        for receptacle in history[::-1]:
+            if int(receptacle) not in order:
+                order.append(int(receptacle))
+        receptacles, p = self.prior.receptacle_probabilities(query)
+        order += [int(r) for r in receptacles[np.argsort(-p, kind="stable")] if p[r] > 0 and int(r) not in order]
+        goals = [Goal(receptacle_point(query.home, r, query.target_size), None, r) for r in order]
+        goals[0] = Goal(query.object_boxes[query.target, :3].copy(), None, order[0])  # the exact last sighting
+        return Prediction(None, goals[:MAX_RECEPTACLES])
+
+
+class ScoredSearch(OnlineMethod):
+    """OSG / CEG with the SP prior: re-score the unvisited receptacles from the agent's position
+    after every failed visit; visited ones get p = 0 and the rest is renormalised."""
+
+    def __init__(self, prior: FreqPrior, kind: str):
+        if kind not in ("osg", "ceg"):
+            raise ValueError(f"unknown scored search {kind!r}; use 'osg' or 'ceg'")
+        self.prior, self.kind = prior, kind
+        self.name = f"{kind}_sp"
+
+    def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:
+        if len(visited) >= MAX_RECEPTACLES:
+            return None
+        receptacles, p = self.prior.receptacle_probabilities(query)
+        p = p.copy()
+        p[visited] = 0.0
+        if p.sum() <= 0:
+            return None
+        p /= p.sum()
+        best, best_score = None, -np.inf
+        for r in receptacles[p > 0]:
+            point = receptacle_point(query.home, int(r), query.target_size)
+            d = distance_to(point)
+            if not np.isfinite(d):
+                continue
+            score = p[r] / max(d, MIN_DISTANCE) if self.kind == "ceg" else OSG_ALPHA / max(d, MIN_DISTANCE) + (1 - OSG_ALPHA) * p[r]
+            if score > best_score:
+                best, best_score = int(r), score
+        if best is None:
+            return None
+        return Goal(receptacle_point(query.home, best, query.target_size), float(p[best]), best)

@@ -1,0 +1,78 @@
+"""FlowMaps (samples from the trained flow) and MeanFlowMaps (their centroid, a point predictor)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from eval.methods.base import Method, Query
+from flowmaps.predict import FlowMapsPredictor
+from flowmaps.tokens import scene_from_arrays
+from sim import catalog
+
+
+def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
+    """The flow checkpoint of a habit under the first root that has one: shipped
+    (`<root>/habit<h>/<config>`) or a training run (`<root>/habit<h>/<config>/flow/last`)."""
+    roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
+    candidates = [p for root in roots for p in (Path(root) / f"habit{habit}" / config,
+                                                Path(root) / f"habit{habit}" / config / "flow" / "last")]
+    for path in candidates:
+        if (path / "checkpoint.json").is_file():
+            return path
+    raise FileNotFoundError(f"no FlowMaps checkpoint for habit {habit} (looked in "
+                            f"{', '.join(map(str, candidates))}); train one with `python -m flowmaps.train_vae "
+                            f"--habit {habit}` then `python -m flowmaps.train --habit {habit}`")
+
+
+class FlowMaps(Method):
+    name = "flowmaps"
+
+    def __init__(self, checkpoint: Path):
+        self.predictor = FlowMapsPredictor.from_checkpoint(checkpoint)
+        self._scene_key, self._scene = None, None
+
+    def scene(self, query: Query):
+        """Scene tokens at tau, built once per (home, tau) and reused across queries."""
+        key = (query.home.seed, query.tau, query.object_boxes.tobytes())
+        if key != self._scene_key:
+            home = query.home
+            self._scene = scene_from_arrays(
+                home.receptacle_boxes(), [catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles],
+                query.object_boxes, [catalog.OBJECT_ID[o.cls] for o in home.objects], query.tau)
+            self._scene_key = key
+        return self._scene
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        return self.sample_many([query], k, rng)[0]
+
+    def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
+        """Queries that share a scene (home, tau) go through the network together: one map encoding."""
+        generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        out: list[np.ndarray | None] = [None] * len(queries)
+        groups: dict[tuple, list[int]] = {}
+        for i, query in enumerate(queries):
+            groups.setdefault((query.home.seed, query.tau, query.object_boxes.tobytes()), []).append(i)
+        for members in groups.values():
+            scene = self.scene(queries[members[0]])
+            classes = torch.tensor([catalog.OBJECT_ID[queries[i].target_class] for i in members])
+            tau_f = torch.tensor([queries[i].tau_f for i in members])
+            boxes = self.predictor.sample_boxes(scene, classes, tau_f, k, generator)
+            for row, i in enumerate(members):
+                out[i] = boxes[row, :, :3].double().numpy()
+        return out
+
+
+class MeanFlowMaps(Method):
+    """The centroid of 50 FlowMaps samples, repeated: what a unimodal regressor would answer."""
+
+    name = "mean_flowmaps"
+    is_point = True
+
+    def __init__(self, flowmaps: FlowMaps, n_samples: int = 50):
+        self.flowmaps, self.n_samples = flowmaps, n_samples
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        return np.tile(self.flowmaps.sample(query, self.n_samples, rng).mean(axis=0), (k, 1))

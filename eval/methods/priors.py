@@ -1,0 +1,84 @@
+"""Receptacle-level priors: FreqPrior (class co-occurrence table) and the exact OraclePosterior."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from eval.methods.base import Method, Prediction, Query, receptacle_goals, uniform_on_surface
+from sim import catalog
+from sim.dataset import load_freq_prior
+from sim.habits import posterior
+from sim.homespec import fits_on_surface
+from sim.placement import sample_on_receptacle
+
+
+class FreqPrior(Method):
+    """P(r | l_q) from the train split, restricted to the classes in the scene; an instance uniformly."""
+
+    name = "freqprior"
+
+    def __init__(self, data: Path, habit: int):
+        self.table = load_freq_prior(data, habit)
+
+    def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
+        classes = np.array([catalog.RECEPTACLE_ID[r.cls] for r in query.home.receptacles])
+        p_class = self.table[catalog.OBJECT_ID[query.target_class]][classes]
+        if p_class.sum() == 0:  # a class never seen in training: fall back to the catalog's weights
+            p_class = np.array([catalog.compatibility(query.target_class, r.cls) for r in query.home.receptacles])
+        counts = np.bincount(classes, minlength=len(catalog.RECEPTACLE_CLASSES))[classes]
+        p = p_class / counts  # the class's mass spread evenly over its instances
+        p = p * [fits_on_surface(query.target_size, r.surface) for r in query.home.receptacles]
+        return np.arange(len(classes)), p / p.sum()
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        receptacles, p = self.receptacle_probabilities(query)
+        picks = rng.choice(receptacles, size=k, p=p)
+        return np.array([uniform_on_surface(query.home.receptacles[r].surface, query.target_size, rng) for r in picks])
+
+    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+        receptacles, p = self.receptacle_probabilities(query)
+        return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
+
+
+class OraclePosterior(Method):
+    """The exact habit posterior over receptacles, then the real placement field: the upper bound."""
+
+    name = "oracle_posterior"
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
+        picks = rng.choice(receptacles, size=k, p=p)
+        return np.array([sample_on_receptacle(query.home, int(r), query.target_size, rng)[:3] for r in picks])
+
+    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+        receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
+        return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
+
+
+class EmpiricalMean(Method):
+    """Oracle point predictor: the mean of the OraclePosterior, sum_r p(r) * E[position on r].
+
+    E[position on r] is the mean of `n_field` draws from r's placement field (fixed seed, cached).
+    """
+
+    name = "empirical_mean"
+    is_point = True
+
+    def __init__(self, n_field: int = 64):
+        self.n_field = n_field
+        self._field_means: dict[tuple[int, int, str], np.ndarray] = {}
+
+    def field_mean(self, query: Query, receptacle: int) -> np.ndarray:
+        key = (query.home.seed, receptacle, query.target_class)
+        if key not in self._field_means:
+            rng = np.random.default_rng([query.home.seed, receptacle])
+            draws = [sample_on_receptacle(query.home, receptacle, query.target_size, rng)[:3] for _ in range(self.n_field)]
+            self._field_means[key] = np.mean(draws, axis=0)
+        return self._field_means[key]
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
+        mean = sum(w * self.field_mean(query, int(r)) for r, w in zip(receptacles, p) if w > 0)
+        return np.tile(mean, (k, 1))

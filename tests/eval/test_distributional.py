@@ -1,0 +1,44 @@
+import json
+
+import pytest
+
+from eval import distributional
+from eval_fixtures import tiny_data
+
+
+@pytest.fixture(scope="module")
+def data_root(tmp_path_factory):
+    return tiny_data(tmp_path_factory.mktemp("data"))
+
+
+def test_protocol_pairs():
+    pairs = distributional.query_pairs(672)
+    assert len(pairs) == 30 and len(set(pairs)) == 30
+    assert all(0 <= tau < tau_f <= 671 for tau, tau_f in pairs)
+    assert pairs[0][0] == 0
+
+
+def test_table_rows_and_determinism(data_root, tmp_path):
+    args = ["--habit", "1", "--methods", "freqprior,oracle_posterior,empirical_mean", "--data", str(data_root)]
+    assert distributional.main(args + ["--out", str(tmp_path / "a")]) == 0
+    assert distributional.main(args + ["--out", str(tmp_path / "b")]) == 0
+    a = json.loads((tmp_path / "a" / "summary.json").read_text())["methods"]
+    b = json.loads((tmp_path / "b" / "summary.json").read_text())["methods"]
+    assert a == b
+    assert a["oracle_posterior"]["Density"] > 0 and "Density" not in a["empirical_mean"]
+    assert a["oracle_posterior"]["minFDE"] <= a["empirical_mean"]["minFDE"]
+    table = (tmp_path / "a" / "table.md").read_text()
+    assert "| empirical_mean |" in table and "| minFDE |" in table
+    rows = (tmp_path / "a" / "rows.jsonl").read_text().splitlines()
+    assert len(rows) == 3 * len({json.loads(r)["object"] for r in rows})
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--habit", "5"], "unknown habit '5'"),
+    (["--methods", "homer"], "unknown method 'homer'"),
+    (["--methods", "flowmaps"], "no FlowMaps checkpoint"),
+])
+def test_bad_input(data_root, tmp_path, capsys, args, message):
+    base = ["--data", str(data_root), "--checkpoints", str(tmp_path), "--out", str(tmp_path / "o")]
+    assert distributional.main(base + args) == 2
+    assert message in capsys.readouterr().err

@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+
+from eval.methods import build_method, query_at
+from eval.methods.baselines import LastSeen, RandomOrder, ScoredSearch
+from eval.methods.priors import EmpiricalMean, FreqPrior, OraclePosterior
+from eval_fixtures import tiny_data
+from sim.dataset import home_path, load_home
+from sim.habits import posterior
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tiny_data(tmp_path_factory.mktemp("data"))
+    record = load_home(home_path(root, 1, "val", 1_000_000))
+    query = query_at(record.home, 1, record.assignment, record.boxes, 0, 100, 400)
+    return root, record, query
+
+
+def test_samples_lie_on_compatible_surfaces(setup):
+    root, record, query = setup
+    home = record.home
+    for method in (FreqPrior(root, 1), OraclePosterior(), RandomOrder()):
+        samples = method.sample(query, 40, np.random.default_rng(0))
+        assert samples.shape == (40, 3)
+        for point in samples:
+            on = [r for r in home.receptacles
+                  if r.surface[0] - 1e-6 <= point[0] <= r.surface[2] + 1e-6 and r.surface[1] - 1e-6 <= point[1] <= r.surface[3] + 1e-6
+                  and abs(point[2] - query.target_size[2] / 2 - r.surface[4]) < 1e-3]
+            assert on, (method.name, point)
+
+
+def test_oracle_goals_follow_the_posterior(setup):
+    _, record, query = setup
+    receptacles, p = posterior(record.home, 1, query.target_class, query.assignment, query.tau, query.tau_f)
+    goals = OraclePosterior().goals(query, np.zeros(2), np.random.default_rng(0)).goals
+    assert goals[0].receptacle == receptacles[np.argmax(p)]
+    assert [g.mass for g in goals] == sorted([g.mass for g in goals], reverse=True)
+
+
+def test_freqprior_probabilities_and_point_predictors(setup):
+    root, _, query = setup
+    receptacles, p = FreqPrior(root, 1).receptacle_probabilities(query)
+    assert p.sum() == pytest.approx(1.0) and (p >= 0).all()
+    point = EmpiricalMean().sample(query, 5, np.random.default_rng(0))
+    assert point.shape == (5, 3) and np.allclose(point, point[0])
+
+
+def test_last_seen_starts_where_the_object_was(setup):
+    root, _, query = setup
+    goals = LastSeen(FreqPrior(root, 1)).goals(query, np.zeros(2), np.random.default_rng(0)).goals
+    assert np.allclose(goals[0].point, query.object_boxes[query.target, :3])
+    assert goals[0].receptacle == query.assignment[query.target]
+    assert len({g.receptacle for g in goals}) == len(goals) <= 10
+
+
+def test_scored_search_rules(setup):
+    root, record, query = setup
+    prior = FreqPrior(root, 1)
+    receptacles, p = prior.receptacle_probabilities(query)
+    ceg, osg = ScoredSearch(prior, "ceg"), ScoredSearch(prior, "osg")
+    # Equal distances: CEG takes the most probable receptacle, and never one already visited.
+    assert ceg.next_goal(query, [], lambda point: 2.0).receptacle == receptacles[np.argmax(p)]
+    visited = []
+    while (goal := ceg.next_goal(query, visited, lambda point: 2.0)) is not None:
+        assert goal.receptacle not in visited
+        visited.append(goal.receptacle)
+    assert len(visited) == min(10, int((p > 0).sum()))
+    # One unlikely receptacle right next to the agent: OSG's distance term wins.
+    unlikely = int(receptacles[p > 0][np.argmin(p[p > 0])])
+    here = record.home.receptacles[unlikely].surface
+
+    def distance(point):
+        return 0.25 if here[0] <= point[0] <= here[2] and here[1] <= point[1] <= here[3] else 50.0
+
+    assert osg.next_goal(query, [], distance).receptacle == unlikely
+    with pytest.raises(ValueError, match="unknown scored search"):
+        ScoredSearch(prior, "bfs")
+
+
+def test_unknown_method_and_missing_checkpoint(setup, tmp_path):
+    root, _, _ = setup
+    with pytest.raises(ValueError, match="unknown method 'homer'"):
+        build_method("homer", 1, root, tmp_path)
+    with pytest.raises(FileNotFoundError, match="python -m flowmaps.train_vae --habit 1"):
+        build_method("flowmaps", 1, root, tmp_path)
