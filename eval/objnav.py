@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from eval import metrics
-from sim.dataset import HABIT_IDS, home_path, load_home, load_minival
+from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
 
 OBJNAV_METHODS = ("flowmaps", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
 TARGETS_PER_HOME = 5
@@ -63,7 +63,7 @@ def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None
     from robots.planner import OccupancyGrid
 
     specs = []
-    for home_seed in load_minival(data, habit):
+    for home_seed in ensure_minival(data, habit):
         record = load_home(home_path(data, habit, "val", home_seed))
         rng = np.random.default_rng([seed, habit, home_seed])
         grid = OccupancyGrid.from_home(record.home)

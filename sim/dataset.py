@@ -167,6 +167,17 @@ def load_minival(root: Path, habit: int) -> list[int]:
     return json.loads(path.read_text())["seeds"]
 
 
+def ensure_minival(root: Path, habit: int) -> list[int]:
+    """The minival seeds of a habit, generating those homes (about a second each) when the data set is
+    not there: evaluation runs on a fresh clone without the full data set."""
+    if not (Path(root) / f"habit{habit}" / "minival.json").is_file():
+        seeds = split_seeds("val", MINIVAL_SIZE)
+        for seed in tqdm(seeds, desc=f"habit {habit} minival homes", unit="home"):
+            write_home(root, habit, "val", seed)
+        (Path(root) / f"habit{habit}" / "minival.json").write_text(json.dumps({"habit": habit, "seeds": seeds}) + "\n")
+    return load_minival(root, habit)
+
+
 def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1) -> None:
     """Generate (or complete) a habit's data set, then its minival list and FreqPrior table."""
     jobs = [(root, habit, split, seed) for split, n in (("train", n_train), ("val", n_val))

@@ -70,5 +70,5 @@ def test_bad_input_is_one_line(data_root, tmp_path, capsys, args, message):
 
 
 def test_missing_data_is_one_line(tmp_path, capsys):
-    assert objnav.main(["--habit", "2", "--method", "random", "--data", str(tmp_path)]) == 2
+    assert objnav.main(["--habit", "2", "--method", "freqprior", "--data", str(tmp_path)]) == 2
     assert "python -m sim.dataset --habit 2" in capsys.readouterr().err

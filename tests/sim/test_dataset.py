@@ -81,3 +81,14 @@ def test_corrupt_or_truncated_file_is_named(data_root, tmp_path, capsys):
     assert main(["--habit", "2", "--train", "1", "--val", "1", "--out", str(tmp_path)]) == 2
     last = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar
     assert last.startswith("error: ") and "0000000.npz: corrupt or truncated" in last
+
+
+def test_ensure_minival_generates_only_what_is_missing(data_root, tmp_path, monkeypatch):
+    import sim.dataset as dataset
+
+    assert dataset.ensure_minival(data_root, 2) == [1_000_000, 1_000_001]  # present: untouched
+    monkeypatch.setattr(dataset, "MINIVAL_SIZE", 2)
+    seeds = dataset.ensure_minival(tmp_path, 2)
+    assert seeds == [1_000_000, 1_000_001]
+    for a, b in zip(split_files(tmp_path, 2, "val"), split_files(data_root, 2, "val")):
+        assert a.read_bytes() == b.read_bytes()

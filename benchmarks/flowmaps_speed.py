@@ -1,0 +1,91 @@
+"""FlowMaps speed on this machine: training samples/s (VAE and flow step: forward + backward + AdamW,
+OT coupling and frozen-VAE encode included) for the `cpu` and `paper` configurations on real data
+batches, and inference latency (one query x 25 samples; all objects of a scene x 25 samples).
+
+    python benchmarks/flowmaps_speed.py [--data data] [--threads 2]
+
+Writes benchmarks/results/flowmaps_speed.json. Timings are the fastest of several steps (the
+machine may be shared; the minimum is the cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from flowmaps.configs import CONFIGS
+from flowmaps.data import batches, scene_of
+from flowmaps.network import FlowMapsNetwork
+from flowmaps.predict import FlowMapsPredictor
+from flowmaps.train import flow_matching_loss, make_optimizer
+from flowmaps.vae import VAE, LatentStatistics, vae_loss
+from sim.dataset import stream_samples
+
+
+def fastest(step, repeats: int) -> float:
+    step()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        step()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "flowmaps_speed.json")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    generator = torch.Generator().manual_seed(0)
+    results = {"command": "python benchmarks/flowmaps_speed.py", "date": time.strftime("%Y-%m-%d"),
+               "threads": args.threads, "configs": {}}
+    sample = next(stream_samples(args.data, 1, "val", np.random.default_rng(0)))
+    scene = scene_of(sample)
+    n_objects = len(sample.object_classes)
+    for name in ("cpu", "paper"):
+        config = CONFIGS[name]()
+        vae = VAE(config.vae, config.latent_dim)
+        network = FlowMapsNetwork(config.network, config.latent_dim)
+        statistics = LatentStatistics(torch.zeros(config.latent_dim), torch.ones(config.latent_dim))
+        entry = {}
+        for label, size, model, loss_of, schedule in (
+                ("vae", config.vae_training.batch_size, vae,
+                 lambda b: vae_loss(vae, b.target_boxes, b.query_class, 0, generator).total, config.vae_training),
+                ("flow", config.flow_training.batch_size, network,
+                 lambda b: flow_matching_loss(network, vae.eval(), statistics, b, generator), config.flow_training)):
+            batch = next(batches(args.data, 1, "train", size, np.random.default_rng(1)))
+            optimizer = make_optimizer(model, schedule)
+            model.train()
+
+            def step():
+                loss = loss_of(batch)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+
+            seconds = fastest(step, 3 if name == "paper" else 6)
+            entry[f"{label}_train"] = {"batch": size, "s_per_step": round(seconds, 3), "samples_per_s": round(size / seconds)}
+        predictor = FlowMapsPredictor(network.eval(), vae.eval(), statistics)
+        for queries in (1, n_objects):
+            classes = torch.tensor(sample.object_classes[:queries].astype(np.int64))
+            tau_f = torch.full((queries,), sample.tau_f)
+            seconds = fastest(lambda: predictor.sample_boxes(scene, classes, tau_f, 25, generator), 10)
+            entry[f"latency_{'one_query' if queries == 1 else 'all_objects'}"] = {
+                "queries": queries, "samples": 25, "ms": round(1000 * seconds, 1)}
+        entry["parameters_M"] = round(sum(p.numel() for p in network.parameters()) / 1e6, 2)
+        results["configs"][name] = entry
+        print(name, json.dumps(entry), flush=True)
+    args.out.write_text(json.dumps(results, indent=1) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
