@@ -39,11 +39,16 @@ class Checkpoint:
 def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict[str, nn.Module], step: int,
                     latent_statistics: LatentStatistics | None = None,
                     optimizer: torch.optim.Optimizer | None = None,
-                    generator: torch.Generator | None = None) -> Path:
-    """Write the checkpoint into `directory` (created if needed); returns the directory."""
+                    generator: torch.Generator | None = None, dtype: torch.dtype | None = None,
+                    info: dict | None = None) -> Path:
+    """Write the checkpoint into `directory` (created if needed); returns the directory.
+
+    `dtype` stores the module weights in another precision (float16 halves a shipped checkpoint;
+    loading casts back); `info` is free-form provenance kept in checkpoint.json.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    tensors = {f"{name}.{key}": value.detach().cpu().clone().contiguous()
+    tensors = {f"{name}.{key}": value.detach().cpu().clone().to(dtype or value.dtype).contiguous()
                for name, module in modules.items() for key, value in module.state_dict().items()}
     if latent_statistics is not None:
         tensors["latent_statistics.mean"] = latent_statistics.mean.detach().cpu().contiguous()
@@ -59,7 +64,7 @@ def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict
         training_state["generator"] = generator.get_state()
     metadata = {"format_version": FORMAT_VERSION, "config": config.to_dict(), "step": step,
                 "modules": sorted(modules), "latent_statistics": latent_statistics is not None,
-                "optimizer_param_groups": optimizer_groups}
+                "optimizer_param_groups": optimizer_groups, "info": info or {}}
     # Tensors are cloned because one module may be saved under two names (network and ema).
     # Write the tensors before the metadata, so a checkpoint.json always describes complete files.
     save_file(tensors, directory / MODEL_FILE)

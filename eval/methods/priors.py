@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +20,15 @@ class FreqPrior(Method):
 
     name = "freqprior"
 
-    def __init__(self, data: Path, habit: int):
-        self.table = load_freq_prior(data, habit)
+    def __init__(self, data: Path, habit: int, shipped: Path = Path("checkpoints")):
+        """The table from the data set, else the copy shipped beside the checkpoints."""
+        shipped_table = Path(shipped) / f"habit{habit}" / "freq_prior.json"
+        try:
+            self.table = load_freq_prior(data, habit)
+        except FileNotFoundError:
+            if not shipped_table.is_file():
+                raise
+            self.table = np.array(json.loads(shipped_table.read_text())["table"])
 
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
         classes = np.array([catalog.RECEPTACLE_ID[r.cls] for r in query.home.receptacles])

@@ -1,8 +1,11 @@
+import json
+
 import numpy as np
 import pytest
 import torch
 
 import flowmaps.data
+from flowmaps import export
 from flowmaps import train as train_module
 from flowmaps import train_vae
 from flowmaps.data import collate
@@ -32,13 +35,22 @@ def test_collate_keeps_the_sample(data_root):
 
 def test_training_entry_points_end_to_end(data_root, tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(flowmaps.data.CONFIGS, "cpu", tiny_config)
+    monkeypatch.setitem(flowmaps.data.CONFIGS, "tiny", tiny_config)
     common = ["--habit", "1", "--data", str(data_root), "--out", str(tmp_path), "--threads", "1"]
     assert train_module.main(common) == 2  # no VAE yet: a one-line error that says what to run
     assert "python -m flowmaps.train_vae --habit 1" in capsys.readouterr().err
     assert train_vae.main(common) == 0
     assert train_module.main(common) == 0
-    flow = tmp_path / "habit1" / "tiny" / "flow" / "last"
-    predictor = FlowMapsPredictor.from_checkpoint(flow)
+    assert export.main(["--habit", "1", "--config", "tiny", "--runs", str(tmp_path), "--data", str(data_root),
+                        "--out", str(tmp_path / "shipped")]) == 0
+    shipped = tmp_path / "shipped" / "habit1" / "tiny"
+    info = json.loads((shipped / "checkpoint.json").read_text())["info"]
+    assert info["training_steps"] == {"vae": 20, "flow": 20} and info["dataset"]["train_homes"] == 3
+    assert set(info["validation"]) == {"vae", "network"} and (tmp_path / "shipped" / "habit1" / "freq_prior.json").is_file()
+    trained = FlowMapsPredictor.from_checkpoint(tmp_path / "habit1" / "tiny" / "flow" / "last")
+    predictor = FlowMapsPredictor.from_checkpoint(shipped)
+    for a, b in zip(trained.network.parameters(), predictor.network.parameters()):
+        assert torch.allclose(a, b, atol=1e-3 * (1 + float(a.abs().max())))
     sample = next(stream_samples(data_root, 1, "val", np.random.default_rng(3)))
     boxes = predictor.sample_boxes(flowmaps.data.scene_of(sample), torch.tensor([int(sample.object_classes[0])]),
                                    torch.tensor([sample.tau_f]), 8, torch.Generator().manual_seed(0))

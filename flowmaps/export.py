@@ -1,0 +1,80 @@
+"""Export a trained habit for shipping: the EMA network and the VAE in float16, the latent
+statistics, and provenance (data set, training steps, code version, validation losses).
+
+    python -m flowmaps.export --habit 1 [--config cpu] [--runs runs] [--data data] [--out checkpoints]
+
+Writes <out>/habit<h>/<config>/ (a checkpoint `FlowMapsPredictor.from_checkpoint` loads) and
+<out>/habit<h>/freq_prior.json (the FreqPrior table of the same train split).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config, save_checkpoint
+from flowmaps.network import FlowMapsNetwork
+from flowmaps.train import CHECKPOINT_DIR
+from flowmaps.vae import VAE
+from sim.dataset import split_files
+
+
+def _last_validation(metrics_file: Path) -> dict:
+    """The last logged validation loss of each model in a run's metrics.jsonl."""
+    last = {}
+    for line in metrics_file.read_text().splitlines():
+        record = json.loads(line)
+        if "validation_loss" in record:
+            last[record["model"]] = {"step": record["step"], "validation_loss": record["validation_loss"]}
+    return last
+
+
+def export(habit: int, config_name: str, runs: Path, data: Path, out: Path) -> Path:
+    run = Path(runs) / f"habit{habit}" / config_name
+    source = run / "flow" / CHECKPOINT_DIR
+    config = read_checkpoint_config(source)
+    network, vae = FlowMapsNetwork(config.network, config.latent_dim), VAE(config.vae, config.latent_dim)
+    checkpoint = load_checkpoint(source, {"ema": network, "vae": vae})
+    vae_steps = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": VAE(config.vae, config.latent_dim)}).step
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
+    info = {
+        "habit": habit, "exported": time.strftime("%Y-%m-%d"), "code_version": commit,
+        "dataset": {"train_homes": len(split_files(data, habit, "train")), "val_homes": len(split_files(data, habit, "val")),
+                    "train_seeds": "0..n-1", "val_seeds": "1000000 + 0..m-1", "trajectory_seed": "(habit, home seed)"},
+        "training_steps": {"vae": vae_steps, "flow": checkpoint.step}, "training_seed": 0,
+        "validation": {**_last_validation(run / "vae" / "metrics.jsonl"), **_last_validation(run / "flow" / "metrics.jsonl")},
+    }
+    target = Path(out) / f"habit{habit}" / config_name
+    save_checkpoint(target, config, {"ema": network, "vae": vae}, checkpoint.step, checkpoint.latent_statistics,
+                    dtype=torch.float16, info=info)
+    shutil.copyfile(Path(data) / f"habit{habit}" / "freq_prior.json", Path(out) / f"habit{habit}" / "freq_prior.json")
+    return target
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m flowmaps.export", description=__doc__.split("\n")[0])
+    parser.add_argument("--habit", type=int, required=True, choices=(1, 2, 3))
+    parser.add_argument("--config", default="cpu")
+    parser.add_argument("--runs", type=Path, default=Path("runs"))
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--out", type=Path, default=Path("checkpoints"))
+    args = parser.parse_args(argv)
+    try:
+        target = export(args.habit, args.config, args.runs, args.data, args.out)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    size = sum(f.stat().st_size for f in target.iterdir()) / 1e6
+    print(f"exported {target} ({size:.1f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
