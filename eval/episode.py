@@ -111,7 +111,9 @@ class EpisodeRunner:
 
         if logger is not None:
             logger.metadata({"method": method.name, **asdict(spec), "target_class": query.target_class,
-                             "shortest_path_m": shortest, "budget": budget})
+                             "shortest_path_m": shortest, "budget": budget,
+                             "target_box_tau": record.boxes[spec.tau, spec.target].tolist(),
+                             "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist()})
             logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
         online = isinstance(method, OnlineMethod)
         prediction = None if online else method.goals(query, np.array(spec.start[:2]), rng)
@@ -141,6 +143,8 @@ class EpisodeRunner:
             logged_goals.append([*map(float, goal.point), float(goal.mass) if goal.mass is not None else None])
             pose = self._view(goal.point)
             robot.set_head_ctrl(data, *DRIVE_POSTURE[1:])
+            if logger is not None:
+                logger.event(steps * TICK_S, "info", f"goal {depth} started")
             navigation = navigate(model, data, robot, grid, pose[:2], max_ticks=budget - steps, until=tick)
             if logger is not None:
                 logger.path(steps * TICK_S, f"planned_{depth}", navigation.planned)
