@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import asdict
@@ -111,9 +112,9 @@ def _run_home(specs) -> list[dict]:
                     result = runner.run(spec, w["method"], rng, logger=logger)
                 result.mcap = str(path)
                 if w["video"]:
-                    from eval.inspect_log import write_camera_video
+                    from eval.episode_video import episode_video
 
-                    write_camera_video(path, Path(w["out"]) / "videos" / f"episode_{spec.index:04d}.mp4")
+                    episode_video(path, Path(w["out"]) / "videos" / f"episode_{spec.index:04d}.mp4")
             else:
                 result = runner.run(spec, w["method"], rng)
             rows.append(result.to_row())
@@ -171,13 +172,15 @@ def main(argv=None) -> int:
     parser.add_argument("--habit", type=int, default=2, help="1, 2 or 3 (default 2)")
     parser.add_argument("--method", default="flowmaps", help=f"one of {', '.join(OBJNAV_METHODS)}")
     parser.add_argument("--episodes", type=int, help="run only the first N episodes of the protocol")
-    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="worker processes (default: 2, or 1 on a single core); results do not depend on it")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where FlowMaps checkpoints are (default: checkpoints/, then runs/)")
     parser.add_argument("--out", type=Path, help="output folder (default outputs/objnav/habit<h>_<method>_<date>)")
-    parser.add_argument("--video", action="store_true", help="also write an mp4 per episode (needs the MCAP log)")
+    parser.add_argument("--video", action="store_true",
+                        help="also write an mp4 per episode: camera view beside the top-down map (from the MCAP log)")
     parser.add_argument("--no-mcap", action="store_true", help="do not write MCAP episode logs")
     parser.add_argument("--image-every", type=int, default=5, help="log a camera image every N ticks")
     parser.add_argument("--resume", action="store_true", help="skip episodes already in --out/episodes.jsonl")

@@ -29,8 +29,10 @@ def test_table_rows_and_determinism(data_root, tmp_path):
     assert a["oracle_posterior"]["minFDE"] <= a["empirical_mean"]["minFDE"]
     table = (tmp_path / "a" / "table.md").read_text()
     assert "| empirical_mean |" in table and "| minFDE |" in table
-    rows = (tmp_path / "a" / "rows.jsonl").read_text().splitlines()
-    assert len(rows) == 3 * len({json.loads(r)["object"] for r in rows})
+    rows = [json.loads(r) for r in (tmp_path / "a" / "rows.jsonl").read_text().splitlines()]
+    per_method = {m: [(r["home"], r["object"]) for r in rows if r["method"] == m] for m in {r["method"] for r in rows}}
+    assert len(per_method) == 3 and len({tuple(v) for v in per_method.values()}) == 1  # same queries for each
+    assert len({home for home, _ in per_method["freqprior"]}) == 2
 
 
 @pytest.mark.parametrize("args, message", [

@@ -224,8 +224,18 @@ def test_inspector_prints_summary_and_writes_video_and_plot(episode, tmp_path):
         assert line in run.stdout
     with av.open(str(video)) as container:
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
-    assert len(frames) == renders and frames[0].shape == (48, 64, 3)
+    assert len(frames) == renders and frames[0].shape[0] == 480 and frames[0].shape[1] > 640  # camera + map
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_inspector_camera_only_video(episode, tmp_path, capsys):
+    path, renders = episode
+    video = tmp_path / "camera.mp4"
+    assert inspect_log.main([str(path), "--video", str(video), "--camera-only"]) == 0
+    assert f"video: {video} ({renders} frames)" in capsys.readouterr().out
+    with av.open(str(video)) as container:
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    assert len(frames) == renders and frames[0].shape == (48, 64, 3)
 
 
 @pytest.mark.parametrize("content", [None, b"not an mcap file at all", "truncated"])

@@ -19,7 +19,7 @@ def data_root(tmp_path_factory):
 def test_protocol_episodes_are_deterministic(data_root):
     a = objnav.episode_specs(data_root, 1, seed=0)
     b = objnav.episode_specs(data_root, 1, seed=0)
-    assert a == b and len(a) == 25  # one minival home here: 5 targets x 5 pairs
+    assert a == b and len(a) == 50  # two minival homes here: 5 targets x 5 pairs each
     assert all(0 <= s.tau < s.tau_f <= 671 for s in a)
     assert objnav.episode_specs(data_root, 1, seed=1) != a
 
@@ -72,3 +72,14 @@ def test_bad_input_is_one_line(data_root, tmp_path, capsys, args, message):
 def test_missing_data_is_one_line(tmp_path, capsys):
     assert objnav.main(["--habit", "2", "--method", "freqprior", "--data", str(tmp_path)]) == 2
     assert "python -m sim.dataset --habit 2" in capsys.readouterr().err
+
+
+def test_results_do_not_depend_on_workers(data_root, tmp_path):
+    def rows(workers):
+        out = tmp_path / f"w{workers}"
+        assert objnav.main(["--habit", "1", "--method", "freqprior", "--episodes", "28", "--no-mcap",
+                            "--workers", str(workers), "--data", str(data_root), "--out", str(out)]) == 0
+        lines = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+        return sorted(({k: v for k, v in r.items() if k != "wall_time_s"} for r in lines), key=lambda r: r["index"])
+
+    assert rows(1) == rows(2)

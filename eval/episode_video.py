@@ -1,0 +1,264 @@
+"""The episode video of the paper's appendix figures, from an episode's MCAP log.
+
+    frames = episode_video("mcap/episode_0007.mcap", "videos/episode_0007.mp4")
+
+One H.264 frame per camera message: the egocentric view on the left, on the right the top-down map with
+the method's samples, its ranked goals numbered by rank, the target box at tau (dashed) and at tau_f
+(solid), the executed trajectory up to the frame's time coloured by attempt (attempt k runs from the
+event "goal k started" to "goal k+1 started") and the robot's current pose.
+
+Matplotlib draws the map once per state of the predictions (once for a one-shot method, once per goal
+for an online planner); every frame then copies that image and draws the trajectory and the robot with
+OpenCV through the map's data-to-pixel transform, so a 1000-tick episode takes seconds.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless backend)
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+
+from eval.inspect_log import (  # noqa: E402
+    CAMERA_TOPIC,
+    GOAL_STYLE,
+    SAMPLE_COLOR,
+    apply_scene_update,
+    camera_rate,
+    decode_camera_frame,
+    draw_goals,
+    draw_samples,
+    draw_scene,
+    draw_target,
+    no_camera_error,
+)
+from eval.mcap_log import BASE, WORLD, LogReadError, read_messages  # noqa: E402
+from eval.video import write_mp4  # noqa: E402
+
+HEIGHT = 480  # both panels, pixels
+_DPI = 100
+_TITLE_PX = 44  # the strip above the map with the title and the key
+_MARGIN_M = 0.3
+_GOAL_STARTED = re.compile(r"goal (\d+) started")
+# Attempt k's colour (RGB): matplotlib's tab10 without its red, which marks the target.
+_ATTEMPT_COLORS = [tuple(int(255 * c) for c in plt.get_cmap("tab10")(i)[:3]) for i in (0, 1, 2, 4, 5, 6, 8, 9, 7)]
+_ROBOT = (20, 20, 20)
+
+
+def attempt_color(attempt: int) -> tuple[int, int, int]:
+    """RGB of attempt `attempt` (1 = the first goal; 0 = before any goal started)."""
+    return (110, 110, 110) if attempt < 1 else _ATTEMPT_COLORS[(attempt - 1) % len(_ATTEMPT_COLORS)]
+
+
+@dataclass
+class EpisodeTrack:
+    """What the video needs from a log, in log-time order."""
+
+    path: Path
+    scene: dict[str, dict] = field(default_factory=dict)  # entity id -> entity (the last /scene state)
+    metadata: dict | None = None
+    # (time, samples state, goals state) after each change of /predictions/samples or /predictions/goals
+    predictions: list[tuple[float, dict, dict]] = field(default_factory=list)
+    poses: list[tuple[float, float, float, float]] = field(default_factory=list)  # (t, x, y, yaw) world -> base
+    goal_starts: list[tuple[float, int]] = field(default_factory=list)  # (t, k) of "goal k started"
+    images: list[tuple[float, bytes]] = field(default_factory=list)  # (t, JPEG)
+
+    @classmethod
+    def read(cls, path: str | Path) -> EpisodeTrack:
+        track = cls(Path(path))
+        samples: dict[str, dict] = {}
+        goals: dict[str, dict] = {}
+        for topic, t, message in read_messages(track.path, ["/scene", "/predictions/samples", "/predictions/goals",
+                                                            "/tf", "/events", CAMERA_TOPIC, "/episode/metadata"]):
+            if topic == CAMERA_TOPIC:
+                track.images.append((t, message["data"]))
+            elif topic == "/tf":
+                for tf in message["transforms"]:
+                    if tf["parent_frame_id"] == WORLD and tf["child_frame_id"] == BASE:
+                        q = tf["rotation"]
+                        track.poses.append((t, tf["translation"]["x"], tf["translation"]["y"],
+                                            2 * math.atan2(q["z"], q["w"])))
+            elif topic == "/events":
+                started = _GOAL_STARTED.fullmatch(message["message"])
+                if started:
+                    track.goal_starts.append((t, int(started.group(1))))
+            elif topic == "/episode/metadata":
+                track.metadata = message
+            elif topic == "/scene":
+                apply_scene_update(track.scene, message)
+            else:
+                apply_scene_update(samples if topic == "/predictions/samples" else goals, message)
+                state = (t, dict(samples), dict(goals))
+                if track.predictions and track.predictions[-1][0] == t:
+                    track.predictions[-1] = state  # samples and goals logged together: one state
+                else:
+                    track.predictions.append(state)
+        if not track.images:
+            raise no_camera_error(track.path)
+        if not track.scene:
+            raise LogReadError(f"{track.path}: no /scene message to draw the map from "
+                               "(log the scene with EpisodeLogger.scene)")
+        return track
+
+    def attempt_at(self, t: float) -> int:
+        """The attempt a pose logged at `t` belongs to: the last goal started strictly before `t` (a goal
+        starts right after the previous attempt's last tick, at that tick's time)."""
+        k = bisect.bisect_left([s for s, _ in self.goal_starts], t)
+        return self.goal_starts[k - 1][1] if k else 0
+
+
+class MapCanvas:
+    """The top-down map as RGB images at a fixed size and a fixed data-to-pixel transform."""
+
+    def __init__(self, track: EpisodeTrack, height: int = HEIGHT):
+        (x0, y0), (x1, y1) = _extent(track.scene)
+        x0, y0, x1, y1 = x0 - _MARGIN_M, y0 - _MARGIN_M, x1 + _MARGIN_M, y1 + _MARGIN_M
+        map_px = height - _TITLE_PX
+        width = int(np.clip(round(map_px * (x1 - x0) / (y1 - y0)), height, 2.0 * height)) // 2 * 2
+        self.fig = plt.figure(figsize=(width / _DPI, height / _DPI), dpi=_DPI)
+        self.ax = self.fig.add_axes((0.0, 0.0, 1.0, map_px / height))
+        self.ax.set_axis_off()
+        draw_scene(self.ax, track.scene)
+        target_handles = draw_target(self.ax, track.scene, track.metadata)
+        self.ax.set_xlim(x0, x1)
+        self.ax.set_ylim(y0, y1)
+        self.ax.set_aspect("equal", adjustable="box")
+        self.fig.text(0.5, 1 - 4 / height, _title(track), ha="center", va="top", fontsize=8)
+        has_samples = any(e["spheres"] for _, samples, _ in track.predictions for e in samples.values())
+        key = [Line2D([], [], marker="o", linestyle="none", color=SAMPLE_COLOR, alpha=0.5, label="samples")] * \
+            has_samples + [Patch(label="goals (rank)", **GOAL_STYLE), *target_handles]
+        self.fig.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, 1 - 18 / height), ncol=len(key),
+                        fontsize=7, frameon=False, handlelength=1.5, columnspacing=1.0)
+        self.fig.canvas.draw()
+        # x_px = a x + b, y_px = c y + d in image rows (down), from matplotlib's display (up) coordinates.
+        (px0, py0), (px1, py1) = self.ax.transData.transform([(0.0, 0.0), (1.0, 1.0)])
+        self.scale = np.array([px1 - px0, py0 - py1])
+        self.offset = np.array([px0, height - py0])
+        self.height, self.width = height, width
+        self.metres_to_px = float(px1 - px0)
+
+    def pixels(self, xy) -> np.ndarray:
+        """World points [N, 2] (metres) as OpenCV pixel coordinates [N, 2] (int32)."""
+        return np.rint(np.asarray(xy, dtype=float) * self.scale + self.offset).astype(np.int32)
+
+    def render(self, samples: dict, goals: dict) -> np.ndarray:
+        """The map with these samples and goals, HxWx3 uint8 RGB."""
+        artists = draw_samples(self.ax, samples, size=3) + draw_goals(self.ax, goals, fontsize=6)
+        self.fig.canvas.draw()
+        image = np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3].copy()
+        for artist in artists:
+            artist.remove()
+        return image
+
+    def close(self) -> None:
+        plt.close(self.fig)
+
+
+def _extent(scene: dict[str, dict]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(min x, min y), (max x, max y) of the floor and walls."""
+    corners = []
+    for name in ("floor", "walls"):
+        for cube in scene.get(name, {}).get("cubes", []):
+            p, s = cube["pose"]["position"], cube["size"]
+            corners += [(p["x"] - s["x"] / 2, p["y"] - s["y"] / 2), (p["x"] + s["x"] / 2, p["y"] + s["y"] / 2)]
+    if not corners:
+        raise LogReadError("the /scene message has no floor or walls to size the map by; "
+                           "log the scene with EpisodeLogger.scene")
+    corners = np.array(corners)
+    return tuple(corners.min(axis=0)), tuple(corners.max(axis=0))
+
+
+def _title(track: EpisodeTrack) -> str:
+    meta = track.metadata or {}
+    parts = [str(meta.get(key)) for key in ("method",) if key in meta]
+    parts += [f"{name} {meta[key]}" for key, name in (("habit", "habit"), ("home_seed", "home"),
+                                                      ("target_class", "target")) if key in meta]
+    if "tau" in meta and "tau_f" in meta:
+        parts.append(rf"$\tau$ {meta['tau']} $\to$ $\tau_f$ {meta['tau_f']}")
+    return "  ·  ".join(parts) or track.path.name
+
+
+def _goal_pixels(canvas: MapCanvas, goals: dict) -> dict[int, tuple[np.ndarray, int]]:
+    """rank -> (pixel centre, pixel radius) of each goal disc."""
+    out = {}
+    for entity in goals.values():
+        rank = {pair["key"]: pair["value"] for pair in entity["metadata"]}.get("rank", "")
+        for sphere in entity["spheres"]:
+            if rank.isdigit():
+                p = sphere["pose"]["position"]
+                out[int(rank)] = (canvas.pixels([(p["x"], p["y"])])[0],
+                                  max(int(sphere["size"]["x"] / 2 * canvas.metres_to_px), 3))
+    return out
+
+
+def _label(image: np.ndarray, text: str, origin: tuple[int, int], color, scale: float = 0.55) -> None:
+    """Text with a dark outline, readable on the camera image and on the map."""
+    cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
+
+
+def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None = None,
+                  height: int = HEIGHT) -> int:
+    """Write the episode video of `mcap_path` to `mp4_path` (H.264, both panels `height` px high), one frame
+    per camera message at `fps` (default: the log's camera rate); returns the frame count."""
+    track = EpisodeTrack.read(mcap_path)
+    fps = camera_rate([t for t, _ in track.images]) if fps is None else fps
+    canvas = MapCanvas(track, height)
+    try:
+        bases: dict[int, tuple[np.ndarray, dict]] = {}  # prediction state -> (map image, goal pixels)
+        pose_times = [t for t, *_ in track.poses]
+        pose_px = canvas.pixels([(x, y) for _, x, y, _ in track.poses]) if track.poses else np.zeros((0, 2), int)
+        runs = []  # (first pose, end pose, attempt) of each attempt's stretch of the trajectory
+        for k, t in enumerate(pose_times):
+            attempt = track.attempt_at(t)
+            if runs and runs[-1][2] == attempt:
+                runs[-1][1] = k + 1
+            else:
+                runs.append([k, k + 1, attempt])
+        prediction_times = [t for t, _, _ in track.predictions]
+        metadata = track.metadata or {}
+        budget = metadata.get("budget")
+
+        def frame(index: int, t: float, jpeg: bytes) -> np.ndarray:
+            state = bisect.bisect_right(prediction_times, t) - 1
+            if state not in bases:
+                samples, goals = track.predictions[state][1:] if state >= 0 else ({}, {})
+                bases[state] = canvas.render(samples, goals), _goal_pixels(canvas, goals)
+            base, goal_px = bases[state]
+            image = base.copy()
+            n = bisect.bisect_right(pose_times, t)  # poses up to this frame
+            for first, end, run_attempt in runs:  # joined to the previous attempt's last point
+                if first < n:
+                    cv2.polylines(image, [pose_px[max(first - 1, 0):min(end, n)]], False, attempt_color(run_attempt),
+                                  2, cv2.LINE_AA)
+            attempt = track.attempt_at(t)
+            if attempt in goal_px:  # ring the goal being visited
+                centre, radius = goal_px[attempt]
+                cv2.circle(image, tuple(map(int, centre)), radius + 4, attempt_color(attempt), 2, cv2.LINE_AA)
+            if n:
+                _, x, y, yaw = track.poses[n - 1]
+                tip = canvas.pixels([(x + 0.45 * math.cos(yaw), y + 0.45 * math.sin(yaw))])[0]
+                cv2.line(image, tuple(map(int, pose_px[n - 1])), tuple(map(int, tip)), _ROBOT, 2, cv2.LINE_AA)
+                cv2.circle(image, tuple(map(int, pose_px[n - 1])), max(int(0.2 * canvas.metres_to_px), 4), _ROBOT,
+                           -1, cv2.LINE_AA)
+            camera = decode_camera_frame(track.path, index, jpeg)
+            camera = cv2.resize(camera, (round(camera.shape[1] * height / camera.shape[0]) // 2 * 2, height),
+                                interpolation=cv2.INTER_LINEAR)
+            text = f"t {t:6.1f} s" + (f"  step {n}/{budget}" if budget else f"  step {n}")
+            _label(camera, text, (10, 24), (255, 255, 255))
+            _label(camera, f"goal {attempt}" if attempt else "start", (10, 50), attempt_color(attempt))
+            return np.hstack([camera, image])
+
+        return write_mp4(mp4_path, (frame(k, t, jpeg) for k, (t, jpeg) in enumerate(track.images)), fps)
+    finally:
+        canvas.close()

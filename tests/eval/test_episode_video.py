@@ -1,0 +1,121 @@
+"""The composed episode video: camera view beside the top-down map, from a synthetic and a real episode log."""
+
+import json
+
+import av
+import numpy as np
+import pytest
+from test_mcap_log import camera_pose, object_boxes
+
+from eval import objnav
+from eval.episode_video import EpisodeTrack, MapCanvas, episode_video
+from eval.mcap_log import EpisodeLogger, LogReadError, read_summary
+from eval_fixtures import tiny_data
+from sim.homes import generate_home
+
+TICK = 0.2
+TICKS = 40
+IMAGE_EVERY = 4
+CAMERA = (48, 64)  # height, width
+STARTS = {0: 1, 15: 2, 28: 3}  # tick -> goal started after it (goal 1 before the first tick)
+
+
+def pose(k: int):
+    return 1.0 + 0.08 * k, 2.0 + 0.04 * k, 0.05 * k
+
+
+def write_episode(path, home, camera: bool = True) -> None:
+    boxes = object_boxes(home)
+    with EpisodeLogger(path, image_every=IMAGE_EVERY) as log:
+        log.metadata({"method": "flowmaps", "habit": 1, "home_seed": home.seed, "target": 1, "tau": 3, "tau_f": 9,
+                      "target_class": home.objects[1].cls, "budget": 1000,
+                      "target_box_tau": (boxes[1] + [1.5, 0.5, 0, 0, 0, 0]).tolist(),
+                      "target_box_tau_f": boxes[1].tolist()})
+        log.scene(home, boxes, 1, t=0.0)
+        goals = [(np.array([3.0, 4.0, 0.8]), 0.6), (np.array([4.0, 2.5, 0.5]), 0.3), (np.array([2.0, 3.0, 0.4]), None)]
+        log.predictions(0.0, np.random.default_rng(0).uniform(1, 6, (40, 3)), goals)
+        log.event(0.0, "info", "goal 1 started")
+        for k in range(1, TICKS + 1):
+            x, y, yaw = pose(k)
+            log.pose(k * TICK, x, y, yaw, camera_pose(x, y, yaw))
+            if camera:
+                log.image(k * TICK, np.full((*CAMERA, 3), 4 * k, np.uint8))
+            if k in STARTS:
+                log.event(k * TICK, "info", f"goal {STARTS[k] - 1} reached")
+                log.event(k * TICK, "info", f"goal {STARTS[k]} started")
+        log.event(TICKS * TICK, "info", "target seen at depth 3")
+        log.outcome({"success": True, "found_depth": 3, "steps": TICKS})
+
+
+@pytest.fixture(scope="module")
+def home():
+    return generate_home(0)
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory, home):
+    path = tmp_path_factory.mktemp("video") / "episode.mcap"
+    write_episode(path, home)
+    return path
+
+
+def decoded(path):
+    with av.open(str(path)) as container:
+        return [frame.to_ndarray(format="rgb24") for frame in container.decode(video=0)]
+
+
+def test_one_frame_per_camera_message_with_both_panels(synthetic, tmp_path):
+    out = tmp_path / "episode.mp4"
+    images = read_summary(synthetic).topics["/camera/image"][1]
+    assert episode_video(synthetic, out) == images == TICKS // IMAGE_EVERY
+    frames = decoded(out)
+    assert len(frames) == images
+    height, width = frames[0].shape[:2]
+    assert height == 480 and height % 2 == 0 and width % 2 == 0
+    camera_width = round(CAMERA[1] * height / CAMERA[0])
+    assert width > camera_width + 200  # the map beside the upscaled camera view
+    # The camera panel shows the logged frame, which brightens tick by tick.
+    assert frames[-1][200:300, 100:500].mean() > frames[0][200:300, 100:500].mean() + 100
+
+
+def test_robot_is_drawn_at_its_logged_pose(synthetic, tmp_path):
+    out = tmp_path / "episode.mp4"
+    episode_video(synthetic, out)
+    track = EpisodeTrack.read(synthetic)
+    canvas = MapCanvas(track)
+    camera_width = decoded(out)[0].shape[1] - canvas.width
+    canvas.close()
+    for frame, (t, _) in zip(decoded(out), track.images):
+        x, y = pose(round(t / TICK))[:2]
+        column, row = canvas.pixels([(x, y)])[0]
+        assert frame[row - 1:row + 2, camera_width + column - 1:camera_width + column + 2].max() < 80  # dark disc
+
+
+def test_attempts_follow_the_goal_started_events(synthetic):
+    track = EpisodeTrack.read(synthetic)
+    attempts = [track.attempt_at(t) for t, *_ in track.poses]
+    # A goal starts after its previous attempt's last tick: tick 15 is still attempt 1, tick 16 is attempt 2.
+    assert attempts == [1] * 15 + [2] * 13 + [3] * 12
+    assert [k for _, k in track.goal_starts] == [1, 2, 3]
+    assert len(track.predictions) == 1 and len(track.predictions[0][2]) == 3  # samples and goals: one state
+
+
+def test_a_log_without_camera_images_names_the_cause(tmp_path, home):
+    path = tmp_path / "blind.mcap"
+    write_episode(path, home, camera=False)
+    with pytest.raises(LogReadError, match="without camera images"):
+        episode_video(path, tmp_path / "blind.mp4")
+    assert not (tmp_path / "blind.mp4").exists()
+
+
+def test_objnav_video_of_a_real_episode(tmp_path):
+    data = tiny_data(tmp_path / "data")
+    out = tmp_path / "run"
+    assert objnav.main(["--habit", "1", "--method", "random", "--episodes", "1", "--workers", "1",
+                        "--data", str(data), "--out", str(out), "--video"]) == 0
+    row = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
+    summary = read_summary(row["mcap"])
+    frames = decoded(out / "videos" / "episode_0000.mp4")
+    assert len(frames) == summary.topics["/camera/image"][1] > 0
+    height, width = frames[0].shape[:2]
+    assert height == 480 and width % 2 == 0 and width > height * 4 / 3 + 200
