@@ -94,6 +94,7 @@ class EpisodeRunner:
         shortest = shortest_to_target(grid, spec.start[:2], target_centre)
         steps, travelled, seen = 0, 0.0, False
         last_xy = np.array(spec.start[:2])
+        executed = [last_xy.copy()]
 
         def tick() -> bool:
             """After every control tick: log, accumulate the path, check visibility."""
@@ -102,6 +103,7 @@ class EpisodeRunner:
             pose = robot.base_pose(data)
             travelled += float(np.linalg.norm(pose[:2] - last_xy))
             last_xy = pose[:2].copy()
+            executed.append(last_xy)
             t = steps * TICK_S
             if logger is not None:
                 logger.pose(t, *pose, camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera]))
@@ -115,6 +117,8 @@ class EpisodeRunner:
                              "target_box_tau": record.boxes[spec.tau, spec.target].tolist(),
                              "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist()})
             logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
+            logger.pose(0.0, *robot.base_pose(data), camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera]))
+            logger.image(0.0, lambda: world.render("rgb"))
         online = isinstance(method, OnlineMethod)
         prediction = None if online else method.goals(query, np.array(spec.start[:2]), rng)
         ranked = [] if prediction is None else prediction.goals[:max_goals]
@@ -166,6 +170,7 @@ class EpisodeRunner:
         result = EpisodeResult(spec, method.name, query.target_class, found_depth, steps, travelled, shortest,
                                failure, goals_visited, time.perf_counter() - started, goals=logged_goals)
         if logger is not None:
+            logger.path(steps * TICK_S, "executed", np.array(executed))
             logger.event(steps * TICK_S, "info" if failure is None else "warning",
                          f"target seen at depth {found_depth}" if failure is None else f"failure: {failure}")
             logger.outcome({k: v for k, v in result.to_row().items() if k not in ("goals",)})
@@ -175,7 +180,12 @@ class EpisodeRunner:
         """The free pose closest to a goal point that sees it (cached: goals repeat across episodes)."""
         key = tuple(np.round(np.asarray(point, dtype=float)[:2], 3))
         if key not in self._views:
-            self._views[key] = self.grid.viewing_pose(point)
+            try:
+                self._views[key] = self.grid.viewing_pose(point)
+            except ValueError:  # a predicted point outside the house: the nearest reachable pose
+                stand = self.grid.nearest_free(np.asarray(point, dtype=float)[:2])
+                yaw = float(np.arctan2(point[1] - stand[1], point[0] - stand[0]))
+                self._views[key] = np.array([stand[0], stand[1], yaw])
         return self._views[key]
 
     def _field_at_view(self, field_: np.ndarray, point) -> float:

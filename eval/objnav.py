@@ -182,7 +182,9 @@ def main(argv=None) -> int:
     parser.add_argument("--video", action="store_true",
                         help="also write an mp4 per episode: camera view beside the top-down map (from the MCAP log)")
     parser.add_argument("--no-mcap", action="store_true", help="do not write MCAP episode logs")
-    parser.add_argument("--image-every", type=int, default=5, help="log a camera image every N ticks")
+    parser.add_argument("--image-every", type=int,
+                        help="log a camera image every N ticks (default 25, or 5 with --video; an RGB render "
+                             "costs ~5 ms on llvmpipe, so dense images dominate the logging overhead)")
     parser.add_argument("--resume", action="store_true", help="skip episodes already in --out/episodes.jsonl")
     args = parser.parse_args(argv)
     if args.habit not in HABIT_IDS:
@@ -201,6 +203,7 @@ def main(argv=None) -> int:
         print("error: --episodes and --workers must be positive", file=sys.stderr)
         return 2
     checkpoints = args.checkpoints or [Path("checkpoints"), Path("runs")]
+    image_every = args.image_every or (5 if args.video else 25)
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{args.method}_{time.strftime('%Y%m%d-%H%M%S')}"
     try:
         build_objnav_method(args.method, args.habit, args.data, checkpoints)  # fail fast: data, checkpoint
@@ -220,7 +223,7 @@ def main(argv=None) -> int:
     for spec in todo:
         by_home.setdefault(spec.home_seed, []).append(spec)
     init = (args.method, args.habit, args.data, checkpoints, out, args.seed, not args.no_mcap, args.video,
-            args.image_every)
+            image_every)
     started = time.perf_counter()
     rows = list(done.values())
     with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=f"{args.method} habit {args.habit}",

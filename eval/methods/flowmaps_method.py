@@ -75,4 +75,7 @@ class MeanFlowMaps(Method):
         self.flowmaps, self.n_samples = flowmaps, n_samples
 
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
-        return np.tile(self.flowmaps.sample(query, self.n_samples, rng).mean(axis=0), (k, 1))
+        return self.sample_many([query], k, rng)[0]
+
+    def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
+        return [np.tile(s.mean(axis=0), (k, 1)) for s in self.flowmaps.sample_many(queries, self.n_samples, rng)]

@@ -83,3 +83,11 @@ def test_results_do_not_depend_on_workers(data_root, tmp_path):
         return sorted(({k: v for k, v in r.items() if k != "wall_time_s"} for r in lines), key=lambda r: r["index"])
 
     assert rows(1) == rows(2)
+
+
+def test_a_predicted_goal_outside_the_house_goes_to_the_nearest_reachable_pose(data_root):
+    record = load_home(home_path(data_root, 1, "val", 1_000_000))
+    runner = EpisodeRunner(record)
+    pose = runner._view(np.array([-20.0, 3.0, 0.8]))
+    runner.close()
+    assert runner.grid.is_free(pose[:2]) and runner.grid.component_of(pose[:2]) == runner.grid.main_component

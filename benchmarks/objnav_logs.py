@@ -1,0 +1,60 @@
+"""Check every MCAP episode log of an ObjNav run: readable, the listed topics present, log times
+monotonic in file order, and the inspector's video with one frame per camera message (on a sample).
+
+    python benchmarks/objnav_logs.py outputs/objnav/<run>/mcap [--videos 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import av
+from mcap.reader import make_reader
+
+from eval.episode_video import episode_video
+
+TOPICS = {"/tf", "/camera/image", "/scene", "/paths", "/events", "/episode/metadata", "/episode/outcome"}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("folder", type=Path)
+    parser.add_argument("--videos", type=int, default=3)
+    args = parser.parse_args()
+    files = sorted(args.folder.glob("*.mcap"))
+    problems, cameras = [], {}
+    for path in files:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            last, seen, count = -1, set(), 0
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                seen.add(channel.topic)
+                if channel.topic == "/camera/image":
+                    count += 1
+                if message.log_time < last:
+                    problems.append(f"{path.name}: log time goes back on {channel.topic}")
+                    break
+                last = message.log_time
+        cameras[path] = count
+        if not TOPICS <= seen:
+            problems.append(f"{path.name}: missing topics {sorted(TOPICS - seen)}")
+    frames_ok = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for path in files[: args.videos]:
+            out = Path(tmp) / (path.stem + ".mp4")
+            episode_video(path, out)
+            with av.open(str(out)) as container:
+                frames = sum(1 for _ in container.decode(video=0))
+            frames_ok.append(frames == cameras[path])
+    result = {"files": len(files), "problems": problems, "videos_checked": len(frames_ok),
+              "video_frames_match_camera_messages": all(frames_ok)}
+    print(json.dumps(result, indent=1))
+    return 0 if not problems and all(frames_ok) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
