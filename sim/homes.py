@@ -164,11 +164,14 @@ def main(argv=None) -> int:
             home.save(args.json)
             print(f"wrote {args.json}")
         if args.png:
+            from sim.habits import simulate
             from sim.plot import save_home_figure
 
+            # Objects where habit 1 puts them at hour 0 (the data set's trajectory draw for this home).
+            boxes = simulate(home, 1, np.random.default_rng([1, home.seed])).boxes[0]
             args.png.parent.mkdir(parents=True, exist_ok=True)
-            save_home_figure(home, args.png, render=not args.no_render)
-            print(f"wrote {args.png}")
+            save_home_figure(home, args.png, object_boxes=boxes, render=not args.no_render)
+            print(f"wrote {args.png} (objects at hour 0 of habit 1)")
     except HomeSpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
