@@ -23,8 +23,9 @@ def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
         if (path / "checkpoint.json").is_file():
             return path
     raise FileNotFoundError(f"no FlowMaps checkpoint for habit {habit} (looked in "
-                            f"{', '.join(map(str, candidates))}); train one with `python -m flowmaps.train_vae "
-                            f"--habit {habit}` then `python -m flowmaps.train --habit {habit}`")
+                            f"{', '.join(map(str, candidates))}); train one with `python -m sim.dataset --habit {habit} "
+                            f"--workers 2`, `python -m flowmaps.train_vae --habit {habit}` then "
+                            f"`python -m flowmaps.train --habit {habit}`")
 
 
 class FlowMaps(Method):
