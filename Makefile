@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 SEED ?= 7
 
-.PHONY: run test test-all benchmarks clean
+.PHONY: run test test-all benchmarks data checkpoints results clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -22,6 +22,27 @@ test-all: $(VENV)/.installed
 
 benchmarks: $(VENV)/.installed
 	$(PY) benchmarks/homes.py --seeds 500
+
+HABITS ?= 1 2 3
+WORKERS ?= 2
+OBJNAV_METHODS ?= flowmaps freqprior osg_sp ceg_sp last_seen oracle_posterior random
+
+# The paper-scale data sets (about 4 min a habit on 2 idle cores).
+data: $(VENV)/.installed
+	for h in $(HABITS); do $(PY) -m sim.dataset --habit $$h --workers $(WORKERS) || exit 1; done
+
+# Train the cpu configuration for every habit and export the shipped checkpoints (about 30 min a habit).
+checkpoints: data
+	for h in $(HABITS); do \
+	  $(PY) -m flowmaps.train_vae --habit $$h --config cpu && $(PY) -m flowmaps.train --habit $$h --config cpu \
+	  && $(PY) -m flowmaps.export --habit $$h || exit 1; done
+
+# The README's tables: the distributional protocol and ObjNav for every habit and method.
+results: data
+	$(PY) eval/distributional.py --habit all --out outputs/results/distributional
+	for h in $(HABITS); do for m in $(OBJNAV_METHODS); do \
+	  $(PY) eval/objnav.py --habit $$h --method $$m --workers $(WORKERS) --out outputs/results/objnav_habit$${h}_$$m \
+	  || exit 1; done; done
 
 clean:
 	rm -rf $(VENV) outputs
