@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
+from multiprocessing import get_context
 from pathlib import Path
 
 if __package__ in (None, ""):  # run as a script: python eval/distributional.py
@@ -82,22 +84,50 @@ def markdown_table(summary: dict[str, dict], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run(methods: list[str], habits: list[int], data: Path, checkpoints: Path, out: Path, seed: int,
-        limit_homes: int | None = None) -> dict:
+_WORKER: dict = {}
+
+
+def _init_worker(name: str, habit: int, data: Path, checkpoints, seed: int) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER.update(method=build_method(name, habit, data, checkpoints), habit=habit, data=data, seed=seed)
+
+
+def _evaluate_seed(home_seed: int) -> list[dict]:
+    w = _WORKER
+    return evaluate_home(w["method"], load_home(home_path(w["data"], w["habit"], "val", home_seed)), w["habit"], w["seed"])
+
+
+def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Path, seed: int,
+        limit_homes: int | None = None, workers: int = 1) -> dict:
+    """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds)."""
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
     with open(out / "rows.jsonl", "w") as rows_file:
         for name in methods:
             per_habit = {}
             for habit in habits:
-                method = build_method(name, habit, data, checkpoints)
+                build_method(name, habit, data, checkpoints)  # fail fast in this process: data, checkpoint
                 seeds = load_minival(data, habit)[:limit_homes]
-                rows = []
-                for home_seed in tqdm(seeds, desc=f"{name} habit {habit}", unit="home"):
-                    record = load_home(home_path(data, habit, "val", home_seed))
-                    for row in evaluate_home(method, record, habit, seed):
-                        rows_file.write(json.dumps({"method": name, **row}) + "\n")
-                        rows.append(row)
+                init = (name, habit, data, checkpoints, seed)
+                bar = tqdm(total=len(seeds), desc=f"{name} habit {habit}", unit="home")
+                if workers > 1:
+                    with get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
+                        per_home = []
+                        for home_rows in pool.imap(_evaluate_seed, seeds):
+                            per_home.append(home_rows)
+                            bar.update()
+                else:
+                    _init_worker(*init)
+                    per_home = []
+                    for home_seed in seeds:
+                        per_home.append(_evaluate_seed(home_seed))
+                        bar.update()
+                bar.close()
+                rows = [row for home_rows in per_home for row in home_rows]
+                for row in rows:
+                    rows_file.write(json.dumps({"method": name, **row}) + "\n")
                 per_habit[habit] = summarise(rows)
             summary[name] = {c: float(np.mean([v[c] for v in per_habit.values()])) for c in per_habit[habits[0]]}
             summary[name]["per_habit"] = {str(h): v for h, v in per_habit.items()}
@@ -114,6 +144,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="worker processes (default 2); results do not depend on it")
     args = parser.parse_args(argv)
     habits = list(HABIT_IDS) if args.habit == "all" else None
     if habits is None:
@@ -131,7 +163,7 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     try:
         summary = run(methods, habits, args.data, args.checkpoints or [Path("checkpoints"), Path("runs")], out,
-                      args.seed, args.homes)
+                      args.seed, args.homes, max(1, args.workers))
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -139,6 +171,7 @@ def main(argv=None) -> int:
     title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
     table = markdown_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()}, title)
     (out / "summary.json").write_text(json.dumps({"habits": habits, "seed": args.seed, "seconds": round(seconds, 1),
+                                                  "workers": args.workers,
                                                   "homes": args.homes or 25, "methods": summary}, indent=1) + "\n")
     (out / "table.md").write_text(table)
     print(table)

@@ -20,8 +20,8 @@ def test_protocol_pairs():
 
 def test_table_rows_and_determinism(data_root, tmp_path):
     args = ["--habit", "1", "--methods", "freqprior,oracle_posterior,empirical_mean", "--data", str(data_root)]
-    assert distributional.main(args + ["--out", str(tmp_path / "a")]) == 0
-    assert distributional.main(args + ["--out", str(tmp_path / "b")]) == 0
+    assert distributional.main(args + ["--out", str(tmp_path / "a"), "--workers", "1"]) == 0
+    assert distributional.main(args + ["--out", str(tmp_path / "b"), "--workers", "2"]) == 0  # same numbers
     a = json.loads((tmp_path / "a" / "summary.json").read_text())["methods"]
     b = json.loads((tmp_path / "b" / "summary.json").read_text())["methods"]
     assert a == b
