@@ -50,7 +50,7 @@ def test_training_entry_points_end_to_end(data_root, tmp_path, monkeypatch, caps
     trained = FlowMapsPredictor.from_checkpoint(tmp_path / "habit1" / "tiny" / "flow" / "last")
     predictor = FlowMapsPredictor.from_checkpoint(shipped)
     for a, b in zip(trained.network.parameters(), predictor.network.parameters()):
-        assert torch.allclose(a, b, atol=1e-3 * (1 + float(a.abs().max())))
+        assert torch.allclose(a.detach(), b.detach(), atol=1e-3 * (1 + float(a.detach().abs().max())))
     sample = next(stream_samples(data_root, 1, "val", np.random.default_rng(3)))
     boxes = predictor.sample_boxes(flowmaps.data.scene_of(sample), torch.tensor([int(sample.object_classes[0])]),
                                    torch.tensor([sample.tau_f]), 8, torch.Generator().manual_seed(0))
