@@ -46,14 +46,44 @@ def query_pairs(T: int) -> list[tuple[int, int]]:
     return pairs[:MAX_PAIRS]
 
 
-def evaluate_home(method, record, habit: int, seed: int) -> list[dict]:
-    """Rows for every object of one home: per-pair point metrics plus the pooled shape metrics."""
+def plot_query(path: Path, method_name: str, record, query, samples: np.ndarray) -> None:
+    """Top-down figure of one query: the home plan, the K samples, the truth at tau (dashed) and tau_f (solid)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    from sim.plot import draw_plan
+
+    fig, ax = plt.subplots(figsize=(8, 8))
+    draw_plan(ax, record.home, labels=True)
+    ax.scatter(samples[:, 0], samples[:, 1], s=10, color="#1f77b4", alpha=0.7, zorder=6, label=f"{len(samples)} samples")
+    for tau, style, label in ((query.tau, "--", "truth at tau"), (query.tau_f, "-", "truth at tau_f")):
+        cx, cy, _, sx, sy, _ = record.boxes[tau, query.target]
+        ax.add_patch(Rectangle((cx - sx / 2 - 0.1, cy - sy / 2 - 0.1), sx + 0.2, sy + 0.2, fill=False, ls=style,
+                               lw=1.6, color="#d62728", zorder=7, label=label))
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(f"{method_name}: {query.target_class}, home {record.seed}, tau {query.tau} -> tau_f {query.tau_f}",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None = None, plots: int = 0) -> list[dict]:
+    """Rows for every object of one home: per-pair point metrics plus the pooled shape metrics;
+    with `plots`, a top-down figure of each of the home's first `plots` queries into `plot_dir`."""
     home = record.home
     T = record.assignment.shape[0]
     pairs = query_pairs(T)
     queries = [query_at(home, habit, record.assignment, record.boxes, target, tau, tau_f)
                for target in range(len(home.objects)) for tau, tau_f in pairs]
     samples = method.sample_many(queries, K_SAMPLES, np.random.default_rng([seed, habit, home.seed]))
+    for query, cloud in list(zip(queries, samples))[:plots]:
+        plot_dir.mkdir(parents=True, exist_ok=True)
+        name = f"{method.name}_habit{habit}_home{home.seed}_{query.target_class}_{query.tau}_{query.tau_f}.png"
+        plot_query(plot_dir / name, method.name, record, query, cloud)
     rows = []
     for target, obj in enumerate(home.objects):
         mine = samples[target * len(pairs):(target + 1) * len(pairs)]
@@ -87,20 +117,24 @@ def markdown_table(summary: dict[str, dict], title: str) -> str:
 _WORKER: dict = {}
 
 
-def _init_worker(name: str, habit: int, data: Path, checkpoints, seed: int) -> None:
+def _init_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot_dir: Path | None = None,
+                 plots: int = 0, plot_home: int | None = None) -> None:
     import torch
 
     torch.set_num_threads(1)
-    _WORKER.update(method=build_method(name, habit, data, checkpoints), habit=habit, data=data, seed=seed)
+    _WORKER.update(method=build_method(name, habit, data, checkpoints), habit=habit, data=data, seed=seed,
+                   plot_dir=plot_dir, plots=plots, plot_home=plot_home)
 
 
 def _evaluate_seed(home_seed: int) -> list[dict]:
     w = _WORKER
-    return evaluate_home(w["method"], load_home(home_path(w["data"], w["habit"], "val", home_seed)), w["habit"], w["seed"])
+    plots = w["plots"] if home_seed == w["plot_home"] else 0  # figures of the first minival home's queries
+    return evaluate_home(w["method"], load_home(home_path(w["data"], w["habit"], "val", home_seed)), w["habit"],
+                         w["seed"], w["plot_dir"], plots)
 
 
 def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Path, seed: int,
-        limit_homes: int | None = None, workers: int = 1) -> dict:
+        limit_homes: int | None = None, workers: int = 1, plots: int = 0) -> dict:
     """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds)."""
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
@@ -110,7 +144,7 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
             for habit in habits:
                 build_method(name, habit, data, checkpoints)  # fail fast in this process: data, checkpoint
                 seeds = load_minival(data, habit)[:limit_homes]
-                init = (name, habit, data, checkpoints, seed)
+                init = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0])
                 bar = tqdm(total=len(seeds), desc=f"{name} habit {habit}", unit="home")
                 if workers > 1:
                     with get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
@@ -144,6 +178,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
+    parser.add_argument("--plot", type=int, default=0, metavar="N",
+                        help="top-down figures of the first N queries (of the first minival home) per method")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="worker processes (default 2); results do not depend on it")
     args = parser.parse_args(argv)
@@ -163,7 +199,7 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     try:
         summary = run(methods, habits, args.data, args.checkpoints or [Path("checkpoints"), Path("runs")], out,
-                      args.seed, args.homes, max(1, args.workers))
+                      args.seed, args.homes, max(1, args.workers), max(0, args.plot))
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

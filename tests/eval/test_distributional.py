@@ -44,3 +44,10 @@ def test_bad_input(data_root, tmp_path, capsys, args, message):
     base = ["--data", str(data_root), "--checkpoints", str(tmp_path), "--out", str(tmp_path / "o")]
     assert distributional.main(base + args) == 2
     assert message in capsys.readouterr().err
+
+
+def test_plot_figures(data_root, tmp_path):
+    assert distributional.main(["--habit", "1", "--methods", "oracle_posterior", "--data", str(data_root),
+                                "--plot", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
+    figures = sorted((tmp_path / "plots").glob("oracle_posterior_habit1_home1000000_*.png"))
+    assert len(figures) == 2 and all(f.stat().st_size > 20_000 for f in figures)
