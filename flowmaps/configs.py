@@ -37,6 +37,7 @@ class VAEConfig:
     linear_bbox_emb: bool = False
     ciou_weight: float = 1.0
     centre_l1_weight: float = 5.0
+    centre_l1_beta: float = 1.0  # smooth-L1 transition in metres (torch's default 1.0 = quadratic below 1 m)
     size_l1_weight: float = 5.0
     class_weight: float = 1.0
     kl_beta_max: float = 1e-2
@@ -119,7 +120,7 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 30 minutes per habit on a 2-core CPU: VAE ~3 min, flow ~25 min (torch.set_num_threads(2)).
+    """About 35 minutes per habit on a 2-core CPU: VAE ~7 min, flow ~27 min (torch.set_num_threads(2)).
 
     Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
     frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
@@ -130,15 +131,18 @@ def cpu() -> FlowMapsConfig:
     25 minutes; d = 64 would see twice the samples with a quarter of the parameters, and the paper
     size 40k-100k. Dropout is off in the flow network: on CPU the Bernoulli masks cost ~30% of the
     step, and a run this short sees each sample about once. The VAE (width 128) trains at about
-    9000 samples/s, so 5000 steps of 256 take ~3 minutes. Warm-up and KL annealing are scaled to
-    the shorter runs. The peak learning rates (1e-3 VAE, 3e-4 flow) are a starting point for the smaller widths
+    9000 samples/s alone (~4500 with the validation passes), so 8000 steps of 256 take ~7 minutes.
+    Warm-up and KL annealing are scaled to the shorter runs. The centre smooth-L1 switches from
+    quadratic to linear at 1 cm (`centre_l1_beta`), not at torch's default 1 m: a quadratic term has
+    almost no gradient at decimetre errors, and the VAE stalled at 0.10 m mean centre error (5000
+    steps); with beta = 0.01 m and 8000 steps it reaches 0.032 m (benchmarks/README.md). The peak learning rates (1e-3 VAE, 3e-4 flow) are a starting point for the smaller widths
     and short schedules, not yet tuned on the real data set.
     """
     return FlowMapsConfig(
         name="cpu",
         network=NetworkConfig(width=128, encoder_depth=4, cdit_depth=4, heads=4, dropout=0.0),
-        vae=VAEConfig(width=128, kl_warmup_steps=1500),
-        vae_training=OptimiserConfig(iterations=5000, batch_size=256, lr=1e-3, warmup_steps=200,
+        vae=VAEConfig(width=128, kl_warmup_steps=2400, centre_l1_beta=0.01),
+        vae_training=OptimiserConfig(iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200,
                                      validation_every=500, checkpoint_every=500),
         flow_training=OptimiserConfig(iterations=3000, batch_size=256, lr=3e-4, warmup_steps=150,
                                       validation_every=500, checkpoint_every=500),

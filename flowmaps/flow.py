@@ -55,16 +55,20 @@ def sample_logit_normal(batch_size: int, generator: torch.Generator, device: tor
     return torch.sigmoid(torch.randn(batch_size, generator=generator, device=device))
 
 
-def euler_solve(velocity: Callable[[Tensor, Tensor], Tensor], z0: Tensor, step_size: float = 0.05) -> Tensor:
-    """Integrate dz/dt = velocity(z, t) from t = 0 to 1 by explicit Euler: z_{k+1} = z_k + h v(z_k, t_k).
-
-    t_k = k h, k = 0 .. n - 1, n = round(1 / h) (20 steps for h = 0.05); `velocity` gets t as a 0-d tensor.
-    """
+def euler_times(step_size: float = 0.05, device: torch.device | str = "cpu", dtype=torch.float32) -> Tensor:
+    """The explicit-Euler step times t_k = k h, k = 0 .. n - 1, n = round(1 / h), as `euler_solve` uses them."""
     steps = round(1.0 / step_size)
     if abs(steps * step_size - 1.0) > 1e-9:
         raise ValueError(f"step_size must divide 1 into whole steps; got {step_size}")
+    return torch.tensor([k * step_size for k in range(steps)], device=device, dtype=dtype)
+
+
+def euler_solve(velocity: Callable[[Tensor, Tensor], Tensor], z0: Tensor, step_size: float = 0.05) -> Tensor:
+    """Integrate dz/dt = velocity(z, t) from t = 0 to 1 by explicit Euler: z_{k+1} = z_k + h v(z_k, t_k).
+
+    t_k = `euler_times(step_size)` (20 steps for h = 0.05); `velocity` gets t as a 0-d tensor.
+    """
     z = z0
-    for k in range(steps):
-        t = torch.tensor(k * step_size, device=z0.device, dtype=z0.dtype)
+    for t in euler_times(step_size, z0.device, z0.dtype):
         z = z + step_size * velocity(z, t)
     return z

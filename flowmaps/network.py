@@ -128,13 +128,22 @@ class CDiTBlock(nn.Module):
                                  nn.Linear(mlp_ratio * width, width))
         self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 8 * width))
 
-    def forward(self, x: Tensor, c: Tensor, context: SceneContext) -> Tensor:
-        """x [B, M, d], c [B, d], context tokens [B, S, d] -> [B, M, d]."""
+    def conditioning_terms(self, c: Tensor, context: SceneContext) -> tuple[tuple[Tensor, ...], Tensor, Tensor]:
+        """What the block needs from c [B, d] and the context, independent of x: the six query-side
+        modulations [B, 1, d] and the modulated context's keys and values [B, H, S + 1, d / H]."""
         g1, b1, a1, g2, b2, a2, g3, b3 = self.modulation(c)[:, None].chunk(8, dim=-1)
         keys, values = self.attention.project_keys_values(modulate(self.context_norm(context.tokens), b3, g3))
-        x = x + a1 * self.attention.attend(modulate(self.query_norm(x), b1, g1), keys, values,
-                                           context.padding_mask)
+        return (g1, b1, a1, g2, b2, a2), keys, values
+
+    def forward_with(self, x: Tensor, modulations: tuple[Tensor, ...], keys: Tensor, values: Tensor,
+              padding_mask: Tensor) -> Tensor:
+        g1, b1, a1, g2, b2, a2 = modulations
+        x = x + a1 * self.attention.attend(modulate(self.query_norm(x), b1, g1), keys, values, padding_mask)
         return x + a2 * self.ffn(modulate(self.ffn_norm(x), b2, g2))
+
+    def forward(self, x: Tensor, c: Tensor, context: SceneContext) -> Tensor:
+        """x [B, M, d], c [B, d], context tokens [B, S, d] -> [B, M, d]."""
+        return self.forward_with(x, *self.conditioning_terms(c, context), context.padding_mask)
 
 
 class FinalLayer(nn.Module):
@@ -146,9 +155,15 @@ class FinalLayer(nn.Module):
         self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 2 * width))
         self.linear = nn.Linear(width, latent_dim)
 
-    def forward(self, x: Tensor, c: Tensor) -> Tensor:
+    def conditioning_terms(self, c: Tensor) -> tuple[Tensor, Tensor]:
         shift, scale = self.modulation(c)[:, None].chunk(2, dim=-1)
+        return shift, scale
+
+    def forward_with(self, x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
         return self.linear(modulate(self.norm(x), shift, scale))
+
+    def forward(self, x: Tensor, c: Tensor) -> Tensor:
+        return self.forward_with(x, *self.conditioning_terms(c))
 
 
 class FlowMapsNetwork(nn.Module):
@@ -203,3 +218,42 @@ class FlowMapsNetwork(nn.Module):
 
     def forward(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor, scene: SceneTokens) -> Tensor:
         return self.velocity(z_t, t, tau_f, query_class, self.encode_scene(scene))
+
+    def plan(self, times: Tensor, tau_f: Tensor, query_class: Tensor, context: SceneContext) -> VelocityPlan:
+        """Everything of v(z, t) that does not depend on z, for all solver times [n] at once.
+
+        For B rows and n times: the conditioning, every block's modulations and context keys/values,
+        batched as n B rows (one matrix product per layer instead of n). The plan is then called as
+        v(z, t) for each t in `times`; it equals `velocity` at those times up to float rounding.
+        """
+        n, batch = times.shape[0], context.tokens.shape[0]
+        c = self.conditioning(times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n))
+        repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1))
+        blocks = [block.conditioning_terms(c, repeated) for block in self.blocks]
+        return VelocityPlan(self, [float(t) for t in times], batch, blocks, self.final_layer.conditioning_terms(c),
+                            context.padding_mask)
+
+
+@dataclass
+class VelocityPlan:
+    """`FlowMapsNetwork.plan`'s result: v(z, t) at the planned times, rows k B .. (k + 1) B per time k."""
+
+    network: FlowMapsNetwork
+    times: list[float]
+    batch: int
+    blocks: list[tuple[tuple[Tensor, ...], Tensor, Tensor]]
+    final: tuple[Tensor, Tensor]
+    padding_mask: Tensor
+
+    def __call__(self, z_t: Tensor, t: Tensor) -> Tensor:
+        try:
+            k = self.times.index(float(t))
+        except ValueError:
+            raise ValueError(f"t = {float(t)} is not one of the planned times {self.times}") from None
+        rows = slice(k * self.batch, (k + 1) * self.batch)
+        network = self.network
+        x = network.latent_lift(z_t)
+        for block, (modulations, keys, values) in zip(network.blocks, self.blocks):
+            x = block.forward_with(x, tuple(m[rows] for m in modulations), keys[rows], values[rows], self.padding_mask)
+        shift, scale = self.final
+        return network.final_layer.forward_with(x, shift[rows], scale[rows])

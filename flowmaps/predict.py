@@ -11,7 +11,7 @@ from sklearn.cluster import DBSCAN
 from torch import Tensor
 
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
-from flowmaps.flow import euler_solve
+from flowmaps.flow import euler_solve, euler_times
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import SceneTokens, denormalise_boxes
 from flowmaps.vae import VAE, LatentStatistics
@@ -59,7 +59,8 @@ class FlowMapsPredictor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each.
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
-        keys/values are computed once per Euler step and shared by its N samples.
+        keys/values are computed for all Euler steps at once (`FlowMapsNetwork.plan`) and shared by its
+        N samples.
         """
         if scene.batch_size != 1:
             raise ValueError(f"sample_boxes takes one scene (B = 1); got B = {scene.batch_size}. "
@@ -73,8 +74,8 @@ class FlowMapsPredictor:
                                                                                 device=device))
         query_classes, tau_f = query_classes.to(device), tau_f.to(device)
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
-        z1 = euler_solve(lambda z, t: self.network.velocity(z, t.expand(queries), tau_f, query_classes, context),
-                         z0, self.step_size)
+        plan = self.network.plan(euler_times(self.step_size, device, z0.dtype), tau_f, query_classes, context)
+        z1 = euler_solve(plan, z0, self.step_size)
         boxes, _ = self.vae.decode(self.statistics.destandardise(z1))
         return denormalise_boxes(boxes)
 

@@ -100,7 +100,7 @@ def vae_loss(vae: VAE, boxes: Tensor, class_ids: Tensor, step: int, generator: t
     predicted_boxes, class_logits = vae.decode(VAE.sample_latent(mu, logvar, generator))
     predicted, target = denormalise_boxes(predicted_boxes), denormalise_boxes(boxes)
     ciou = ciou_loss(predicted, target).mean()
-    centre_l1 = F.smooth_l1_loss(predicted[:, :3], target[:, :3])
+    centre_l1 = F.smooth_l1_loss(predicted[:, :3], target[:, :3], beta=config.centre_l1_beta)
     size_l1 = F.smooth_l1_loss(predicted_boxes[:, 3:] * LOG_SIZE_RANGE, boxes[:, 3:] * LOG_SIZE_RANGE)
     class_ce = F.cross_entropy(class_logits, class_ids)
     kl = (-0.5 * (1 + logvar - mu.square() - logvar.exp()).sum(dim=-1)).mean()

@@ -79,6 +79,28 @@ def test_shared_keys_values_path_equals_per_sample_path(config, scenes):
     assert float(shared.abs().mean()) > 1e-2
 
 
+def test_planned_velocity_equals_the_step_by_step_velocity(config, scenes):
+    """The plan batches every solver time's conditioning and keys/values; each step must match `velocity`."""
+    from flowmaps.flow import euler_solve, euler_times
+
+    network = network_with_random_gates(config)
+    queries, samples = 3, 4
+    z, _, tau_f, query = velocity_inputs(queries, samples, seed=3)
+    with torch.no_grad():
+        context = network.encode_scene(scenes.index(torch.tensor([0]))).index(torch.zeros(queries, dtype=torch.long))
+        times = euler_times(0.05)
+        plan = network.plan(times, tau_f, query, context)
+        for t in times[[0, 7, 19]]:
+            torch.testing.assert_close(plan(z, t), network.velocity(z, t.expand(queries), tau_f, query, context),
+                                       atol=1e-5, rtol=1e-5)
+        planned = euler_solve(plan, z, 0.05)
+        stepwise = euler_solve(lambda x, t: network.velocity(x, t.expand(queries), tau_f, query, context), z, 0.05)
+    torch.testing.assert_close(planned, stepwise, atol=1e-5, rtol=1e-5)
+    assert float((planned - z).abs().mean()) > 1e-2
+    with pytest.raises(ValueError, match="not one of the planned times"):
+        plan(z, torch.tensor(0.5125))
+
+
 def test_velocity_rejects_a_missing_sample_axis_with_a_hint(config, scenes):
     network = FlowMapsNetwork(config.network, config.latent_dim)
     z, t, tau_f, query = velocity_inputs(scenes.batch_size)

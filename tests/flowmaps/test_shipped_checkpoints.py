@@ -13,7 +13,8 @@ from flowmaps.tokens import scene_from_arrays
 from sim import catalog
 from sim.homes import generate_home
 
-SHIPPED = sorted((Path(__file__).resolve().parents[2] / "checkpoints").glob("habit*/*/checkpoint.json"))
+SHIPPED = sorted(p for p in (Path(__file__).resolve().parents[2] / "checkpoints").glob("habit*/*/checkpoint.json")
+                 if p.parent.name in CONFIGS)  # FlowMaps configurations (habit<h>/homer etc. are other models)
 
 
 def test_checkpoints_are_shipped():

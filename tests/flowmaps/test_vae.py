@@ -47,8 +47,9 @@ def test_kl_beta_rises_linearly_then_holds():
 
 
 def test_vae_decoder_outputs_boxes_in_the_unit_cube_and_41_logits():
+    torch.manual_seed(0)  # the weights; large latents could saturate float32's sigmoid at exactly 1.0
     vae = VAE(VAEConfig(width=32, depth=1), latent_dim=4)
-    boxes, logits = vae.decode(torch.randn(7, 4) * 10)
+    boxes, logits = vae.decode(torch.randn(7, 4, generator=torch.Generator().manual_seed(1)) * 3)
     assert boxes.shape == (7, 6) and logits.shape == (7, 41)
     assert bool(((boxes > 0) & (boxes < 1)).all())
 
