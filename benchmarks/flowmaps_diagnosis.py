@@ -1,0 +1,86 @@
+"""Where FlowMaps' samples land, against FreqPrior's: split by whether the object stayed put.
+
+    python benchmarks/flowmaps_diagnosis.py --habit 1 [--homes 6] [--pairs 10]
+
+For the first `--homes` minival homes, every object and the first `--pairs` protocol pairs
+(`eval.distributional.query_pairs`), 50 samples per query. Reports minFDE@50 (mean, median; for
+objects that stayed at their tau box and for those that moved), the share of samples within 0.3 m
+of the truth, and the median distance of a FlowMaps sample from the nearest receptacle top (where a
+placed object's centre would be). Writes benchmarks/results/flowmaps_diagnosis_habit<h>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
+import numpy as np
+import torch
+
+from eval.distributional import query_pairs
+from eval.methods.base import query_at
+from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
+from eval.methods.priors import FreqPrior
+from sim.dataset import ensure_minival, home_path, load_home
+
+K = 50
+
+
+def off_surface(points: np.ndarray, surfaces: np.ndarray, height: float) -> np.ndarray:
+    """Distance of each point [N, 3] from the nearest receptacle top's resting centre plane."""
+    dx = np.maximum(0, np.maximum(surfaces[None, :, 0] - points[:, None, 0], points[:, None, 0] - surfaces[None, :, 2]))
+    dy = np.maximum(0, np.maximum(surfaces[None, :, 1] - points[:, None, 1], points[:, None, 1] - surfaces[None, :, 3]))
+    dz = np.abs(points[:, None, 2] - (surfaces[None, :, 4] + height / 2))
+    return np.sqrt(dx ** 2 + dy ** 2 + dz ** 2).min(axis=1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--habit", type=int, default=1)
+    parser.add_argument("--homes", type=int, default=6)
+    parser.add_argument("--pairs", type=int, default=10)
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    methods = {"flowmaps": FlowMaps(find_checkpoint([args.checkpoints], args.habit)),
+               "freqprior": FreqPrior(args.data, args.habit)}
+    rows = {name: [] for name in methods}
+    rng = np.random.default_rng(0)
+    for seed in ensure_minival(args.data, args.habit)[: args.homes]:
+        record = load_home(home_path(args.data, args.habit, "val", seed))
+        surfaces = np.array([r.surface for r in record.home.receptacles])
+        pairs = query_pairs(record.assignment.shape[0])[: args.pairs]
+        queries = [query_at(record.home, args.habit, record.assignment, record.boxes, target, tau, tau_f)
+                   for target in range(len(record.home.objects)) for tau, tau_f in pairs]
+        for name, method in methods.items():
+            for query, samples in zip(queries, method.sample_many(queries, K, rng)):
+                truth = record.boxes[query.tau_f, query.target, :3]
+                stayed = bool(np.allclose(truth, record.boxes[query.tau, query.target, :3]))
+                distance = np.linalg.norm(samples - truth, axis=1)
+                rows[name].append((stayed, distance.min(), (distance < 0.3).mean(),
+                                   float(np.median(off_surface(samples, surfaces, query.target_size[2])))))
+    result = {"command": f"python benchmarks/flowmaps_diagnosis.py --habit {args.habit} --homes {args.homes} "
+                         f"--pairs {args.pairs}", "date": time.strftime("%Y-%m-%d"), "samples": K}
+    for name, values in rows.items():
+        v = np.array(values, dtype=float)
+        stayed = v[:, 0] > 0
+        result[name] = {"queries": len(v), "stayed_share": round(float(stayed.mean()), 3),
+                        "minFDE_mean": round(float(v[:, 1].mean()), 3), "minFDE_median": round(float(np.median(v[:, 1])), 3),
+                        "minFDE_stayed": round(float(v[stayed, 1].mean()), 3),
+                        "minFDE_moved": round(float(v[~stayed, 1].mean()), 3),
+                        "share_within_0.3m_stayed": round(float(v[stayed, 2].mean()), 3),
+                        "share_within_0.3m_moved": round(float(v[~stayed, 2].mean()), 3),
+                        "median_off_surface_m": round(float(np.median(v[:, 3])), 3)}
+    result["seconds"] = round(time.perf_counter() - started, 1)
+    out = Path("benchmarks/results") / f"flowmaps_diagnosis_habit{args.habit}.json"
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
