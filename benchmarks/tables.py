@@ -1,0 +1,90 @@
+"""The README's results tables, rendered from benchmarks/results/*.json (no numbers typed by hand).
+
+    python benchmarks/tables.py [--distributional benchmarks/results/distributional_all.json]
+
+Prints, per habit: the distributional table, the ObjNav table of every method with a
+results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
+and FlowMaps' share of the FreqPrior -> OraclePosterior gap on minFDE@50.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+DIST_COLUMNS = ("minFDE", "Rec@1", "Density", "Coverage", "TV", "JS")
+NAV_COLUMNS = ("SR@1", "SR@5", "SR@10", "mSR", "SPL@1", "SPL@5", "SPL@10", "mSPL", "path_length_m", "steps")
+NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
+ORACLES = {"oracle_posterior"}
+
+
+def distributional(path: Path, habit: int) -> dict[str, dict]:
+    if not path.is_file():
+        return {}
+    methods = json.loads(path.read_text())["methods"]
+    return {name: values["per_habit"][str(habit)] for name, values in methods.items()
+            if str(habit) in values.get("per_habit", {})}
+
+
+def objnav(habit: int) -> dict[str, dict]:
+    rows = {}
+    for name in NAV_ORDER:
+        path = RESULTS / f"objnav_habit{habit}_{name}.json"
+        if path.is_file():
+            rows[name] = json.loads(path.read_text())["summary"]
+    return rows
+
+
+def dist_table(rows: dict[str, dict], habit: int) -> str:
+    lines = [f"| habit {habit} | " + " | ".join(DIST_COLUMNS) + " |", "|---" * (len(DIST_COLUMNS) + 1) + "|"]
+    for name, values in rows.items():
+        lines.append(f"| {name} | " + " | ".join(f"{values[c]:.3f}" if c in values else "" for c in DIST_COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def nav_table(rows: dict[str, dict], habit: int) -> str:
+    lines = [f"| habit {habit} | " + " | ".join(c.replace("path_length_m", "path (m)") for c in NAV_COLUMNS) + " |",
+             "|---" * (len(NAV_COLUMNS) + 1) + "|"]
+    for name, values in rows.items():
+        cells = [f"{100 * values[c]:.1f}" if c.startswith(("SR", "mSR", "SPL", "mSPL")) else f"{values[c]:.1f}"
+                 for c in NAV_COLUMNS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
+    lines = []
+    if "flowmaps" in nav:
+        others = {k: v for k, v in nav.items() if k not in ORACLES | {"flowmaps"}}
+        for column in ("SR@1", "mSR"):
+            if others:
+                best = max(others, key=lambda k: others[k][column])
+                fm, bv = 100 * nav["flowmaps"][column], 100 * others[best][column]
+                word = "best" if fm >= bv else "NOT the best"
+                lines.append(f"- {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> FlowMaps is {word}")
+    if {"flowmaps", "freqprior", "oracle_posterior"} <= set(dist):
+        f, p, o = (dist[k]["minFDE"] for k in ("flowmaps", "freqprior", "oracle_posterior"))
+        share = (p - f) / (p - o) if p != o else float("nan")
+        lines.append(f"- minFDE@50: freqprior {p:.3f}, flowmaps {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
+                     f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--distributional", type=Path, default=RESULTS / "distributional_all.json")
+    args = parser.parse_args()
+    for habit in (1, 2, 3):
+        dist, nav = distributional(args.distributional, habit), objnav(habit)
+        print(f"## Habit {habit}\n")
+        if dist:
+            print(dist_table(dist, habit) + "\n")
+        if nav:
+            print(nav_table(nav, habit) + "\n")
+        print("\n".join(verdict(nav, dist)) + "\n")
+
+
+if __name__ == "__main__":
+    main()
