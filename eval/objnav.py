@@ -31,9 +31,10 @@ from tqdm import tqdm
 from eval import metrics
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
 
-OBJNAV_METHODS = ("flowmaps", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
+OBJNAV_METHODS = ("flowmaps", "homer", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
 TARGETS_PER_HOME = 5
 PAIRS_PER_TARGET = 5
+DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 TABLE_COLUMNS = ("SR@1", "SR@5", "SR@10", "mSR", "SPL@1", "SPL@5", "SPL@10", "mSPL", "path_length_m", "steps")
 
 
@@ -44,6 +45,10 @@ def build_objnav_method(name: str, habit: int, data: Path, checkpoints: list[Pat
 
     if name == "flowmaps":
         return FlowMaps(find_checkpoint(checkpoints, habit))
+    if name == "homer":
+        from eval.methods.homer import Homer
+
+        return Homer.for_habit(checkpoints, habit)
     if name == "freqprior":
         return FreqPrior(data, habit)
     if name in ("osg_sp", "ceg_sp"):
@@ -203,7 +208,7 @@ def main(argv=None) -> int:
         print("error: --episodes and --workers must be positive", file=sys.stderr)
         return 2
     checkpoints = args.checkpoints or [Path("checkpoints"), Path("runs")]
-    image_every = args.image_every or (5 if args.video else 25)
+    image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{args.method}_{time.strftime('%Y%m%d-%H%M%S')}"
     try:
         build_objnav_method(args.method, args.habit, args.data, checkpoints)  # fail fast: data, checkpoint

@@ -1,0 +1,78 @@
+"""MCAP logging overhead of ObjNav episodes, measured in one process on the same episodes.
+
+    python benchmarks/logging_overhead.py --habit 1 [--method freqprior] [--homes 2] [--repeats 3]
+
+Runs the protocol's episodes of the first `--homes` minival homes without a logger and with the
+default logger (images every 25 ticks), alternating, `--repeats` times on one core, and reports the
+fastest time of each and the overhead. Unlike comparing two full `eval/objnav.py` runs, the
+process start, the model load and the worker pool are outside the measurement, and the two
+variants see the same load. Writes benchmarks/results/logging_overhead_habit<h>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
+import numpy as np
+import torch
+
+from eval.episode import EpisodeRunner
+from eval.mcap_log import EpisodeLogger
+from eval.objnav import DEFAULT_IMAGE_EVERY, build_objnav_method, episode_specs
+from sim.dataset import home_path, load_home
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--habit", type=int, default=1)
+    parser.add_argument("--method", default="freqprior")
+    parser.add_argument("--homes", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--image-every", type=int, default=DEFAULT_IMAGE_EVERY)
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    specs = episode_specs(args.data, args.habit, 0)
+    homes = sorted({s.home_seed for s in specs}, key=[s.home_seed for s in specs].index)[: args.homes]
+    method = build_objnav_method(args.method, args.habit, args.data, [Path("checkpoints"), Path("runs")])
+    runners = {h: EpisodeRunner(load_home(home_path(args.data, args.habit, "val", h))) for h in homes}
+    chosen = [s for s in specs if s.home_seed in runners]
+
+    def run(folder: Path | None) -> float:
+        started = time.perf_counter()
+        for spec in chosen:
+            rng = np.random.default_rng([0, spec.habit, spec.index])
+            if folder is None:
+                runners[spec.home_seed].run(spec, method, rng)
+            else:
+                with EpisodeLogger(folder / f"episode_{spec.index:04d}.mcap", image_every=args.image_every,
+                                   overwrite=True) as logger:
+                    runners[spec.home_seed].run(spec, method, rng, logger=logger)
+        return time.perf_counter() - started
+
+    times = {"without": [], "with": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        run(None)  # warm-up: renderer contexts, cached viewing poses
+        for _ in range(args.repeats):
+            times["without"].append(run(None))
+            times["with"].append(run(Path(tmp)))
+        size = sum(f.stat().st_size for f in Path(tmp).glob("*.mcap"))
+    best = {k: min(v) for k, v in times.items()}
+    result = {"command": f"python benchmarks/logging_overhead.py --habit {args.habit} --method {args.method} "
+                         f"--homes {args.homes} --repeats {args.repeats}",
+              "date": time.strftime("%Y-%m-%d"), "episodes": len(chosen), "image_every": args.image_every,
+              "seconds_without": round(best["without"], 2), "seconds_with": round(best["with"], 2),
+              "overhead": round(best["with"] / best["without"] - 1, 3), "all_times": times,
+              "mcap_bytes_per_episode": size // max(1, len(chosen))}
+    Path("benchmarks/results").mkdir(parents=True, exist_ok=True)
+    (Path("benchmarks/results") / f"logging_overhead_habit{args.habit}.json").write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
