@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 SEED ?= 7
 
-.PHONY: run test test-all benchmarks data checkpoints results clean
+.PHONY: run demo test test-all benchmarks data checkpoints results clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -11,7 +11,12 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $@
 
+# The main job: ObjNav on habit 2 with the shipped FlowMaps checkpoint (625 episodes, MCAP logs).
 run: $(VENV)/.installed
+	$(PY) eval/objnav.py --habit 2 --method flowmaps
+
+# The homes demo: a labelled plan of one procedural home beside MuJoCo's offscreen render.
+demo: $(VENV)/.installed
 	$(PY) -m sim.homes --seed $(SEED) --png outputs/home_$(SEED).png
 
 test: $(VENV)/.installed
@@ -25,7 +30,7 @@ benchmarks: $(VENV)/.installed
 
 HABITS ?= 1 2 3
 WORKERS ?= 2
-OBJNAV_METHODS ?= flowmaps freqprior osg_sp ceg_sp last_seen oracle_posterior random
+OBJNAV_METHODS ?= flowmaps homer freqprior osg_sp ceg_sp last_seen oracle_posterior random
 
 # The paper-scale data sets (about 4 min a habit on 2 idle cores).
 data: $(VENV)/.installed
@@ -35,7 +40,7 @@ data: $(VENV)/.installed
 checkpoints: data
 	for h in $(HABITS); do \
 	  $(PY) -m flowmaps.train_vae --habit $$h --config cpu && $(PY) -m flowmaps.train --habit $$h --config cpu \
-	  && $(PY) -m flowmaps.export --habit $$h || exit 1; done
+	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h || exit 1; done
 
 # The README's tables: the distributional protocol and ObjNav for every habit and method.
 results: data
