@@ -165,6 +165,7 @@ def failure_figure(rows, path: Path, title: str) -> None:
     orientations = [0] + [1 if k.startswith("found") else -1 for k in shown]
     sankey.add(flows=flows, labels=labels, orientations=orientations, facecolor="#8fbcd4")
     sankey.finish()
+    ax.set_aspect("equal", adjustable="box")  # Sankey's datalim + fixed limits makes matplotlib warn
     ax.set_title(title)
     ax.axis("off")
     fig.tight_layout()
