@@ -6,7 +6,7 @@ Runs the protocol's episodes of the first `--homes` minival homes without a logg
 default logger (images every 25 ticks), alternating, `--repeats` times on one core, and reports the
 fastest time of each and the overhead. Unlike comparing two full `eval/objnav.py` runs, the
 process start, the model load and the worker pool are outside the measurement, and the two
-variants see the same load. Writes benchmarks/results/logging_overhead_habit<h>.json.
+variants see the same load. Writes benchmarks/results/logging_overhead_habit<h>_<method>_every<N>.json.
 """
 
 from __future__ import annotations
@@ -64,13 +64,14 @@ def main() -> None:
         size = sum(f.stat().st_size for f in Path(tmp).glob("*.mcap"))
     best = {k: min(v) for k, v in times.items()}
     result = {"command": f"python benchmarks/logging_overhead.py --habit {args.habit} --method {args.method} "
-                         f"--homes {args.homes} --repeats {args.repeats}",
+                         f"--homes {args.homes} --repeats {args.repeats} --image-every {args.image_every}",
               "date": time.strftime("%Y-%m-%d"), "episodes": len(chosen), "image_every": args.image_every,
               "seconds_without": round(best["without"], 2), "seconds_with": round(best["with"], 2),
               "overhead": round(best["with"] / best["without"] - 1, 3), "all_times": times,
               "mcap_bytes_per_episode": size // max(1, len(chosen))}
     Path("benchmarks/results").mkdir(parents=True, exist_ok=True)
-    (Path("benchmarks/results") / f"logging_overhead_habit{args.habit}.json").write_text(json.dumps(result, indent=1) + "\n")
+    name = f"logging_overhead_habit{args.habit}_{args.method}_every{args.image_every}.json"
+    (Path("benchmarks/results") / name).write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
 
 
