@@ -30,7 +30,7 @@ benchmarks: $(VENV)/.installed
 
 HABITS ?= 1 2 3
 WORKERS ?= 2
-OBJNAV_METHODS ?= flowmaps homer freqprior osg_sp ceg_sp last_seen oracle_posterior random
+OBJNAV_METHODS ?= flowmaps homer sgm freqprior osg_sp ceg_sp last_seen oracle_posterior random
 
 # The paper-scale data sets (about 4 min a habit on 2 idle cores).
 data: $(VENV)/.installed
@@ -40,7 +40,8 @@ data: $(VENV)/.installed
 checkpoints: data
 	for h in $(HABITS); do \
 	  $(PY) -m flowmaps.train_vae --habit $$h --config cpu && $(PY) -m flowmaps.train --habit $$h --config cpu \
-	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h || exit 1; done
+	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h \
+	  && $(PY) -m eval.methods.sgm train --habit $$h || exit 1; done
 
 # The README's tables: the distributional protocol and ObjNav for every habit and method.
 results: data

@@ -1,6 +1,9 @@
 """The README's results tables, rendered from benchmarks/results/*.json (no numbers typed by hand).
 
-    python benchmarks/tables.py [--distributional benchmarks/results/distributional_all.json]
+    python benchmarks/tables.py
+
+Distributional numbers of habit h come from results/distributional_habit<h>.json, else from
+results/distributional_all.json (`eval/distributional.py --habit all`).
 
 Prints, per habit: the distributional table, the ObjNav table of every method with a
 results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
@@ -20,7 +23,9 @@ NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "os
 ORACLES = {"oracle_posterior"}
 
 
-def distributional(path: Path, habit: int) -> dict[str, dict]:
+def distributional(habit: int) -> dict[str, dict]:
+    path = RESULTS / f"distributional_habit{habit}.json"
+    path = path if path.is_file() else RESULTS / "distributional_all.json"
     if not path.is_file():
         return {}
     methods = json.loads(path.read_text())["methods"]
@@ -73,11 +78,9 @@ def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--distributional", type=Path, default=RESULTS / "distributional_all.json")
-    args = parser.parse_args()
+    argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args()
     for habit in (1, 2, 3):
-        dist, nav = distributional(args.distributional, habit), objnav(habit)
+        dist, nav = distributional(habit), objnav(habit)
         print(f"## Habit {habit}\n")
         if dist:
             print(dist_table(dist, habit) + "\n")

@@ -31,7 +31,7 @@ from tqdm import tqdm
 from eval import metrics
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
 
-OBJNAV_METHODS = ("flowmaps", "homer", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
+OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
 TARGETS_PER_HOME = 5
 PAIRS_PER_TARGET = 5
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
@@ -49,6 +49,10 @@ def build_objnav_method(name: str, habit: int, data: Path, checkpoints: list[Pat
         from eval.methods.homer import Homer
 
         return Homer.for_habit(checkpoints, habit)
+    if name == "sgm":
+        from eval.methods.sgm import SGM, find_checkpoint as find_sgm_checkpoint
+
+        return SGM.from_checkpoint(find_sgm_checkpoint(checkpoints, habit))
     if name == "freqprior":
         return FreqPrior(data, habit)
     if name in ("osg_sp", "ceg_sp"):
