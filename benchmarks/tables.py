@@ -59,6 +59,21 @@ def nav_table(rows: dict[str, dict], habit: int) -> str:
     return "\n".join(lines)
 
 
+def receptacle_accuracy(habit: int) -> str:
+    """Top-1 / top-5 receptacle at tau_f on the minival queries (the learned baselines' accuracy commands)."""
+    merged: dict[str, dict] = {}
+    for model in ("homer", "sgm"):
+        path = RESULTS / f"receptacle_accuracy_habit{habit}_{model}.json"
+        if path.is_file():
+            for name, values in json.loads(path.read_text())["methods"].items():
+                merged.setdefault(name, values)
+    if not merged:
+        return ""
+    lines = [f"| habit {habit} | top-1 receptacle | top-5 receptacle |", "|---|---|---|"]
+    lines += [f"| {name} | {100 * v['top1']:.1f} | {100 * v['top5']:.1f} |" for name, v in merged.items()]
+    return "\n".join(lines)
+
+
 def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
     lines = []
     if "flowmaps" in nav:
@@ -86,6 +101,9 @@ def main() -> None:
             print(dist_table(dist, habit) + "\n")
         if nav:
             print(nav_table(nav, habit) + "\n")
+        accuracy = receptacle_accuracy(habit)
+        if accuracy:
+            print(accuracy + "\n")
         print("\n".join(verdict(nav, dist)) + "\n")
 
 
