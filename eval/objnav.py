@@ -54,11 +54,11 @@ def build_objnav_method(name: str, habit: int, data: Path, checkpoints: list[Pat
 
         return SGM.from_checkpoint(find_sgm_checkpoint(checkpoints, habit))
     if name == "freqprior":
-        return FreqPrior(data, habit)
+        return FreqPrior(data, habit, checkpoints)
     if name in ("osg_sp", "ceg_sp"):
-        return ScoredSearch(FreqPrior(data, habit), name[:3])
+        return ScoredSearch(FreqPrior(data, habit, checkpoints), name[:3])
     if name == "last_seen":
-        return LastSeen(FreqPrior(data, habit))
+        return LastSeen(FreqPrior(data, habit, checkpoints))
     if name == "oracle_posterior":
         return OraclePosterior()
     if name == "random":

@@ -19,7 +19,7 @@ def build_method(name: str, habit: int, data: Path, checkpoints: Path) -> Method
     if name == "mean_flowmaps":
         return MeanFlowMaps(FlowMaps(find_checkpoint(checkpoints, habit)))
     if name == "freqprior":
-        return FreqPrior(data, habit)
+        return FreqPrior(data, habit, checkpoints)
     if name == "oracle_posterior":
         return OraclePosterior()
     if name == "empirical_mean":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -20,13 +21,16 @@ class FreqPrior(Method):
 
     name = "freqprior"
 
-    def __init__(self, data: Path, habit: int, shipped: Path = Path("checkpoints")):
-        """The table from the data set, else the copy shipped beside the checkpoints."""
-        shipped_table = Path(shipped) / f"habit{habit}" / "freq_prior.json"
+    def __init__(self, data: Path, habit: int, shipped: Path | Sequence[Path] = Path("checkpoints")):
+        """The table from the data set, else the copy shipped beside the checkpoints (the first of the
+        `shipped` roots that has <root>/habit<h>/freq_prior.json)."""
+        roots = [shipped] if isinstance(shipped, (str, Path)) else list(shipped)
+        tables = [Path(root) / f"habit{habit}" / "freq_prior.json" for root in roots]
         try:
             self.table = load_freq_prior(data, habit)
         except FileNotFoundError:
-            if not shipped_table.is_file():
+            shipped_table = next((table for table in tables if table.is_file()), None)
+            if shipped_table is None:
                 raise
             self.table = np.array(json.loads(shipped_table.read_text())["table"])
 

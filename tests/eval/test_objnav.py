@@ -57,7 +57,7 @@ def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--method", "homer"], "unknown method 'homer'"),
+    (["--method", "homerr"], "unknown method 'homerr'"),
     (["--habit", "4"], "unknown habit 4"),
     (["--method", "flowmaps"], "no FlowMaps checkpoint for habit 1"),
     (["--resume"], "--resume needs the --out folder"),
@@ -70,7 +70,9 @@ def test_bad_input_is_one_line(data_root, tmp_path, capsys, args, message):
 
 
 def test_missing_data_is_one_line(tmp_path, capsys):
-    assert objnav.main(["--habit", "2", "--method", "freqprior", "--data", str(tmp_path)]) == 2
+    """No data set and no shipped FreqPrior table under the checkpoint roots: say what to run."""
+    assert objnav.main(["--habit", "2", "--method", "freqprior", "--data", str(tmp_path),
+                        "--checkpoints", str(tmp_path / "none")]) == 2
     assert "python -m sim.dataset --habit 2" in capsys.readouterr().err
 
 
