@@ -254,7 +254,9 @@ def test_sgm_method_answers(setup, trained):
         _, p1 = sgm.receptacle_probabilities(query)  # alone = in a batch (padding does not leak)
         np.testing.assert_allclose(p1, p, rtol=1e-5, atol=1e-6)
     goals = sgm.goals(queries[1], np.zeros(2), np.random.default_rng(0)).goals
-    assert 1 <= len(goals) <= 10 and {g.receptacle for g in goals} <= set(batched[1][0].tolist())
+    recs, p = batched[1]
+    best_first = sorted(range(len(recs)), key=lambda k: (-p[k], recs[k]))[:10]
+    assert [g.receptacle for g in goals] == [int(recs[k]) for k in best_first]  # the top 10 by score
     assert [g.mass for g in goals] == sorted([g.mass for g in goals], reverse=True)
     samples = sgm.sample(queries[1], 8, np.random.default_rng(0))
     assert samples.shape == (8, 3)

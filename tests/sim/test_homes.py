@@ -4,7 +4,8 @@ import pytest
 from robots.planner import OccupancyGrid, approach_points, reachable_receptacles
 from sim import catalog
 from sim.homes import generate_home, main
-from sim.homespec import BOUND_MAX, BOUND_MIN, HomeSpec, boxes_overlap, validate
+from sim.floorplan import ROOM_SPECS
+from sim.homespec import BOUND_MAX, BOUND_MIN, MAX_OBJECTS, MAX_TOKENS, HomeSpec, boxes_overlap, validate
 from sim.raster import footprint
 
 SEEDS = range(40)
@@ -69,7 +70,8 @@ def test_every_receptacle_front_reachable_from_every_other(homes):
 
 def test_every_object_has_two_compatible_receptacles(homes):
     for home in homes:
-        assert 1 <= len(home.objects) <= 15
+        # As many as the 32 tokens leave, at most 15, fewer only when too few classes fit this home.
+        assert 1 <= len(home.objects) <= min(MAX_OBJECTS, MAX_TOKENS - len(home.receptacles)), home.seed
         assert len({o.cls for o in home.objects}) == len(home.objects)
         for obj in home.objects:
             assert len(home.compatible_receptacles(obj.cls)) >= 2
@@ -78,8 +80,10 @@ def test_every_object_has_two_compatible_receptacles(homes):
 def test_room_counts_and_types_follow_the_specs(homes):
     counts = {len(h.rooms) for h in homes}
     assert 1 in counts and max(counts) >= 8
+    specs = {tuple(sorted(types)) for _, _, types in ROOM_SPECS}
     for home in homes:
         types = [r.type for r in home.rooms]
+        assert tuple(sorted(types)) in specs, (home.seed, types)  # exactly one spec's rooms, none lost
         assert set(types) <= set(catalog.ROOM_TYPES)
         exterior = [d for d in home.doors if d.kind == "exterior"]
         assert len(exterior) == 1
