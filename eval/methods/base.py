@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -85,6 +86,40 @@ class OnlineMethod(ABC):
     @abstractmethod
     def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:
         """The next receptacle to visit; `distance_to(point)` is the geodesic distance from the agent."""
+
+
+class ReceptacleMethod(Method):
+    """A method that scores receptacles: goals are its top 10 receptacles, samples are drawn receptacle
+    by probability, then uniformly on that receptacle's top (FreqPrior, HOMER, SGM)."""
+
+    @abstractmethod
+    def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
+        """(receptacle indices, probabilities summing to 1) for the queried object at tau_f."""
+
+    def draw(self, query: Query, receptacles, p, k: int, rng: np.random.Generator) -> np.ndarray:
+        picks = rng.choice(receptacles, size=k, p=p)
+        return np.array([uniform_on_surface(query.home.receptacles[int(r)].surface, query.target_size, rng)
+                         for r in picks])
+
+    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
+        return self.draw(query, *self.receptacle_probabilities(query), k, rng)
+
+    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+        receptacles, p = self.receptacle_probabilities(query)
+        return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
+
+
+def find_method_checkpoint(roots, habit: int, model: str, marker: str = "checkpoint.json") -> Path:
+    """<root>/habit<h>/<model> under the first root (a path or a list of them) holding `marker`; else a
+    FileNotFoundError that says which command trains it (`python -m eval.methods.<model> train`)."""
+    roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
+    candidates = [Path(root) / f"habit{habit}" / model for root in roots]
+    for path in candidates:
+        if (path / marker).is_file():
+            return path
+    raise FileNotFoundError(f"no {model.upper()} checkpoint for habit {habit} (looked in "
+                            f"{', '.join(map(str, candidates))}); train one with "
+                            f"`python -m eval.methods.{model} train --habit {habit}`")
 
 
 def uniform_on_surface(surface, size, rng: np.random.Generator) -> np.ndarray:

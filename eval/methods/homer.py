@@ -65,7 +65,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from eval.methods.base import Method, Prediction, Query, receptacle_goals, uniform_on_surface
+from eval.methods.base import Query, ReceptacleMethod, find_method_checkpoint
 from sim import catalog
 from sim.homespec import MAX_OBJECTS, MAX_TOKENS, HomeSpec, is_compatible
 
@@ -77,7 +77,6 @@ N_OBJ_CLASSES = len(catalog.OBJECT_CLASSES)
 N_ROOM_TYPES = len(catalog.ROOM_TYPES)
 DEFAULT_STEPS = 6000
 DEFAULT_BATCH = 64
-GOALS = 10
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -325,13 +324,7 @@ def checkpoint_dir(root: Path, habit: int) -> Path:
 
 def find_homer_checkpoint(roots, habit: int) -> Path:
     """<root>/habit<h>/homer under the first root that holds a checkpoint."""
-    roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
-    candidates = [checkpoint_dir(root, habit) for root in roots]
-    for path in candidates:
-        if (path / "checkpoint.json").is_file():
-            return path
-    raise FileNotFoundError(f"no HOMER checkpoint for habit {habit} (looked in {', '.join(map(str, candidates))}); "
-                            f"train one with `python -m eval.methods.homer train --habit {habit}`")
+    return find_method_checkpoint(roots, habit, "homer")
 
 
 def save_homer(directory: Path, model: GraphTranslator, config: HomerConfig, step: int,
@@ -365,7 +358,7 @@ def load_homer(directory: str | Path):
 # The method
 # ----------------------------------------------------------------------------------------------------------------
 
-class Homer(Method):
+class Homer(ReceptacleMethod):
     """p(receptacle at tau_f | scene at tau, tau, tau_f) from the Graph Translator Network."""
 
     name = "homer"
@@ -412,15 +405,6 @@ class Homer(Method):
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
         probs = self.scene_probabilities(query.home, query.assignment, query.tau, query.tau_f)[query.target]
         return np.arange(len(query.home.receptacles)), probs / probs.sum()
-
-    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
-        receptacles, p = self.receptacle_probabilities(query)
-        picks = rng.choice(receptacles, size=k, p=p)
-        return np.array([uniform_on_surface(query.home.receptacles[r].surface, query.target_size, rng) for r in picks])
-
-    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
-        receptacles, p = self.receptacle_probabilities(query)
-        return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size, limit=GOALS))
 
 
 # ----------------------------------------------------------------------------------------------------------------

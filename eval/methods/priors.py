@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from eval.methods.base import Method, Prediction, Query, receptacle_goals, uniform_on_surface
+from eval.methods.base import Method, Prediction, Query, ReceptacleMethod, receptacle_goals
 from sim import catalog
 from sim.dataset import load_freq_prior
 from sim.habits import posterior
@@ -16,7 +16,7 @@ from sim.homespec import fits_on_surface
 from sim.placement import sample_on_receptacle
 
 
-class FreqPrior(Method):
+class FreqPrior(ReceptacleMethod):
     """P(r | l_q) from the train split, restricted to the classes in the scene; an instance uniformly."""
 
     name = "freqprior"
@@ -43,15 +43,6 @@ class FreqPrior(Method):
         p = p_class / counts  # the class's mass spread evenly over its instances
         p = p * [fits_on_surface(query.target_size, r.surface) for r in query.home.receptacles]
         return np.arange(len(classes)), p / p.sum()
-
-    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
-        receptacles, p = self.receptacle_probabilities(query)
-        picks = rng.choice(receptacles, size=k, p=p)
-        return np.array([uniform_on_surface(query.home.receptacles[r].surface, query.target_size, rng) for r in picks])
-
-    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
-        receptacles, p = self.receptacle_probabilities(query)
-        return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
 
 
 class OraclePosterior(Method):

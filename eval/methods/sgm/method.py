@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from eval.methods.base import Method, Prediction, Query, receptacle_goals, uniform_on_surface
+from eval.methods.base import Query, ReceptacleMethod
 from eval.methods.sgm.graph import HomeLayout, SceneGraph, build_graph, home_layout
 from eval.methods.sgm.model import SGMNetwork, collate
 from eval.methods.sgm.train import load_network
@@ -17,7 +17,7 @@ GRAPHS_PER_FORWARD = 64
 _LAYOUT_CACHE = 128
 
 
-class SGM(Method):
+class SGM(ReceptacleMethod):
     """P(receptacle at tau_f) over the object's compatible receptacles: the network's sigmoid scores
     of the candidate edges, normalised to sum to 1. Sees the observation history up to tau."""
 
@@ -76,18 +76,5 @@ class SGM(Method):
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
         return self.probabilities_many([query])[0]
 
-    def _draw(self, query: Query, receptacles, p, k: int, rng: np.random.Generator) -> np.ndarray:
-        picks = rng.choice(receptacles, size=k, p=p)
-        return np.array([uniform_on_surface(query.home.receptacles[int(r)].surface, query.target_size, rng)
-                         for r in picks])
-
-    def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
-        receptacles, p = self.receptacle_probabilities(query)
-        return self._draw(query, receptacles, p, k, rng)
-
     def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
-        return [self._draw(q, r, p, k, rng) for q, (r, p) in zip(queries, self.probabilities_many(queries))]
-
-    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
-        receptacles, p = self.receptacle_probabilities(query)
-        return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
+        return [self.draw(q, r, p, k, rng) for q, (r, p) in zip(queries, self.probabilities_many(queries))]

@@ -39,13 +39,9 @@ def checkpoint_dir(root: Path, habit: int) -> Path:
 
 def find_checkpoint(roots, habit: int) -> Path:
     """<root>/habit<h>/sgm under the first root (a path or a list of them) that has one."""
-    roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
-    candidates = [checkpoint_dir(root, habit) for root in roots]
-    for path in candidates:
-        if (path / METADATA_FILE).is_file():
-            return path
-    raise FileNotFoundError(f"no SGM checkpoint for habit {habit} (looked in {', '.join(map(str, candidates))}); "
-                            f"train one with `python -m eval.methods.sgm train --habit {habit}`")
+    from eval.methods.base import find_method_checkpoint
+
+    return find_method_checkpoint(roots, habit, "sgm", METADATA_FILE)
 
 
 class HomePool:
