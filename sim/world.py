@@ -50,6 +50,9 @@ class World:
         self.object_bodies = np.array([self.model.body(f"obj/{o.cls}").id for o in home.objects], dtype=int)
         self.mocap = self.model.body_mocapid[self.object_bodies]
         self.object_boxes = np.zeros((len(home.objects), 6))
+        # No multisampling: on llvmpipe 4x MSAA triples the cost of an RGB frame (the logged camera images),
+        # and segmentation, which decides visibility, is rendered without it either way (identical ids).
+        self.model.vis.quality.offsamples = 0
         self._renderer = mujoco.Renderer(self.model, height=visibility.height, width=visibility.width)
         mujoco.mj_forward(self.model, self.data)
 

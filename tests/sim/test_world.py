@@ -82,3 +82,26 @@ def test_occluded_object_fails_the_ray_check(scene):
     world.teleport_objects(hidden)
     assert world.horizontal_distance(0) <= 1.25
     assert not world.ray_reaches(0) and not world.visible(0)
+
+
+def test_segmentation_does_not_depend_on_multisampling(scene):
+    """The world's renderer has no MSAA (cheap RGB frames); visibility must be what a 4x MSAA context sees."""
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    assert world.model.vis.quality.offsamples == 0
+    world.model.vis.quality.offsamples = 4
+    msaa = mujoco.Renderer(world.model, height=world.visibility.height, width=world.visibility.width)
+    world.model.vis.quality.offsamples = 0
+    x, y, _ = world.robot.base_pose(world.data)
+    try:
+        for turn in np.linspace(-0.6, 0.6, 5):
+            world.robot.set_base_pose(world.data, x, y, yaw + turn)
+            mujoco.mj_forward(world.model, world.data)
+            ours = world.render("segmentation")
+            msaa.enable_segmentation_rendering()
+            msaa.update_scene(world.data, camera=world.robot.camera)
+            theirs = msaa.render()
+            theirs = np.where(theirs[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), theirs[..., 0], -1)
+            assert (ours >= 0).any() and np.array_equal(ours, theirs)
+    finally:
+        msaa.close()
