@@ -22,7 +22,12 @@ from flowmaps.tokens import NUM_OBJECT_CLASSES, SceneTokens
 
 def modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
     """adaLN: x (1 + scale) + shift."""
-    return x * (1 + scale) + shift
+    return torch.addcmul(shift, x, 1 + scale)
+
+
+def normalise(x: Tensor, eps: float = 1e-6) -> Tensor:
+    """LayerNorm over the last axis without affine parameters (adaLN supplies them)."""
+    return F.layer_norm(x, x.shape[-1:], eps=eps)
 
 
 @dataclass
@@ -100,10 +105,14 @@ class CrossAttention(nn.Module):
         values = torch.cat([self.value(context), self.bias_value.expand(batch, -1, -1)], dim=1)
         return self._split_heads(keys), self._split_heads(values)
 
-    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, padding_mask: Tensor) -> Tensor:
-        """Queries [B, M, d] over projected keys/values with padding_mask [B, S] -> [B, M, d]."""
+    @staticmethod
+    def attention_mask(padding_mask: Tensor) -> Tensor:
+        """padding_mask [B, S] (True = ignore) -> the keep mask [B, 1, 1, S + 1] that `attend` takes."""
+        return torch.cat([~padding_mask, padding_mask.new_ones(padding_mask.shape[0], 1)], dim=1)[:, None, None, :]
+
+    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, keep: Tensor) -> Tensor:
+        """Queries [B, M, d] over projected keys/values with keep = `attention_mask(padding_mask)` -> [B, M, d]."""
         batch, length, width = queries.shape
-        keep = torch.cat([~padding_mask, padding_mask.new_ones(batch, 1)], dim=1)[:, None, None, :]
         attended = F.scaled_dot_product_attention(self._split_heads(self.query(queries)), keys, values,
                                                   attn_mask=keep)
         return self.output(attended.transpose(1, 2).reshape(batch, length, width))
@@ -128,22 +137,32 @@ class CDiTBlock(nn.Module):
                                  nn.Linear(mlp_ratio * width, width))
         self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 8 * width))
 
-    def conditioning_terms(self, c: Tensor, context: SceneContext) -> tuple[tuple[Tensor, ...], Tensor, Tensor]:
+    def conditioning_terms(self, c: Tensor, context: SceneContext) -> tuple[Tensor, ...]:
         """What the block needs from c [B, d] and the context, independent of x: the six query-side
-        modulations [B, 1, d] and the modulated context's keys and values [B, H, S + 1, d / H]."""
+        modulations [B, 1, d] as (1 + g1, b1, a1, 1 + g2, b2, a2), then the modulated context's keys
+        and values [B, H, S + 1, d / H]."""
         g1, b1, a1, g2, b2, a2, g3, b3 = self.modulation(c)[:, None].chunk(8, dim=-1)
         keys, values = self.attention.project_keys_values(modulate(self.context_norm(context.tokens), b3, g3))
-        return (g1, b1, a1, g2, b2, a2), keys, values
+        return 1 + g1, b1, a1, 1 + g2, b2, a2, keys, values
 
-    def forward_with(self, x: Tensor, modulations: tuple[Tensor, ...], keys: Tensor, values: Tensor,
-              padding_mask: Tensor) -> Tensor:
-        g1, b1, a1, g2, b2, a2 = modulations
-        x = x + a1 * self.attention.attend(modulate(self.query_norm(x), b1, g1), keys, values, padding_mask)
-        return x + a2 * self.ffn(modulate(self.ffn_norm(x), b2, g2))
+    def forward_with(self, x: Tensor, terms: tuple[Tensor, ...], keep: Tensor) -> Tensor:
+        """x [B, M, d] given `conditioning_terms` and keep = `CrossAttention.attention_mask(padding)`.
+
+        Functional calls and fused multiply-adds: sampling runs this 20 x N_C times a query on tiny
+        matrices, where per-call overhead costs as much as the arithmetic.
+        """
+        scale1, shift1, gate1, scale2, shift2, gate2, keys, values = terms
+        queries = torch.addcmul(shift1, normalise(x), scale1)
+        x = torch.addcmul(x, gate1, self.attention.attend(queries, keys, values, keep))
+        first, _, second = self.ffn
+        hidden = F.gelu(F.linear(torch.addcmul(shift2, normalise(x), scale2), first.weight, first.bias),
+                        approximate="tanh")
+        return torch.addcmul(x, gate2, F.linear(hidden, second.weight, second.bias))
 
     def forward(self, x: Tensor, c: Tensor, context: SceneContext) -> Tensor:
         """x [B, M, d], c [B, d], context tokens [B, S, d] -> [B, M, d]."""
-        return self.forward_with(x, *self.conditioning_terms(c, context), context.padding_mask)
+        return self.forward_with(x, self.conditioning_terms(c, context),
+                                 CrossAttention.attention_mask(context.padding_mask))
 
 
 class FinalLayer(nn.Module):
@@ -156,11 +175,12 @@ class FinalLayer(nn.Module):
         self.linear = nn.Linear(width, latent_dim)
 
     def conditioning_terms(self, c: Tensor) -> tuple[Tensor, Tensor]:
+        """(shift, 1 + scale), [B, 1, d] each."""
         shift, scale = self.modulation(c)[:, None].chunk(2, dim=-1)
-        return shift, scale
+        return shift, 1 + scale
 
     def forward_with(self, x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
-        return self.linear(modulate(self.norm(x), shift, scale))
+        return F.linear(torch.addcmul(shift, normalise(x), scale), self.linear.weight, self.linear.bias)
 
     def forward(self, x: Tensor, c: Tensor) -> Tensor:
         return self.forward_with(x, *self.conditioning_terms(c))
@@ -211,9 +231,10 @@ class FlowMapsNetwork(nn.Module):
             if tuple(value.shape) != (batch,):
                 raise ValueError(f"{name} must have shape [B] = [{batch}]; got {tuple(value.shape)}")
         c = self.conditioning(t, tau_f, query_class)
+        keep = CrossAttention.attention_mask(context.padding_mask)
         x = self.latent_lift(z_t)
         for block in self.blocks:
-            x = block(x, c, context)
+            x = block.forward_with(x, block.conditioning_terms(c, context), keep)
         return self.final_layer(x, c)
 
     def forward(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor, scene: SceneTokens) -> Tensor:
@@ -230,30 +251,34 @@ class FlowMapsNetwork(nn.Module):
         c = self.conditioning(times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n))
         repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1))
         blocks = [block.conditioning_terms(c, repeated) for block in self.blocks]
-        return VelocityPlan(self, [float(t) for t in times], batch, blocks, self.final_layer.conditioning_terms(c),
-                            context.padding_mask)
+        final = self.final_layer.conditioning_terms(c)
+        # Sliced per time once here, so each solver step only looks its terms up.
+        per_time = []
+        for k in range(n):
+            rows = slice(k * batch, (k + 1) * batch)
+            per_time.append(([tuple(term[rows] for term in terms) for terms in blocks],
+                             tuple(term[rows] for term in final)))
+        return VelocityPlan(self, {float(t): k for k, t in enumerate(times)}, per_time,
+                            CrossAttention.attention_mask(context.padding_mask))
 
 
 @dataclass
 class VelocityPlan:
-    """`FlowMapsNetwork.plan`'s result: v(z, t) at the planned times, rows k B .. (k + 1) B per time k."""
+    """`FlowMapsNetwork.plan`'s result: v(z, t) at the planned times, from each time's precomputed
+    block terms and final-layer modulation."""
 
     network: FlowMapsNetwork
-    times: list[float]
-    batch: int
-    blocks: list[tuple[tuple[Tensor, ...], Tensor, Tensor]]
-    final: tuple[Tensor, Tensor]
-    padding_mask: Tensor
+    times: dict[float, int]
+    per_time: list[tuple[list[tuple[Tensor, ...]], tuple[Tensor, Tensor]]]
+    keep: Tensor
 
     def __call__(self, z_t: Tensor, t: Tensor) -> Tensor:
-        try:
-            k = self.times.index(float(t))
-        except ValueError:
-            raise ValueError(f"t = {float(t)} is not one of the planned times {self.times}") from None
-        rows = slice(k * self.batch, (k + 1) * self.batch)
+        k = self.times.get(float(t))
+        if k is None:
+            raise ValueError(f"t = {float(t)} is not one of the planned times {list(self.times)}")
+        blocks, final = self.per_time[k]
         network = self.network
         x = network.latent_lift(z_t)
-        for block, (modulations, keys, values) in zip(network.blocks, self.blocks):
-            x = block.forward_with(x, tuple(m[rows] for m in modulations), keys[rows], values[rows], self.padding_mask)
-        shift, scale = self.final
-        return network.final_layer.forward_with(x, shift[rows], scale[rows])
+        for block, terms in zip(network.blocks, blocks):
+            x = block.forward_with(x, terms, self.keep)
+        return network.final_layer.forward_with(x, *final)
