@@ -3,13 +3,17 @@
 model.safetensors holds each named module's state dict under "<name>." and the latent statistics
 under "latent_statistics."; training_state.safetensors the optimiser moments and the generator
 state (to resume); checkpoint.json the configuration, the step and the optimiser's hyper-parameters.
+
+The configuration is FlowMapsConfig by default; any dataclass with `to_dict` / `from_dict` works
+(`config_cls`): the HOMER and SGM baselines store their checkpoints in the same layout.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import torch
 from safetensors import SafetensorError
@@ -31,9 +35,10 @@ class CheckpointError(ValueError):
 
 @dataclass
 class Checkpoint:
-    config: FlowMapsConfig
+    config: Any  # a FlowMapsConfig unless another config_cls was asked for
     step: int
     latent_statistics: LatentStatistics | None
+    info: dict = field(default_factory=dict)  # the free-form provenance given to save_checkpoint
 
 
 def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict[str, nn.Module], step: int,
@@ -73,22 +78,25 @@ def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict
     return directory
 
 
-def read_checkpoint_config(directory: str | Path) -> FlowMapsConfig:
+def read_checkpoint_config(directory: str | Path, config_cls: type = FlowMapsConfig):
     """The configuration a checkpoint was trained with (to build matching modules before loading)."""
-    return FlowMapsConfig.from_dict(_read_metadata(Path(directory))["config"])
+    directory = Path(directory)
+    return _parse_config(directory, _read_metadata(directory), config_cls)
+
+
+def checkpoint_tensors(directory: str | Path) -> dict[str, Tensor]:
+    """The stored weights by "<module>.<key>", e.g. to size a data-dependent buffer before loading."""
+    return _load_tensors(Path(directory) / MODEL_FILE)
 
 
 def load_checkpoint(directory: str | Path, modules: dict[str, nn.Module],
-                    expected_config: FlowMapsConfig | None = None,
+                    expected_config=None,
                     optimizer: torch.optim.Optimizer | None = None,
-                    generator: torch.Generator | None = None) -> Checkpoint:
+                    generator: torch.Generator | None = None, config_cls: type = FlowMapsConfig) -> Checkpoint:
     """Load the named modules (and optionally the optimiser and generator) in place; errors name the mismatch."""
     directory = Path(directory)
     metadata = _read_metadata(directory)
-    try:
-        config = FlowMapsConfig.from_dict(metadata["config"])
-    except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"{directory / METADATA_FILE}: bad config: {exc}") from None
+    config = _parse_config(directory, metadata, config_cls)
     if expected_config is not None and config != expected_config:
         differences = _config_differences(config.to_dict(), expected_config.to_dict())
         raise CheckpointError(f"{directory}: config does not match: " + "; ".join(differences))
@@ -110,7 +118,16 @@ def load_checkpoint(directory: str | Path, modules: dict[str, nn.Module],
             if "generator" not in training_state:
                 raise CheckpointError(f"{directory}: no generator state saved; cannot resume its random stream")
             generator.set_state(training_state["generator"])
-    return Checkpoint(config=config, step=int(metadata["step"]), latent_statistics=statistics)
+    return Checkpoint(config=config, step=int(metadata["step"]), latent_statistics=statistics,
+                      info=metadata.get("info") or {})
+
+
+def _parse_config(directory: Path, metadata: dict, config_cls: type):
+    try:
+        return config_cls.from_dict(metadata["config"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{directory / METADATA_FILE}: not a {config_cls.__name__} checkpoint "
+                              f"(bad config: {exc})") from None
 
 
 def _read_metadata(directory: Path) -> dict:

@@ -334,24 +334,18 @@ def save_homer(directory: Path, model: GraphTranslator, config: HomerConfig, ste
     return save_checkpoint(directory, config, {"network": model}, step, optimizer=optimizer, info=info)
 
 
-def load_homer(directory: str | Path):
-    """(model, config, metadata) from a checkpoint directory; FileNotFoundError / ValueError name the path."""
-    from flowmaps.checkpoints import (METADATA_FILE, MODEL_FILE, CheckpointError, _load_module, _load_tensors,
-                                      _read_metadata)
+def load_homer(directory: str | Path, optimizer: torch.optim.Optimizer | None = None):
+    """(model, checkpoint) from a checkpoint directory, the optimiser too when one is given (to resume);
+    FileNotFoundError / CheckpointError name the path."""
+    from flowmaps.checkpoints import METADATA_FILE, load_checkpoint, read_checkpoint_config
 
     directory = Path(directory)
     if not (directory / METADATA_FILE).is_file():
         raise FileNotFoundError(f"{directory}: no HOMER checkpoint there (no {METADATA_FILE}); train one with "
                                 f"`python -m eval.methods.homer train --habit <h>`")
-    metadata = _read_metadata(directory)
-    try:
-        config = HomerConfig.from_dict(metadata["config"])
-    except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"{directory / METADATA_FILE}: not a usable HOMER checkpoint: {exc}") from None
-    model = build_model(config)
-    _load_module(directory, "network", model, _load_tensors(directory / MODEL_FILE))
-    model.eval()
-    return model, config, metadata
+    model = build_model(read_checkpoint_config(directory, HomerConfig))
+    checkpoint = load_checkpoint(directory, {"network": model}, config_cls=HomerConfig, optimizer=optimizer)
+    return model.eval(), checkpoint
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -370,7 +364,8 @@ class Homer(ReceptacleMethod):
 
     @classmethod
     def from_checkpoint(cls, path: str | Path) -> "Homer":
-        model, config, _ = load_homer(path)
+        model, checkpoint = load_homer(path)
+        config = checkpoint.config
         return cls(model, config)
 
     @classmethod
@@ -486,19 +481,19 @@ def train(data: Path, habit: int, out: Path, steps: int = DEFAULT_STEPS, batch_h
 
 
 def _resume(directory: Path, config: HomerConfig, model, optimizer, rng) -> tuple[int, float, float]:
-    from flowmaps.checkpoints import TRAINING_STATE_FILE, CheckpointError, _load_optimizer, _load_tensors
+    from flowmaps.checkpoints import CheckpointError, read_checkpoint_config
 
-    saved, saved_config, metadata = load_homer(directory)
+    saved_config = read_checkpoint_config(directory, HomerConfig)
     same = {k: v for k, v in saved_config.to_dict().items() if k != "steps"} == \
         {k: v for k, v in config.to_dict().items() if k != "steps"}
     if not same:
         raise CheckpointError(f"{directory}: holds a HOMER run with another configuration "
                               f"({saved_config.to_dict()}); pass --fresh to overwrite it or choose another --out")
+    saved, checkpoint = load_homer(directory, optimizer)
     model.load_state_dict(saved.state_dict())
-    _load_optimizer(directory, optimizer, metadata["optimizer_param_groups"], _load_tensors(directory / TRAINING_STATE_FILE))
-    rng.bit_generator.state = metadata["info"]["rng_state"]
-    info = metadata["info"]
-    return int(metadata["step"]), float(info.get("train_seconds", 0.0)), float(info.get("train_cpu_seconds", 0.0))
+    info = checkpoint.info
+    rng.bit_generator.state = info["rng_state"]
+    return checkpoint.step, float(info.get("train_seconds", 0.0)), float(info.get("train_cpu_seconds", 0.0))
 
 
 # ----------------------------------------------------------------------------------------------------------------

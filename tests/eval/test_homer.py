@@ -104,7 +104,7 @@ def test_checkpoint_round_trip_and_errors(setup, tmp_path):
     metadata = {"format_version": 1, "config": {"network": {}}, "step": 0, "modules": ["network"],
                 "latent_statistics": False, "optimizer_param_groups": None, "info": {}}
     (directory / "checkpoint.json").write_text(json.dumps(metadata))
-    with pytest.raises(ValueError, match="not a usable HOMER checkpoint"):
+    with pytest.raises(ValueError, match="not a HomerConfig checkpoint"):
         Homer.from_checkpoint(directory)
 
 
@@ -113,8 +113,8 @@ def test_training_is_deterministic_and_resumes(setup, tmp_path):
     straight = train(root, 1, tmp_path / "a", steps=4, batch_homes=2, save_every=100, progress=False)
     train(root, 1, tmp_path / "b", steps=2, batch_homes=2, save_every=100, progress=False)
     resumed = train(root, 1, tmp_path / "b", steps=4, batch_homes=2, save_every=100, progress=False)
-    (a, _, meta_a), (b, _, meta_b) = load_homer(straight), load_homer(resumed)
-    assert meta_a["step"] == meta_b["step"] == 4
+    (a, saved_a), (b, saved_b) = load_homer(straight), load_homer(resumed)
+    assert saved_a.step == saved_b.step == 4
     for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
         assert torch.equal(x, y), name
 

@@ -232,7 +232,7 @@ def test_bad_checkpoints_name_the_path(trained, tmp_path):
     metadata = json.loads((bad / "checkpoint.json").read_text())
     metadata["config"] = {"name": "paper"}
     (bad / "checkpoint.json").write_text(json.dumps(metadata))
-    with pytest.raises(CheckpointError, match="not an SGM checkpoint"):
+    with pytest.raises(CheckpointError, match="not a SGMConfig checkpoint"):
         SGM.from_checkpoint(bad)
     (bad / "model.safetensors").write_bytes(b"garbage")
     metadata["config"] = json.loads((out / "checkpoint.json").read_text())["config"]

@@ -26,8 +26,8 @@ from tqdm import tqdm
 
 from eval.methods.sgm.graph import HomeLayout, SceneGraph, build_graph, home_layout
 from eval.methods.sgm.model import SGMConfig, SGMNetwork, collate, weighted_bce
-from flowmaps.checkpoints import (METADATA_FILE, CheckpointError, _load_module, _load_tensors, _read_metadata,
-                                  save_checkpoint, MODEL_FILE)
+from flowmaps.checkpoints import (METADATA_FILE, CheckpointError, checkpoint_tensors, load_checkpoint,
+                                  read_checkpoint_config, save_checkpoint)
 from sim.dataset import load_freq_prior, load_home, split_files
 
 POOL_SIZE = 256
@@ -121,15 +121,10 @@ def load_network(directory: str | Path) -> tuple[SGMNetwork, dict]:
     if not directory.is_dir():
         raise CheckpointError(f"{directory}: no such SGM checkpoint directory; train one with "
                               f"`python -m eval.methods.sgm train --habit <h>`")
-    metadata = _read_metadata(directory)
-    try:
-        config = SGMConfig.from_dict(metadata["config"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"{directory / METADATA_FILE}: not an SGM checkpoint ({exc})") from None
-    network = SGMNetwork(config, np.zeros((0, 0)))
-    tensors = _load_tensors(directory / MODEL_FILE)
+    network = SGMNetwork(read_checkpoint_config(directory, SGMConfig), np.zeros((0, 0)))
+    tensors = checkpoint_tensors(directory)
     if "network.prior_table" in tensors:  # the table's shape comes from the checkpoint
         network.prior_table = torch.zeros_like(tensors["network.prior_table"])
-    _load_module(directory, "network", network, tensors)
+    checkpoint = load_checkpoint(directory, {"network": network}, config_cls=SGMConfig)
     network.eval()
-    return network, metadata
+    return network, {"config": checkpoint.config.to_dict(), "step": checkpoint.step, "info": checkpoint.info}
