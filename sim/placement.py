@@ -192,13 +192,15 @@ def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator,
     def box(cx, cy):
         return (cx, cy, z, w, d, float(size[2]))
 
+    rects = np.asarray(blocked, dtype=float).reshape(-1, 4)
+    x0, y0, x1, y1 = (rects[:, k] for k in range(4))
+
     def clear(cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
         """Which centres keep the footprint off every blocked rectangle (touching is allowed)."""
-        ok = np.ones(np.shape(cx), dtype=bool)
-        for o in blocked:
-            ok &= ~((cx - w / 2 < o[2] - 1e-9) & (o[0] < cx + w / 2 - 1e-9)
-                    & (cy - d / 2 < o[3] - 1e-9) & (o[1] < cy + d / 2 - 1e-9))
-        return ok
+        cx, cy = np.asarray(cx)[..., None], np.asarray(cy)[..., None]
+        overlap = ((cx - w / 2 < x1 - 1e-9) & (x0 < cx + w / 2 - 1e-9)
+                   & (cy - d / 2 < y1 - 1e-9) & (y0 < cy + d / 2 - 1e-9))
+        return ~overlap.any(axis=-1)
 
     centres = fld.sample((w, d), rng, REJECTION_TRIES)
     ok = np.flatnonzero(clear(centres[:, 0], centres[:, 1]))
