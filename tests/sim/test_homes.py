@@ -5,7 +5,8 @@ from robots.planner import OccupancyGrid, approach_points, reachable_receptacles
 from sim import catalog
 from sim.homes import generate_home, main
 from sim.floorplan import ROOM_SPECS
-from sim.homespec import BOUND_MAX, BOUND_MIN, MAX_OBJECTS, MAX_TOKENS, HomeSpec, boxes_overlap, validate
+from sim.homespec import (BOUND_MAX, BOUND_MIN, MAX_OBJECTS, MAX_TOKENS, HomeSpec, boxes_overlap, is_compatible,
+                          validate)
 from sim.raster import footprint
 
 SEEDS = range(40)
@@ -71,7 +72,16 @@ def test_every_receptacle_front_reachable_from_every_other(homes):
 def test_every_object_has_two_compatible_receptacles(homes):
     for home in homes:
         # As many as the 32 tokens leave, at most 15, fewer only when too few classes fit this home.
-        assert 1 <= len(home.objects) <= min(MAX_OBJECTS, MAX_TOKENS - len(home.receptacles)), home.seed
+        # A class with two compatible receptacles even at 1.1x its median size (the largest jitter) is
+        # always a candidate; one without them even at 0.9x never is (fitting is monotone in size).
+        cap = min(MAX_OBJECTS, MAX_TOKENS - len(home.receptacles))
+
+        def fitting(scale):
+            return sum(sum(is_compatible(home, cls, tuple(scale * v for v in catalog.OBJECT_SIZES[cls]), r)
+                           for r in home.receptacles) >= 2 for cls in catalog.OBJECT_CLASSES)
+
+        assert min(cap, fitting(1.1)) <= len(home.objects) <= min(cap, fitting(0.9)), home.seed
+        assert len(home.objects) >= 1, home.seed
         assert len({o.cls for o in home.objects}) == len(home.objects)
         for obj in home.objects:
             assert len(home.compatible_receptacles(obj.cls)) >= 2
@@ -79,7 +89,8 @@ def test_every_object_has_two_compatible_receptacles(homes):
 
 def test_room_counts_and_types_follow_the_specs(homes):
     counts = {len(h.rooms) for h in homes}
-    assert 1 in counts and max(counts) >= 8
+    # ProcTHOR's specs span 1 to 10 rooms; the fixture's homes must reach both ends of that range.
+    assert min(counts) == 1 and 8 <= max(counts) <= 10
     specs = {tuple(sorted(types)) for _, _, types in ROOM_SPECS}
     for home in homes:
         types = [r.type for r in home.rooms]
