@@ -129,9 +129,6 @@ class CDiTBlock(nn.Module):
 
     def __init__(self, width: int, heads: int, mlp_ratio: int) -> None:
         super().__init__()
-        self.query_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
-        self.context_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
-        self.ffn_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
         self.attention = CrossAttention(width, heads)
         self.ffn = nn.Sequential(nn.Linear(width, mlp_ratio * width), nn.GELU(approximate="tanh"),
                                  nn.Linear(mlp_ratio * width, width))
@@ -142,7 +139,7 @@ class CDiTBlock(nn.Module):
         modulations [B, 1, d] as (1 + g1, b1, a1, 1 + g2, b2, a2), then the modulated context's keys
         and values [B, H, S + 1, d / H]."""
         g1, b1, a1, g2, b2, a2, g3, b3 = self.modulation(c)[:, None].chunk(8, dim=-1)
-        keys, values = self.attention.project_keys_values(modulate(self.context_norm(context.tokens), b3, g3))
+        keys, values = self.attention.project_keys_values(modulate(normalise(context.tokens), b3, g3))
         return 1 + g1, b1, a1, 1 + g2, b2, a2, keys, values
 
     def forward_with(self, x: Tensor, terms: tuple[Tensor, ...], keep: Tensor) -> Tensor:
@@ -170,7 +167,6 @@ class FinalLayer(nn.Module):
 
     def __init__(self, width: int, latent_dim: int) -> None:
         super().__init__()
-        self.norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
         self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 2 * width))
         self.linear = nn.Linear(width, latent_dim)
 
