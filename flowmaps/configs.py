@@ -8,6 +8,10 @@ from typing import Callable
 
 ABLATIONS = ("no_query_class", "no_scene_class", "no_type_emb", "no_scene_encoder", "linear_bbox_emb")
 
+# Fields added after checkpoints had been saved, with the value those checkpoints were trained with:
+# `from_dict` fills them in when a saved config lacks them.
+ADDED_FIELDS = {("vae_training", "queries_per_scene"): 1, ("flow_training", "queries_per_scene"): 1}
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -49,7 +53,8 @@ class OptimiserConfig:
     """AdamW with linear warm-up then cosine decay to 0, and the run length."""
 
     iterations: int = 30_000
-    batch_size: int = 1024
+    batch_size: int = 1024  # samples per step
+    queries_per_scene: int = 1  # samples that share one scene (and one map-encoder pass); divides batch_size
     lr: float = 1e-4
     betas: tuple[float, float] = (0.95, 0.999)
     eps: float = 1e-8
@@ -95,6 +100,10 @@ class FlowMapsConfig:
     @staticmethod
     def from_dict(data: dict) -> FlowMapsConfig:
         """Inverse of `to_dict`; an unknown or missing field raises an error that names it."""
+        data = dict(data)
+        for (section, name), value in ADDED_FIELDS.items():
+            if isinstance(data.get(section), dict):
+                data[section] = {name: value, **data[section]}
         nested = {"network": NetworkConfig, "vae": VAEConfig, "vae_training": OptimiserConfig,
                   "flow_training": OptimiserConfig, "ema": EMAConfig}
         expected = {f.name for f in dataclasses.fields(FlowMapsConfig)}
@@ -120,23 +129,30 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 35 minutes per habit on a 2-core CPU: VAE ~7 min, flow ~27 min (torch.set_num_threads(2)).
+    """About 45 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~36 min (torch.set_num_threads(2)).
 
     Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
     frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
     machine), in samples/s:
         d=64  N=4: 1215      d=96 N=4: 787      d=128 N=3: 656 (492 with dropout 0.1)
         d=128 N=4: 541 (385 with dropout 0.1)  d=256 N=8 (paper): 20-60 (two runs)
-    d = 128 with N_T = N_C = 4 is the widest that still fits ~3000 steps of 256 (~0.8M samples) into
-    25 minutes; d = 64 would see twice the samples with a quarter of the parameters, and the paper
-    size 40k-100k. Dropout is off in the flow network: on CPU the Bernoulli masks cost ~30% of the
-    step, and a run this short sees each sample about once. The VAE (width 128) trains at about
-    9000 samples/s alone (~4500 with the validation passes), so 8000 steps of 256 take ~7 minutes.
-    Warm-up and KL annealing are scaled to the shorter runs. The centre smooth-L1 switches from
-    quadratic to linear at 1 cm (`centre_l1_beta`), not at torch's default 1 m: a quadratic term has
-    almost no gradient at decimetre errors, and the VAE stalled at 0.10 m mean centre error (5000
-    steps); with beta = 0.01 m and 8000 steps it reaches 0.032 m (benchmarks/README.md). The peak learning rates (1e-3 VAE, 3e-4 flow) are a starting point for the smaller widths
-    and short schedules, not yet tuned on the real data set.
+    d = 128 with N_T = N_C = 4 (2.7 M parameters). Dropout is off in the flow network: on CPU the
+    Bernoulli masks cost ~30% of the step, and a run this short sees each sample about once.
+
+    The flow's batch is 512 samples in 64 scenes of 8 queries (`queries_per_scene`): each scene at
+    tau is encoded once and its 8 samples draw their own query object and tau_f, so every sample has
+    the data set's distribution, but the map encoder runs 8x less often. Measured (batch, queries
+    per scene -> samples/s): (256, 1) 414-521, (256, 4) 1048, (512, 8) 1494-1574, (512, 16) 1876;
+    the cross-attention keys/values of every row (they depend on c) are then most of the step.
+    The first cpu flow (3000 steps of 256 scenes, lr 3e-4: 0.77 M samples in 28 min) reached a
+    validation loss of 0.598 and minFDE@50 0.227 m on habit 1; this one (4500 steps of 512, lr 5e-4:
+    2.3 M samples in 36 min) reaches 0.582 and 0.159 m (benchmarks/README.md).
+
+    The VAE (width 128) trains at about 9000 samples/s alone (~4500 with the validation passes), so
+    8000 steps of 256 take ~7 minutes. Warm-up and KL annealing are scaled to the shorter runs. The
+    centre smooth-L1 switches from quadratic to linear at 1 cm (`centre_l1_beta`), not at torch's
+    default 1 m: a quadratic term has almost no gradient at decimetre errors, and the VAE stalled at
+    0.10 m mean centre error (5000 steps); with beta = 0.01 m and 8000 steps it reaches 0.032 m.
     """
     return FlowMapsConfig(
         name="cpu",
@@ -144,8 +160,8 @@ def cpu() -> FlowMapsConfig:
         vae=VAEConfig(width=128, kl_warmup_steps=2400, centre_l1_beta=0.01),
         vae_training=OptimiserConfig(iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200,
                                      validation_every=500, checkpoint_every=500),
-        flow_training=OptimiserConfig(iterations=3000, batch_size=256, lr=3e-4, warmup_steps=150,
-                                      validation_every=500, checkpoint_every=500),
+        flow_training=OptimiserConfig(iterations=4500, batch_size=512, queries_per_scene=8, lr=5e-4,
+                                      warmup_steps=200, validation_every=500, checkpoint_every=500),
     )
 
 

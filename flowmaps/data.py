@@ -16,6 +16,7 @@ from flowmaps.train import TrainingBatch
 from sim.dataset import HABIT_IDS, Sample, stream_samples
 
 VALIDATION_BATCHES = 8
+VALIDATION_BATCH_SIZE = 256
 
 
 def scene_of(sample: Sample) -> SceneTokens:
@@ -23,22 +24,39 @@ def scene_of(sample: Sample) -> SceneTokens:
                              sample.object_classes, sample.tau)
 
 
-def collate(samples: list[Sample]) -> TrainingBatch:
-    """Stack samples: scene tokens at tau, the query's class, tau_f and its normalised box at tau_f."""
+def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
+    """Stack samples: scene tokens at tau, the query's class, tau_f and its normalised box at tau_f.
+
+    With `queries_per_scene` = Q > 1, samples come in runs of Q that share a scene (as
+    `stream_samples(..., queries_per_scene=Q)` yields them): each scene is tokenised once and the
+    batch's `scene_index` maps every sample to it."""
+    if len(samples) % queries_per_scene:
+        raise ValueError(f"{len(samples)} samples do not split into scenes of {queries_per_scene} queries")
+    scenes = samples[::queries_per_scene]
+    for k, s in enumerate(samples):
+        shared = scenes[k // queries_per_scene]
+        if s.tau != shared.tau or s.object_boxes is not shared.object_boxes and not np.array_equal(
+                s.object_boxes, shared.object_boxes):
+            raise ValueError(f"sample {k} does not share the scene of sample {k - k % queries_per_scene}")
     targets = torch.from_numpy(np.stack([s.target_box for s in samples]).astype(np.float64))
     return TrainingBatch(
         scene=scenes_from_arrays([(s.receptacle_boxes, s.receptacle_classes, s.object_boxes, s.object_classes, s.tau)
-                                  for s in samples]),
+                                  for s in scenes]),
         query_class=torch.tensor([int(s.object_classes[s.query]) for s in samples], dtype=torch.long),
         tau_f=torch.tensor([s.tau_f for s in samples], dtype=torch.long),
         target_boxes=normalise_boxes(targets).float(),
+        scene_index=(torch.arange(len(samples)) // queries_per_scene) if queries_per_scene > 1 else None,
     )
 
 
-def batches(root: Path, habit: int, split: str, batch_size: int, rng: np.random.Generator) -> Iterator[TrainingBatch]:
-    stream = stream_samples(root, habit, split, rng)
+def batches(root: Path, habit: int, split: str, batch_size: int, rng: np.random.Generator,
+            queries_per_scene: int = 1) -> Iterator[TrainingBatch]:
+    """Endless batches of `batch_size` samples; with `queries_per_scene` = Q, batch_size / Q scenes."""
+    if batch_size % queries_per_scene:
+        raise ValueError(f"batch size {batch_size} is not a multiple of queries_per_scene {queries_per_scene}")
+    stream = stream_samples(root, habit, split, rng, queries_per_scene=queries_per_scene)
     while True:
-        yield collate([next(stream) for _ in range(batch_size)])
+        yield collate([next(stream) for _ in range(batch_size)], queries_per_scene)
 
 
 def fixed_batches(root: Path, habit: int, split: str, batch_size: int, n: int, seed: int) -> list[TrainingBatch]:

@@ -13,6 +13,7 @@ seed it (torch.manual_seed) in the entry point for bit-exact reruns.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -24,7 +25,7 @@ import torch
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from flowmaps.checkpoints import METADATA_FILE, Checkpoint, load_checkpoint, save_checkpoint
+from flowmaps.checkpoints import METADATA_FILE, Checkpoint, load_checkpoint, read_checkpoint_config, save_checkpoint
 from flowmaps.configs import FlowMapsConfig, OptimiserConfig
 from flowmaps.ema import ema_decay, update_ema
 from flowmaps.flow import condot_path, ot_coupling, sample_logit_normal
@@ -38,20 +39,31 @@ METRICS_FILE = "metrics.jsonl"
 
 @dataclass
 class TrainingBatch:
-    """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f."""
+    """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f.
+
+    `scene` holds one scene per sample, or, with `scene_index` [B] (long), fewer scenes that the
+    samples share: sample k's scene is row scene_index[k] (the map encoder then runs once per scene).
+    """
 
     scene: SceneTokens
     query_class: Tensor
     tau_f: Tensor
     target_boxes: Tensor
+    scene_index: Tensor | None = None
 
     def __post_init__(self) -> None:
-        batch = self.scene.batch_size
-        for name in ("query_class", "tau_f"):
+        batch = self.size
+        for name in ("query_class", "tau_f") + (("scene_index",) if self.scene_index is not None else ()):
             value = getattr(self, name)
             if tuple(value.shape) != (batch,) or value.dtype != torch.long:
                 raise ValueError(f"TrainingBatch.{name} must be a torch.long tensor of shape [B] = [{batch}]; "
                                  f"got {value.dtype} {tuple(value.shape)}")
+        if self.scene_index is None and self.scene.batch_size != batch:
+            raise ValueError(f"TrainingBatch has {self.scene.batch_size} scenes for {batch} samples; "
+                             f"give scene_index to share scenes")
+        if self.scene_index is not None and batch and (int(self.scene_index.min()) < 0
+                                                       or int(self.scene_index.max()) >= self.scene.batch_size):
+            raise ValueError(f"TrainingBatch.scene_index must index the {self.scene.batch_size} scenes")
         if tuple(self.target_boxes.shape) != (batch, 6):
             raise ValueError(f"TrainingBatch.target_boxes must have shape [B, 6] = [{batch}, 6] (normalised, "
                              f"see flowmaps.tokens.normalise_boxes); got {tuple(self.target_boxes.shape)}")
@@ -60,8 +72,14 @@ class TrainingBatch:
         if batch and (int(self.tau_f.min()) < 0 or int(self.tau_f.max()) >= T_MAX):
             raise ValueError(f"TrainingBatch.tau_f must be hours in [0, {T_MAX})")
 
+    @property
+    def size(self) -> int:
+        """B, the number of samples (not of scenes)."""
+        return int(self.query_class.shape[0])
+
     def to(self, device: torch.device | str) -> TrainingBatch:
-        return TrainingBatch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+        return TrainingBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
+                                for f in fields(self)})
 
 
 def learning_rate(step: int, config: OptimiserConfig) -> float:
@@ -86,7 +104,10 @@ def flow_matching_loss(network: FlowMapsNetwork, vae: VAE, statistics: LatentSta
     z0 = torch.randn(z1.shape, generator=generator, device=z1.device)
     z0 = z0[ot_coupling(z0, z1)]
     path = condot_path(z0, z1, sample_logit_normal(z1.shape[0], generator, z1.device))
-    predicted = network(path.z_t[:, None], path.t, batch.tau_f, batch.query_class, batch.scene)[:, 0]
+    context = network.encode_scene(batch.scene)
+    if batch.scene_index is not None:
+        context = context.index(batch.scene_index)
+    predicted = network.velocity(path.z_t[:, None], path.t, batch.tau_f, batch.query_class, context)[:, 0]
     return (predicted - path.target_velocity).square().mean()
 
 
@@ -170,7 +191,7 @@ def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]],
             if ema_model is not None:
                 update_ema(ema_model, model, ema_decay(step, config.ema))
             step += 1
-            samples += batch.scene.batch_size
+            samples += batch.size
             bar.update(1)
             if step % schedule.log_every == 0 or step == schedule.iterations:
                 elapsed = time.perf_counter() - started
@@ -201,8 +222,8 @@ def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]]
     total, count = 0.0, 0
     for batch in batches:
         batch = batch.to(device)
-        total += float(loss_fn(model, batch, step, noise)["loss"]) * batch.scene.batch_size
-        count += batch.scene.batch_size
+        total += float(loss_fn(model, batch, step, noise)["loss"]) * batch.size
+        count += batch.size
     model.train(was_training)
     if count == 0:
         raise ValueError("validation_batches() yielded no batches")
@@ -220,17 +241,22 @@ def main(argv=None) -> int:
     import numpy as np
 
     from flowmaps.checkpoints import CheckpointError
-    from flowmaps.data import VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
+    from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
 
     args = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.").parse_args(argv)
     config, generator = setup(args)
     run = run_dir(args.out, args.habit, config)
     vae = VAE(config.vae, config.latent_dim).to(args.device)
     try:
-        statistics = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": vae}, expected_config=config).latent_statistics
+        # The VAE must match everything but the flow's schedule (retuning the flow keeps the VAE).
+        vae_dir = run / "vae" / CHECKPOINT_DIR
+        vae_expected = dataclasses.replace(config, flow_training=read_checkpoint_config(vae_dir).flow_training)
+        statistics = load_checkpoint(vae_dir, {"vae": vae}, expected_config=vae_expected).latent_statistics
         size = config.flow_training.batch_size
-        validation = fixed_batches(args.data, args.habit, "val", size, VALIDATION_BATCHES, seed=1)
-        train = batches(args.data, args.habit, "train", size, np.random.default_rng(args.seed + 1))
+        # One scene per sample and a fixed size, so validation losses compare across configurations.
+        validation = fixed_batches(args.data, args.habit, "val", VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, seed=1)
+        train = batches(args.data, args.habit, "train", size, np.random.default_rng(args.seed + 1),
+                        config.flow_training.queries_per_scene)
     except (CheckpointError, FileNotFoundError) as exc:
         print(f"error: {exc}; train the VAE first: python -m flowmaps.train_vae --habit {args.habit} "
               f"--config {args.config}", file=sys.stderr)

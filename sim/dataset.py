@@ -218,24 +218,39 @@ class Sample:
 
 def sample_from(record: HomeRecord, rng: np.random.Generator) -> Sample:
     """tau uniform in [0, T-2], tau_f uniform in (tau, T-1], a uniformly chosen object."""
+    return samples_at_one_tau(record, rng, 1)[0]
+
+
+def samples_at_one_tau(record: HomeRecord, rng: np.random.Generator, n: int) -> list[Sample]:
+    """n samples of one home sharing tau (so one scene): tau uniform in [0, T-2], then for each
+    sample its own tau_f uniform in (tau, T-1] and its own uniformly chosen object. Each sample is
+    distributed as `sample_from`'s (n = 1 is `sample_from`, draw for draw)."""
     T = record.assignment.shape[0]
     tau = int(rng.integers(0, T - 1))
-    tau_f = int(rng.integers(tau + 1, T))
-    query = int(rng.integers(record.assignment.shape[1]))
-    return Sample(record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes,
-                  tau, query, tau_f, record.boxes[tau_f, query])
+    samples = []
+    for _ in range(n):
+        tau_f = int(rng.integers(tau + 1, T))
+        query = int(rng.integers(record.assignment.shape[1]))
+        samples.append(Sample(record.receptacle_boxes, record.receptacle_classes, record.boxes[tau],
+                              record.object_classes, tau, query, tau_f, record.boxes[tau_f, query]))
+    return samples
 
 
 def stream_samples(root: Path, habit: int, split: str, rng: np.random.Generator, pool_size: int = 128,
-                   refresh_every: int = 16) -> Iterator[Sample]:
+                   refresh_every: int = 16, queries_per_scene: int = 1) -> Iterator[Sample]:
     """Endless training samples from a pool of `pool_size` loaded homes; every `refresh_every`
-    samples one home of the pool is swapped for another random file, so memory stays bounded
-    (about 250 kB a home) whatever the split's size, and a batch mixes many homes."""
+    scenes one home of the pool is swapped for another random file, so memory stays bounded
+    (about 250 kB a home) whatever the split's size, and a batch mixes many homes.
+
+    With `queries_per_scene` = Q > 1 the samples come in runs of Q that share one home and one tau
+    (`samples_at_one_tau`), so a trainer can encode the scene once for Q queries."""
+    if queries_per_scene < 1:
+        raise ValueError(f"queries_per_scene must be >= 1; got {queries_per_scene}")
     files = split_files(root, habit, split)
     pool = [load_home(files[int(k)]) for k in rng.integers(len(files), size=min(pool_size, len(files)))]
     while True:
         for _ in range(refresh_every):
-            yield sample_from(pool[int(rng.integers(len(pool)))], rng)
+            yield from samples_at_one_tau(pool[int(rng.integers(len(pool)))], rng, queries_per_scene)
         pool[int(rng.integers(len(pool)))] = load_home(files[int(rng.integers(len(files)))])
 
 

@@ -42,3 +42,12 @@ def test_from_dict_names_unknown_and_missing_fields():
     del data["network"]["heads"]
     with pytest.raises(ValueError, match=r"config.network fields differ.*missing \['heads'\], unknown \['depth'\]"):
         FlowMapsConfig.from_dict(data)
+
+
+def test_from_dict_fills_fields_added_after_checkpoints_were_saved():
+    data = CONFIGS["cpu"]().to_dict()
+    for section in ("vae_training", "flow_training"):
+        del data[section]["queries_per_scene"]
+    config = FlowMapsConfig.from_dict(data)
+    assert config.vae_training.queries_per_scene == config.flow_training.queries_per_scene == 1
+    assert config.flow_training.batch_size == CONFIGS["cpu"]().flow_training.batch_size

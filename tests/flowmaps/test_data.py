@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -8,6 +9,7 @@ import flowmaps.data
 from flowmaps import export
 from flowmaps import train as train_module
 from flowmaps import train_vae
+from flowmaps.checkpoints import read_checkpoint_config
 from flowmaps.data import collate
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import denormalise_boxes
@@ -33,6 +35,20 @@ def test_collate_keeps_the_sample(data_root):
     assert (batch.scene.type_flags[0, :n_rec] == 0).all() and (batch.scene.type_flags[0, n_rec] == 1)
 
 
+def test_collate_tokenises_a_shared_scene_once(data_root):
+    stream = stream_samples(data_root, 1, "train", np.random.default_rng(1), queries_per_scene=3)
+    samples = [next(stream) for _ in range(6)]
+    batch = collate(samples, queries_per_scene=3)
+    assert batch.size == 6 and batch.scene.batch_size == 2 and batch.scene_index.tolist() == [0, 0, 0, 1, 1, 1]
+    alone = collate(samples)
+    assert torch.equal(alone.scene.boxes[3], batch.scene.boxes[1]) and torch.equal(alone.tau_f, batch.tau_f)
+    with pytest.raises(ValueError, match="do not split into scenes of 4"):
+        collate(samples, queries_per_scene=4)
+    with pytest.raises(ValueError, match="sample 1 does not share the scene of sample 0"):
+        collate(samples[2:6], queries_per_scene=2)
+    assert next(flowmaps.data.batches(data_root, 1, "train", 6, np.random.default_rng(1), 3)).scene.batch_size == 2
+
+
 def test_training_entry_points_end_to_end(data_root, tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(flowmaps.data.CONFIGS, "cpu", tiny_config)
     monkeypatch.setitem(flowmaps.data.CONFIGS, "tiny", tiny_config)
@@ -41,6 +57,14 @@ def test_training_entry_points_end_to_end(data_root, tmp_path, monkeypatch, caps
     assert "python -m flowmaps.train_vae --habit 1" in capsys.readouterr().err
     assert train_vae.main(common) == 0
     assert train_module.main(common) == 0
+    # A retuned flow schedule (shared scenes) trains afresh on the same VAE.
+    retuned = lambda: dataclasses.replace(tiny_config(), flow_training=dataclasses.replace(
+        tiny_config().flow_training, iterations=6, queries_per_scene=4))
+    monkeypatch.setitem(flowmaps.data.CONFIGS, "tiny", retuned)
+    assert train_module.main(common[:2] + ["--config", "tiny", "--no-resume"] + common[2:]) == 0
+    assert read_checkpoint_config(tmp_path / "habit1" / "tiny" / "flow" / "last").flow_training.queries_per_scene == 4
+    monkeypatch.setitem(flowmaps.data.CONFIGS, "tiny", tiny_config)
+    assert train_module.main(common[:2] + ["--config", "tiny", "--no-resume"] + common[2:]) == 0
     assert export.main(["--habit", "1", "--config", "tiny", "--runs", str(tmp_path), "--data", str(data_root),
                         "--out", str(tmp_path / "shipped")]) == 0
     shipped = tmp_path / "shipped" / "habit1" / "tiny"

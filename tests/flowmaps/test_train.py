@@ -11,8 +11,8 @@ from flowmaps.configs import OptimiserConfig
 from flowmaps.flow import condot_path, euler_solve, ot_coupling, sample_logit_normal
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import OBJECT, SceneTokens
-from flowmaps.train import TrainingBatch, learning_rate, train_flow, train_vae
-from flowmaps.vae import VAE
+from flowmaps.train import TrainingBatch, flow_matching_loss, learning_rate, train_flow, train_vae
+from flowmaps.vae import VAE, compute_latent_statistics
 
 from flowmaps_fixtures import random_scene, tiny_config
 
@@ -137,3 +137,36 @@ def test_resuming_with_a_different_config_names_the_field(tmp_path):
         train_vae(VAE(config.vae, config.latent_dim), changed, synthetic_batches(seed=1), tmp_path,
                   torch.Generator().manual_seed(0), statistics_batches=lambda: synthetic_batches(seed=5, limit=1),
                   progress=False)
+
+
+def test_shared_scenes_give_the_loss_of_repeated_scenes(rng):
+    """scene_index encodes each scene once; the loss (and its gradient) equals that of a batch
+    that repeats the scene per sample."""
+    config = tiny_config()
+    network = FlowMapsNetwork(config.network, config.latent_dim).eval()  # no dropout draws
+    for block in network.blocks:  # live gates, so the context reaches the loss
+        torch.nn.init.normal_(block.modulation[-1].weight, std=0.1)
+    torch.nn.init.normal_(network.final_layer.linear.weight, std=0.1)
+    vae = VAE(config.vae, config.latent_dim).eval()
+    statistics = compute_latent_statistics(vae, [(torch.rand(8, 6), torch.zeros(8, dtype=torch.long))],
+                                           torch.Generator().manual_seed(0))
+    scenes = SceneTokens.cat([random_scene(rng) for _ in range(3)])
+    index = torch.tensor([0, 0, 1, 1, 2, 2])
+    common = dict(query_class=torch.tensor([1, 2, 3, 4, 5, 6]), tau_f=torch.tensor([600, 610, 620, 630, 640, 650]),
+                  target_boxes=torch.rand(6, 6))
+    shared = TrainingBatch(scene=scenes, scene_index=index, **common)
+    repeated = TrainingBatch(scene=scenes.index(index), **common)
+    losses, gradients = [], []
+    for batch in (shared, repeated):
+        network.zero_grad()
+        loss = flow_matching_loss(network, vae, statistics, batch, torch.Generator().manual_seed(3))
+        loss.backward()
+        losses.append(float(loss.detach()))
+        gradients.append(network.map_encoder.box_embedding.output_norm.weight.grad.clone())
+    assert losses[0] == pytest.approx(losses[1], rel=1e-5) and float(gradients[1].abs().max()) > 0
+    assert torch.allclose(gradients[0], gradients[1], atol=1e-6)
+    assert shared.size == 6 and scenes.batch_size == 3
+    with pytest.raises(ValueError, match=r"3 scenes for 6 samples; give scene_index"):
+        TrainingBatch(scene=scenes, **common)
+    with pytest.raises(ValueError, match=r"scene_index must index the 3 scenes"):
+        TrainingBatch(scene=scenes, scene_index=index + 1, **common)

@@ -92,3 +92,20 @@ def test_ensure_minival_generates_only_what_is_missing(data_root, tmp_path, monk
     assert seeds == [1_000_000, 1_000_001]
     for a, b in zip(split_files(tmp_path, 2, "val"), split_files(data_root, 2, "val")):
         assert a.read_bytes() == b.read_bytes()
+
+
+def test_stream_samples_in_runs_that_share_a_scene(data_root):
+    rng = np.random.default_rng(4)
+    stream = stream_samples(data_root, 2, "train", rng, pool_size=2, refresh_every=3, queries_per_scene=4)
+    records = {load_home(f).receptacle_boxes.tobytes(): load_home(f) for f in split_files(data_root, 2, "train")}
+    samples = [next(stream) for _ in range(40)]
+    for start in range(0, 40, 4):
+        run = samples[start:start + 4]
+        assert len({s.tau for s in run}) == 1 and all(s.receptacle_boxes is run[0].receptacle_boxes for s in run)
+        for s in run:
+            record = records[s.receptacle_boxes.tobytes()]
+            assert s.tau < s.tau_f and np.array_equal(s.object_boxes, record.boxes[s.tau])
+            assert np.array_equal(s.target_box, record.boxes[s.tau_f, s.query])
+    assert len({(s.tau_f, s.query) for s in samples}) > 30  # each sample draws its own query and tau_f
+    with pytest.raises(ValueError, match="queries_per_scene must be >= 1"):
+        next(stream_samples(data_root, 2, "train", rng, queries_per_scene=0))
