@@ -61,7 +61,7 @@ def main() -> None:
                  lambda b: vae_loss(vae, b.target_boxes, b.query_class, 0, generator).total, config.vae_training),
                 ("flow", config.flow_training.batch_size, network,
                  lambda b: flow_matching_loss(network, vae.eval(), statistics, b, generator), config.flow_training)):
-            batch = next(batches(args.data, 1, "train", size, np.random.default_rng(1)))
+            batch = next(batches(args.data, 1, "train", size, np.random.default_rng(1), schedule.queries_per_scene))
             optimizer = make_optimizer(model, schedule)
             model.train()
 
@@ -72,7 +72,8 @@ def main() -> None:
                 optimizer.step()
 
             seconds = fastest(step, 3 if name == "paper" else 6)
-            entry[f"{label}_train"] = {"batch": size, "s_per_step": round(seconds, 3), "samples_per_s": round(size / seconds)}
+            entry[f"{label}_train"] = {"batch": size, "queries_per_scene": schedule.queries_per_scene,
+                                       "s_per_step": round(seconds, 3), "samples_per_s": round(size / seconds)}
         predictor = FlowMapsPredictor(network.eval(), vae.eval(), statistics)
         for queries in (1, n_objects):
             classes = torch.tensor(sample.object_classes[:queries].astype(np.int64))
