@@ -35,8 +35,8 @@ def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
     scenes = samples[::queries_per_scene]
     for k, s in enumerate(samples):
         shared = scenes[k // queries_per_scene]
-        if s.tau != shared.tau or s.object_boxes is not shared.object_boxes and not np.array_equal(
-                s.object_boxes, shared.object_boxes):
+        same_boxes = s.object_boxes is shared.object_boxes or np.array_equal(s.object_boxes, shared.object_boxes)
+        if s.tau != shared.tau or not same_boxes:
             raise ValueError(f"sample {k} does not share the scene of sample {k - k % queries_per_scene}")
     targets = torch.from_numpy(np.stack([s.target_box for s in samples]).astype(np.float64))
     return TrainingBatch(

@@ -125,6 +125,8 @@ class CDiTBlock(nn.Module):
         K, V = proj(modulate(LN(context), b3, g3))
         x <- x + a1 CrossAttn(modulate(LN(x), b1, g1), K, V)
         x <- x + a2 FFN(modulate(LN(x), b2, g2))
+    Run as `forward_with(x, conditioning_terms(c, context), keep)`: the caller computes the attention
+    mask once for all blocks, and the sampler the terms once for all Euler steps.
     """
 
     def __init__(self, width: int, heads: int, mlp_ratio: int) -> None:
@@ -155,11 +157,6 @@ class CDiTBlock(nn.Module):
         hidden = F.gelu(F.linear(torch.addcmul(shift2, normalise(x), scale2), first.weight, first.bias),
                         approximate="tanh")
         return torch.addcmul(x, gate2, F.linear(hidden, second.weight, second.bias))
-
-    def forward(self, x: Tensor, c: Tensor, context: SceneContext) -> Tensor:
-        """x [B, M, d], c [B, d], context tokens [B, S, d] -> [B, M, d]."""
-        return self.forward_with(x, self.conditioning_terms(c, context),
-                                 CrossAttention.attention_mask(context.padding_mask))
 
 
 class FinalLayer(nn.Module):

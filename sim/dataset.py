@@ -216,22 +216,18 @@ class Sample:
     target_box: np.ndarray  # [6], the query's box at tau_f
 
 
-def sample_from(record: HomeRecord, rng: np.random.Generator) -> Sample:
-    """tau uniform in [0, T-2], tau_f uniform in (tau, T-1], a uniformly chosen object."""
-    return samples_at_one_tau(record, rng, 1)[0]
-
-
 def samples_at_one_tau(record: HomeRecord, rng: np.random.Generator, n: int) -> list[Sample]:
     """n samples of one home sharing tau (so one scene): tau uniform in [0, T-2], then for each
-    sample its own tau_f uniform in (tau, T-1] and its own uniformly chosen object. Each sample is
-    distributed as `sample_from`'s (n = 1 is `sample_from`, draw for draw)."""
+    sample its own tau_f uniform in (tau, T-1] and its own uniformly chosen object; so each sample
+    has the distribution of n = 1, and the n samples hold the same scene arrays."""
     T = record.assignment.shape[0]
     tau = int(rng.integers(0, T - 1))
+    scene_boxes = record.boxes[tau]
     samples = []
     for _ in range(n):
         tau_f = int(rng.integers(tau + 1, T))
         query = int(rng.integers(record.assignment.shape[1]))
-        samples.append(Sample(record.receptacle_boxes, record.receptacle_classes, record.boxes[tau],
+        samples.append(Sample(record.receptacle_boxes, record.receptacle_classes, scene_boxes,
                               record.object_classes, tau, query, tau_f, record.boxes[tau_f, query]))
     return samples
 

@@ -1,7 +1,7 @@
 """Training the cross-home SGM model of a habit, and its checkpoints (flowmaps.checkpoints format).
 
 A training graph is one train home's scene graph at tau asked about tau_f, with tau uniform in
-[0, T - 2] and tau_f uniform in (tau, T - 1] (the data set's stream, `sim.dataset.sample_from`);
+[0, T - 2] and tau_f uniform in (tau, T - 1] (the data set's stream, `sim.dataset.samples_at_one_tau`);
 every object of the home is a query (its candidate receptacles, the label being the receptacle at
 tau_f). A batch holds `graphs_per_batch` = 16 graphs (about 180 queries; the reference uses batch 200).
 Homes come from a pool of loaded train homes, one swapped for a random other file every step.
