@@ -335,6 +335,19 @@ def _categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
     return (cum < u[..., None]).sum(-1)
 
 
+def _hold(values: np.ndarray, events: np.ndarray, carry: np.ndarray) -> np.ndarray:
+    """x[k] = values[k] where events[k], else x[k - 1] (x[-1] = carry): a state that is redrawn on events.
+
+    values [C, ...], events broadcastable to it, carry values.shape[1:].
+    """
+    if len(values) == 1:
+        return np.where(events, values, carry[None])
+    events = np.broadcast_to(events, values.shape)
+    steps = np.arange(1, len(values) + 1).reshape((-1,) + (1,) * (values.ndim - 1))
+    last = np.maximum.accumulate(np.where(events, steps, 0), axis=0)  # 0: nothing since the carry
+    return np.take_along_axis(np.concatenate([carry[None], values]), last, axis=0)
+
+
 def _cumulative(p: np.ndarray) -> np.ndarray:
     """Cumulative sums along the last axis that end in exactly 1 wherever a row has mass."""
     cum = np.cumsum(p, axis=-1)
@@ -366,32 +379,43 @@ def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_r
     q_cum, h_cum = _cumulative(q), _cumulative(h)
     a_cum = _cumulative(model.activity_kernels)
     objects = np.arange(n_obj)
+    R = n_rollouts
 
-    def uniform(*shape):
-        return 1.0 - rng.random(shape)  # in (0, 1]
+    def uniform(n):
+        return 1.0 - rng.random(n)  # in (0, 1]
 
-    def start_episode(z):
-        use = uniform(n_rollouts, n_obj) <= model.usage[:, z].T
-        y = _categorical(h_cum[objects, z[:, None]], uniform(n_rollouts, n_obj))
-        return use, y
-
-    z = _categorical(_cumulative(RHYTHM[0]), uniform(n_rollouts))
-    use, y = start_episode(z)
-    r = _categorical(q_cum, uniform(n_rollouts, n_obj))
+    # Every hour draws the same numbers whatever the state (activity R, then R x N_obj each for the
+    # episode's usage and use place, the move test and the move's destination), so a block of hours is
+    # drawn at once and the chain is vectorised over it; only the activity chain is stepped hour by hour.
+    first = uniform(R + 3 * R * n_obj)
+    z = _categorical(_cumulative(RHYTHM[0]), first[:R])
+    use0, y0, r0 = first[R:].reshape(3, R, n_obj)
+    use = use0 <= model.usage[:, z].T
+    y = _categorical(h_cum[objects, z[:, None]], y0)
+    r = _categorical(q_cum, r0)
     assignment = np.zeros((n_rollouts, hours, n_obj), dtype=np.int64)
     activity = np.zeros((n_rollouts, hours), dtype=np.int64)
-    for t in range(hours):
-        assignment[:, t] = cand[objects, np.where(use, y, r)]
-        activity[:, t] = z
-        if t == hours - 1:
-            break
-        z_next = _categorical(a_cum[t, z], uniform(n_rollouts))
-        new_use, new_y = start_episode(z_next)
-        changed = (z_next != z)[:, None]
-        use, y = np.where(changed, new_use, use), np.where(changed, new_y, y)
-        moved = uniform(n_rollouts, n_obj) > model.stay[t]
-        r = np.where(moved, _categorical(q_cum, uniform(n_rollouts, n_obj)), r)
-        z = z_next
+    assignment[:, 0] = cand[objects, np.where(use, y, r)]
+    activity[:, 0] = z
+    # hours per block: many at once for few rollouts; one at a time where the rollouts fill the vectors
+    block = max(1, (1 << 16) // (R * n_obj * width))
+    for t0 in range(0, hours - 1, block):
+        t1 = min(hours - 1, t0 + block)  # steps t0..t1-1 give hours t0+1..t1
+        draws = uniform((t1 - t0) * (R + 4 * R * n_obj)).reshape(t1 - t0, R + 4 * R * n_obj)
+        u_use, u_y, u_moved, u_r = draws[:, R:].reshape(t1 - t0, 4, R, n_obj).transpose(1, 0, 2, 3)
+        zs = np.empty((t1 - t0, R), dtype=np.int64)
+        for k, t in enumerate(range(t0, t1)):
+            zs[k] = _categorical(a_cum[t, z if k == 0 else zs[k - 1]], draws[k, :R])
+        # a new activity starts an episode: usage and use place are redrawn where the activity changed
+        changed = zs != np.concatenate([z[None], zs[:-1]])
+        new_use = u_use <= model.usage[:, zs].transpose(1, 2, 0)
+        new_y = _categorical(h_cum[objects, zs[..., None]], u_y)
+        use = _hold(new_use, changed[..., None], use)
+        y = _hold(new_y, changed[..., None], y)
+        r = _hold(_categorical(q_cum, u_r), u_moved > model.stay[t0:t1, None, None], r)
+        assignment[:, t0 + 1:t1 + 1] = cand[objects, np.where(use, y, r)].transpose(1, 0, 2)
+        activity[:, t0 + 1:t1 + 1] = zs.T
+        z, use, y, r = zs[-1], use[-1], y[-1], r[-1]
     return assignment, activity
 
 

@@ -51,6 +51,7 @@ class PlacementField:
     centres: np.ndarray  # mu_k [H, 2]
     sigmas: np.ndarray  # s_k [H, 2]
     weights: np.ndarray  # w_k [H], summing to 1
+    _samplers: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def feasible(self, footprint: tuple[float, float]) -> tuple[float, float, float, float]:
         """F: the rectangle of centres that keep a (w, d) footprint on the surface."""
@@ -83,32 +84,107 @@ class PlacementField:
 
     def sample(self, footprint: tuple[float, float], rng: np.random.Generator, n: int = 1) -> np.ndarray:
         """n independent centres [n, 2] from f (ignoring other objects)."""
-        rect = np.array(self.feasible(footprint))
-        lo_xy, hi_xy = rect[:2], rect[2:]
-        masses = self.component_masses(tuple(rect))
-        if masses.sum() <= 0:  # the footprint exactly fills the surface: one centre left
-            return np.tile((lo_xy + hi_xy) / 2, (n, 1))
-        comp = rng.choice(len(masses), size=n, p=masses / masses.sum())
-        hot = np.maximum(comp - 1, 0)
-        mu, s = self.centres[hot], self.sigmas[hot]
-        normal = mu + s * _truncated_normal((lo_xy - mu) / s, (hi_xy - mu) / s, rng.random((n, 2)))
-        uniform = lo_xy + (hi_xy - lo_xy) * rng.random((n, 2))
-        return np.clip(np.where((comp == 0)[:, None], uniform, normal), lo_xy, hi_xy)
+        return self.sampler(footprint).sample(rng, n)
+
+    def sampler(self, footprint: tuple[float, float]) -> "FootprintSampler":
+        """The constants of f for one footprint, computed once per footprint (generation draws ~10^5 times)."""
+        sampler = self._samplers.get(footprint)
+        if sampler is None:
+            sampler = self._samplers[footprint] = FootprintSampler.build(self, footprint)
+        return sampler
+
+
+@dataclass(frozen=True)
+class FootprintSampler:
+    """Draws from f for one footprint: F, the components' CDF and each hotspot's truncation on F.
+
+    Everything that does not depend on the draw is computed once; a draw is then the same arithmetic,
+    in the same order and on the same random numbers, as computing it afresh (so data sets keep their
+    bytes). The component is picked by inverting the CDF exactly as `Generator.choice(p=...)` does.
+    """
+
+    lo: np.ndarray  # F's lower corner [2]
+    hi: np.ndarray  # F's upper corner [2]
+    p: np.ndarray | None  # [H + 1] component probabilities [uniform, hotspots]; None when F is one centre
+    mu: np.ndarray  # [H, 2] hotspot centres and standard deviations
+    s: np.ndarray
+    a: np.ndarray  # [H, 2] truncation of the standardised (possibly mirrored) normal on F
+    b: np.ndarray
+    ca: np.ndarray  # Phi(a) and Phi(b) - Phi(a)
+    dc: np.ndarray
+    flip: np.ndarray  # [H, 2] bool: sampled as -X on the precise side of the tail
+    rect: tuple[float, float, float, float]  # F
+    uniform_density: float  # SPREAD / |surface|
+    coef: np.ndarray  # [H] (1 - SPREAD) w_k / (2 pi s_kx s_ky)
+    total: float  # Z, f's normaliser on F
+    grid_x: np.ndarray  # the GRID_STEP grid over F, per axis
+    grid_y: np.ndarray
+
+    def __post_init__(self):
+        if self.p is not None:
+            cdf = self.p.cumsum()
+            cdf /= cdf[-1]
+            object.__setattr__(self, "cdf", cdf)
+        object.__setattr__(self, "span", self.hi - self.lo)
+        sign = np.where(self.flip, -1.0, 1.0)
+        # one gather per draw: [H, 7, 2] = a, b, Phi(a), Phi(b) - Phi(a), mu, s, sign
+        object.__setattr__(self, "table", np.stack([self.a, self.b, self.ca, self.dc, self.mu, self.s, sign], axis=1))
+        object.__setattr__(self, "grid_ex", self._gauss(self.grid_x, 0) * self.coef)
+        object.__setattr__(self, "grid_ey", self._gauss(self.grid_y, 1))
+
+    @staticmethod
+    def build(fld: PlacementField, footprint: tuple[float, float]) -> "FootprintSampler":
+        rect = np.array(fld.feasible(footprint))
+        lo, hi = rect[:2], rect[2:]
+        masses = fld.component_masses(tuple(rect))
+        p = masses / masses.sum() if masses.sum() > 0 else None
+        mu, s = fld.centres, fld.sigmas
+        zlo, zhi = (lo - mu) / s, (hi - mu) / s
+        flip = zlo > 0  # sample -X on (-hi, -lo), where the CDF values are not all close to 1
+        a, b = np.where(flip, -zhi, zlo), np.where(flip, -zlo, zhi)
+        ca, cb = ndtr(a), ndtr(b)
+        x0, y0, x1, y1, _ = fld.surface
+        fx0, fy0, fx1, fy1 = rect
+        grid_x = np.linspace(fx0, fx1, max(2, int(math.ceil((fx1 - fx0) / GRID_STEP)) + 1))
+        grid_y = np.linspace(fy0, fy1, max(2, int(math.ceil((fy1 - fy0) / GRID_STEP)) + 1))
+        coef = (1 - SPREAD) * fld.weights / (2 * np.pi * np.prod(s, axis=1))
+        return FootprintSampler(lo, hi, p, mu, s, a, b, ca, cb - ca, flip, tuple(float(v) for v in rect),
+                                SPREAD / ((x1 - x0) * (y1 - y0)), coef, float(masses.sum()), grid_x, grid_y)
+
+    def _gauss(self, c: np.ndarray, axis: int) -> np.ndarray:
+        """[n, H] exp(-z^2 / 2) of coordinates c [n] along `axis` for every hotspot."""
+        return np.exp(-0.5 * ((c[:, None] - self.mu[:, axis]) / self.s[:, axis]) ** 2)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if self.p is None:  # the footprint exactly fills the surface: one centre left
+            return np.tile((self.lo + self.hi) / 2, (n, 1))
+        comp = self.cdf.searchsorted(rng.random(n), side="right")  # = choice_index(rng, self.p, n)
+        a, b, ca, dc, mu, s, sign = self.table[np.maximum(comp - 1, 0)].transpose(1, 0, 2)
+        # min(max(.)) is np.clip without its Python wrapper, value for value
+        x = np.minimum(np.maximum(ndtri(ca + dc * rng.random((n, 2))), a), b)
+        normal = mu + s * (sign * x)  # sign * x is exactly where(flip, -x, x)
+        uniform = self.lo + self.span * rng.random((n, 2))
+        return np.minimum(np.maximum(np.where((comp == 0)[:, None], uniform, normal), self.lo), self.hi)
+
+    def grid_density(self, extra_x: np.ndarray, extra_y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xs, ys, f [nx, ny]) on the product of xs = (grid_x, extra_x) and ys = (grid_y, extra_y).
+
+        The Gaussians factor per axis, so f is an outer product (equal to `density` up to rounding);
+        the factors on the fixed grid are computed once.
+        """
+        xs, ys = np.concatenate([self.grid_x, extra_x]), np.concatenate([self.grid_y, extra_y])
+        ex = np.concatenate([self.grid_ex, self._gauss(extra_x, 0) * self.coef])
+        ey = np.concatenate([self.grid_ey, self._gauss(extra_y, 1)])
+        g = self.uniform_density + ex @ ey.T
+        fx0, fy0, fx1, fy1 = self.rect
+        inside = ((xs >= fx0) & (xs <= fx1))[:, None] & ((ys >= fy0) & (ys <= fy1))[None, :]
+        return xs, ys, np.where(inside & (self.total > 0), g / max(self.total, 1e-300), 0.0)
 
 
 def _normal_mass(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """P(lo < N(0, 1) < hi), computed on the side of the tail that keeps precision."""
     upper = lo > 0
     return np.where(upper, ndtr(-lo) - ndtr(-hi), ndtr(hi) - ndtr(lo))
-
-
-def _truncated_normal(lo: np.ndarray, hi: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """N(0, 1) conditioned on (lo, hi) from uniforms u, inverting the CDF on the precise side."""
-    flip = lo > 0  # sample -X on (-hi, -lo), where the CDF values are not all close to 1
-    a, b = np.where(flip, -hi, lo), np.where(flip, -lo, hi)
-    ca, cb = ndtr(a), ndtr(b)
-    x = np.clip(ndtri(ca + (cb - ca) * u), a, b)
-    return np.where(flip, -x, x)
 
 
 @functools.lru_cache(maxsize=64)
@@ -161,7 +237,9 @@ def sample_on_receptacle(home: HomeSpec, rec_index: int, size, rng: np.random.Ge
     for others; the small receptacles standing on it are added here. Draws from the field, rejecting
     overlaps, then draws from the field restricted to a grid of free centres that misses no free region.
     """
-    return _sample_box(_surfaces(home), rec_index, size, rng, [_rect(b) for b in occupied] + list(keep_clear))
+    surf = _surfaces(home)
+    blocked = [_rect(b) for b in occupied] + list(keep_clear) + list(surf.children[rec_index])
+    return _sample_box(surf, rec_index, size, rng, np.asarray(blocked, dtype=float).reshape(-1, 4))
 
 
 @dataclass(frozen=True)
@@ -174,6 +252,16 @@ class _Surfaces:
     fields: tuple[PlacementField, ...]
     children: tuple[tuple[tuple[float, float, float, float], ...], ...]  # small receptacles on each
     plan: "SurfacePlan"
+    _reserved: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def reserved(self, i: int, rec_index: int) -> np.ndarray:
+        """[R, 4] what object i must keep off on a surface: the other admitted objects' slots, the small receptacles."""
+        out = self._reserved.get((i, rec_index))
+        if out is None:
+            rects = [self.plan.slots[j, rec_index] for j in self.plan._admitted[rec_index] if j != i]
+            out = self._reserved[i, rec_index] = np.asarray(rects + list(self.children[rec_index]),
+                                                            dtype=float).reshape(-1, 4)
+        return out
 
 
 @functools.lru_cache(maxsize=64)
@@ -183,45 +271,53 @@ def _surfaces(home: HomeSpec) -> _Surfaces:
                      placement_fields(home), children, surface_plan(home))
 
 
-def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator, blocked):
+def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator, blocked: np.ndarray):
+    """A box on `rec_index` clear of the floor rectangles `blocked` [R, 4] (the small receptacles on it included)."""
     fld = surf.fields[rec_index]
     w, d = footprint_on(size, fld.surface)
-    blocked = list(blocked) + list(surf.children[rec_index])
+    sampler = fld.sampler((w, d))
     z = fld.surface[4] + size[2] / 2
 
     def box(cx, cy):
-        return (cx, cy, z, w, d, float(size[2]))
+        return (float(cx), float(cy), z, w, d, float(size[2]))
 
-    rects = np.asarray(blocked, dtype=float).reshape(-1, 4)
-    x0, y0, x1, y1 = (rects[:, k] for k in range(4))
+    # A centre (cx, cy) puts the footprint's interior into blocked rectangle r's iff it lies inside r
+    # grown by the half footprint less 1e-9 (touching is allowed): open intervals per axis, [R, 2] each.
+    grow = np.array([-w / 2 + 1e-9, -d / 2 + 1e-9, w / 2 - 1e-9, d / 2 - 1e-9])
+    grown = blocked + grow
+    lo, hi = grown[:, :2], grown[:, 2:]
 
-    def clear(cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
-        """Which centres keep the footprint off every blocked rectangle (touching is allowed)."""
-        cx, cy = np.asarray(cx)[..., None], np.asarray(cy)[..., None]
-        overlap = ((cx - w / 2 < x1 - 1e-9) & (x0 < cx + w / 2 - 1e-9)
-                   & (cy - d / 2 < y1 - 1e-9) & (y0 < cy + d / 2 - 1e-9))
-        return ~overlap.any(axis=-1)
+    def across(c: np.ndarray, axis: int) -> np.ndarray:
+        """[n, R]: coordinates c [n] on `axis` that fall in each grown rectangle's open interval."""
+        c = c[:, None]
+        return (c > lo[:, axis]) & (c < hi[:, axis])
 
-    centres = fld.sample((w, d), rng, REJECTION_TRIES)
-    ok = np.flatnonzero(clear(centres[:, 0], centres[:, 1]))
+    centres = sampler.sample(rng, REJECTION_TRIES)
+    inside = (centres[:, None, :] > lo) & (centres[:, None, :] < hi)  # [n, R, 2]
+    ok = np.flatnonzero(~(inside[..., 0] & inside[..., 1]).any(axis=-1))
     if len(ok):
-        return box(float(centres[ok[0], 0]), float(centres[ok[0], 1]))
+        return box(centres[ok[0], 0], centres[ok[0], 1])
     # A GRID_STEP grid plus the centres pushed against something: sliding any free centre left, then
     # down, stops at x in {fx0, o.x1 + w/2}, y in {fy0, o.y1 + d/2} and stays free, so none is missed.
-    fx0, fy0, fx1, fy1 = fld.feasible((w, d))
-    xs = np.concatenate([np.linspace(fx0, fx1, max(2, int(math.ceil((fx1 - fx0) / GRID_STEP)) + 1)),
-                         [o[2] + w / 2 for o in blocked]])
-    ys = np.concatenate([np.linspace(fy0, fy1, max(2, int(math.ceil((fy1 - fy0) / GRID_STEP)) + 1)),
-                         [o[3] + d / 2 for o in blocked]])
-    xs, ys = xs[xs <= fx1 + 1e-12], ys[ys <= fy1 + 1e-12]
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    weights = np.where(clear(gx, gy), fld.density((w, d), np.stack([gx, gy], axis=-1)), 0.0).ravel()
+    extra_x, extra_y = blocked[:, 2] + w / 2, blocked[:, 3] + d / 2
+    extra_x, extra_y = extra_x[extra_x <= sampler.rect[2] + 1e-12], extra_y[extra_y <= sampler.rect[3] + 1e-12]
+    xs, ys, density = sampler.grid_density(extra_x, extra_y)
+    # The grid is a product, so a centre (x, y) is blocked iff some rectangle spans both: a count by matmul.
+    hits = across(xs, 0).astype(np.float32) @ across(ys, 1).T.astype(np.float32)
+    weights = np.where(hits > 0, 0.0, density).ravel()
     if weights.sum() <= 0:
         raise PlacementError(f"no free spot for a {w:.2f} x {d:.2f} m object on receptacle {rec_index} "
                              f"({surf.receptacle_classes[rec_index]}) of home {surf.seed}: {len(blocked)} "
                              f"things block it; send only objects that surface_plan admitted there")
-    k = int(rng.choice(weights.size, p=weights / weights.sum()))
-    return box(float(gx.ravel()[k]), float(gy.ravel()[k]))
+    k = int(choice_index(rng, weights / weights.sum()))
+    return box(xs[k // len(ys)], ys[k % len(ys)])
+
+
+def choice_index(rng: np.random.Generator, p: np.ndarray, n: int | None = None):
+    """`rng.choice(len(p), size=n, p=p)` without its checks: the same inverse-CDF draw on the same number."""
+    cdf = p.cumsum()
+    cdf /= cdf[-1]
+    return cdf.searchsorted(rng.random(n), side="right")
 
 
 @dataclass(frozen=True)
@@ -231,7 +327,14 @@ class SurfacePlan:
     slots: dict[tuple[int, int], tuple[float, float, float, float]] = field(default_factory=dict)
 
     def admitted(self, rec_index: int) -> list[int]:
-        return sorted(i for i, rec in self.slots if rec == rec_index)
+        return list(self._admitted.get(rec_index, ()))
+
+    @functools.cached_property
+    def _admitted(self) -> dict[int, tuple[int, ...]]:
+        out: dict[int, list[int]] = {}
+        for i, rec in sorted(self.slots):
+            out.setdefault(rec, []).append(i)
+        return {rec: tuple(members) for rec, members in out.items()}
 
 
 def pack(home: HomeSpec, rec_index: int, sizes) -> list[tuple[float, float, float, float]] | None:
@@ -331,16 +434,29 @@ def _place(surf: _Surfaces, sizes, assignment_t, rng, previous_assignment, previ
     if previous_assignment is not None:
         keep = np.asarray(previous_assignment) == assignment_t
         boxes[keep] = np.asarray(previous_boxes)[keep]
-    for i in np.flatnonzero(~keep):
+    _move(surf, sizes, assignment_t, rng, boxes, _rects(boxes), keep, np.flatnonzero(~keep))
+    return boxes
+
+
+def _rects(boxes: np.ndarray) -> np.ndarray:
+    """Floor rectangles [N, 4] of boxes [N, 6], row by row equal to `_rect`."""
+    return np.stack([boxes[:, 0] - boxes[:, 3] / 2, boxes[:, 1] - boxes[:, 4] / 2,
+                     boxes[:, 0] + boxes[:, 3] / 2, boxes[:, 1] + boxes[:, 4] / 2], axis=1)
+
+
+def _move(surf: _Surfaces, sizes, assignment_t, rng, boxes, rects, placed, moving) -> None:
+    """Place objects `moving` (in order) onto their receptacles, updating boxes, rects and placed in place.
+
+    `placed` marks the objects whose box holds at this hour (kept ones); each placed object joins it.
+    """
+    for i in moving:
         rec = int(assignment_t[i])
         if (i, rec) not in surf.plan.slots:
             raise PlacementError(f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
                                  f"admit it to; assignments must come from sim.habits")
-        occupied = [_rect(boxes[j]) for j in range(len(sizes))
-                    if j != i and assignment_t[j] == rec and (keep[j] or j < i)]
-        others = [surf.plan.slots[j, rec] for j in surf.plan.admitted(rec) if j != i]
-        boxes[i] = _sample_box(surf, rec, sizes[i], rng, occupied + others)
-    return boxes
+        occupied = rects[placed & (assignment_t == rec)]
+        box = _sample_box(surf, rec, sizes[i], rng, np.concatenate([occupied, surf.reserved(i, rec)]))
+        boxes[i], rects[i], placed[i] = box, _rect(box), True
 
 
 def trajectory_boxes(home: HomeSpec, assignment: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -348,10 +464,14 @@ def trajectory_boxes(home: HomeSpec, assignment: np.ndarray, rng: np.random.Gene
     assignment = np.asarray(assignment)
     surf, sizes = _surfaces(home), [o.size for o in home.objects]
     out = np.zeros(assignment.shape + (6,))
-    out[0] = place_objects(home, assignment[0], rng)
-    for t in range(1, len(assignment)):
-        if np.array_equal(assignment[t], assignment[t - 1]):
-            out[t] = out[t - 1]
-        else:
-            out[t] = _place(surf, sizes, assignment[t], rng, assignment[t - 1], out[t - 1])
-    return out
+    boxes = place_objects(home, assignment[0], rng)
+    rects = _rects(boxes)
+    out[0] = boxes
+    moves = assignment[1:] != assignment[:-1]
+    for t in np.flatnonzero(moves.any(axis=1)) + 1:
+        # hours without a move copy the last placement below; kept objects keep their boxes
+        _move(surf, sizes, assignment[t], rng, boxes, rects, ~moves[t - 1], np.flatnonzero(moves[t - 1]))
+        out[t] = boxes
+    # fill the hours without a move from the last hour with one
+    last = np.maximum.accumulate(np.where(np.concatenate([[True], moves.any(axis=1)]), np.arange(len(out)), 0))
+    return out[last]

@@ -109,3 +109,23 @@ def test_stream_samples_in_runs_that_share_a_scene(data_root):
     assert len({(s.tau_f, s.query) for s in samples}) > 30  # each sample draws its own query and tau_f
     with pytest.raises(ValueError, match="queries_per_scene must be >= 1"):
         next(stream_samples(data_root, 2, "train", rng, queries_per_scene=0))
+
+
+# Digests of the arrays of train home 0 as the shipped checkpoints' data sets hold them. Generation is
+# free to get faster, not to change a single value: a new digest means every data set and model differs.
+_PINNED = {1: "ac0ccdff450aa779", 2: "a867c5d6fa40452f", 3: "4305d772248b8299"}
+
+
+@pytest.mark.parametrize("habit", sorted(_PINNED))
+def test_generation_reproduces_the_stored_data_sets(habit, tmp_path):
+    import hashlib
+
+    from sim.dataset import home_path, write_home
+
+    write_home(tmp_path, habit, "train", 0)
+    digest = hashlib.sha256()
+    with np.load(home_path(tmp_path, habit, "train", 0)) as arrays:
+        for name in sorted(arrays.files):
+            digest.update(name.encode())
+            digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+    assert digest.hexdigest()[:16] == _PINNED[habit]

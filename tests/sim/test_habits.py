@@ -191,3 +191,14 @@ def test_bad_input_says_what_to_change():
         habits.posterior(home, 1, "Laptop", np.array([3, 3, 99, 3]), 0, 1)
     with pytest.raises(ValueError, match="tau_f"):
         habits.posterior(home, 1, "Laptop", np.array([3, 3, 3, 3]), 10, 5)
+
+
+@pytest.mark.parametrize("rollouts", [1, 3])
+def test_a_shorter_run_is_a_prefix_of_a_longer_one(rollouts):
+    """Hours are drawn in blocks; where a block ends must not change what is drawn."""
+    home = home_a()
+    full, full_z = habits.sample_assignments(home, 3, np.random.default_rng(9), rollouts)
+    for hours in (1, 2, 17, 600):
+        part, part_z = habits.sample_assignments(home, 3, np.random.default_rng(9), rollouts, hours)
+        np.testing.assert_array_equal(part, full[:, :hours])
+        np.testing.assert_array_equal(part_z, full_z[:, :hours])

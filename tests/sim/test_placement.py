@@ -98,3 +98,21 @@ def test_too_large_an_object_is_refused_with_the_reason():
     rec = home.receptacles[0]
     with pytest.raises(placement.PlacementError, match="does not fit"):
         placement.sample_on_receptacle(home, rec.index, (5.0, 5.0, 0.1), np.random.default_rng(0))
+
+
+def test_the_fast_paths_equal_the_reference_computations():
+    """Generation inverts the CDF itself and factors the grid density; both equal the plain versions."""
+    for seed in range(50):
+        p = np.random.default_rng(seed).dirichlet(np.ones(1 + seed % 7))
+        for n in (None, 32):
+            a = placement.choice_index(np.random.default_rng([seed, 1]), p, n)
+            b = np.random.default_rng([seed, 1]).choice(len(p), size=n, p=p)
+            np.testing.assert_array_equal(a, b)
+    home = generate_home(3)
+    for fld, rec in zip(placement.placement_fields(home), home.receptacles):
+        footprint = (0.6 * (rec.surface[2] - rec.surface[0]), 0.3 * (rec.surface[3] - rec.surface[1]))
+        sampler = fld.sampler(footprint)
+        xs, ys, f = sampler.grid_density(np.array([sampler.rect[0] + 0.013]), np.array([]))
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        np.testing.assert_allclose(f, fld.density(footprint, np.stack([gx, gy], axis=-1)), rtol=1e-12, atol=0)
+        assert f.shape == (len(sampler.grid_x) + 1, len(sampler.grid_y))
