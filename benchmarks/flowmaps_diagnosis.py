@@ -1,12 +1,12 @@
 """Where FlowMaps' samples land, against FreqPrior's: split by whether the object stayed put.
 
-    python benchmarks/flowmaps_diagnosis.py --habit 1 [--homes 6] [--pairs 10]
+    python benchmarks/flowmaps_diagnosis.py --habit 1 [--homes 6] [--pairs 10] [--flowmaps-config cpu_long]
 
 For the first `--homes` minival homes, every object and the first `--pairs` protocol pairs
 (`eval.distributional.query_pairs`), 50 samples per query. Reports minFDE@50 (mean, median; for
 objects that stayed at their tau box and for those that moved), the share of samples within 0.3 m
 of the truth, and the median distance of a FlowMaps sample from the nearest receptacle top (where a
-placed object's centre would be). Writes benchmarks/results/flowmaps_diagnosis_habit<h>.json.
+placed object's centre would be). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
 """
 
 from __future__ import annotations
@@ -44,10 +44,11 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=10)
     parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"))
+    parser.add_argument("--flowmaps-config", default="cpu")
     args = parser.parse_args()
     torch.set_num_threads(1)
     started = time.perf_counter()
-    methods = {"flowmaps": FlowMaps(find_checkpoint([args.checkpoints], args.habit)),
+    methods = {"flowmaps": FlowMaps(find_checkpoint([args.checkpoints], args.habit, args.flowmaps_config)),
                "freqprior": FreqPrior(args.data, args.habit)}
     rows = {name: [] for name in methods}
     rng = np.random.default_rng(0)
@@ -77,7 +78,8 @@ def main() -> None:
                         "share_within_0.3m_moved": round(float(v[~stayed, 2].mean()), 3),
                         "median_off_surface_m": round(float(np.median(v[:, 3])), 3)}
     result["seconds"] = round(time.perf_counter() - started, 1)
-    out = Path("benchmarks/results") / f"flowmaps_diagnosis_habit{args.habit}.json"
+    suffix = "" if args.flowmaps_config == "cpu" else f"_{args.flowmaps_config}"
+    out = Path("benchmarks/results") / f"flowmaps_diagnosis_habit{args.habit}{suffix}.json"
     out.write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
 

@@ -3,7 +3,9 @@
     python benchmarks/tables.py
 
 Distributional numbers of habit h come from results/distributional_habit<h>.json, else from
-results/distributional_all.json (`eval/distributional.py --habit all`).
+results/distributional_all.json (`eval/distributional.py --habit all`). FlowMaps trained under another
+configuration (`--flowmaps-config C`) adds a row flowmaps_C from results/distributional_habit<h>_flowmaps_C.json
+and results/objnav_habit<h>_flowmaps_C.json.
 
 Prints, per habit: the distributional table, the ObjNav table of every method with a
 results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
@@ -29,8 +31,17 @@ def distributional(habit: int) -> dict[str, dict]:
     if not path.is_file():
         return {}
     methods = json.loads(path.read_text())["methods"]
-    return {name: values["per_habit"][str(habit)] for name, values in methods.items()
+    rows = {name: values["per_habit"][str(habit)] for name, values in methods.items()
             if str(habit) in values.get("per_habit", {})}
+    for variant, path in flowmaps_variants("distributional", habit):
+        rows[variant] = json.loads(path.read_text())["methods"]["flowmaps"]["per_habit"][str(habit)]
+    return dict(sorted(rows.items(), key=lambda item: not item[0].startswith("flowmaps")))
+
+
+def flowmaps_variants(kind: str, habit: int) -> list[tuple[str, Path]]:
+    """(flowmaps_<config>, results file) of FlowMaps under configurations other than the default."""
+    prefix = f"{kind}_habit{habit}_"
+    return [(path.stem[len(prefix):], path) for path in sorted(RESULTS.glob(f"{prefix}flowmaps_*.json"))]
 
 
 def objnav(habit: int) -> dict[str, dict]:
@@ -39,6 +50,9 @@ def objnav(habit: int) -> dict[str, dict]:
         path = RESULTS / f"objnav_habit{habit}_{name}.json"
         if path.is_file():
             rows[name] = json.loads(path.read_text())["summary"]
+        if name == "flowmaps":
+            for variant, variant_path in flowmaps_variants("objnav", habit):
+                rows[variant] = json.loads(variant_path.read_text())["summary"]
     return rows
 
 
@@ -76,19 +90,21 @@ def receptacle_accuracy(habit: int) -> str:
 
 def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
     lines = []
-    if "flowmaps" in nav:
-        others = {k: v for k, v in nav.items() if k not in ORACLES | {"flowmaps"}}
+    flowmaps = [k for k in {**nav, **dist} if k.startswith("flowmaps")]
+    for fm_name in (k for k in flowmaps if k in nav):
+        others = {k: v for k, v in nav.items() if k not in ORACLES and not k.startswith("flowmaps")}
         for column in ("SR@1", "mSR"):
             if others:
                 best = max(others, key=lambda k: others[k][column])
-                fm, bv = 100 * nav["flowmaps"][column], 100 * others[best][column]
+                fm, bv = 100 * nav[fm_name][column], 100 * others[best][column]
                 word = "best" if fm >= bv else "NOT the best"
-                lines.append(f"- {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> FlowMaps is {word}")
-    if {"flowmaps", "freqprior", "oracle_posterior"} <= set(dist):
-        f, p, o = (dist[k]["minFDE"] for k in ("flowmaps", "freqprior", "oracle_posterior"))
-        share = (p - f) / (p - o) if p != o else float("nan")
-        lines.append(f"- minFDE@50: freqprior {p:.3f}, flowmaps {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
-                     f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap")
+                lines.append(f"- {column}: {fm_name} {fm:.1f} vs best non-oracle {best} {bv:.1f} -> FlowMaps is {word}")
+    for fm_name in (k for k in flowmaps if k in dist):
+        if {"freqprior", "oracle_posterior"} <= set(dist):
+            f, p, o = (dist[k]["minFDE"] for k in (fm_name, "freqprior", "oracle_posterior"))
+            share = (p - f) / (p - o) if p != o else float("nan")
+            lines.append(f"- minFDE@50: freqprior {p:.3f}, {fm_name} {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
+                         f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap")
     return lines
 
 

@@ -27,6 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 from eval import metrics
+from flowmaps.configs import CONFIGS
 from eval.methods import DISTRIBUTIONAL_METHODS, build_method, query_at
 from sim.dataset import HABIT_IDS, home_path, load_home, load_minival
 
@@ -118,11 +119,11 @@ _WORKER: dict = {}
 
 
 def _init_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot_dir: Path | None = None,
-                 plots: int = 0, plot_home: int | None = None) -> None:
+                 plots: int = 0, plot_home: int | None = None, flowmaps_config: str = "cpu") -> None:
     import torch
 
     torch.set_num_threads(1)
-    _WORKER.update(method=build_method(name, habit, data, checkpoints), habit=habit, data=data, seed=seed,
+    _WORKER.update(method=build_method(name, habit, data, checkpoints, flowmaps_config), habit=habit, data=data, seed=seed,
                    plot_dir=plot_dir, plots=plots, plot_home=plot_home)
 
 
@@ -134,7 +135,7 @@ def _evaluate_seed(home_seed: int) -> list[dict]:
 
 
 def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Path, seed: int,
-        limit_homes: int | None = None, workers: int = 1, plots: int = 0) -> dict:
+        limit_homes: int | None = None, workers: int = 1, plots: int = 0, flowmaps_config: str = "cpu") -> dict:
     """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds)."""
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
@@ -142,9 +143,9 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
         for name in methods:
             per_habit = {}
             for habit in habits:
-                build_method(name, habit, data, checkpoints)  # fail fast in this process: data, checkpoint
+                build_method(name, habit, data, checkpoints, flowmaps_config)  # fail fast here: data, checkpoint
                 seeds = load_minival(data, habit)[:limit_homes]
-                init = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0])
+                init = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config)
                 bar = tqdm(total=len(seeds), desc=f"{name} habit {habit}", unit="home")
                 if workers > 1:
                     with get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
@@ -175,6 +176,8 @@ def main(argv=None) -> int:
     parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where FlowMaps checkpoints are (default: checkpoints/, then runs/)")
+    parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
+                        help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
@@ -199,7 +202,7 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     try:
         summary = run(methods, habits, args.data, args.checkpoints or [Path("checkpoints"), Path("runs")], out,
-                      args.seed, args.homes, max(1, args.workers), max(0, args.plot))
+                      args.seed, args.homes, max(1, args.workers), max(0, args.plot), args.flowmaps_config)
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -207,7 +210,7 @@ def main(argv=None) -> int:
     title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
     table = markdown_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()}, title)
     (out / "summary.json").write_text(json.dumps({"habits": habits, "seed": args.seed, "seconds": round(seconds, 1),
-                                                  "workers": args.workers,
+                                                  "workers": args.workers, "flowmaps_config": args.flowmaps_config,
                                                   "homes": args.homes or 25, "methods": summary}, indent=1) + "\n")
     (out / "table.md").write_text(table)
     print(table)

@@ -29,6 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from eval import metrics
+from flowmaps.configs import CONFIGS
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
 
 OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
@@ -38,13 +39,13 @@ DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged ever
 TABLE_COLUMNS = ("SR@1", "SR@5", "SR@10", "mSR", "SPL@1", "SPL@5", "SPL@10", "mSPL", "path_length_m", "steps")
 
 
-def build_objnav_method(name: str, habit: int, data: Path, checkpoints: list[Path]):
+def build_objnav_method(name: str, habit: int, data: Path, checkpoints: list[Path], flowmaps_config: str = "cpu"):
     from eval.methods.baselines import LastSeen, RandomOrder, ScoredSearch
     from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
     from eval.methods.priors import FreqPrior, OraclePosterior
 
     if name == "flowmaps":
-        return FlowMaps(find_checkpoint(checkpoints, habit))
+        return FlowMaps(find_checkpoint(checkpoints, habit, flowmaps_config))
     if name == "homer":
         from eval.methods.homer import Homer
 
@@ -95,11 +96,11 @@ def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None
 _WORKER: dict = {}
 
 
-def _init_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every):
+def _init_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config="cpu"):
     import torch
 
     torch.set_num_threads(1)
-    _WORKER.update(method=build_objnav_method(method_name, habit, data, checkpoints), data=data, out=out, seed=seed,
+    _WORKER.update(method=build_objnav_method(method_name, habit, data, checkpoints, flowmaps_config), data=data, out=out, seed=seed,
                    mcap=mcap, video=video, image_every=image_every)
 
 
@@ -190,6 +191,8 @@ def main(argv=None) -> int:
     parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where FlowMaps checkpoints are (default: checkpoints/, then runs/)")
+    parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
+                        help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
     parser.add_argument("--out", type=Path, help="output folder (default outputs/objnav/habit<h>_<method>_<date>)")
     parser.add_argument("--video", action="store_true",
                         help="also write an mp4 per episode: camera view beside the top-down map (from the MCAP log)")
@@ -216,9 +219,10 @@ def main(argv=None) -> int:
         return 2
     checkpoints = args.checkpoints or [Path("checkpoints"), Path("runs")]
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
-    out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{args.method}_{time.strftime('%Y%m%d-%H%M%S')}"
+    label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"
+    out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     try:
-        build_objnav_method(args.method, args.habit, args.data, checkpoints)  # fail fast: data, checkpoint
+        build_objnav_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config)  # fail fast
         specs = episode_specs(args.data, args.habit, args.seed, args.episodes)
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -235,7 +239,7 @@ def main(argv=None) -> int:
     for spec in todo:
         by_home.setdefault(spec.home_seed, []).append(spec)
     init = (args.method, args.habit, args.data, checkpoints, out, args.seed, not args.no_mcap, args.video,
-            image_every)
+            image_every, args.flowmaps_config)
     started = time.perf_counter()
     rows = list(done.values())
     with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=f"{args.method} habit {args.habit}",
@@ -260,7 +264,8 @@ def main(argv=None) -> int:
     summary = metrics.objnav_summary(outcomes_of(rows))
     title = f"ObjNav, habit {args.habit}"
     (out / "summary.json").write_text(json.dumps({
-        "method": args.method, "habit": args.habit, "seed": args.seed, "summary": summary,
+        "method": args.method, "flowmaps_config": args.flowmaps_config, "habit": args.habit, "seed": args.seed,
+        "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
         "wall_time_s": round(time.perf_counter() - started, 1), "workers": args.workers,
         "protocol": {"homes": 25, "targets_per_home": TARGETS_PER_HOME, "pairs_per_target": PAIRS_PER_TARGET,

@@ -165,4 +165,18 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}
+def cpu_long() -> FlowMapsConfig:
+    """`cpu` with the flow trained twice as long: 9000 steps of 512 (4.6 M samples), ~75-90 min a habit.
+
+    The same network, VAE and learning rate; only the cosine schedule is stretched. On habit 1 the
+    validation loss goes 0.5822 -> 0.5774 and minFDE@50 0.159 -> 0.122 m, past FreqPrior's 0.127
+    (benchmarks/README.md), at the cost of 88 min of training (1 thread beside other work). Its VAE is
+    the `cpu` one: `python -m flowmaps.train --config cpu_long` reuses runs/habit<h>/cpu_long/vae,
+    which `python -m flowmaps.train_vae --config cpu_long` trains with the same settings.
+    """
+    base = cpu()
+    return dataclasses.replace(base, name="cpu_long",
+                               flow_training=dataclasses.replace(base.flow_training, iterations=9000))
+
+
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_long": cpu_long}

@@ -22,10 +22,11 @@ def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
     for path in candidates:
         if (path / "checkpoint.json").is_file():
             return path
+    option = "" if config == "cpu" else f" --config {config}"
     raise FileNotFoundError(f"no FlowMaps checkpoint for habit {habit} (looked in "
                             f"{', '.join(map(str, candidates))}); train one with `python -m sim.dataset --habit {habit} "
-                            f"--workers 2`, `python -m flowmaps.train_vae --habit {habit}` then "
-                            f"`python -m flowmaps.train --habit {habit}`")
+                            f"--workers 2`, `python -m flowmaps.train_vae --habit {habit}{option}` then "
+                            f"`python -m flowmaps.train --habit {habit}{option}`")
 
 
 class FlowMaps(Method):
