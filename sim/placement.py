@@ -99,8 +99,10 @@ class FootprintSampler:
     """Draws from f for one footprint: F, the components' CDF and each hotspot's truncation on F.
 
     Everything that does not depend on the draw is computed once; a draw is then the same arithmetic,
-    in the same order and on the same random numbers, as computing it afresh (so data sets keep their
-    bytes). The component is picked by inverting the CDF exactly as `Generator.choice(p=...)` does.
+    in the same order and on the same random numbers, as computing it afresh. The component is picked
+    by inverting the CDF exactly as `Generator.choice(p=...)` does. The grid density and the grown
+    rectangles of the overlap test agree with the direct formulas up to rounding; the data sets they
+    generate are byte-identical to those before (tests/sim/test_dataset.py pins them by digest).
     """
 
     lo: np.ndarray  # F's lower corner [2]
