@@ -42,8 +42,7 @@ checkpoints: data
 	  $(PY) -m flowmaps.train_vae --habit $$h --config cpu && $(PY) -m flowmaps.train --habit $$h --config cpu \
 	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h \
 	  && $(PY) -m eval.methods.sgm train --habit $$h || exit 1; done
-	$(PY) -m flowmaps.train_vae --habit 1 --config cpu_long && $(PY) -m flowmaps.train --habit 1 --config cpu_long \
-	  && $(PY) -m flowmaps.export --habit 1 --config cpu_long
+	$(PY) -m flowmaps.train --habit 1 --config cpu_long && $(PY) -m flowmaps.export --habit 1 --config cpu_long
 
 # The README's tables: the distributional protocol and ObjNav for every habit and method.
 results: data

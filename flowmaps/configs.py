@@ -171,8 +171,8 @@ def cpu_long() -> FlowMapsConfig:
     The same network, VAE and learning rate; only the cosine schedule is stretched. On habit 1 the
     validation loss goes 0.5822 -> 0.5774 and minFDE@50 0.159 -> 0.122 m, past FreqPrior's 0.127
     (benchmarks/README.md), at the cost of 88 min of training (1 thread beside other work). Its VAE is
-    the `cpu` one: `python -m flowmaps.train --config cpu_long` reuses runs/habit<h>/cpu_long/vae,
-    which `python -m flowmaps.train_vae --config cpu_long` trains with the same settings.
+    the `cpu` one: `python -m flowmaps.train --config cpu_long` adopts runs/habit<h>/cpu/vae when
+    runs/habit<h>/cpu_long has none (any configuration with the same VAE settings would do).
     """
     base = cpu()
     return dataclasses.replace(base, name="cpu_long",

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -25,7 +26,7 @@ import torch
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from flowmaps.checkpoints import METADATA_FILE, Checkpoint, load_checkpoint, read_checkpoint_config, save_checkpoint
+from flowmaps.checkpoints import METADATA_FILE, Checkpoint, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
 from flowmaps.configs import FlowMapsConfig, OptimiserConfig
 from flowmaps.ema import ema_decay, update_ema
 from flowmaps.flow import condot_path, ot_coupling, sample_logit_normal
@@ -230,6 +231,34 @@ def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]]
     return total / count
 
 
+def _same_vae(a: FlowMapsConfig, b: FlowMapsConfig) -> bool:
+    """Whether two configurations train the same VAE: equal but for the name and the flow's schedule."""
+    return dataclasses.replace(a, name=b.name, flow_training=b.flow_training) == b
+
+
+def _vae_with_same_settings(out: Path, habit: int, config: FlowMapsConfig) -> Path | None:
+    """The run folder of another configuration of this habit whose trained VAE this one can use."""
+    for other in sorted(Path(out, f"habit{habit}").glob("*")):
+        checkpoint = other / "vae" / CHECKPOINT_DIR
+        if other.name != config.name and (checkpoint / METADATA_FILE).is_file():
+            try:
+                if _same_vae(read_checkpoint_config(checkpoint), config):
+                    return other
+            except (CheckpointError, ValueError):
+                continue
+    return None
+
+
+def _adopt_vae(donor: Path, target: Path, name: str) -> None:
+    """Copy a donor run's VAE folder (checkpoint and metrics) and record it under this configuration's name."""
+    shutil.copytree(donor / "vae", target)
+    meta = target / CHECKPOINT_DIR / METADATA_FILE
+    record = json.loads(meta.read_text())
+    record["config"]["name"] = name
+    record.setdefault("info", {})["vae_from"] = str(donor)
+    meta.write_text(json.dumps(record, indent=1) + "\n")
+
+
 def _device(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
 
@@ -240,7 +269,6 @@ def main(argv=None) -> int:
 
     import numpy as np
 
-    from flowmaps.checkpoints import CheckpointError
     from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
 
     args = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.").parse_args(argv)
@@ -250,6 +278,11 @@ def main(argv=None) -> int:
     try:
         # The VAE must match everything but the flow's schedule (retuning the flow keeps the VAE).
         vae_dir = run / "vae" / CHECKPOINT_DIR
+        if not (vae_dir / METADATA_FILE).is_file():
+            donor = _vae_with_same_settings(args.out, args.habit, config)
+            if donor is not None:
+                _adopt_vae(donor, run / "vae", config.name)
+                print(f"reusing the VAE of {donor} (the same VAE settings as {config.name})")
         vae_expected = dataclasses.replace(config, flow_training=read_checkpoint_config(vae_dir).flow_training)
         statistics = load_checkpoint(vae_dir, {"vae": vae}, expected_config=vae_expected).latent_statistics
         size = config.flow_training.batch_size

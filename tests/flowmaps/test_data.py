@@ -84,3 +84,25 @@ def test_training_entry_points_end_to_end(data_root, tmp_path, monkeypatch, caps
 def test_missing_data_is_one_line(tmp_path, capsys):
     assert train_vae.main(["--habit", "2", "--data", str(tmp_path / "none"), "--out", str(tmp_path)]) == 2
     assert "python -m sim.dataset --habit 2" in capsys.readouterr().err
+
+
+def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(data_root, tmp_path, monkeypatch, capsys):
+    """`--config cpu_long` after `cpu`: the flow trains on the VAE already there, without retraining it."""
+    longer = lambda: dataclasses.replace(tiny_config(), name="tiny_long", flow_training=dataclasses.replace(
+        tiny_config().flow_training, iterations=30))
+    other_vae = lambda: dataclasses.replace(tiny_config(), name="tiny_wide",
+                                            vae=dataclasses.replace(tiny_config().vae, width=48))
+    for name, factory in (("tiny", tiny_config), ("tiny_long", longer), ("tiny_wide", other_vae)):
+        monkeypatch.setitem(flowmaps.data.CONFIGS, name, factory)
+    common = ["--habit", "1", "--data", str(data_root), "--out", str(tmp_path), "--threads", "1"]
+    assert train_vae.main(common + ["--config", "tiny"]) == 0
+    assert train_module.main(common + ["--config", "tiny_wide"]) == 2  # its VAE differs: train it first
+    assert "python -m flowmaps.train_vae --habit 1 --config tiny_wide" in capsys.readouterr().err
+    assert train_module.main(common + ["--config", "tiny_long"]) == 0
+    assert "reusing the VAE of" in capsys.readouterr().out
+    adopted = read_checkpoint_config(tmp_path / "habit1" / "tiny_long" / "vae" / "last")
+    assert adopted == dataclasses.replace(longer(), flow_training=tiny_config().flow_training)
+    flow = json.loads((tmp_path / "habit1" / "tiny_long" / "flow" / "last" / "checkpoint.json").read_text())
+    assert flow["step"] == 30 and flow["config"]["name"] == "tiny_long"
+    vae_a = (tmp_path / "habit1" / "tiny" / "vae" / "last" / "model.safetensors").read_bytes()
+    assert vae_a == (tmp_path / "habit1" / "tiny_long" / "vae" / "last" / "model.safetensors").read_bytes()
