@@ -27,8 +27,8 @@ import numpy as np
 from tqdm import tqdm
 
 from eval import metrics
-from flowmaps.configs import CONFIGS
 from eval.methods import DISTRIBUTIONAL_METHODS, build_method, query_at
+from flowmaps.configs import CONFIGS
 from sim.dataset import HABIT_IDS, home_path, load_home, load_minival
 
 K_SAMPLES = 50

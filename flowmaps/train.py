@@ -231,9 +231,10 @@ def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]]
     return total / count
 
 
-def _same_vae(a: FlowMapsConfig, b: FlowMapsConfig) -> bool:
-    """Whether two configurations train the same VAE: equal but for the name and the flow's schedule."""
-    return dataclasses.replace(a, name=b.name, flow_training=b.flow_training) == b
+def _usable_vae_config(config: FlowMapsConfig, stored: FlowMapsConfig) -> FlowMapsConfig:
+    """What a VAE checkpoint's config `stored` must equal for `config` to train on it: everything but
+    the name and the flow's schedule (those do not touch the VAE)."""
+    return dataclasses.replace(config, name=stored.name, flow_training=stored.flow_training)
 
 
 def _vae_with_same_settings(out: Path, habit: int, config: FlowMapsConfig) -> Path | None:
@@ -242,21 +243,12 @@ def _vae_with_same_settings(out: Path, habit: int, config: FlowMapsConfig) -> Pa
         checkpoint = other / "vae" / CHECKPOINT_DIR
         if other.name != config.name and (checkpoint / METADATA_FILE).is_file():
             try:
-                if _same_vae(read_checkpoint_config(checkpoint), config):
+                stored = read_checkpoint_config(checkpoint)
+                if stored == _usable_vae_config(config, stored):
                     return other
             except (CheckpointError, ValueError):
                 continue
     return None
-
-
-def _adopt_vae(donor: Path, target: Path, name: str) -> None:
-    """Copy a donor run's VAE folder (checkpoint and metrics) and record it under this configuration's name."""
-    shutil.copytree(donor / "vae", target)
-    meta = target / CHECKPOINT_DIR / METADATA_FILE
-    record = json.loads(meta.read_text())
-    record["config"]["name"] = name
-    record.setdefault("info", {})["vae_from"] = str(donor)
-    meta.write_text(json.dumps(record, indent=1) + "\n")
 
 
 def _device(model: nn.Module) -> torch.device:
@@ -276,14 +268,15 @@ def main(argv=None) -> int:
     run = run_dir(args.out, args.habit, config)
     vae = VAE(config.vae, config.latent_dim).to(args.device)
     try:
-        # The VAE must match everything but the flow's schedule (retuning the flow keeps the VAE).
+        # The VAE must match everything but the name and the flow's schedule (retuning the flow keeps the
+        # VAE; a configuration with the same VAE settings, e.g. cpu_long after cpu, adopts a copy of it).
         vae_dir = run / "vae" / CHECKPOINT_DIR
         if not (vae_dir / METADATA_FILE).is_file():
             donor = _vae_with_same_settings(args.out, args.habit, config)
             if donor is not None:
-                _adopt_vae(donor, run / "vae", config.name)
+                shutil.copytree(donor / "vae", run / "vae")  # its checkpoint keeps the donor's name: provenance
                 print(f"reusing the VAE of {donor} (the same VAE settings as {config.name})")
-        vae_expected = dataclasses.replace(config, flow_training=read_checkpoint_config(vae_dir).flow_training)
+        vae_expected = _usable_vae_config(config, read_checkpoint_config(vae_dir))
         statistics = load_checkpoint(vae_dir, {"vae": vae}, expected_config=vae_expected).latent_statistics
         size = config.flow_training.batch_size
         # One scene per sample and a fixed size, so validation losses compare across configurations.

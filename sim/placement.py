@@ -105,62 +105,50 @@ class FootprintSampler:
     generate are byte-identical to those before (tests/sim/test_dataset.py pins them by digest).
     """
 
-    lo: np.ndarray  # F's lower corner [2]
-    hi: np.ndarray  # F's upper corner [2]
-    p: np.ndarray | None  # [H + 1] component probabilities [uniform, hotspots]; None when F is one centre
+    lo: np.ndarray  # F's lower and upper corners, and hi - lo [2]
+    hi: np.ndarray
+    span: np.ndarray
+    cdf: np.ndarray | None  # [H + 1] over [uniform, hotspots], ending in 1; None when F is one centre
+    table: np.ndarray  # [H, 7, 2] per hotspot: a, b, Phi(a), Phi(b) - Phi(a), mu, s, sign (one gather a draw)
     mu: np.ndarray  # [H, 2] hotspot centres and standard deviations
     s: np.ndarray
-    a: np.ndarray  # [H, 2] truncation of the standardised (possibly mirrored) normal on F
-    b: np.ndarray
-    ca: np.ndarray  # Phi(a) and Phi(b) - Phi(a)
-    dc: np.ndarray
-    flip: np.ndarray  # [H, 2] bool: sampled as -X on the precise side of the tail
     rect: tuple[float, float, float, float]  # F
     uniform_density: float  # SPREAD / |surface|
     coef: np.ndarray  # [H] (1 - SPREAD) w_k / (2 pi s_kx s_ky)
     total: float  # Z, f's normaliser on F
     grid_x: np.ndarray  # the GRID_STEP grid over F, per axis
     grid_y: np.ndarray
-
-    def __post_init__(self):
-        if self.p is not None:
-            cdf = self.p.cumsum()
-            cdf /= cdf[-1]
-            object.__setattr__(self, "cdf", cdf)
-        object.__setattr__(self, "span", self.hi - self.lo)
-        sign = np.where(self.flip, -1.0, 1.0)
-        # one gather per draw: [H, 7, 2] = a, b, Phi(a), Phi(b) - Phi(a), mu, s, sign
-        object.__setattr__(self, "table", np.stack([self.a, self.b, self.ca, self.dc, self.mu, self.s, sign], axis=1))
-        object.__setattr__(self, "grid_ex", self._gauss(self.grid_x, 0) * self.coef)
-        object.__setattr__(self, "grid_ey", self._gauss(self.grid_y, 1))
+    grid_ex: np.ndarray  # [nx, H] coef-weighted x factors of the Gaussians on grid_x; [ny, H] y factors
+    grid_ey: np.ndarray
 
     @staticmethod
     def build(fld: PlacementField, footprint: tuple[float, float]) -> "FootprintSampler":
         rect = np.array(fld.feasible(footprint))
         lo, hi = rect[:2], rect[2:]
         masses = fld.component_masses(tuple(rect))
-        p = masses / masses.sum() if masses.sum() > 0 else None
+        cdf = None
+        if masses.sum() > 0:
+            cdf = (masses / masses.sum()).cumsum()  # as Generator.choice(p=...) builds it
+            cdf /= cdf[-1]
         mu, s = fld.centres, fld.sigmas
         zlo, zhi = (lo - mu) / s, (hi - mu) / s
         flip = zlo > 0  # sample -X on (-hi, -lo), where the CDF values are not all close to 1
         a, b = np.where(flip, -zhi, zlo), np.where(flip, -zlo, zhi)
         ca, cb = ndtr(a), ndtr(b)
+        table = np.stack([a, b, ca, cb - ca, mu, s, np.where(flip, -1.0, 1.0)], axis=1)
         x0, y0, x1, y1, _ = fld.surface
         fx0, fy0, fx1, fy1 = rect
         grid_x = np.linspace(fx0, fx1, max(2, int(math.ceil((fx1 - fx0) / GRID_STEP)) + 1))
         grid_y = np.linspace(fy0, fy1, max(2, int(math.ceil((fy1 - fy0) / GRID_STEP)) + 1))
         coef = (1 - SPREAD) * fld.weights / (2 * np.pi * np.prod(s, axis=1))
-        return FootprintSampler(lo, hi, p, mu, s, a, b, ca, cb - ca, flip, tuple(float(v) for v in rect),
-                                SPREAD / ((x1 - x0) * (y1 - y0)), coef, float(masses.sum()), grid_x, grid_y)
-
-    def _gauss(self, c: np.ndarray, axis: int) -> np.ndarray:
-        """[n, H] exp(-z^2 / 2) of coordinates c [n] along `axis` for every hotspot."""
-        return np.exp(-0.5 * ((c[:, None] - self.mu[:, axis]) / self.s[:, axis]) ** 2)
+        return FootprintSampler(lo, hi, hi - lo, cdf, table, mu, s, tuple(float(v) for v in rect),
+                                SPREAD / ((x1 - x0) * (y1 - y0)), coef, float(masses.sum()), grid_x, grid_y,
+                                _gauss(grid_x, mu[:, 0], s[:, 0]) * coef, _gauss(grid_y, mu[:, 1], s[:, 1]))
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        if self.p is None:  # the footprint exactly fills the surface: one centre left
+        if self.cdf is None:  # the footprint exactly fills the surface: one centre left
             return np.tile((self.lo + self.hi) / 2, (n, 1))
-        comp = self.cdf.searchsorted(rng.random(n), side="right")  # = choice_index(rng, self.p, n)
+        comp = self.cdf.searchsorted(rng.random(n), side="right")  # choice_index on a cached CDF
         a, b, ca, dc, mu, s, sign = self.table[np.maximum(comp - 1, 0)].transpose(1, 0, 2)
         # min(max(.)) is np.clip without its Python wrapper, value for value
         x = np.minimum(np.maximum(ndtri(ca + dc * rng.random((n, 2))), a), b)
@@ -175,12 +163,17 @@ class FootprintSampler:
         the factors on the fixed grid are computed once.
         """
         xs, ys = np.concatenate([self.grid_x, extra_x]), np.concatenate([self.grid_y, extra_y])
-        ex = np.concatenate([self.grid_ex, self._gauss(extra_x, 0) * self.coef])
-        ey = np.concatenate([self.grid_ey, self._gauss(extra_y, 1)])
+        ex = np.concatenate([self.grid_ex, _gauss(extra_x, self.mu[:, 0], self.s[:, 0]) * self.coef])
+        ey = np.concatenate([self.grid_ey, _gauss(extra_y, self.mu[:, 1], self.s[:, 1])])
         g = self.uniform_density + ex @ ey.T
         fx0, fy0, fx1, fy1 = self.rect
         inside = ((xs >= fx0) & (xs <= fx1))[:, None] & ((ys >= fy0) & (ys <= fy1))[None, :]
         return xs, ys, np.where(inside & (self.total > 0), g / max(self.total, 1e-300), 0.0)
+
+
+def _gauss(c: np.ndarray, mu: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """[n, H] exp(-z^2 / 2) of coordinates c [n] along one axis, for hotspots of centres mu and deviations s [H]."""
+    return np.exp(-0.5 * ((c[:, None] - mu) / s) ** 2)
 
 
 def _normal_mass(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -101,7 +101,7 @@ def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(data_
     assert train_module.main(common + ["--config", "tiny_long"]) == 0
     assert "reusing the VAE of" in capsys.readouterr().out
     adopted = read_checkpoint_config(tmp_path / "habit1" / "tiny_long" / "vae" / "last")
-    assert adopted == dataclasses.replace(longer(), flow_training=tiny_config().flow_training)
+    assert adopted == tiny_config()  # the copy says where it came from
     flow = json.loads((tmp_path / "habit1" / "tiny_long" / "flow" / "last" / "checkpoint.json").read_text())
     assert flow["step"] == 30 and flow["config"]["name"] == "tiny_long"
     vae_a = (tmp_path / "habit1" / "tiny" / "vae" / "last" / "model.safetensors").read_bytes()
