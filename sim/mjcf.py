@@ -17,6 +17,11 @@ import numpy as np
 from sim.homespec import HomeSpec, Receptacle
 
 PARKED_Z = -5.0  # mocap objects wait below the floor until teleported
+# The ground plane's rendering grid (m; MuJoCo's third plane size). The plane lies flat under the
+# floors and every light is directional, so the grid changes no pixel that matters; but each grid
+# cell is drawn, and at 0.1 m the ~27 m plane made up 60 % of every head-camera frame on llvmpipe
+# (2.4 -> 0.85 ms an RGB frame, 2.3 -> 1.1 ms a segmentation one at 1 m; benchmarks/render_cost.py).
+GROUND_GRID_M = 1.0
 
 ROOM_COLOURS = {"Kitchen": (0.86, 0.80, 0.66), "LivingRoom": (0.78, 0.72, 0.62), "Bedroom": (0.70, 0.74, 0.80),
                 "Bathroom": (0.80, 0.86, 0.86)}
@@ -145,7 +150,7 @@ def home_spec(home: HomeSpec, object_boxes: np.ndarray | None = None) -> mujoco.
     world.add_light(name="sun", pos=[cx, cy, home.ceiling_height + extent], dir=[0.2, 0.1, -1],
                     type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False, diffuse=[0.4, 0.4, 0.4],
                     specular=[0.05, 0.05, 0.05])
-    world.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[extent + 5, extent + 5, 0.1],
+    world.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[extent + 5, extent + 5, GROUND_GRID_M],
                    pos=[cx, cy, -0.002], rgba=[0.35, 0.38, 0.35, 1])
     floors = world.add_body(name="floors")
     for room in home.rooms:

@@ -105,3 +105,36 @@ def test_segmentation_does_not_depend_on_multisampling(scene):
             assert (ours >= 0).any() and np.array_equal(ours, theirs)
     finally:
         msaa.close()
+
+
+def test_segmentation_does_not_depend_on_the_ground_grid(scene):
+    """The ground plane is drawn on a coarse grid (cheap frames); every pixel must be what the fine
+    0.1 m grid gives, looking down at the floor and across the room."""
+    import copy
+
+    from sim.mjcf import GROUND_GRID_M
+
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    ground = world.model.geom("ground").id
+    assert world.model.geom_size[ground, 2] == GROUND_GRID_M > 0.1
+    fine_model = copy.copy(world.model)
+    fine_model.geom_size[ground, 2] = 0.1
+    fine = mujoco.Renderer(fine_model, height=world.visibility.height, width=world.visibility.width)
+    x, y, _ = world.robot.base_pose(world.data)
+    try:
+        for turn, tilt in ((0.0, -0.5), (1.5, -1.0), (3.0, 0.0), (-1.5, -0.8)):
+            world.robot.set_base_pose(world.data, x, y, yaw + turn)
+            world.robot.set_posture(world.data, 0.15, 0.0, tilt)
+            mujoco.mj_forward(world.model, world.data)
+            ours = world.render("segmentation")
+            fine.enable_segmentation_rendering()
+            fine.update_scene(world.data, camera=world.robot.camera)
+            theirs = fine.render()
+            theirs = np.where(theirs[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), theirs[..., 0], -1)
+            assert (ours >= 0).any() and np.array_equal(ours, theirs)
+    finally:
+        fine.close()
+        world.robot.set_posture(world.data, 0.15, 0.0, -0.5)
+        _reset(world, yaw, boxes)
+        mujoco.mj_forward(world.model, world.data)

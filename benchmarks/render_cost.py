@@ -1,0 +1,122 @@
+"""Cost of a head-camera frame on this renderer, and what the ground plane's rendering grid changes.
+
+    python benchmarks/render_cost.py --habit 2 --homes 4 --views 100 [--old-grid 0.1]
+
+For `--homes` val homes (objects at a random hour each), `--views` random views each: the robot on a
+random free cell within the visibility distance of a random object, turned towards it with a random
+yaw error, torso and head tilt. Each view is rendered as segmentation by the world's renderer (the
+ground grid of `sim.mjcf.GROUND_GRID_M`) and by a second renderer of the same model with the ground
+grid set to `--old-grid`; reported: differing pixels, views whose object pixels differ, and differing
+visibility decisions (every object within the distance, pixels >= min_pixels); and the mean time of
+an RGB and a segmentation frame over the views, for both grids (each view rendered once each way).
+Writes benchmarks/results/render_cost.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import time
+from pathlib import Path
+
+import sim  # noqa: F401  (MUJOCO_GL before mujoco)
+import mujoco
+import numpy as np
+from tqdm import tqdm
+
+from robots.planner import OccupancyGrid
+from sim.dataset import MINIVAL_SIZE, home_path, load_home, split_seeds
+from sim.mjcf import GROUND_GRID_M
+from sim.world import World
+
+
+def segmentation(renderer: mujoco.Renderer, world: World) -> np.ndarray:
+    renderer.enable_segmentation_rendering()
+    try:
+        renderer.update_scene(world.data, camera=world.robot.camera)
+        image = renderer.render()
+    finally:
+        renderer.disable_segmentation_rendering()
+    return np.where(image[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), image[..., 0], -1)
+
+
+def rgb(renderer: mujoco.Renderer, world: World) -> np.ndarray:
+    renderer.update_scene(world.data, camera=world.robot.camera)
+    return renderer.render()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--habit", type=int, default=2)
+    parser.add_argument("--homes", type=int, default=4)
+    parser.add_argument("--views", type=int, default=100)
+    parser.add_argument("--old-grid", type=float, default=0.1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "render_cost.json")
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    seeds = split_seeds("val", MINIVAL_SIZE)[: args.homes]
+    totals = {"views": 0, "pixels": 0, "differing_pixels": 0, "views_with_differing_object_pixels": 0,
+              "visibility_decisions": 0, "differing_visibility_decisions": 0}
+    times = {"segmentation_new": [], "segmentation_old": [], "rgb_new": [], "rgb_old": []}
+
+    def timed(name, render):
+        started = time.perf_counter()
+        image = render()
+        times[name].append(time.perf_counter() - started)
+        return image
+    for seed in tqdm(seeds, desc="homes", unit="home"):
+        record = load_home(home_path(args.data, args.habit, "val", seed))
+        grid = OccupancyGrid.from_home(record.home)
+        world = World(record.home, (0.0, 0.0, 0.0))
+        model = world.model
+        ground = model.geom("ground").id
+        old_model = copy.copy(model)
+        old_model.geom_size[ground, 2] = args.old_grid
+        old = mujoco.Renderer(old_model, height=world.visibility.height, width=world.visibility.width)
+        object_geoms = [np.flatnonzero(model.geom_bodyid == body) for body in world.object_bodies]
+        world.set_time(record, int(rng.integers(record.boxes.shape[0])))
+        free = grid.raster.centres(np.argwhere(grid.components == grid.main_component))
+        for _ in range(args.views):
+            k = int(rng.integers(len(object_geoms)))
+            centre = world.object_boxes[k, :2]
+            near = free[np.linalg.norm(free - centre, axis=1) <= world.visibility.distance]
+            x, y = near[rng.integers(len(near))] if len(near) else free[rng.integers(len(free))]
+            yaw = math.atan2(centre[1] - y, centre[0] - x) + rng.uniform(-0.5, 0.5)
+            world.robot.set_base_pose(world.data, x, y, yaw)
+            world.robot.set_posture(world.data, rng.uniform(0.0, 0.35), 0.0, rng.uniform(-0.9, 0.0))
+            mujoco.mj_forward(model, world.data)
+            ours, theirs = timed("segmentation_new", lambda: world.render("segmentation")), \
+                timed("segmentation_old", lambda: segmentation(old, world))
+            timed("rgb_new", lambda: world.render("rgb"))
+            timed("rgb_old", lambda: rgb(old, world))
+            totals["views"] += 1
+            totals["pixels"] += ours.size
+            totals["differing_pixels"] += int((ours != theirs).sum())
+            objects = np.concatenate(object_geoms)
+            totals["views_with_differing_object_pixels"] += int(
+                not np.array_equal(np.isin(ours, objects), np.isin(theirs, objects)))
+            for j, geoms in enumerate(object_geoms):
+                if world.horizontal_distance(j) > world.visibility.distance:
+                    continue
+                seen = [int(np.isin(image, geoms).sum()) >= world.visibility.min_pixels for image in (ours, theirs)]
+                totals["visibility_decisions"] += 1
+                totals["differing_visibility_decisions"] += int(seen[0] != seen[1])
+        old.close()
+        world.close()
+    result = {"command": f"python benchmarks/render_cost.py --habit {args.habit} --homes {args.homes} "
+                         f"--views {args.views} --old-grid {args.old_grid:g}",
+              "date": time.strftime("%Y-%m-%d"), "ground_grid_m": GROUND_GRID_M, "old_grid_m": args.old_grid,
+              "mean_frame_ms": {f"{kind}_grid_{grid:g}": round(1000 * float(np.mean(times[f"{kind}_{age}"])), 3)
+                                for kind in ("rgb", "segmentation")
+                                for age, grid in (("new", GROUND_GRID_M), ("old", args.old_grid))}, **totals}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
