@@ -17,10 +17,9 @@ import numpy as np
 from sim.homespec import HomeSpec, Receptacle
 
 PARKED_Z = -5.0  # mocap objects wait below the floor until teleported
-# The ground plane's rendering grid (m; MuJoCo's third plane size). The plane lies flat under the
-# floors and every light is directional, so the grid changes no pixel that matters; but each grid
-# cell is drawn, and at 0.1 m the ~27 m plane made up 60 % of every head-camera frame on llvmpipe
-# (2.4 -> 0.85 ms an RGB frame, 2.3 -> 1.1 ms a segmentation one at 1 m; benchmarks/render_cost.py).
+# The ground plane's rendering grid (m; MuJoCo's third plane size). Each grid cell is drawn, and at
+# 0.1 m the ~27 m plane was 60 % of a head-camera frame on llvmpipe; at 1 m segmentation is the same
+# pixel for pixel and RGB differs only in the ground's shading (benchmarks/render_cost.py).
 GROUND_GRID_M = 1.0
 
 ROOM_COLOURS = {"Kitchen": (0.86, 0.80, 0.66), "LivingRoom": (0.78, 0.72, 0.62), "Bedroom": (0.70, 0.74, 0.80),

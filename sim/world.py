@@ -21,6 +21,7 @@ import numpy as np
 from robots.tiago import CAMERA_ASPECT, Robot, attach_robot
 from sim.homespec import HomeSpec
 from sim.mjcf import home_spec
+from sim.render import CameraRenderer
 
 VISIBILITY_DISTANCE = 1.25  # m, ObjectNav success distance of the FlowMaps protocol
 
@@ -53,7 +54,8 @@ class World:
         # No multisampling: on llvmpipe 4x MSAA triples the cost of an RGB frame (the logged camera images),
         # and segmentation, which decides visibility, is rendered without it either way (identical ids).
         self.model.vis.quality.offsamples = 0
-        self._renderer = mujoco.Renderer(self.model, height=visibility.height, width=visibility.width)
+        # Geoms outside the head camera's view are not drawn (same pixels, cheaper frames).
+        self._renderer = CameraRenderer(self.model, self.robot.camera, visibility.height, visibility.width)
         mujoco.mj_forward(self.model, self.data)
 
     def close(self) -> None:
@@ -88,23 +90,18 @@ class World:
     def render(self, kind: str = "rgb") -> np.ndarray:
         """Head-camera image: 'rgb' [H, W, 3] uint8, 'depth' [H, W] metres, 'segmentation' [H, W] geom id (-1 none)."""
         renderer = self._renderer
-        if kind == "depth":
-            renderer.enable_depth_rendering()
-        elif kind == "segmentation":
-            renderer.enable_segmentation_rendering()
-        elif kind != "rgb":
+        if kind == "rgb":
+            return renderer.rgb(self.data)
+        if kind == "segmentation":
+            return renderer.segmentation(self.data)
+        if kind != "depth":
             raise ValueError(f"unknown render kind {kind!r}; use 'rgb', 'depth' or 'segmentation'")
+        renderer.enable_depth_rendering()
         try:
             renderer.update_scene(self.data, camera=self.robot.camera)
-            image = renderer.render().copy()
+            return renderer.render().copy()
         finally:
             renderer.disable_depth_rendering()
-            renderer.disable_segmentation_rendering()
-        if kind == "segmentation":
-            ids, types = image[..., 0], image[..., 1]
-            # int(): comparing an array with the pybind enum itself goes element by element in Python (12 ms).
-            return np.where(types == int(mujoco.mjtObj.mjOBJ_GEOM), ids, -1)
-        return image
 
     def target_pixels(self, k: int, segmentation: np.ndarray | None = None) -> int:
         segmentation = self.render("segmentation") if segmentation is None else segmentation

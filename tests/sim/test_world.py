@@ -138,3 +138,32 @@ def test_segmentation_does_not_depend_on_the_ground_grid(scene):
         world.robot.set_posture(world.data, 0.15, 0.0, -0.5)
         _reset(world, yaw, boxes)
         mujoco.mj_forward(world.model, world.data)
+
+
+def test_culled_lean_frames_equal_mujoco_renderer_frames(scene):
+    """`CameraRenderer` skips geoms outside the view and reads pixels its own way: RGB and segmentation
+    must equal a plain `mujoco.Renderer`'s, in views that cull many geoms and few."""
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    plain = mujoco.Renderer(world.model, height=world.visibility.height, width=world.visibility.width)
+    x, y, _ = world.robot.base_pose(world.data)
+    culled = []
+    try:
+        for turn, tilt in ((0.0, -0.5), (1.2, -0.2), (2.5, 0.3), (-1.5, -1.0), (3.1, 0.0)):
+            world.robot.set_base_pose(world.data, x, y, yaw + turn)
+            world.robot.set_posture(world.data, 0.15, 0.0, tilt)
+            mujoco.mj_forward(world.model, world.data)
+            plain.update_scene(world.data, camera=world.robot.camera)
+            assert np.array_equal(world.render("rgb"), plain.render())
+            culled.append(world._renderer.culler.cull(world._renderer.scene, world.data))
+            plain.enable_segmentation_rendering()
+            segmentation = plain.render()
+            plain.disable_segmentation_rendering()
+            expected = np.where(segmentation[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), segmentation[..., 0], -1)
+            assert np.array_equal(world.render("segmentation"), expected)
+    finally:
+        plain.close()
+        world.robot.set_posture(world.data, 0.15, 0.0, -0.5)
+        _reset(world, yaw, boxes)
+        mujoco.mj_forward(world.model, world.data)
+    assert max(culled) > 10 and min(culled) < max(culled)  # the views did hide geoms, not all alike
