@@ -26,8 +26,8 @@ Topics, all with Foxglove's standard schemas except the two JSON ones:
 
 The file is written in LZ4 chunks (the `mcap` reader has no zstd without the `zstandard` package) and
 flushed at every event; leaving the `with` block on an exception logs the exception on /events and closes
-the file, so a crashed episode still leaves a readable log. Reading needs no protobuf package:
-`FoxgloveDecoder` decodes messages from the descriptors each schema record carries.
+the file, so a crashed episode still leaves a readable log. Reading: `mcap` with mcap-protobuf-support,
+which builds each message class from the descriptors its schema record carries (`FoxgloveDecoder`).
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ import math
 import struct
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import BinaryIO
 
@@ -70,9 +69,11 @@ from foxglove.messages import (
     Timestamp,
     Vector3,
 )
+from google.protobuf.message import DecodeError
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from sim.homespec import HomeSpec
 from sim.raster import wall_rect
@@ -373,158 +374,33 @@ class LogReadError(Exception):
     """An episode log that cannot be read; the message names the file and the problem."""
 
 
-# Wire types and scalar kinds of protobuf's FieldDescriptorProto.Type (descriptor.proto).
-_FIXED = {1: "<d", 2: "<f", 6: "<Q", 7: "<I", 15: "<i", 16: "<q"}
-_VARINT_SIGNED = {3, 5, 14}  # int64, int32, enum: 64-bit two's complement on the wire (int32 sign-extended)
-_VARINT_UNSIGNED = {4, 13}
-_ZIGZAG = {17, 18}
-_BOOL, _STRING, _MESSAGE, _BYTES = 8, 9, 11, 12
-_REPEATED = 3
-
-
-@dataclass(frozen=True)
-class _Field:
-    name: str
-    number: int
-    type: int
-    repeated: bool
-    type_name: str
-
-
-def _varint(buf: bytes, i: int) -> tuple[int, int]:
-    result = shift = 0
-    while True:
-        byte = buf[i]
-        i += 1
-        result |= (byte & 0x7F) << shift
-        if byte < 0x80:
-            return result, i
-        shift += 7
-
-
-def _wire_fields(buf: bytes) -> Iterator[tuple[int, int, int | bytes]]:
-    """(field number, wire type, value) of every field in a protobuf message."""
-    i = 0
-    while i < len(buf):
-        key, i = _varint(buf, i)
-        number, wire = key >> 3, key & 7
-        if wire == 0:
-            value, i = _varint(buf, i)
-        elif wire in (1, 5):
-            width = 8 if wire == 1 else 4
-            value, i = buf[i:i + width], i + width
-        elif wire == 2:
-            length, i = _varint(buf, i)
-            value, i = buf[i:i + length], i + length
+def _as_dict(message) -> dict:
+    """A protobuf message as a dict (field name -> value) with proto3 defaults for absent fields: nested
+    messages as dicts (None when absent), repeated fields as lists, enums as ints, bytes as bytes."""
+    out = {}
+    for field in message.DESCRIPTOR.fields:
+        value = getattr(message, field.name)
+        if field.is_repeated:
+            out[field.name] = [_as_dict(v) for v in value] if field.message_type else list(value)
+        elif field.message_type:
+            out[field.name] = _as_dict(value) if message.HasField(field.name) else None
         else:
-            raise ValueError(f"unsupported protobuf wire type {wire}")
-        if i > len(buf):
-            raise ValueError("protobuf message ends inside a field")
-        yield number, wire, value
-
-
-def _message_types(file_descriptor_set: bytes) -> dict[str, list[_Field]]:
-    """Fields of every message type in a FileDescriptorSet, by fully qualified name ('.pkg.Name')."""
-    types: dict[str, list[_Field]] = {}
-
-    def add(scope: str, descriptor: bytes) -> None:
-        name, fields, nested = "", [], []
-        for number, _, value in _wire_fields(descriptor):
-            if number == 1:
-                name = value.decode()
-            elif number == 2:
-                fields.append(value)
-            elif number == 3:
-                nested.append(value)
-        full_name = f"{scope}.{name}"
-        types[full_name] = [_field(f) for f in fields]
-        for message in nested:
-            add(full_name, message)
-
-    for number, _, file in _wire_fields(file_descriptor_set):
-        if number != 1:
-            continue
-        package, messages = "", []
-        for n, _, value in _wire_fields(file):
-            if n == 2:
-                package = f".{value.decode()}"
-            elif n == 4:
-                messages.append(value)
-        for message in messages:
-            add(package, message)
-    return types
-
-
-def _field(descriptor: bytes) -> _Field:
-    parts = {number: value for number, _, value in _wire_fields(descriptor)}
-    return _Field(name=parts[1].decode(), number=parts[3], type=parts[5], repeated=parts.get(4) == _REPEATED,
-                  type_name=parts[6].decode() if 6 in parts else "")
-
-
-def _scalar(field: _Field, value):
-    if field.type in _FIXED:
-        return struct.unpack(_FIXED[field.type], value)[0]
-    if field.type in _VARINT_SIGNED:
-        return value - (1 << 64) if value >= 1 << 63 else value
-    if field.type in _VARINT_UNSIGNED:
-        return value
-    if field.type in _ZIGZAG:
-        return (value >> 1) ^ -(value & 1)
-    if field.type == _BOOL:
-        return bool(value)
-    if field.type == _STRING:
-        return value.decode()
-    if field.type == _BYTES:
-        return bytes(value)
-    raise ValueError(f"unsupported protobuf field type {field.type} ({field.name})")
-
-
-def _packed(field: _Field, value: bytes) -> list:
-    if field.type in _FIXED:
-        return [v[0] for v in struct.iter_unpack(_FIXED[field.type], value)]
-    items, i = [], 0
-    while i < len(value):
-        raw, i = _varint(value, i)
-        items.append(_scalar(field, raw))
-    return items
-
-
-_DEFAULTS = {_BOOL: False, _STRING: "", _BYTES: b"", _MESSAGE: None, 1: 0.0, 2: 0.0}
-
-
-def _decode(types: dict[str, list[_Field]], type_name: str, data: bytes) -> dict:
-    """A protobuf message as a dict (field name -> value), with proto3 defaults for absent fields."""
-    fields = types[type_name]
-    by_number = {f.number: f for f in fields}
-    out = {f.name: [] if f.repeated else _DEFAULTS.get(f.type, 0) for f in fields}
-    for number, wire, value in _wire_fields(data):
-        field = by_number.get(number)
-        if field is None:
-            continue
-        if field.type == _MESSAGE:
-            decoded = _decode(types, field.type_name, value)
-        elif field.repeated and wire == 2 and field.type not in (_STRING, _BYTES):
-            out[field.name].extend(_packed(field, value))
-            continue
-        else:
-            decoded = _scalar(field, value)
-        if field.repeated:
-            out[field.name].append(decoded)
-        else:
-            out[field.name] = decoded
+            out[field.name] = value
     return out
 
 
 class FoxgloveDecoder(DecoderFactory):
-    """`mcap` decoder for these logs without the protobuf package: Foxglove protobuf messages (typed by the
-    FileDescriptorSet in their schema record) and JSON messages, both as dicts."""
+    """`mcap` decoder for these logs: Foxglove protobuf messages (classes built by mcap-protobuf-support
+    from the FileDescriptorSet in their schema record) and JSON messages, both as dicts."""
+
+    def __init__(self) -> None:
+        self._protobuf = ProtobufDecoderFactory()
 
     def decoder_for(self, message_encoding: str, schema) -> Callable[[bytes], dict] | None:
         if message_encoding == "json":
             return json.loads
-        if message_encoding == "protobuf" and schema is not None and schema.encoding == "protobuf":
-            return partial(_decode, _message_types(schema.data), f".{schema.name}")
-        return None
+        decode = self._protobuf.decoder_for(message_encoding, schema)
+        return None if decode is None else (lambda data: _as_dict(decode(data)))
 
 
 @dataclass
@@ -548,8 +424,9 @@ class LogSummary:
 
 
 _MAGIC = b"\x89MCAP0\r\n"
-# What the mcap reader raises on a file that is not an MCAP file or ends early.
-_READ_ERRORS = (McapError, struct.error, ValueError, KeyError, IndexError, EOFError, RuntimeError, OSError)
+# What the mcap reader (and protobuf) raise on a file that is not an MCAP file, ends early or holds bad messages.
+_READ_ERRORS = (McapError, DecodeError, struct.error, ValueError, KeyError, IndexError, EOFError, RuntimeError,
+                OSError)
 
 
 def _open_reader(path: Path, handle):

@@ -171,6 +171,27 @@ def test_decoder_reads_what_the_sdk_encodes():
     assert (decoded["level"], decoded["message"], decoded["line"], decoded["file"]) == (3, "héllo", 42, "")
 
 
+def test_a_corrupt_message_is_a_clear_read_error(tmp_path):
+    """A valid file whose protobuf payload is garbage: `read_messages` names the file, no traceback."""
+    from mcap.writer import Writer
+
+    from eval.mcap_log import LogReadError
+
+    log = Log(timestamp=Timestamp(1, 0), level=LogLevel.Info, message="ok")
+    record = _record(log)
+    path = tmp_path / "corrupt.mcap"
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        writer.start()
+        schema = writer.register_schema(record.name, record.encoding, record.data)
+        channel = writer.register_channel("/events", "protobuf", schema)
+        writer.add_message(channel, log_time=0, data=log.encode(), publish_time=0)
+        writer.add_message(channel, log_time=1, data=b"\xff\xff\xff\xff", publish_time=1)
+        writer.finish()
+    with pytest.raises(LogReadError, match="corrupt.mcap"):
+        list(read_messages(path))
+
+
 def _record(message):
     from mcap.records import Schema
 
