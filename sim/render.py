@@ -16,8 +16,9 @@ class FrustumCuller:
     MuJoCo draws every geom of the scene, and on llvmpipe each drawn geom costs about 8 us whatever
     its size on screen, most of a head-camera frame in a home where the camera sees a few of ~70
     geoms. A geom whose bounding sphere (centre `geom_xpos`, radius `geom_rbound`) lies wholly on the
-    outer side of one of the four side planes, or behind the camera, cannot cover a pixel (there are
-    no shadows and no reflections), so it is turned into mjGEOM_NONE, which `mjr_render` skips; the
+    outer side of one of the four side planes, or behind the camera, cannot cover a pixel (unless it
+    casts a shadow or shows in a mirror: with shadow-casting lights or reflective materials in the
+    model the culler does nothing), so it is turned into mjGEOM_NONE, which `mjr_render` skips; the
     next `update_scene` rebuilds the scene. Planes (radius 0) and non-geom scene entries are always
     drawn. The scene's geom order is fixed by the model and the options, so the map from scene entry
     to model geom is read once per scene size.
@@ -28,6 +29,8 @@ class FrustumCuller:
         half_y = math.radians(model.cam_fovy[camera]) / 2
         half_x = math.atan(math.tan(half_y) * aspect)
         self._sin_cos = np.array([[math.sin(half_x), math.cos(half_x)], [math.sin(half_y), math.cos(half_y)]])
+        # Off-screen geoms do show in reflections and cast shadows: with either in the model, cull nothing.
+        self.enabled = not ((model.mat_reflectance > 0).any() or model.light_castshadow.any())
         self._entries: np.ndarray | None = None  # scene entries that are model geoms with a radius
         self._geoms: np.ndarray | None = None  # their model geom ids
         self._size = -1
@@ -43,6 +46,8 @@ class FrustumCuller:
 
     def cull(self, scene: mujoco.MjvScene, data: mujoco.MjData) -> int:
         """Hide the geoms outside the view in `scene` (just updated from `data`); returns how many."""
+        if not self.enabled:
+            return 0
         if scene.ngeom != self._size:
             self._map(scene)
         rotation = data.cam_xmat[self.camera].reshape(3, 3)
