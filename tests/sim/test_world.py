@@ -84,25 +84,46 @@ def test_occluded_object_fails_the_ray_check(scene):
     assert not world.ray_reaches(0) and not world.visible(0)
 
 
+def _plain(renderer: mujoco.Renderer, world, kind: str) -> np.ndarray:
+    """A plain `mujoco.Renderer`'s frame of the head camera, segmentation as `World.render` gives it."""
+    renderer.update_scene(world.data, camera=world.robot.camera)
+    if kind == "rgb":
+        return renderer.render().copy()
+    renderer.enable_segmentation_rendering()
+    try:
+        image = renderer.render()
+    finally:
+        renderer.disable_segmentation_rendering()
+    return np.where(image[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), image[..., 0], -1)
+
+
+def _views(world, yaw, boxes, poses):
+    """Turn the robot (base yaw offset, head tilt) through `poses`, yielding after each; restore after."""
+    _reset(world, yaw, boxes)
+    x, y, _ = world.robot.base_pose(world.data)
+    try:
+        for turn, tilt in poses:
+            world.robot.set_base_pose(world.data, x, y, yaw + turn)
+            world.robot.set_posture(world.data, 0.15, 0.0, tilt)
+            mujoco.mj_forward(world.model, world.data)
+            yield
+    finally:
+        world.robot.set_posture(world.data, 0.15, 0.0, -0.5)
+        _reset(world, yaw, boxes)
+        mujoco.mj_forward(world.model, world.data)
+
+
 def test_segmentation_does_not_depend_on_multisampling(scene):
     """The world's renderer has no MSAA (cheap RGB frames); visibility must be what a 4x MSAA context sees."""
     world, yaw, boxes = scene
-    _reset(world, yaw, boxes)
     assert world.model.vis.quality.offsamples == 0
     world.model.vis.quality.offsamples = 4
     msaa = mujoco.Renderer(world.model, height=world.visibility.height, width=world.visibility.width)
     world.model.vis.quality.offsamples = 0
-    x, y, _ = world.robot.base_pose(world.data)
     try:
-        for turn in np.linspace(-0.6, 0.6, 5):
-            world.robot.set_base_pose(world.data, x, y, yaw + turn)
-            mujoco.mj_forward(world.model, world.data)
+        for _ in _views(world, yaw, boxes, [(turn, -0.5) for turn in np.linspace(-0.6, 0.6, 5)]):
             ours = world.render("segmentation")
-            msaa.enable_segmentation_rendering()
-            msaa.update_scene(world.data, camera=world.robot.camera)
-            theirs = msaa.render()
-            theirs = np.where(theirs[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), theirs[..., 0], -1)
-            assert (ours >= 0).any() and np.array_equal(ours, theirs)
+            assert (ours >= 0).any() and np.array_equal(ours, _plain(msaa, world, "segmentation"))
     finally:
         msaa.close()
 
@@ -115,55 +136,30 @@ def test_segmentation_does_not_depend_on_the_ground_grid(scene):
     from sim.mjcf import GROUND_GRID_M
 
     world, yaw, boxes = scene
-    _reset(world, yaw, boxes)
     ground = world.model.geom("ground").id
     assert world.model.geom_size[ground, 2] == GROUND_GRID_M > 0.1
     fine_model = copy.copy(world.model)
     fine_model.geom_size[ground, 2] = 0.1
     fine = mujoco.Renderer(fine_model, height=world.visibility.height, width=world.visibility.width)
-    x, y, _ = world.robot.base_pose(world.data)
     try:
-        for turn, tilt in ((0.0, -0.5), (1.5, -1.0), (3.0, 0.0), (-1.5, -0.8)):
-            world.robot.set_base_pose(world.data, x, y, yaw + turn)
-            world.robot.set_posture(world.data, 0.15, 0.0, tilt)
-            mujoco.mj_forward(world.model, world.data)
+        for _ in _views(world, yaw, boxes, ((0.0, -0.5), (1.5, -1.0), (3.0, 0.0), (-1.5, -0.8))):
             ours = world.render("segmentation")
-            fine.enable_segmentation_rendering()
-            fine.update_scene(world.data, camera=world.robot.camera)
-            theirs = fine.render()
-            theirs = np.where(theirs[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), theirs[..., 0], -1)
-            assert (ours >= 0).any() and np.array_equal(ours, theirs)
+            assert (ours >= 0).any() and np.array_equal(ours, _plain(fine, world, "segmentation"))
     finally:
         fine.close()
-        world.robot.set_posture(world.data, 0.15, 0.0, -0.5)
-        _reset(world, yaw, boxes)
-        mujoco.mj_forward(world.model, world.data)
 
 
 def test_culled_lean_frames_equal_mujoco_renderer_frames(scene):
     """`CameraRenderer` skips geoms outside the view and reads pixels its own way: RGB and segmentation
     must equal a plain `mujoco.Renderer`'s, in views that cull many geoms and few."""
     world, yaw, boxes = scene
-    _reset(world, yaw, boxes)
     plain = mujoco.Renderer(world.model, height=world.visibility.height, width=world.visibility.width)
-    x, y, _ = world.robot.base_pose(world.data)
     culled = []
     try:
-        for turn, tilt in ((0.0, -0.5), (1.2, -0.2), (2.5, 0.3), (-1.5, -1.0), (3.1, 0.0)):
-            world.robot.set_base_pose(world.data, x, y, yaw + turn)
-            world.robot.set_posture(world.data, 0.15, 0.0, tilt)
-            mujoco.mj_forward(world.model, world.data)
-            plain.update_scene(world.data, camera=world.robot.camera)
-            assert np.array_equal(world.render("rgb"), plain.render())
+        for _ in _views(world, yaw, boxes, ((0.0, -0.5), (1.2, -0.2), (2.5, 0.3), (-1.5, -1.0), (3.1, 0.0))):
+            assert np.array_equal(world.render("rgb"), _plain(plain, world, "rgb"))
             culled.append(world._renderer.culler.cull(world._renderer.scene, world.data))
-            plain.enable_segmentation_rendering()
-            segmentation = plain.render()
-            plain.disable_segmentation_rendering()
-            expected = np.where(segmentation[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), segmentation[..., 0], -1)
-            assert np.array_equal(world.render("segmentation"), expected)
+            assert np.array_equal(world.render("segmentation"), _plain(plain, world, "segmentation"))
     finally:
         plain.close()
-        world.robot.set_posture(world.data, 0.15, 0.0, -0.5)
-        _reset(world, yaw, boxes)
-        mujoco.mj_forward(world.model, world.data)
     assert max(culled) > 10 and min(culled) < max(culled)  # the views did hide geoms, not all alike
