@@ -12,8 +12,14 @@ The model (one simulated person, shared by all objects of a home):
   A new *episode* starts whenever z changes.
 * Background place r^i_t of object i (where it lies when nobody uses it), a "stay or redraw" chain,
   independent of the activity and of the other objects:
-      P_t = sigma_t I + (1 - sigma_t) 1 q_i^T,   sigma_t = 1 - m (1 - pi_{t+1}(sleep)),
-  m = the habit's move rate; nothing is tidied away while the person sleeps.
+      P_t = sigma_t I + (1 - sigma_t) 1 q_{i,j(t+1)}^T,   sigma_t = 1 - m (1 - pi_{t+1}(sleep)),
+  m = the habit's move rate; nothing is tidied away while the person sleeps. The day may be cut into
+  phases j(t) (`Habit.phase_starts`: preference has day and night, balanced has day, evening and
+  night): phase j's redraw q_ij puts `phase_share` on the relevant place of rank j (cycling; rank by
+  the weight w below, then the layout order) and spreads the rest as q_i, and as a phase begins an
+  unused object is put away with chance `phase_move` (sigma_t = 1 - phase_move there). So the
+  balanced person keeps a thing on its first relevant place by day, on its second in the evening and
+  on its third at night: time spread over the places, yet the hour tells where. With one phase q_i0 = q_i.
 * Use: at the start of every episode of activity z, object i is taken into use with probability
   u_i(z) (`ROUTINES`, per class) and put on y^i ~ h_i(. | z), the places of that activity's stage
   (`STAGES`); it stays there for the whole episode. The object is seen at
@@ -29,7 +35,8 @@ surface); a genuine tie (within FAVOUR_TOLERANCE) is broken by a per-home seeded
 irreducible ambiguity of the layout becomes multimodality. The habit then shapes w:
       q(c) or h(c) proportional to w(c)^k [w(c) >= f max w],
 with k, f and decay per habit (`HABITS`): preference concentrates on one or two favoured instances,
-balanced spreads evenly over the relevant ones, dynamic follows w loosely and moves often. Places a
+balanced spreads evenly over the relevant ones, dynamic follows w loosely and moves often (the use
+places h may be shaped apart: `Habit.stage_sharpness` etc., None = as q). Places a
 surface did not admit the object to (`sim.placement.surface_plan`, so that room is never short) get
 weight 0 and the rest is renormalised.
 
@@ -41,8 +48,10 @@ For the query object, P(in use | z, x) = u h(x | z) / L(z). Propagating to tau_f
 C(z) = prod_t A_t[z, z] (the episode lasts) and B = prod_t A_t - diag(C) (it ended, z_tau_f = z'):
       p(x_tau_f) = sum_z p(z | scene) { C(z) [P(use) e_x + P(free) b] + sum_z' B[z, z'] [u(z') h(. | z')
                    + (1 - u(z')) (P(use) m_tau_f + P(free) b)] },
-where b = S e_x + (1 - S) q is the background propagated from x (S = prod_t sigma_t). Only K x K
-products and closed forms: exact, and cheap enough to answer every query of an evaluation.
+where b = S e_x + sum_t (1 - sigma_t) prod_{s > t} sigma_s q_{j(t+1)} is the background propagated
+from x (S = prod_t sigma_t; with one phase b = S e_x + (1 - S) q) and m_t = m_{t-1} P_{t-1} is
+precomputed per object (m_0 = q_{j(0)}). Only K x K products and closed forms: exact, and cheap enough
+to answer every query of an evaluation.
 """
 
 from __future__ import annotations
@@ -75,11 +84,36 @@ class Habit:
     sharpness: float  # k: exponent on the weights w(c)
     floor: float  # f: places with w(c) < f * max w are not relevant
     decay: float  # weight factor per rank step among instances of one receptacle type
+    # The use places h(. | z) may be shaped apart from the background q (None: as the background).
+    stage_sharpness: float | None = None
+    stage_floor: float | None = None
+    stage_decay: float | None = None
+    # Clock-driven background: the day is cut into phases that begin at these hours (empty: one phase).
+    phase_starts: tuple[int, ...] = ()
+    phase_share: float = 0.0  # mass that q_j puts on phase j's own place; the rest is spread as q
+    phase_move: float = 0.0  # chance that an unused object is put to the new phase's place as it begins
+
+    def phase_of_hour(self) -> np.ndarray:
+        """Phase index of every hour tau in [0, T) (hours before the first start: the last phase)."""
+        hour = np.arange(T) % HOURS_PER_DAY
+        if not self.phase_starts:
+            return np.zeros(T, dtype=np.int64)
+        return (np.searchsorted(np.array(self.phase_starts), hour, side="right") - 1) % len(self.phase_starts)
+
+    def shape(self, stage: str | None) -> tuple[float, float, float]:
+        """(sharpness, floor, decay) of the background (stage None) or of an activity's use places."""
+        if stage is None:
+            return self.sharpness, self.floor, self.decay
+        pick = lambda own, base: base if own is None else own  # noqa: E731
+        return (pick(self.stage_sharpness, self.sharpness), pick(self.stage_floor, self.floor),
+                pick(self.stage_decay, self.decay))
 
 
 HABITS: dict[int, Habit] = {
-    1: Habit(1, "preference", move_rate=0.02, persistence=0.9, usage=0.6, sharpness=3.0, floor=0.0, decay=0.15),
-    2: Habit(2, "balanced", move_rate=0.12, persistence=0.75, usage=0.8, sharpness=0.0, floor=0.15, decay=1.0),
+    1: Habit(1, "preference", move_rate=0.02, persistence=0.9, usage=0.6, sharpness=3.0, floor=0.0, decay=0.15,
+             phase_starts=(7, 19), phase_share=0.6, phase_move=0.1),
+    2: Habit(2, "balanced", move_rate=0.05, persistence=0.75, usage=0.8, sharpness=0.0, floor=0.15, decay=1.0,
+             phase_starts=(7, 15, 23), phase_share=0.8, phase_move=0.5),
     3: Habit(3, "dynamic", move_rate=0.5, persistence=0.4, usage=1.0, sharpness=1.5, floor=0.0, decay=0.5),
 }
 
@@ -170,9 +204,17 @@ def activity_matrices(habit: int) -> np.ndarray:
 
 
 def background_stay(habit: int) -> np.ndarray:
-    """sigma_t [T]: chance that an unused object is left where it is from hour t to t + 1."""
-    awake = 1 - RHYTHM[(np.arange(T) + 1) % T, SLEEP]
-    return 1 - get_habit(habit).move_rate * awake
+    """sigma_t [T]: chance that an unused object is left where it is from hour t to t + 1.
+
+    Where hour t + 1 begins a new phase of the day (`Habit.phase_starts`) it is 1 - phase_move.
+    """
+    h = get_habit(habit)
+    nxt = (np.arange(T) + 1) % T
+    stay = 1 - h.move_rate * (1 - RHYTHM[nxt, SLEEP])
+    if h.phase_starts:
+        phase = h.phase_of_hour()
+        stay = np.where(phase[nxt] != phase, 1 - h.phase_move, stay)
+    return stay
 
 
 def _rect_gap(a, b) -> float:
@@ -218,7 +260,20 @@ def place_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, sta
 
     `order` is `favour_order(home)`.
     """
+    sharpness, floor, _ = habit.shape(stage)
+    base = _base_weights(home, habit, object_cls, candidates, stage, order)
+    if not base.any():
+        return base
+    relevant = base >= floor * base.max()
+    w = np.where(relevant, np.where(base > 0, base, 1.0) ** sharpness, 0.0) * (base > 0)
+    return w / w.sum()
+
+
+def _base_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, stage: str | None,
+                  order: np.ndarray) -> np.ndarray:
+    """w(c) = compat * roomweight * stage affinity * decay^rank over `candidates` (module docstring)."""
     type_affinity, room_affinity = STAGES[stage] if stage is not None else (None, None)
+    _, _, decay = habit.shape(stage)
     base = np.zeros(len(candidates))
     for k, index in enumerate(candidates):
         rec = home.receptacles[index]
@@ -233,12 +288,27 @@ def place_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, sta
             cls = home.receptacles[index].cls
             rank = sum(1 for j, other in enumerate(candidates) if base[j] > 0
                        and home.receptacles[other].cls == cls and order[other] < order[index])
-            base[k] *= habit.decay ** rank
-    if not base.any():
-        return base
-    relevant = base >= habit.floor * base.max()
-    w = np.where(relevant, np.where(base > 0, base, 1.0) ** habit.sharpness, 0.0) * (base > 0)
-    return w / w.sum()
+            base[k] *= decay ** rank
+    return base
+
+
+def phase_places(home: HomeSpec, habit: Habit, object_cls: str, candidates, q: np.ndarray,
+                 order: np.ndarray) -> np.ndarray:
+    """q_j [P, n]: the background's redraw distribution in each phase of the day.
+
+    Phase j puts `phase_share` on the relevant place (q > 0) of rank j, cycling when there are fewer
+    places than phases (rank: weight w(c) of the background, then `favour_order`, then index), and
+    spreads the rest as q. One phase: q itself.
+    """
+    n_phase = max(1, len(habit.phase_starts))
+    if n_phase == 1:
+        return q[None].copy()
+    base = _base_weights(home, habit, object_cls, candidates, None, order)
+    ranked = sorted(np.flatnonzero(q > 0), key=lambda k: (-base[k], order[candidates[k]], candidates[k]))
+    out = np.repeat(((1 - habit.phase_share) * q)[None], n_phase, axis=0)
+    for j in range(n_phase):
+        out[j, ranked[j % len(ranked)]] += habit.phase_share
+    return out
 
 
 @dataclass(frozen=True)
@@ -254,6 +324,9 @@ class HabitModel:
     home_dist: tuple[np.ndarray, ...]  # per object, q_i [n_i]
     usage: np.ndarray  # u_i(z) [N_obj, K]
     use_dist: tuple[np.ndarray, ...]  # per object, h_i(. | z) [K, n_i] (zero rows where u_i(z) = 0)
+    phase: np.ndarray  # phase of the day of every hour [T]
+    phase_dist: tuple[np.ndarray, ...]  # per object, the redraw distribution of each phase q_ij [P, n_i]
+    marginals: tuple[np.ndarray, ...]  # per object, the background marginal m^i_t [T, n_i]
 
     def object_index(self, object_cls: str) -> int:
         if object_cls not in self.classes:
@@ -261,13 +334,24 @@ class HabitModel:
         return self.classes.index(object_cls)
 
     def background_marginal(self, i: int, tau: int) -> np.ndarray:
-        """m^i_tau = q_0 P_0 ... P_{tau-1} = q_i: the chain starts in q_i, which every P_t keeps."""
-        return self.home_dist[i]
+        """m^i_tau = m_0 P_0 ... P_{tau-1} (with one phase q_i, which every P_t keeps)."""
+        return self.marginals[i][tau]
 
     def background_from(self, i: int, local: int, tau: int, tau_f: int) -> np.ndarray:
-        """Background at tau_f when it was at candidate `local` at tau: S e_x + (1 - S) q_i."""
-        survive = float(np.prod(self.stay[tau:tau_f]))
-        out = (1 - survive) * self.home_dist[i]
+        """Background at tau_f when it was at candidate `local` at tau: S e_x + sum_t w_t q_i,phase(t+1).
+
+        w_t = (1 - sigma_t) prod_{s > t} sigma_s is the chance that the last redraw before tau_f was
+        from t to t + 1; with one phase the sum is (1 - S) q_i.
+        """
+        stay = self.stay[tau:tau_f]
+        survive = float(np.prod(stay))
+        if len(self.phase_dist[i]) == 1:
+            out = (1 - survive) * self.home_dist[i]
+        else:
+            after = np.append(np.cumprod(stay[::-1])[::-1][1:], 1.0)  # prod_{s > t} sigma_s
+            weight = np.bincount(self.phase[(np.arange(tau, tau_f) + 1) % T], (1 - stay) * after,
+                                 minlength=len(self.phase_dist[i]))
+            out = weight @ self.phase_dist[i]
         out[local] += survive
         return out
 
@@ -307,8 +391,21 @@ def habit_model(home: HomeSpec, habit: int) -> HabitModel:
     marginals[0] = RHYTHM[0]
     for t in range(1, T):
         marginals[t] = marginals[t - 1] @ kernels[t - 1]
-    return HabitModel(h, classes, tuple(candidates), kernels, marginals, background_stay(habit),
-                      tuple(home_dist), usage, tuple(use_dist))
+    stay = background_stay(habit)
+    phase = h.phase_of_hour()
+    phase_dist = [phase_places(home, h, cls, cand, q, order) for cls, cand, q in zip(classes, candidates, home_dist)]
+    background = []
+    for q, qj in zip(home_dist, phase_dist):
+        if len(qj) == 1:
+            background.append(np.broadcast_to(q, (T, len(q))))
+            continue
+        m = np.zeros((T, len(q)))
+        m[0] = qj[phase[0]]
+        for t in range(1, T):
+            m[t] = stay[t - 1] * m[t - 1] + (1 - stay[t - 1]) * qj[phase[t]]
+        background.append(m)
+    return HabitModel(h, classes, tuple(candidates), kernels, marginals, stay, tuple(home_dist), usage,
+                      tuple(use_dist), phase, tuple(phase_dist), tuple(background))
 
 
 def _restrict(p: np.ndarray, ok: np.ndarray) -> np.ndarray:
@@ -324,10 +421,10 @@ def transition_matrices(home: HomeSpec, habit: int, object_cls: str) -> np.ndarr
     The seen place also depends on the activity chain (`activity_matrices`); see the module docstring.
     """
     model = habit_model(home, habit)
-    q = model.home_dist[model.object_index(object_cls)]
-    n = len(q)
+    q = model.phase_dist[model.object_index(object_cls)][model.phase[(np.arange(T) + 1) % T]]  # [T, n]
+    n = q.shape[1]
     s = model.stay[:, None, None]
-    return s * np.eye(n) + (1 - s) * np.broadcast_to(q, (n, n))
+    return s * np.eye(n) + (1 - s) * q[:, None, :]
 
 
 def _categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -369,13 +466,15 @@ def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_r
     n_obj = len(model.classes)
     width = max(len(c) for c in model.candidates)
     cand = np.zeros((n_obj, width), dtype=np.int64)
-    q = np.zeros((n_obj, width))
+    n_phase = len(model.phase_dist[0])
+    q = np.zeros((n_phase, n_obj, width))
     h = np.zeros((n_obj, K, width))
     for i in range(n_obj):
         n = len(model.candidates[i])
         cand[i, :n] = model.candidates[i]
-        q[i, :n] = model.home_dist[i]
+        q[:, i, :n] = model.phase_dist[i]
         h[i, :, :n] = model.use_dist[i]
+    next_phase = model.phase[(np.arange(T) + 1) % T]
     q_cum, h_cum = _cumulative(q), _cumulative(h)
     a_cum = _cumulative(model.activity_kernels)
     objects = np.arange(n_obj)
@@ -392,7 +491,7 @@ def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_r
     use0, y0, r0 = first[R:].reshape(3, R, n_obj)
     use = use0 <= model.usage[:, z].T
     y = _categorical(h_cum[objects, z[:, None]], y0)
-    r = _categorical(q_cum, r0)
+    r = _categorical(q_cum[model.phase[0]], r0)
     assignment = np.zeros((n_rollouts, hours, n_obj), dtype=np.int64)
     activity = np.zeros((n_rollouts, hours), dtype=np.int64)
     assignment[:, 0] = cand[objects, np.where(use, y, r)]
@@ -412,7 +511,7 @@ def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_r
         new_y = _categorical(h_cum[objects, zs[..., None]], u_y)
         use = _hold(new_use, changed[..., None], use)
         y = _hold(new_y, changed[..., None], y)
-        r = _hold(_categorical(q_cum, u_r), u_moved > model.stay[t0:t1, None, None], r)
+        r = _hold(_categorical(q_cum[next_phase[t0:t1], None], u_r), u_moved > model.stay[t0:t1, None, None], r)
         assignment[:, t0 + 1:t1 + 1] = cand[objects, np.where(use, y, r)].transpose(1, 0, 2)
         activity[:, t0 + 1:t1 + 1] = zs.T
         z, use, y, r = zs[-1], use[-1], y[-1], r[-1]
@@ -512,3 +611,22 @@ def _scene_locals(model: HabitModel, scene_at_tau) -> list[int]:
 def _check_time(tau: int, tau_f: int) -> None:
     if not 0 <= tau <= tau_f < T:
         raise ValueError(f"need 0 <= tau <= tau_f < {T}, got tau={tau}, tau_f={tau_f}")
+
+
+def main(argv=None) -> int:
+    """`python -m sim.habits --stats [options of python -m sim.habit_stats]`."""
+    import sys
+
+    from sim import habit_stats
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--stats" not in argv:
+        print("usage: python -m sim.habits --stats [--habit H] [--homes N] [--json F] [--plot PNG]\n"
+              "(the habit statistics; see python -m sim.habit_stats --help)", file=sys.stderr)
+        return 2
+    argv.remove("--stats")
+    return habit_stats.main(argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -81,7 +81,8 @@ def test_transition_matrices_are_stochastic():
 
 
 @pytest.mark.parametrize("habit, tau, horizon, objects", [
-    (1, 2 * 24 + 10, 4, tuple(OBJECTS)), (2, 3 * 24 + 21, 9, ("CellPhone", "Laptop")),
+    (1, 2 * 24 + 10, 4, tuple(OBJECTS)), (1, 4 * 24 + 17, 16, ("CellPhone", "Laptop")),
+    (2, 3 * 24 + 21, 9, ("CellPhone", "Laptop")), (2, 24 + 13, 27, tuple(OBJECTS)),
     (3, 5 * 24 + 9, 30, tuple(OBJECTS)), (3, 2 * 24 + 3, 8, ("CellPhone", "Laptop")),
 ])
 def test_posterior_matches_monte_carlo(habit, tau, horizon, objects):
@@ -105,6 +106,39 @@ def test_posterior_matches_monte_carlo(habit, tau, horizon, objects):
             assert np.all(np.abs(freq - prob) <= tolerance), (scene, query, freq.round(3), prob.round(3))
         checked += 1
     assert checked >= 2
+
+
+@pytest.mark.parametrize("habit", sorted(habits.HABITS))
+def test_background_closed_forms_equal_the_product_of_transition_matrices(habit):
+    """m_t and b (the background propagated from a seen place) against m_0 P_0 ... and e_x P_tau ..."""
+    home = home_b()
+    model = habits.habit_model(home, habit)
+    i = model.object_index("Book")
+    p = habits.transition_matrices(home, habit, "Book")
+    m = model.background_marginal(i, 0).copy()
+    for t in range(100):
+        np.testing.assert_allclose(model.background_marginal(i, t), m, atol=1e-12)
+        m = m @ p[t]
+    for tau, tau_f in ((5, 5), (20, 23), (30, 80), (400, 671)):
+        b = np.eye(len(m))[2]
+        for t in range(tau, tau_f):
+            b = b @ p[t]
+        np.testing.assert_allclose(model.background_from(i, 2, tau, tau_f), b, atol=1e-12)
+
+
+def test_the_balanced_hour_tells_where_a_thing_lies():
+    """Habit 2's phases: at a long horizon the place depends on the hour of day, so a clock-blind prior
+    cannot match the posterior. Habit 1 moves things so rarely that its day and night places mix into
+    one two-place spread (a little clock signal); with one phase (habit 3) the marginal is the same all
+    day. The figure is the total-variation gap between the noon and the 3 am background marginals."""
+    home = home_b()
+    for habit, low, high in ((1, 0.02, 0.2), (2, 0.3, 1.0), (3, -1.0, 1e-12)):
+        model = habits.habit_model(home, habit)
+        i = model.object_index("Book")
+        days = [model.background_marginal(i, d * 24 + 12) for d in range(7, 14)]
+        nights = [model.background_marginal(i, d * 24 + 3) for d in range(7, 14)]
+        gap = 0.5 * np.abs(np.mean(days, 0) - np.mean(nights, 0)).sum()
+        assert low < gap <= high, (habit, gap)
 
 
 def test_other_objects_carry_information_about_the_query():
@@ -202,3 +236,19 @@ def test_a_shorter_run_is_a_prefix_of_a_longer_one(rollouts):
         part, part_z = habits.sample_assignments(home, 3, np.random.default_rng(9), rollouts, hours)
         np.testing.assert_array_equal(part, full[:, :hours])
         np.testing.assert_array_equal(part_z, full_z[:, :hours])
+
+
+def test_stats_command_prints_modes_and_draws_the_trajectories(tmp_path, capsys):
+    """python -m sim.habits --stats: the table with posterior modes per horizon, JSON and the figure."""
+    out, png = tmp_path / "stats.json", tmp_path / "habits.png"
+    assert habits.main(["--stats", "--homes", "2", "--json", str(out), "--plot", str(png)]) == 0
+    printed = capsys.readouterr().out
+    assert "modes 168 h" in printed and "3 dynamic" in printed
+    import json
+
+    rows = json.loads(out.read_text())["habits"]
+    for habit in ("1", "2", "3"):
+        modes = [rows[habit][f"modes_{h}h"] for h in (1, 6, 24, 168)]
+        assert all(1.0 <= m <= 5.0 for m in modes) and modes[0] < modes[-1], (habit, modes)
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert habits.main([]) == 2  # without --stats: the usage line, not a traceback
