@@ -229,11 +229,21 @@ def main(argv=None) -> int:
         return 2
     out.mkdir(parents=True, exist_ok=True)
     episodes_file = out / "episodes.jsonl"
+    run_file = out / "run.json"
+    run_key = {"method": args.method, "habit": args.habit, "seed": args.seed,
+               "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None}
     done = {}
     if args.resume and episodes_file.is_file():
-        for line in episodes_file.read_text().splitlines():
-            row = json.loads(line)
-            done[row["index"]] = row
+        rows_before = [json.loads(line) for line in episodes_file.read_text().splitlines() if line.strip()]
+        before = (json.loads(run_file.read_text()) if run_file.is_file() else
+                  {k: rows_before[0][k] for k in ("method", "habit")} if rows_before else {})
+        differs = [f"{k} {before[k]!r} (asked {run_key[k]!r})" for k in run_key if k in before and before[k] != run_key[k]]
+        if differs:
+            print(f"error: {out} holds another run ({', '.join(differs)}); --resume continues only the same "
+                  f"method, habit, seed and FlowMaps configuration, so pick a new --out", file=sys.stderr)
+            return 2
+        done = {row["index"]: row for row in rows_before}
+    run_file.write_text(json.dumps(run_key) + "\n")
     todo = [s for s in specs if s.index not in done]
     by_home: dict[int, list] = {}
     for spec in todo:

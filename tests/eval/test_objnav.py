@@ -54,6 +54,14 @@ def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
     assert objnav.main(args[:-2] + ["--episodes", "4", "--out", str(out), "--resume"]) == 0
     rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     assert sorted(r["index"] for r in rows) == [0, 1, 2, 3]
+    capsys.readouterr()
+    # resuming into the folder of another method (or seed) would mix rows: refused, nothing lost
+    for other in (["--method", "osg_sp"], ["--method", "ceg_sp", "--seed", "3"]):
+        resumed = ["--habit", "1", "--data", str(data_root), "--episodes", "5", "--out", str(out), "--resume"]
+        assert objnav.main(resumed + other) == 2
+        err = capsys.readouterr().err
+        assert "holds another run" in err and err.count("\n") == 1
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 4
 
 
 @pytest.mark.parametrize("args, message", [
