@@ -30,6 +30,17 @@ def normalise(x: Tensor, eps: float = 1e-6) -> Tensor:
     return F.layer_norm(x, x.shape[-1:], eps=eps)
 
 
+def modulated_norm(x: Tensor, shift: Tensor, scale: Tensor, eps: float = 1e-6) -> Tensor:
+    """modulate(normalise(x), shift, scale) for x [B, M, d] and shift, scale [B, 1, d] (scale = 1 + g).
+
+    With one row (B = 1, a single query's samples) the modulation is LayerNorm's own affine
+    transform, so it runs as one fused `layer_norm` call.
+    """
+    if shift.shape[0] == 1:
+        return F.layer_norm(x, x.shape[-1:], scale.reshape(-1), shift.reshape(-1), eps=eps)
+    return torch.addcmul(shift, normalise(x, eps), scale)
+
+
 @dataclass
 class SceneContext:
     """Map-encoder output: tokens [B, S, d] and the padding mask [B, S] (True = ignore)."""
@@ -110,8 +121,11 @@ class CrossAttention(nn.Module):
         """padding_mask [B, S] (True = ignore) -> the keep mask [B, 1, 1, S + 1] that `attend` takes."""
         return torch.cat([~padding_mask, padding_mask.new_ones(padding_mask.shape[0], 1)], dim=1)[:, None, None, :]
 
-    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, keep: Tensor) -> Tensor:
-        """Queries [B, M, d] over projected keys/values with keep = `attention_mask(padding_mask)` -> [B, M, d]."""
+    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, keep: Tensor | None) -> Tensor:
+        """Queries [B, M, d] over projected keys/values with keep = `attention_mask(padding_mask)` -> [B, M, d].
+
+        keep None: every key counts (the keys of padded tokens were left out beforehand).
+        """
         batch, length, width = queries.shape
         attended = F.scaled_dot_product_attention(self._split_heads(self.query(queries)), keys, values,
                                                   attn_mask=keep)
@@ -151,11 +165,10 @@ class CDiTBlock(nn.Module):
         matrices, where per-call overhead costs as much as the arithmetic.
         """
         scale1, shift1, gate1, scale2, shift2, gate2, keys, values = terms
-        queries = torch.addcmul(shift1, normalise(x), scale1)
+        queries = modulated_norm(x, shift1, scale1)
         x = torch.addcmul(x, gate1, self.attention.attend(queries, keys, values, keep))
         first, _, second = self.ffn
-        hidden = F.gelu(F.linear(torch.addcmul(shift2, normalise(x), scale2), first.weight, first.bias),
-                        approximate="tanh")
+        hidden = F.gelu(F.linear(modulated_norm(x, shift2, scale2), first.weight, first.bias), approximate="tanh")
         return torch.addcmul(x, gate2, F.linear(hidden, second.weight, second.bias))
 
 
@@ -173,7 +186,7 @@ class FinalLayer(nn.Module):
         return shift, 1 + scale
 
     def forward_with(self, x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
-        return F.linear(torch.addcmul(shift, normalise(x), scale), self.linear.weight, self.linear.bias)
+        return F.linear(modulated_norm(x, shift, scale), self.linear.weight, self.linear.bias)
 
     def forward(self, x: Tensor, c: Tensor) -> Tensor:
         return self.forward_with(x, *self.conditioning_terms(c))
@@ -242,6 +255,12 @@ class FlowMapsNetwork(nn.Module):
         """
         n, batch = times.shape[0], context.tokens.shape[0]
         c = self.conditioning(times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n))
+        keep = CrossAttention.attention_mask(context.padding_mask)
+        if bool((context.padding_mask == context.padding_mask[:1]).all()):
+            # One scene's rows (sampling): its padded tokens are dropped before their keys are projected,
+            # which the mask would zero anyway, and attention runs without a mask.
+            valid = ~context.padding_mask[0]
+            context, keep = SceneContext(context.tokens[:, valid], context.padding_mask[:, valid]), None
         repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1))
         blocks = [block.conditioning_terms(c, repeated) for block in self.blocks]
         final = self.final_layer.conditioning_terms(c)
@@ -251,8 +270,7 @@ class FlowMapsNetwork(nn.Module):
             rows = slice(k * batch, (k + 1) * batch)
             per_time.append(([tuple(term[rows] for term in terms) for terms in blocks],
                              tuple(term[rows] for term in final)))
-        return VelocityPlan(self, {float(t): k for k, t in enumerate(times)}, per_time,
-                            CrossAttention.attention_mask(context.padding_mask))
+        return VelocityPlan(self, {float(t): k for k, t in enumerate(times)}, per_time, keep)
 
 
 @dataclass
@@ -263,7 +281,7 @@ class VelocityPlan:
     network: FlowMapsNetwork
     times: dict[float, int]
     per_time: list[tuple[list[tuple[Tensor, ...]], tuple[Tensor, Tensor]]]
-    keep: Tensor
+    keep: Tensor | None  # None: the padded tokens' keys were dropped (rows of one scene)
 
     def __call__(self, z_t: Tensor, t: Tensor) -> Tensor:
         k = self.times.get(float(t))

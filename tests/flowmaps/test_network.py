@@ -79,17 +79,23 @@ def test_shared_keys_values_path_equals_per_sample_path(config, scenes):
     assert float(shared.abs().mean()) > 1e-2
 
 
-def test_planned_velocity_equals_the_step_by_step_velocity(config, scenes):
-    """The plan batches every solver time's conditioning and keys/values; each step must match `velocity`."""
+@pytest.mark.parametrize("rows", [[0], [0, 0, 0], [0, 1, 0]], ids=["one query", "one scene", "two scenes"])
+def test_planned_velocity_equals_the_step_by_step_velocity(config, scenes, rows):
+    """The plan batches every solver time's conditioning and keys/values; each step must match `velocity`.
+
+    One query runs the fused LayerNorm modulation; rows of one scene drop the padded tokens' keys and
+    attend without a mask; rows of two scenes (different padding) keep the mask."""
     from flowmaps.flow import euler_solve, euler_times
 
     network = network_with_random_gates(config)
-    queries, samples = 3, 4
+    queries, samples = len(rows), 4
     z, _, tau_f, query = velocity_inputs(queries, samples, seed=3)
+    assert scenes.padding_mask[0].any() and not torch.equal(scenes.padding_mask[0], scenes.padding_mask[1])
     with torch.no_grad():
-        context = network.encode_scene(scenes.index(torch.tensor([0]))).index(torch.zeros(queries, dtype=torch.long))
+        context = network.encode_scene(scenes).index(torch.tensor(rows))
         times = euler_times(0.05)
         plan = network.plan(times, tau_f, query, context)
+        assert (plan.keep is None) == (len(set(rows)) == 1)
         for t in times[[0, 7, 19]]:
             torch.testing.assert_close(plan(z, t), network.velocity(z, t.expand(queries), tau_f, query, context),
                                        atol=1e-5, rtol=1e-5)
@@ -99,6 +105,17 @@ def test_planned_velocity_equals_the_step_by_step_velocity(config, scenes):
     assert float((planned - z).abs().mean()) > 1e-2
     with pytest.raises(ValueError, match="not one of the planned times"):
         plan(z, torch.tensor(0.5125))
+
+
+@pytest.mark.parametrize("rows", [1, 3])
+def test_modulated_norm_is_layer_norm_then_adaln(rows):
+    """The fused one-row path and the general path both equal LN(x) (1 + g) + b."""
+    from flowmaps.network import modulated_norm, normalise
+
+    generator = torch.Generator().manual_seed(4)
+    x, shift, gain = (torch.randn(shape, generator=generator) for shape in ((rows, 5, 8), (rows, 1, 8), (rows, 1, 8)))
+    torch.testing.assert_close(modulated_norm(x, shift, 1 + gain), normalise(x) * (1 + gain) + shift,
+                               atol=1e-6, rtol=1e-6)
 
 
 def test_velocity_rejects_a_missing_sample_axis_with_a_hint(config, scenes):
