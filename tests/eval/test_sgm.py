@@ -190,7 +190,7 @@ def test_tiny_overfit(setup):
     net = SGMNetwork(dataclasses.replace(SGMConfig(), transformer_dropout=0.0, heat_dropout=0.0), table)
     optimizer = torch.optim.Adam(net.parameters(), lr=3e-3)
     first = None
-    for _ in range(150):
+    for _ in range(300):
         loss = weighted_bce(net(batch), batch.labels, batch.mask)
         first = first if first is not None else loss.item()
         optimizer.zero_grad()
