@@ -2,10 +2,11 @@
 OT coupling and frozen-VAE encode included) for the `cpu` and `paper` configurations on real data
 batches, and inference latency (one query x 25 samples; all objects of a scene x 25 samples).
 
-    python benchmarks/flowmaps_speed.py [--data data] [--threads 2]
+    python benchmarks/flowmaps_speed.py [--data data] [--threads 2] [--latency-only]
 
-Writes benchmarks/results/flowmaps_speed.json. Timings are the fastest of several steps (the
-machine may be shared; the minimum is the cost).
+Writes benchmarks/results/flowmaps_speed.json (`--latency-only` re-measures only the latencies and
+keeps the file's training figures). Timings are the fastest of several steps (the machine may be
+shared; the minimum is the cost).
 """
 
 from __future__ import annotations
@@ -42,11 +43,17 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "flowmaps_speed.json")
+    parser.add_argument("--latency-only", action="store_true", help="skip the training steps; keep their figures")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     generator = torch.Generator().manual_seed(0)
     results = {"command": "python benchmarks/flowmaps_speed.py", "date": time.strftime("%Y-%m-%d"),
                "threads": args.threads, "configs": {}}
+    if args.latency_only:
+        if not args.out.is_file():
+            parser.error(f"--latency-only keeps the training figures of {args.out}, which does not exist")
+        results = json.loads(args.out.read_text())
+        results["latency_date"] = time.strftime("%Y-%m-%d")
     sample = next(stream_samples(args.data, 1, "val", np.random.default_rng(0)))
     scene = scene_of(sample)
     n_objects = len(sample.object_classes)
@@ -55,8 +62,8 @@ def main() -> None:
         vae = VAE(config.vae, config.latent_dim)
         network = FlowMapsNetwork(config.network, config.latent_dim)
         statistics = LatentStatistics(torch.zeros(config.latent_dim), torch.ones(config.latent_dim))
-        entry = {}
-        for label, size, model, loss_of, schedule in (
+        entry = results["configs"].get(name, {}) if args.latency_only else {}
+        for label, size, model, loss_of, schedule in () if args.latency_only else (
                 ("vae", config.vae_training.batch_size, vae,
                  lambda b: vae_loss(vae, b.target_boxes, b.query_class, 0, generator).total, config.vae_training),
                 ("flow", config.flow_training.batch_size, network,
