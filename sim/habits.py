@@ -35,8 +35,7 @@ surface); a genuine tie (within FAVOUR_TOLERANCE) is broken by a per-home seeded
 irreducible ambiguity of the layout becomes multimodality. The habit then shapes w:
       q(c) or h(c) proportional to w(c)^k [w(c) >= f max w],
 with k, f and decay per habit (`HABITS`): preference concentrates on one or two favoured instances,
-balanced spreads evenly over the relevant ones, dynamic follows w loosely and moves often (the use
-places h may be shaped apart: `Habit.stage_sharpness` etc., None = as q). Places a
+balanced spreads evenly over the relevant ones, dynamic follows w loosely and moves often. Places a
 surface did not admit the object to (`sim.placement.surface_plan`, so that room is never short) get
 weight 0 and the rest is renormalised.
 
@@ -84,10 +83,6 @@ class Habit:
     sharpness: float  # k: exponent on the weights w(c)
     floor: float  # f: places with w(c) < f * max w are not relevant
     decay: float  # weight factor per rank step among instances of one receptacle type
-    # The use places h(. | z) may be shaped apart from the background q (None: as the background).
-    stage_sharpness: float | None = None
-    stage_floor: float | None = None
-    stage_decay: float | None = None
     # Clock-driven background: the day is cut into phases that begin at these hours (empty: one phase).
     phase_starts: tuple[int, ...] = ()
     phase_share: float = 0.0  # mass that q_j puts on phase j's own place; the rest is spread as q
@@ -99,14 +94,6 @@ class Habit:
         if not self.phase_starts:
             return np.zeros(T, dtype=np.int64)
         return (np.searchsorted(np.array(self.phase_starts), hour, side="right") - 1) % len(self.phase_starts)
-
-    def shape(self, stage: str | None) -> tuple[float, float, float]:
-        """(sharpness, floor, decay) of the background (stage None) or of an activity's use places."""
-        if stage is None:
-            return self.sharpness, self.floor, self.decay
-        pick = lambda own, base: base if own is None else own  # noqa: E731
-        return (pick(self.stage_sharpness, self.sharpness), pick(self.stage_floor, self.floor),
-                pick(self.stage_decay, self.decay))
 
 
 HABITS: dict[int, Habit] = {
@@ -260,12 +247,11 @@ def place_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, sta
 
     `order` is `favour_order(home)`.
     """
-    sharpness, floor, _ = habit.shape(stage)
     base = _base_weights(home, habit, object_cls, candidates, stage, order)
     if not base.any():
         return base
-    relevant = base >= floor * base.max()
-    w = np.where(relevant, np.where(base > 0, base, 1.0) ** sharpness, 0.0) * (base > 0)
+    relevant = base >= habit.floor * base.max()
+    w = np.where(relevant, np.where(base > 0, base, 1.0) ** habit.sharpness, 0.0) * (base > 0)
     return w / w.sum()
 
 
@@ -273,7 +259,6 @@ def _base_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, sta
                   order: np.ndarray) -> np.ndarray:
     """w(c) = compat * roomweight * stage affinity * decay^rank over `candidates` (module docstring)."""
     type_affinity, room_affinity = STAGES[stage] if stage is not None else (None, None)
-    _, _, decay = habit.shape(stage)
     base = np.zeros(len(candidates))
     for k, index in enumerate(candidates):
         rec = home.receptacles[index]
@@ -288,7 +273,7 @@ def _base_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, sta
             cls = home.receptacles[index].cls
             rank = sum(1 for j, other in enumerate(candidates) if base[j] > 0
                        and home.receptacles[other].cls == cls and order[other] < order[index])
-            base[k] *= decay ** rank
+            base[k] *= habit.decay ** rank
     return base
 
 
