@@ -131,6 +131,46 @@ class CrossAttention(nn.Module):
                                                   attn_mask=keep)
         return self.output(attended.transpose(1, 2).reshape(batch, length, width))
 
+    def attend_modulated(self, queries: Tensor, normed: Tensor, scale: Tensor, shift: Tensor,
+                         padding_mask: Tensor) -> Tensor:
+        """`attend(queries, *project_keys_values(normed * scale + shift), keep)` without projecting the context.
+
+        queries [B, M, d]; normed = LN(context) [G, S, d] and padding_mask [G, S] for G scenes whose rows
+        are consecutive, B / G each (training's shared scenes, without copying a scene per row);
+        scale, shift [B, 1, d].
+        The keys and values are linear in the modulated context, so W_k moves onto the queries and W_v
+        after the attention average: with q_h the head-h query and n_j the context tokens,
+            q_h . k_hj = ((W_k,h^T q_h) * scale) . n_j + (W_k,h^T q_h) . shift + q_h . b_k,h
+            sum_j p_hj v_hj = W_v,h ((sum_j p_hj n_j) * scale + P_h shift) + P_h b_v,h,  P_h = sum_j p_hj.
+        Per row this costs about 4 M d^2 + 2 M H S d multiply-adds instead of 2 S d^2 + 2 M d^2 (the
+        projected keys/values): far fewer in training, where each row has one sample (M = 1).
+        """
+        batch, length, width = queries.shape
+        heads, head_width = self.heads, width // self.heads
+        scenes, tokens = padding_mask.shape
+        if batch % scenes:
+            raise ValueError(f"{batch} query rows do not split evenly over {scenes} scenes")
+        grouped = (scenes, batch // scenes * length, heads)  # a scene's rows and samples on one axis
+        w_key = self.key.weight.view(heads, head_width, width)
+        w_value = self.value.weight.view(heads, head_width, width)
+        q = self.query(queries).view(batch, length, heads, head_width)
+        lifted = torch.einsum("bmhe,hed->bmhd", q, w_key)  # W_k,h^T q_h, [B, M, H, d]
+        offset = (torch.einsum("bmhd,bd->bmh", lifted, shift[:, 0])
+                  + torch.einsum("bmhe,he->bmh", q, self.key.bias.view(heads, head_width)))
+        scores = torch.einsum("gkhd,gsd->gkhs", (lifted * scale[:, :, None]).reshape(*grouped, width), normed)
+        scores = scores.reshape(batch, length, heads, tokens) + offset[..., None]
+        row_padding = padding_mask.repeat_interleave(batch // scenes, dim=0)
+        scores = scores.masked_fill(row_padding[:, None, None, :], float("-inf"))
+        extra = torch.einsum("bmhe,he->bmh", q, self.bias_key.view(heads, head_width))[..., None]
+        weights = torch.softmax(torch.cat([scores, extra], dim=-1) / head_width ** 0.5, dim=-1)
+        token_weights, extra_weight = weights[..., :-1], weights[..., -1:]
+        mass = token_weights.sum(-1, keepdim=True)  # P_h, [B, M, H, 1]
+        averaged = torch.einsum("gkhs,gsd->gkhd", token_weights.reshape(*grouped, tokens), normed)
+        averaged = averaged.reshape(batch, length, heads, width) * scale[:, :, None] + mass * shift[:, :, None]
+        attended = (torch.einsum("bmhd,hed->bmhe", averaged, w_value) + mass * self.value.bias.view(heads, head_width)
+                    + extra_weight * self.bias_value.view(heads, head_width))
+        return self.output(attended.reshape(batch, length, width))
+
 
 class CDiTBlock(nn.Module):
     """Cross-attention DiT block with adaLN-Zero; no self-attention (the samples do not interact).
@@ -170,6 +210,25 @@ class CDiTBlock(nn.Module):
         first, _, second = self.ffn
         hidden = F.gelu(F.linear(modulated_norm(x, shift2, scale2), first.weight, first.bias), approximate="tanh")
         return torch.addcmul(x, gate2, F.linear(hidden, second.weight, second.bias))
+
+
+    def forward_folded(self, x: Tensor, c: Tensor, normed: Tensor, padding_mask: Tensor) -> Tensor:
+        """The block on x [B, M, d] from c [B, d] and normed = LN(context tokens) [G, S, d] of G scenes
+        (B / G consecutive rows each), attending through `CrossAttention.attend_modulated` (no projected
+        keys/values): cheaper for few samples a row."""
+        g1, b1, a1, g2, b2, a2, g3, b3 = self.modulation(c)[:, None].chunk(8, dim=-1)
+        attended = self.attention.attend_modulated(modulated_norm(x, b1, 1 + g1), normed, 1 + g3, b3, padding_mask)
+        x = torch.addcmul(x, a1, attended)
+        first, _, second = self.ffn
+        hidden = F.gelu(F.linear(modulated_norm(x, b2, 1 + g2), first.weight, first.bias), approximate="tanh")
+        return torch.addcmul(x, a2, F.linear(hidden, second.weight, second.bias))
+
+
+def folding_pays(samples: int, tokens: int, width: int, heads: int) -> bool:
+    """Whether `attend_modulated` costs fewer multiply-adds per row than projecting the keys/values."""
+    folded = samples * (4 * width * width + 2 * heads * tokens * width)
+    projected = 2 * tokens * width * width + samples * (2 * width * width + 2 * tokens * width)
+    return folded < projected
 
 
 class FinalLayer(nn.Module):
@@ -227,9 +286,14 @@ class FlowMapsNetwork(nn.Module):
         return c
 
     def velocity(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor,
-                 context: SceneContext) -> Tensor:
-        """z_t [B, M, d_z]; t [B] in [0, 1]; tau_f, query_class [B] long; context of B rows -> [B, M, d_z]."""
-        batch = context.tokens.shape[0]
+                 context: SceneContext, fold: bool | None = None, rows_per_scene: int = 1) -> Tensor:
+        """z_t [B, M, d_z]; t [B] in [0, 1]; tau_f, query_class [B] long; context of B / rows_per_scene
+        scenes, row b using scene b // rows_per_scene -> [B, M, d_z].
+
+        fold: attend without projecting the context (`CDiTBlock.forward_folded`; the same function up
+        to float rounding); None picks the cheaper path for M samples a row (folded in training, M = 1).
+        """
+        batch = context.tokens.shape[0] * rows_per_scene
         if z_t.dim() != 3 or z_t.shape[0] != batch or z_t.shape[2] != self.latent_dim:
             raise ValueError(f"z_t must have shape [B, M, d_z] = [{batch}, M, {self.latent_dim}] to match the "
                              f"context; got {tuple(z_t.shape)} (add a sample axis with z_t[:, None])")
@@ -237,10 +301,19 @@ class FlowMapsNetwork(nn.Module):
             if tuple(value.shape) != (batch,):
                 raise ValueError(f"{name} must have shape [B] = [{batch}]; got {tuple(value.shape)}")
         c = self.conditioning(t, tau_f, query_class)
-        keep = CrossAttention.attention_mask(context.padding_mask)
         x = self.latent_lift(z_t)
-        for block in self.blocks:
-            x = block.forward_with(x, block.conditioning_terms(c, context), keep)
+        if fold is None:
+            fold = folding_pays(z_t.shape[1], context.tokens.shape[1], self.config.width, self.config.heads)
+        if fold:
+            normed = normalise(context.tokens)
+            for block in self.blocks:
+                x = block.forward_folded(x, c, normed, context.padding_mask)
+        else:
+            if rows_per_scene > 1:
+                context = context.index(torch.arange(batch, device=z_t.device) // rows_per_scene)
+            keep = CrossAttention.attention_mask(context.padding_mask)
+            for block in self.blocks:
+                x = block.forward_with(x, block.conditioning_terms(c, context), keep)
         return self.final_layer(x, c)
 
     def forward(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor, scene: SceneTokens) -> Tensor:

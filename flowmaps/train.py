@@ -106,9 +106,15 @@ def flow_matching_loss(network: FlowMapsNetwork, vae: VAE, statistics: LatentSta
     z0 = z0[ot_coupling(z0, z1)]
     path = condot_path(z0, z1, sample_logit_normal(z1.shape[0], generator, z1.device))
     context = network.encode_scene(batch.scene)
+    rows_per_scene = 1
     if batch.scene_index is not None:
-        context = context.index(batch.scene_index)
-    predicted = network.velocity(path.z_t[:, None], path.t, batch.tau_f, batch.query_class, context)[:, 0]
+        rows_per_scene = max(1, batch.scene_index.shape[0] // context.tokens.shape[0])
+        runs = torch.arange(batch.scene_index.shape[0], device=batch.scene_index.device) // rows_per_scene
+        if runs.shape != batch.scene_index.shape or not torch.equal(batch.scene_index, runs):
+            # Not runs of equal length (collate makes those): one context row per sample.
+            context, rows_per_scene = context.index(batch.scene_index), 1
+    predicted = network.velocity(path.z_t[:, None], path.t, batch.tau_f, batch.query_class, context,
+                                 rows_per_scene=rows_per_scene)[:, 0]
     return (predicted - path.target_velocity).square().mean()
 
 

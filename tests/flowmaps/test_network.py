@@ -68,15 +68,49 @@ def test_shared_keys_values_path_equals_per_sample_path(config, scenes):
     hook = network.blocks[0].attention.key.register_forward_hook(lambda m, args, out: key_inputs.append(args[0].shape))
     with torch.no_grad():
         context = network.encode_scene(scenes.index(torch.tensor([1])))
-        shared = network.velocity(z, t, tau_f, query, context.index(torch.zeros(queries, dtype=torch.long)))
+        shared = network.velocity(z, t, tau_f, query, context.index(torch.zeros(queries, dtype=torch.long)),
+                                  fold=False)
         per_sample = network.velocity(
             z.reshape(queries * samples, 1, LATENT), t.repeat_interleave(samples), tau_f.repeat_interleave(samples),
-            query.repeat_interleave(samples), context.index(torch.zeros(queries * samples, dtype=torch.long)))
+            query.repeat_interleave(samples), context.index(torch.zeros(queries * samples, dtype=torch.long)),
+            fold=False)
     hook.remove()
     torch.testing.assert_close(shared, per_sample.reshape(queries, samples, LATENT), atol=1e-5, rtol=1e-5)
     # The shared path projected keys once per query, the per-sample path once per sample.
     assert [shape[0] for shape in key_inputs] == [queries, queries * samples]
     assert float(shared.abs().mean()) > 1e-2
+
+
+@pytest.mark.parametrize("samples", [1, 3])
+def test_folded_attention_equals_projected_keys_and_values(config, scenes, samples):
+    """Training's folded cross-attention (W_k on the queries, W_v after the average) is the same function
+    as projecting the modulated context, in value and in every parameter's gradient, padding included;
+    so is attending to each scene once for its consecutive rows (rows_per_scene)."""
+    network = network_with_random_gates(config)  # eval: the map encoder's dropout would differ per pass
+    rows = torch.tensor([0, 0, 1, 1, 2, 2, 3, 3])
+    inputs = velocity_inputs(len(rows), samples, seed=5)
+    results = []
+    for fold, grouped in ((False, False), (True, False), (True, True), (False, True)):
+        network.zero_grad()
+        context = network.encode_scene(scenes)
+        velocity = (network.velocity(*inputs, context, fold=fold, rows_per_scene=2) if grouped
+                    else network.velocity(*inputs, context.index(rows), fold=fold))
+        (velocity * torch.linspace(-1, 1, velocity.numel()).view_as(velocity)).sum().backward()
+        results.append((velocity.detach(), {name: p.grad.clone() for name, p in network.named_parameters()}))
+    projected, projected_grads = results[0]
+    assert float(projected.abs().mean()) > 1e-2
+    assert float(projected_grads["blocks.0.attention.key.weight"].abs().sum()) > 0
+    for velocity, grads in results[1:]:
+        torch.testing.assert_close(velocity, projected, atol=1e-5, rtol=1e-5)
+        for name, grad in projected_grads.items():
+            torch.testing.assert_close(grads[name], grad, atol=1e-5, rtol=1e-4, msg=name)
+
+
+def test_velocity_folds_only_where_it_is_cheaper():
+    from flowmaps.network import folding_pays
+
+    assert folding_pays(1, 32, 128, 4) and folding_pays(1, 32, 256, 8)
+    assert not folding_pays(25, 32, 128, 4) and not folding_pays(25, 32, 256, 8)
 
 
 @pytest.mark.parametrize("rows", [[0], [0, 0, 0], [0, 1, 0]], ids=["one query", "one scene", "two scenes"])

@@ -139,9 +139,11 @@ def test_resuming_with_a_different_config_names_the_field(tmp_path):
                   progress=False)
 
 
-def test_shared_scenes_give_the_loss_of_repeated_scenes(rng):
+@pytest.mark.parametrize("order", [[0, 0, 1, 1, 2, 2], [2, 0, 1, 1, 0, 2]], ids=["runs", "shuffled"])
+def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order):
     """scene_index encodes each scene once; the loss (and its gradient) equals that of a batch
-    that repeats the scene per sample."""
+    that repeats the scene per sample. Runs of equal length (what collate makes) attend to the
+    scenes without copying them per row; any other index copies them."""
     config = tiny_config()
     network = FlowMapsNetwork(config.network, config.latent_dim).eval()  # no dropout draws
     for block in network.blocks:  # live gates, so the context reaches the loss
@@ -151,7 +153,7 @@ def test_shared_scenes_give_the_loss_of_repeated_scenes(rng):
     statistics = compute_latent_statistics(vae, [(torch.rand(8, 6), torch.zeros(8, dtype=torch.long))],
                                            torch.Generator().manual_seed(0))
     scenes = SceneTokens.cat([random_scene(rng) for _ in range(3)])
-    index = torch.tensor([0, 0, 1, 1, 2, 2])
+    index = torch.tensor(order)
     common = dict(query_class=torch.tensor([1, 2, 3, 4, 5, 6]), tau_f=torch.tensor([600, 610, 620, 630, 640, 650]),
                   target_boxes=torch.rand(6, 6))
     shared = TrainingBatch(scene=scenes, scene_index=index, **common)
