@@ -36,13 +36,12 @@ OBJNAV_METHODS ?= flowmaps homer sgm freqprior osg_sp ceg_sp last_seen oracle_po
 data: $(VENV)/.installed
 	for h in $(HABITS); do $(PY) -m sim.dataset --habit $$h --workers $(WORKERS) || exit 1; done
 
-# Train the cpu configuration for every habit and export the shipped checkpoints (about 30 min a habit).
+# Train the cpu configuration for every habit and export the shipped checkpoints (about 40 min a habit).
 checkpoints: data
 	for h in $(HABITS); do \
 	  $(PY) -m flowmaps.train_vae --habit $$h --config cpu && $(PY) -m flowmaps.train --habit $$h --config cpu \
 	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h \
 	  && $(PY) -m eval.methods.sgm train --habit $$h || exit 1; done
-	$(PY) -m flowmaps.train --habit 1 --config cpu_long && $(PY) -m flowmaps.export --habit 1 --config cpu_long
 
 # The README's tables: the distributional protocol and ObjNav for every habit and method.
 results: data
@@ -50,11 +49,6 @@ results: data
 	for h in $(HABITS); do for m in $(OBJNAV_METHODS); do \
 	  $(PY) eval/objnav.py --habit $$h --method $$m --workers $(WORKERS) --out outputs/results/objnav_habit$${h}_$$m \
 	  || exit 1; done; done
-	for h in $(HABITS); do if [ -d checkpoints/habit$$h/cpu_long ]; then \
-	  $(PY) eval/distributional.py --habit $$h --methods flowmaps --flowmaps-config cpu_long \
-	    --out outputs/results/distributional_habit$${h}_flowmaps_cpu_long \
-	  && $(PY) eval/objnav.py --habit $$h --method flowmaps --flowmaps-config cpu_long --workers $(WORKERS) \
-	    --out outputs/results/objnav_habit$${h}_flowmaps_cpu_long || exit 1; fi; done
 
 clean:
 	rm -rf $(VENV) outputs

@@ -1,6 +1,6 @@
 """Where FlowMaps' samples land, against FreqPrior's: split by whether the object stayed put.
 
-    python benchmarks/flowmaps_diagnosis.py --habit 1 [--homes 6] [--pairs 10] [--flowmaps-config cpu_long]
+    python benchmarks/flowmaps_diagnosis.py --habit 1 [--homes 6] [--pairs 10] [--flowmaps-config cpu]
 
 For the first `--homes` minival homes, every object and the first `--pairs` protocol pairs
 (`eval.distributional.query_pairs`), 50 samples per query. Reports minFDE@50 (mean, median; for

@@ -129,7 +129,7 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 45 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~36 min (torch.set_num_threads(2)).
+    """About 40 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~31 min (torch.set_num_threads(2)).
 
     Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
     frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
@@ -142,11 +142,15 @@ def cpu() -> FlowMapsConfig:
     The flow's batch is 512 samples in 64 scenes of 8 queries (`queries_per_scene`): each scene at
     tau is encoded once and its 8 samples draw their own query object and tau_f, so every sample has
     the data set's distribution, but the map encoder runs 8x less often. Measured (batch, queries
-    per scene -> samples/s): (256, 1) 414-521, (256, 4) 1048, (512, 8) 1494-1574, (512, 16) 1876;
-    the cross-attention keys/values of every row (they depend on c) are then most of the step.
-    The first cpu flow (3000 steps of 256 scenes, lr 3e-4: 0.77 M samples in 28 min) reached a
-    validation loss of 0.598 and minFDE@50 0.227 m on habit 1; this one (4500 steps of 512, lr 5e-4:
-    2.3 M samples in 36 min) reaches 0.582 and 0.159 m (benchmarks/README.md).
+    per scene -> samples/s, keys/values projected per row): (256, 1) 414-521, (256, 4) 1048,
+    (512, 8) 1494-1574, (512, 16) 1876. Training now attends without projecting the context
+    (`CrossAttention.attend_modulated`): (512, 8) runs at about 2550 samples/s, 0.2 s a step.
+
+    Run length (habit 1 of session 3's habits, validation loss / minFDE@50): 3000 steps of 256 at
+    lr 3e-4 (0.77 M samples) 0.598 / 0.227 m; 4500 of 512 at lr 5e-4 (2.3 M) 0.582 / 0.159 m; 9000 of
+    512 (4.6 M, the cosine schedule stretched) 0.577 / 0.122 m. With the faster step the 9000-step
+    run takes what the 4500-step one took before; until session 8 it was a separate `cpu_long`
+    configuration, and `cpu` had 4500 steps (benchmarks/README.md).
 
     The VAE (width 128) trains at about 9000 samples/s alone (~4500 with the validation passes), so
     8000 steps of 256 take ~7 minutes. Warm-up and KL annealing are scaled to the shorter runs. The
@@ -160,23 +164,9 @@ def cpu() -> FlowMapsConfig:
         vae=VAEConfig(width=128, kl_warmup_steps=2400, centre_l1_beta=0.01),
         vae_training=OptimiserConfig(iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200,
                                      validation_every=500, checkpoint_every=500),
-        flow_training=OptimiserConfig(iterations=4500, batch_size=512, queries_per_scene=8, lr=5e-4,
+        flow_training=OptimiserConfig(iterations=9000, batch_size=512, queries_per_scene=8, lr=5e-4,
                                       warmup_steps=200, validation_every=500, checkpoint_every=500),
     )
 
 
-def cpu_long() -> FlowMapsConfig:
-    """`cpu` with the flow trained twice as long: 9000 steps of 512 (4.6 M samples), ~75-90 min a habit.
-
-    The same network, VAE and learning rate; only the cosine schedule is stretched. On habit 1 the
-    validation loss goes 0.5822 -> 0.5774 and minFDE@50 0.159 -> 0.122 m, past FreqPrior's 0.127
-    (benchmarks/README.md), at the cost of 88 min of training (1 thread beside other work). Its VAE is
-    the `cpu` one: `python -m flowmaps.train --config cpu_long` adopts runs/habit<h>/cpu/vae when
-    runs/habit<h>/cpu_long has none (any configuration with the same VAE settings would do).
-    """
-    base = cpu()
-    return dataclasses.replace(base, name="cpu_long",
-                               flow_training=dataclasses.replace(base.flow_training, iterations=9000))
-
-
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_long": cpu_long}
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}

@@ -60,7 +60,8 @@ class FlowMapsPredictor:
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
         keys/values are computed for all Euler steps at once (`FlowMapsNetwork.plan`) and shared by its
-        N samples.
+        N samples; on the CPU the map encoder and each step run as TorchScript-frozen graphs
+        (`FlowMapsNetwork.frozen`).
         """
         if scene.batch_size != 1:
             raise ValueError(f"sample_boxes takes one scene (B = 1); got B = {scene.batch_size}. "
@@ -70,11 +71,12 @@ class FlowMapsPredictor:
                              f"{tuple(query_classes.shape)} and {tuple(tau_f.shape)}")
         device = next(self.network.parameters()).device
         queries = query_classes.shape[0]
-        context = self.network.encode_scene(scene.to(device)).index(torch.zeros(queries, dtype=torch.long,
+        context = self.network.encode_scene(scene.to(device), frozen=True).index(torch.zeros(queries, dtype=torch.long,
                                                                                 device=device))
         query_classes, tau_f = query_classes.to(device), tau_f.to(device)
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
-        plan = self.network.plan(euler_times(self.step_size, device, z0.dtype), tau_f, query_classes, context)
+        plan = self.network.plan(euler_times(self.step_size, device, z0.dtype), tau_f, query_classes, context,
+                                 frozen=True)
         z1 = euler_solve(plan, z0, self.step_size)
         boxes, _ = self.vae.decode(self.statistics.destandardise(z1))
         return denormalise_boxes(boxes)

@@ -275,7 +275,7 @@ def main(argv=None) -> int:
     vae = VAE(config.vae, config.latent_dim).to(args.device)
     try:
         # The VAE must match everything but the name and the flow's schedule (retuning the flow keeps the
-        # VAE; a configuration with the same VAE settings, e.g. cpu_long after cpu, adopts a copy of it).
+        # VAE; a configuration with the same VAE settings, e.g. an ablation after cpu, adopts a copy of it).
         vae_dir = run / "vae" / CHECKPOINT_DIR
         if not (vae_dir / METADATA_FILE).is_file():
             donor = _vae_with_same_settings(args.out, args.habit, config)

@@ -90,12 +90,12 @@ def test_flowmaps_checkpoint_of_a_named_configuration(tmp_path):
     """`--flowmaps-config` picks <root>/habit<h>/<config>: shipped first, then a training run."""
     from eval.methods.flowmaps_method import find_checkpoint
 
-    shipped, run = tmp_path / "a" / "habit1" / "cpu_long", tmp_path / "b" / "habit1" / "cpu_long" / "flow" / "last"
+    shipped, run = tmp_path / "a" / "habit1" / "paper", tmp_path / "b" / "habit1" / "paper" / "flow" / "last"
     run.mkdir(parents=True)
     (run / "checkpoint.json").write_text("{}")
-    assert find_checkpoint([tmp_path / "a", tmp_path / "b"], 1, "cpu_long") == run
+    assert find_checkpoint([tmp_path / "a", tmp_path / "b"], 1, "paper") == run
     shipped.mkdir(parents=True)
     (shipped / "checkpoint.json").write_text("{}")
-    assert find_checkpoint([tmp_path / "a", tmp_path / "b"], 1, "cpu_long") == shipped
-    with pytest.raises(FileNotFoundError, match="--config cpu_long"):
-        find_checkpoint([tmp_path / "a"], 2, "cpu_long")
+    assert find_checkpoint([tmp_path / "a", tmp_path / "b"], 1, "paper") == shipped
+    with pytest.raises(FileNotFoundError, match="--config paper"):
+        find_checkpoint([tmp_path / "a"], 2, "paper")

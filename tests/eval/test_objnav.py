@@ -68,7 +68,7 @@ def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
     (["--method", "homerr"], "unknown method 'homerr'"),
     (["--habit", "4"], "unknown habit 4"),
     (["--method", "flowmaps"], "no FlowMaps checkpoint for habit 1"),
-    (["--method", "flowmaps", "--flowmaps-config", "cpu_long"], "python -m flowmaps.train --habit 1 --config cpu_long"),
+    (["--method", "flowmaps", "--flowmaps-config", "paper"], "python -m flowmaps.train --habit 1 --config paper"),
     (["--resume"], "--resume needs the --out folder"),
 ])
 def test_bad_input_is_one_line(data_root, tmp_path, capsys, args, message):

@@ -141,6 +141,41 @@ def test_planned_velocity_equals_the_step_by_step_velocity(config, scenes, rows)
         plan(z, torch.tensor(0.5125))
 
 
+def test_frozen_plan_runs_the_same_arithmetic(config, scenes):
+    """The TorchScript-frozen step and map encoder equal the eager ones exactly, for one row and for
+    several rows of one scene, at other sample, token and scene counts than the traced ones, and
+    follow weights that load_state_dict replaced."""
+    from flowmaps.flow import euler_times
+
+    network = network_with_random_gates(config)
+    times = euler_times(0.05)
+    with torch.inference_mode():
+        encoded = network.encode_scene(scenes)
+        for scene, queries, samples in ((0, 1, 4), (2, 1, 9), (0, 3, 4), (3, 3, 2)):
+            context = encoded.index(torch.full((queries,), scene))
+            z, _, tau_f, query = velocity_inputs(queries, samples, seed=scene)
+            frozen = network.plan(times, tau_f, query, context, frozen=True)
+            eager = network.plan(times, tau_f, query, context)
+            assert frozen.step is not None and eager.step is None
+            for t in times[[0, 11, 19]]:
+                assert torch.equal(frozen(z, t), eager(z, t))
+        assert sorted(network._frozen_graphs) == ["velocity_one_row_False", "velocity_one_row_True"]  # then reused
+        assert float(frozen(z, times[5]).abs().mean()) > 1e-2
+        assert torch.equal(network.encode_scene(scenes, frozen=True).tokens, encoded.tokens)
+        one = scenes.index(torch.tensor([2]))
+        assert torch.equal(network.encode_scene(one, frozen=True).tokens, network.encode_scene(one).tokens)
+    # New tensors (in-place changes reach the frozen graphs, which share the weights' storage).
+    state = {name: value + 0.5 * (name == "final_layer.linear.bias") for name, value in network.state_dict().items()}
+    network.load_state_dict(state, assign=True)
+    with torch.inference_mode():
+        assert torch.equal(network.encode_scene(one, frozen=True).tokens, network.encode_scene(one).tokens)
+        assert torch.equal(network.plan(times, tau_f, query, context, frozen=True)(z, times[5]),
+                           network.plan(times, tau_f, query, context)(z, times[5]))
+        two_scenes = encoded.index(torch.tensor([0, 1, 0]))
+        assert network.plan(times, tau_f, query, two_scenes, frozen=True).step is None  # masked: eager
+        assert network.train().plan(times, tau_f, query, context, frozen=True).step is None
+
+
 @pytest.mark.parametrize("rows", [1, 3])
 def test_modulated_norm_is_layer_norm_then_adaln(rows):
     """The fused one-row path and the general path both equal LN(x) (1 + g) + b."""
