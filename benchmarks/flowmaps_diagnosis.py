@@ -4,9 +4,10 @@
 
 For the first `--homes` minival homes, every object and the first `--pairs` protocol pairs
 (`eval.distributional.query_pairs`), 50 samples per query. Reports minFDE@50 (mean, median; for
-objects that stayed at their tau box and for those that moved), the share of samples within 0.3 m
-of the truth, and the median distance of a FlowMaps sample from the nearest receptacle top (where a
-placed object's centre would be). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
+objects that stayed at their tau box and for those that moved), the floor-plane part of minFDE, the
+share of samples within 0.3 m of the truth and on the true receptacle's top (its footprint grown by
+5 cm), and the median distance of a sample from the nearest receptacle top (where a placed object's
+centre would be). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
 """
 
 from __future__ import annotations
@@ -63,8 +64,12 @@ def main() -> None:
                 truth = record.boxes[query.tau_f, query.target, :3]
                 stayed = bool(np.allclose(truth, record.boxes[query.tau, query.target, :3]))
                 distance = np.linalg.norm(samples - truth, axis=1)
+                x0, y0, x1, y1, _ = surfaces[record.assignment[query.tau_f, query.target]]
+                on_true = ((samples[:, 0] > x0 - 0.05) & (samples[:, 0] < x1 + 0.05)
+                           & (samples[:, 1] > y0 - 0.05) & (samples[:, 1] < y1 + 0.05))
                 rows[name].append((stayed, distance.min(), (distance < 0.3).mean(),
-                                   float(np.median(off_surface(samples, surfaces, query.target_size[2])))))
+                                   float(np.median(off_surface(samples, surfaces, query.target_size[2]))),
+                                   np.linalg.norm(samples[:, :2] - truth[:2], axis=1).min(), on_true.mean()))
     result = {"command": f"python benchmarks/flowmaps_diagnosis.py --habit {args.habit} --homes {args.homes} "
                          f"--pairs {args.pairs}", "date": time.strftime("%Y-%m-%d"), "samples": K}
     for name, values in rows.items():
@@ -76,7 +81,9 @@ def main() -> None:
                         "minFDE_moved": round(float(v[~stayed, 1].mean()), 3),
                         "share_within_0.3m_stayed": round(float(v[stayed, 2].mean()), 3),
                         "share_within_0.3m_moved": round(float(v[~stayed, 2].mean()), 3),
-                        "median_off_surface_m": round(float(np.median(v[:, 3])), 3)}
+                        "median_off_surface_m": round(float(np.median(v[:, 3])), 3),
+                        "minFDE_floor_plane": round(float(v[:, 4].mean()), 3),
+                        "share_on_true_receptacle": round(float(v[:, 5].mean()), 3)}
     result["seconds"] = round(time.perf_counter() - started, 1)
     suffix = "" if args.flowmaps_config == "cpu" else f"_{args.flowmaps_config}"
     out = Path("benchmarks/results") / f"flowmaps_diagnosis_habit{args.habit}{suffix}.json"
