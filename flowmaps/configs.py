@@ -129,7 +129,7 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 40 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~31 min (torch.set_num_threads(2)).
+    """About 41 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~33 min (torch.set_num_threads(2)).
 
     Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
     frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
