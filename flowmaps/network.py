@@ -213,7 +213,6 @@ class CDiTBlock(nn.Module):
         hidden = F.gelu(F.linear(modulated_norm(x, shift2, scale2), first.weight, first.bias), approximate="tanh")
         return torch.addcmul(x, gate2, F.linear(hidden, second.weight, second.bias))
 
-
     def forward_folded(self, x: Tensor, c: Tensor, normed: Tensor, padding_mask: Tensor) -> Tensor:
         """The block on x [B, M, d] from c [B, d] and normed = LN(context tokens) [G, S, d] of G scenes
         (B / G consecutive rows each), attending through `CrossAttention.attend_modulated` (no projected
@@ -309,6 +308,9 @@ class FlowMapsNetwork(nn.Module):
     def load_state_dict(self, *args, **kwargs):
         self._frozen_graphs.clear()  # assign=True replaces the tensors
         return super().load_state_dict(*args, **kwargs)
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_frozen_graphs": {}}  # copies and pickles trace their own graphs
 
     def conditioning(self, t: Tensor, tau_f: Tensor, query_class: Tensor) -> Tensor:
         """c = emb(t) + emb(tau_f) + emb(l_q), [B, d]."""

@@ -174,6 +174,9 @@ def test_frozen_plan_runs_the_same_arithmetic(config, scenes):
         two_scenes = encoded.index(torch.tensor([0, 1, 0]))
         assert network.plan(times, tau_f, query, two_scenes, frozen=True).step is None  # masked: eager
         assert network.train().plan(times, tau_f, query, context, frozen=True).step is None
+    import copy
+
+    assert copy.deepcopy(network)._frozen_graphs == {} and network._frozen_graphs  # copies trace their own
 
 
 @pytest.mark.parametrize("rows", [1, 3])
