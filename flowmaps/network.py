@@ -209,9 +209,13 @@ class CDiTBlock(nn.Module):
         scale1, shift1, gate1, scale2, shift2, gate2, keys, values = terms
         queries = modulated_norm(x, shift1, scale1)
         x = torch.addcmul(x, gate1, self.attention.attend(queries, keys, values, keep))
+        return self.feed_forward(x, shift2, scale2, gate2)
+
+    def feed_forward(self, x: Tensor, shift: Tensor, scale: Tensor, gate: Tensor) -> Tensor:
+        """x + gate FFN(modulate(LN(x), shift, scale)), the block's second half."""
         first, _, second = self.ffn
-        hidden = F.gelu(F.linear(modulated_norm(x, shift2, scale2), first.weight, first.bias), approximate="tanh")
-        return torch.addcmul(x, gate2, F.linear(hidden, second.weight, second.bias))
+        hidden = F.gelu(F.linear(modulated_norm(x, shift, scale), first.weight, first.bias), approximate="tanh")
+        return torch.addcmul(x, gate, F.linear(hidden, second.weight, second.bias))
 
     def forward_folded(self, x: Tensor, c: Tensor, normed: Tensor, padding_mask: Tensor) -> Tensor:
         """The block on x [B, M, d] from c [B, d] and normed = LN(context tokens) [G, S, d] of G scenes
@@ -219,10 +223,7 @@ class CDiTBlock(nn.Module):
         keys/values): cheaper for few samples a row."""
         g1, b1, a1, g2, b2, a2, g3, b3 = self.modulation(c)[:, None].chunk(8, dim=-1)
         attended = self.attention.attend_modulated(modulated_norm(x, b1, 1 + g1), normed, 1 + g3, b3, padding_mask)
-        x = torch.addcmul(x, a1, attended)
-        first, _, second = self.ffn
-        hidden = F.gelu(F.linear(modulated_norm(x, b2, 1 + g2), first.weight, first.bias), approximate="tanh")
-        return torch.addcmul(x, a2, F.linear(hidden, second.weight, second.bias))
+        return self.feed_forward(torch.addcmul(x, a1, attended), b2, 1 + g2, a2)
 
 
 def folding_pays(samples: int, tokens: int, width: int, heads: int) -> bool:
@@ -281,12 +282,13 @@ class FlowMapsNetwork(nn.Module):
         """The map encoder's context; frozen: as a TorchScript-frozen graph where that applies (`frozen`)."""
         if frozen and not self.training and scene.boxes.device.type == "cpu":
             tensors = (scene.boxes, scene.class_ids, scene.type_flags, scene.padding_mask, scene.tau)
-            return SceneContext(self.frozen("map_encoder", _SceneEncoding(self.map_encoder), tensors)(*tensors),
-                                scene.padding_mask)
+            graph = self.frozen("map_encoder", lambda: (_SceneEncoding(self.map_encoder), tensors))
+            return SceneContext(graph(*tensors), scene.padding_mask)
         return self.map_encoder(scene)
 
-    def frozen(self, key: str, module: nn.Module, example: tuple) -> Callable:
-        """`module` (of this network's layers) traced on `example` and frozen by TorchScript, cached by key.
+    def frozen(self, key: str, build: Callable[[], tuple[nn.Module, tuple]]) -> Callable:
+        """The module of `build()` (of this network's layers) traced on its example inputs and frozen by
+        TorchScript, cached by key (`build` runs only on a miss: nothing is built per call).
 
         Sampling calls small layers hundreds of times a query, where Python's per-call cost is a
         large part of the time; the frozen graph runs the same operations (results equal bit for bit,
@@ -295,6 +297,7 @@ class FlowMapsNetwork(nn.Module):
         """
         graph = self._frozen_graphs.get(key)
         if graph is None:
+            module, example = build()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # TracerWarning on shape branches: the caller's key fixes them
                 graph = torch.jit.freeze(torch.jit.trace(module.eval(), example, check_trace=False))
@@ -381,8 +384,8 @@ class FlowMapsNetwork(nn.Module):
         step = None
         if frozen and keep is None and not self.training and context.tokens.device.type == "cpu":
             # The one-row modulation is a branch the trace fixes: one graph each way.
-            example = (torch.zeros(batch, 1, self.latent_dim), per_time[0])
-            step = self.frozen(f"velocity_one_row_{batch == 1}", _PlannedVelocity(self), example)
+            step = self.frozen(f"velocity_one_row_{batch == 1}", lambda: (
+                _PlannedVelocity(self), (torch.zeros(batch, 1, self.latent_dim), per_time[0])))
         return VelocityPlan(self, {float(t): k for k, t in enumerate(times)}, per_time, keep, step)
 
 
