@@ -7,12 +7,16 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 ABLATIONS = ("no_query_class", "no_scene_class", "no_type_emb", "no_scene_encoder", "linear_bbox_emb")
-COUPLINGS = ("ot", "independent")  # how the flow pairs noise z0 with data z1 in a training batch
+COUPLINGS = ("ot", "independent")
+# How the network sees the hours tau and tau_f: "tables" = the paper's two learned T_max x d tables;
+# "clock" = Fourier features of the clock (`ClockEmbedding`) plus an embedding of the horizon
+# tau_f - tau in the conditioning (`HorizonEmbedding`).
+TIME_ENCODINGS = ("tables", "clock")  # how the flow pairs noise z0 with data z1 in a training batch
 
 # Fields added after checkpoints had been saved, with the value those checkpoints were trained with:
 # `from_dict` fills them in when a saved config lacks them (section None: a top-level field).
 ADDED_FIELDS = {("vae_training", "queries_per_scene"): 1, ("flow_training", "queries_per_scene"): 1,
-                (None, "coupling"): "ot"}
+                (None, "coupling"): "ot", ("network", "time_encoding"): "tables"}
 
 
 @dataclass(frozen=True)
@@ -30,6 +34,11 @@ class NetworkConfig:
     no_type_emb: bool = False
     no_scene_encoder: bool = False
     linear_bbox_emb: bool = False
+    time_encoding: str = "tables"  # one of TIME_ENCODINGS
+
+    def __post_init__(self) -> None:
+        if self.time_encoding not in TIME_ENCODINGS:
+            raise ValueError(f"time_encoding must be one of {list(TIME_ENCODINGS)}; got {self.time_encoding!r}")
 
 
 @dataclass(frozen=True)

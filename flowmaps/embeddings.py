@@ -102,6 +102,51 @@ class HourEmbedding(nn.Embedding):
         super().__init__(T_MAX, width)
 
 
+class ClockEmbedding(nn.Module):
+    """Hour [B] long -> [B, d] from the clock: Fourier features of the hour of day (periods 24/k,
+    k = 1..4) and of the hour of the week (168/k, k = 1..3), then Linear-SiLU-Linear.
+
+    The `clock` time encoding (`NetworkConfig.time_encoding`): every hour shares the features' weights,
+    so 4:00 on Monday teaches the model about 4:00 on Tuesday, where a learned table row is trained
+    only by its own hour (672 rows, each seen in a few thousand samples of a short run).
+    """
+
+    DAY_HARMONICS, WEEK_HARMONICS = 4, 3
+
+    def __init__(self, width: int) -> None:
+        super().__init__()
+        periods = [24.0 / k for k in range(1, self.DAY_HARMONICS + 1)]
+        periods += [168.0 / k for k in range(1, self.WEEK_HARMONICS + 1)]
+        self.register_buffer("frequencies", 2 * math.pi / torch.tensor(periods), persistent=False)
+        self.mlp = mlp(2 * len(periods), width)
+
+    def forward(self, hour: Tensor) -> Tensor:
+        angles = hour.float()[:, None] * self.frequencies[None]
+        return self.mlp(torch.cat([torch.cos(angles), torch.sin(angles)], dim=-1))
+
+
+class HorizonEmbedding(nn.Module):
+    """Horizon h = tau_f - tau hours [B] -> [B, d]: decays exp(-h / s), s = 1, 2, 4, ..., 512, and
+    log(1 + h) / log(T_MAX), then Linear-SiLU-Linear.
+
+    How long ago the scene was seen is what tells whether an object is still where it lay; with the
+    paper's two hour tables the network would have to learn the difference of two table rows.
+    Negative horizons count as 0.
+    """
+
+    SCALES = tuple(2.0 ** k for k in range(10))
+
+    def __init__(self, width: int) -> None:
+        super().__init__()
+        self.register_buffer("scales", torch.tensor(self.SCALES), persistent=False)
+        self.mlp = mlp(len(self.SCALES) + 1, width)
+
+    def forward(self, horizon: Tensor) -> Tensor:
+        h = horizon.float().clamp_min(0)[:, None]
+        features = torch.cat([torch.exp(-h / self.scales[None]), torch.log1p(h) / math.log(T_MAX)], dim=-1)
+        return self.mlp(features)
+
+
 class FlowTimeEmbedding(nn.Module):
     """Flow time t in [0, 1] [B] -> [B, d]: 256 sinusoidal features of 1000 t, then Linear-SiLU-Linear.
 

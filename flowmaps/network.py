@@ -2,8 +2,9 @@
 
 Shapes: B conditioning rows (one per (scene, query, t)), M latent samples per row, S scene tokens,
 d width, d_z latent size. The M samples of a row share its scene context, its conditioning
-c = emb(t) + emb(tau_f) + emb(l_q), hence its context modulation and cross-attention keys/values:
-those are computed once per row, not per sample (training uses M = 1; sampling uses M = N samples).
+c = emb(t) + emb(tau_f) + emb(l_q) (+ emb(tau_f - tau) with the `clock` time encoding), hence its
+context modulation and cross-attention keys/values: those are computed once per row, not per sample
+(training uses M = 1; sampling uses M = N samples).
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from flowmaps.configs import NetworkConfig
-from flowmaps.embeddings import (BoxEmbedding, FlowTimeEmbedding, HourEmbedding, LabelEmbedding,
-                                 SceneClassEmbedding, init_weights, mlp)
+from flowmaps.embeddings import (BoxEmbedding, ClockEmbedding, FlowTimeEmbedding, HorizonEmbedding, HourEmbedding,
+                                 LabelEmbedding, SceneClassEmbedding, init_weights, mlp)
 from flowmaps.tokens import NUM_OBJECT_CLASSES, SceneTokens
 
 
@@ -43,16 +44,23 @@ def modulated_norm(x: Tensor, shift: Tensor, scale: Tensor, eps: float = 1e-6) -
     return torch.addcmul(shift, normalise(x, eps), scale)
 
 
+def hour_embedding(config: NetworkConfig) -> nn.Module:
+    """The embedding of an hour (tau or tau_f) that `config.time_encoding` names."""
+    return ClockEmbedding(config.width) if config.time_encoding == "clock" else HourEmbedding(config.width)
+
+
 @dataclass
 class SceneContext:
-    """Map-encoder output: tokens [B, S, d] and the padding mask [B, S] (True = ignore)."""
+    """Map-encoder output: tokens [B, S, d], the padding mask [B, S] (True = ignore) and the hour
+    tau [B] each scene was observed at."""
 
     tokens: Tensor
     padding_mask: Tensor
+    tau: Tensor
 
     def index(self, indices: Tensor) -> SceneContext:
         """The contexts at `indices` (repeats allowed): reuse one encoded scene for many queries."""
-        return SceneContext(self.tokens[indices], self.padding_mask[indices])
+        return SceneContext(self.tokens[indices], self.padding_mask[indices], self.tau[indices])
 
 
 class MapEncoder(nn.Module):
@@ -69,7 +77,7 @@ class MapEncoder(nn.Module):
         self.box_embedding = BoxEmbedding(width, linear=config.linear_bbox_emb)
         self.class_embedding = None if config.no_scene_class else SceneClassEmbedding(width)
         self.type_embedding = None if config.no_type_emb else LabelEmbedding(2, width)
-        self.tau_embedding = HourEmbedding(width)
+        self.tau_embedding = hour_embedding(config)
         self.transformer = None
         if not config.no_scene_encoder:
             layer = nn.TransformerEncoderLayer(width, config.heads, config.mlp_ratio * width, config.dropout,
@@ -85,7 +93,7 @@ class MapEncoder(nn.Module):
             tokens = tokens + self.type_embedding(scene.type_flags)
         if self.transformer is not None:
             tokens = self.transformer(tokens, src_key_padding_mask=scene.padding_mask)
-        return SceneContext(self.output_norm(tokens), scene.padding_mask)
+        return SceneContext(self.output_norm(tokens), scene.padding_mask, scene.tau)
 
 
 class CrossAttention(nn.Module):
@@ -263,7 +271,8 @@ class FlowMapsNetwork(nn.Module):
         self.map_encoder = MapEncoder(config)
         self.latent_lift = mlp(latent_dim, width)
         self.time_embedding = FlowTimeEmbedding(width)
-        self.tau_f_embedding = HourEmbedding(width)
+        self.tau_f_embedding = hour_embedding(config)
+        self.horizon_embedding = HorizonEmbedding(width) if config.time_encoding == "clock" else None
         self.query_class_embedding = None if config.no_query_class else LabelEmbedding(NUM_OBJECT_CLASSES, width)
         self.blocks = nn.ModuleList(CDiTBlock(width, config.heads, config.mlp_ratio)
                                     for _ in range(config.cdit_depth))
@@ -283,7 +292,7 @@ class FlowMapsNetwork(nn.Module):
         if frozen and not self.training and scene.boxes.device.type == "cpu":
             tensors = (scene.boxes, scene.class_ids, scene.type_flags, scene.padding_mask, scene.tau)
             graph = self.frozen("map_encoder", lambda: (_SceneEncoding(self.map_encoder), tensors))
-            return SceneContext(graph(*tensors), scene.padding_mask)
+            return SceneContext(graph(*tensors), scene.padding_mask, scene.tau)
         return self.map_encoder(scene)
 
     def frozen(self, key: str, build: Callable[[], tuple[nn.Module, tuple]]) -> Callable:
@@ -315,9 +324,12 @@ class FlowMapsNetwork(nn.Module):
     def __getstate__(self) -> dict:
         return {**self.__dict__, "_frozen_graphs": {}}  # copies and pickles trace their own graphs
 
-    def conditioning(self, t: Tensor, tau_f: Tensor, query_class: Tensor) -> Tensor:
-        """c = emb(t) + emb(tau_f) + emb(l_q), [B, d]."""
+    def conditioning(self, t: Tensor, tau_f: Tensor, query_class: Tensor, tau: Tensor) -> Tensor:
+        """c = emb(t) + emb(tau_f) + emb(l_q) [+ emb(tau_f - tau), the `clock` encoding], [B, d]; tau is
+        each row's scene hour."""
         c = self.time_embedding(t) + self.tau_f_embedding(tau_f)
+        if self.horizon_embedding is not None:
+            c = c + self.horizon_embedding(tau_f - tau)
         if self.query_class_embedding is not None:
             c = c + self.query_class_embedding(query_class)
         return c
@@ -337,7 +349,7 @@ class FlowMapsNetwork(nn.Module):
         for name, value in (("t", t), ("tau_f", tau_f), ("query_class", query_class)):
             if tuple(value.shape) != (batch,):
                 raise ValueError(f"{name} must have shape [B] = [{batch}]; got {tuple(value.shape)}")
-        c = self.conditioning(t, tau_f, query_class)
+        c = self.conditioning(t, tau_f, query_class, context.tau.repeat_interleave(rows_per_scene))
         x = self.latent_lift(z_t)
         if fold is None:
             fold = folding_pays(z_t.shape[1], context.tokens.shape[1], self.config.width, self.config.heads)
@@ -367,14 +379,14 @@ class FlowMapsNetwork(nn.Module):
         TorchScript-frozen graph (`frozen`; the same arithmetic without Python's per-call cost).
         """
         n, batch = times.shape[0], context.tokens.shape[0]
-        c = self.conditioning(times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n))
+        c = self.conditioning(times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n), context.tau.repeat(n))
         keep = CrossAttention.attention_mask(context.padding_mask)
         if bool((context.padding_mask == context.padding_mask[:1]).all()):
             # One scene's rows (sampling): its padded tokens are dropped before their keys are projected,
             # which the mask would zero anyway, and attention runs without a mask.
             valid = ~context.padding_mask[0]
-            context, keep = SceneContext(context.tokens[:, valid], context.padding_mask[:, valid]), None
-        repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1))
+            context, keep = SceneContext(context.tokens[:, valid], context.padding_mask[:, valid], context.tau), None
+        repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1), context.tau.repeat(n))
         blocks = [block.conditioning_terms(c, repeated) for block in self.blocks]
         final = self.final_layer.conditioning_terms(c)
         # Sliced per time once here, so each solver step only looks its terms up: the blocks' terms in

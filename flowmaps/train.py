@@ -246,8 +246,10 @@ def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]]
 
 def _usable_vae_config(config: FlowMapsConfig, stored: FlowMapsConfig) -> FlowMapsConfig:
     """What a VAE checkpoint's config `stored` must equal for `config` to train on it: everything but
-    the name, the flow's schedule and its coupling (those do not touch the VAE)."""
-    return dataclasses.replace(config, name=stored.name, flow_training=stored.flow_training, coupling=stored.coupling)
+    the name, the flow's schedule, its coupling and its time encoding (those do not touch the VAE)."""
+    network = dataclasses.replace(config.network, time_encoding=stored.network.time_encoding)
+    return dataclasses.replace(config, name=stored.name, flow_training=stored.flow_training, coupling=stored.coupling,
+                               network=network)
 
 
 def _vae_with_same_settings(out: Path, habit: int, config: FlowMapsConfig) -> Path | None:

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
+from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig, NetworkConfig
 
 
 def test_paper_config_holds_the_appendix_values():
@@ -49,9 +49,11 @@ def test_from_dict_fills_fields_added_after_checkpoints_were_saved():
     for section in ("vae_training", "flow_training"):
         del data[section]["queries_per_scene"]
     del data["coupling"]
+    del data["network"]["time_encoding"]
     config = FlowMapsConfig.from_dict(data)
     assert config.vae_training.queries_per_scene == config.flow_training.queries_per_scene == 1
     assert config.coupling == "ot"
+    assert config.network.time_encoding == "tables"
     assert config.flow_training.batch_size == CONFIGS["cpu"]().flow_training.batch_size
 
 
@@ -59,3 +61,9 @@ def test_coupling_is_one_of_the_known_ones():
     assert CONFIGS["paper"]().coupling == "ot"
     with pytest.raises(ValueError, match=r"coupling must be one of \['ot', 'independent'\]; got 'sinkhorn'"):
         FlowMapsConfig(name="x", coupling="sinkhorn")
+
+
+def test_time_encoding_is_one_of_the_known_ones():
+    assert CONFIGS["paper"]().network.time_encoding == "tables"
+    with pytest.raises(ValueError, match=r"time_encoding must be one of \['tables', 'clock'\]; got 'sinusoid'"):
+        NetworkConfig(time_encoding="sinusoid")

@@ -3,7 +3,8 @@ import dataclasses
 import pytest
 import torch
 
-from flowmaps.embeddings import BoxEmbedding, SceneClassEmbedding
+from flowmaps.configs import TIME_ENCODINGS
+from flowmaps.embeddings import BoxEmbedding, ClockEmbedding, HorizonEmbedding, SceneClassEmbedding
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import OBJECT, RECEPTACLE, SceneTokens
 
@@ -34,8 +35,9 @@ def test_untrained_network_still_learns_through_the_head(config, scenes):
     assert float(network.final_layer.linear.weight.grad.abs().sum()) > 0
 
 
-def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(config, scenes):
-    network = network_with_random_gates(config)
+@pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
+def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(scenes, time_encoding):
+    network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
     permutation = torch.randperm(scenes.boxes.shape[1], generator=torch.Generator().manual_seed(1))
     shuffled = replace(scenes, boxes=scenes.boxes[:, permutation], class_ids=scenes.class_ids[:, permutation],
                        type_flags=scenes.type_flags[:, permutation], padding_mask=scenes.padding_mask[:, permutation])
@@ -113,15 +115,16 @@ def test_velocity_folds_only_where_it_is_cheaper():
     assert not folding_pays(25, 32, 128, 4) and not folding_pays(25, 32, 256, 8)
 
 
+@pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
 @pytest.mark.parametrize("rows", [[0], [0, 0, 0], [0, 1, 0]], ids=["one query", "one scene", "two scenes"])
-def test_planned_velocity_equals_the_step_by_step_velocity(config, scenes, rows):
+def test_planned_velocity_equals_the_step_by_step_velocity(scenes, rows, time_encoding):
     """The plan batches every solver time's conditioning and keys/values; each step must match `velocity`.
 
     One query runs the fused LayerNorm modulation; rows of one scene drop the padded tokens' keys and
     attend without a mask; rows of two scenes (different padding) keep the mask."""
     from flowmaps.flow import euler_solve, euler_times
 
-    network = network_with_random_gates(config)
+    network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
     queries, samples = len(rows), 4
     z, _, tau_f, query = velocity_inputs(queries, samples, seed=3)
     assert scenes.padding_mask[0].any() and not torch.equal(scenes.padding_mask[0], scenes.padding_mask[1])
@@ -141,13 +144,14 @@ def test_planned_velocity_equals_the_step_by_step_velocity(config, scenes, rows)
         plan(z, torch.tensor(0.5125))
 
 
-def test_frozen_plan_runs_the_same_arithmetic(config, scenes):
+@pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
+def test_frozen_plan_runs_the_same_arithmetic(scenes, time_encoding):
     """The TorchScript-frozen step and map encoder equal the eager ones exactly, for one row and for
     several rows of one scene, at other sample, token and scene counts than the traced ones, and
     follow weights that load_state_dict replaced."""
     from flowmaps.flow import euler_times
 
-    network = network_with_random_gates(config)
+    network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
     times = euler_times(0.05)
     with torch.inference_mode():
         encoded = network.encode_scene(scenes)
@@ -258,3 +262,30 @@ def test_scene_class_embedding_uses_separate_tables_by_type():
     torch.testing.assert_close(out[0, 0], embedding.receptacle.mlp(embedding.receptacle.table.weight[3]))
     torch.testing.assert_close(out[0, 1], embedding.object.mlp(embedding.object.table.weight[3]))
     torch.testing.assert_close(out[0, 2], embedding.object.mlp(embedding.object.table.weight[40]))
+
+
+def test_only_the_clock_encoding_conditions_on_the_horizon():
+    """With the clock encoding c depends on tau_f - tau; with the paper's tables tau reaches the
+    network only through the scene tokens, never through c."""
+    t, tau_f, query = torch.full((3,), 0.3), torch.full((3,), 300), torch.full((3,), 5)
+    tau = torch.tensor([299, 200, 10])
+    for time_encoding, depends in (("tables", False), ("clock", True)):
+        network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
+        c = network.conditioning(t, tau_f, query, tau)
+        assert torch.allclose(c[0], c[1]) != depends and torch.allclose(c[0], c[2]) != depends
+        assert (network.horizon_embedding is not None) == depends
+
+
+def test_clock_embedding_repeats_every_week_and_tells_the_hours_apart():
+    embedding = ClockEmbedding(16)
+    hours = torch.arange(0, 168)
+    week, next_week = embedding(hours), embedding(hours + 168)
+    torch.testing.assert_close(week, next_week, atol=1e-4, rtol=1e-4)
+    assert float(torch.cdist(week, week).add(torch.eye(168) * 1e3).min()) > 1e-4  # no two hours of a week alike
+
+
+def test_horizon_embedding_counts_a_negative_horizon_as_zero_and_varies_with_it():
+    embedding = HorizonEmbedding(16)
+    out = embedding(torch.tensor([-5, 0, 1, 24, 671]))
+    torch.testing.assert_close(out[0], out[1])
+    assert all(not torch.allclose(out[i], out[i + 1]) for i in range(1, 4))
