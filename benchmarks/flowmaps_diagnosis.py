@@ -7,7 +7,8 @@ For the first `--homes` minival homes, every object and the first `--pairs` prot
 objects that stayed at their tau box and for those that moved), the floor-plane part of minFDE, the
 share of samples within 0.3 m of the truth and on the true receptacle's top (its footprint grown by
 5 cm), and the median distance of a sample from the nearest receptacle top (where a placed object's
-centre would be). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
+centre would be). By horizon tau_f - tau: the share of samples on the receptacle the object lay on at
+tau, against how often the object really is on it at tau_f (a model that reads the horizon follows it). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
 """
 
 from __future__ import annotations
@@ -28,6 +29,14 @@ from eval.methods.priors import FreqPrior
 from sim.dataset import ensure_minival, home_path, load_home
 
 K = 50
+HORIZON_BINS = ((1, 2), (2, 100), (100, 300), (300, 672))  # hours, [low, high)
+
+
+def on_top(samples: np.ndarray, surface: np.ndarray) -> np.ndarray:
+    """Whether each sample [N, 3] lies over a receptacle top's footprint grown by 5 cm."""
+    x0, y0, x1, y1, _ = surface
+    return ((samples[:, 0] > x0 - 0.05) & (samples[:, 0] < x1 + 0.05)
+            & (samples[:, 1] > y0 - 0.05) & (samples[:, 1] < y1 + 0.05))
 
 
 def off_surface(points: np.ndarray, surfaces: np.ndarray, height: float) -> np.ndarray:
@@ -64,12 +73,12 @@ def main() -> None:
                 truth = record.boxes[query.tau_f, query.target, :3]
                 stayed = bool(np.allclose(truth, record.boxes[query.tau, query.target, :3]))
                 distance = np.linalg.norm(samples - truth, axis=1)
-                x0, y0, x1, y1, _ = surfaces[record.assignment[query.tau_f, query.target]]
-                on_true = ((samples[:, 0] > x0 - 0.05) & (samples[:, 0] < x1 + 0.05)
-                           & (samples[:, 1] > y0 - 0.05) & (samples[:, 1] < y1 + 0.05))
+                before, after = record.assignment[query.tau, query.target], record.assignment[query.tau_f, query.target]
                 rows[name].append((stayed, distance.min(), (distance < 0.3).mean(),
                                    float(np.median(off_surface(samples, surfaces, query.target_size[2]))),
-                                   np.linalg.norm(samples[:, :2] - truth[:2], axis=1).min(), on_true.mean()))
+                                   np.linalg.norm(samples[:, :2] - truth[:2], axis=1).min(),
+                                   on_top(samples, surfaces[after]).mean(), query.tau_f - query.tau,
+                                   float(before == after), on_top(samples, surfaces[before]).mean()))
     result = {"command": f"python benchmarks/flowmaps_diagnosis.py --habit {args.habit} --homes {args.homes} "
                          f"--pairs {args.pairs}", "date": time.strftime("%Y-%m-%d"), "samples": K}
     for name, values in rows.items():
@@ -83,7 +92,13 @@ def main() -> None:
                         "share_within_0.3m_moved": round(float(v[~stayed, 2].mean()), 3),
                         "median_off_surface_m": round(float(np.median(v[:, 3])), 3),
                         "minFDE_floor_plane": round(float(v[:, 4].mean()), 3),
-                        "share_on_true_receptacle": round(float(v[:, 5].mean()), 3)}
+                        "share_on_true_receptacle": round(float(v[:, 5].mean()), 3),
+                        "by_horizon": [{"hours": [low, high], "queries": int(m.sum()),
+                                        "truth_on_tau_receptacle": round(float(v[m, 7].mean()), 3),
+                                        "samples_on_tau_receptacle": round(float(v[m, 8].mean()), 3),
+                                        "minFDE": round(float(v[m, 1].mean()), 3)}
+                                       for low, high in HORIZON_BINS
+                                       for m in [(v[:, 6] >= low) & (v[:, 6] < high)] if m.any()]}
     result["seconds"] = round(time.perf_counter() - started, 1)
     suffix = "" if args.flowmaps_config == "cpu" else f"_{args.flowmaps_config}"
     out = Path("benchmarks/results") / f"flowmaps_diagnosis_habit{args.habit}{suffix}.json"

@@ -2,7 +2,6 @@
 
     python eval/distributional.py --habit 1 --methods flowmaps,freqprior,empirical_mean,mean_flowmaps,oracle_posterior
     python eval/distributional.py --habit all            # averaged over the three habits
-    python eval/distributional.py --habit all --ablations
 
 Per (home, object): N_TAU evenly spaced tau in [0, T-2], up to 10 evenly spaced tau_f in (tau, T-1],
 at most 30 pairs; K = 50 samples per pair. minFDE@50 and Rec@1 are averaged over pairs; density,

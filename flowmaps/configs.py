@@ -197,4 +197,19 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}
+def cpu_clock() -> FlowMapsConfig:
+    """`cpu` with the clock time encoding (`NetworkConfig.time_encoding = "clock"`): a measured trial,
+    not shipped.
+
+    The `cpu` flow barely reads the horizon tau_f - tau: on four habit-1 minival homes the share of
+    its samples on the receptacle the object lay on at tau is 44 % one hour later and 43 % after
+    260+ hours, while the truth is 98 % and 48 % (`benchmarks/flowmaps_diagnosis.py`); its two hour
+    tables hardly moved from their N(0, 0.02^2) init. With clock features and a horizon embedding
+    (habit 1, the shipped VAE, 9000 steps): validation loss 0.9319 against 0.9334, that share 55 %
+    and 39 %, minFDE@50 on the 25 minival homes 0.154 against 0.159 m (FreqPrior 0.118).
+    """
+    base = cpu()
+    return dataclasses.replace(base, name="cpu_clock", network=dataclasses.replace(base.network, time_encoding="clock"))
+
+
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_clock": cpu_clock}
