@@ -201,12 +201,13 @@ def cpu_clock() -> FlowMapsConfig:
     """`cpu` with the clock time encoding (`NetworkConfig.time_encoding = "clock"`): a measured trial,
     not shipped.
 
-    The `cpu` flow barely reads the horizon tau_f - tau: on four habit-1 minival homes the share of
-    its samples on the receptacle the object lay on at tau is 44 % one hour later and 43 % after
-    260+ hours, while the truth is 98 % and 48 % (`benchmarks/flowmaps_diagnosis.py`); its two hour
+    The `cpu` flow barely reads the horizon tau_f - tau: on six habit-1 minival homes the share of
+    its samples on the receptacle the object lay on at tau is 44.5 % one hour later and 44.4 % after
+    300+ hours, while the truth is 100 % and 48 % (`benchmarks/flowmaps_diagnosis.py`); its two hour
     tables hardly moved from their N(0, 0.02^2) init. With clock features and a horizon embedding
-    (habit 1, the shipped VAE, 9000 steps): validation loss 0.9319 against 0.9334, that share 55 %
-    and 39 %, minFDE@50 on the 25 minival homes 0.154 against 0.159 m (FreqPrior 0.118).
+    (habit 1, the shipped VAE, 9000 steps): validation loss 0.9319 against 0.9334, that share 57 %
+    and 40 %, minFDE@50 on the 25 minival homes 0.154 against 0.159 m (FreqPrior 0.118), ObjNav
+    SR@1 76.5 against 74.2 % (benchmarks/results/flowmaps_clock_trial_habit1.json).
     """
     base = cpu()
     return dataclasses.replace(base, name="cpu_clock", network=dataclasses.replace(base.network, time_encoding="clock"))
