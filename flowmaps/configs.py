@@ -7,11 +7,11 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 ABLATIONS = ("no_query_class", "no_scene_class", "no_type_emb", "no_scene_encoder", "linear_bbox_emb")
-COUPLINGS = ("ot", "independent")
+COUPLINGS = ("ot", "independent")  # how the flow pairs noise z0 with data z1 in a training batch
 # How the network sees the hours tau and tau_f: "tables" = the paper's two learned T_max x d tables;
 # "clock" = Fourier features of the clock (`ClockEmbedding`) plus an embedding of the horizon
 # tau_f - tau in the conditioning (`HorizonEmbedding`).
-TIME_ENCODINGS = ("tables", "clock")  # how the flow pairs noise z0 with data z1 in a training batch
+TIME_ENCODINGS = ("tables", "clock")
 
 # Fields added after checkpoints had been saved, with the value those checkpoints were trained with:
 # `from_dict` fills them in when a saved config lacks them (section None: a top-level field).
