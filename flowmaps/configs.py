@@ -207,7 +207,8 @@ def cpu_clock() -> FlowMapsConfig:
     tables hardly moved from their N(0, 0.02^2) init. With clock features and a horizon embedding
     (habit 1, the shipped VAE, 9000 steps): validation loss 0.9319 against 0.9334, that share 57 %
     and 40 %, minFDE@50 on the 25 minival homes 0.154 against 0.159 m (FreqPrior 0.118), ObjNav
-    SR@1 76.5 against 74.2 % (benchmarks/results/flowmaps_clock_trial.json).
+    SR@1 76.5 against 74.2 %; habits 2 and 3: SR@1 48.3 / 57.8 against 47.2 / 55.0, mSR, minFDE and
+    TV level (benchmarks/results/flowmaps_clock_trial.json).
     """
     base = cpu()
     return dataclasses.replace(base, name="cpu_clock", network=dataclasses.replace(base.network, time_encoding="clock"))
