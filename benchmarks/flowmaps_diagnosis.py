@@ -8,7 +8,8 @@ objects that stayed at their tau box and for those that moved), the floor-plane 
 share of samples within 0.3 m of the truth and on the true receptacle's top (its footprint grown by
 5 cm), and the median distance of a sample from the nearest receptacle top (where a placed object's
 centre would be). By horizon tau_f - tau: the share of samples on the receptacle the object lay on at
-tau, against how often the object really is on it at tau_f (a model that reads the horizon follows it). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
+tau, against how often the object really is on it at tau_f (a model that reads the horizon follows
+it). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
 """
 
 from __future__ import annotations

@@ -245,11 +245,10 @@ def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]]
 
 
 def _usable_vae_config(config: FlowMapsConfig, stored: FlowMapsConfig) -> FlowMapsConfig:
-    """What a VAE checkpoint's config `stored` must equal for `config` to train on it: everything but
-    the name, the flow's schedule, its coupling and its time encoding (those do not touch the VAE)."""
-    network = dataclasses.replace(config.network, time_encoding=stored.network.time_encoding)
-    return dataclasses.replace(config, name=stored.name, flow_training=stored.flow_training, coupling=stored.coupling,
-                               network=network)
+    """What a VAE checkpoint's config `stored` must equal for `config` to train on it: `stored` with
+    config's latent size, VAE and VAE schedule, the only fields the VAE's training reads (the network,
+    the flow's schedule, coupling and EMA, and the name, do not touch it)."""
+    return dataclasses.replace(stored, latent_dim=config.latent_dim, vae=config.vae, vae_training=config.vae_training)
 
 
 def _vae_with_same_settings(out: Path, habit: int, config: FlowMapsConfig) -> Path | None:

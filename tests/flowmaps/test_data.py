@@ -87,9 +87,10 @@ def test_missing_data_is_one_line(tmp_path, capsys):
 
 
 def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(data_root, tmp_path, monkeypatch, capsys):
-    """A longer flow schedule with another time encoding after `cpu`: the flow trains on the VAE already
-    there, without retraining it."""
-    longer = lambda: dataclasses.replace(tiny_config(time_encoding="clock"), name="tiny_long", flow_training=dataclasses.replace(
+    """A longer flow schedule with another time encoding and an ablation after `cpu`: the flow trains on
+    the VAE already there, without retraining it."""
+    longer = lambda: dataclasses.replace(tiny_config(time_encoding="clock").with_ablations("no_query_class"),
+                                         name="tiny_long", flow_training=dataclasses.replace(
         tiny_config().flow_training, iterations=30))
     other_vae = lambda: dataclasses.replace(tiny_config(), name="tiny_wide",
                                             vae=dataclasses.replace(tiny_config().vae, width=48))
