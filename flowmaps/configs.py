@@ -16,7 +16,7 @@ TIME_ENCODINGS = ("tables", "clock")
 # Fields added after checkpoints had been saved, with the value those checkpoints were trained with:
 # `from_dict` fills them in when a saved config lacks them (section None: a top-level field).
 ADDED_FIELDS = {("vae_training", "queries_per_scene"): 1, ("flow_training", "queries_per_scene"): 1,
-                (None, "coupling"): "ot", ("network", "time_encoding"): "tables"}
+                (None, "coupling"): "ot", ("network", "time_encoding"): "tables", (None, "rest_on_surfaces"): False}
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,9 @@ class FlowMapsConfig:
     ema: EMAConfig = field(default_factory=EMAConfig)
     # "ot": exact mini-batch OT over the whole batch (the paper); "independent": z0 ~ N(0, I) unpaired.
     coupling: str = "ot"
+    # Sampling only: move each decoded centre to the nearest place on a receptacle top where the object
+    # could rest (`sim.placement.rest_on_nearest_surface`); False keeps the decoded boxes as they are.
+    rest_on_surfaces: bool = False
 
     def __post_init__(self) -> None:
         if self.coupling not in COUPLINGS:
@@ -148,7 +151,8 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 41 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~33 min (torch.set_num_threads(2)).
+    """About 50 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~42 min (torch.set_num_threads(2);
+    the flow took ~33 min with the hour tables, 41.9 min with the clock encoding on habit 1).
 
     Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
     frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
@@ -184,34 +188,43 @@ def cpu() -> FlowMapsConfig:
     gap of Cheng & Schwing 2025 ("The Curse of Conditions", arXiv 2503.10636). Habit 1, same recipe
     otherwise: minFDE@50 0.159 against 0.157 m, TV 0.629 against 0.748, JS 0.312 against 0.406,
     samples on the true receptacle 37 % against 25 %, ObjNav SR@1 74.2 against 65.0 %.
+
+    The clock time encoding (`NetworkConfig.time_encoding = "clock"`; `paper` keeps the two hour
+    tables). With the tables the flow barely read the horizon tau_f - tau: on six habit-1 minival
+    homes the share of its samples on the receptacle the object lay on at tau was 44.5 % one hour
+    later and 44.4 % after 300+ hours, while the truth is 100 % and 48 %
+    (`benchmarks/flowmaps_diagnosis.py`); its hour tables hardly moved from their N(0, 0.02^2) init.
+    With clock features and a horizon embedding (habit 1, the same VAE, 9000 steps; session 10):
+    that share 57 % and 40 %, validation loss 0.9319 against 0.9334, minFDE@50 0.154 against
+    0.159 m, ObjNav SR@1 76.5 / 48.3 / 57.8 against 74.2 / 47.2 / 55.0 on habits 1-3, mSR and TV
+    level (benchmarks/results/flowmaps_clock_trial.json).
+
+    Samples rest on receptacle tops (`rest_on_surfaces`; `paper` keeps the decoded boxes): each
+    decoded centre goes to the nearest place where the object's footprint fits on a top, standing on
+    it. The decoded centres sit a median 5 cm off any top (4 cm of height on the true receptacle).
+    Habit 1, the clock model, 25 minival homes: minFDE@50 0.123 against 0.154 m, TV 0.578 against
+    0.627, JS 0.276 against 0.312, ObjNav SR@1 / mSR 75.8 / 88.1 against 76.5 / 88.5 (level).
     """
     return FlowMapsConfig(
         name="cpu",
-        network=NetworkConfig(width=128, encoder_depth=4, cdit_depth=4, heads=4, dropout=0.0),
+        network=NetworkConfig(width=128, encoder_depth=4, cdit_depth=4, heads=4, dropout=0.0, time_encoding="clock"),
         vae=VAEConfig(width=128, kl_warmup_steps=2400, centre_l1_beta=0.01),
         vae_training=OptimiserConfig(iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200,
                                      validation_every=500, checkpoint_every=500),
         flow_training=OptimiserConfig(iterations=9000, batch_size=512, queries_per_scene=8, lr=5e-4,
                                       warmup_steps=200, validation_every=500, checkpoint_every=500),
         coupling="independent",
+        rest_on_surfaces=True,
     )
 
 
-def cpu_clock() -> FlowMapsConfig:
-    """`cpu` with the clock time encoding (`NetworkConfig.time_encoding = "clock"`): a measured trial,
-    not shipped.
-
-    The `cpu` flow barely reads the horizon tau_f - tau: on six habit-1 minival homes the share of
-    its samples on the receptacle the object lay on at tau is 44.5 % one hour later and 44.4 % after
-    300+ hours, while the truth is 100 % and 48 % (`benchmarks/flowmaps_diagnosis.py`); its two hour
-    tables hardly moved from their N(0, 0.02^2) init. With clock features and a horizon embedding
-    (habit 1, the shipped VAE, 9000 steps): validation loss 0.9319 against 0.9334, that share 57 %
-    and 40 %, minFDE@50 on the 25 minival homes 0.154 against 0.159 m (FreqPrior 0.118), ObjNav
-    SR@1 76.5 against 74.2 %; habits 2 and 3: SR@1 48.3 / 57.8 against 47.2 / 55.0, mSR, minFDE and
-    TV level (benchmarks/results/flowmaps_clock_trial.json).
-    """
+def cpu_long() -> FlowMapsConfig:
+    """`cpu` with twice the flow's steps (18000; the same VAE, the cosine schedule stretched): a trial
+    of whether training length is what still holds habit 1's minFDE@50 above FreqPrior's (9000
+    against 4500 steps moved it from 0.193 to 0.157 m in session 8). About 84 minutes on 2 threads."""
     base = cpu()
-    return dataclasses.replace(base, name="cpu_clock", network=dataclasses.replace(base.network, time_encoding="clock"))
+    return dataclasses.replace(base, name="cpu_long",
+                               flow_training=dataclasses.replace(base.flow_training, iterations=18_000))
 
 
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_clock": cpu_clock}
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_long": cpu_long}

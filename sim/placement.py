@@ -208,6 +208,28 @@ def footprint_on(size, surface) -> tuple[float, float]:
                          f"{w:.2f} x {d:.2f} m surface either way round; it is not compatible with it")
 
 
+def rest_on_nearest_surface(points, size, surfaces) -> np.ndarray:
+    """Each point [N, 3] moved to the nearest centre where an object of `size` could rest: on one of
+    the `surfaces` [R, 5] (x0, y0, x1, y1, z) its footprint fits on, footprint inside the top, box
+    standing on it (cz = z + sz / 2). Points are returned unchanged when the object fits on none."""
+    points = np.asarray(points, dtype=np.float64)
+    lows, highs = [], []
+    for surface in np.asarray(surfaces, dtype=np.float64):
+        try:
+            w, d = footprint_on(size, surface)
+        except PlacementError:
+            continue
+        x0, y0, x1, y1, z = surface
+        low = np.array([x0 + w / 2, y0 + d / 2, z + size[2] / 2])
+        lows.append(low)
+        highs.append(np.maximum(low, [x1 - w / 2, y1 - d / 2, low[2]]))
+    if not lows:
+        return points.copy()
+    candidates = np.clip(points[:, None, :], np.array(lows)[None], np.array(highs)[None])  # [N, R', 3]
+    nearest = np.linalg.norm(candidates - points[:, None, :], axis=2).argmin(axis=1)
+    return candidates[np.arange(len(points)), nearest]
+
+
 def placement_density(home: HomeSpec, rec_index: int, size, xy) -> np.ndarray:
     """Density of an object's centre xy [..., 2] on receptacle `rec_index` (per m^2, free surface)."""
     field = placement_fields(home)[rec_index]

@@ -8,9 +8,11 @@ import numpy as np
 import torch
 
 from eval.methods.base import Method, Query
+from flowmaps.checkpoints import read_checkpoint_config
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays
 from sim import catalog
+from sim.placement import rest_on_nearest_surface
 
 
 def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
@@ -34,6 +36,8 @@ class FlowMaps(Method):
 
     def __init__(self, checkpoint: Path):
         self.predictor = FlowMapsPredictor.from_checkpoint(checkpoint)
+        # the configuration's sampling switch: decoded centres moved onto the nearest receptacle top
+        self.rest_on_surfaces = read_checkpoint_config(checkpoint).rest_on_surfaces
         self._scene_key, self._scene = None, None
 
     def scene(self, query: Query):
@@ -64,6 +68,10 @@ class FlowMaps(Method):
             boxes = self.predictor.sample_boxes(scene, classes, tau_f, k, generator)
             for row, i in enumerate(members):
                 out[i] = boxes[row, :, :3].double().numpy()
+                if self.rest_on_surfaces:
+                    query = queries[i]
+                    out[i] = rest_on_nearest_surface(out[i], query.target_size,
+                                                     [r.surface for r in query.home.receptacles])
         return out
 
 

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -28,6 +30,29 @@ def test_samples_lie_on_compatible_surfaces(setup):
                   if r.surface[0] - 1e-6 <= point[0] <= r.surface[2] + 1e-6 and r.surface[1] - 1e-6 <= point[1] <= r.surface[3] + 1e-6
                   and abs(point[2] - query.target_size[2] / 2 - r.surface[4]) < 1e-3]
             assert on, (method.name, point)
+
+
+def _on_a_surface(home, point, size) -> bool:
+    return any(r.surface[0] - 1e-6 <= point[0] <= r.surface[2] + 1e-6 and r.surface[1] - 1e-6 <= point[1] <= r.surface[3] + 1e-6
+               and abs(point[2] - size[2] / 2 - r.surface[4]) < 1e-3 for r in home.receptacles)
+
+
+def test_flowmaps_samples_rest_on_surfaces_when_its_configuration_says_so(setup):
+    """The shipped `cpu` model sets rest_on_surfaces: its samples are its decoded centres, each moved
+    to the nearest top the object fits on; with the switch off they are the decoded centres."""
+    from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
+    from sim.placement import rest_on_nearest_surface
+
+    _, record, query = setup
+    method = FlowMaps(find_checkpoint(Path(__file__).resolve().parents[2] / "checkpoints", 1, "cpu"))
+    assert method.rest_on_surfaces
+    rested = method.sample(query, 40, np.random.default_rng(0))
+    method.rest_on_surfaces = False
+    decoded = method.sample(query, 40, np.random.default_rng(0))
+    assert all(_on_a_surface(record.home, point, query.target_size) for point in rested)
+    assert not all(_on_a_surface(record.home, point, query.target_size) for point in decoded)
+    surfaces = [r.surface for r in record.home.receptacles]
+    np.testing.assert_allclose(rested, rest_on_nearest_surface(decoded, query.target_size, surfaces))
 
 
 def test_oracle_goals_follow_the_posterior(setup):

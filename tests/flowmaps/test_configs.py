@@ -50,10 +50,12 @@ def test_from_dict_fills_fields_added_after_checkpoints_were_saved():
         del data[section]["queries_per_scene"]
     del data["coupling"]
     del data["network"]["time_encoding"]
+    del data["rest_on_surfaces"]
     config = FlowMapsConfig.from_dict(data)
     assert config.vae_training.queries_per_scene == config.flow_training.queries_per_scene == 1
     assert config.coupling == "ot"
     assert config.network.time_encoding == "tables"
+    assert config.rest_on_surfaces is False
     assert config.flow_training.batch_size == CONFIGS["cpu"]().flow_training.batch_size
 
 
@@ -64,6 +66,7 @@ def test_coupling_is_one_of_the_known_ones():
 
 
 def test_time_encoding_is_one_of_the_known_ones():
-    assert CONFIGS["paper"]().network.time_encoding == "tables"
+    assert CONFIGS["paper"]().network.time_encoding == "tables" and CONFIGS["cpu"]().network.time_encoding == "clock"
+    assert not CONFIGS["paper"]().rest_on_surfaces and CONFIGS["cpu"]().rest_on_surfaces
     with pytest.raises(ValueError, match=r"time_encoding must be one of \['tables', 'clock'\]; got 'sinusoid'"):
         NetworkConfig(time_encoding="sinusoid")

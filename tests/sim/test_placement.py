@@ -116,3 +116,20 @@ def test_the_fast_paths_equal_the_reference_computations():
         gx, gy = np.meshgrid(xs, ys, indexing="ij")
         np.testing.assert_allclose(f, fld.density(footprint, np.stack([gx, gy], axis=-1)), rtol=1e-12, atol=0)
         assert f.shape == (len(sampler.grid_x) + 1, len(sampler.grid_y))
+
+
+def test_rest_on_nearest_surface_moves_points_onto_the_tops_the_object_fits():
+    surfaces = np.array([[0.0, 0.0, 1.0, 0.5, 0.75],   # a table top
+                         [3.0, 0.0, 3.2, 0.2, 0.40]])  # a stool, too small for the object
+    size = (0.3, 0.2, 0.1)
+    points = np.array([[0.5, 0.25, 0.9],    # above the table: dropped onto it
+                       [1.4, 0.25, 0.8],    # beside it: pulled in until the footprint is on the top
+                       [3.1, 0.1, 0.45]])   # over the stool, where it does not fit: to the table
+    rested = placement.rest_on_nearest_surface(points, size, surfaces)
+    np.testing.assert_allclose(rested, [[0.5, 0.25, 0.8], [0.85, 0.25, 0.8], [0.85, 0.1, 0.8]])
+    # the object turned by 90 degrees where only that way round fits
+    narrow = np.array([[0.0, 0.0, 0.25, 1.0, 0.5]])
+    np.testing.assert_allclose(placement.rest_on_nearest_surface([[0.0, 0.0, 0.0]], size, narrow),
+                               [[0.1, 0.15, 0.55]])
+    # nowhere to rest: the points come back as they were
+    np.testing.assert_array_equal(placement.rest_on_nearest_surface(points, (5.0, 5.0, 0.1), surfaces), points)
