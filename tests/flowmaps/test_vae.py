@@ -67,7 +67,9 @@ def test_vae_overfits_a_handful_of_boxes():
     boxes, class_ids = handful_of_objects()
     vae = VAE(VAEConfig(width=64, depth=1, dropout=0.0, kl_warmup_steps=1), latent_dim=8)
     optimizer = torch.optim.AdamW(vae.parameters())
-    schedule = OptimiserConfig(iterations=400, lr=3e-3, warmup_steps=20)
+    # 800 steps: at 400 the worst box's error ranged 0.07-0.18 m over seeds 0-3 on an AMD EPYC (AVX2),
+    # so the test's outcome hung on the machine's float rounding; at 800 it is 0.035-0.088 m.
+    schedule = OptimiserConfig(iterations=800, lr=3e-3, warmup_steps=20)
     generator = torch.Generator().manual_seed(0)
     for step in range(schedule.iterations):
         optimizer.param_groups[0]["lr"] = learning_rate(step, schedule)
