@@ -221,7 +221,9 @@ def cpu() -> FlowMapsConfig:
 def cpu_long() -> FlowMapsConfig:
     """`cpu` with twice the flow's steps (18000; the same VAE, the cosine schedule stretched): a trial
     of whether training length is what still holds habit 1's minFDE@50 above FreqPrior's (9000
-    against 4500 steps moved it from 0.193 to 0.157 m in session 8). About 84 minutes on 2 threads."""
+    against 4500 steps moved it from 0.193 to 0.157 m in session 8). Session 11, habit 1: minFDE@50
+    0.106 m against `cpu`'s 0.123 and FreqPrior's 0.118, ObjNav SR@1 76.6 / mSR 89.8 (75.8 / 88.1);
+    about 86 minutes of flow on 2 threads (benchmarks/README.md)."""
     base = cpu()
     return dataclasses.replace(base, name="cpu_long",
                                flow_training=dataclasses.replace(base.flow_training, iterations=18_000))
