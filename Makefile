@@ -5,7 +5,14 @@ SEED ?= 7
 
 .PHONY: run demo test test-all benchmarks data checkpoints results clean
 
+EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
 $(VENV)/.installed: pyproject.toml
+	@# MuJoCo's offscreen EGL rendering (Mesa's llvmpipe without a GPU): Debian packages, installed when missing
+	@if command -v dpkg >/dev/null && ! dpkg -s $(EGL_PACKAGES) >/dev/null 2>&1; then \
+	  echo "installing $(EGL_PACKAGES)"; \
+	  $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq $(EGL_PACKAGES); fi
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
