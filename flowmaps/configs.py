@@ -151,8 +151,11 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 50 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~42 min (torch.set_num_threads(2);
-    the flow took ~33 min with the hour tables, 41.9 min with the clock encoding on habit 1).
+    """About 90 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~84 min (torch.set_num_threads(2),
+    18000 steps at 3.4-3.6 steps/s); three times the issue's "about 30 minutes", the price of its habit-1
+    minFDE@50 item (below, "Run length"). Two threads run the step at only ~2550 samples/s, and two
+    runs side by side with one thread each at ~1570 each (median), so two habits take about 2 hours
+    together, flow 100 min each (`--threads 1`; benchmarks/README.md, session 12).
 
     Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
     frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
@@ -171,9 +174,12 @@ def cpu() -> FlowMapsConfig:
 
     Run length (habit 1 of session 3's habits, validation loss / minFDE@50): 3000 steps of 256 at
     lr 3e-4 (0.77 M samples) 0.598 / 0.227 m; 4500 of 512 at lr 5e-4 (2.3 M) 0.582 / 0.159 m; 9000 of
-    512 (4.6 M, the cosine schedule stretched) 0.577 / 0.122 m. With the faster step the 9000-step
-    run takes what the 4500-step one took before; until session 8 it was a separate `cpu_long`
-    configuration, and `cpu` had 4500 steps (benchmarks/README.md).
+    512 (4.6 M, the cosine schedule stretched) 0.577 / 0.122 m. Until session 8 the 9000-step run
+    was a separate `cpu_long` configuration and `cpu` had 4500 steps. On the final recipe (the three
+    departures below) 9000 steps still left habit 1 at 0.123 m against FreqPrior's 0.118 (about 50
+    min a habit); 18000 steps (9.2 M samples; session 11's trial `cpu_long`) reach 0.106 m against
+    0.118 (another sampling seed: 0.102 against 0.120), so `cpu` has 18000 steps since session 12
+    (benchmarks/README.md).
 
     The VAE (width 128) trains at about 9000 samples/s alone (~4500 with the validation passes), so
     8000 steps of 256 take ~7 minutes. Warm-up and KL annealing are scaled to the shorter runs. The
@@ -211,22 +217,11 @@ def cpu() -> FlowMapsConfig:
         vae=VAEConfig(width=128, kl_warmup_steps=2400, centre_l1_beta=0.01),
         vae_training=OptimiserConfig(iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200,
                                      validation_every=500, checkpoint_every=500),
-        flow_training=OptimiserConfig(iterations=9000, batch_size=512, queries_per_scene=8, lr=5e-4,
+        flow_training=OptimiserConfig(iterations=18_000, batch_size=512, queries_per_scene=8, lr=5e-4,
                                       warmup_steps=200, validation_every=500, checkpoint_every=500),
         coupling="independent",
         rest_on_surfaces=True,
     )
 
 
-def cpu_long() -> FlowMapsConfig:
-    """`cpu` with twice the flow's steps (18000; the same VAE, the cosine schedule stretched): a trial
-    of whether training length is what still holds habit 1's minFDE@50 above FreqPrior's (9000
-    against 4500 steps moved it from 0.193 to 0.157 m in session 8). Session 11, habit 1: minFDE@50
-    0.106 m against `cpu`'s 0.123 and FreqPrior's 0.118, ObjNav SR@1 76.6 / mSR 89.8 (75.8 / 88.1);
-    about 86 minutes of flow on 2 threads (benchmarks/README.md)."""
-    base = cpu()
-    return dataclasses.replace(base, name="cpu_long",
-                               flow_training=dataclasses.replace(base.flow_training, iterations=18_000))
-
-
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_long": cpu_long}
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}
