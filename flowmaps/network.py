@@ -205,6 +205,7 @@ class CDiTBlock(nn.Module):
         modulations [B, 1, d] as (1 + g1, b1, a1, 1 + g2, b2, a2), then the modulated context's keys
         and values [B, H, S + 1, d / H]."""
         g1, b1, a1, g2, b2, a2, g3, b3 = self.modulation(c)[:, None].chunk(8, dim=-1)
+        # context.tokens may have one row for all of c's rows (broadcast by the modulation).
         keys, values = self.attention.project_keys_values(modulate(normalise(context.tokens), b3, g3))
         return 1 + g1, b1, a1, 1 + g2, b2, a2, keys, values
 
@@ -386,13 +387,20 @@ class FlowMapsNetwork(nn.Module):
             # which the mask would zero anyway, and attention runs without a mask.
             valid = ~context.padding_mask[0]
             context, keep = SceneContext(context.tokens[:, valid], context.padding_mask[:, valid], context.tau), None
-        repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1), context.tau.repeat(n))
+        if keep is None and batch == 1:
+            # One row: its n times share the context tokens, which the modulation broadcasts over (one
+            # LayerNorm of the context a block instead of n).
+            repeated = context
+        else:
+            repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1),
+                                    context.tau.repeat(n))
         blocks = [block.conditioning_terms(c, repeated) for block in self.blocks]
         final = self.final_layer.conditioning_terms(c)
-        # Sliced per time once here, so each solver step only looks its terms up: the blocks' terms in
-        # order (8 a block), then the final layer's shift and scale.
+        # Split per time once here, so each solver step only looks its terms up: the blocks' terms in
+        # order (8 a block), then the final layer's shift and scale. Rows are time-major (n B rows), so
+        # one `unbind` a term gives its n views.
         flat = [term for terms in blocks for term in terms] + list(final)
-        per_time = [[term[k * batch:(k + 1) * batch] for term in flat] for k in range(n)]
+        per_time = [list(terms) for terms in zip(*(term.unflatten(0, (n, batch)).unbind(0) for term in flat))]
         step = None
         if frozen and keep is None and not self.training and context.tokens.device.type == "cpu":
             # The one-row modulation is a branch the trace fixes: one graph each way.
