@@ -2,7 +2,7 @@
 OT coupling and frozen-VAE encode included) for the `cpu` and `paper` configurations on real data
 batches, and inference latency (one query x 25 samples; all objects of a scene x 25 samples).
 
-    python benchmarks/flowmaps_speed.py [--data data] [--threads 2] [--latency-only]
+    python benchmarks/flowmaps_speed.py [--data data] [--threads 2] [--latency-only] [--configs cpu,paper]
 
 Writes benchmarks/results/flowmaps_speed.json (`--latency-only` re-measures only the latencies and
 keeps the file's training figures). Timings are the fastest of several steps (the machine may be
@@ -44,6 +44,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "flowmaps_speed.json")
     parser.add_argument("--latency-only", action="store_true", help="skip the training steps; keep their figures")
+    parser.add_argument("--configs", default="cpu,paper", help=f"comma-separated, of {', '.join(sorted(CONFIGS))}")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     generator = torch.Generator().manual_seed(0)
@@ -57,7 +58,11 @@ def main() -> None:
     sample = next(stream_samples(args.data, 1, "val", np.random.default_rng(0)))
     scene = scene_of(sample)
     n_objects = len(sample.object_classes)
-    for name in ("cpu", "paper"):
+    names = [name for name in args.configs.split(",") if name]
+    unknown = sorted(set(names) - set(CONFIGS))
+    if unknown or not names:
+        parser.error(f"unknown configuration {unknown[0] if unknown else '(none)'!r}; choose from {', '.join(sorted(CONFIGS))}")
+    for name in names:
         config = CONFIGS[name]()
         vae = VAE(config.vae, config.latent_dim)
         network = FlowMapsNetwork(config.network, config.latent_dim)

@@ -224,4 +224,17 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}
+def cpu_mlp2() -> FlowMapsConfig:
+    """Trial (session 13): `cpu` with every FFN (map encoder and CDiT) 2d wide instead of 4d: 2.10 M
+    flow parameters against 2.62 M, 76 % of the multiply-adds in a sampling step were the CDiT's FFN.
+
+    Habit 1, 25 minival homes (benchmarks/results/flowmaps_mlp2_trial_habit1.json): minFDE@50 0.1061
+    against `cpu`'s 0.1064 (FreqPrior 0.1181), TV 0.522 / 0.522, JS 0.237 / 0.237, ObjNav SR@1 76.3
+    against 76.6 and mSR 88.8 against 89.8; one query x 25 samples 16.9-20.4 ms against 21.4-25.7 ms
+    for `cpu` (trained models, alternating, same idle machine); flow 63 min on two threads. Habits 2
+    and 3 are to be trained before it can replace `cpu` (benchmarks/README.md, session 13)."""
+    base = cpu()
+    return dataclasses.replace(base, name="cpu_mlp2", network=dataclasses.replace(base.network, mlp_ratio=2))
+
+
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_mlp2": cpu_mlp2}
