@@ -387,9 +387,10 @@ class FlowMapsNetwork(nn.Module):
             # which the mask would zero anyway, and attention runs without a mask.
             valid = ~context.padding_mask[0]
             context, keep = SceneContext(context.tokens[:, valid], context.padding_mask[:, valid], context.tau), None
-        if keep is None and batch == 1:
+        if batch == 1:
             # One row: its n times share the context tokens, which the modulation broadcasts over (one
-            # LayerNorm of the context a block instead of n).
+            # LayerNorm of the context a block instead of n). (Rows with the same padding may still be
+            # different scenes, so more rows repeat their tokens.)
             repeated = context
         else:
             repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1),
