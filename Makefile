@@ -43,7 +43,7 @@ OBJNAV_METHODS ?= flowmaps homer sgm freqprior osg_sp ceg_sp last_seen oracle_po
 data: $(VENV)/.installed
 	for h in $(HABITS); do $(PY) -m sim.dataset --habit $$h --workers $(WORKERS) || exit 1; done
 
-# Train the cpu configuration for every habit and export the shipped checkpoints (about 90 min a habit on 2 cores).
+# Train the cpu configuration for every habit and export the shipped checkpoints (about 70 min a habit on 2 cores).
 checkpoints: data
 	for h in $(HABITS); do \
 	  $(PY) -m flowmaps.train_vae --habit $$h --config cpu && $(PY) -m flowmaps.train --habit $$h --config cpu \

@@ -151,18 +151,18 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 90 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~84 min (torch.set_num_threads(2),
-    18000 steps at 3.4-3.6 steps/s); three times the issue's "about 30 minutes", the price of its habit-1
-    minFDE@50 item (below, "Run length"). Two threads run the step at only ~2550 samples/s, and two
-    runs side by side with one thread each at ~1570 each (median), so two habits take about 2 hours
-    together, flow 100 min each (`--threads 1`; benchmarks/README.md, session 12).
+    """About 70 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~63 min (torch.set_num_threads(2),
+    18000 steps at about 4.8 steps/s); more than twice the issue's "about 30 minutes", the price of
+    its habit-1 minFDE@50 item (below, "Run length"). Two runs side by side with one thread each run
+    at about 2.9 steps/s each, so two habits take about 2 hours together, flow ~105 min each
+    (`--threads 1`; benchmarks/README.md, sessions 12 and 14).
 
     Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
     frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
     machine), in samples/s:
         d=64  N=4: 1215      d=96 N=4: 787      d=128 N=3: 656 (492 with dropout 0.1)
         d=128 N=4: 541 (385 with dropout 0.1)  d=256 N=8 (paper): 20-60 (two runs)
-    d = 128 with N_T = N_C = 4 (2.7 M parameters). Dropout is off in the flow network: on CPU the
+    d = 128 with N_T = N_C = 4. Dropout is off in the flow network: on CPU the
     Bernoulli masks cost ~30% of the step, and a run this short sees each sample about once.
 
     The flow's batch is 512 samples in 64 scenes of 8 queries (`queries_per_scene`): each scene at
@@ -180,6 +180,16 @@ def cpu() -> FlowMapsConfig:
     min a habit); 18000 steps (9.2 M samples; session 11's trial `cpu_long`) reach 0.106 m against
     0.118 (another sampling seed: 0.102 against 0.120), so `cpu` has 18000 steps since session 12
     (benchmarks/README.md).
+
+    Every FFN (map encoder and CDiT) is 2d wide, not 4d (`mlp_ratio=2`; 2.10 M flow parameters
+    against 2.62 M; session 13's trial `cpu_mlp2`, the `cpu` of sessions 12-13 had mlp_ratio 4):
+    76 % of a sampling step's multiply-adds were the CDiT's FFN. One query x 25 samples took
+    16.9-20.4 ms against 21.4-25.7 ms (trained models, alternating rounds, an idle Xeon), a
+    training step runs at 2407-2526 samples/s against 1962-2140. Quality, 25 minival homes per habit
+    (benchmarks/README.md, session 14): minFDE@50 0.106 / 0.150 / 0.153 against 0.106 / 0.146 /
+    0.159 with mlp_ratio 4 (FreqPrior 0.118 / 0.149 / 0.149), ObjNav SR@1 76.3 / 50.7 / 57.9 against
+    76.6 / 50.9 / 57.6, mSR about one point lower on every habit (88.8 / 78.1 / 79.2 against 89.8 /
+    79.2 / 80.1).
 
     The VAE (width 128) trains at about 9000 samples/s alone (~4500 with the validation passes), so
     8000 steps of 256 take ~7 minutes. Warm-up and KL annealing are scaled to the shorter runs. The
@@ -213,7 +223,8 @@ def cpu() -> FlowMapsConfig:
     """
     return FlowMapsConfig(
         name="cpu",
-        network=NetworkConfig(width=128, encoder_depth=4, cdit_depth=4, heads=4, dropout=0.0, time_encoding="clock"),
+        network=NetworkConfig(width=128, encoder_depth=4, cdit_depth=4, heads=4, mlp_ratio=2, dropout=0.0,
+                              time_encoding="clock"),
         vae=VAEConfig(width=128, kl_warmup_steps=2400, centre_l1_beta=0.01),
         vae_training=OptimiserConfig(iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200,
                                      validation_every=500, checkpoint_every=500),
@@ -224,17 +235,4 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-def cpu_mlp2() -> FlowMapsConfig:
-    """Trial (session 13): `cpu` with every FFN (map encoder and CDiT) 2d wide instead of 4d: 2.10 M
-    flow parameters against 2.62 M, 76 % of the multiply-adds in a sampling step were the CDiT's FFN.
-
-    Habit 1, 25 minival homes (benchmarks/results/flowmaps_mlp2_trial_habit1.json): minFDE@50 0.1061
-    against `cpu`'s 0.1064 (FreqPrior 0.1181), TV 0.522 / 0.522, JS 0.237 / 0.237, ObjNav SR@1 76.3
-    against 76.6 and mSR 88.8 against 89.8; one query x 25 samples 16.9-20.4 ms against 21.4-25.7 ms
-    for `cpu` (trained models, alternating, same idle machine); flow 63 min on two threads. Habits 2
-    and 3 are to be trained before it can replace `cpu` (benchmarks/README.md, session 13)."""
-    base = cpu()
-    return dataclasses.replace(base, name="cpu_mlp2", network=dataclasses.replace(base.network, mlp_ratio=2))
-
-
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_mlp2": cpu_mlp2}
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}
