@@ -153,7 +153,8 @@ def paper() -> FlowMapsConfig:
 def cpu() -> FlowMapsConfig:
     """About 70 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~63 min (torch.set_num_threads(2),
     18000 steps at about 4.8 steps/s); more than twice the issue's "about 30 minutes", the price of
-    its habit-1 minFDE@50 item (below, "Run length"). Two runs side by side with one thread each run
+    its habit-1 minFDE@50 item (below, "Run length"; 9000 steps of this network, the trial
+    `cpu_short`, miss it: 0.120 against 0.118 m). Two runs side by side with one thread each run
     at about 2.9 steps/s each, so two habits take about 2 hours together, flow ~105 min each
     (`--threads 1`; benchmarks/README.md, sessions 12 and 14).
 
@@ -235,4 +236,15 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}
+def cpu_short() -> FlowMapsConfig:
+    """Trial (session 14): `cpu` with half the flow steps (9000, the cosine schedule shortened with it):
+    33 min of flow on two threads (~41 min a habit with the VAE), near the issue's "about 30
+    minutes". Habit 1 (benchmarks/results/flowmaps_short_trial_habit1.json): minFDE@50 0.120 against
+    FreqPrior's 0.118 (the 4d network of sessions 8-12 had 0.123 after 9000 steps), TV 0.583 against
+    0.522 for `cpu`, ObjNav SR@1 75.2 against 76.3; so `cpu` keeps 18000 steps."""
+    base = cpu()
+    return dataclasses.replace(base, name="cpu_short",
+                               flow_training=dataclasses.replace(base.flow_training, iterations=9000))
+
+
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_short": cpu_short}
