@@ -20,7 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 import sim  # noqa: F401
-from robots.planner import reachable_receptacles
+from sim.freespace import reachable_receptacles
 from sim.homes import generate_home
 from sim.homespec import HomeSpec, validate
 from sim.mjcf import compile_home, home_spec

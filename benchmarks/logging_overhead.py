@@ -21,9 +21,11 @@ import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
 import numpy as np
 import torch
 
-from eval.episode import EpisodeRunner
+from eval.env.episode import EpisodeRunner
 from eval.mcap_log import EpisodeLogger
-from eval.objnav import DEFAULT_IMAGE_EVERY, build_objnav_method, episode_specs
+from eval.env.episode import episode_specs
+from eval.methods import build_method
+from eval.objnav import DEFAULT_IMAGE_EVERY
 from sim.dataset import home_path, load_home
 
 
@@ -39,7 +41,7 @@ def main() -> None:
     torch.set_num_threads(1)
     specs = episode_specs(args.data, args.habit, 0)
     homes = sorted({s.home_seed for s in specs}, key=[s.home_seed for s in specs].index)[: args.homes]
-    method = build_objnav_method(args.method, args.habit, args.data, [Path("checkpoints"), Path("runs")])
+    method = build_method(args.method, args.habit, args.data, [Path("checkpoints"), Path("runs")])
     runners = {h: EpisodeRunner(load_home(home_path(args.data, args.habit, "val", h))) for h in homes}
     chosen = [s for s in specs if s.home_seed in runners]
 

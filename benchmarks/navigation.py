@@ -1,4 +1,4 @@
-"""Acceptance benchmark of navigation (issue 3): plan on the occupancy grid, follow in MuJoCo physics.
+"""Acceptance benchmark of navigation: plan on the occupancy grid, follow in MuJoCo physics.
 
     python benchmarks/navigation.py --homes 50 --goals 10 --seed 0
 

@@ -30,7 +30,7 @@ from tqdm import tqdm
 from robots.planner import OccupancyGrid
 from sim.dataset import MINIVAL_SIZE, home_path, load_home, split_seeds
 from sim.mjcf import GROUND_GRID_M
-from sim.world import World
+from eval.env.world import World
 
 
 def segmentation(renderer: mujoco.Renderer, world: World) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Acceptance benchmark of visibility (issue 3): constructed cases, render vs ray agreement, speed.
+"""Acceptance benchmark of visibility: constructed cases, render vs ray agreement, speed.
 
     python benchmarks/visibility.py --pairs 1000 --seed 0
 
@@ -30,10 +30,11 @@ from tqdm import tqdm
 import sim  # noqa: F401
 import mujoco
 from robots.controller import PathFollower, advance_tick
-from robots.planner import OccupancyGrid, approach_points
+from robots.planner import OccupancyGrid
+from sim.freespace import approach_points
 from robots.tiago import CAMERA_FOVY_DEG, CAMERA_HFOV_DEG
 from sim.homes import generate_home
-from sim.world import World
+from eval.env.world import World
 
 HIDDEN_Z = -5.0
 CUBE = (0.1, 0.1, 0.1)

@@ -26,24 +26,12 @@ import numpy as np
 from tqdm import tqdm
 
 from eval import metrics
-from eval.methods import DISTRIBUTIONAL_METHODS, build_method, query_at
+from eval.methods import DISTRIBUTIONAL_METHODS, build_method
+from eval.protocol import K_SAMPLES, query_at, query_pairs
 from flowmaps.configs import CONFIGS
 from sim.dataset import HABIT_IDS, home_path, load_home, load_minival
 
-K_SAMPLES = 50
-N_TAU = 4
-TAU_F_PER_TAU = 10
-MAX_PAIRS = 30
 COLUMNS = ("minFDE", "Rec@1", "Density", "Coverage", "TV", "JS")
-
-
-def query_pairs(T: int) -> list[tuple[int, int]]:
-    """The protocol's (tau, tau_f) pairs for a horizon of T hours."""
-    pairs = []
-    for tau in np.linspace(0, T - 2, N_TAU).round().astype(int):
-        future = np.unique(np.linspace(tau + 1, T - 1, TAU_F_PER_TAU).round().astype(int))
-        pairs += [(int(tau), int(f)) for f in future]
-    return pairs[:MAX_PAIRS]
 
 
 def plot_query(path: Path, method_name: str, record, query, samples: np.ndarray) -> None:
@@ -122,7 +110,7 @@ def _init_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot
     import torch
 
     torch.set_num_threads(1)
-    _WORKER.update(method=build_method(name, habit, data, checkpoints, flowmaps_config), habit=habit, data=data, seed=seed,
+    _WORKER.update(method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS), habit=habit, data=data, seed=seed,
                    plot_dir=plot_dir, plots=plots, plot_home=plot_home)
 
 
@@ -142,7 +130,7 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
         for name in methods:
             per_habit = {}
             for habit in habits:
-                build_method(name, habit, data, checkpoints, flowmaps_config)  # fail fast here: data, checkpoint
+                build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS)  # fail fast here: data, checkpoint
                 seeds = load_minival(data, habit)[:limit_homes]
                 init = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config)
                 bar = tqdm(total=len(seeds), desc=f"{name} habit {habit}", unit="home")

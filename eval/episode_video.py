@@ -29,22 +29,19 @@ import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless back
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from eval.inspect_log import (  # noqa: E402
-    CAMERA_TOPIC,
+from eval.episode_plot import (  # noqa: E402
     GOAL_STYLE,
     SAMPLE_COLOR,
     apply_scene_update,
-    camera_rate,
-    decode_camera_frame,
     draw_goals,
     draw_samples,
     draw_scene,
     draw_target,
-    no_camera_error,
 )
 from eval.mcap_log import BASE, WORLD, LogReadError, read_messages  # noqa: E402
 from eval.video import write_mp4  # noqa: E402
 
+CAMERA_TOPIC = "/camera/image"
 HEIGHT = 480  # both panels, pixels
 _DPI = 100
 _TITLE_PX = 44  # the strip above the map with the title and the key
@@ -53,6 +50,34 @@ _GOAL_STARTED = re.compile(r"goal (\d+) started")
 # Attempt k's colour (RGB): matplotlib's tab10 without its red, which marks the target.
 _ATTEMPT_COLORS = [tuple(int(255 * c) for c in plt.get_cmap("tab10")(i)[:3]) for i in (0, 1, 2, 4, 5, 6, 8, 9, 7)]
 _ROBOT = (20, 20, 20)
+
+
+def camera_rate(times: list[float]) -> float:
+    """Frames per second of camera messages logged at `times` (1 for a single frame)."""
+    span = times[-1] - times[0]
+    return (len(times) - 1) / span if span > 0 else 1.0
+
+
+def no_camera_error(path: Path) -> LogReadError:
+    return LogReadError(f"{path}: no {CAMERA_TOPIC} messages to make a video from "
+                        "(the episode was logged without camera images)")
+
+
+def decode_camera_frame(path: Path, index: int, data: bytes) -> np.ndarray:
+    """Camera message `index` (JPEG bytes) as an HxWx3 uint8 RGB array."""
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise LogReadError(f"{path}: camera message {index} is not a decodable JPEG")
+    return bgr[:, :, ::-1]
+
+
+def write_camera_video(path: Path, out: Path, fps: float | None = None) -> int:
+    """The camera topic as an mp4, one frame per message; `fps` defaults to the log's camera rate."""
+    images = [(t, message["data"]) for _, t, message in read_messages(path, [CAMERA_TOPIC])]
+    if not images:
+        raise no_camera_error(path)
+    fps = camera_rate([t for t, _ in images]) if fps is None else fps
+    return write_mp4(out, (decode_camera_frame(path, k, data) for k, (_, data) in enumerate(images)), fps)
 
 
 def attempt_color(attempt: int) -> tuple[int, int, int]:

@@ -1,6 +1,6 @@
 """Metrics of the FlowMaps appendix: point prediction, distribution shape, object navigation.
 
-Pure functions over numpy arrays; definitions follow `reference/models.md` ("Metrics"). Distances are
+Pure functions over numpy arrays; definitions follow `docs/reference/models.md` ("Metrics"). Distances are
 in metres, the floor plane is (x, y), rates are fractions in [0, 1].
 """
 

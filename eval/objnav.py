@@ -29,68 +29,14 @@ import numpy as np
 from tqdm import tqdm
 
 from eval import metrics
+from eval.methods import OBJNAV_METHODS, build_method
 from flowmaps.configs import CONFIGS
-from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
+from eval.env.episode import episode_specs
+from eval.protocol import protocol_values
+from sim.dataset import HABIT_IDS, home_path, load_home
 
-OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
-TARGETS_PER_HOME = 5
-PAIRS_PER_TARGET = 5
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 TABLE_COLUMNS = ("SR@1", "SR@5", "SR@10", "mSR", "SPL@1", "SPL@5", "SPL@10", "mSPL", "path_length_m", "steps")
-
-
-def build_objnav_method(name: str, habit: int, data: Path, checkpoints: list[Path], flowmaps_config: str = "cpu"):
-    from eval.methods.baselines import LastSeen, RandomOrder, ScoredSearch
-    from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
-    from eval.methods.priors import FreqPrior, OraclePosterior
-
-    if name == "flowmaps":
-        return FlowMaps(find_checkpoint(checkpoints, habit, flowmaps_config))
-    if name == "homer":
-        from eval.methods.homer import Homer
-
-        return Homer.for_habit(checkpoints, habit)
-    if name == "sgm":
-        from eval.methods.sgm import SGM, find_checkpoint as find_sgm_checkpoint
-
-        return SGM.from_checkpoint(find_sgm_checkpoint(checkpoints, habit))
-    if name == "freqprior":
-        return FreqPrior(data, habit, checkpoints)
-    if name in ("osg_sp", "ceg_sp"):
-        return ScoredSearch(FreqPrior(data, habit, checkpoints), name[:3])
-    if name == "last_seen":
-        return LastSeen(FreqPrior(data, habit, checkpoints))
-    if name == "oracle_posterior":
-        return OraclePosterior()
-    if name == "random":
-        return RandomOrder()
-    raise ValueError(f"unknown method {name!r}; choose from {', '.join(OBJNAV_METHODS)}")
-
-
-def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None):
-    """The protocol's episodes, a pure function of (habit, seed): per minival home, 5 targets x 5 pairs
-    and a random free start pose each."""
-    from eval.episode import EpisodeSpec
-    from robots.planner import OccupancyGrid
-
-    specs = []
-    for home_seed in ensure_minival(data, habit):
-        record = load_home(home_path(data, habit, "val", home_seed))
-        rng = np.random.default_rng([seed, habit, home_seed])
-        grid = OccupancyGrid.from_home(record.home)
-        free = np.argwhere(grid.components == grid.main_component)
-        T, n_objects = record.assignment.shape
-        targets = rng.choice(n_objects, size=min(TARGETS_PER_HOME, n_objects), replace=False)
-        for target in sorted(int(t) for t in targets):
-            for _ in range(PAIRS_PER_TARGET):
-                tau = int(rng.integers(0, T - 1))
-                tau_f = int(rng.integers(tau + 1, T))
-                x, y = grid.raster.centres(free[rng.integers(len(free))][None])[0]
-                yaw = float(rng.uniform(-np.pi, np.pi))
-                specs.append(EpisodeSpec(len(specs), habit, home_seed, target, tau, tau_f, (float(x), float(y), yaw)))
-                if episodes is not None and len(specs) >= episodes:
-                    return specs
-    return specs
 
 
 _WORKER: dict = {}
@@ -100,13 +46,13 @@ def _init_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, 
     import torch
 
     torch.set_num_threads(1)
-    _WORKER.update(method=build_objnav_method(method_name, habit, data, checkpoints, flowmaps_config), data=data, out=out, seed=seed,
+    _WORKER.update(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS), data=data, out=out, seed=seed,
                    mcap=mcap, video=video, image_every=image_every)
 
 
 def _run_home(specs) -> list[dict]:
     """All episodes of one home in this worker (the world and grid are built once)."""
-    from eval.episode import EpisodeRunner
+    from eval.env.episode import EpisodeRunner
     from eval.mcap_log import EpisodeLogger
 
     w = _WORKER
@@ -222,7 +168,7 @@ def main(argv=None) -> int:
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     try:
-        build_objnav_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config)  # fail fast
+        build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS)  # fail fast
         specs = episode_specs(args.data, args.habit, args.seed, args.episodes)
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -278,8 +224,7 @@ def main(argv=None) -> int:
         "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
         "wall_time_s": round(time.perf_counter() - started, 1), "workers": args.workers,
-        "protocol": {"homes": 25, "targets_per_home": TARGETS_PER_HOME, "pairs_per_target": PAIRS_PER_TARGET,
-                     "max_goals": 10, "step_budget": 1000, "success_distance_m": 1.25},
+        "protocol": protocol_values(),
         "first_spec": asdict(specs[0])}, indent=1) + "\n")
     table = markdown_table({args.method: summary}, title)
     (out / "table.md").write_text(table)

@@ -151,76 +151,18 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """About 70 minutes per habit on a 2-core CPU: VAE ~8 min, flow ~63 min (torch.set_num_threads(2),
-    18000 steps at about 4.8 steps/s); more than twice the issue's "about 30 minutes", the price of
-    its habit-1 minFDE@50 item (below, "Run length"; 9000 steps of this network, the trial
-    `cpu_short`, miss it: 0.120 against 0.118 m). Two runs side by side with one thread each run
-    at about 2.9 steps/s each, so two habits take about 2 hours together, flow ~105 min each
-    (`--threads 1`; benchmarks/README.md, sessions 12 and 14).
+    """A recipe that trains on a 2-core CPU in about 70 minutes a habit (VAE ~8 min, flow ~63 min).
 
-    Chosen from the measured flow training step (forward + backward + AdamW, OT coupling and the
-    frozen VAE encode included; batch 256 of full 32-token scenes; fastest of 6 steps on this shared
-    machine), in samples/s:
-        d=64  N=4: 1215      d=96 N=4: 787      d=128 N=3: 656 (492 with dropout 0.1)
-        d=128 N=4: 541 (385 with dropout 0.1)  d=256 N=8 (paper): 20-60 (two runs)
-    d = 128 with N_T = N_C = 4. Dropout is off in the flow network: on CPU the
-    Bernoulli masks cost ~30% of the step, and a run this short sees each sample about once.
+    Network: d = 128, N_T = N_C = 4, 4 heads, every FFN (map encoder and CDiT) 2d wide
+    (`mlp_ratio=2`), no dropout. VAE: width 128, 8000 steps of 256 at lr 1e-3, KL warm-up 2400
+    steps, centre smooth-L1 linear above 1 cm (`centre_l1_beta=0.01`). Flow: 18000 steps of 512
+    samples in 64 scenes of 8 queries (`queries_per_scene`), lr 5e-4, 200 warm-up steps.
 
-    The flow's batch is 512 samples in 64 scenes of 8 queries (`queries_per_scene`): each scene at
-    tau is encoded once and its 8 samples draw their own query object and tau_f, so every sample has
-    the data set's distribution, but the map encoder runs 8x less often. Measured (batch, queries
-    per scene -> samples/s, keys/values projected per row): (256, 1) 414-521, (256, 4) 1048,
-    (512, 8) 1494-1574, (512, 16) 1876. Training now attends without projecting the context
-    (`CrossAttention.attend_modulated`): (512, 8) runs at about 2550 samples/s, 0.2 s a step.
-
-    Run length (habit 1 of session 3's habits, validation loss / minFDE@50): 3000 steps of 256 at
-    lr 3e-4 (0.77 M samples) 0.598 / 0.227 m; 4500 of 512 at lr 5e-4 (2.3 M) 0.582 / 0.159 m; 9000 of
-    512 (4.6 M, the cosine schedule stretched) 0.577 / 0.122 m. Until session 8 the 9000-step run
-    was a separate `cpu_long` configuration and `cpu` had 4500 steps. On the final recipe (the three
-    departures below) 9000 steps still left habit 1 at 0.123 m against FreqPrior's 0.118 (about 50
-    min a habit); 18000 steps (9.2 M samples; session 11's trial `cpu_long`) reach 0.106 m against
-    0.118 (another sampling seed: 0.102 against 0.120), so `cpu` has 18000 steps since session 12
-    (benchmarks/README.md).
-
-    Every FFN (map encoder and CDiT) is 2d wide, not 4d (`mlp_ratio=2`; 2.10 M flow parameters
-    against 2.62 M; session 13's trial `cpu_mlp2`, the `cpu` of sessions 12-13 had mlp_ratio 4):
-    76 % of a sampling step's multiply-adds were the CDiT's FFN. One query x 25 samples took
-    16.9-20.4 ms against 21.4-25.7 ms (trained models, alternating rounds, an idle Xeon), a
-    training step runs at 2407-2526 samples/s against 1962-2140. Quality, 25 minival homes per habit
-    (benchmarks/README.md, session 14): minFDE@50 0.106 / 0.150 / 0.153 against 0.106 / 0.146 /
-    0.159 with mlp_ratio 4 (FreqPrior 0.118 / 0.149 / 0.149), ObjNav SR@1 76.3 / 50.7 / 57.9 against
-    76.6 / 50.9 / 57.6, mSR about one point lower on every habit (88.8 / 78.1 / 79.2 against 89.8 /
-    79.2 / 80.1).
-
-    The VAE (width 128) trains at about 9000 samples/s alone (~4500 with the validation passes), so
-    8000 steps of 256 take ~7 minutes. Warm-up and KL annealing are scaled to the shorter runs. The
-    centre smooth-L1 switches from quadratic to linear at 1 cm (`centre_l1_beta`), not at torch's
-    default 1 m: a quadratic term has almost no gradient at decimetre errors, and the VAE stalled at
-    0.10 m mean centre error (5000 steps); with beta = 0.01 m and 8000 steps it reaches 0.032 m.
-
-    The flow's noise is not OT-paired (`coupling="independent"`; `paper` keeps the appendix's
-    mini-batch OT). OT over a batch of 512 different conditions (scene, object class, tau_f) skews
-    the noise each condition trains on towards its own data (paired z0 and z1 have cosine 0.47 on a
-    real batch, 0 unpaired), while sampling draws z0 ~ N(0, I) for every condition: the train/test
-    gap of Cheng & Schwing 2025 ("The Curse of Conditions", arXiv 2503.10636). Habit 1, same recipe
-    otherwise: minFDE@50 0.159 against 0.157 m, TV 0.629 against 0.748, JS 0.312 against 0.406,
-    samples on the true receptacle 37 % against 25 %, ObjNav SR@1 74.2 against 65.0 %.
-
-    The clock time encoding (`NetworkConfig.time_encoding = "clock"`; `paper` keeps the two hour
-    tables). With the tables the flow barely read the horizon tau_f - tau: on six habit-1 minival
-    homes the share of its samples on the receptacle the object lay on at tau was 44.5 % one hour
-    later and 44.4 % after 300+ hours, while the truth is 100 % and 48 %
-    (`benchmarks/flowmaps_diagnosis.py`); its hour tables hardly moved from their N(0, 0.02^2) init.
-    With clock features and a horizon embedding (habit 1, the same VAE, 9000 steps; session 10):
-    that share 57 % and 40 %, validation loss 0.9319 against 0.9334, minFDE@50 0.154 against
-    0.159 m, ObjNav SR@1 76.5 / 48.3 / 57.8 against 74.2 / 47.2 / 55.0 on habits 1-3, mSR and TV
-    level (benchmarks/results/flowmaps_clock_trial.json).
-
-    Samples rest on receptacle tops (`rest_on_surfaces`; `paper` keeps the decoded boxes): each
-    decoded centre goes to the nearest place where the object's footprint fits on a top, standing on
-    it. The decoded centres sit a median 5 cm off any top (4 cm of height on the true receptacle).
-    Habit 1, the clock model, 25 minival homes: minFDE@50 0.123 against 0.154 m, TV 0.578 against
-    0.627, JS 0.276 against 0.312, ObjNav SR@1 / mSR 75.8 / 88.1 against 76.5 / 88.5 (level).
+    It departs from the paper's appendix in three places, each a switch that `paper` leaves off:
+    unpaired noise (`coupling="independent"` instead of mini-batch OT), Fourier clock features plus
+    a horizon embedding (`time_encoding="clock"` instead of the two learned hour tables), and
+    samples that rest on receptacle tops (`rest_on_surfaces`). The measured reasons for each, for
+    the run length and for the FFN width: docs/cpu_recipe.md.
     """
     return FlowMapsConfig(
         name="cpu",
@@ -236,15 +178,4 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-def cpu_short() -> FlowMapsConfig:
-    """Trial (session 14): `cpu` with half the flow steps (9000, the cosine schedule shortened with it):
-    33 min of flow on two threads (~41 min a habit with the VAE), near the issue's "about 30
-    minutes". Habit 1 (benchmarks/results/flowmaps_short_trial_habit1.json): minFDE@50 0.120 against
-    FreqPrior's 0.118 (the 4d network of sessions 8-12 had 0.123 after 9000 steps), TV 0.583 against
-    0.522 for `cpu`, ObjNav SR@1 75.2 against 76.3; so `cpu` keeps 18000 steps."""
-    base = cpu()
-    return dataclasses.replace(base, name="cpu_short",
-                               flow_training=dataclasses.replace(base.flow_training, iterations=9000))
-
-
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "cpu_short": cpu_short}
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}

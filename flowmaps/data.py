@@ -5,18 +5,65 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from dataclasses import dataclass, fields
 from typing import Iterator
 
 import numpy as np
 import torch
 
 from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
-from flowmaps.tokens import SceneTokens, normalise_boxes, scene_from_arrays, scenes_from_arrays
-from flowmaps.train import TrainingBatch
+from torch import Tensor
+
+from flowmaps.tokens import NUM_OBJECT_CLASSES, T_MAX, SceneTokens, normalise_boxes, scene_from_arrays, scenes_from_arrays
 from sim.dataset import HABIT_IDS, Sample, stream_samples
 
 VALIDATION_BATCHES = 8
 VALIDATION_BATCH_SIZE = 256
+
+
+@dataclass
+class TrainingBatch:
+    """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f.
+
+    `scene` holds one scene per sample, or, with `scene_index` [B] (long), fewer scenes that the
+    samples share: sample k's scene is row scene_index[k] (the map encoder then runs once per scene).
+    """
+
+    scene: SceneTokens
+    query_class: Tensor
+    tau_f: Tensor
+    target_boxes: Tensor
+    scene_index: Tensor | None = None
+
+    def __post_init__(self) -> None:
+        batch = self.size
+        for name in ("query_class", "tau_f") + (("scene_index",) if self.scene_index is not None else ()):
+            value = getattr(self, name)
+            if tuple(value.shape) != (batch,) or value.dtype != torch.long:
+                raise ValueError(f"TrainingBatch.{name} must be a torch.long tensor of shape [B] = [{batch}]; "
+                                 f"got {value.dtype} {tuple(value.shape)}")
+        if self.scene_index is None and self.scene.batch_size != batch:
+            raise ValueError(f"TrainingBatch has {self.scene.batch_size} scenes for {batch} samples; "
+                             f"give scene_index to share scenes")
+        if self.scene_index is not None and batch and (int(self.scene_index.min()) < 0
+                                                       or int(self.scene_index.max()) >= self.scene.batch_size):
+            raise ValueError(f"TrainingBatch.scene_index must index the {self.scene.batch_size} scenes")
+        if tuple(self.target_boxes.shape) != (batch, 6):
+            raise ValueError(f"TrainingBatch.target_boxes must have shape [B, 6] = [{batch}, 6] (normalised, "
+                             f"see flowmaps.tokens.normalise_boxes); got {tuple(self.target_boxes.shape)}")
+        if batch and (int(self.query_class.min()) < 0 or int(self.query_class.max()) >= NUM_OBJECT_CLASSES):
+            raise ValueError(f"TrainingBatch.query_class must be object class ids in [0, {NUM_OBJECT_CLASSES})")
+        if batch and (int(self.tau_f.min()) < 0 or int(self.tau_f.max()) >= T_MAX):
+            raise ValueError(f"TrainingBatch.tau_f must be hours in [0, {T_MAX})")
+
+    @property
+    def size(self) -> int:
+        """B, the number of samples (not of scenes)."""
+        return int(self.query_class.shape[0])
+
+    def to(self, device: torch.device | str) -> TrainingBatch:
+        return TrainingBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
+                                for f in fields(self)})
 
 
 def scene_of(sample: Sample) -> SceneTokens:

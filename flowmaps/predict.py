@@ -1,13 +1,11 @@
-"""Sampling from a trained FlowMaps model, and ranked navigation goals from the samples."""
+"""Sampling from a trained FlowMaps model: metric boxes of the queried objects at tau_f."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
-from sklearn.cluster import DBSCAN
 from torch import Tensor
 
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
@@ -15,18 +13,6 @@ from flowmaps.flow import euler_solve, euler_times
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import SceneTokens, denormalise_boxes
 from flowmaps.vae import VAE, LatentStatistics
-
-NUM_GOAL_SAMPLES = 25  # N_preds in the paper's ObjNav protocol
-
-
-@dataclass
-class Goal:
-    """A navigation goal: a 3-D point (metres) and the share of samples behind it."""
-
-    point: np.ndarray
-    mass: float
-    receptacle: int | None = None  # set by receptacle-level methods
-
 
 @dataclass
 class FlowMapsPredictor:
@@ -80,26 +66,3 @@ class FlowMapsPredictor:
         z1 = euler_solve(plan, z0, self.step_size)
         boxes, _ = self.vae.decode(self.statistics.destandardise(z1))
         return denormalise_boxes(boxes)
-
-    def goals(self, scene: SceneTokens, query_class: int, tau_f: int, agent_xy: np.ndarray,
-              generator: torch.Generator, num_samples: int = NUM_GOAL_SAMPLES) -> list[Goal]:
-        """Ranked goals for one queried object: N_preds samples clustered by `rank_goals`."""
-        boxes = self.sample_boxes(scene, torch.tensor([query_class]), torch.tensor([tau_f]), num_samples, generator)
-        return rank_goals(boxes[0].cpu().numpy(), agent_xy)
-
-
-def rank_goals(boxes: np.ndarray, agent_xy: np.ndarray, eps: float = 1.0, min_samples: int = 2) -> list[Goal]:
-    """Cluster sampled boxes [N, 6] with DBSCAN on floor (x, y); goals by mass, ties by distance to the agent.
-
-    A goal's point is its cluster's mean centre (x, y, z) and its mass the share of the N samples.
-    DBSCAN's noise samples become single-sample goals, so they rank after every real cluster.
-    """
-    boxes = np.asarray(boxes, dtype=np.float64)
-    if boxes.ndim != 2 or boxes.shape[1] != 6 or len(boxes) == 0:
-        raise ValueError(f"boxes must be a non-empty [N, 6] array; got shape {boxes.shape}")
-    labels = DBSCAN(eps=eps, min_samples=min_samples).fit(boxes[:, :2]).labels_
-    groups = [np.flatnonzero(labels == label) for label in np.unique(labels[labels >= 0])]
-    groups += [np.array([index]) for index in np.flatnonzero(labels < 0)]
-    goals = [Goal(point=boxes[group, :3].mean(axis=0), mass=len(group) / len(boxes)) for group in groups]
-    agent_xy = np.asarray(agent_xy, dtype=np.float64)[:2]
-    return sorted(goals, key=lambda goal: (-goal.mass, float(np.linalg.norm(goal.point[:2] - agent_xy))))

@@ -18,7 +18,6 @@ import json
 import math
 import shutil
 import time
-from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -28,59 +27,14 @@ from tqdm import tqdm
 
 from flowmaps.checkpoints import METADATA_FILE, Checkpoint, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
 from flowmaps.configs import COUPLINGS, FlowMapsConfig, OptimiserConfig
+from flowmaps.data import TrainingBatch
 from flowmaps.ema import ema_decay, update_ema
 from flowmaps.flow import condot_path, ot_coupling, sample_logit_normal
 from flowmaps.network import FlowMapsNetwork
-from flowmaps.tokens import NUM_OBJECT_CLASSES, T_MAX, SceneTokens
 from flowmaps.vae import VAE, LatentStatistics, compute_latent_statistics, vae_loss
 
 CHECKPOINT_DIR = "last"
 METRICS_FILE = "metrics.jsonl"
-
-
-@dataclass
-class TrainingBatch:
-    """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f.
-
-    `scene` holds one scene per sample, or, with `scene_index` [B] (long), fewer scenes that the
-    samples share: sample k's scene is row scene_index[k] (the map encoder then runs once per scene).
-    """
-
-    scene: SceneTokens
-    query_class: Tensor
-    tau_f: Tensor
-    target_boxes: Tensor
-    scene_index: Tensor | None = None
-
-    def __post_init__(self) -> None:
-        batch = self.size
-        for name in ("query_class", "tau_f") + (("scene_index",) if self.scene_index is not None else ()):
-            value = getattr(self, name)
-            if tuple(value.shape) != (batch,) or value.dtype != torch.long:
-                raise ValueError(f"TrainingBatch.{name} must be a torch.long tensor of shape [B] = [{batch}]; "
-                                 f"got {value.dtype} {tuple(value.shape)}")
-        if self.scene_index is None and self.scene.batch_size != batch:
-            raise ValueError(f"TrainingBatch has {self.scene.batch_size} scenes for {batch} samples; "
-                             f"give scene_index to share scenes")
-        if self.scene_index is not None and batch and (int(self.scene_index.min()) < 0
-                                                       or int(self.scene_index.max()) >= self.scene.batch_size):
-            raise ValueError(f"TrainingBatch.scene_index must index the {self.scene.batch_size} scenes")
-        if tuple(self.target_boxes.shape) != (batch, 6):
-            raise ValueError(f"TrainingBatch.target_boxes must have shape [B, 6] = [{batch}, 6] (normalised, "
-                             f"see flowmaps.tokens.normalise_boxes); got {tuple(self.target_boxes.shape)}")
-        if batch and (int(self.query_class.min()) < 0 or int(self.query_class.max()) >= NUM_OBJECT_CLASSES):
-            raise ValueError(f"TrainingBatch.query_class must be object class ids in [0, {NUM_OBJECT_CLASSES})")
-        if batch and (int(self.tau_f.min()) < 0 or int(self.tau_f.max()) >= T_MAX):
-            raise ValueError(f"TrainingBatch.tau_f must be hours in [0, {T_MAX})")
-
-    @property
-    def size(self) -> int:
-        """B, the number of samples (not of scenes)."""
-        return int(self.query_class.shape[0])
-
-    def to(self, device: torch.device | str) -> TrainingBatch:
-        return TrainingBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
-                                for f in fields(self)})
 
 
 def learning_rate(step: int, config: OptimiserConfig) -> float:

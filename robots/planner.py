@@ -1,7 +1,6 @@
-"""Navigation on an occupancy grid: inflation by the robot radius, reachability, geodesic
-distances and shortest paths (scikit-image's minimum-cost-path routines on an 8-connected grid),
-paths shortened by line-of-sight string pulling, the nearest free cell (a k-d tree over free cell
-centres) and the pose from which a goal point can be viewed.
+"""Navigation on the robot's free space (`sim.freespace.FreeSpace`): geodesic distances and shortest
+paths (scikit-image's minimum-cost-path routines on an 8-connected grid), paths shortened by
+line-of-sight string pulling and the pose from which a goal point can be viewed.
 
 Paths for driving (`plan`) come from a cost map: a free cell within COMFORT of the inflated boundary
 costs up to 1 + COMFORT_WEIGHT times a cell in the open, so where there is room the path keeps off
@@ -15,68 +14,19 @@ longer).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
-from scipy import ndimage
-from scipy.spatial import cKDTree
 from skimage.graph import MCP_Geometric
 
-from sim.raster import Raster, obstacle_mask, room_index_raster, wall_rect
+from sim.freespace import FreeSpace
 
-ROBOT_RADIUS = 0.275  # PMB2 navigation radius (m)
-SAFETY_MARGIN = 0.05
 COMFORT = 0.15  # m of clearance beyond the inflation that driving paths keep where there is room
 COMFORT_WEIGHT = 2.0
 VIEWING_DISTANCE = 1.0  # m, robot axis to goal: a margin under the 1.25 m visibility distance
 
 
-@dataclass
-class OccupancyGrid:
-    """Free space for the robot centre: cells farther than radius + margin from any obstacle.
-
-    `view_blockers` are the cells that hide a goal from the robot (walls, outside the house); None:
-    nothing hides. `interior` are the cells inside the house; None: the whole raster. The main
-    component is the largest free component: where the robot lives.
-    """
-
-    raster: Raster
-    obstacles: np.ndarray  # bool [nx, ny]
-    inflation: float = ROBOT_RADIUS + SAFETY_MARGIN
-    view_blockers: np.ndarray | None = None
-    interior: np.ndarray | None = None
-    free: np.ndarray = field(init=False)
-    clearance: np.ndarray = field(init=False)  # distance (m) from each cell centre to the nearest obstacle
-    components: np.ndarray = field(init=False)  # label per free cell, 0 = not free
-    main_component: int = field(init=False)  # label of the largest free component, 0 if none
-
-    def __post_init__(self):
-        self.clearance = ndimage.distance_transform_edt(~self.obstacles) * self.raster.resolution
-        self.free = self.clearance > self.inflation
-        self.components, count = ndimage.label(self.free, structure=np.ones((3, 3), dtype=bool))
-        sizes = np.bincount(self.components.ravel(), minlength=count + 1)[1:]
-        self.main_component = int(np.argmax(sizes)) + 1 if count else 0
-        self._main_cells = np.argwhere(self.components == self.main_component) if count else np.zeros((0, 2), int)
-        self._main_tree = cKDTree(self.raster.centres(self._main_cells)) if count else None
-
-    @staticmethod
-    def from_home(home, resolution: float = 0.05, inflation: float = ROBOT_RADIUS + SAFETY_MARGIN) -> "OccupancyGrid":
-        raster, obstacles = obstacle_mask(home, resolution)
-        interior = room_index_raster(home, raster) >= 0
-        blockers = ~interior
-        for wall in home.walls:
-            if wall.bottom == 0:
-                blockers[raster.slices(wall_rect(wall))] = True
-        return OccupancyGrid(raster, obstacles, inflation, blockers, interior)
-
-    def is_free(self, xy) -> bool:
-        cell = self.raster.cell_of(xy)
-        return self.raster.contains(cell) and bool(self.free[cell])
-
-    def component_of(self, xy) -> int:
-        """Free-space component label of a point, 0 when the point is not free."""
-        cell = self.raster.cell_of(xy)
-        return int(self.components[cell]) if self.raster.contains(cell) else 0
+class OccupancyGrid(FreeSpace):
+    """The robot's free space with what driving needs: geodesic distance fields, shortest and
+    simplified paths, line-of-sight tests and viewing poses."""
 
     def distance_field(self, start_xy) -> np.ndarray:
         """Geodesic distance (m) from `start_xy` to every cell; inf where unreachable."""
@@ -157,16 +107,6 @@ class OccupancyGrid:
             path[-1] = goal
         return path if start_ok else np.vstack([start, path])
 
-    def nearest_free(self, xy) -> np.ndarray:
-        """Centre of the free cell of the main component nearest to `xy` (anywhere, even off the raster)."""
-        xy = np.asarray(xy, dtype=float)[:2]
-        if not np.isfinite(xy).all():
-            raise ValueError(f"point {xy} is not finite; pass world coordinates in metres")
-        if self._main_tree is None:
-            raise ValueError("the occupancy grid has no free cell; check the home and the inflation radius")
-        _, index = self._main_tree.query(xy)
-        return self.raster.centres(self._main_cells[index])
-
     def viewing_pose(self, goal_xyz, from_xy=None, distance: float = VIEWING_DISTANCE) -> np.ndarray:
         """A free pose [x, y, yaw] in the main component, facing the goal point, from which it can be viewed.
 
@@ -205,51 +145,3 @@ class OccupancyGrid:
             stand = candidates[np.argmin(field_[cells[:, 0], cells[:, 1]])]
         yaw = float(np.arctan2(goal_xy[1] - stand[1], goal_xy[0] - stand[0]))
         return np.array([stand[0], stand[1], yaw])
-
-
-APPROACH_DISTANCE = ROBOT_RADIUS + SAFETY_MARGIN + 0.1  # robot centre to the receptacle's front face
-
-_DIRECTIONS = {0: (1.0, 0.0), 90: (0.0, 1.0), 180: (-1.0, 0.0), 270: (0.0, -1.0)}
-
-
-def approach_points(rec, distance: float = APPROACH_DISTANCE) -> np.ndarray:
-    """Where the robot can stand to face a receptacle: points in front of its front face.
-
-    A chair's front is often under a table, so a chair may be approached from any side.
-    """
-    cx, cy, _, sx, sy, _ = rec.box
-    sides = (0, 90, 180, 270) if rec.cls == "Chair" else (rec.facing,)
-    points = []
-    for yaw in sides:
-        dx, dy = _DIRECTIONS[yaw]
-        depth, half = (sx / 2, sy / 2) if dx else (sy / 2, sx / 2)
-        base = np.array([cx + dx * (depth + distance), cy + dy * (depth + distance)])
-        lateral = np.array([-dy, dx])
-        offsets = (0.0, half - 0.15, -(half - 0.15)) if half > 0.3 else (0.0,)
-        points += [base + o * lateral for o in offsets]
-    return np.array(points)
-
-
-def reachable_receptacles(home, grid: OccupancyGrid | None = None) -> np.ndarray:
-    """For each receptacle, whether its front is reachable within the main free-space component.
-
-    The main component is the one that reaches the most floor furniture; small receptacles
-    (plates, pots, boxes) share their parent's answer.
-    """
-    grid = grid or OccupancyGrid.from_home(home)
-    labels = []
-    for rec in home.receptacles:
-        found = {grid.component_of(p) for p in approach_points(rec)} - {0} if rec.parent == -1 else set()
-        labels.append(found)
-    counts: dict[int, int] = {}
-    for found in labels:
-        for label in found:
-            counts[label] = counts.get(label, 0) + 1
-    if not counts:
-        return np.zeros(len(home.receptacles), dtype=bool)
-    main = max(sorted(counts), key=lambda k: counts[k])
-    ok = np.array([main in found for found in labels], dtype=bool)
-    for rec in home.receptacles:
-        if rec.parent != -1:
-            ok[rec.index] = ok[rec.parent]
-    return ok

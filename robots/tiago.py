@@ -2,7 +2,7 @@
 
 `robot_spec()` builds the robot alone as an `MjSpec`; `attach_robot(home_spec, x, y, yaw)` attaches a
 copy into a world through a frame and a name prefix, and `RobotNames.bind(model)` gives a `Robot`,
-the indices that read and write the robot's state in `MjData`. Facts: `shared/reference/tiago.md`.
+the indices that read and write the robot's state in `MjData`. Facts: `docs/reference/tiago.md`.
 
 Drive design. The base moves on three planar joints (world x, world y, yaw) rather than on wheels
 with friction: wheel-floor contact in MuJoCo needs caster wheels, fine contact tuning and small time

@@ -1,6 +1,6 @@
 """Closed vocabularies and household facts (ProcTHOR databases, FlowMaps paper ids).
 
-Everything here is data transcribed from `shared/reference/procthor.md`; sizes are metres,
+Everything here is data transcribed from `docs/reference/procthor.md`; sizes are metres,
 width (x) x depth (y) x height (z) in the piece's own frame (depth is front-to-back).
 """
 

@@ -1,6 +1,6 @@
 """Floorplans: room specs, grid outline with corner chops, room growth, walls and doors.
 
-Follows ProcTHOR's generator in spirit (see shared/reference/procthor.md): a grid outline whose sides
+Follows ProcTHOR's generator in spirit (see docs/reference/procthor.md): a grid outline whose sides
 are randint(max(2, 3 sqrt(n) - 1), 3 sqrt(n) + 2) cells, round(Beta(0.5 n, 6) * 10) corner chops,
 rooms grown from seed cells as rectangles and then L-shapes, doors between rooms along a spanning
 tree of their adjacency (preferring the pairs homes usually connect), exactly one exterior door.

@@ -1,6 +1,5 @@
 """Statistics of the habits over procedural homes: how long objects stay, how often they move.
 
-    python -m sim.habits --stats                      # the same as python -m sim.habit_stats
     python -m sim.habit_stats --habit 1 --homes 20
     python -m sim.habit_stats --homes 50 --json outputs/habit_stats.json --plot outputs/habits.png
 

@@ -596,22 +596,3 @@ def _scene_locals(model: HabitModel, scene_at_tau) -> list[int]:
 def _check_time(tau: int, tau_f: int) -> None:
     if not 0 <= tau <= tau_f < T:
         raise ValueError(f"need 0 <= tau <= tau_f < {T}, got tau={tau}, tau_f={tau_f}")
-
-
-def main(argv=None) -> int:
-    """`python -m sim.habits --stats [options of python -m sim.habit_stats]`."""
-    import sys
-
-    from sim import habit_stats
-
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if "--stats" not in argv:
-        print("usage: python -m sim.habits --stats [--habit H] [--homes N] [--json F] [--plot PNG]\n"
-              "(the habit statistics; see python -m sim.habit_stats --help)", file=sys.stderr)
-        return 2
-    argv.remove("--stats")
-    return habit_stats.main(argv)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

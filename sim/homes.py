@@ -18,6 +18,7 @@ import numpy as np
 
 from sim import catalog
 from sim.floorplan import make_floorplan
+from sim.freespace import reachable_receptacles
 from sim.furniture import FloorState, door_zones, furnish_rooms, place_small_receptacles, to_receptacle
 from sim.homespec import MAX_OBJECTS, MAX_TOKENS, DynamicObject, HomeSpec, HomeSpecError, is_compatible
 from sim.raster import Raster, room_index_raster, wall_rect
@@ -60,8 +61,6 @@ def _floor_state(home: HomeSpec) -> FloorState:
 
 def _with_furniture(rng: np.random.Generator, home: HomeSpec) -> HomeSpec:
     """Furnish every room, drop pieces the robot cannot reach, then put plates/pots/boxes on top."""
-    from robots.planner import reachable_receptacles
-
     state = _floor_state(home)
     receptacles = []
     for room, pieces in zip(home.rooms, furnish_rooms(rng, state, home.rooms, home.walls, FLOOR_FURNITURE_BUDGET)):

@@ -1,30 +1,105 @@
-"""Methods behind one interface (`eval.methods.base.Method`), built by name."""
+"""Every method by name: one registry, and the subsets that each protocol runs.
+
+Methods answer a `eval.protocol.Query`; `build_method` makes one for a habit from the data set root
+(FreqPrior's table) and the checkpoint roots (the trained models: FlowMaps, HOMER, SGM).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from eval.methods.base import Method, Query, query_at
+from eval.methods.base import Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
+OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
 
 
-def build_method(name: str, habit: int, data: Path, checkpoints: Path, flowmaps_config: str = "cpu") -> Method:
-    """A method by name; FlowMaps-based ones need a trained checkpoint of the habit (`flowmaps_config`)."""
-    from eval.methods.flowmaps_method import FlowMaps, MeanFlowMaps, find_checkpoint
-    from eval.methods.priors import EmpiricalMean, FreqPrior, OraclePosterior
+def _flowmaps(habit, data, checkpoints, config):
+    from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
 
-    if name == "flowmaps":
-        return FlowMaps(find_checkpoint(checkpoints, habit, flowmaps_config))
-    if name == "mean_flowmaps":
-        return MeanFlowMaps(FlowMaps(find_checkpoint(checkpoints, habit, flowmaps_config)))
-    if name == "freqprior":
-        return FreqPrior(data, habit, checkpoints)
-    if name == "oracle_posterior":
-        return OraclePosterior()
-    if name == "empirical_mean":
-        return EmpiricalMean()
-    raise ValueError(f"unknown method {name!r}; choose from {', '.join(DISTRIBUTIONAL_METHODS)}")
+    return FlowMaps(find_checkpoint(checkpoints, habit, config))
 
 
-__all__ = ["DISTRIBUTIONAL_METHODS", "Method", "Query", "build_method", "query_at"]
+def _mean_flowmaps(habit, data, checkpoints, config):
+    from eval.methods.flowmaps_method import MeanFlowMaps
+
+    return MeanFlowMaps(_flowmaps(habit, data, checkpoints, config))
+
+
+def _freqprior(habit, data, checkpoints, config):
+    from eval.methods.priors import FreqPrior
+
+    return FreqPrior(data, habit, checkpoints)
+
+
+def _homer(habit, data, checkpoints, config):
+    from eval.methods.homer import Homer
+
+    return Homer.for_habit(checkpoints, habit)
+
+
+def _sgm(habit, data, checkpoints, config):
+    from eval.methods.sgm import SGM, find_checkpoint
+
+    return SGM.from_checkpoint(find_checkpoint(checkpoints, habit))
+
+
+def _scored_search(kind: str):
+    def build(habit, data, checkpoints, config):
+        from eval.methods.baselines import ScoredSearch
+
+        return ScoredSearch(_freqprior(habit, data, checkpoints, config), kind)
+    return build
+
+
+def _last_seen(habit, data, checkpoints, config):
+    from eval.methods.baselines import LastSeen
+
+    return LastSeen(_freqprior(habit, data, checkpoints, config))
+
+
+def _oracle_posterior(habit, data, checkpoints, config):
+    from eval.methods.priors import OraclePosterior
+
+    return OraclePosterior()
+
+
+def _empirical_mean(habit, data, checkpoints, config):
+    from eval.methods.priors import EmpiricalMean
+
+    return EmpiricalMean()
+
+
+def _random(habit, data, checkpoints, config):
+    from eval.methods.baselines import RandomOrder
+
+    return RandomOrder()
+
+
+BUILDERS: dict[str, Callable] = {
+    "flowmaps": _flowmaps,
+    "mean_flowmaps": _mean_flowmaps,
+    "freqprior": _freqprior,
+    "homer": _homer,
+    "sgm": _sgm,
+    "osg_sp": _scored_search("osg"),
+    "ceg_sp": _scored_search("ceg"),
+    "last_seen": _last_seen,
+    "oracle_posterior": _oracle_posterior,
+    "empirical_mean": _empirical_mean,
+    "random": _random,
+}
+
+
+def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] | Path, flowmaps_config: str = "cpu",
+                 choices: Sequence[str] = tuple(BUILDERS)) -> Method | OnlineMethod:
+    """A method by name (one of `choices`); trained ones load their checkpoint of the habit from the
+    first root in `checkpoints` that holds one (FlowMaps: the `flowmaps_config` configuration)."""
+    if name not in choices:
+        raise ValueError(f"unknown method {name!r}; choose from {', '.join(choices)}")
+    return BUILDERS[name](habit, data, [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints),
+                          flowmaps_config)
+
+
+__all__ = ["BUILDERS", "DISTRIBUTIONAL_METHODS", "OBJNAV_METHODS", "Method", "OnlineMethod", "build_method"]

@@ -1,9 +1,6 @@
-"""What every method sees and answers: a `Query` in, samples (distributional) or ranked goals (ObjNav).
-
-A method sees the scene at tau (every receptacle, every object's box and receptacle) and the hours
-tau and tau_f; `history_*` (hours 0..tau) is there for the methods whose definition allows it
-(last_seen, HOMER, SGM). The world at tau_f is never shown.
-"""
+"""What every method is: a `Method` answers a `Query` (eval.protocol) with samples (distributional) or
+ranked goals (ObjNav); an `OnlineMethod` is asked for one goal at a time; a `ReceptacleMethod` scores
+receptacles."""
 
 from __future__ import annotations
 
@@ -13,37 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flowmaps.predict import Goal, rank_goals
+from eval.protocol import NUM_GOAL_SAMPLES, Goal, Query, rank_goals
 from sim.homespec import HomeSpec
-
-
-@dataclass(frozen=True)
-class Query:
-    home: HomeSpec
-    habit: int
-    target: int  # index into home.objects
-    tau: int
-    tau_f: int
-    object_boxes: np.ndarray  # [N_obj, 6] at tau
-    assignment: np.ndarray  # [N_obj] receptacle index per object at tau
-    history_assignment: np.ndarray  # [tau + 1, N_obj]
-
-    @property
-    def target_class(self) -> str:
-        return self.home.objects[self.target].cls
-
-    @property
-    def target_size(self):
-        return self.home.objects[self.target].size
-
-
-def query_at(home: HomeSpec, habit: int, assignment: np.ndarray, boxes: np.ndarray, target: int, tau: int,
-             tau_f: int) -> Query:
-    """The query for object `target` from a trajectory's assignment [T, N_obj] and boxes [T, N_obj, 6]."""
-    if not 0 <= tau < tau_f < len(assignment):
-        raise ValueError(f"need 0 <= tau < tau_f < {len(assignment)}; got tau={tau}, tau_f={tau_f}")
-    return Query(home, habit, target, tau, tau_f, np.asarray(boxes[tau], dtype=np.float64),
-                 np.asarray(assignment[tau]), np.asarray(assignment[: tau + 1]))
 
 
 class Method(ABC):
@@ -63,7 +31,7 @@ class Method(ABC):
         """K samples for each of several queries (FlowMaps batches those that share a scene)."""
         return [self.sample(query, k, rng) for query in queries]
 
-    def goals(self, query: Query, agent_xy: np.ndarray, rng: np.random.Generator, n: int = 25) -> Prediction:
+    def goals(self, query: Query, agent_xy: np.ndarray, rng: np.random.Generator, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         """Ranked goals from DBSCAN clusters of n samples (the paper's ObjNav protocol)."""
         centres = self.sample(query, n, rng)
         boxes = np.concatenate([centres, np.tile(np.asarray(query.target_size), (len(centres), 1))], axis=1)
@@ -104,7 +72,7 @@ class ReceptacleMethod(Method):
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         return self.draw(query, *self.receptacle_probabilities(query), k, rng)
 
-    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+    def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         receptacles, p = self.receptacle_probabilities(query)
         return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
 

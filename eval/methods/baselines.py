@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from eval.methods.base import Method, OnlineMethod, Prediction, Query, receptacle_goals, receptacle_point
+from eval.methods.base import Method, OnlineMethod, Prediction, receptacle_goals, receptacle_point
 from eval.methods.priors import FreqPrior
-from flowmaps.predict import Goal
+from eval.protocol import NUM_GOAL_SAMPLES, Goal, Query
 from sim.homespec import fits_on_surface
 
 MAX_RECEPTACLES = 10
@@ -29,7 +29,7 @@ class RandomOrder(Method):
         picks = rng.choice(_candidates(query), size=k)
         return np.array([receptacle_point(query.home, int(r), query.target_size) for r in picks])
 
-    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+    def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         order = rng.permutation(_candidates(query))
         weights = np.linspace(1.0, 0.5, len(order))  # rank only; the values carry no probability
         return Prediction(None, receptacle_goals(query.home, order, weights, query.target_size))
@@ -46,7 +46,7 @@ class LastSeen(Method):
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         return np.tile(query.object_boxes[query.target, :3], (k, 1))
 
-    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+    def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         history = query.history_assignment[:, query.target]
         order: list[int] = []
         for receptacle in history[::-1]:

@@ -65,7 +65,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from eval.methods.base import Query, ReceptacleMethod, find_method_checkpoint
+from eval.methods.base import ReceptacleMethod, find_method_checkpoint
+from eval.protocol import Query
 from sim import catalog
 from sim.homespec import MAX_OBJECTS, MAX_TOKENS, HomeSpec, is_compatible
 
@@ -520,8 +521,8 @@ def accuracy(data: Path, habit: int, checkpoints, homes: int | None = None, max_
     minival queries of eval/distributional.py (every object x `query_pairs(T)`)."""
     from tqdm import tqdm
 
-    from eval.distributional import query_pairs
-    from eval.methods.base import query_at
+    from eval.protocol import query_pairs
+    from eval.protocol import query_at
     from eval.methods.baselines import LastSeen
     from eval.methods.priors import FreqPrior
     from sim.dataset import ensure_minival, home_path, load_home

@@ -8,7 +8,8 @@ from typing import Sequence
 
 import numpy as np
 
-from eval.methods.base import Method, Prediction, Query, ReceptacleMethod, receptacle_goals
+from eval.methods.base import Method, Prediction, ReceptacleMethod, receptacle_goals
+from eval.protocol import NUM_GOAL_SAMPLES, Query
 from sim import catalog
 from sim.dataset import load_freq_prior
 from sim.habits import posterior
@@ -55,7 +56,7 @@ class OraclePosterior(Method):
         picks = rng.choice(receptacles, size=k, p=p)
         return np.array([sample_on_receptacle(query.home, int(r), query.target_size, rng)[:3] for r in picks])
 
-    def goals(self, query, agent_xy, rng, n: int = 25) -> Prediction:
+    def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
         return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
 

@@ -3,16 +3,16 @@ import json
 import pytest
 
 from eval import distributional
-from eval_fixtures import tiny_data
+from eval.protocol import query_pairs
 
 
 @pytest.fixture(scope="module")
-def data_root(tmp_path_factory):
+def data_root(tmp_path_factory, tiny_data):
     return tiny_data(tmp_path_factory.mktemp("data"))
 
 
 def test_protocol_pairs():
-    pairs = distributional.query_pairs(672)
+    pairs = query_pairs(672)
     assert len(pairs) == 30 and len(set(pairs)) == 30
     assert all(0 <= tau < tau_f <= 671 for tau, tau_f in pairs)
     assert pairs[0][0] == 0

@@ -10,7 +10,6 @@ from test_mcap_log import camera_pose, object_boxes
 from eval import objnav
 from eval.episode_video import EpisodeTrack, MapCanvas, episode_video
 from eval.mcap_log import EpisodeLogger, LogReadError, read_summary
-from eval_fixtures import tiny_data
 from sim.homes import generate_home
 
 TICK = 0.2
@@ -108,7 +107,7 @@ def test_a_log_without_camera_images_names_the_cause(tmp_path, home):
     assert not (tmp_path / "blind.mp4").exists()
 
 
-def test_objnav_video_of_a_real_episode(tmp_path):
+def test_objnav_video_of_a_real_episode(tmp_path, tiny_data):
     data = tiny_data(tmp_path / "data")
     out = tmp_path / "run"
     assert objnav.main(["--habit", "1", "--method", "random", "--episodes", "1", "--workers", "1",

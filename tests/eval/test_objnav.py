@@ -4,24 +4,23 @@ import numpy as np
 import pytest
 
 from eval import objnav
-from eval.episode import EpisodeRunner, EpisodeSpec
+from eval.env.episode import EpisodeRunner, EpisodeSpec, episode_specs
 from eval.mcap_log import read_summary
 from eval.methods.priors import OraclePosterior
-from eval_fixtures import tiny_data
 from sim.dataset import home_path, load_home
 
 
 @pytest.fixture(scope="module")
-def data_root(tmp_path_factory):
+def data_root(tmp_path_factory, tiny_data):
     return tiny_data(tmp_path_factory.mktemp("data"))
 
 
 def test_protocol_episodes_are_deterministic(data_root):
-    a = objnav.episode_specs(data_root, 1, seed=0)
-    b = objnav.episode_specs(data_root, 1, seed=0)
+    a = episode_specs(data_root, 1, seed=0)
+    b = episode_specs(data_root, 1, seed=0)
     assert a == b and len(a) == 50  # two minival homes here: 5 targets x 5 pairs each
     assert all(0 <= s.tau < s.tau_f <= 671 for s in a)
-    assert objnav.episode_specs(data_root, 1, seed=1) != a
+    assert episode_specs(data_root, 1, seed=1) != a
 
 
 def test_oracle_finds_a_visible_target_at_depth_one(data_root):

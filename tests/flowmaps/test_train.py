@@ -11,7 +11,8 @@ from flowmaps.configs import OptimiserConfig
 from flowmaps.flow import condot_path, euler_solve, ot_coupling, sample_logit_normal
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import OBJECT, SceneTokens
-from flowmaps.train import TrainingBatch, flow_matching_loss, learning_rate, train_flow, train_vae
+from flowmaps.data import TrainingBatch
+from flowmaps.train import flow_matching_loss, learning_rate, train_flow, train_vae
 from flowmaps.vae import VAE, compute_latent_statistics
 
 from flowmaps_fixtures import random_scene, tiny_config

@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from robots.planner import ROBOT_RADIUS, VIEWING_DISTANCE, OccupancyGrid, reachable_receptacles
+from robots.planner import VIEWING_DISTANCE, OccupancyGrid
+from sim.freespace import ROBOT_RADIUS, reachable_receptacles
 from sim.homes import generate_home
 from sim.raster import Raster
 

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from robots.planner import OccupancyGrid, approach_points, reachable_receptacles
+from robots.planner import OccupancyGrid
+from sim.freespace import approach_points, reachable_receptacles
 from sim import catalog
 from sim.homes import generate_home, main
 from sim.floorplan import ROOM_SPECS

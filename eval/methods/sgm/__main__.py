@@ -33,8 +33,8 @@ def _ranked(receptacles, p) -> list[int]:
 
 
 def accuracy(data: Path, habit: int, checkpoint: Path, homes: int | None = None, progress: bool = True) -> dict:
-    from eval.distributional import query_pairs
-    from eval.methods.base import query_at
+    from eval.protocol import query_pairs
+    from eval.protocol import query_at
     from eval.methods.baselines import LastSeen
     from eval.methods.priors import FreqPrior
     from eval.methods.sgm import SGM, load_network

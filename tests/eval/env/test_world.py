@@ -6,9 +6,10 @@ import pytest
 import sim  # noqa: F401
 import mujoco
 
-from robots.planner import OccupancyGrid, approach_points
+from robots.planner import OccupancyGrid
+from sim.freespace import approach_points
 from sim.homes import generate_home
-from sim.world import World
+from eval.env.world import World
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from eval.methods.base import query_at
+from eval.protocol import query_at
 from eval.methods.homer import (Homer, HomerConfig, build_model, draw_batch, home_graph, load_homer, load_table,
                                 location_loss, main, parent_probabilities, save_homer, time_context, train)
-from eval_fixtures import tiny_data
 from sim.dataset import home_path, load_home
 from sim.homespec import is_compatible
 
@@ -17,7 +16,7 @@ torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
+def setup(tmp_path_factory, tiny_data):
     root = tiny_data(tmp_path_factory.mktemp("data"))
     config = HomerConfig(steps=4, batch_homes=3)
     table = load_table(root, 1, "train", config, progress=False)

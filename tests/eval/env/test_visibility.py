@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from sim.world import World
+from eval.env.world import World
 
 # benchmarks/ is scripts, not an installed package: load the module from its file.
 _spec = importlib.util.spec_from_file_location(
-    "visibility_benchmark", Path(__file__).resolve().parents[2] / "benchmarks" / "visibility.py")
+    "visibility_benchmark", Path(__file__).resolve().parents[3] / "benchmarks" / "visibility.py")
 _benchmark = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_benchmark)
 case_home, constructed_cases = _benchmark.case_home, _benchmark.constructed_cases

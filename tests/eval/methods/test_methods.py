@@ -3,16 +3,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from eval.methods import build_method, query_at
+from eval.methods import DISTRIBUTIONAL_METHODS, build_method
+from eval.protocol import query_at
 from eval.methods.baselines import LastSeen, RandomOrder, ScoredSearch
 from eval.methods.priors import EmpiricalMean, FreqPrior, OraclePosterior
-from eval_fixtures import tiny_data
 from sim.dataset import home_path, load_home
 from sim.habits import posterior
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
+def setup(tmp_path_factory, tiny_data):
     root = tiny_data(tmp_path_factory.mktemp("data"))
     record = load_home(home_path(root, 1, "val", 1_000_000))
     query = query_at(record.home, 1, record.assignment, record.boxes, 0, 100, 400)
@@ -44,7 +44,7 @@ def test_flowmaps_samples_rest_on_surfaces_when_its_configuration_says_so(setup)
     from sim.placement import rest_on_nearest_surface
 
     _, record, query = setup
-    method = FlowMaps(find_checkpoint(Path(__file__).resolve().parents[2] / "checkpoints", 1, "cpu"))
+    method = FlowMaps(find_checkpoint(Path(__file__).resolve().parents[3] / "checkpoints", 1, "cpu"))
     assert method.rest_on_surfaces
     rested = method.sample(query, 40, np.random.default_rng(0))
     method.rest_on_surfaces = False
@@ -106,7 +106,9 @@ def test_scored_search_rules(setup):
 def test_unknown_method_and_missing_checkpoint(setup, tmp_path):
     root, _, _ = setup
     with pytest.raises(ValueError, match="unknown method 'homer'"):
-        build_method("homer", 1, root, tmp_path)
+        build_method("homer", 1, root, tmp_path, choices=DISTRIBUTIONAL_METHODS)
+    with pytest.raises(ValueError, match="unknown method 'flowmap'"):
+        build_method("flowmap", 1, root, tmp_path)
     with pytest.raises(FileNotFoundError, match="python -m flowmaps.train_vae --habit 1"):
         build_method("flowmaps", 1, root, tmp_path)
 

@@ -5,14 +5,13 @@ import numpy as np
 import pytest
 import torch
 
-from eval.methods.base import query_at
+from eval.protocol import query_at
 from eval.methods.priors import FreqPrior
 from eval.methods.sgm import SGM, SGMConfig, SGMNetwork, train
 from eval.methods.sgm.__main__ import main as sgm_main
 from eval.methods.sgm.graph import (EDGE_DIM, FURNITURE, NODE_FEATURES, OBJECT, ON_TOP, TIME_SCALE, UNDER,
                                     build_graph, change_statistics, freq_prior_probabilities, home_layout)
 from eval.methods.sgm.model import HEATConv, collate, segment_softmax, weighted_bce
-from eval_fixtures import tiny_data
 from flowmaps.checkpoints import CheckpointError
 from sim import catalog
 from sim.dataset import home_path, load_freq_prior, load_home
@@ -21,7 +20,7 @@ TINY = dataclasses.replace(SGMConfig(), steps=3, graphs_per_batch=2)
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
+def setup(tmp_path_factory, tiny_data):
     torch.set_num_threads(1)
     root = tiny_data(tmp_path_factory.mktemp("data"))
     record = load_home(home_path(root, 1, "val", 1_000_000))

@@ -18,19 +18,18 @@ import sim  # noqa: F401  (MUJOCO_GL before mujoco)
 import mujoco
 import numpy as np
 
+from eval.protocol import SUCCESS_DISTANCE
 from robots.tiago import CAMERA_ASPECT, Robot, attach_robot
 from sim.homespec import HomeSpec
 from sim.mjcf import home_spec
 from sim.render import CameraRenderer
-
-VISIBILITY_DISTANCE = 1.25  # m, ObjectNav success distance of the FlowMaps protocol
 
 
 @dataclass(frozen=True)
 class VisibilityConfig:
     width: int = 160
     min_pixels: int = 10
-    distance: float = VISIBILITY_DISTANCE
+    distance: float = SUCCESS_DISTANCE
 
     @property
     def height(self) -> int:

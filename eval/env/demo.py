@@ -1,6 +1,6 @@
 """Drive the robot through a home to three receptacles, in MuJoCo physics, and draw what it did.
 
-    python -m robots.demo --seed 3 [--out outputs/demo_3]
+    python -m eval.env.demo --seed 3 [--out outputs/demo_3]
 
 Three reachable floor receptacles are drawn with a Generator seeded by --seed; an object stands on
 each one's top. Per receptacle: plan to its viewing pose, follow the path, turn to face it, tilt the
@@ -25,11 +25,12 @@ import sim  # noqa: E402, F401
 
 from robots.controller import BaseCommand, HeadTarget, advance_tick  # noqa: E402
 from robots.navigation import navigate, scan, turn_to  # noqa: E402
-from robots.planner import OccupancyGrid, reachable_receptacles  # noqa: E402
+from robots.planner import OccupancyGrid  # noqa: E402
+from sim.freespace import reachable_receptacles  # noqa: E402
 from robots.tiago import HEAD_TILT_RANGE  # noqa: E402
 from sim.homes import generate_home  # noqa: E402
 from sim.plot import draw_plan  # noqa: E402
-from sim.world import VisibilityConfig, World  # noqa: E402
+from eval.env.world import VisibilityConfig, World  # noqa: E402
 
 HEAD_SETTLE_TICKS = 5
 

@@ -1,0 +1,276 @@
+"""One object-navigation episode: the world set to tau_f, the method's ranked goals, the robot driving
+to a viewing pose of each in MuJoCo physics and scanning there, until the target is seen within the
+success distance, the goals run out, or the step budget is spent. Every tick can be logged."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from eval.env.world import World
+from eval.protocol import MAX_GOALS, PAIRS_PER_TARGET, STEP_BUDGET, TARGETS_PER_HOME, query_at
+from robots.controller import TICK_S
+from robots.navigation import navigate, scan, turn_to
+from robots.planner import OccupancyGrid
+from sim.dataset import ensure_minival, home_path, load_home
+
+DRIVE_POSTURE = (0.35, 0.0, -0.45)  # torso up (camera at ~1.42 m), head tilted down: sees over table tops
+TURN_TICKS = 40
+SCAN_TICKS = 60
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    index: int
+    habit: int
+    home_seed: int
+    target: int  # object index
+    tau: int
+    tau_f: int
+    start: tuple[float, float, float]
+
+
+@dataclass
+class EpisodeResult:
+    spec: EpisodeSpec
+    method: str
+    target_class: str
+    found_depth: int | None
+    steps: int
+    path_length: float
+    shortest_path: float
+    failure: str | None  # None (found), "mode_exhaustion" or "step_budget"
+    goals_visited: int
+    wall_time_s: float
+    mcap: str | None = None
+    goals: list = field(default_factory=list)  # [[x, y, z, mass], ...] as ranked
+
+    def to_row(self) -> dict:
+        row = asdict(self)
+        row.update(row.pop("spec"))
+        return row
+
+
+def _path_length(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1).sum()) if len(points) > 1 else 0.0
+
+
+def shortest_to_target(grid: OccupancyGrid, start_xy, target_centre) -> float:
+    """Geodesic length from the start to the nearest pose that views the target."""
+    pose = grid.viewing_pose(target_centre, from_xy=start_xy)
+    return _path_length(grid.plan(start_xy, pose[:2]))
+
+
+def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None) -> list[EpisodeSpec]:
+    """The ObjNav protocol's episodes, a pure function of (habit, seed): per minival home, 5 targets x 5
+    (tau, tau_f) pairs and a random free start pose each; the first `episodes` of them when given."""
+    specs = []
+    for home_seed in ensure_minival(data, habit):
+        record = load_home(home_path(data, habit, "val", home_seed))
+        rng = np.random.default_rng([seed, habit, home_seed])
+        grid = OccupancyGrid.from_home(record.home)
+        free = np.argwhere(grid.components == grid.main_component)
+        T, n_objects = record.assignment.shape
+        targets = rng.choice(n_objects, size=min(TARGETS_PER_HOME, n_objects), replace=False)
+        for target in sorted(int(t) for t in targets):
+            for _ in range(PAIRS_PER_TARGET):
+                tau = int(rng.integers(0, T - 1))
+                tau_f = int(rng.integers(tau + 1, T))
+                x, y = grid.raster.centres(free[rng.integers(len(free))][None])[0]
+                yaw = float(rng.uniform(-np.pi, np.pi))
+                specs.append(EpisodeSpec(len(specs), habit, home_seed, target, tau, tau_f, (float(x), float(y), yaw)))
+                if episodes is not None and len(specs) >= episodes:
+                    return specs
+    return specs
+
+
+class NullLogger:
+    """The logger of an episode that is not logged: every record is dropped."""
+
+    def metadata(self, values: dict) -> None:
+        pass
+
+    def scene(self, home, boxes, target: int, t: float) -> None:
+        pass
+
+    def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None:
+        pass
+
+    def image(self, t: float, render) -> None:
+        pass
+
+    def predictions(self, t: float, samples, goals) -> None:
+        pass
+
+    def path(self, t: float, name: str, points) -> None:
+        pass
+
+    def event(self, t: float, level: str, message: str) -> None:
+        pass
+
+    def outcome(self, values: dict) -> None:
+        pass
+
+
+@dataclass
+class _Track:
+    """What an episode accumulates tick by tick: steps, the executed path, whether the target was seen."""
+
+    world: World
+    target: int
+    budget: int
+    logger: object
+    executed: list
+    steps: int = 0
+    travelled: float = 0.0
+    seen: bool = False
+
+    @property
+    def time(self) -> float:
+        return self.steps * TICK_S
+
+    def over(self) -> bool:
+        return self.seen or self.steps >= self.budget
+
+    def left(self) -> int:
+        return self.budget - self.steps
+
+    def log_pose(self, t: float) -> None:
+        data, robot = self.world.data, self.world.robot
+        self.logger.pose(t, *robot.base_pose(data), camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera]))
+        self.logger.image(t, lambda: self.world.render("rgb"))
+
+    def tick(self) -> bool:
+        """After every control tick: accumulate the path, log, check visibility; True ends the motion."""
+        self.steps += 1
+        xy = self.world.robot.base_pose(self.world.data)[:2].copy()
+        self.travelled += float(np.linalg.norm(xy - self.executed[-1]))
+        self.executed.append(xy)
+        self.log_pose(self.time)
+        self.seen = self.seen or self.world.visible(self.target)
+        return self.over()
+
+
+class EpisodeRunner:
+    """Runs episodes of one home (the world and occupancy grid are built once per home)."""
+
+    def __init__(self, record, world_start=(0.0, 0.0, 0.0)):
+        self.record = record
+        self.home = record.home
+        self.grid = OccupancyGrid.from_home(self.home)
+        self.world = World(self.home, world_start)
+        self._views: dict[tuple, np.ndarray] = {}
+
+    def close(self) -> None:
+        self.world.close()
+
+    def run(self, spec: EpisodeSpec, method, rng: np.random.Generator, logger=None, budget: int = STEP_BUDGET,
+            max_goals: int = MAX_GOALS) -> EpisodeResult:
+        """One episode of `method` (a `Method`, or an `OnlineMethod` asked goal by goal)."""
+        started = time.perf_counter()
+        record, logger = self.record, logger or NullLogger()
+        query = query_at(self.home, spec.habit, record.assignment, record.boxes, spec.target, spec.tau, spec.tau_f)
+        shortest = self._reset(spec)
+        track = _Track(self.world, spec.target, budget, logger, executed=[np.array(spec.start[:2])])
+        logger.metadata({"method": method.name, **asdict(spec), "target_class": query.target_class,
+                         "shortest_path_m": shortest, "budget": budget,
+                         "target_box_tau": record.boxes[spec.tau, spec.target].tolist(),
+                         "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist()})
+        logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
+        track.log_pose(0.0)
+        found_depth, goals_visited, goals = self._search(query, method, rng, track, max_goals)
+        if track.seen and found_depth is None:
+            found_depth = max(goals_visited, 1)  # seen from the start pose or on the way to the first goal
+        failure = None if found_depth is not None else ("step_budget" if track.steps >= budget else "mode_exhaustion")
+        result = EpisodeResult(spec, method.name, query.target_class, found_depth, track.steps, track.travelled,
+                               shortest, failure, goals_visited, time.perf_counter() - started, goals=goals)
+        logger.path(track.time, "executed", np.array(track.executed))
+        logger.event(track.time, "info" if failure is None else "warning",
+                     f"target seen at depth {found_depth}" if failure is None else f"failure: {failure}")
+        logger.outcome({k: v for k, v in result.to_row().items() if k not in ("goals",)})
+        return result
+
+    def _reset(self, spec: EpisodeSpec) -> float:
+        """The world at tau_f, the robot at the start in its driving posture; the shortest path's length."""
+        world, data, robot = self.world, self.world.data, self.world.robot
+        world.set_time(self.record, spec.tau_f)
+        robot.set_base_pose(data, *spec.start)
+        robot.set_posture(data, *DRIVE_POSTURE)
+        mujoco.mj_forward(world.model, data)
+        return shortest_to_target(self.grid, spec.start[:2], self.record.boxes[spec.tau_f, spec.target, :3])
+
+    def _search(self, query, method, rng: np.random.Generator, track: _Track, max_goals: int):
+        """Visit the method's goals in order until the target is seen, they run out or the budget is spent:
+        (depth of the goal that found the target or None, goals visited, the visited goals [x, y, z, mass])."""
+        online = callable(getattr(method, "next_goal", None))
+        ranked = []
+        if not online:
+            prediction = method.goals(query, np.array(track.executed[0]), rng)
+            ranked = prediction.goals[:max_goals]
+            track.logger.predictions(0.0, prediction.samples if prediction.samples is not None else np.zeros((0, 3)),
+                                     ranked)
+        visited: list[int] = []
+        found_depth, goals_visited, goals = None, 0, []
+        track.seen = self.world.visible(query.target)
+        for depth in range(1, max_goals + 1):
+            if track.over():
+                break
+            goal = self._next_online_goal(query, method, visited) if online else \
+                (ranked[depth - 1] if depth <= len(ranked) else None)
+            if goal is None:
+                break
+            goals_visited = depth
+            if goal.receptacle is not None:
+                visited.append(goal.receptacle)
+            if online:
+                ranked.append(goal)
+                track.logger.predictions(track.time, np.zeros((0, 3)), ranked)
+            goals.append([*map(float, goal.point), float(goal.mass) if goal.mass is not None else None])
+            self._visit(goal.point, depth, track)
+            if track.over():
+                found_depth = depth if track.seen else None
+                break
+        return found_depth, goals_visited, goals
+
+    def _next_online_goal(self, query, method, visited: list[int]):
+        field_ = self.grid.distance_field(self.world.robot.base_pose(self.world.data)[:2])
+        return method.next_goal(query, visited, lambda p: self._field_at_view(field_, p))
+
+    def _visit(self, point, depth: int, track: _Track) -> None:
+        """Drive to the pose that views a goal point, turn to face it and scan, each until the episode ends."""
+        model, data, robot, logger = self.world.model, self.world.data, self.world.robot, track.logger
+        pose = self._view(point)
+        robot.set_head_ctrl(data, *DRIVE_POSTURE[1:])
+        logger.event(track.time, "info", f"goal {depth} started")
+        navigation = navigate(model, data, robot, self.grid, pose[:2], max_ticks=track.left(), until=track.tick)
+        logger.path(track.time, f"planned_{depth}", navigation.planned)
+        logger.event(track.time, "info", f"goal {depth} reached" if navigation.reached()
+                     else f"goal {depth}: stopped {navigation.end_error:.2f} m short")
+        if track.over():
+            return
+        x, y, _ = robot.base_pose(data)
+        turn_to(model, data, robot, math.atan2(point[1] - y, point[0] - x), max_ticks=min(TURN_TICKS, track.left()),
+                until=track.tick)
+        if not track.over():
+            scan(model, data, robot, max_ticks=min(SCAN_TICKS, track.left()), until=track.tick)
+
+    def _view(self, point) -> np.ndarray:
+        """The free pose closest to a goal point that sees it (cached: goals repeat across episodes)."""
+        key = tuple(np.round(np.asarray(point, dtype=float)[:2], 3))
+        if key not in self._views:
+            try:
+                self._views[key] = self.grid.viewing_pose(point)
+            except ValueError:  # a predicted point outside the house: the nearest reachable pose
+                stand = self.grid.nearest_free(np.asarray(point, dtype=float)[:2])
+                yaw = float(np.arctan2(point[1] - stand[1], point[0] - stand[0]))
+                self._views[key] = np.array([stand[0], stand[1], yaw])
+        return self._views[key]
+
+    def _field_at_view(self, field_: np.ndarray, point) -> float:
+        cell = self.grid.raster.cell_of(self._view(point)[:2])
+        return float(field_[cell])

@@ -1,0 +1,104 @@
+"""The task every method is evaluated on: what it is asked (`Query`), what it answers (`Goal`s ranked
+by `rank_goals`), and the numbers of the FlowMaps protocols (docs/reference/models.md, "Protocols").
+
+A method sees the scene at tau (every receptacle, every object's box and receptacle) and the hours
+tau and tau_f; `history_*` (hours 0..tau) is there for the methods whose definition allows it
+(last_seen, HOMER, SGM). The world at tau_f is never shown.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.cluster import DBSCAN
+
+from sim.homespec import HomeSpec
+
+# Both protocols run on the 25 minival homes of a habit.
+MINIVAL_HOMES = 25
+# ObjNav: 5 target objects x 5 (tau, tau_f) pairs per home; up to K ranked goals from N_preds samples;
+# success when the target is seen within the success distance before the step budget is spent.
+TARGETS_PER_HOME = 5
+PAIRS_PER_TARGET = 5
+MAX_GOALS = 10
+NUM_GOAL_SAMPLES = 25
+STEP_BUDGET = 1000  # control ticks of 0.2 s
+SUCCESS_DISTANCE = 1.25  # m, horizontal, robot axis to the target's centre
+# Distributional: per (home, object) N_TAU evenly spaced tau, up to TAU_F_PER_TAU evenly spaced tau_f
+# after each, at most MAX_PAIRS pairs; K_SAMPLES samples per pair.
+K_SAMPLES = 50
+N_TAU = 4
+TAU_F_PER_TAU = 10
+MAX_PAIRS = 30
+
+
+def protocol_values() -> dict:
+    """The protocol's numbers, as results files record them."""
+    return {"homes": MINIVAL_HOMES, "targets_per_home": TARGETS_PER_HOME, "pairs_per_target": PAIRS_PER_TARGET,
+            "max_goals": MAX_GOALS, "goal_samples": NUM_GOAL_SAMPLES, "step_budget": STEP_BUDGET,
+            "success_distance_m": SUCCESS_DISTANCE}
+
+
+def query_pairs(T: int) -> list[tuple[int, int]]:
+    """The distributional protocol's (tau, tau_f) pairs for a horizon of T hours."""
+    pairs = []
+    for tau in np.linspace(0, T - 2, N_TAU).round().astype(int):
+        future = np.unique(np.linspace(tau + 1, T - 1, TAU_F_PER_TAU).round().astype(int))
+        pairs += [(int(tau), int(f)) for f in future]
+    return pairs[:MAX_PAIRS]
+
+
+@dataclass(frozen=True)
+class Query:
+    home: HomeSpec
+    habit: int
+    target: int  # index into home.objects
+    tau: int
+    tau_f: int
+    object_boxes: np.ndarray  # [N_obj, 6] at tau
+    assignment: np.ndarray  # [N_obj] receptacle index per object at tau
+    history_assignment: np.ndarray  # [tau + 1, N_obj]
+
+    @property
+    def target_class(self) -> str:
+        return self.home.objects[self.target].cls
+
+    @property
+    def target_size(self):
+        return self.home.objects[self.target].size
+
+
+def query_at(home: HomeSpec, habit: int, assignment: np.ndarray, boxes: np.ndarray, target: int, tau: int,
+             tau_f: int) -> Query:
+    """The query for object `target` from a trajectory's assignment [T, N_obj] and boxes [T, N_obj, 6]."""
+    if not 0 <= tau < tau_f < len(assignment):
+        raise ValueError(f"need 0 <= tau < tau_f < {len(assignment)}; got tau={tau}, tau_f={tau_f}")
+    return Query(home, habit, target, tau, tau_f, np.asarray(boxes[tau], dtype=np.float64),
+                 np.asarray(assignment[tau]), np.asarray(assignment[: tau + 1]))
+
+
+@dataclass
+class Goal:
+    """A navigation goal: a 3-D point (metres) and the share of samples behind it."""
+
+    point: np.ndarray
+    mass: float
+    receptacle: int | None = None  # set by receptacle-level methods
+
+
+def rank_goals(boxes: np.ndarray, agent_xy: np.ndarray, eps: float = 1.0, min_samples: int = 2) -> list[Goal]:
+    """Cluster sampled boxes [N, 6] with DBSCAN on floor (x, y); goals by mass, ties by distance to the agent.
+
+    A goal's point is its cluster's mean centre (x, y, z) and its mass the share of the N samples.
+    DBSCAN's noise samples become single-sample goals, so they rank after every real cluster.
+    """
+    boxes = np.asarray(boxes, dtype=np.float64)
+    if boxes.ndim != 2 or boxes.shape[1] != 6 or len(boxes) == 0:
+        raise ValueError(f"boxes must be a non-empty [N, 6] array; got shape {boxes.shape}")
+    labels = DBSCAN(eps=eps, min_samples=min_samples).fit(boxes[:, :2]).labels_
+    groups = [np.flatnonzero(labels == label) for label in np.unique(labels[labels >= 0])]
+    groups += [np.array([index]) for index in np.flatnonzero(labels < 0)]
+    goals = [Goal(point=boxes[group, :3].mean(axis=0), mass=len(group) / len(boxes)) for group in groups]
+    agent_xy = np.asarray(agent_xy, dtype=np.float64)[:2]
+    return sorted(goals, key=lambda goal: (-goal.mass, float(np.linalg.norm(goal.point[:2] - agent_xy))))
