@@ -18,9 +18,9 @@ import argparse
 import json
 from pathlib import Path
 
+from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells
+
 RESULTS = Path(__file__).resolve().parent / "results"
-DIST_COLUMNS = ("minFDE", "Rec@1", "Density", "Coverage", "TV", "JS")
-NAV_COLUMNS = ("SR@1", "SR@5", "SR@10", "mSR", "SPL@1", "SPL@5", "SPL@10", "mSPL", "path_length_m", "steps")
 NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
 ORACLES = {"oracle_posterior"}
 
@@ -57,20 +57,13 @@ def objnav(habit: int) -> dict[str, dict]:
 
 
 def dist_table(rows: dict[str, dict], habit: int) -> str:
-    lines = [f"| habit {habit} | " + " | ".join(DIST_COLUMNS) + " |", "|---" * (len(DIST_COLUMNS) + 1) + "|"]
-    for name, values in rows.items():
-        lines.append(f"| {name} | " + " | ".join(f"{values[c]:.3f}" if c in values else "" for c in DIST_COLUMNS) + " |")
-    return "\n".join(lines)
+    return markdown_table([f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
+                          ([name, *distributional_cells(values)] for name, values in rows.items()))
 
 
 def nav_table(rows: dict[str, dict], habit: int) -> str:
-    lines = [f"| habit {habit} | " + " | ".join(c.replace("path_length_m", "path (m)") for c in NAV_COLUMNS) + " |",
-             "|---" * (len(NAV_COLUMNS) + 1) + "|"]
-    for name, values in rows.items():
-        cells = [f"{100 * values[c]:.1f}" if c.startswith(("SR", "mSR", "SPL", "mSPL")) else f"{values[c]:.1f}"
-                 for c in NAV_COLUMNS]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    header = [f"habit {habit}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
+    return markdown_table(header, ([name, *objnav_cells(values)] for name, values in rows.items()))
 
 
 def receptacle_accuracy(habit: int) -> str:
@@ -83,9 +76,8 @@ def receptacle_accuracy(habit: int) -> str:
                 merged.setdefault(name, values)
     if not merged:
         return ""
-    lines = [f"| habit {habit} | top-1 receptacle | top-5 receptacle |", "|---|---|---|"]
-    lines += [f"| {name} | {100 * v['top1']:.1f} | {100 * v['top5']:.1f} |" for name, v in merged.items()]
-    return "\n".join(lines)
+    return markdown_table([f"habit {habit}", "top-1 receptacle", "top-5 receptacle"],
+                          ([name, f"{100 * v['top1']:.1f}", f"{100 * v['top5']:.1f}"] for name, v in merged.items()))
 
 
 def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:

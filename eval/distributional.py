@@ -2,6 +2,7 @@
 
     python eval/distributional.py --habit 1 --methods flowmaps,freqprior,empirical_mean,mean_flowmaps,oracle_posterior
     python eval/distributional.py --habit all            # averaged over the three habits
+    python -m eval.distributional --habit 1              # the same as a module; or flowmaps-distributional
 
 Per (home, object): N_TAU evenly spaced tau in [0, T-2], up to 10 evenly spaced tau_f in (tau, T-1],
 at most 30 pairs; K = 50 samples per pair. minFDE@50 and Rec@1 are averaged over pairs; density,
@@ -16,23 +17,21 @@ import json
 import os
 import sys
 import time
-from multiprocessing import get_context
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as a script: python eval/distributional.py
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+if __package__ in (None, ""):  # python eval/distributional.py: import from the repository root, not from eval/
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import numpy as np
-from tqdm import tqdm
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
-from eval import metrics
-from eval.methods import DISTRIBUTIONAL_METHODS, build_method
-from eval.protocol import K_SAMPLES, query_at, query_pairs
-from flowmaps.configs import CONFIGS
-from sim.dataset import HABIT_IDS, home_path, load_home, load_minival
-
-COLUMNS = ("minFDE", "Rec@1", "Density", "Coverage", "TV", "JS")
-
+from eval import metrics  # noqa: E402
+from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
+from eval.parallel import parallel_map  # noqa: E402
+from eval.protocol import K_SAMPLES, MINIVAL_HOMES, query_at, query_pairs  # noqa: E402
+from eval.tables import DISTRIBUTIONAL_COLUMNS, distributional_cells, markdown_table  # noqa: E402
+from flowmaps.configs import CONFIGS  # noqa: E402
+from sim.dataset import HABIT_IDS, home_path, load_home, load_minival  # noqa: E402
 
 def plot_query(path: Path, method_name: str, record, query, samples: np.ndarray) -> None:
     """Top-down figure of one query: the home plan, the K samples, the truth at tau (dashed) and tau_f (solid)."""
@@ -91,31 +90,21 @@ def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None =
 
 def summarise(rows: list[dict]) -> dict:
     """Means over (home, object) rows of each column present."""
-    return {c: float(np.mean([r[c] for r in rows])) for c in COLUMNS if rows and c in rows[0]}
+    return {c: float(np.mean([r[c] for r in rows])) for c in DISTRIBUTIONAL_COLUMNS if rows and c in rows[0]}
 
 
-def markdown_table(summary: dict[str, dict], title: str) -> str:
-    lines = [f"### {title}", "", "| method | " + " | ".join(COLUMNS) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
-    for name, values in summary.items():
-        cells = [f"{values[c]:.3f}" if c in values else "" for c in COLUMNS]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+def distributional_table(summary: dict[str, dict], title: str) -> str:
+    rows = ([name, *distributional_cells(values)] for name, values in summary.items())
+    return f"### {title}\n\n" + markdown_table(["method", *DISTRIBUTIONAL_COLUMNS], rows) + "\n"
 
 
-_WORKER: dict = {}
+def _setup_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot_dir: Path | None, plots: int,
+                  plot_home: int | None, flowmaps_config: str) -> dict:
+    return dict(method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS),
+                habit=habit, data=data, seed=seed, plot_dir=plot_dir, plots=plots, plot_home=plot_home)
 
 
-def _init_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot_dir: Path | None = None,
-                 plots: int = 0, plot_home: int | None = None, flowmaps_config: str = "cpu") -> None:
-    import torch
-
-    torch.set_num_threads(1)
-    _WORKER.update(method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS), habit=habit, data=data, seed=seed,
-                   plot_dir=plot_dir, plots=plots, plot_home=plot_home)
-
-
-def _evaluate_seed(home_seed: int) -> list[dict]:
-    w = _WORKER
+def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
     plots = w["plots"] if home_seed == w["plot_home"] else 0  # figures of the first minival home's queries
     return evaluate_home(w["method"], load_home(home_path(w["data"], w["habit"], "val", home_seed)), w["habit"],
                          w["seed"], w["plot_dir"], plots)
@@ -132,21 +121,9 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
             for habit in habits:
                 build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS)  # fail fast here: data, checkpoint
                 seeds = load_minival(data, habit)[:limit_homes]
-                init = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config)
-                bar = tqdm(total=len(seeds), desc=f"{name} habit {habit}", unit="home")
-                if workers > 1:
-                    with get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
-                        per_home = []
-                        for home_rows in pool.imap(_evaluate_seed, seeds):
-                            per_home.append(home_rows)
-                            bar.update()
-                else:
-                    _init_worker(*init)
-                    per_home = []
-                    for home_seed in seeds:
-                        per_home.append(_evaluate_seed(home_seed))
-                        bar.update()
-                bar.close()
+                setup_args = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config)
+                per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args),
+                                     total=len(seeds), desc=f"{name} habit {habit}", unit="home"))
                 rows = [row for home_rows in per_home for row in home_rows]
                 for row in rows:
                     rows_file.write(json.dumps({"method": name, **row}) + "\n")
@@ -158,15 +135,18 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python eval/distributional.py", description=__doc__.split("\n")[0])
-    parser.add_argument("--habit", default="1", help="1, 2, 3 or all")
-    parser.add_argument("--methods", default=",".join(DISTRIBUTIONAL_METHODS))
-    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--habit", default="1", help="1, 2, 3 or all (default 1; all averages the three)")
+    parser.add_argument("--methods", default=",".join(DISTRIBUTIONAL_METHODS),
+                        help=f"comma-separated, from {','.join(DISTRIBUTIONAL_METHODS)} (default: all of them)")
+    parser.add_argument("--data", type=Path, default=Path("data"),
+                        help="data set root (python -m sim.dataset; default data/)")
     parser.add_argument("--checkpoints", type=Path, action="append",
-                        help="where FlowMaps checkpoints are (default: checkpoints/, then runs/)")
+                        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
+                             "default: checkpoints/, then runs/)")
     parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
                         help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the methods' sampling (default 0, the shipped results)")
     parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
     parser.add_argument("--plot", type=int, default=0, metavar="N",
                         help="top-down figures of the first N queries (of the first minival home) per method")
@@ -188,17 +168,17 @@ def main(argv=None) -> int:
     out = args.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
     started = time.perf_counter()
     try:
-        summary = run(methods, habits, args.data, args.checkpoints or [Path("checkpoints"), Path("runs")], out,
+        summary = run(methods, habits, args.data, args.checkpoints or list(CHECKPOINT_ROOTS), out,
                       args.seed, args.homes, max(1, args.workers), max(0, args.plot), args.flowmaps_config)
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     seconds = time.perf_counter() - started
     title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
-    table = markdown_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()}, title)
+    table = distributional_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()}, title)
     (out / "summary.json").write_text(json.dumps({"habits": habits, "seed": args.seed, "seconds": round(seconds, 1),
                                                   "workers": args.workers, "flowmaps_config": args.flowmaps_config,
-                                                  "homes": args.homes or 25, "methods": summary}, indent=1) + "\n")
+                                                  "homes": args.homes or MINIVAL_HOMES, "methods": summary}, indent=1) + "\n")
     (out / "table.md").write_text(table)
     print(table)
     print(f"rows, summary and table in {out} ({seconds:.0f} s)")

@@ -12,6 +12,8 @@ from pathlib import Path
 from eval.methods.base import Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
+# Where the commands read trained checkpoints (<root>/habit<h>/<model>) unless told: the shipped ones, then runs/.
+CHECKPOINT_ROOTS = (Path("checkpoints"), Path("runs"))
 OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
 
 
@@ -102,4 +104,4 @@ def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] 
                           flowmaps_config)
 
 
-__all__ = ["BUILDERS", "DISTRIBUTIONAL_METHODS", "OBJNAV_METHODS", "Method", "OnlineMethod", "build_method"]
+__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "DISTRIBUTIONAL_METHODS", "OBJNAV_METHODS", "Method", "OnlineMethod", "build_method"]
