@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -26,12 +25,12 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from eval import metrics  # noqa: E402
+from eval.cli import add_checkpoint_options, add_data_option, add_workers_option  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map  # noqa: E402
 from eval.protocol import K_SAMPLES, MINIVAL_HOMES, query_at, query_pairs  # noqa: E402
 from eval.tables import DISTRIBUTIONAL_COLUMNS, distributional_cells, markdown_table  # noqa: E402
-from flowmaps.configs import CONFIGS  # noqa: E402
-from sim.dataset import HABIT_IDS, home_path, load_home, load_minival  # noqa: E402
+from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
 
 def plot_query(path: Path, method_name: str, record, query, samples: np.ndarray) -> None:
     """Top-down figure of one query: the home plan, the K samples, the truth at tau (dashed) and tau_f (solid)."""
@@ -120,7 +119,7 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
             per_habit = {}
             for habit in habits:
                 build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS)  # fail fast here: data, checkpoint
-                seeds = load_minival(data, habit)[:limit_homes]
+                seeds = ensure_minival(data, habit)[:limit_homes]
                 setup_args = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config)
                 per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args),
                                      total=len(seeds), desc=f"{name} habit {habit}", unit="home"))
@@ -138,20 +137,14 @@ def main(argv=None) -> int:
     parser.add_argument("--habit", default="1", help="1, 2, 3 or all (default 1; all averages the three)")
     parser.add_argument("--methods", default=",".join(DISTRIBUTIONAL_METHODS),
                         help=f"comma-separated, from {','.join(DISTRIBUTIONAL_METHODS)} (default: all of them)")
-    parser.add_argument("--data", type=Path, default=Path("data"),
-                        help="data set root (python -m sim.dataset; default data/)")
-    parser.add_argument("--checkpoints", type=Path, action="append",
-                        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
-                             "default: checkpoints/, then runs/)")
-    parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
-                        help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
+    add_data_option(parser)
+    add_checkpoint_options(parser)
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the methods' sampling (default 0, the shipped results)")
     parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
     parser.add_argument("--plot", type=int, default=0, metavar="N",
                         help="top-down figures of the first N queries (of the first minival home) per method")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                        help="worker processes (default 2); results do not depend on it")
+    add_workers_option(parser)
     args = parser.parse_args(argv)
     habits = list(HABIT_IDS) if args.habit == "all" else None
     if habits is None:

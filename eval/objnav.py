@@ -2,10 +2,11 @@
 
     python eval/objnav.py --habit 2 --method flowmaps      # or: python -m eval.objnav, flowmaps-objnav
 
-Defaults reproduce the paper's protocol: the 25 minival homes x 5 target objects x 5 (tau, tau_f)
-pairs (625 episodes), K = 10 ranked goals, a 1000-step budget (one step = one 0.2 s control tick),
-success when the target is seen (rendered pixels + ray check) within 1.25 m. The world is set to
-tau_f; the method sees the scene at tau (and the history up to tau where its definition allows).
+Defaults reproduce the paper's protocol (eval.protocol): the 25 minival homes x 5 target objects x 5
+(tau, tau_f) pairs (625 episodes), K = 10 ranked goals, a 1000-step budget (one step = one 0.2 s
+control tick), success when the target is seen within 1.25 m (at least 10 of its pixels in the head
+camera's 160x120 segmentation render; eval.env.world). The world is set to tau_f; the method sees the
+scene at tau (and the history up to tau where its definition allows).
 Writes into --out (default outputs/objnav/habit<h>_<method>_<date-time>/): episodes.jsonl,
 summary.json, table.md, failures.png, mcap/episode_<i>.mcap (one per episode) and, with --video,
 videos/episode_<i>.mp4.
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from dataclasses import asdict
@@ -28,12 +28,12 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from eval import metrics  # noqa: E402
+from eval.cli import add_checkpoint_options, add_data_option, add_workers_option  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map  # noqa: E402
 from eval.protocol import protocol_values  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
-from flowmaps.configs import CONFIGS  # noqa: E402
 from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
 
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
@@ -121,19 +121,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--habit", type=int, default=2, help="1, 2 or 3 (default 2, the main job)")
     parser.add_argument("--method", default="flowmaps", help=f"one of {', '.join(OBJNAV_METHODS)} (default flowmaps)")
     parser.add_argument("--episodes", type=int, help="run only the first N episodes of the protocol")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                        help="worker processes (default: 2, or 1 on a single core); results do not depend on it")
+    add_workers_option(parser)
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the episodes (targets, (tau, tau_f) pairs, start poses) and of the methods' "
                              "sampling (default 0, the shipped results)")
-    parser.add_argument("--data", type=Path, default=Path("data"),
-                        help="data set root (python -m sim.dataset; default data/, where the minival homes are "
-                             "generated when missing)")
-    parser.add_argument("--checkpoints", type=Path, action="append",
-                        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
-                             "default: checkpoints/, then runs/)")
-    parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
-                        help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
+    add_data_option(parser)
+    add_checkpoint_options(parser)
     parser.add_argument("--out", type=Path, help="output folder (default outputs/objnav/habit<h>_<method>_<date>)")
     parser.add_argument("--video", action="store_true",
                         help="also write an mp4 per episode: camera view beside the top-down map (from the MCAP log)")

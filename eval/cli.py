@@ -1,0 +1,28 @@
+"""Options shared by the evaluation commands, so the same thing has the same flag everywhere."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from flowmaps.configs import CONFIGS
+
+
+def add_data_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, default=Path("data"),
+                        help="data set root (python -m sim.dataset; default data/, where the minival homes are "
+                             "generated when missing)")
+
+
+def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--checkpoints", type=Path, action="append",
+                        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
+                             "default: checkpoints/, then runs/)")
+    parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
+                        help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
+
+
+def add_workers_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="worker processes (default: 2, or 1 on a single core); results do not depend on it")
