@@ -178,4 +178,14 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu}
+def ablation() -> FlowMapsConfig:
+    """The shared recipe of the ablation study: `cpu` with half the flow steps (9000, the cosine
+    schedule shortened with it; ~41 min a habit on two threads), so that the base and its five
+    ablations train for three habits in a few sittings. Every ablated row differs from this base by
+    the ablated part alone (`python -m flowmaps.ablations`)."""
+    base = cpu()
+    return dataclasses.replace(base, name="ablation",
+                               flow_training=dataclasses.replace(base.flow_training, iterations=9000))
+
+
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "ablation": ablation}

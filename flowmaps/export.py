@@ -59,12 +59,15 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path) -> P
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m flowmaps.export", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m flowmaps.export", description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--habit", type=int, required=True, choices=(1, 2, 3))
-    parser.add_argument("--config", default="cpu")
-    parser.add_argument("--runs", type=Path, default=Path("runs"))
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--out", type=Path, default=Path("checkpoints"))
+    parser.add_argument("--config", default="cpu", help="the trained configuration (default cpu)")
+    parser.add_argument("--runs", type=Path, default=Path("runs"),
+                        help="training runs root, where <runs>/habit<h>/<config> is read (default runs/)")
+    parser.add_argument("--data", type=Path, default=Path("data"),
+                        help="data set root, for the FreqPrior table and provenance (default data/)")
+    parser.add_argument("--out", type=Path, default=Path("checkpoints"),
+                        help="checkpoint root written as <out>/habit<h>/<config> (default checkpoints/)")
     args = parser.parse_args(argv)
     try:
         target = export(args.habit, args.config, args.runs, args.data, args.out)

@@ -1,0 +1,105 @@
+"""Train the ablation study: per habit, the shared `ablation` recipe and each of its five ablations,
+two runs at a time with one thread each (the fastest use of two cores). Every run resumes from its
+last checkpoint, so the study spans as many sittings as it needs; finished runs return at once.
+
+    python -m flowmaps.ablations --habits 1 2 3            # or one habit: --habits 1
+    python -m flowmaps.ablations --habits 1 --dry-run      # the commands, one per line
+
+Per habit, two VAEs train first (the base's, which the four network ablations share, and the one
+of `linear_bbox_emb`, which changes the VAE's box embedding), then the six flows. Writes
+<out>/habit<h>/ablation[+<name>]/ with a train.log per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flowmaps.configs import ABLATIONS
+
+RECIPE = "ablation"
+OWN_VAE = ("linear_bbox_emb",)  # the ablations that change the VAE and so train their own
+
+
+@dataclass
+class Job:
+    name: str
+    command: list[str]
+    log: Path
+    after: list[str] = field(default_factory=list)
+
+
+def run_name(ablation: str | None) -> str:
+    return RECIPE if ablation is None else f"{RECIPE}+{ablation}"
+
+
+def jobs(habits: list[int], data: Path, out: Path) -> list[Job]:
+    """Every training step of the study, with the steps each waits for."""
+    listed = []
+    for habit in habits:
+        def command(module: str, ablation: str | None) -> list[str]:
+            return [sys.executable, "-m", module, "--habit", str(habit), "--config", RECIPE, "--threads", "1",
+                    "--data", str(data), "--out", str(out)] + (["--ablation", ablation] if ablation else [])
+
+        for ablation in (None, *OWN_VAE):
+            listed.append(Job(f"habit{habit}/{run_name(ablation)}/vae", command("flowmaps.train_vae", ablation),
+                              out / f"habit{habit}" / run_name(ablation) / "train_vae.log"))
+        for ablation in (None, *ABLATIONS):
+            vae = f"habit{habit}/{run_name(ablation if ablation in OWN_VAE else None)}/vae"
+            listed.append(Job(f"habit{habit}/{run_name(ablation)}/flow", command("flowmaps.train", ablation),
+                              out / f"habit{habit}" / run_name(ablation) / "train.log", after=[vae]))
+    return listed
+
+
+def run(listed: list[Job], parallel: int) -> int:
+    """Run the jobs, `parallel` at a time, each once the jobs it waits for have succeeded; 0 when all did.
+    A failed job's dependants are not started."""
+    waiting, running, done, failed = list(listed), {}, set(), []
+    while waiting or running:
+        for job in [j for j in waiting if set(j.after) & set(failed)]:
+            waiting.remove(job)
+            failed.append(job.name)
+        for job in [j for j in waiting if set(j.after) <= done][: parallel - len(running)]:
+            waiting.remove(job)
+            job.log.parent.mkdir(parents=True, exist_ok=True)
+            with open(job.log, "a") as log:
+                running[job.name] = subprocess.Popen(job.command, stdout=log, stderr=subprocess.STDOUT)
+            print(f"started {job.name} (log: {job.log})", flush=True)
+        for name, process in list(running.items()):
+            if process.poll() is None:
+                continue
+            del running[name]
+            if process.returncode == 0:
+                done.add(name)
+                print(f"finished {name}", flush=True)
+            else:
+                failed.append(name)
+                print(f"FAILED {name} (exit {process.returncode})", flush=True)
+        time.sleep(2)
+    if failed:
+        print(f"error: {len(failed)} step(s) did not finish: {', '.join(failed)}; see their logs", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m flowmaps.ablations", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--habits", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3))
+    parser.add_argument("--parallel", type=int, default=2, help="runs at a time, one thread each (default 2)")
+    parser.add_argument("--data", type=Path, default=Path("data"), help="data set root (default data/)")
+    parser.add_argument("--out", type=Path, default=Path("runs"), help="runs root (default runs/)")
+    parser.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
+    args = parser.parse_args(argv)
+    listed = jobs(args.habits, args.data, args.out)
+    if args.dry_run:
+        print("\n".join(" ".join(job.command[1:]).replace("-m ", "python -m ", 1) for job in listed))
+        return 0
+    return run(listed, max(1, args.parallel))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

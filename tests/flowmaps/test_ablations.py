@@ -1,0 +1,34 @@
+"""The ablation study's training queue: what waits for what, and failures stop their dependants."""
+
+import sys
+
+from flowmaps.ablations import Job, jobs, run
+from flowmaps.configs import ABLATIONS, CONFIGS
+
+
+def test_every_flow_waits_for_the_vae_it_uses(tmp_path):
+    listed = {job.name: job for job in jobs([1, 2], tmp_path / "data", tmp_path / "runs")}
+    assert len(listed) == 2 * (2 + 1 + len(ABLATIONS))
+    assert listed["habit2/ablation+no_scene_class/flow"].after == ["habit2/ablation/vae"]
+    assert listed["habit1/ablation+linear_bbox_emb/flow"].after == ["habit1/ablation+linear_bbox_emb/vae"]
+    assert "--threads" in listed["habit1/ablation/flow"].command
+
+
+def test_the_recipe_is_cpu_with_half_the_flow_steps():
+    cpu, recipe = CONFIGS["cpu"](), CONFIGS["ablation"]()
+    assert recipe.flow_training.iterations * 2 == cpu.flow_training.iterations
+    assert recipe.vae == cpu.vae and recipe.network == cpu.network
+
+
+def test_jobs_run_in_order_and_a_failure_stops_what_waits_for_it(tmp_path):
+    order = tmp_path / "order.txt"
+
+    def job(name, code, after=()):
+        return Job(name, [sys.executable, "-c", f"open({str(order)!r}, 'a').write({name!r} + '\\n'); {code}"],
+                   tmp_path / f"{name}.log", list(after))
+
+    listed = [job("b", "", ["a"]), job("a", "import time; time.sleep(0.2)"), job("bad", "raise SystemExit(3)"),
+              job("never", "", ["bad"])]
+    assert run(listed, parallel=2) == 1
+    ran = order.read_text().split()
+    assert ran.index("a") < ran.index("b") and "bad" in ran and "never" not in ran
