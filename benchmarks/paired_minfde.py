@@ -14,22 +14,12 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
+from eval.metrics import paired_min_fde
 
 
 def per_object(paths: list[Path], method: str) -> dict[tuple, float]:
     rows = (json.loads(line) for path in paths for line in path.read_text().splitlines() if line.strip())
     return {(r["habit"], r["home"], r["object"]): r["minFDE"] for r in rows if r["method"] == method}
-
-
-def paired(a: dict[tuple, float], b: dict[tuple, float]) -> dict:
-    keys = sorted(set(a) & set(b))
-    if len(keys) < 2:
-        raise ValueError(f"{len(keys)} objects in common; need at least 2")
-    diff = np.array([a[k] - b[k] for k in keys])
-    return {"objects": len(keys), "a_minus_b_mean": round(float(diff.mean()), 4),
-            "standard_error": round(float(diff.std(ddof=1) / np.sqrt(len(keys))), 4),
-            "a_better_share": round(float((diff < 0).mean()), 3)}
 
 
 def main(argv=None) -> int:
@@ -43,7 +33,7 @@ def main(argv=None) -> int:
         print(f"error: no such file: {', '.join(missing)}", file=sys.stderr)
         return 2
     try:
-        result = paired(per_object(args.rows, args.a), per_object(args.rows, args.b))
+        result = paired_min_fde(per_object(args.rows, args.a), per_object(args.rows, args.b))
     except ValueError as exc:
         print(f"error: {exc} (methods {args.a!r} and {args.b!r} in {[str(p) for p in args.rows]})", file=sys.stderr)
         return 2

@@ -2,9 +2,9 @@
 
     python benchmarks/visibility.py --pairs 1000 --seed 0
 
-1. Constructed cases in one home, asserted: an object in plain view on a table (seen), behind a wall
-   (not), under the table top (not), just outside the horizontal field of view (not), beyond the
-   1.25 m distance (not); each also reports its pixel count and the ray answer.
+1. Constructed cases in one home (eval/env/visibility_cases.py), asserted: an object in plain view on
+   a table (seen), behind a wall (not), under the table top (not), just outside the horizontal field of
+   view (not), beyond the 1.25 m distance (not); each also reports its pixel count and the ray answer.
 2. Random (pose, object) pairs: an object on a random receptacle surface, the robot on a random free
    cell within the visibility distance, heading, torso and head tilt drawn so that the object's centre
    projects inside the image (a field-of-view test is the renderer's job; the ray check alone has none).
@@ -28,30 +28,12 @@ import numpy as np
 from tqdm import tqdm
 
 import sim  # noqa: F401
-import mujoco
 from robots.controller import PathFollower, advance_tick
 from robots.planner import OccupancyGrid
-from sim.freespace import approach_points
 from robots.tiago import CAMERA_FOVY_DEG, CAMERA_HFOV_DEG
 from sim.homes import generate_home
+from eval.env.visibility_cases import CUBE, case_home, constructed_cases, observe, place, pose_robot
 from eval.env.world import World
-
-HIDDEN_Z = -5.0
-CUBE = (0.1, 0.1, 0.1)
-
-
-def place(world: World, k: int, box) -> None:
-    """Object k at `box`, every other object parked under the floor."""
-    boxes = np.zeros((len(world.home.objects), 6))
-    boxes[:, 2], boxes[:, 3:] = HIDDEN_Z, 0.1
-    boxes[k] = box
-    world.teleport_objects(boxes)
-
-
-def pose_robot(world: World, x: float, y: float, yaw: float, torso: float = 0.0, tilt: float = 0.0) -> None:
-    world.robot.set_base_pose(world.data, x, y, yaw)
-    world.robot.set_posture(world.data, torso, 0.0, tilt)
-    mujoco.mj_forward(world.model, world.data)
 
 
 def in_image(world: World, point: np.ndarray) -> bool:
@@ -61,74 +43,6 @@ def in_image(world: World, point: np.ndarray) -> bool:
     depth = -local[2]
     return bool(depth > 0.05 and abs(local[0]) / depth <= math.tan(math.radians(CAMERA_HFOV_DEG) / 2)
                 and abs(local[1]) / depth <= math.tan(math.radians(CAMERA_FOVY_DEG) / 2))
-
-
-def observe(world: World, k: int) -> dict:
-    return dict(pixels=world.target_pixels(k), ray=world.ray_reaches(k),
-                distance=world.horizontal_distance(k), visible=world.visible(k))
-
-
-def wall_view(grid: OccupancyGrid, home) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """A free stand facing an interior wall 0.7-0.9 m away over open floor:
-    (stand, point on the wall's centre line, unit normal towards the stand, half thickness)."""
-    for wall in home.walls:
-        (x0, y0), (x1, y1) = wall.start, wall.end
-        if wall.bottom != 0 or -1 in wall.rooms or math.hypot(x1 - x0, y1 - y0) < 1.2:
-            continue
-        middle = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
-        for normal in ([0.0, 1.0], [0.0, -1.0]) if y0 == y1 else ([1.0, 0.0], [-1.0, 0.0]):
-            normal = np.array(normal)
-            for depth in (0.7, 0.8, 0.9):
-                stand = middle + normal * (wall.thickness / 2 + depth)
-                face = middle + normal * (wall.thickness / 2 + 0.02)
-                if grid.is_free(stand) and grid.segment_clear(stand, face, grid.obstacles):
-                    return stand, middle, normal, wall.thickness / 2
-    raise ValueError(f"home {home.seed} has no interior wall with open floor in front; pick another seed")
-
-
-def case_home(seed: int) -> tuple | None:
-    """(home, grid) when the home has a dining table with a free front and a wall to look at, else None."""
-    home = generate_home(seed)
-    grid = OccupancyGrid.from_home(home)
-    tables = [r for r in home.receptacles if r.cls == "DiningTable"]
-    if not any(grid.is_free(p) for r in tables for p in approach_points(r)):
-        return None
-    try:
-        wall_view(grid, home)
-    except ValueError:
-        return None
-    return home, grid
-
-
-def constructed_cases(world: World, grid: OccupancyGrid) -> dict[str, dict]:
-    home, k = world.home, 0
-    table = next(r for r in home.receptacles if r.cls == "DiningTable")
-    stand = next(p for p in approach_points(table) if grid.is_free(p))
-    towards = (np.array(table.box[:2]) - stand) / np.linalg.norm(np.array(table.box[:2]) - stand)
-    yaw = math.atan2(towards[1], towards[0])
-    on_table = np.array(table.box[:2]) - towards * 0.3
-    top = table.surface[4]
-    cases = {}
-
-    def case(name: str, expected: bool, box, pose) -> None:
-        pose_robot(world, *pose)
-        place(world, k, box)
-        cases[name] = dict(expected=expected, **observe(world, k))
-
-    case("plain view (on the table, robot facing it)", True, [*on_table, top + 0.05, *CUBE],
-         (*stand, yaw, 0.15, -0.5))
-    case("under the table top", False, [*on_table, top - 0.1, *CUBE], (*stand, yaw, 0.15, -0.5))
-    far = stand + towards * 1.6
-    case("beyond the distance (1.6 m, in view)", False, [*far, top + 0.05, *CUBE], (*stand, yaw, 0.15, -0.3))
-    beside = stand + 0.8 * np.array([math.cos(yaw + math.radians(40)), math.sin(yaw + math.radians(40))])
-    case("out of the field of view (40 deg off axis, 0.8 m)", False, [*beside, 1.0, *CUBE], (*stand, yaw, 0.0, 0.0))
-    wall_stand, middle, normal, half = wall_view(grid, home)
-    wall_yaw = math.atan2(-normal[1], -normal[0])
-    case("behind a wall (0.2 m past it)", False, [*(middle - normal * (half + 0.2)), 1.0, *CUBE],
-         (*wall_stand, wall_yaw))
-    case("control: 0.2 m in front of the same wall", True, [*(middle + normal * (half + 0.2)), 1.0, *CUBE],
-         (*wall_stand, wall_yaw))
-    return cases
 
 
 def random_pairs(seeds: range, pairs: int, rng: np.random.Generator, min_pixels: int) -> list[dict]:

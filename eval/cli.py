@@ -26,3 +26,15 @@ def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
 def add_workers_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="worker processes (default: 2, or 1 on a single core); results do not depend on it")
+
+
+def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, batch: int, batch_help: str) -> None:
+    """The options of the learned baselines' training commands (HOMER, SGM)."""
+    parser.add_argument("--habit", type=int, required=True, choices=(1, 2, 3))
+    parser.add_argument("--data", type=Path, default=Path("data"),
+                        help="data set root with the habit's train split (default data/)")
+    parser.add_argument("--out", type=Path, default=Path("checkpoints"),
+                        help=f"checkpoint root (default checkpoints/); writes <out>/habit<h>/{model}/")
+    parser.add_argument("--steps", type=int, default=steps, help=f"optimiser steps (default {steps})")
+    parser.add_argument("--batch", type=int, default=batch, help=f"{batch_help} per step (default {batch})")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batches (default 0)")

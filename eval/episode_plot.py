@@ -26,7 +26,6 @@ SAMPLE_COLOR = "#7b2cbf"
 GOAL_STYLE = dict(facecolor="#ffd60a", edgecolor="#b35c00")
 
 
-
 def apply_scene_update(entities: dict[str, dict], message: dict) -> None:
     """Update `entities` (id -> entity) in place as a SceneUpdate `message` leaves them."""
     if message["deletions"]:
@@ -79,59 +78,89 @@ def draw_samples(ax, samples: dict[str, dict], size: float = 6) -> list:
                        label="samples", zorder=6)]
 
 
-def draw_goals(ax, goals: dict[str, dict], fontsize: float = 7) -> list:
-    """The ranked goals (a /predictions/goals state): discs sized by mass, numbered by rank; returns the artists."""
+def draw_goals(ax, goals: dict[str, dict], fontsize: float = 7, masses: bool = False) -> list:
+    """The ranked goals (a /predictions/goals state): discs sized by mass, numbered by rank (with
+    `masses`, "rank (mass)"); returns the artists."""
     artists = []
     for entity in goals.values():
         info = {pair["key"]: pair["value"] for pair in entity["metadata"]}
+        label = info.get("rank", "")
+        if masses and info.get("mass"):
+            label = f"{label} ({float(info['mass']):.2f})"
         for sphere in entity["spheres"]:
             position, diameter = sphere["pose"]["position"], sphere["size"]["x"]
             artists.append(ax.add_patch(plt.Circle((position["x"], position["y"]), diameter / 2, alpha=0.85,
                                                    zorder=7, **GOAL_STYLE)))
-            artists.append(ax.text(position["x"], position["y"], info.get("rank", ""), fontsize=fontsize,
+            artists.append(ax.text(position["x"], position["y"], label, fontsize=fontsize,
                                    ha="center", va="center", zorder=8))
     return artists
+
+
+def episode_title(metadata: dict | None, outcome: dict | None) -> str:
+    """Method, habit, home, target and hours; then how the episode ended."""
+    if not metadata:
+        return ""
+    m = metadata
+    head = (f"{m.get('method', '?')}, habit {m.get('habit', '?')}, home {m.get('home_seed', '?')}: find the "
+            f"{m.get('target_class', '?')}, tau {m.get('tau', '?')} -> tau_f {m.get('tau_f', '?')}")
+    if not outcome:
+        return head + "\n(no outcome logged: the episode did not finish)"
+    o = outcome
+    travelled = f"{o.get('steps', 0)} steps, {o.get('path_length', 0):.1f} m (shortest {o.get('shortest_path', 0):.1f} m)"
+    if o.get("failure") is None:
+        return head + f"\nfound at goal {o.get('found_depth')} after {travelled}"
+    failure = {"mode_exhaustion": f"the goals ran out after {o.get('goals_visited')}",
+               "step_budget": f"the step budget ran out at goal {o.get('goals_visited')}"}.get(o["failure"], o["failure"])
+    return head + f"\nnot found: {failure}, {travelled}"
 
 
 def plot_episode(path: Path, out: Path) -> None:
     """Top-down figure: floor, walls, receptacles, objects, target, trajectory, paths, samples, goals."""
     latest: dict[str, dict] = {}  # topic -> entity id -> entity, as the latest SceneUpdates leave them
-    trajectory, metadata = [], None
+    trajectory, metadata, outcome = [], None, None
     for topic, _, message in read_messages(path, ["/scene", "/predictions/samples", "/predictions/goals",
-                                                  "/paths", "/tf", "/episode/metadata"]):
+                                                  "/paths", "/tf", "/episode/metadata", "/episode/outcome"]):
         if topic == "/tf":
             trajectory += [(tf["translation"]["x"], tf["translation"]["y"]) for tf in message["transforms"]
                            if tf["parent_frame_id"] == WORLD and tf["child_frame_id"] == BASE]
         elif topic == "/episode/metadata":
             metadata = message
+        elif topic == "/episode/outcome":
+            outcome = message
         else:
             apply_scene_update(latest.setdefault(topic, {}), message)
     if "/scene" not in latest:
         raise LogReadError(f"{path}: no /scene message to plot (log the scene with EpisodeLogger.scene)")
 
-    fig, ax = plt.subplots(figsize=(9, 9))
+    fig, ax = plt.subplots(figsize=(9, 9.6))
     draw_scene(ax, latest["/scene"])
     target_handles = draw_target(ax, latest["/scene"], metadata)
-    for name, entity in latest.get("/paths", {}).items():
-        for line in entity["lines"]:
-            color = line["color"]
-            ax.plot([p["x"] for p in line["points"]], [p["y"] for p in line["points"]], linewidth=1.5,
-                    color=(color["r"], color["g"], color["b"]), label=f"path: {name}", zorder=3)
     if trajectory:
         xy = np.array(trajectory)
-        ax.plot(xy[:, 0], xy[:, 1], color="black", linewidth=0.8, label="executed (base pose)", zorder=4)
-        ax.plot(*xy[0], marker="o", color="black", zorder=4)
-        ax.plot(*xy[-1], marker="x", color="black", markersize=8, zorder=4)
+        ax.plot(xy[:, 0], xy[:, 1], color="black", linewidth=2.4, alpha=0.35, label="executed", zorder=3)
+    planned = sorted((name for name in latest.get("/paths", {}) if name.startswith("planned")),
+                     key=lambda name: int(name.rsplit("_", 1)[-1]) if name.rsplit("_", 1)[-1].isdigit() else 0)
+    colors = plt.get_cmap("tab10")
+    for k, name in enumerate(planned):
+        for line in latest["/paths"][name]["lines"]:
+            ax.plot([p["x"] for p in line["points"]], [p["y"] for p in line["points"]], linewidth=1.3,
+                    linestyle=(0, (4, 2)), color=colors(k % 10), zorder=4,
+                    label=f"planned to goal {name.rsplit('_', 1)[-1]}")
+    if trajectory:
+        ax.plot(*xy[0], marker="o", color="black", markersize=7, linestyle="none", zorder=10, label="start")
+        ax.plot(*xy[-1], marker="X", color="black", markersize=9, linestyle="none", zorder=10, label="end")
     draw_samples(ax, latest.get("/predictions/samples", {}))
-    draw_goals(ax, latest.get("/predictions/goals", {}))
+    draw_goals(ax, latest.get("/predictions/goals", {}), masses=True)
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(path.name)
+    ax.set_title(episode_title(metadata, outcome) or path.name, fontsize=9)
     handles = ax.get_legend_handles_labels()[0] + [Patch(label="target", **SCENE_STYLES["target"])] + \
-        target_handles + [Patch(label="goals (rank; size ~ mass)", **GOAL_STYLE)]
-    ax.legend(handles=handles, loc="upper right", fontsize=7)
+        target_handles + [Patch(label="goals: rank (mass); size ~ mass", **GOAL_STYLE),
+                          Patch(label="objects", **SCENE_STYLES["objects"]),
+                          Patch(label="receptacles", **SCENE_STYLES["receptacles"])]
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=150, bbox_inches="tight")
     plt.close(fig)

@@ -4,7 +4,7 @@ Pure functions over numpy arrays; definitions follow `docs/reference/models.md` 
 in metres, the floor plane is (x, y), rates are fractions in [0, 1].
 """
 
-from collections.abc import Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +61,22 @@ def recall_at_1(samples, truth, radius: float = 1.0) -> float:
         raise ValueError(f"radius must be positive, got {radius}")
     floor_distances = np.linalg.norm(samples[:, :2] - truth[:2], axis=1)
     return float(np.min(floor_distances) <= radius)
+
+
+def paired_min_fde(a: Mapping[Hashable, float], b: Mapping[Hashable, float]) -> dict[str, float]:
+    """The paired per-object difference of two methods' minFDE@K, over the objects both have.
+
+    a, b: object key (e.g. (habit, home, object)) -> that method's minFDE. With d_i = a_i - b_i over the
+    n >= 2 common keys: {"objects": n, "a_minus_b_mean": mean d, "standard_error": sd(d, ddof=1) / sqrt(n),
+    "a_better_share": fraction of d_i < 0}, rounded to 4, 4 and 3 decimals.
+    """
+    keys = sorted(set(a) & set(b))
+    if len(keys) < 2:
+        raise ValueError(f"{len(keys)} objects in common; need at least 2")
+    diff = np.array([a[k] - b[k] for k in keys], dtype=float)
+    return {"objects": len(keys), "a_minus_b_mean": round(float(diff.mean()), 4),
+            "standard_error": round(float(diff.std(ddof=1) / np.sqrt(len(keys))), 4),
+            "a_better_share": round(float((diff < 0).mean()), 3)}
 
 
 # ----------------------------------------------------------------------------------------------

@@ -31,28 +31,31 @@ from eval import metrics  # noqa: E402
 from eval.cli import add_checkpoint_options, add_data_option, add_workers_option  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method  # noqa: E402
-from eval.parallel import parallel_map  # noqa: E402
+from eval.parallel import parallel_map_grouped  # noqa: E402
 from eval.protocol import protocol_values  # noqa: E402
+from eval.provenance import describe, provenance  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
 from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
 
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 
 
-def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config) -> dict:
+def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
+                  run_provenance) -> dict:
     return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS), data=data,
-                out=out, seed=seed, mcap=mcap, video=video, image_every=image_every)
+                out=out, seed=seed, mcap=mcap, video=video, image_every=image_every, provenance=run_provenance)
 
 
-def _run_home(w: dict, specs) -> list[dict]:
-    """All episodes of one home in this worker (the world and grid are built once)."""
+def _run_spec(w: dict, spec) -> dict:
+    """One episode's row; the worker keeps its home's world and grid until the home changes."""
     from eval.env.episode import EpisodeRunner
 
-    runner = EpisodeRunner(load_home(home_path(w["data"], specs[0].habit, "val", specs[0].home_seed)))
-    try:
-        return [_run_episode(w, runner, spec).to_row() for spec in specs]
-    finally:
-        runner.close()
+    if w.get("home") != spec.home_seed:
+        if "runner" in w:
+            w.pop("runner").close()
+        w["runner"] = EpisodeRunner(load_home(home_path(w["data"], spec.habit, "val", spec.home_seed)))
+        w["home"] = spec.home_seed
+    return _run_episode(w, w["runner"], spec).to_row()
 
 
 def _run_episode(w: dict, runner, spec):
@@ -63,7 +66,7 @@ def _run_episode(w: dict, runner, spec):
 
     path = Path(w["out"]) / "mcap" / f"episode_{spec.index:04d}.mcap"
     with EpisodeLogger(path, image_every=w["image_every"], overwrite=True) as logger:
-        result = runner.run(spec, w["method"], rng, logger=logger)
+        result = runner.run(spec, w["method"], rng, logger=logger, metadata={"provenance": w["provenance"]})
     result.mcap = str(path)
     if w["video"]:
         from eval.episode_video import episode_video
@@ -153,43 +156,68 @@ def argument_error(args) -> str | None:
     return None
 
 
+def _episode_row(line: bytes) -> dict:
+    row = json.loads(line)
+    if not isinstance(row, dict) or "index" not in row:
+        raise ValueError("not an episode row")
+    return row
+
+
 def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
     """The finished rows of an earlier run in `out`, by episode index; a ValueError when `out` holds
-    another run (another method, habit, seed or FlowMaps configuration)."""
+    another run (another method, habit, seed or FlowMaps configuration). A torn last line (what a
+    kill or a full disk leaves) is cut off with a warning: its episode runs again."""
     episodes_file, run_file = out / "episodes.jsonl", out / "run.json"
     if not episodes_file.is_file():
         return {}
-    rows = [json.loads(line) for line in episodes_file.read_text().splitlines() if line.strip()]
+    lines = episodes_file.read_bytes().splitlines(keepends=True)
+    rows, intact = [], 0  # intact: bytes of the file up to the last complete row
+    for number, line in enumerate(lines, 1):
+        try:
+            rows += [_episode_row(line)] if line.strip() else []
+        except ValueError:
+            if number < len(lines):
+                raise ValueError(f"{episodes_file}: line {number} is not a JSON row; the file is damaged "
+                                 f"(move it away to start over)") from None
+            break
+        intact += len(line)
     before = (json.loads(run_file.read_text()) if run_file.is_file() else
               {k: rows[0][k] for k in ("method", "habit")} if rows else {})
     differs = [f"{k} {before[k]!r} (asked {run_key[k]!r})" for k in run_key if k in before and before[k] != run_key[k]]
     if differs:
         raise ValueError(f"{out} holds another run ({', '.join(differs)}); --resume continues only the same "
                          f"method, habit, seed and FlowMaps configuration, so pick a new --out")
+    if intact < sum(map(len, lines)):
+        print(f"warning: {episodes_file}: the last line is torn ({sum(map(len, lines)) - intact} bytes, no complete "
+              f"row); dropping it, its episode runs again", file=sys.stderr)
+        with open(episodes_file, "r+b") as f:
+            f.truncate(intact)
+    elif lines and not lines[-1].endswith(b"\n"):  # a complete last row whose newline was lost
+        with open(episodes_file, "ab") as f:
+            f.write(b"\n")
     return {row["index"]: row for row in rows}
 
 
 def run_episodes(specs, done: dict[int, dict], setup_args: tuple, workers: int, episodes_file: Path,
                  desc: str) -> list[dict]:
-    """Every episode not in `done`, home by home over the workers; rows are appended to `episodes_file`
-    as each home finishes. All rows (done and new), sorted by episode index."""
+    """Every episode not in `done`, home by home over the workers; each row is appended to
+    `episodes_file` and flushed as its episode finishes. All rows (done and new), by episode index."""
     by_home: dict[int, list] = {}
     for spec in specs:
         if spec.index not in done:
             by_home.setdefault(spec.home_seed, []).append(spec)
     rows = list(done.values())
     with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=desc, unit="episode") as bar:
-        for home_rows in parallel_map(_run_home, by_home.values(), workers, _setup_worker, setup_args, ordered=False):
-            for row in home_rows:
-                sink.write(json.dumps(row) + "\n")
+        for row in parallel_map_grouped(_run_spec, by_home.values(), workers, _setup_worker, setup_args):
+            sink.write(json.dumps(row) + "\n")
             sink.flush()
-            rows += home_rows
-            bar.update(len(home_rows))
+            rows.append(row)
+            bar.update()
             bar.set_postfix(SR=f"{np.mean([r['found_depth'] is not None for r in rows]):.2f}")
     return sorted(rows, key=lambda r: r["index"])
 
 
-def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float) -> str:
+def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float, run_provenance: dict) -> str:
     """summary.json, table.md and failures.png; returns the table."""
     summary = metrics.objnav_summary(outcomes_of(rows))
     title = f"ObjNav, habit {args.habit}"
@@ -198,7 +226,7 @@ def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float)
         "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
         "wall_time_s": round(seconds, 1), "workers": args.workers, "protocol": protocol_values(),
-        "first_spec": asdict(first_spec)}, indent=1) + "\n")
+        "first_spec": asdict(first_spec), "provenance": run_provenance}, indent=1) + "\n")
     table = objnav_table({args.method: summary}, title)
     (out / "table.md").write_text(table)
     failure_figure(rows, out / "failures.png", f"{title}, {args.method}: where episodes end")
@@ -211,26 +239,35 @@ def main(argv=None) -> int:
     if error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)
+    checkpoints = args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     run_key = {"method": args.method, "habit": args.habit, "seed": args.seed,
                "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None}
     try:
-        build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS)  # fail fast
+        method = build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS)
         specs = episode_specs(args.data, args.habit, args.seed, args.episodes)
         done = rows_to_resume(out, run_key) if args.resume else {}
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "run.json").write_text(json.dumps(run_key) + "\n")
+    run_provenance = provenance(args, list(method.checkpoints))
+    for record in run_provenance["checkpoints"]:
+        print(f"{args.method} loads {describe(record)}")
     setup_args = (args.method, args.habit, args.data, checkpoints, out, args.seed, not args.no_mcap, args.video,
-                  image_every, args.flowmaps_config)
+                  image_every, args.flowmaps_config, run_provenance)
     started = time.perf_counter()
-    rows = run_episodes(specs, done, setup_args, args.workers, out / "episodes.jsonl", f"{args.method} habit {args.habit}")
-    print(write_results(out, args, rows, specs[0], time.perf_counter() - started))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "run.json").write_text(json.dumps({**run_key, "provenance": run_provenance}, indent=1) + "\n")
+        rows = run_episodes(specs, done, setup_args, args.workers, out / "episodes.jsonl",
+                            f"{args.method} habit {args.habit}")
+        print(write_results(out, args, rows, specs[0], time.perf_counter() - started, run_provenance))
+    except OSError as exc:  # read-only, not a folder, disk full: the rows written so far stay, --resume continues
+        print(f"error: cannot write the results under {out}: {exc.strerror or exc}"
+              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+        return 2
     print(f"episodes, summary, table and failure figure in {out}")
     if not args.no_mcap:
         print(f"MCAP episode logs in {out / 'mcap'} (inspect: python -m eval.inspect_log {out / 'mcap'}/episode_0000.mcap)")

@@ -4,6 +4,7 @@ items. Results do not depend on the worker count: every item draws from its own 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 
 _WORKER: dict = {}
@@ -33,3 +34,48 @@ def parallel_map(work: Callable, items: Iterable, workers: int, setup: Callable,
         _start(setup, setup_args, work)
         for item in items:
             yield _do(item)
+
+
+def parallel_map_grouped(work: Callable, groups: Iterable[Iterable], workers: int, setup: Callable,
+                         setup_args: tuple = ()) -> Iterator:
+    """Yield `work(state, item)` for every item of every group as each finishes. A group's items run in
+    one worker, one at a time and in order, so the worker can keep what they share (a home's world);
+    a free worker takes the next group. Each result reaches the caller as soon as it exists, so the
+    caller can write it at once."""
+    groups = [list(group) for group in groups]
+    groups = [group for group in groups if group]
+    if workers <= 1 or len(groups) <= 1:
+        _start(setup, setup_args, work)
+        for group in groups:
+            for item in group:
+                yield _do(item)
+        return
+    context = get_context("spawn")
+    executors = [ProcessPoolExecutor(1, mp_context=context, initializer=_start, initargs=(setup, setup_args, work))
+                 for _ in range(min(workers, len(groups)))]
+    waiting = iter(groups)
+    running: dict = {}  # future -> (executor index, the rest of its group)
+
+    def submit(k: int, rest: Iterator) -> None:
+        item = next(rest, None)
+        if item is None:
+            group = next(waiting, None)
+            if group is None:
+                return
+            rest = iter(group)
+            item = next(rest)
+        running[executors[k].submit(_do, item)] = (k, rest)
+
+    try:
+        for k in range(len(executors)):
+            submit(k, iter(()))
+        while running:
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                k, rest = running.pop(future)
+                result = future.result()
+                submit(k, rest)  # keep the worker busy before handing the result over
+                yield result
+    finally:
+        for executor in executors:
+            executor.shutdown(wait=True, cancel_futures=True)

@@ -170,8 +170,9 @@ class EpisodeRunner:
         self.world.close()
 
     def run(self, spec: EpisodeSpec, method, rng: np.random.Generator, logger=None, budget: int = STEP_BUDGET,
-            max_goals: int = MAX_GOALS) -> EpisodeResult:
-        """One episode of `method` (a `Method`, or an `OnlineMethod` asked goal by goal)."""
+            max_goals: int = MAX_GOALS, metadata: dict | None = None) -> EpisodeResult:
+        """One episode of `method` (a `Method`, or an `OnlineMethod` asked goal by goal); `metadata` is
+        added to the logged episode metadata (the run's provenance)."""
         started = time.perf_counter()
         record, logger = self.record, logger or NullLogger()
         query = query_at(self.home, spec.habit, record.assignment, record.boxes, spec.target, spec.tau, spec.tau_f)
@@ -180,7 +181,7 @@ class EpisodeRunner:
         logger.metadata({"method": method.name, **asdict(spec), "target_class": query.target_class,
                          "shortest_path_m": shortest, "budget": budget,
                          "target_box_tau": record.boxes[spec.tau, spec.target].tolist(),
-                         "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist()})
+                         "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist(), **(metadata or {})})
         logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
         track.log_pose(0.0)
         found_depth, goals_visited, goals = self._search(query, method, rng, track, max_goals)

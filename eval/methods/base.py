@@ -22,6 +22,7 @@ class Method(ABC):
 
     name = "method"
     is_point = False
+    checkpoints: tuple[Path, ...] = ()  # what it loaded (checkpoints, prior tables), for provenance
 
     @abstractmethod
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -50,6 +51,7 @@ class OnlineMethod(ABC):
     """Asked for one goal at a time from where the agent stands, given the receptacles visited so far."""
 
     name = "online"
+    checkpoints: tuple[Path, ...] = ()
 
     @abstractmethod
     def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:

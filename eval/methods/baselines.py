@@ -42,6 +42,7 @@ class LastSeen(Method):
 
     def __init__(self, prior: FreqPrior):
         self.prior = prior
+        self.checkpoints = prior.checkpoints
 
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         return np.tile(query.object_boxes[query.target, :3], (k, 1))
@@ -67,6 +68,7 @@ class ScoredSearch(OnlineMethod):
         if kind not in ("osg", "ceg"):
             raise ValueError(f"unknown scored search {kind!r}; use 'osg' or 'ceg'")
         self.prior, self.kind = prior, kind
+        self.checkpoints = prior.checkpoints
         self.name = f"{kind}_sp"
 
     def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:

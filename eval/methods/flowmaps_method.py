@@ -37,6 +37,7 @@ class FlowMaps(Method):
 
     def __init__(self, checkpoint: Path):
         self.predictor = FlowMapsPredictor.from_checkpoint(checkpoint)
+        self.checkpoints = (Path(checkpoint),)
         # the configuration's sampling switch: decoded centres moved onto the nearest receptacle top
         self.rest_on_surfaces = read_checkpoint_config(checkpoint).rest_on_surfaces
         self._scene_key, self._scene = None, None
@@ -84,6 +85,7 @@ class MeanFlowMaps(Method):
 
     def __init__(self, flowmaps: FlowMaps, n_samples: int = 50):
         self.flowmaps, self.n_samples = flowmaps, n_samples
+        self.checkpoints = flowmaps.checkpoints
 
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         return self.sample_many([query], k, rng)[0]

@@ -29,11 +29,13 @@ class FreqPrior(ReceptacleMethod):
         tables = [Path(root) / f"habit{habit}" / "freq_prior.json" for root in roots]
         try:
             self.table = load_freq_prior(data, habit)
+            self.checkpoints = (Path(data) / f"habit{habit}" / "freq_prior.json",)
         except FileNotFoundError:
             shipped_table = next((table for table in tables if table.is_file()), None)
             if shipped_table is None:
                 raise
             self.table = np.array(json.loads(shipped_table.read_text())["table"])
+            self.checkpoints = (shipped_table,)
 
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
         classes = np.array([catalog.RECEPTACLE_ID[r.cls] for r in query.home.receptacles])

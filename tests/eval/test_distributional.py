@@ -3,36 +3,48 @@ import json
 import pytest
 
 from eval import distributional
-from eval.protocol import query_pairs
+
+
+METHODS = ("freqprior", "oracle_posterior", "empirical_mean")
+
+
+def _run(data_root, out, workers: int, methods=METHODS) -> tuple[dict, list[dict]]:
+    """(summary.json's methods, rows.jsonl) of a run of `methods` on the tiny data set's two minival homes."""
+    assert distributional.main(["--habit", "1", "--methods", ",".join(methods), "--data", str(data_root),
+                                "--out", str(out), "--workers", str(workers)]) == 0
+    rows = [json.loads(r) for r in (out / "rows.jsonl").read_text().splitlines()]
+    return json.loads((out / "summary.json").read_text())["methods"], rows
 
 
 @pytest.fixture(scope="module")
-def data_root(tmp_path_factory, tiny_data):
-    return tiny_data(tmp_path_factory.mktemp("data"))
+def one_worker(data_root, tmp_path_factory):
+    out = tmp_path_factory.mktemp("one_worker")
+    return out, *_run(data_root, out, 1)
 
 
-def test_protocol_pairs():
-    pairs = query_pairs(672)
-    assert len(pairs) == 30 and len(set(pairs)) == 30
-    assert all(0 <= tau < tau_f <= 671 for tau, tau_f in pairs)
-    assert pairs[0][0] == 0
-
-
-def test_table_rows_and_determinism(data_root, tmp_path):
-    args = ["--habit", "1", "--methods", "freqprior,oracle_posterior,empirical_mean", "--data", str(data_root)]
-    assert distributional.main(args + ["--out", str(tmp_path / "a"), "--workers", "1"]) == 0
-    assert distributional.main(args + ["--out", str(tmp_path / "b"), "--workers", "2"]) == 0  # same numbers
-    a = json.loads((tmp_path / "a" / "summary.json").read_text())["methods"]
-    b = json.loads((tmp_path / "b" / "summary.json").read_text())["methods"]
-    assert a == b
-    assert a["oracle_posterior"]["Density"] > 0 and "Density" not in a["empirical_mean"]
-    assert a["oracle_posterior"]["minFDE"] <= a["empirical_mean"]["minFDE"]
-    table = (tmp_path / "a" / "table.md").read_text()
+def test_table_and_rows(one_worker):
+    out, summary, rows = one_worker
+    assert summary["oracle_posterior"]["Density"] > 0 and "Density" not in summary["empirical_mean"]
+    assert summary["oracle_posterior"]["minFDE"] <= summary["empirical_mean"]["minFDE"]
+    table = (out / "table.md").read_text()
     assert "| empirical_mean |" in table and "| minFDE |" in table
-    rows = [json.loads(r) for r in (tmp_path / "a" / "rows.jsonl").read_text().splitlines()]
     per_method = {m: [(r["home"], r["object"]) for r in rows if r["method"] == m] for m in {r["method"] for r in rows}}
     assert len(per_method) == 3 and len({tuple(v) for v in per_method.values()}) == 1  # same queries for each
     assert len({home for home, _ in per_method["freqprior"]}) == 2
+
+
+def test_results_do_not_depend_on_workers(one_worker, data_root, tmp_path):
+    """FreqPrior on two workers (one home each) gives the numbers and rows it gives on one."""
+    _, summary, rows = one_worker
+    two_summary, two_rows = _run(data_root, tmp_path, 2, ["freqprior"])
+    assert two_summary == {"freqprior": summary["freqprior"]}
+    assert two_rows == [r for r in rows if r["method"] == "freqprior"]
+
+
+@pytest.mark.slow
+def test_every_method_gives_the_same_results_on_two_workers(one_worker, data_root, tmp_path):
+    _, summary, rows = one_worker
+    assert _run(data_root, tmp_path, 2) == (summary, rows)
 
 
 @pytest.mark.parametrize("args, message", [

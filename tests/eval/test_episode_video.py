@@ -5,12 +5,10 @@ import json
 import av
 import numpy as np
 import pytest
-from test_mcap_log import camera_pose, object_boxes
 
 from eval import objnav
 from eval.episode_video import EpisodeTrack, MapCanvas, episode_video
 from eval.mcap_log import EpisodeLogger, LogReadError, read_summary
-from sim.homes import generate_home
 
 TICK = 0.2
 TICKS = 40
@@ -23,8 +21,7 @@ def pose(k: int):
     return 1.0 + 0.08 * k, 2.0 + 0.04 * k, 0.05 * k
 
 
-def write_episode(path, home, camera: bool = True) -> None:
-    boxes = object_boxes(home)
+def write_episode(path, home, boxes, camera_pose, camera: bool = True) -> None:
     with EpisodeLogger(path, image_every=IMAGE_EVERY) as log:
         log.metadata({"method": "flowmaps", "habit": 1, "home_seed": home.seed, "target": 1, "tau": 3, "tau_f": 9,
                       "target_class": home.objects[1].cls, "budget": 1000,
@@ -47,14 +44,9 @@ def write_episode(path, home, camera: bool = True) -> None:
 
 
 @pytest.fixture(scope="module")
-def home():
-    return generate_home(0)
-
-
-@pytest.fixture(scope="module")
-def synthetic(tmp_path_factory, home):
+def synthetic(tmp_path_factory, home, object_boxes, camera_pose):
     path = tmp_path_factory.mktemp("video") / "episode.mcap"
-    write_episode(path, home)
+    write_episode(path, home, object_boxes, camera_pose)
     return path
 
 
@@ -99,19 +91,18 @@ def test_attempts_follow_the_goal_started_events(synthetic):
     assert len(track.predictions) == 1 and len(track.predictions[0][2]) == 3  # samples and goals: one state
 
 
-def test_a_log_without_camera_images_names_the_cause(tmp_path, home):
+def test_a_log_without_camera_images_names_the_cause(tmp_path, home, object_boxes, camera_pose):
     path = tmp_path / "blind.mcap"
-    write_episode(path, home, camera=False)
+    write_episode(path, home, object_boxes, camera_pose, camera=False)
     with pytest.raises(LogReadError, match="without camera images"):
         episode_video(path, tmp_path / "blind.mp4")
     assert not (tmp_path / "blind.mp4").exists()
 
 
-def test_objnav_video_of_a_real_episode(tmp_path, tiny_data):
-    data = tiny_data(tmp_path / "data")
+def test_objnav_video_of_a_real_episode(tmp_path, data_root):
     out = tmp_path / "run"
     assert objnav.main(["--habit", "1", "--method", "random", "--episodes", "1", "--workers", "1",
-                        "--data", str(data), "--out", str(out), "--video"]) == 0
+                        "--data", str(data_root), "--out", str(out), "--video"]) == 0
     row = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
     summary = read_summary(row["mcap"])
     frames = decoded(out / "videos" / "episode_0000.mp4")

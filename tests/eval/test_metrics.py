@@ -16,6 +16,7 @@ from eval.metrics import (
     msr,
     mspl,
     objnav_summary,
+    paired_min_fde,
     recall_at_1,
     spl,
     spl_at_k,
@@ -71,6 +72,22 @@ def test_point_metrics_reject_wrong_shapes():
 
 # ----------------------------------------------------------------------------------------------
 # Density and coverage
+
+
+def test_paired_min_fde_difference_its_error_and_share():
+    a = {("h", 7, f"o{k}"): v for k, v in enumerate([0.1, 0.2, 0.5])}
+    b = {("h", 7, f"o{k}"): v for k, v in enumerate([0.2, 0.4, 0.4, 9.0])}  # o3: only b has it
+    result = paired_min_fde(a, b)
+    assert result["objects"] == 3 and result["a_better_share"] == pytest.approx(2 / 3, abs=1e-3)
+    assert result["a_minus_b_mean"] == pytest.approx(-0.2 / 3, abs=1e-4)
+    assert result["standard_error"] == pytest.approx(0.15275 / 3 ** 0.5, abs=1e-4)  # sd of (-0.1, -0.2, 0.1)
+
+
+def test_paired_min_fde_needs_two_common_objects():
+    with pytest.raises(ValueError, match="1 objects in common"):
+        paired_min_fde({"o0": 0.1, "o1": 0.2}, {"o1": 0.3, "o2": 0.4})
+    with pytest.raises(ValueError, match="0 objects in common"):
+        paired_min_fde({"o0": 0.1}, {})
 
 
 def test_density_coverage_hand_worked_three_point_cloud():

@@ -1,41 +1,12 @@
+"""The ObjNav command line: runs, logs, resuming, workers, one-line errors."""
+
 import json
 
-import numpy as np
 import pytest
 
 from eval import objnav
-from eval.env.episode import EpisodeRunner, EpisodeSpec, episode_specs
+from eval.env.episode import episode_specs
 from eval.mcap_log import read_summary
-from eval.methods.priors import OraclePosterior
-from sim.dataset import home_path, load_home
-
-
-@pytest.fixture(scope="module")
-def data_root(tmp_path_factory, tiny_data):
-    return tiny_data(tmp_path_factory.mktemp("data"))
-
-
-def test_protocol_episodes_are_deterministic(data_root):
-    a = episode_specs(data_root, 1, seed=0)
-    b = episode_specs(data_root, 1, seed=0)
-    assert a == b and len(a) == 50  # two minival homes here: 5 targets x 5 pairs each
-    assert all(0 <= s.tau < s.tau_f <= 671 for s in a)
-    assert episode_specs(data_root, 1, seed=1) != a
-
-
-def test_oracle_finds_a_visible_target_at_depth_one(data_root):
-    """Start next to where the target is at tau_f, facing away: the oracle's first goal is that
-    receptacle, and turning to it finds the target."""
-    record = load_home(home_path(data_root, 1, "val", 1_000_000))
-    runner = EpisodeRunner(record)
-    tau, tau_f, target = 10, 12, 0  # two hours: the oracle is near-certain
-    stand = runner._view(record.boxes[tau_f, target, :3])
-    away = float(stand[2] + np.pi)
-    spec = EpisodeSpec(0, 1, 1_000_000, target, tau, tau_f, (float(stand[0]), float(stand[1]), away))
-    result = runner.run(spec, OraclePosterior(), np.random.default_rng(0))
-    runner.close()
-    assert result.found_depth == 1 and result.failure is None
-    assert 0 < result.steps < 1000 and result.shortest_path < 1.5
 
 
 def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
@@ -84,20 +55,27 @@ def test_missing_data_is_one_line(tmp_path, capsys):
     assert "python -m sim.dataset --habit 2" in capsys.readouterr().err
 
 
-def test_results_do_not_depend_on_workers(data_root, tmp_path):
-    def rows(workers):
-        out = tmp_path / f"w{workers}"
-        assert objnav.main(["--habit", "1", "--method", "freqprior", "--episodes", "28", "--no-mcap",
-                            "--workers", str(workers), "--data", str(data_root), "--out", str(out)]) == 0
-        lines = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-        return sorted(({k: v for k, v in r.items() if k != "wall_time_s"} for r in lines), key=lambda r: r["index"])
-
-    assert rows(1) == rows(2)
+def _rows_on(workers: int, out, data_root, episodes: int | None = None) -> list[dict]:
+    """The rows of a freqprior run without logs, wall times left out, by episode index."""
+    extra = [] if episodes is None else ["--episodes", str(episodes)]
+    assert objnav.main(["--habit", "1", "--method", "freqprior", "--no-mcap", "--workers", str(workers),
+                        "--data", str(data_root), "--out", str(out), *extra]) == 0
+    lines = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    return sorted(({k: v for k, v in r.items() if k != "wall_time_s"} for r in lines), key=lambda r: r["index"])
 
 
-def test_a_predicted_goal_outside_the_house_goes_to_the_nearest_reachable_pose(data_root):
-    record = load_home(home_path(data_root, 1, "val", 1_000_000))
-    runner = EpisodeRunner(record)
-    pose = runner._view(np.array([-20.0, 3.0, 0.8]))
-    runner.close()
-    assert runner.grid.is_free(pose[:2]) and runner.grid.component_of(pose[:2]) == runner.grid.main_component
+def test_results_do_not_depend_on_workers(data_root, tmp_path, monkeypatch):
+    """Two episodes of one home and one of the other: on two workers each home has its own, on one the
+    second home's episode follows the first home's in the same process; the rows are the same."""
+    specs = episode_specs(data_root, 1, seed=0)
+    other = next(s for s in specs if s.home_seed != specs[0].home_seed)
+    monkeypatch.setattr(objnav, "episode_specs", lambda *args: [specs[0], specs[1], other])
+    one, two = _rows_on(1, tmp_path / "w1", data_root), _rows_on(2, tmp_path / "w2", data_root)
+    assert [r["index"] for r in one] == [0, 1, other.index] and one == two
+
+
+@pytest.mark.slow
+def test_results_of_28_episodes_do_not_depend_on_workers(data_root, tmp_path):
+    """The first 28 episodes as the command line picks them: 25 of one home, 3 of the other."""
+    one, two = _rows_on(1, tmp_path / "w1", data_root, 28), _rows_on(2, tmp_path / "w2", data_root, 28)
+    assert len(one) == 28 and one == two

@@ -41,3 +41,4 @@ def test_query_pairs_are_ordered_and_bounded():
     pairs = query_pairs(672)
     assert len(pairs) == MAX_PAIRS == len(set(pairs))
     assert all(0 <= tau < tau_f < 672 for tau, tau_f in pairs)
+    assert pairs[0][0] == 0

@@ -1,19 +1,26 @@
-import dataclasses
+"""Checkpoints: save and load round trips, errors that name what is wrong, and every checkpoint shipped
+under checkpoints/ matching the code's configuration of its name and sampling."""
 
+import dataclasses
+from pathlib import Path
+
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-from flowmaps.checkpoints import MODEL_FILE, CheckpointError, load_checkpoint, save_checkpoint
+from flowmaps.checkpoints import MODEL_FILE, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
+from flowmaps.configs import CONFIGS
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
+from flowmaps.tokens import scene_from_arrays
 from flowmaps.vae import VAE, LatentStatistics
-
-from flowmaps_fixtures import network_with_random_gates, tiny_config
+from sim import catalog
+from sim.homes import generate_home
 
 
 @pytest.fixture
-def saved(tmp_path, config):
+def saved(tmp_path, config, network_with_random_gates):
     """A flow checkpoint with randomised (so non-trivial) weights."""
     network = network_with_random_gates(config)
     vae = VAE(config.vae, config.latent_dim).eval()
@@ -55,7 +62,7 @@ def test_optimizer_and_generator_state_round_trip(tmp_path, config):
     assert torch.equal(torch.randn(5, generator=fresh_generator), torch.randn(5, generator=generator))
 
 
-def test_shape_mismatch_names_the_tensor_and_both_shapes(saved):
+def test_shape_mismatch_names_the_tensor_and_both_shapes(saved, tiny_config):
     directory, _ = saved
     wider = tiny_config()
     wider = dataclasses.replace(wider, network=dataclasses.replace(wider.network, width=64))
@@ -98,3 +105,32 @@ def test_corrupt_or_absent_files_give_clear_errors(saved, tmp_path_factory):
     empty = tmp_path_factory.mktemp("empty")
     with pytest.raises(CheckpointError, match="not a checkpoint"):
         load_checkpoint(empty, {})
+
+
+# --- the shipped checkpoints ----------------------------------------------------------------
+
+SHIPPED = sorted(p for p in (Path(__file__).resolve().parents[2] / "checkpoints").glob("habit*/*/checkpoint.json")
+                 if p.parent.name in CONFIGS)  # FlowMaps configurations (habit<h>/homer etc. are other models)
+
+
+def test_checkpoints_are_shipped():
+    assert SHIPPED, "no checkpoint under checkpoints/ (python -m flowmaps.export --habit N writes one)"
+
+
+@pytest.mark.parametrize("metadata", SHIPPED, ids=lambda p: f"{p.parent.parent.name}/{p.parent.name}")
+def test_shipped_checkpoint_matches_its_config_and_samples(metadata):
+    directory = metadata.parent
+    config = read_checkpoint_config(directory)
+    assert config == CONFIGS[directory.name](), f"{directory}: retrain or re-export; the {directory.name} config changed"
+    assert (directory.parent / "freq_prior.json").is_file()
+    assert sum(f.stat().st_size for f in directory.iterdir()) <= 10_000_000
+    predictor = FlowMapsPredictor.from_checkpoint(directory)
+    home = generate_home(1_000_000)
+    boxes = np.array([[r.box[0], r.box[1], r.surface[4] + o.size[2] / 2, *o.size]
+                      for r, o in zip(home.receptacles, home.objects)])
+    scene = scene_from_arrays(home.receptacle_boxes(), [catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles],
+                              boxes, [catalog.OBJECT_ID[o.cls] for o in home.objects[:len(boxes)]], 10)
+    classes = torch.tensor([catalog.OBJECT_ID[o.cls] for o in home.objects[:len(boxes)]])
+    samples = predictor.sample_boxes(scene, classes, torch.full_like(classes, 200), 8, torch.Generator().manual_seed(0))
+    assert samples.shape == (len(classes), 8, 6) and torch.isfinite(samples).all()
+    assert (samples[..., 3:] > 0).all()

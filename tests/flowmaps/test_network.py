@@ -8,8 +8,6 @@ from flowmaps.embeddings import BoxEmbedding, ClockEmbedding, HorizonEmbedding, 
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import OBJECT, RECEPTACLE, SceneTokens
 
-from flowmaps_fixtures import network_with_random_gates, tiny_config
-
 LATENT = 4
 
 
@@ -36,7 +34,8 @@ def test_untrained_network_still_learns_through_the_head(config, scenes):
 
 
 @pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
-def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(scenes, time_encoding):
+def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(scenes, time_encoding, tiny_config,
+                                                                          network_with_random_gates):
     network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
     permutation = torch.randperm(scenes.boxes.shape[1], generator=torch.Generator().manual_seed(1))
     shuffled = replace(scenes, boxes=scenes.boxes[:, permutation], class_ids=scenes.class_ids[:, permutation],
@@ -52,7 +51,7 @@ def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(scene
     assert float(velocity.abs().mean()) > 1e-2
 
 
-def test_padding_tokens_do_not_change_the_velocity(config, scenes):
+def test_padding_tokens_do_not_change_the_velocity(config, scenes, network_with_random_gates):
     network = network_with_random_gates(config)
     padded = scenes.padding_mask
     noisy = replace(scenes, boxes=torch.where(padded[..., None], torch.rand_like(scenes.boxes), scenes.boxes))
@@ -61,7 +60,7 @@ def test_padding_tokens_do_not_change_the_velocity(config, scenes):
         torch.testing.assert_close(network(*inputs, noisy), network(*inputs, scenes), atol=1e-5, rtol=1e-5)
 
 
-def test_shared_keys_values_path_equals_per_sample_path(config, scenes):
+def test_shared_keys_values_path_equals_per_sample_path(config, scenes, network_with_random_gates):
     """Q queries of one scene with M samples each, against Q * M independent rows."""
     network = network_with_random_gates(config)
     queries, samples = 3, 5
@@ -84,7 +83,7 @@ def test_shared_keys_values_path_equals_per_sample_path(config, scenes):
 
 
 @pytest.mark.parametrize("samples", [1, 3])
-def test_folded_attention_equals_projected_keys_and_values(config, scenes, samples):
+def test_folded_attention_equals_projected_keys_and_values(config, scenes, samples, network_with_random_gates):
     """Training's folded cross-attention (W_k on the queries, W_v after the average) is the same function
     as projecting the modulated context, in value and in every parameter's gradient, padding included;
     so is attending to each scene once for its consecutive rows (rows_per_scene)."""
@@ -117,7 +116,8 @@ def test_velocity_folds_only_where_it_is_cheaper():
 
 @pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
 @pytest.mark.parametrize("rows", [[0], [0, 0, 0], [0, 1, 0]], ids=["one query", "one scene", "two scenes"])
-def test_planned_velocity_equals_the_step_by_step_velocity(scenes, rows, time_encoding):
+def test_planned_velocity_equals_the_step_by_step_velocity(scenes, rows, time_encoding, tiny_config,
+                                                           network_with_random_gates):
     """The plan batches every solver time's conditioning and keys/values; each step must match `velocity`.
 
     One query runs the fused LayerNorm modulation; rows of one scene drop the padded tokens' keys and
@@ -145,7 +145,7 @@ def test_planned_velocity_equals_the_step_by_step_velocity(scenes, rows, time_en
 
 
 @pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
-def test_frozen_plan_runs_the_same_arithmetic(scenes, time_encoding):
+def test_frozen_plan_runs_the_same_arithmetic(scenes, time_encoding, tiny_config, network_with_random_gates):
     """The TorchScript-frozen step and map encoder equal the eager ones exactly, for one row and for
     several rows of one scene, at other sample, token and scene counts than the traced ones, and
     follow weights that load_state_dict replaced."""
@@ -203,7 +203,7 @@ def test_velocity_rejects_a_missing_sample_axis_with_a_hint(config, scenes):
         network(z, t, tau_f[:2], query, scenes)
 
 
-def test_query_class_conditions_the_velocity_unless_ablated(scenes):
+def test_query_class_conditions_the_velocity_unless_ablated(scenes, tiny_config, network_with_random_gates):
     for ablated in (False, True):
         network = network_with_random_gates(tiny_config(no_query_class=ablated))
         z, t, tau_f, query = velocity_inputs(scenes.batch_size)
@@ -212,7 +212,7 @@ def test_query_class_conditions_the_velocity_unless_ablated(scenes):
         assert (float(change) == 0.0) == ablated
 
 
-def test_scene_classes_matter_unless_ablated(scenes):
+def test_scene_classes_matter_unless_ablated(scenes, tiny_config, network_with_random_gates):
     other_classes = torch.where(scenes.type_flags == RECEPTACLE, (scenes.class_ids + 1) % 17,
                                 (scenes.class_ids + 1) % 41)
     for ablated in (False, True):
@@ -223,7 +223,7 @@ def test_scene_classes_matter_unless_ablated(scenes):
         assert (float(change) == 0.0) == ablated
 
 
-def test_type_flags_are_ignored_only_without_type_and_class_embeddings(scenes):
+def test_type_flags_are_ignored_only_without_type_and_class_embeddings(scenes, tiny_config, network_with_random_gates):
     flipped = replace(scenes, type_flags=torch.where(scenes.class_ids < 17, 1 - scenes.type_flags, OBJECT))
     for ablated in (False, True):
         network = network_with_random_gates(tiny_config(no_type_emb=ablated, no_scene_class=True))
@@ -233,7 +233,7 @@ def test_type_flags_are_ignored_only_without_type_and_class_embeddings(scenes):
         assert (float(change) == 0.0) == ablated
 
 
-def test_without_scene_encoder_tokens_do_not_see_each_other(scenes):
+def test_without_scene_encoder_tokens_do_not_see_each_other(scenes, tiny_config, network_with_random_gates):
     moved = scenes.boxes.clone()
     moved[:, 0] = torch.rand(scenes.batch_size, 6)
     for ablated in (False, True):
@@ -264,7 +264,7 @@ def test_scene_class_embedding_uses_separate_tables_by_type():
     torch.testing.assert_close(out[0, 2], embedding.object.mlp(embedding.object.table.weight[40]))
 
 
-def test_only_the_clock_encoding_conditions_on_the_horizon():
+def test_only_the_clock_encoding_conditions_on_the_horizon(tiny_config, network_with_random_gates):
     """With the clock encoding c depends on tau_f - tau; with the paper's tables tau reaches the
     network only through the scene tokens, never through c."""
     t, tau_f, query = torch.full((3,), 0.3), torch.full((3,), 300), torch.full((3,), 5)

@@ -6,11 +6,9 @@ from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import CENTRE_MAX, CENTRE_MIN, denormalise_boxes
 from flowmaps.vae import VAE, LatentStatistics
 
-from flowmaps_fixtures import network_with_random_gates
-
 
 @pytest.fixture
-def predictor(config):
+def predictor(config, network_with_random_gates):
     network = network_with_random_gates(config)
     vae = VAE(config.vae, config.latent_dim)
     return FlowMapsPredictor(network, vae, LatentStatistics(mean=torch.zeros(4), std=torch.ones(4)))

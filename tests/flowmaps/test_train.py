@@ -6,6 +6,9 @@ import numpy as np
 import pytest
 import torch
 
+import flowmaps.data
+import flowmaps.train
+import flowmaps.train_vae
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.configs import OptimiserConfig
 from flowmaps.flow import condot_path, euler_solve, ot_coupling, sample_logit_normal
@@ -15,22 +18,26 @@ from flowmaps.data import TrainingBatch
 from flowmaps.train import flow_matching_loss, learning_rate, train_flow, train_vae
 from flowmaps.vae import VAE, compute_latent_statistics
 
-from flowmaps_fixtures import random_scene, tiny_config
 
+@pytest.fixture(scope="session")
+def synthetic_batches(random_scene):
+    """synthetic_batches(seed, batch_size=16, limit=None): an iterator of batches whose target is the queried
+    object's own box in the scene (enough to exercise training)."""
 
-def synthetic_batches(seed: int, batch_size: int = 16, limit: int | None = None):
-    """Batches whose target is the queried object's own box in the scene (enough to exercise training)."""
-    rng = np.random.default_rng(seed)
-    produced = 0
-    while limit is None or produced < limit:
-        scenes = [random_scene(rng, tau=int(rng.integers(0, 600))) for _ in range(batch_size)]
-        picks = [int(rng.choice(np.flatnonzero(s.type_flags[0].numpy() == OBJECT))) for s in scenes]
-        scene = SceneTokens.cat(scenes)
-        rows = torch.arange(batch_size)
-        yield TrainingBatch(scene=scene, query_class=scene.class_ids[rows, picks],
-                            tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
-                            target_boxes=scene.boxes[rows, picks])
-        produced += 1
+    def batches(seed: int, batch_size: int = 16, limit: int | None = None):
+        rng = np.random.default_rng(seed)
+        produced = 0
+        while limit is None or produced < limit:
+            scenes = [random_scene(rng, tau=int(rng.integers(0, 600))) for _ in range(batch_size)]
+            picks = [int(rng.choice(np.flatnonzero(s.type_flags[0].numpy() == OBJECT))) for s in scenes]
+            scene = SceneTokens.cat(scenes)
+            rows = torch.arange(batch_size)
+            yield TrainingBatch(scene=scene, query_class=scene.class_ids[rows, picks],
+                                tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
+                                target_boxes=scene.boxes[rows, picks])
+            produced += 1
+
+    return batches
 
 
 def test_learning_rate_warms_up_linearly_then_decays_by_cosine_to_zero():
@@ -41,14 +48,7 @@ def test_learning_rate_warms_up_linearly_then_decays_by_cosine_to_zero():
     assert learning_rate(110, config) == pytest.approx(0.0, abs=1e-12)
 
 
-def test_training_batch_shape_errors_explain_the_contract(scenes):
-    with pytest.raises(ValueError, match=r"target_boxes must have shape \[B, 6\] = \[4, 6\] \(normalised"):
-        TrainingBatch(scenes, torch.zeros(4, dtype=torch.long), torch.zeros(4, dtype=torch.long), torch.zeros(4, 3))
-    with pytest.raises(ValueError, match=r"query_class must be a torch.long tensor of shape \[B\] = \[4\]"):
-        TrainingBatch(scenes, torch.zeros(4), torch.zeros(4, dtype=torch.long), torch.zeros(4, 6))
-
-
-def test_cdit_learns_a_two_mode_target_per_query_class(rng):
+def test_cdit_learns_a_two_mode_target_per_query_class(rng, tiny_config, random_scene):
     """Class 0 lives at (+-1.5, 0), class 1 at (0, +-1.5): samples must cover both modes of their class."""
     torch.manual_seed(0)
     config = tiny_config()
@@ -83,7 +83,7 @@ def test_cdit_learns_a_two_mode_target_per_query_class(rng):
         assert float(share.min()) > 0.3, share
 
 
-def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path):
+def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path, tiny_config, synthetic_batches):
     torch.manual_seed(0)
     config = tiny_config()
     vae = VAE(config.vae, config.latent_dim)
@@ -127,7 +127,7 @@ def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path):
     assert not torch.equal(ema.final_layer.linear.weight, resumed.final_layer.linear.weight)
 
 
-def test_resuming_with_a_different_config_names_the_field(tmp_path):
+def test_resuming_with_a_different_config_names_the_field(tmp_path, tiny_config, synthetic_batches):
     torch.manual_seed(0)
     config = tiny_config()
     vae = VAE(config.vae, config.latent_dim)
@@ -141,7 +141,7 @@ def test_resuming_with_a_different_config_names_the_field(tmp_path):
 
 
 @pytest.mark.parametrize("order", [[0, 0, 1, 1, 2, 2], [2, 0, 1, 1, 0, 2]], ids=["runs", "shuffled"])
-def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order):
+def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order, tiny_config, random_scene):
     """scene_index encodes each scene once; the loss (and its gradient) equals that of a batch
     that repeats the scene per sample. Runs of equal length (what collate makes) attend to the
     scenes without copying them per row; any other index copies them."""
@@ -175,7 +175,7 @@ def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order):
         TrainingBatch(scene=scenes, scene_index=index + 1, **common)
 
 
-def test_coupling_switch_pairs_the_noise_by_ot_or_leaves_it_unpaired(monkeypatch, rng):
+def test_coupling_switch_pairs_the_noise_by_ot_or_leaves_it_unpaired(monkeypatch, rng, tiny_config, random_scene):
     """"ot" permutes z0 by the batch's OT plan; "independent" keeps the draw: with the same generator,
     the independent loss equals the OT loss computed under an identity plan."""
     import flowmaps.train as train_module
@@ -199,3 +199,28 @@ def test_coupling_switch_pairs_the_noise_by_ot_or_leaves_it_unpaired(monkeypatch
     assert loss("ot") == pytest.approx(independent, rel=1e-6)
     with pytest.raises(ValueError, match=r"coupling must be one of \['ot', 'independent'\]; got 'sinkhorn'"):
         loss("sinkhorn")
+
+
+def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(data_root, tmp_path, monkeypatch, capsys,
+                                                                          tiny_config):
+    """A longer flow schedule with another time encoding and an ablation after `cpu`: the flow trains on
+    the VAE already there, without retraining it."""
+    longer = lambda: dataclasses.replace(tiny_config(time_encoding="clock").with_ablations("no_query_class"),
+                                         name="tiny_long", flow_training=dataclasses.replace(
+        tiny_config().flow_training, iterations=30))
+    other_vae = lambda: dataclasses.replace(tiny_config(), name="tiny_wide",
+                                            vae=dataclasses.replace(tiny_config().vae, width=48))
+    for name, factory in (("tiny", tiny_config), ("tiny_long", longer), ("tiny_wide", other_vae)):
+        monkeypatch.setitem(flowmaps.data.CONFIGS, name, factory)
+    common = ["--habit", "1", "--data", str(data_root), "--out", str(tmp_path), "--threads", "1"]
+    assert flowmaps.train_vae.main(common + ["--config", "tiny"]) == 0
+    assert flowmaps.train.main(common + ["--config", "tiny_wide"]) == 2  # its VAE differs: train it first
+    assert "python -m flowmaps.train_vae --habit 1 --config tiny_wide" in capsys.readouterr().err
+    assert flowmaps.train.main(common + ["--config", "tiny_long"]) == 0
+    assert "reusing the VAE of" in capsys.readouterr().out
+    adopted = read_checkpoint_config(tmp_path / "habit1" / "tiny_long" / "vae" / "last")
+    assert adopted == tiny_config()  # the copy says where it came from
+    flow = json.loads((tmp_path / "habit1" / "tiny_long" / "flow" / "last" / "checkpoint.json").read_text())
+    assert flow["step"] == 30 and flow["config"]["name"] == "tiny_long"
+    vae_a = (tmp_path / "habit1" / "tiny" / "vae" / "last" / "model.safetensors").read_bytes()
+    assert vae_a == (tmp_path / "habit1" / "tiny_long" / "vae" / "last" / "model.safetensors").read_bytes()

@@ -1,33 +1,18 @@
+"""The planner on top of free space: geodesic paths, simplified polylines, plans and viewing poses
+(free space itself: tests/sim/test_freespace.py)."""
+
 import math
 
 import numpy as np
 import pytest
 
 from robots.planner import VIEWING_DISTANCE, OccupancyGrid
-from sim.freespace import ROBOT_RADIUS, reachable_receptacles
+from sim.freespace import reachable_receptacles
 from sim.homes import generate_home
-from sim.raster import Raster
 
 
-def _corridor_grid():
-    """A 6 x 3 m room with a wall across the middle that leaves a 1 m gap at the top."""
-    raster = Raster((0.0, 0.0), 0.05, (120, 60))
-    obstacles = np.zeros(raster.shape, dtype=bool)
-    obstacles[[0, -1], :] = True
-    obstacles[:, [0, -1]] = True
-    obstacles[raster.slices((2.95, 0.0, 3.05, 2.0))] = True
-    return OccupancyGrid(raster, obstacles)
-
-
-def test_inflation_keeps_the_robot_radius_clear():
-    grid = _corridor_grid()
-    assert not grid.is_free((3.0, 1.0))
-    assert not grid.is_free((3.0 - ROBOT_RADIUS, 1.0))
-    assert grid.is_free((1.0, 1.5))
-
-
-def test_geodesic_distance_goes_around_the_wall():
-    grid = _corridor_grid()
+def test_geodesic_distance_goes_around_the_wall(corridor):
+    grid = OccupancyGrid(*corridor())
     start, goal = (1.0, 1.0), (5.0, 1.0)
     path = grid.shortest_path(start, goal)
     assert path is not None
@@ -39,8 +24,8 @@ def test_geodesic_distance_goes_around_the_wall():
     assert length > 2 * np.hypot(2.0, 1.325) - 0.05
 
 
-def test_unreachable_goal():
-    blocked = _corridor_grid()
+def test_unreachable_goal(corridor):
+    blocked = OccupancyGrid(*corridor())
     blocked.obstacles[blocked.raster.slices((2.9, 0.0, 3.1, 3.0))] = True
     blocked.__post_init__()
     assert blocked.shortest_path((1.0, 1.0), (5.0, 1.0)) is None
@@ -51,8 +36,8 @@ def _length(path):
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
-def test_simplified_path_is_a_short_free_polyline():
-    grid = _corridor_grid()
+def test_simplified_path_is_a_short_free_polyline(corridor):
+    grid = OccupancyGrid(*corridor())
     start, goal = (1.0, 1.0), (5.0, 1.0)
     raw = grid.shortest_path(start, goal)
     simple = grid.simplify(raw)
@@ -65,8 +50,8 @@ def test_simplified_path_is_a_short_free_polyline():
     assert geodesic - 0.05 < _length(simple) < min(geodesic * 1.05, _length(raw) - 0.1)
 
 
-def test_plan_starts_at_the_robot_and_snaps_bad_ends():
-    grid = _corridor_grid()
+def test_plan_starts_at_the_robot_and_snaps_bad_ends(corridor):
+    grid = OccupancyGrid(*corridor())
     path = grid.plan((1.0, 1.0), (5.0, 1.0))
     assert np.allclose(path[0], (1.0, 1.0)) and np.allclose(path[-1], (5.0, 1.0))
     assert len(path) <= 6
@@ -76,27 +61,15 @@ def test_plan_starts_at_the_robot_and_snaps_bad_ends():
     assert np.allclose(pressed[-1], grid.nearest_free((3.0, 1.0)))
 
 
-def test_nearest_free_is_the_closest_free_cell_of_the_main_component():
-    grid = _corridor_grid()
-    inside_wall = grid.nearest_free((3.0, 1.0))
-    assert grid.is_free(inside_wall)
-    assert abs(abs(inside_wall[0] - 3.0) - (0.05 + grid.inflation)) < 0.06
-    far_away = grid.nearest_free((50.0, -20.0))
-    assert grid.component_of(far_away) == grid.main_component
-    assert np.allclose(grid.nearest_free((1.01, 1.01)), (1.025, 1.025))  # a free point: its own cell
-    with pytest.raises(ValueError, match="not finite"):
-        grid.nearest_free((np.nan, 1.0))
-
-
-def _walled_grid():
+def _walled_grid(corridor):
     """The corridor grid whose middle wall (and outer walls) hide what is behind them."""
-    grid = _corridor_grid()
+    grid = OccupancyGrid(*corridor())
     grid.view_blockers = grid.obstacles.copy()
     return grid
 
 
-def test_viewing_pose_sees_the_goal_from_its_own_side_of_the_wall():
-    grid = _walled_grid()
+def test_viewing_pose_sees_the_goal_from_its_own_side_of_the_wall(corridor):
+    grid = _walled_grid(corridor)
     goal = (3.6, 1.0, 0.8)
     x, y, yaw = grid.viewing_pose(goal, from_xy=(1.0, 1.0))
     assert grid.is_free((x, y)) and grid.component_of((x, y)) == grid.main_component
@@ -104,12 +77,12 @@ def test_viewing_pose_sees_the_goal_from_its_own_side_of_the_wall():
     assert x > 3.05  # not just across the wall, where it is geodesically nearer but cannot see
     assert abs(yaw - math.atan2(goal[1] - y, goal[0] - x)) < 1e-9
     # Without view blockers the nearest stand is on the robot's side, through the wall.
-    open_grid = _corridor_grid()
+    open_grid = OccupancyGrid(*corridor())
     assert open_grid.viewing_pose(goal, from_xy=(1.0, 1.0))[0] < 3.0
 
 
-def test_viewing_pose_is_the_geodesically_nearest_candidate():
-    grid = _walled_grid()
+def test_viewing_pose_is_the_geodesically_nearest_candidate(corridor):
+    grid = _walled_grid(corridor)
     goal = (4.5, 2.2)
     near_gap = grid.viewing_pose(goal, from_xy=(1.0, 1.0))
     from_right = grid.viewing_pose(goal, from_xy=(5.5, 0.5))
@@ -119,8 +92,8 @@ def test_viewing_pose_is_the_geodesically_nearest_candidate():
     assert np.hypot(*(from_right[:2] - goal)) <= VIEWING_DISTANCE
 
 
-def test_viewing_pose_bad_input():
-    grid = _walled_grid()
+def test_viewing_pose_bad_input(corridor):
+    grid = _walled_grid(corridor)
     # A goal deep inside a 2.4 m block: no free cell within 1 m, so the nearest free cell.
     grid.obstacles[grid.raster.slices((3.6, 0.0, 6.0, 2.4))] = True
     grid.__post_init__()

@@ -124,3 +124,16 @@ def test_cli_writes_json_and_plan(tmp_path, capsys):
     assert (tmp_path / "h.png").stat().st_size > 10_000
     assert main(["--check", str(tmp_path / "h.json")]) == 0
     assert "valid HomeSpec" in capsys.readouterr().out
+
+
+def test_cli_check_reports_one_line_errors(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text("this is not json")
+    assert main(["--check", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and "not a HomeSpec JSON file" in err
+    assert main(["--check", str(tmp_path / "missing.json")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    binary = tmp_path / "bin.json"
+    binary.write_bytes(b"\xff\xfe\x00\x01")
+    assert main(["--check", str(binary)]) == 2

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from sim.homes import generate_home, main
+from sim.homes import generate_home
 from sim.homespec import HomeSpec, HomeSpecError
 
 
@@ -58,16 +58,3 @@ def test_wrong_type_is_named(home_json):
 def test_not_json():
     with pytest.raises(HomeSpecError, match="not a HomeSpec JSON file"):
         HomeSpec.from_json("{rooms: [")
-
-
-def test_cli_reports_one_line_errors(tmp_path, capsys, home_json):
-    bad = tmp_path / "bad.json"
-    bad.write_text("this is not json")
-    assert main(["--check", str(bad)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err and "not a HomeSpec JSON file" in err
-    assert main(["--check", str(tmp_path / "missing.json")]) == 2
-    assert "no such file" in capsys.readouterr().err
-    binary = tmp_path / "bin.json"
-    binary.write_bytes(b"\xff\xfe\x00\x01")
-    assert main(["--check", str(binary)]) == 2

@@ -4,7 +4,6 @@ import numpy as np
 
 from sim.homes import generate_home
 from sim.mjcf import PARKED_Z, compile_home, home_spec
-from sim.render import render_top_down
 
 
 def test_same_seed_same_compiled_model():
@@ -41,7 +40,7 @@ def test_furniture_geoms_stay_inside_their_boxes():
             assert (data.geom_xpos[g] - half >= lo).all() and (data.geom_xpos[g] + half <= hi).all(), (rec.cls, g)
 
 
-def test_objects_at_given_boxes_and_top_down_render():
+def test_objects_at_given_boxes():
     home = generate_home(4)
     boxes = np.zeros((len(home.objects), 6))
     boxes[:, :3] = [2.0, 2.0, 0.8]
@@ -50,7 +49,3 @@ def test_objects_at_given_boxes_and_top_down_render():
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     assert np.allclose(data.mocap_pos, boxes[:, :3])
-    image, (x0, x1, y0, y1) = render_top_down(model, data, home, pixels_per_metre=10)
-    assert image.ndim == 3 and image.shape[2] == 3
-    assert image.shape[1] == int((x1 - x0) * 10)
-    assert image.std() > 10  # not a blank frame

@@ -2,8 +2,8 @@
 Environments with Scene Graph Memory"), adapted to this benchmark's question "which receptacle holds
 object i at tau_f, given what was seen up to tau".
 
-    python -m eval.methods.sgm train --habit 1 [--data data] [--out checkpoints] [--steps N]
-    python -m eval.methods.sgm accuracy --habit 1      # top-1 / top-5 receptacle accuracy on minival
+    python -m eval.methods.sgm train --habit 1 [--data data] [--out checkpoints] [--steps N] [--seed 0]
+    python -m eval.receptacle_accuracy --habit 1 --method sgm   # top-1 / top-5 receptacle accuracy on minival
 
 * `graph`: the scene graph house -> floor -> room -> furniture -> object and the reference's
   temporal node and edge counters, computed from the Query's observation history, assuming the

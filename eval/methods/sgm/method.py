@@ -34,7 +34,9 @@ class SGM(ReceptacleMethod):
         """Load checkpoints/habit<h>/sgm/ (or any SGM checkpoint directory); a bad one raises
         flowmaps.checkpoints.CheckpointError naming the path."""
         network, _ = load_network(path)
-        return SGM(network)
+        sgm = SGM(network)
+        sgm.checkpoints = (Path(path),)
+        return sgm
 
     def layout(self, home: HomeSpec) -> HomeLayout:
         hit = self._layouts.get(id(home))

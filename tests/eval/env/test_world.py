@@ -9,6 +9,7 @@ import mujoco
 from robots.planner import OccupancyGrid
 from sim.freespace import approach_points
 from sim.homes import generate_home
+from eval.env.visibility_cases import case_home, constructed_cases
 from eval.env.world import World
 
 
@@ -85,17 +86,34 @@ def test_occluded_object_fails_the_ray_check(scene):
     assert not world.ray_reaches(0) and not world.visible(0)
 
 
-def _plain(renderer: mujoco.Renderer, world, kind: str) -> np.ndarray:
-    """A plain `mujoco.Renderer`'s frame of the head camera, segmentation as `World.render` gives it."""
-    renderer.update_scene(world.data, camera=world.robot.camera)
-    if kind == "rgb":
-        return renderer.render().copy()
-    renderer.enable_segmentation_rendering()
-    try:
-        image = renderer.render()
-    finally:
-        renderer.disable_segmentation_rendering()
-    return np.where(image[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), image[..., 0], -1)
+@pytest.fixture(scope="module")
+def cases():
+    """The constructed visibility cases (eval/env/visibility_cases.py) in the first home that has them."""
+    home, grid = next(filter(None, map(case_home, range(3, 53))))
+    with World(home, (*grid.nearest_free(home.receptacles[0].box[:2]), 0.0)) as world:
+        yield constructed_cases(world, grid)
+
+
+def _case(cases, start):
+    return next(case for name, case in cases.items() if name.startswith(start))
+
+
+def test_object_behind_a_wall_is_not_seen(cases):
+    behind = _case(cases, "behind a wall")
+    assert behind["distance"] <= 1.25 and behind["pixels"] == 0 and not behind["ray"] and not behind["visible"]
+    control = _case(cases, "control: 0.2 m in front of the same wall")
+    assert control["visible"]
+
+
+def test_object_outside_the_field_of_view_is_not_seen(cases):
+    beside = _case(cases, "out of the field of view")
+    assert beside["distance"] <= 1.25 and beside["pixels"] == 0 and not beside["visible"]
+    assert beside["ray"]  # nothing in between: only the field of view hides it
+
+
+def test_every_constructed_case_gets_its_expected_answer(cases):
+    assert len(cases) == 6 and {name: c["visible"] for name, c in cases.items()} == {
+        name: c["expected"] for name, c in cases.items()}
 
 
 def _views(world, yaw, boxes, poses):
@@ -114,7 +132,7 @@ def _views(world, yaw, boxes, poses):
         mujoco.mj_forward(world.model, world.data)
 
 
-def test_segmentation_does_not_depend_on_multisampling(scene):
+def test_segmentation_does_not_depend_on_multisampling(scene, plain_frame):
     """The world's renderer has no MSAA (cheap RGB frames); visibility must be what a 4x MSAA context sees."""
     world, yaw, boxes = scene
     assert world.model.vis.quality.offsamples == 0
@@ -124,12 +142,13 @@ def test_segmentation_does_not_depend_on_multisampling(scene):
     try:
         for _ in _views(world, yaw, boxes, [(turn, -0.5) for turn in np.linspace(-0.6, 0.6, 5)]):
             ours = world.render("segmentation")
-            assert (ours >= 0).any() and np.array_equal(ours, _plain(msaa, world, "segmentation"))
+            plain = plain_frame(msaa, world.data, world.robot.camera, "segmentation")
+            assert (ours >= 0).any() and np.array_equal(ours, plain)
     finally:
         msaa.close()
 
 
-def test_segmentation_does_not_depend_on_the_ground_grid(scene):
+def test_segmentation_does_not_depend_on_the_ground_grid(scene, plain_frame):
     """The ground plane is drawn on a coarse grid (cheap frames); every pixel must be what the fine
     0.1 m grid gives, looking down at the floor and across the room."""
     import copy
@@ -145,12 +164,13 @@ def test_segmentation_does_not_depend_on_the_ground_grid(scene):
     try:
         for _ in _views(world, yaw, boxes, ((0.0, -0.5), (1.5, -1.0), (3.0, 0.0), (-1.5, -0.8))):
             ours = world.render("segmentation")
-            assert (ours >= 0).any() and np.array_equal(ours, _plain(fine, world, "segmentation"))
+            plain = plain_frame(fine, world.data, world.robot.camera, "segmentation")
+            assert (ours >= 0).any() and np.array_equal(ours, plain)
     finally:
         fine.close()
 
 
-def test_culled_lean_frames_equal_mujoco_renderer_frames(scene):
+def test_culled_lean_frames_equal_mujoco_renderer_frames(scene, plain_frame):
     """`CameraRenderer` skips geoms outside the view and reads pixels its own way: RGB and segmentation
     must equal a plain `mujoco.Renderer`'s, in views that cull many geoms and few."""
     world, yaw, boxes = scene
@@ -158,9 +178,10 @@ def test_culled_lean_frames_equal_mujoco_renderer_frames(scene):
     culled = []
     try:
         for _ in _views(world, yaw, boxes, ((0.0, -0.5), (1.2, -0.2), (2.5, 0.3), (-1.5, -1.0), (3.1, 0.0))):
-            assert np.array_equal(world.render("rgb"), _plain(plain, world, "rgb"))
+            camera = world.robot.camera
+            assert np.array_equal(world.render("rgb"), plain_frame(plain, world.data, camera, "rgb"))
             culled.append(world._renderer.culler.cull(world._renderer.scene, world.data))
-            assert np.array_equal(world.render("segmentation"), _plain(plain, world, "segmentation"))
+            assert np.array_equal(world.render("segmentation"), plain_frame(plain, world.data, camera, "segmentation"))
     finally:
         plain.close()
     assert max(culled) > 10 and min(culled) < max(culled)  # the views did hide geoms, not all alike

@@ -1,4 +1,6 @@
-"""HOMER (eval/methods/homer.py): graph shapes and masking, a tiny overfit, checkpoints, the accuracy CLI."""
+"""HOMER (eval/methods/homer/): graph shapes and masking, a tiny overfit, checkpoints, training and its CLI.
+
+Receptacle accuracy: tests/eval/test_receptacle_accuracy.py."""
 
 import json
 
@@ -8,7 +10,8 @@ import torch
 
 from eval.protocol import query_at
 from eval.methods.homer import (Homer, HomerConfig, build_model, draw_batch, home_graph, load_homer, load_table,
-                                location_loss, main, parent_probabilities, save_homer, time_context, train)
+                                location_loss, parent_probabilities, save_homer, time_context, train)
+from eval.methods.homer.__main__ import main
 from sim.dataset import home_path, load_home
 from sim.homespec import is_compatible
 
@@ -118,14 +121,16 @@ def test_training_is_deterministic_and_resumes(setup, tmp_path):
         assert torch.equal(x, y), name
 
 
-def test_accuracy_cli(setup, tmp_path, capsys):
+def test_train_cli(setup, tmp_path, capsys):
     root, _, _, _ = setup
-    train(root, 1, tmp_path / "ckpt", steps=2, batch_homes=2, progress=False)
-    out = tmp_path / "acc.json"
-    assert main(["accuracy", "--habit", "1", "--data", str(root), "--checkpoints", str(tmp_path / "ckpt"),
-                 "--homes", "1", "--out", str(out)]) == 0
-    result = json.loads(out.read_text())
-    assert set(result["methods"]) == {"homer", "freqprior", "last_seen", "oracle_posterior"}
-    assert all(0 <= s["top1"] <= s["top5"] <= 1 for s in result["methods"].values())
-    assert "homer" in capsys.readouterr().out
-    assert main(["accuracy", "--habit", "1", "--data", str(root), "--checkpoints", str(tmp_path / "none")]) == 2
+    args = ["train", "--habit", "1", "--data", str(root), "--out", str(tmp_path / "ck"), "--steps", "2", "--batch", "2",
+            "--seed", "3"]
+    assert main(args) == 0
+    model, checkpoint = load_homer(tmp_path / "ck" / "habit1" / "homer")
+    assert checkpoint.step == 2 and checkpoint.config == HomerConfig(steps=2, batch_homes=2, seed=3)
+    assert "habit1/homer" in capsys.readouterr().out
+    assert main(args[:-4] + ["--batch", "0"]) == 2
+    assert main(["train", "--habit", "1", "--data", str(tmp_path / "no_data"), "--out", str(tmp_path / "x")]) == 2
+    assert "no train data for habit 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # receptacle accuracy is python -m eval.receptacle_accuracy
+        main(["accuracy", "--habit", "1"])

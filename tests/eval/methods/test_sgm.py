@@ -7,7 +7,7 @@ import torch
 
 from eval.protocol import query_at
 from eval.methods.priors import FreqPrior
-from eval.methods.sgm import SGM, SGMConfig, SGMNetwork, train
+from eval.methods.sgm import SGM, SGMConfig, SGMNetwork, load_network, train
 from eval.methods.sgm.__main__ import main as sgm_main
 from eval.methods.sgm.graph import (EDGE_DIM, FURNITURE, NODE_FEATURES, OBJECT, ON_TOP, TIME_SCALE, UNDER,
                                     build_graph, change_statistics, freq_prior_probabilities, home_layout)
@@ -262,20 +262,19 @@ def test_sgm_method_answers(setup, trained):
     assert [s.shape for s in sgm.sample_many(queries[:3], 4, np.random.default_rng(0))] == [(4, 3)] * 3
 
 
-def test_cli_train_and_accuracy(setup, tmp_path, capsys):
+def test_cli_train(setup, tmp_path, capsys):
     root, _, _ = setup
-    assert sgm_main(["train", "--habit", "1", "--data", str(root), "--out", str(tmp_path / "ck"), "--steps", "2"]) == 0
-    checkpoint = tmp_path / "ck" / "habit1" / "sgm"
-    assert (checkpoint / "checkpoint.json").is_file()
-    assert sgm_main(["accuracy", "--habit", "1", "--data", str(root), "--checkpoint", str(checkpoint),
-                     "--results", str(tmp_path / "res"), "--homes", "1"]) == 0
-    result = json.loads((tmp_path / "res" / "receptacle_accuracy_habit1_sgm.json").read_text())
-    assert set(result["methods"]) == {"sgm", "freqprior", "oracle_posterior", "last_seen"}
-    for values in result["methods"].values():
-        assert 0 <= values["top1"] <= values["top5"] <= 1
-    assert "top-1" in capsys.readouterr().out
-    assert sgm_main(["accuracy", "--habit", "1", "--data", str(root), "--checkpoint", str(tmp_path / "nope"),
-                     "--results", str(tmp_path / "res")]) == 2
+    args = ["train", "--habit", "1", "--data", str(root), "--out", str(tmp_path / "ck"), "--steps", "2", "--batch", "3",
+            "--seed", "4"]
+    assert sgm_main(args) == 0
+    network, metadata = load_network(tmp_path / "ck" / "habit1" / "sgm")
+    assert network.config == dataclasses.replace(SGMConfig(), steps=2, graphs_per_batch=3, seed=4)
+    assert metadata["step"] == 2 and "habit1/sgm" in capsys.readouterr().out
+    assert sgm_main(args[:-6] + ["--steps", "0"]) == 2
+    assert sgm_main(["train", "--habit", "1", "--data", str(tmp_path / "no_data"), "--out", str(tmp_path / "x")]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
+    with pytest.raises(SystemExit):  # receptacle accuracy is python -m eval.receptacle_accuracy
+        sgm_main(["accuracy", "--habit", "1"])
 
 
 def test_find_checkpoint(trained, tmp_path):

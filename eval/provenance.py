@@ -1,0 +1,72 @@
+"""What a result was made from: the checkpoints a run loaded (path, content hash, configuration,
+training step), the code version and the options. `run.json`, `summary.json` and every MCAP log
+carry it, so a number can always be traced to the model behind it."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import subprocess
+from pathlib import Path
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+
+
+def content_hash(path: Path) -> str:
+    """SHA-256 over a file, or over a folder's files (sorted by name, each name then its bytes)."""
+    path = Path(path)
+    digest = hashlib.sha256()
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    for file in files:
+        digest.update(file.relative_to(path).as_posix().encode() if file != path else b"")
+        digest.update(file.read_bytes())
+    return digest.hexdigest()
+
+
+def checkpoint_record(path: Path) -> dict:
+    """A checkpoint folder (checkpoint.json beside its tensors) or a single file (a prior's table)."""
+    path = Path(path)
+    record = {"path": str(path), "sha256": content_hash(path)}
+    metadata = path / "checkpoint.json"
+    if metadata.is_file():
+        stored = json.loads(metadata.read_text())
+        record.update(config=stored.get("config", {}).get("name"), step=stored.get("step"))
+    return record
+
+
+def describe(record: dict) -> str:
+    """One line for the console: path, configuration, step and the hash's first 12 digits."""
+    parts = [f"config {record['config']}" if record.get("config") else None,
+             f"step {record['step']}" if record.get("step") is not None else None, f"sha256 {record['sha256'][:12]}"]
+    return f"{record['path']} ({', '.join(p for p in parts if p)})"
+
+
+def code_version() -> dict:
+    """The git commit of the code and whether the working tree had changes; None fields outside git."""
+    def git(*args: str) -> str | None:
+        try:
+            run = subprocess.run(["git", *args], cwd=REPOSITORY, capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return run.stdout.strip() if run.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {"git_commit": commit, "dirty": None if status is None else bool(status)}
+
+
+def options(args: argparse.Namespace) -> dict:
+    """Every command-line option, paths as strings."""
+    def plain(value):
+        if isinstance(value, Path):
+            return str(value)
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return value
+
+    return {key: plain(value) for key, value in sorted(vars(args).items())}
+
+
+def provenance(args: argparse.Namespace, checkpoints: list[Path]) -> dict:
+    return {"checkpoints": [checkpoint_record(p) for p in checkpoints], "code": code_version(), "options": options(args)}

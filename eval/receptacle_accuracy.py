@@ -1,0 +1,183 @@
+"""Receptacle accuracy at tau_f of a receptacle-ranking method, beside FreqPrior, LastSeen and the oracle.
+
+    python -m eval.receptacle_accuracy --habit 1 --method homer      # or: flowmaps-accuracy --habit 1 --method sgm
+        [--data data] [--checkpoints DIR ...] [--homes N] [--out FILE]
+
+Queries: the distributional protocol's, every object of each of the 25 minival homes at the (tau, tau_f)
+pairs of `eval.protocol.query_pairs(T)` (8970 queries a habit); the method sees what a Query shows (the
+scene at tau and the history up to tau), the answer is the receptacle that holds the object at tau_f.
+
+Methods (`RECEPTACLE_METHODS`, built by the registry `eval.methods.build_method`): homer, sgm, freqprior,
+last_seen, oracle_posterior. The table and the JSON list the chosen method, then freqprior, last_seen and
+oracle_posterior (`REFERENCES`) measured on the same queries.
+
+Ranking and ties (one rule for every method, the order of ObjNav's receptacle goals,
+`eval.methods.base.receptacle_goals`): a `ReceptacleMethod` (homer, sgm, freqprior) ranks its receptacles
+by probability, highest first, equal probabilities by the lower receptacle index, and never ranks a
+receptacle it gives probability 0; any other method is taken in the order of its goals' receptacles
+(last_seen: where the object was at tau, then earlier places by recency, then FreqPrior;
+oracle_posterior: its posterior by the same rule). Top-K: the true receptacle is among the first K.
+
+Writes --out (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json): habit, method,
+homes, queries, checkpoint (the trained method's directory, else null), checkpoint_step, training (the
+checkpoint's training record), config, protocol, methods {name: {top1, top5, seconds}} and by_horizon
+{"<=24h" | "1-7d" | ">7d": {queries, name: {top1, top5}}}. Minival homes missing from --data are
+generated (as eval/objnav.py does); FreqPrior falls back to the table shipped beside the checkpoints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: python eval/receptacle_accuracy.py
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from eval.cli import add_data_option  # noqa: E402
+from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
+from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
+from eval.protocol import Query, query_at, query_pairs  # noqa: E402
+from eval.tables import markdown_table  # noqa: E402
+from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
+
+RECEPTACLE_METHODS = ("homer", "sgm", "freqprior", "last_seen", "oracle_posterior")
+REFERENCES = ("freqprior", "last_seen", "oracle_posterior")
+TRAINED = ("homer", "sgm")  # the methods with a checkpoint <root>/habit<h>/<method>
+TOP_K = (1, 5)
+HORIZON_BUCKETS = (("<=24h", 1, 24), ("1-7d", 25, 168), (">7d", 169, 672))
+PROTOCOL = ("eval.protocol.query_pairs(T) queries: minival homes x every object x (tau, tau_f); top-K when the "
+            "receptacle at tau_f is among the K first of the method's ranking (by probability, ties by receptacle "
+            "index, probability 0 never ranked; methods without probabilities in their goal order)")
+
+
+def ranked_receptacles(method: Method, queries: list[Query], rng: np.random.Generator) -> list[list[int]]:
+    """Each query's receptacles, best first, as far as top-K needs (the tie rule of the module docstring).
+
+    A ReceptacleMethod with `probabilities_many` (SGM) answers the queries in one batch."""
+    depth = max(TOP_K)
+    if isinstance(method, ReceptacleMethod):
+        many = getattr(method, "probabilities_many", None)
+        answers = many(queries) if many is not None else [method.receptacle_probabilities(q) for q in queries]
+        return [[g.receptacle for g in receptacle_goals(q.home, r, p, q.target_size, limit=depth)]
+                for q, (r, p) in zip(queries, answers)]
+    rankings = []
+    for q in queries:
+        receptacles = [g.receptacle for g in method.goals(q, np.zeros(2), rng).goals]
+        if any(r is None for r in receptacles):
+            raise ValueError(f"{method.name} does not rank receptacles (its goals are not receptacles)")
+        rankings.append(receptacles[:depth])
+    return rankings
+
+
+def rank_of(ranking: list[int], truth: int) -> float:
+    """0-based position of the true receptacle in a ranking; inf when it is not ranked."""
+    return float(ranking.index(truth)) if truth in ranking else math.inf
+
+
+def _checkpoint_record(method: str, habit: int, checkpoints) -> dict:
+    if method not in TRAINED:
+        return {"checkpoint": None, "checkpoint_step": None, "training": None, "config": None}
+    path = find_method_checkpoint(checkpoints, habit, method)
+    metadata = json.loads((path / "checkpoint.json").read_text())
+    training = {k: v for k, v in metadata.get("info", {}).items() if k != "rng_state"}
+    return {"checkpoint": str(path), "checkpoint_step": metadata.get("step"), "training": training,
+            "config": metadata.get("config")}
+
+
+def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None = None,
+             progress: bool = True) -> dict:
+    """Top-K receptacle accuracy of `method` and of the references on the minival queries (the result
+    file's layout: see the module docstring). Errors: FileNotFoundError / ValueError naming what is missing."""
+    if method not in RECEPTACLE_METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {', '.join(RECEPTACLE_METHODS)}")
+    checkpoints = [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints)
+    names = (method,) + tuple(name for name in REFERENCES if name != method)
+    methods = {name: build_method(name, habit, data, checkpoints, choices=RECEPTACLE_METHODS) for name in names}
+    record = _checkpoint_record(method, habit, checkpoints)  # after loading, which names a bad checkpoint
+    seeds = ensure_minival(data, habit)[:homes]
+    rng = np.random.default_rng(0)
+    ranks: dict[str, list[float]] = {name: [] for name in names}
+    seconds = dict.fromkeys(names, 0.0)
+    horizons: list[int] = []
+    for seed in tqdm(seeds, desc=f"{method} habit {habit} minival", unit="home", disable=not progress):
+        home_record = load_home(home_path(data, habit, "val", seed))
+        home, assignment = home_record.home, home_record.assignment  # `.home` parses the JSON: once, shared
+        queries = [query_at(home, habit, assignment, home_record.boxes, target, tau, tau_f)
+                   for target in range(len(home.objects)) for tau, tau_f in query_pairs(len(assignment))]
+        truths = [int(assignment[q.tau_f, q.target]) for q in queries]
+        for name in names:
+            started = time.perf_counter()
+            rankings = ranked_receptacles(methods[name], queries, rng)
+            seconds[name] += time.perf_counter() - started
+            ranks[name] += [rank_of(ranking, truth) for ranking, truth in zip(rankings, truths)]
+        horizons += [q.tau_f - q.tau for q in queries]
+    horizon = np.array(horizons)
+
+    def scores(mask: np.ndarray) -> dict:
+        return {name: {f"top{k}": float(np.mean(np.array(ranks[name])[mask] < k)) for k in TOP_K} for name in names}
+
+    overall = scores(np.ones(len(horizon), dtype=bool))
+    return {"habit": habit, "method": method, "homes": len(seeds), "queries": len(horizon), **record,
+            "protocol": PROTOCOL,
+            "methods": {name: overall[name] | {"seconds": round(seconds[name], 1)} for name in names},
+            "by_horizon": {label: {"queries": int(((horizon >= lo) & (horizon <= hi)).sum()),
+                                   **scores((horizon >= lo) & (horizon <= hi))}
+                           for label, lo, hi in HORIZON_BUCKETS}}
+
+
+def accuracy_table(result: dict) -> str:
+    """The result as a markdown table: top-1 / top-5 in %, top-1 per horizon bucket, seconds spent ranking."""
+    header = ["method", "top-1", "top-5"] + [f"top-1 {label}" for label, _, _ in HORIZON_BUCKETS] + ["seconds"]
+    rows = ([name, f"{100 * s['top1']:.1f}", f"{100 * s['top5']:.1f}"]
+            + [f"{100 * result['by_horizon'][label][name]['top1']:.1f}" for label, _, _ in HORIZON_BUCKETS]
+            + [f"{s['seconds']:.1f}"] for name, s in result["methods"].items())
+    return (f"### Receptacle accuracy at tau_f, habit {result['habit']} ({result['queries']} queries, "
+            f"{result['homes']} minival homes)\n\n" + markdown_table(header, rows) + "\n")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eval.receptacle_accuracy", description=__doc__.split("\n")[0])
+    parser.add_argument("--habit", type=int, required=True, help="1, 2 or 3")
+    parser.add_argument("--method", required=True, help=f"one of {', '.join(RECEPTACLE_METHODS)}")
+    add_data_option(parser)
+    parser.add_argument("--checkpoints", type=Path, action="append",
+                        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
+                             "default: checkpoints/, then runs/)")
+    parser.add_argument("--homes", type=int, help="only the first N minival homes (a quick look)")
+    parser.add_argument("--out", type=Path,
+                        help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json)")
+    args = parser.parse_args(argv)
+    if args.habit not in HABIT_IDS:
+        print(f"error: unknown habit {args.habit}; use 1, 2 or 3", file=sys.stderr)
+        return 2
+    if args.method not in RECEPTACLE_METHODS:
+        print(f"error: unknown method {args.method!r}; choose from {', '.join(RECEPTACLE_METHODS)}", file=sys.stderr)
+        return 2
+    if args.homes is not None and args.homes < 1:
+        print("error: --homes must be positive", file=sys.stderr)
+        return 2
+    import torch
+
+    torch.set_num_threads(1)  # the shipped results were measured on one thread
+    try:
+        result = accuracy(args.method, args.habit, args.data, args.checkpoints or list(CHECKPOINT_ROOTS), args.homes)
+    except (FileNotFoundError, ValueError) as exc:  # CheckpointError and DataError are ValueErrors
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or Path("benchmarks/results") / f"receptacle_accuracy_habit{args.habit}_{args.method}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print(accuracy_table(result))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,94 @@
+"""Fixtures of the eval tests: a home, its objects' boxes, camera poses and a synthetic episode log."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from eval.mcap_log import EpisodeLogger
+from sim.homes import generate_home
+
+# The head camera's MuJoCo axes in the base frame (robots/tiago.py): x = -y_base, y = z_base, -z = forward.
+CAMERA_AXES = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+@pytest.fixture(scope="session")
+def home():
+    return generate_home(0)
+
+
+@pytest.fixture(scope="session")
+def object_boxes(home) -> np.ndarray:
+    """Every object of `home` on top of a receptacle, in `home.objects` order: [N_obj, 6]."""
+    boxes = []
+    for k, obj in enumerate(home.objects):
+        x0, y0, x1, y1, z = home.receptacles[k % len(home.receptacles)].surface
+        boxes.append(((x0 + x1) / 2, (y0 + y1) / 2, z + obj.size[2] / 2, *obj.size))
+    return np.array(boxes)
+
+
+@pytest.fixture(scope="session")
+def camera_pose():
+    """camera_pose(x, y, yaw) -> (position [3], rotation [9]): the head camera of a robot at that base pose."""
+
+    def pose(x, y, yaw):
+        c, s = math.cos(yaw), math.sin(yaw)
+        rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return rotation @ np.array([0.1, 0.0, 1.2]) + [x, y, 0.0], (rotation @ CAMERA_AXES).reshape(9)
+
+    return pose
+
+
+@dataclass(frozen=True)
+class SyntheticEpisode:
+    """A short episode log of every topic: `ticks` poses `tick` s apart, a camera frame every `image_every`
+    ticks (`renders` frames, each 48 x 64), an event at tick 10 and at the end, target object `target`."""
+
+    path: Path
+    renders: int
+    tick: float = 0.2
+    ticks: int = 23
+    image_every: int = 5
+    target: int = 1
+
+    @property
+    def duration(self) -> float:
+        return (self.ticks - 1) * self.tick
+
+    @staticmethod
+    def base_pose(k: int) -> tuple[float, float, float]:
+        """The robot's (x, y, yaw) at tick k."""
+        return 1.0 + 0.1 * k, 2.0 + 0.05 * k, 0.1 * k
+
+
+@pytest.fixture(scope="session")
+def episode(tmp_path_factory, home, object_boxes, camera_pose) -> SyntheticEpisode:
+    path = tmp_path_factory.mktemp("log") / "episode.mcap"
+    spec = SyntheticEpisode(path, renders=0)
+    renders = []
+
+    def render():
+        renders.append(1)
+        return np.full((48, 64, 3), 10 * len(renders), np.uint8)
+
+    with EpisodeLogger(path, image_every=spec.image_every) as log:
+        log.metadata({"home": home.seed, "method": "flowmaps", "target": home.objects[spec.target].cls,
+                      "tau": np.int64(5), "goal_points": np.zeros((2, 3))})
+        log.scene(home, object_boxes, spec.target, t=0.0)
+        goals = [(np.array([3.0, 4.0, 0.8]), 0.6), (np.array([6.0, 2.0, 0.5]), 0.3), (np.array([1.0, 1.0, 0.4]), None)]
+        log.predictions(0.0, np.random.default_rng(0).uniform(0, 8, (25, 3)), goals)
+        log.path(0.0, "planned", [[1.0, 2.0], [3.0, 4.0]])
+        for k in range(spec.ticks):
+            x, y, yaw = spec.base_pose(k)
+            log.pose(k * spec.tick, x, y, yaw, camera_pose(x, y, yaw))
+            log.image(k * spec.tick, render)
+            if k == 10:
+                log.event(k * spec.tick, "info", "goal 1 reached")
+        log.path(spec.duration, "executed", [spec.base_pose(k)[:2] for k in range(spec.ticks)])
+        log.event(spec.duration, "info", "target seen")
+        log.outcome({"success": True, "found_depth": 1, "steps": spec.ticks})
+    return SyntheticEpisode(path, renders=len(renders))

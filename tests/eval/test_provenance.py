@@ -1,0 +1,40 @@
+"""Provenance: the content hash of what a run loaded, its configuration and step, the code version."""
+
+import argparse
+import json
+from pathlib import Path
+
+from eval.provenance import checkpoint_record, code_version, content_hash, describe, provenance
+
+SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints" / "habit2" / "cpu"
+
+
+def test_the_hash_follows_the_content(tmp_path):
+    folder = tmp_path / "model"
+    folder.mkdir()
+    (folder / "a.bin").write_bytes(b"weights")
+    first = content_hash(folder)
+    assert content_hash(folder) == first
+    (folder / "a.bin").write_bytes(b"other weights")
+    assert content_hash(folder) != first
+    (folder / "a.bin").write_bytes(b"weights")
+    (folder / "b.bin").write_bytes(b"")
+    assert content_hash(folder) != first  # a new file counts even when empty
+
+
+def test_a_checkpoint_record_names_its_configuration_and_step():
+    record = checkpoint_record(SHIPPED)
+    stored = json.loads((SHIPPED / "checkpoint.json").read_text())
+    assert record["config"] == stored["config"]["name"] == "cpu" and record["step"] == stored["step"]
+    assert len(record["sha256"]) == 64 and record["sha256"][:12] in describe(record)
+
+
+def test_a_run_records_its_options_and_code(tmp_path):
+    table = tmp_path / "freq_prior.json"
+    table.write_text("{}")
+    args = argparse.Namespace(habit=2, out=tmp_path / "out", checkpoints=[Path("checkpoints")])
+    record = provenance(args, [table])
+    assert record["options"] == {"checkpoints": ["checkpoints"], "habit": 2, "out": str(tmp_path / "out")}
+    assert record["checkpoints"] == [{"path": str(table), "sha256": content_hash(table)}]
+    code = code_version()
+    assert code["git_commit"] is None or len(code["git_commit"]) == 40
