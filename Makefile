@@ -47,8 +47,8 @@ data: $(VENV)/.installed
 checkpoints: data
 	for h in $(HABITS); do \
 	  $(PY) -m flowmaps.train_vae --habit $$h --config cpu && $(PY) -m flowmaps.train --habit $$h --config cpu \
-	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h \
-	  && $(PY) -m eval.methods.sgm train --habit $$h || exit 1; done
+	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h --out checkpoints \
+	  && $(PY) -m eval.methods.sgm train --habit $$h --out checkpoints || exit 1; done
 
 # The README's tables: the distributional protocol and ObjNav for every habit and method.
 results: data

@@ -24,7 +24,7 @@ import torch
 from eval.env.episode import EpisodeRunner
 from eval.mcap_log import EpisodeLogger
 from eval.env.episode import episode_specs
-from eval.methods import build_method
+from eval.methods import CHECKPOINT_ROOTS, build_method
 from eval.objnav import DEFAULT_IMAGE_EVERY
 from sim.dataset import home_path, load_home
 
@@ -41,7 +41,7 @@ def main() -> None:
     torch.set_num_threads(1)
     specs = episode_specs(args.data, args.habit, 0)
     homes = sorted({s.home_seed for s in specs}, key=[s.home_seed for s in specs].index)[: args.homes]
-    method = build_method(args.method, args.habit, args.data, [Path("checkpoints"), Path("runs")])
+    method = build_method(args.method, args.habit, args.data, list(CHECKPOINT_ROOTS))
     runners = {h: EpisodeRunner(load_home(home_path(args.data, args.habit, "val", h))) for h in homes}
     chosen = [s for s in specs if s.home_seed in runners]
 

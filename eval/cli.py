@@ -18,7 +18,7 @@ def add_data_option(parser: argparse.ArgumentParser) -> None:
 def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
-                             "default: checkpoints/, then runs/)")
+                             "default: runs/, where training writes, then the shipped checkpoints/)")
     parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
                         help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
 
@@ -33,8 +33,9 @@ def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, b
     parser.add_argument("--habit", type=int, required=True, choices=(1, 2, 3))
     parser.add_argument("--data", type=Path, default=Path("data"),
                         help="data set root with the habit's train split (default data/)")
-    parser.add_argument("--out", type=Path, default=Path("checkpoints"),
-                        help=f"checkpoint root (default checkpoints/); writes <out>/habit<h>/{model}/")
+    parser.add_argument("--out", type=Path, default=Path("runs"),
+                        help=f"checkpoint root (default runs/, where evaluation looks first); writes "
+                             f"<out>/habit<h>/{model}/")
     parser.add_argument("--steps", type=int, default=steps, help=f"optimiser steps (default {steps})")
     parser.add_argument("--batch", type=int, default=batch, help=f"{batch_help} per step (default {batch})")
     parser.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batches (default 0)")

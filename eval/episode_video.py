@@ -39,10 +39,12 @@ from eval.episode_plot import (  # noqa: E402
     draw_target,
 )
 from eval.mcap_log import BASE, WORLD, LogReadError, read_messages  # noqa: E402
+from robots.controller import TICK_S  # noqa: E402
 from eval.video import write_mp4  # noqa: E402
 
 CAMERA_TOPIC = "/camera/image"
 HEIGHT = 480  # both panels, pixels
+DEFAULT_FPS = 10.0  # video frames per second of simulated time, played in real time
 _DPI = 100
 _TITLE_PX = 44  # the strip above the map with the title and the key
 _MARGIN_M = 0.3
@@ -92,6 +94,7 @@ class EpisodeTrack:
     path: Path
     scene: dict[str, dict] = field(default_factory=dict)  # entity id -> entity (the last /scene state)
     metadata: dict | None = None
+    outcome: dict | None = None
     # (time, samples state, goals state) after each change of /predictions/samples or /predictions/goals
     predictions: list[tuple[float, dict, dict]] = field(default_factory=list)
     poses: list[tuple[float, float, float, float]] = field(default_factory=list)  # (t, x, y, yaw) world -> base
@@ -104,7 +107,8 @@ class EpisodeTrack:
         samples: dict[str, dict] = {}
         goals: dict[str, dict] = {}
         for topic, t, message in read_messages(track.path, ["/scene", "/predictions/samples", "/predictions/goals",
-                                                            "/tf", "/events", CAMERA_TOPIC, "/episode/metadata"]):
+                                                            "/tf", "/events", CAMERA_TOPIC, "/episode/metadata",
+                                                            "/episode/outcome"]):
             if topic == CAMERA_TOPIC:
                 track.images.append((t, message["data"]))
             elif topic == "/tf":
@@ -119,6 +123,8 @@ class EpisodeTrack:
                     track.goal_starts.append((t, int(started.group(1))))
             elif topic == "/episode/metadata":
                 track.metadata = message
+            elif topic == "/episode/outcome":
+                track.outcome = message
             elif topic == "/scene":
                 apply_scene_update(track.scene, message)
             else:
@@ -227,17 +233,63 @@ def _goal_pixels(canvas: MapCanvas, goals: dict) -> dict[int, tuple[np.ndarray, 
 
 
 def _label(image: np.ndarray, text: str, origin: tuple[int, int], color, scale: float = 0.55) -> None:
-    """Text with a dark outline, readable on the camera image and on the map."""
-    cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    """Text on a dark translucent band, readable on the camera image and on the map."""
+    (width, height), baseline = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    x, y = origin
+    x0, y0, x1, y1 = max(x - 5, 0), max(y - height - 5, 0), min(x + width + 5, image.shape[1]), min(y + baseline + 3,
+                                                                                                      image.shape[0])
+    image[y0:y1, x0:x1] = (image[y0:y1, x0:x1] * 0.35).astype(np.uint8)
     cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
 
 
+def outcome_lines(outcome: dict | None) -> list[str]:
+    """The closing card's text: found or not, at which goal, time, steps and path."""
+    if not outcome:
+        return ["episode not finished", "(the log has no outcome)"]
+    steps = outcome.get("steps", 0)
+    travelled = (f"{steps} steps ({steps * TICK_S:.1f} s), {outcome.get('path_length', 0):.1f} m driven "
+                 f"(shortest {outcome.get('shortest_path', 0):.1f} m)")
+    if outcome.get("failure") is None:
+        return [f"FOUND the {outcome.get('target_class', 'target')} at goal {outcome.get('found_depth')}", travelled]
+    why = {"mode_exhaustion": f"the {outcome.get('goals_visited')} goals ran out",
+           "step_budget": "the step budget ran out"}.get(outcome["failure"], outcome["failure"])
+    return [f"NOT FOUND: {why}", travelled]
+
+
+def _card(image: np.ndarray, lines: list[str], found: bool) -> np.ndarray:
+    """The last frame dimmed, with the outcome written across it."""
+    card = (image * 0.3).astype(np.uint8)
+    color = (120, 230, 120) if found else (255, 140, 110)
+    for k, line in enumerate(lines):
+        scale = 1.0 if k == 0 else 0.6
+        (width, _), _ = cv2.getTextSize(line, cv2.FONT_HERSHEY_SIMPLEX, scale, 2 if k == 0 else 1)
+        origin = ((card.shape[1] - width) // 2, card.shape[0] // 2 - 10 + 40 * k)
+        cv2.putText(card, line, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, color if k == 0 else (235, 235, 235),
+                    2 if k == 0 else 1, cv2.LINE_AA)
+    return card
+
+
+def pose_at(poses: list[tuple[float, float, float, float]], times: list[float], t: float) -> tuple[float, float, float]:
+    """The base pose (x, y, yaw) at time t, interpolated between the logged ticks."""
+    k = bisect.bisect_right(times, t)
+    if k == 0:
+        return poses[0][1:]
+    if k == len(poses):
+        return poses[-1][1:]
+    (t0, x0, y0, a0), (t1, x1, y1, a1) = poses[k - 1], poses[k]
+    w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+    turn = math.atan2(math.sin(a1 - a0), math.cos(a1 - a0))
+    return x0 + w * (x1 - x0), y0 + w * (y1 - y0), a0 + w * turn
+
+
 def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None = None,
-                  height: int = HEIGHT) -> int:
-    """Write the episode video of `mcap_path` to `mp4_path` (H.264, both panels `height` px high), one frame
-    per camera message at `fps` (default: the log's camera rate); returns the frame count."""
+                  height: int = HEIGHT, card_seconds: float = 2.5) -> int:
+    """Write the episode video of `mcap_path` to `mp4_path` (H.264, both panels `height` px high) and
+    return its frame count. Frames are `fps` per second of simulated time (default 10), played in
+    real time from the start to the episode's end: the map's robot moves between the logged ticks,
+    the camera panel shows the latest logged image; a card with the outcome closes it."""
     track = EpisodeTrack.read(mcap_path)
-    fps = camera_rate([t for t, _ in track.images]) if fps is None else fps
+    fps = DEFAULT_FPS if fps is None else fps
     canvas = MapCanvas(track, height)
     try:
         bases: dict[int, tuple[np.ndarray, dict]] = {}  # prediction state -> (map image, goal pixels)
@@ -251,39 +303,59 @@ def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None
             else:
                 runs.append([k, k + 1, attempt])
         prediction_times = [t for t, _, _ in track.predictions]
-        metadata = track.metadata or {}
-        budget = metadata.get("budget")
+        image_times = [t for t, _ in track.images]
+        budget = (track.metadata or {}).get("budget")
+        end = max(pose_times[-1] if pose_times else 0.0, image_times[-1])
+        decoded: dict[int, np.ndarray] = {}
 
-        def frame(index: int, t: float, jpeg: bytes) -> np.ndarray:
+        def camera_at(t: float) -> np.ndarray:
+            index = max(bisect.bisect_right(image_times, t) - 1, 0)
+            if index not in decoded:
+                decoded.clear()
+                camera = decode_camera_frame(track.path, index, track.images[index][1])
+                decoded[index] = cv2.resize(camera, (round(camera.shape[1] * height / camera.shape[0]) // 2 * 2,
+                                                     height), interpolation=cv2.INTER_AREA
+                                            if camera.shape[0] > height else cv2.INTER_CUBIC)
+            return decoded[index].copy()
+
+        def frame(t: float) -> np.ndarray:
             state = bisect.bisect_right(prediction_times, t) - 1
             if state not in bases:
                 samples, goals = track.predictions[state][1:] if state >= 0 else ({}, {})
                 bases[state] = canvas.render(samples, goals), _goal_pixels(canvas, goals)
             base, goal_px = bases[state]
             image = base.copy()
-            n = bisect.bisect_right(pose_times, t)  # poses up to this frame
-            for first, end, run_attempt in runs:  # joined to the previous attempt's last point
+            n = bisect.bisect_right(pose_times, t + 1e-9)  # poses logged up to this frame
+            for first, stop, run_attempt in runs:  # joined to the previous attempt's last point
                 if first < n:
-                    cv2.polylines(image, [pose_px[max(first - 1, 0):min(end, n)]], False, attempt_color(run_attempt),
-                                  2, cv2.LINE_AA)
+                    cv2.polylines(image, [pose_px[max(first - 1, 0):min(stop, n)]], False,
+                                  attempt_color(run_attempt), 2, cv2.LINE_AA)
             attempt = track.attempt_at(t)
             if attempt in goal_px:  # ring the goal being visited
                 centre, radius = goal_px[attempt]
                 cv2.circle(image, tuple(map(int, centre)), radius + 4, attempt_color(attempt), 2, cv2.LINE_AA)
-            if n:
-                _, x, y, yaw = track.poses[n - 1]
-                tip = canvas.pixels([(x + 0.45 * math.cos(yaw), y + 0.45 * math.sin(yaw))])[0]
-                cv2.line(image, tuple(map(int, pose_px[n - 1])), tuple(map(int, tip)), _ROBOT, 2, cv2.LINE_AA)
-                cv2.circle(image, tuple(map(int, pose_px[n - 1])), max(int(0.2 * canvas.metres_to_px), 4), _ROBOT,
-                           -1, cv2.LINE_AA)
-            camera = decode_camera_frame(track.path, index, jpeg)
-            camera = cv2.resize(camera, (round(camera.shape[1] * height / camera.shape[0]) // 2 * 2, height),
-                                interpolation=cv2.INTER_LINEAR)
-            text = f"t {t:6.1f} s" + (f"  step {n}/{budget}" if budget else f"  step {n}")
-            _label(camera, text, (10, 24), (255, 255, 255))
-            _label(camera, f"goal {attempt}" if attempt else "start", (10, 50), attempt_color(attempt))
+            if track.poses:
+                x, y, yaw = pose_at(track.poses, pose_times, t)
+                at, tip = canvas.pixels([(x, y), (x + 0.45 * math.cos(yaw), y + 0.45 * math.sin(yaw))])
+                cv2.line(image, tuple(map(int, at)), tuple(map(int, tip)), _ROBOT, 2, cv2.LINE_AA)
+                cv2.circle(image, tuple(map(int, at)), max(int(0.2 * canvas.metres_to_px), 4), _ROBOT, -1, cv2.LINE_AA)
+            camera = camera_at(t)
+            step = sum(1 for s in pose_times[:n] if s > 0)  # the start pose is logged at t = 0, before any tick
+            _label(camera, f"t {t:5.1f} s  step {step}" + (f"/{budget}" if budget else ""), (10, 24), (255, 255, 255))
+            _label(camera, f"goal {attempt}" if attempt else "start", (10, 52), attempt_color(attempt))
             return np.hstack([camera, image])
 
-        return write_mp4(mp4_path, (frame(k, t, jpeg) for k, (t, jpeg) in enumerate(track.images)), fps)
+        times = list(np.arange(0.0, end, 1.0 / fps)) + [end]
+
+        def frames():
+            last = None
+            for t in times:
+                last = frame(float(t))
+                yield last
+            card = _card(last, outcome_lines(track.outcome), bool(track.outcome) and track.outcome.get("failure") is None)
+            for _ in range(max(1, round(card_seconds * fps))):
+                yield card
+
+        return write_mp4(mp4_path, frames(), fps)
     finally:
         canvas.close()

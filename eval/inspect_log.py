@@ -19,7 +19,7 @@ if __package__ in (None, ""):  # run as `python eval/inspect_log.py`: import fro
 
 from eval.episode_plot import plot_episode  # noqa: E402
 from eval.episode_video import episode_video, write_camera_video  # noqa: E402
-from eval.mcap_log import LogReadError, LogSummary, read_summary  # noqa: E402
+from eval.mcap_log import LogReadError, LogSummary, read_summary, salvage  # noqa: E402
 
 
 def format_summary(summary: LogSummary) -> str:
@@ -40,14 +40,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video", type=Path, metavar="OUT.mp4",
                         help="write the episode video: camera view beside the top-down map")
     parser.add_argument("--camera-only", action="store_true", help="with --video: the plain camera topic")
-    parser.add_argument("--fps", type=float, help="video frame rate (default: the log's camera rate)")
+    parser.add_argument("--fps", type=float, help="frames per second of simulated time, played in real time "
+                                                   "(default 10; with --camera-only: the log's camera rate)")
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="write a top-down plot of the episode")
+    parser.add_argument("--salvage", type=Path, metavar="OUT.mcap",
+                        help="copy the complete messages of a truncated or damaged log into a new, readable file")
     args = parser.parse_args(argv)
     if args.fps is not None and not args.fps > 0:
         parser.error(f"--fps must be positive, got {args.fps}")
     if args.camera_only and not args.video:
         parser.error("--camera-only needs --video OUT.mp4")
     try:
+        if args.salvage:
+            kept = salvage(args.log, args.salvage)
+            print(f"salvaged {kept} messages into {args.salvage}")
+            args.log = args.salvage
         print(format_summary(read_summary(args.log)))
         if args.video:
             write = write_camera_video if args.camera_only else episode_video

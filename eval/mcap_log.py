@@ -90,6 +90,36 @@ TOPICS = {
     "/episode/metadata": "flowmaps.EpisodeMetadata",
     "/episode/outcome": "flowmaps.EpisodeOutcome",
 }
+_NUMBER, _INT, _STRING = {"type": "number"}, {"type": "integer"}, {"type": "string"}
+_NULLABLE_INT = {"type": ["integer", "null"]}
+_VECTOR = {"type": "array", "items": _NUMBER}
+_BOX = {"type": "array", "items": _NUMBER, "minItems": 6, "maxItems": 6,
+        "description": "(cx, cy, cz, sx, sy, sz) in metres"}
+# JSON schemas of the two episode records: every field the runner writes, so Foxglove and readers know them.
+METADATA_SCHEMA = {
+    "title": TOPICS["/episode/metadata"], "type": "object", "description": "episode configuration",
+    "properties": {
+        "method": _STRING, "index": _INT, "habit": _INT, "home_seed": _INT, "target": _INT, "tau": _INT,
+        "tau_f": _INT, "start": {**_VECTOR, "description": "(x, y, yaw) of the start pose"},
+        "target_class": _STRING, "shortest_path_m": _NUMBER, "budget": _INT,
+        "target_box_tau": _BOX, "target_box_tau_f": _BOX,
+        "provenance": {"type": "object", "description": "checkpoints (path, sha256, config, step), code, options"},
+    },
+}
+OUTCOME_SCHEMA = {
+    "title": TOPICS["/episode/outcome"], "type": "object", "description": "episode result and metrics",
+    "properties": {
+        "method": _STRING, "index": _INT, "habit": _INT, "home_seed": _INT, "target": _INT, "tau": _INT,
+        "tau_f": _INT, "start": _VECTOR, "target_class": _STRING,
+        "found_depth": {**_NULLABLE_INT, "description": "rank of the goal at which the target was seen; null: not found"},
+        "steps": _INT, "path_length": _NUMBER, "shortest_path": _NUMBER,
+        "failure": {"type": ["string", "null"], "enum": [None, "mode_exhaustion", "step_budget"]},
+        "goals_visited": _INT, "wall_time_s": _NUMBER, "mcap": {"type": ["string", "null"]},
+        "goals": {"type": "array", "description": "the ranked goals, best first", "items": {
+            "type": "object", "properties": {"rank": _INT, "point": _VECTOR, "mass": {"type": ["number", "null"]},
+                                             "receptacle": _NULLABLE_INT, "visited": {"type": "boolean"}}}},
+    },
+}
 LOG_LEVELS = {"debug": LogLevel.Debug, "info": LogLevel.Info, "warning": LogLevel.Warning,
               "error": LogLevel.Error, "fatal": LogLevel.Fatal}
 
@@ -185,10 +215,8 @@ class EpisodeLogger:
         self._goals = SceneUpdateChannel("/predictions/goals", context=context)
         self._paths = SceneUpdateChannel("/paths", context=context)
         self._events = LogChannel("/events", context=context)
-        self._metadata = foxglove.Channel("/episode/metadata", context=context, schema={
-            "title": TOPICS["/episode/metadata"], "type": "object", "description": "episode configuration"})
-        self._outcome = foxglove.Channel("/episode/outcome", context=context, schema={
-            "title": TOPICS["/episode/outcome"], "type": "object", "description": "episode result and metrics"})
+        self._metadata = foxglove.Channel("/episode/metadata", context=context, schema=METADATA_SCHEMA)
+        self._outcome = foxglove.Channel("/episode/outcome", context=context, schema=OUTCOME_SCHEMA)
 
     def __enter__(self) -> EpisodeLogger:
         return self
@@ -224,8 +252,9 @@ class EpisodeLogger:
         self._json(self._metadata, info)
 
     def outcome(self, info: dict) -> None:
-        """The episode's result and metrics (success, found depth, SPL, failure ...) at the latest time."""
-        self._json(self._outcome, info)
+        """The episode's result and metrics (success, found depth, SPL, failure ...) at the latest time,
+        with this log's file under "mcap"."""
+        self._json(self._outcome, {**info, "mcap": str(self.file)})
 
     def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None:
         """Base pose on the floor; `camera_pose` = (position [3], rotation [3, 3] or MuJoCo's flat [9]) in
@@ -450,8 +479,37 @@ def _unreadable(path: Path, handle: BinaryIO, exc: Exception) -> str:
     handle.seek(max(size - len(_MAGIC), 0))
     if size < 2 * len(_MAGIC) or handle.read(len(_MAGIC)) != _MAGIC:
         return (f"{path}: truncated MCAP file (no end magic: its writer was killed before closing it); "
-                "rerun the episode, or salvage its messages with `mcap recover`")
+                f"rerun the episode, or salvage its messages: python -m eval.inspect_log {path} --salvage OUT.mcap")
     return f"{path}: damaged MCAP file ({type(exc).__name__}: {exc}); rerun the episode"
+
+
+def salvage(path: str | Path, out: str | Path) -> int:
+    """Copy every complete message of a truncated or damaged log into a new, indexed MCAP file (the
+    stream is read record by record until it breaks); returns the number of messages kept."""
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import Writer
+
+    path, handle = _open(path)
+    kept, schemas, channels = 0, {}, {}
+    with handle, open(out, "wb") as sink:
+        writer = Writer(sink)
+        writer.start()
+        try:
+            for record in StreamReader(handle, emit_chunks=False).records:
+                if isinstance(record, Schema) and record.id not in schemas:
+                    schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                elif isinstance(record, Channel) and record.id not in channels:
+                    channels[record.id] = writer.register_channel(record.topic, record.message_encoding,
+                                                                  schemas.get(record.schema_id, 0), record.metadata)
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    writer.add_message(channels[record.channel_id], record.log_time, record.data,
+                                       record.publish_time, record.sequence)
+                    kept += 1
+        except _READ_ERRORS:
+            pass  # the end of what survived
+        writer.finish()
+    return kept
 
 
 def _open(path: str | Path) -> tuple[Path, BinaryIO]:

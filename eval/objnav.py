@@ -37,7 +37,9 @@ from eval.provenance import describe, provenance  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
 from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
 
+REPOSITORY = Path(__file__).resolve().parents[1]
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
+VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibility renders at 160 x 120)
 
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
@@ -53,7 +55,8 @@ def _run_spec(w: dict, spec) -> dict:
     if w.get("home") != spec.home_seed:
         if "runner" in w:
             w.pop("runner").close()
-        w["runner"] = EpisodeRunner(load_home(home_path(w["data"], spec.habit, "val", spec.home_seed)))
+        w["runner"] = EpisodeRunner(load_home(home_path(w["data"], spec.habit, "val", spec.home_seed)),
+                                    view_width=VIDEO_CAMERA_WIDTH if w["video"] else None)
         w["home"] = spec.home_seed
     return _run_episode(w, w["runner"], spec).to_row()
 

@@ -87,6 +87,18 @@ class Goal:
     receptacle: int | None = None  # set by receptacle-level methods
 
 
+def nearest_receptacle(home: HomeSpec, point) -> int:
+    """The receptacle whose top is nearest to a point: horizontal distance to the top's rectangle,
+    then height above it; where a point goal (FlowMaps) lies, in the receptacles' terms."""
+    x, y, z = (float(v) for v in point[:3])
+
+    def distance(rec) -> tuple[float, float]:
+        x0, y0, x1, y1, top = rec.surface
+        return float(np.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1))), abs(z - top)
+
+    return min(home.receptacles, key=distance).index
+
+
 def rank_goals(boxes: np.ndarray, agent_xy: np.ndarray, eps: float = 1.0, min_samples: int = 2) -> list[Goal]:
     """Cluster sampled boxes [N, 6] with DBSCAN on floor (x, y); goals by mass, ties by distance to the agent.
 

@@ -149,7 +149,7 @@ def main(argv=None) -> int:
     add_data_option(parser)
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
-                             "default: checkpoints/, then runs/)")
+                             "default: runs/, where training writes, then the shipped checkpoints/)")
     parser.add_argument("--homes", type=int, help="only the first N minival homes (a quick look)")
     parser.add_argument("--out", type=Path,
                         help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json)")

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from eval.env.world import World
-from eval.protocol import MAX_GOALS, PAIRS_PER_TARGET, STEP_BUDGET, TARGETS_PER_HOME, query_at
+from eval.protocol import MAX_GOALS, PAIRS_PER_TARGET, STEP_BUDGET, TARGETS_PER_HOME, Goal, nearest_receptacle, query_at
 from robots.controller import TICK_S
 from robots.navigation import navigate, scan, turn_to
 from robots.planner import OccupancyGrid
@@ -48,7 +48,9 @@ class EpisodeResult:
     goals_visited: int
     wall_time_s: float
     mcap: str | None = None
-    goals: list = field(default_factory=list)  # [[x, y, z, mass], ...] as ranked
+    # The ranked goals (the online planners': those asked for), best first: rank, point [x, y, z], mass,
+    # receptacle (the method's, else the one whose top is nearest) and whether the robot went there.
+    goals: list = field(default_factory=list)
 
     def to_row(self) -> dict:
         row = asdict(self)
@@ -143,7 +145,7 @@ class _Track:
     def log_pose(self, t: float) -> None:
         data, robot = self.world.data, self.world.robot
         self.logger.pose(t, *robot.base_pose(data), camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera]))
-        self.logger.image(t, lambda: self.world.render("rgb"))
+        self.logger.image(t, self.world.render_view)
 
     def tick(self) -> bool:
         """After every control tick: accumulate the path, log, check visibility; True ends the motion."""
@@ -159,11 +161,12 @@ class _Track:
 class EpisodeRunner:
     """Runs episodes of one home (the world and occupancy grid are built once per home)."""
 
-    def __init__(self, record, world_start=(0.0, 0.0, 0.0)):
+    def __init__(self, record, world_start=(0.0, 0.0, 0.0), view_width: int | None = None):
+        """`view_width`: the width of the logged camera images (default: the visibility render's)."""
         self.record = record
         self.home = record.home
         self.grid = OccupancyGrid.from_home(self.home)
-        self.world = World(self.home, world_start)
+        self.world = World(self.home, world_start, view_width=view_width)
         self._views: dict[tuple, np.ndarray] = {}
 
     def close(self) -> None:
@@ -193,7 +196,7 @@ class EpisodeRunner:
         logger.path(track.time, "executed", np.array(track.executed))
         logger.event(track.time, "info" if failure is None else "warning",
                      f"target seen at depth {found_depth}" if failure is None else f"failure: {failure}")
-        logger.outcome({k: v for k, v in result.to_row().items() if k not in ("goals",)})
+        logger.outcome(result.to_row())
         return result
 
     def _reset(self, spec: EpisodeSpec) -> float:
@@ -207,16 +210,16 @@ class EpisodeRunner:
 
     def _search(self, query, method, rng: np.random.Generator, track: _Track, max_goals: int):
         """Visit the method's goals in order until the target is seen, they run out or the budget is spent:
-        (depth of the goal that found the target or None, goals visited, the visited goals [x, y, z, mass])."""
+        (depth of the goal that found the target or None, goals visited, the ranked goals as row entries)."""
         online = callable(getattr(method, "next_goal", None))
         ranked = []
         if not online:
             prediction = method.goals(query, np.array(track.executed[0]), rng)
             ranked = prediction.goals[:max_goals]
             track.logger.predictions(0.0, prediction.samples if prediction.samples is not None else np.zeros((0, 3)),
-                                     ranked)
+                                     self._located(ranked))
         visited: list[int] = []
-        found_depth, goals_visited, goals = None, 0, []
+        found_depth, goals_visited = None, 0
         track.seen = self.world.visible(query.target)
         for depth in range(1, max_goals + 1):
             if track.over():
@@ -230,13 +233,20 @@ class EpisodeRunner:
                 visited.append(goal.receptacle)
             if online:
                 ranked.append(goal)
-                track.logger.predictions(track.time, np.zeros((0, 3)), ranked)
-            goals.append([*map(float, goal.point), float(goal.mass) if goal.mass is not None else None])
+                track.logger.predictions(track.time, np.zeros((0, 3)), self._located(ranked))
             self._visit(goal.point, depth, track)
             if track.over():
                 found_depth = depth if track.seen else None
                 break
+        goals = [{"rank": rank, "point": [float(v) for v in goal.point],
+                  "mass": None if goal.mass is None else float(goal.mass), "receptacle": goal.receptacle,
+                  "visited": rank <= goals_visited} for rank, goal in enumerate(self._located(ranked), start=1)]
         return found_depth, goals_visited, goals
+
+    def _located(self, goals: list) -> list[Goal]:
+        """The goals with a receptacle each: the method's, else the one whose top is nearest the point."""
+        return [goal if goal.receptacle is not None else
+                Goal(goal.point, goal.mass, nearest_receptacle(self.home, goal.point)) for goal in goals]
 
     def _next_online_goal(self, query, method, visited: list[int]):
         field_ = self.grid.distance_field(self.world.robot.base_pose(self.world.data)[:2])

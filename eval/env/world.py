@@ -39,7 +39,10 @@ class VisibilityConfig:
 class World:
     """One home, one robot, one reusable offscreen renderer (context creation is costly)."""
 
-    def __init__(self, home: HomeSpec, start: tuple[float, float, float], visibility: VisibilityConfig = VisibilityConfig()):
+    def __init__(self, home: HomeSpec, start: tuple[float, float, float], visibility: VisibilityConfig = VisibilityConfig(),
+                 view_width: int | None = None):
+        """`view_width`: also keep a renderer of that width for the camera images of logs and videos
+        (`render_view`); visibility is still decided at the visibility resolution."""
         spec = home_spec(home)
         names = attach_robot(spec, *start)
         self.home = home
@@ -55,10 +58,18 @@ class World:
         self.model.vis.quality.offsamples = 0
         # Geoms outside the head camera's view are not drawn (same pixels, cheaper frames).
         self._renderer = CameraRenderer(self.model, self.robot.camera, visibility.height, visibility.width)
+        self._viewer = None if view_width is None else CameraRenderer(
+            self.model, self.robot.camera, round(view_width / CAMERA_ASPECT), view_width)
         mujoco.mj_forward(self.model, self.data)
 
     def close(self) -> None:
         self._renderer.close()
+        if self._viewer is not None:
+            self._viewer.close()
+
+    def render_view(self) -> np.ndarray:
+        """The head camera's RGB image for logs and videos: at `view_width` when set, else as `render`."""
+        return self.render("rgb") if self._viewer is None else self._viewer.rgb(self.data)
 
     def __enter__(self) -> "World":
         return self

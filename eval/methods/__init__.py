@@ -12,8 +12,10 @@ from pathlib import Path
 from eval.methods.base import Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
-# Where the commands read trained checkpoints (<root>/habit<h>/<model>) unless told: the shipped ones, then runs/.
-CHECKPOINT_ROOTS = (Path("checkpoints"), Path("runs"))
+# Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
+# evaluation looks first; then the shipped checkpoints/. What you trained is what you evaluate.
+TRAINING_ROOT = Path("runs")
+CHECKPOINT_ROOTS = (TRAINING_ROOT, Path("checkpoints"))
 OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
 
 
@@ -104,4 +106,4 @@ def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] 
                           flowmaps_config)
 
 
-__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "DISTRIBUTIONAL_METHODS", "OBJNAV_METHODS", "Method", "OnlineMethod", "build_method"]
+__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "TRAINING_ROOT", "DISTRIBUTIONAL_METHODS", "OBJNAV_METHODS", "Method", "OnlineMethod", "build_method"]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from eval import objnav
-from eval.episode_video import EpisodeTrack, MapCanvas, episode_video
+from eval.episode_video import EpisodeTrack, MapCanvas, decode_camera_frame, episode_video, outcome_lines, pose_at
 from eval.mcap_log import EpisodeLogger, LogReadError, read_summary
 
 TICK = 0.2
@@ -55,31 +55,58 @@ def decoded(path):
         return [frame.to_ndarray(format="rgb24") for frame in container.decode(video=0)]
 
 
-def test_one_frame_per_camera_message_with_both_panels(synthetic, tmp_path):
+def frame_count(end: float, fps: float = 10.0, card_seconds: float = 2.5) -> int:
+    """Frames of a video of an episode ending at `end` s: a uniform grid to the end, then the card."""
+    return len(np.arange(0.0, end, 1.0 / fps)) + 1 + round(card_seconds * fps)
+
+
+def test_the_video_runs_to_the_episode_end_and_closes_on_the_outcome(synthetic, tmp_path):
     out = tmp_path / "episode.mp4"
-    images = read_summary(synthetic).topics["/camera/image"][1]
-    assert episode_video(synthetic, out) == images == TICKS // IMAGE_EVERY
+    assert episode_video(synthetic, out) == frame_count(TICKS * TICK)
     frames = decoded(out)
-    assert len(frames) == images
+    assert len(frames) == frame_count(TICKS * TICK)
     height, width = frames[0].shape[:2]
     assert height == 480 and height % 2 == 0 and width % 2 == 0
     camera_width = round(CAMERA[1] * height / CAMERA[0])
-    assert width > camera_width + 200  # the map beside the upscaled camera view
-    # The camera panel shows the logged frame, which brightens tick by tick.
-    assert frames[-1][200:300, 100:500].mean() > frames[0][200:300, 100:500].mean() + 100
+    assert width > camera_width + 200  # the map beside the camera view
+    # The camera panel shows the latest logged frame, which brightens tick by tick.
+    last_episode_frame = frames[-round(2.5 * 10) - 1]
+    assert last_episode_frame[200:300, 100:500].mean() > frames[0][200:300, 100:500].mean() + 100
+    card = frames[-1]  # the closing card: the last frame dimmed, the outcome written on it
+    assert card.mean() < 0.5 * last_episode_frame.mean() and (card > 150).any()
 
 
-def test_robot_is_drawn_at_its_logged_pose(synthetic, tmp_path):
+def test_robot_is_drawn_at_its_pose_between_the_ticks(synthetic, tmp_path):
     out = tmp_path / "episode.mp4"
     episode_video(synthetic, out)
     track = EpisodeTrack.read(synthetic)
     canvas = MapCanvas(track)
-    camera_width = decoded(out)[0].shape[1] - canvas.width
+    frames = decoded(out)
+    camera_width = frames[0].shape[1] - canvas.width
     canvas.close()
-    for frame, (t, _) in zip(decoded(out), track.images):
-        x, y = pose(round(t / TICK))[:2]
+    times = [t for t, *_ in track.poses]
+    for k in range(3, 80, 7):  # frame k is at t = k / 10 s, mid-tick for odd k
+        x, y, _ = pose_at(track.poses, times, k / 10)
         column, row = canvas.pixels([(x, y)])[0]
-        assert frame[row - 1:row + 2, camera_width + column - 1:camera_width + column + 2].max() < 80  # dark disc
+        assert frames[k][row - 1:row + 2, camera_width + column - 1:camera_width + column + 2].max() < 80, k
+
+
+def test_poses_are_interpolated_along_the_shorter_turn():
+    poses = [(0.0, 0.0, 0.0, 3.0), (0.2, 1.0, 2.0, -3.0)]
+    x, y, yaw = pose_at(poses, [0.0, 0.2], 0.1)
+    assert (x, y) == pytest.approx((0.5, 1.0))
+    assert abs(np.sin(yaw) - np.sin(np.pi)) < 0.2 and np.cos(yaw) < -0.95  # through pi, not through 0
+    assert pose_at(poses, [0.0, 0.2], 5.0) == (1.0, 2.0, -3.0)
+
+
+def test_the_card_says_how_the_episode_ended():
+    found = outcome_lines({"failure": None, "found_depth": 2, "steps": 171, "target_class": "Book",
+                           "path_length": 12.3, "shortest_path": 9.8})
+    assert found[0] == "FOUND the Book at goal 2" and "171 steps (34.2 s)" in found[1] and "12.3 m" in found[1]
+    assert outcome_lines({"failure": "mode_exhaustion", "goals_visited": 3, "steps": 300})[0] == \
+        "NOT FOUND: the 3 goals ran out"
+    assert outcome_lines({"failure": "step_budget", "goals_visited": 5, "steps": 1000})[0] == \
+        "NOT FOUND: the step budget ran out"
 
 
 def test_attempts_follow_the_goal_started_events(synthetic):
@@ -106,6 +133,9 @@ def test_objnav_video_of_a_real_episode(tmp_path, data_root):
     row = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
     summary = read_summary(row["mcap"])
     frames = decoded(out / "videos" / "episode_0000.mp4")
-    assert len(frames) == summary.topics["/camera/image"][1] > 0
+    assert len(frames) == frame_count(row["steps"] * TICK) and summary.topics["/camera/image"][1] > 0
     height, width = frames[0].shape[:2]
     assert height == 480 and width % 2 == 0 and width > height * 4 / 3 + 200
+    track = EpisodeTrack.read(row["mcap"])
+    camera = decode_camera_frame(track.path, 0, track.images[0][1])
+    assert camera.shape == (360, 480, 3)  # rendered for viewing, not the 160 x 120 visibility render

@@ -6,25 +6,28 @@ import sys
 from pathlib import Path
 
 import av
+import numpy as np
 import pytest
 
 from eval import inspect_log
+from eval.mcap_log import read_summary
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def test_inspector_prints_summary_and_writes_video_and_plot(episode, tmp_path):
-    path, renders = episode.path, episode.renders
+    path = episode.path
+    frames_expected = len(np.arange(0.0, episode.duration, 0.1)) + 1 + 25  # 10 per sim second, then the card
     video, plot = tmp_path / "camera.mp4", tmp_path / "top.png"
     run = subprocess.run([sys.executable, "eval/inspect_log.py", str(path), "--video", str(video), "--plot", str(plot)],
                          cwd=REPO, capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     for line in ("/camera/image", "foxglove.CompressedImage", f"{episode.duration:.2f} s of sim time",
-                 "method: flowmaps", "success: True", f"video: {video} ({renders} frames)"):
+                 "method: flowmaps", "success: True", f"video: {video} ({frames_expected} frames)"):
         assert line in run.stdout
     with av.open(str(video)) as container:
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
-    assert len(frames) == renders and frames[0].shape[0] == 480 and frames[0].shape[1] > 640  # camera + map
+    assert len(frames) == frames_expected and frames[0].shape[0] == 480 and frames[0].shape[1] > 640  # camera + map
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -57,3 +60,17 @@ def test_inspector_script_exits_2_without_traceback(episode, tmp_path):
                          timeout=60)
     assert run.returncode == 2
     assert run.stderr.strip().count("\n") == 0 and "truncated" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_a_truncated_log_is_salvaged_into_a_readable_one(episode, tmp_path, capsys):
+    """What the truncated-log message proposes works: the complete messages move to a new indexed file."""
+    killed, saved = tmp_path / "killed.mcap", tmp_path / "saved.mcap"
+    whole = episode.path.read_bytes()
+    killed.write_bytes(whole[: len(whole) * 3 // 4])
+    assert inspect_log.main([str(killed)]) == 2
+    assert "--salvage OUT.mcap" in capsys.readouterr().err
+    assert inspect_log.main([str(killed), "--salvage", str(saved)]) == 0
+    kept = int(capsys.readouterr().out.split("salvaged ")[1].split()[0])
+    full, salvaged = read_summary(episode.path), read_summary(saved)
+    assert 0 < kept == salvaged.message_count <= full.message_count
+    assert salvaged.metadata == full.metadata and set(salvaged.topics) <= set(full.topics)

@@ -82,7 +82,7 @@ def test_summary_has_metadata_outcome_and_duration(episode, home):
     summary = read_summary(episode.path)
     assert summary.metadata == {"home": 0, "method": "flowmaps", "target": home.objects[episode.target].cls,
                                 "tau": 5, "goal_points": [[0.0] * 3] * 2}
-    assert summary.outcome == {"success": True, "found_depth": 1, "steps": episode.ticks}
+    assert summary.outcome == {"success": True, "found_depth": 1, "steps": episode.ticks, "mcap": str(episode.path)}
     assert summary.duration == pytest.approx(episode.duration)
     assert summary.topics["/tf"] == ("foxglove.FrameTransforms", episode.ticks)
 

@@ -79,3 +79,89 @@ def test_results_of_28_episodes_do_not_depend_on_workers(data_root, tmp_path):
     """The first 28 episodes as the command line picks them: 25 of one home, 3 of the other."""
     one, two = _rows_on(1, tmp_path / "w1", data_root, 28), _rows_on(2, tmp_path / "w2", data_root, 28)
     assert len(one) == 28 and one == two
+
+
+def test_a_model_trained_into_the_default_place_is_the_one_evaluated(data_root, tmp_path, monkeypatch, capsys):
+    """HOMER trained with the defaults lands in runs/, which evaluation reads before the shipped
+    checkpoints/; run.json names the checkpoint and its content hash."""
+    from eval.methods.homer.__main__ import main as homer_main
+    from eval.provenance import content_hash
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "checkpoints").symlink_to(objnav.REPOSITORY / "checkpoints")  # the shipped models, as in a clone
+    assert homer_main(["train", "--habit", "1", "--data", str(data_root), "--steps", "3", "--batch", "2"]) == 0
+    trained = tmp_path / "runs" / "habit1" / "homer"
+    assert (trained / "checkpoint.json").is_file()
+    capsys.readouterr()
+    assert objnav.main(["--habit", "1", "--method", "homer", "--episodes", "1", "--data", str(data_root),
+                        "--no-mcap", "--out", "out"]) == 0
+    assert "homer loads runs/habit1/homer (step 3, sha256 " in capsys.readouterr().out
+    record = json.loads((tmp_path / "out" / "run.json").read_text())["provenance"]["checkpoints"]
+    assert record == [{"path": "runs/habit1/homer", "sha256": content_hash(trained),
+                       "config": record[0]["config"], "step": 3}]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["provenance"]["checkpoints"] == record
+
+
+def test_resume_after_a_torn_last_row_gives_the_clean_run(data_root, tmp_path, capsys):
+    args = ["--habit", "1", "--method", "freqprior", "--episodes", "4", "--data", str(data_root), "--no-mcap",
+            "--workers", "1"]
+    assert objnav.main(args + ["--out", str(tmp_path / "clean")]) == 0
+    clean = (tmp_path / "clean" / "episodes.jsonl").read_text().splitlines()
+    torn = tmp_path / "torn"
+    torn.mkdir()
+    (torn / "run.json").write_text((tmp_path / "clean" / "run.json").read_text())
+    (torn / "episodes.jsonl").write_text("\n".join(clean[:2]) + "\n" + clean[2][: len(clean[2]) // 2])
+    capsys.readouterr()
+    assert objnav.main(args + ["--out", str(torn), "--resume"]) == 0
+    assert "the last line is torn" in capsys.readouterr().err
+
+    def by_index(lines):
+        rows = [json.loads(line) for line in lines]
+        return {r["index"]: {k: v for k, v in r.items() if k != "wall_time_s"} for r in rows}
+
+    resumed = (torn / "episodes.jsonl").read_text().splitlines()
+    assert len(resumed) == 4 and by_index(resumed) == by_index(clean)
+
+
+def test_rows_are_written_as_episodes_finish(data_root, tmp_path, monkeypatch):
+    """A run killed after its second episode keeps the two finished rows (they were flushed)."""
+    out, written = tmp_path / "killed", []
+    real = objnav._run_spec
+
+    def run_then_die(w, spec):
+        if spec.index == 2:
+            written.extend((out / "episodes.jsonl").read_text().splitlines())
+            raise KeyboardInterrupt
+        return real(w, spec)
+
+    monkeypatch.setattr(objnav, "_run_spec", run_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        objnav.main(["--habit", "1", "--method", "freqprior", "--episodes", "4", "--data", str(data_root), "--no-mcap",
+                     "--workers", "1", "--out", str(out)])
+    assert [json.loads(line)["index"] for line in written] == [0, 1]
+
+
+@pytest.mark.parametrize("problem", ["a file", "inside a file", "disk full"])
+def test_an_unwritable_output_folder_is_one_line(data_root, tmp_path, capsys, monkeypatch, problem):
+    target = tmp_path / "out"
+    if problem == "a file":
+        target.write_text("not a folder")
+    elif problem == "inside a file":
+        (tmp_path / "file").write_text("")
+        target = tmp_path / "file" / "out"
+    else:
+        import builtins
+
+        real_open = builtins.open
+
+        def full_disk(path, mode="r", *args, **kwargs):
+            if "episodes.jsonl" in str(path) and "a" in mode:
+                raise OSError(28, "No space left on device", str(path))
+            return real_open(path, mode, *args, **kwargs)
+
+        monkeypatch.setattr(builtins, "open", full_disk)
+    assert objnav.main(["--habit", "1", "--method", "freqprior", "--episodes", "1", "--data", str(data_root),
+                        "--no-mcap", "--workers", "1", "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: cannot write the results under") and err.count("\n") == 1

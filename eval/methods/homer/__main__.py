@@ -1,6 +1,6 @@
 """HOMER command line: train a habit's model (receptacle accuracy: `python -m eval.receptacle_accuracy --method homer`).
 
-    python -m eval.methods.homer train --habit 1 [--data data] [--out checkpoints] [--steps 6000] [--batch 64]
+    python -m eval.methods.homer train --habit 1 [--data data] [--out runs] [--steps 6000] [--batch 64]
                                        [--seed 0] [--save-every 500] [--homes N] [--fresh]
 
 Writes <out>/habit<h>/homer/ and resumes from it when the configuration matches.

@@ -1,6 +1,6 @@
 """SGM command line: train a habit's model (receptacle accuracy: `python -m eval.receptacle_accuracy --method sgm`).
 
-    python -m eval.methods.sgm train --habit 1 [--data data] [--out checkpoints] [--steps 4000] [--batch 16] [--seed 0]
+    python -m eval.methods.sgm train --habit 1 [--data data] [--out runs] [--steps 4000] [--batch 16] [--seed 0]
 
 Writes <out>/habit<h>/sgm/ (a new run each time: SGM training does not resume).
 """
