@@ -29,6 +29,7 @@ from eval.cli import add_checkpoint_options, add_data_option, add_workers_option
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map  # noqa: E402
 from eval.protocol import K_SAMPLES, MINIVAL_HOMES, query_at, query_pairs  # noqa: E402
+from eval.provenance import provenance  # noqa: E402
 from eval.tables import DISTRIBUTIONAL_COLUMNS, distributional_cells, markdown_table  # noqa: E402
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
 
@@ -110,15 +111,19 @@ def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
 
 
 def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Path, seed: int,
-        limit_homes: int | None = None, workers: int = 1, plots: int = 0, flowmaps_config: str = "cpu") -> dict:
-    """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds)."""
+        limit_homes: int | None = None, workers: int = 1, plots: int = 0, flowmaps_config: str = "cpu",
+        loaded: list[Path] | None = None) -> dict:
+    """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds).
+    The checkpoints and tables the methods load are appended to `loaded`."""
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
     with open(out / "rows.jsonl", "w") as rows_file:
         for name in methods:
             per_habit = {}
             for habit in habits:
-                build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS)  # fail fast here: data, checkpoint
+                method = build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS)  # fail fast
+                if loaded is not None:
+                    loaded.extend(method.checkpoints)
                 seeds = ensure_minival(data, habit)[:limit_homes]
                 setup_args = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config)
                 per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args),
@@ -159,20 +164,27 @@ def main(argv=None) -> int:
               f"{', '.join(DISTRIBUTIONAL_METHODS)}", file=sys.stderr)
         return 2
     out = args.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
-    started = time.perf_counter()
+    args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
+    started, loaded = time.perf_counter(), []
     try:
-        summary = run(methods, habits, args.data, args.checkpoints or list(CHECKPOINT_ROOTS), out,
-                      args.seed, args.homes, max(1, args.workers), max(0, args.plot), args.flowmaps_config)
+        summary = run(methods, habits, args.data, args.checkpoints, out, args.seed, args.homes, max(1, args.workers),
+                      max(0, args.plot), args.flowmaps_config, loaded)
+        seconds = time.perf_counter() - started
+        title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
+        table = distributional_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()},
+                                     title)
+        (out / "summary.json").write_text(json.dumps({
+            "habits": habits, "seed": args.seed, "seconds": round(seconds, 1), "workers": args.workers,
+            "flowmaps_config": args.flowmaps_config, "homes": args.homes or MINIVAL_HOMES, "methods": summary,
+            "provenance": provenance(args, list(dict.fromkeys(loaded)))}, indent=1) + "\n")
+        (out / "table.md").write_text(table)
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    seconds = time.perf_counter() - started
-    title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
-    table = distributional_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()}, title)
-    (out / "summary.json").write_text(json.dumps({"habits": habits, "seed": args.seed, "seconds": round(seconds, 1),
-                                                  "workers": args.workers, "flowmaps_config": args.flowmaps_config,
-                                                  "homes": args.homes or MINIVAL_HOMES, "methods": summary}, indent=1) + "\n")
-    (out / "table.md").write_text(table)
+    except OSError as exc:  # read-only, not a folder, disk full
+        print(f"error: cannot write the results under {out}: {exc.strerror or exc}"
+              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+        return 2
     print(table)
     print(f"rows, summary and table in {out} ({seconds:.0f} s)")
     return 0

@@ -272,6 +272,8 @@ def main(argv=None) -> int:
               f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
         return 2
     print(f"episodes, summary, table and failure figure in {out}")
+    if args.video:
+        print(f"episode videos in {out / 'videos'} (episode_<index>.mp4)")
     if not args.no_mcap:
         print(f"MCAP episode logs in {out / 'mcap'} (inspect: python -m eval.inspect_log {out / 'mcap'}/episode_0000.mcap)")
     return 0

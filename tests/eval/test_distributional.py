@@ -63,3 +63,18 @@ def test_plot_figures(data_root, tmp_path):
                                 "--plot", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
     figures = sorted((tmp_path / "plots").glob("oracle_posterior_habit1_home1000000_*.png"))
     assert len(figures) == 2 and all(f.stat().st_size > 20_000 for f in figures)
+
+
+def test_the_summary_names_what_it_loaded(one_worker, data_root):
+    out, _, _ = one_worker
+    record = json.loads((out / "summary.json").read_text())["provenance"]
+    assert [c["path"] for c in record["checkpoints"]] == [str(data_root / "habit1" / "freq_prior.json")]
+    assert record["options"]["methods"] == ",".join(METHODS) and "git_commit" in record["code"]
+
+
+def test_an_output_path_that_is_a_file_is_one_line(data_root, tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    assert distributional.main(["--habit", "1", "--methods", "oracle_posterior", "--data", str(data_root),
+                                "--workers", "1", "--out", str(tmp_path / "file" / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: cannot write the results under") and err.count("\n") == 1
