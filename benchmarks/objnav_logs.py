@@ -1,5 +1,6 @@
 """Check every MCAP episode log of an ObjNav run: readable, the listed topics present, log times
-monotonic in file order, and the inspector's video with one frame per camera message (on a sample).
+monotonic in file order, and the inspector's video (on a sample): it decodes to the frames written,
+and they reach the episode's end (10 frames per simulated second, then the outcome card).
 
     python benchmarks/objnav_logs.py outputs/objnav/<run>/mcap [--videos 3]
 """
@@ -15,7 +16,8 @@ from pathlib import Path
 import av
 from mcap.reader import make_reader
 
-from eval.episode_video import episode_video
+from eval.episode_video import DEFAULT_FPS, episode_video
+from eval.mcap_log import read_summary
 
 TOPICS = {"/tf", "/camera/image", "/scene", "/paths", "/events", "/episode/metadata", "/episode/outcome"}
 
@@ -26,32 +28,29 @@ def main() -> int:
     parser.add_argument("--videos", type=int, default=3)
     args = parser.parse_args()
     files = sorted(args.folder.glob("*.mcap"))
-    problems, cameras = [], {}
+    problems = []
     for path in files:
         with open(path, "rb") as f:
             reader = make_reader(f)
-            last, seen, count = -1, set(), 0
+            last, seen = -1, set()
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 seen.add(channel.topic)
-                if channel.topic == "/camera/image":
-                    count += 1
                 if message.log_time < last:
                     problems.append(f"{path.name}: log time goes back on {channel.topic}")
                     break
                 last = message.log_time
-        cameras[path] = count
         if not TOPICS <= seen:
             problems.append(f"{path.name}: missing topics {sorted(TOPICS - seen)}")
     frames_ok = []
     with tempfile.TemporaryDirectory() as tmp:
         for path in files[: args.videos]:
             out = Path(tmp) / (path.stem + ".mp4")
-            episode_video(path, out)
+            written = episode_video(path, out)
             with av.open(str(out)) as container:
                 frames = sum(1 for _ in container.decode(video=0))
-            frames_ok.append(frames == cameras[path])
+            frames_ok.append(frames == written >= read_summary(path).duration * DEFAULT_FPS)
     result = {"files": len(files), "problems": problems, "videos_checked": len(frames_ok),
-              "video_frames_match_camera_messages": all(frames_ok)}
+              "videos_run_to_the_episode_end": all(frames_ok)}
     print(json.dumps(result, indent=1))
     return 0 if not problems and all(frames_ok) else 1
 
