@@ -113,6 +113,11 @@ def main() -> None:
         if accuracy:
             print(accuracy + "\n")
         print("\n".join(verdict(nav, dist)) + "\n")
+    ablation_results = RESULTS / "ablations.json"  # python -m eval.ablations --results
+    if ablation_results.is_file():
+        from eval.ablations import tables
+
+        print(tables(json.loads(ablation_results.read_text())))
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
-from flowmaps.configs import CONFIGS
+from flowmaps.configs import ABLATIONS, CONFIGS
 
 
 def add_data_option(parser: argparse.ArgumentParser) -> None:
@@ -19,8 +19,18 @@ def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
                              "default: runs/, where training writes, then the shipped checkpoints/)")
-    parser.add_argument("--flowmaps-config", default="cpu", choices=sorted(CONFIGS),
-                        help="which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu)")
+    parser.add_argument("--flowmaps-config", default="cpu", type=flowmaps_config_name,
+                        help=f"which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu): "
+                             f"{', '.join(sorted(CONFIGS))}, optionally with ablations (ablation+no_query_class)")
+
+
+def flowmaps_config_name(value: str) -> str:
+    """A configuration's name, with the ablations its training turned on: cpu, ablation+no_scene_class."""
+    base, *ablations = value.split("+")
+    if base not in CONFIGS or not set(ablations) <= set(ABLATIONS):
+        raise argparse.ArgumentTypeError(f"{value!r} is not {' or '.join(sorted(CONFIGS))}, optionally followed by "
+                                         f"+<ablation> ({', '.join(ABLATIONS)})")
+    return value
 
 
 def add_workers_option(parser: argparse.ArgumentParser) -> None:

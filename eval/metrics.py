@@ -63,6 +63,16 @@ def recall_at_1(samples, truth, radius: float = 1.0) -> float:
     return float(np.min(floor_distances) <= radius)
 
 
+def paired_difference(a: Mapping[Hashable, float], b: Mapping[Hashable, float]) -> tuple[np.ndarray, float, float]:
+    """Per-key differences d_i = a_i - b_i over the n >= 2 keys both have, their mean and its standard
+    error sd(d, ddof=1) / sqrt(n): how far apart two runs are on the same queries or episodes."""
+    keys = sorted(set(a) & set(b))
+    if len(keys) < 2:
+        raise ValueError(f"{len(keys)} keys in common; need at least 2")
+    diff = np.array([a[k] - b[k] for k in keys], dtype=float)
+    return diff, float(diff.mean()), float(diff.std(ddof=1) / np.sqrt(len(keys)))
+
+
 def paired_min_fde(a: Mapping[Hashable, float], b: Mapping[Hashable, float]) -> dict[str, float]:
     """The paired per-object difference of two methods' minFDE@K, over the objects both have.
 
@@ -70,12 +80,8 @@ def paired_min_fde(a: Mapping[Hashable, float], b: Mapping[Hashable, float]) -> 
     n >= 2 common keys: {"objects": n, "a_minus_b_mean": mean d, "standard_error": sd(d, ddof=1) / sqrt(n),
     "a_better_share": fraction of d_i < 0}, rounded to 4, 4 and 3 decimals.
     """
-    keys = sorted(set(a) & set(b))
-    if len(keys) < 2:
-        raise ValueError(f"{len(keys)} objects in common; need at least 2")
-    diff = np.array([a[k] - b[k] for k in keys], dtype=float)
-    return {"objects": len(keys), "a_minus_b_mean": round(float(diff.mean()), 4),
-            "standard_error": round(float(diff.std(ddof=1) / np.sqrt(len(keys))), 4),
+    diff, mean, error = paired_difference(a, b)
+    return {"objects": len(diff), "a_minus_b_mean": round(mean, 4), "standard_error": round(error, 4),
             "a_better_share": round(float((diff < 0).mean()), 3)}
 
 

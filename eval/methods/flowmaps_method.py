@@ -25,7 +25,8 @@ def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
     for path in candidates:
         if (path / "checkpoint.json").is_file():
             return path
-    option = "" if config == "cpu" else f" --config {config}"
+    base, *ablations = config.split("+")
+    option = ("" if base == "cpu" else f" --config {base}") + "".join(f" --ablation {a}" for a in ablations)
     raise FileNotFoundError(f"no FlowMaps checkpoint for habit {habit} (looked in "
                             f"{', '.join(map(str, candidates))}); train one with `python -m sim.dataset --habit {habit} "
                             f"--workers 2`, `python -m flowmaps.train_vae --habit {habit}{option}` then "

@@ -84,9 +84,9 @@ def test_paired_min_fde_difference_its_error_and_share():
 
 
 def test_paired_min_fde_needs_two_common_objects():
-    with pytest.raises(ValueError, match="1 objects in common"):
+    with pytest.raises(ValueError, match="1 keys in common"):
         paired_min_fde({"o0": 0.1, "o1": 0.2}, {"o1": 0.3, "o2": 0.4})
-    with pytest.raises(ValueError, match="0 objects in common"):
+    with pytest.raises(ValueError, match="0 keys in common"):
         paired_min_fde({"o0": 0.1}, {})
 
 

@@ -1,0 +1,42 @@
+"""The ablation tables: summaries per row, paired differences to the base, the two tables."""
+
+import numpy as np
+import pytest
+
+from eval import ablations
+
+
+def fake_rows(rng, shift: float, found_rate: float):
+    dist = [{"home": home, "object": obj, "minFDE": 0.2 + shift + 0.01 * rng.normal(), "Rec@1": 0.9, "Density": 1.0, "Coverage": 1.0, "TV": 0.5, "JS": 0.2}
+            for home in range(3) for obj in ("Apple", "Book", "Mug")]
+    nav = [{"index": i, "found_depth": 1 if rng.random() < found_rate else None, "shortest_path": 5.0,
+            "path_length": 6.0, "steps": 100} for i in range(40)]
+    return dist, nav
+
+
+def test_rows_are_compared_with_the_base_on_the_same_objects_and_episodes():
+    rng = np.random.default_rng(0)
+    results = {row: {habit: fake_rows(rng, 0.05 * (row != "ablation"), 0.8 if row == "ablation" else 0.5)
+                     for habit in (1, 2)} for row in ablations.ROWS}
+    result = ablations.compare(results)
+    assert list(result) == list(ablations.ROWS) and "minus_base" not in result["ablation"]
+    worse = result["ablation+no_query_class"]
+    assert worse["label"] == "no query class" and set(worse["per_habit"]) == {"1", "2"}
+    assert worse["minus_base"]["minFDE"]["n"] == 18 and worse["minus_base"]["SR@1"]["n"] == 80
+    assert worse["minus_base"]["minFDE"]["mean"] == pytest.approx(0.05, abs=0.01)
+    assert worse["minus_base"]["minFDE"]["standard_error"] < 0.01
+    expected = np.mean([worse["per_habit"][h]["objnav"]["SR@1"] for h in "12"])
+    assert worse["objnav"]["SR@1"] == pytest.approx(expected)
+    assert worse["minus_base"]["SR@1"]["mean"] == pytest.approx(
+        worse["objnav"]["SR@1"] - result["ablation"]["objnav"]["SR@1"])
+    text = ablations.tables(result)
+    assert "### Ablations, distributional (mean over habits 1, 2)" in text and "| full model |" in text
+    assert "| no query class |" in text and "+0.05" in text and " ± " in text
+
+
+def test_missing_runs_are_one_line(tmp_path, data_root, capsys):
+    assert ablations.main(["--habits", "1", "--data", str(data_root), "--checkpoints", str(tmp_path / "none"),
+                           "--out", str(tmp_path / "out"), "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: the distributional run of ablation on habit 1 failed")
+    assert any("--config ablation" in line for line in err)
