@@ -42,6 +42,7 @@ from tqdm import tqdm  # noqa: E402
 
 from eval.cli import add_data_option  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
+from eval.provenance import checkpoint_record, code_version, options  # noqa: E402
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
 from eval.protocol import Query, query_at, query_pairs  # noqa: E402
 from eval.tables import markdown_table  # noqa: E402
@@ -101,6 +102,8 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
     names = (method,) + tuple(name for name in REFERENCES if name != method)
     methods = {name: build_method(name, habit, data, checkpoints, choices=RECEPTACLE_METHODS) for name in names}
     record = _checkpoint_record(method, habit, checkpoints)  # after loading, which names a bad checkpoint
+    record["loaded"] = [checkpoint_record(path) for path in dict.fromkeys(
+        path for built in methods.values() for path in built.checkpoints)]
     seeds = ensure_minival(data, habit)[:homes]
     rng = np.random.default_rng(0)
     ranks: dict[str, list[float]] = {name: [] for name in names}
@@ -172,8 +175,13 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("benchmarks/results") / f"receptacle_accuracy_habit{args.habit}_{args.method}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1) + "\n")
+    result["code"], result["options"] = code_version(), options(args)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1) + "\n")
+    except OSError as exc:  # read-only, not a folder, disk full
+        print(f"error: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(accuracy_table(result))
     print(f"wrote {out}")
     return 0

@@ -142,7 +142,7 @@ def test_rows_are_written_as_episodes_finish(data_root, tmp_path, monkeypatch):
     assert [json.loads(line)["index"] for line in written] == [0, 1]
 
 
-@pytest.mark.parametrize("problem", ["a file", "inside a file", "disk full"])
+@pytest.mark.parametrize("problem", ["a file", "inside a file", "read-only", "disk full"])
 def test_an_unwritable_output_folder_is_one_line(data_root, tmp_path, capsys, monkeypatch, problem):
     target = tmp_path / "out"
     if problem == "a file":
@@ -150,6 +150,11 @@ def test_an_unwritable_output_folder_is_one_line(data_root, tmp_path, capsys, mo
     elif problem == "inside a file":
         (tmp_path / "file").write_text("")
         target = tmp_path / "file" / "out"
+    elif problem == "read-only":  # what a read-only filesystem answers (root ignores chmod, so it is simulated)
+        def refuse(self, *args, **kwargs):
+            raise PermissionError(13, "Read-only file system", str(self))
+
+        monkeypatch.setattr(type(target), "mkdir", refuse)
     else:
         import builtins
 
