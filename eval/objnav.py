@@ -37,7 +37,6 @@ from eval.provenance import describe, provenance  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
 from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
 
-REPOSITORY = Path(__file__).resolve().parents[1]
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibility renders at 160 x 120)
 

@@ -85,10 +85,10 @@ def test_a_model_trained_into_the_default_place_is_the_one_evaluated(data_root, 
     """HOMER trained with the defaults lands in runs/, which evaluation reads before the shipped
     checkpoints/; run.json names the checkpoint and its content hash."""
     from eval.methods.homer.__main__ import main as homer_main
-    from eval.provenance import content_hash
+    from eval.provenance import REPOSITORY, content_hash
 
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "checkpoints").symlink_to(objnav.REPOSITORY / "checkpoints")  # the shipped models, as in a clone
+    (tmp_path / "checkpoints").symlink_to(REPOSITORY / "checkpoints")  # the shipped models, as in a clone
     assert homer_main(["train", "--habit", "1", "--data", str(data_root), "--steps", "3", "--batch", "2"]) == 0
     trained = tmp_path / "runs" / "habit1" / "homer"
     assert (trained / "checkpoint.json").is_file()
