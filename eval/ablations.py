@@ -24,7 +24,7 @@ if __package__ in (None, ""):  # python eval/ablations.py: import from the repos
 import numpy as np  # noqa: E402
 
 from eval import distributional, metrics, objnav  # noqa: E402
-from eval.cli import add_data_option, add_workers_option  # noqa: E402
+from eval.cli import add_data_option, add_workers_option, output_error  # noqa: E402
 from eval.metrics import paired_difference  # noqa: E402
 from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells  # noqa: E402
 from flowmaps.ablations import RECIPE  # noqa: E402
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"error: cannot write the results under {args.out}: {exc.strerror or exc}", file=sys.stderr)
+        print(output_error(args.out, exc), file=sys.stderr)
         return 2
     print(text)
     print(f"tables and ablations.json in {args.out}")

@@ -49,3 +49,9 @@ def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, b
     parser.add_argument("--steps", type=int, default=steps, help=f"optimiser steps (default {steps})")
     parser.add_argument("--batch", type=int, default=batch, help=f"{batch_help} per step (default {batch})")
     parser.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batches (default 0)")
+
+
+def output_error(out: Path, exc: OSError) -> str:
+    """The one line for an output folder that cannot be written (read-only, not a folder, disk full)."""
+    return f"error: cannot write the results under {out}: {exc.strerror or exc}" + (
+        f" ({exc.filename})" if exc.filename else "")

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from eval import metrics  # noqa: E402
-from eval.cli import add_checkpoint_options, add_data_option, add_workers_option  # noqa: E402
+from eval.cli import add_checkpoint_options, add_data_option, add_workers_option, output_error  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map  # noqa: E402
 from eval.protocol import K_SAMPLES, MINIVAL_HOMES, query_at, query_pairs  # noqa: E402
@@ -182,8 +182,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # read-only, not a folder, disk full
-        print(f"error: cannot write the results under {out}: {exc.strerror or exc}"
-              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+        print(output_error(out, exc), file=sys.stderr)
         return 2
     print(table)
     print(f"rows, summary and table in {out} ({seconds:.0f} s)")

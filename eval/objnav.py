@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from eval import metrics  # noqa: E402
-from eval.cli import add_checkpoint_options, add_data_option, add_workers_option  # noqa: E402
+from eval.cli import add_checkpoint_options, add_data_option, add_workers_option, output_error  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map_grouped  # noqa: E402
@@ -267,8 +267,7 @@ def main(argv=None) -> int:
                             f"{args.method} habit {args.habit}")
         print(write_results(out, args, rows, specs[0], time.perf_counter() - started, run_provenance))
     except OSError as exc:  # read-only, not a folder, disk full: the rows written so far stay, --resume continues
-        print(f"error: cannot write the results under {out}: {exc.strerror or exc}"
-              f"{f' ({exc.filename})' if exc.filename else ''}", file=sys.stderr)
+        print(output_error(out, exc), file=sys.stderr)
         return 2
     print(f"episodes, summary, table and failure figure in {out}")
     if args.video:
