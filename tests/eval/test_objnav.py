@@ -170,3 +170,38 @@ def test_an_unwritable_output_folder_is_one_line(data_root, tmp_path, capsys, mo
                         "--no-mcap", "--workers", "1", "--out", str(target)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: cannot write the results under") and err.count("\n") == 1
+
+
+def test_a_killed_two_worker_run_keeps_its_finished_rows_and_resumes_to_the_clean_run(data_root, tmp_path):
+    """kill -9 of the whole run (driver and workers) once rows exist: the rows on disk are whole, and
+    --resume completes them to exactly what an uninterrupted run writes."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from eval.provenance import REPOSITORY
+
+    args = ["--habit", "1", "--method", "freqprior", "--episodes", "10", "--data", str(data_root), "--no-mcap"]
+    assert objnav.main(args + ["--workers", "1", "--out", str(tmp_path / "clean")]) == 0
+    out = tmp_path / "killed"
+    run = subprocess.Popen([sys.executable, "eval/objnav.py", *args, "--workers", "2", "--out", str(out)],
+                           cwd=REPOSITORY, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    rows_file = out / "episodes.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and run.poll() is None:
+        if rows_file.is_file() and len(rows_file.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(run.pid, signal.SIGKILL)
+    run.wait()
+    kept = rows_file.read_text().splitlines()
+    assert 2 <= len(kept) < 10 and all(json.loads(line)["index"] >= 0 for line in kept)  # whole rows, run cut short
+    assert objnav.main(args + ["--workers", "2", "--out", str(out), "--resume"]) == 0
+
+    def rows(path):
+        return sorted(({k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
+                       for line in path.read_text().splitlines()), key=lambda r: r["index"])
+
+    assert rows(rows_file) == rows(tmp_path / "clean" / "episodes.jsonl")
