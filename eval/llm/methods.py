@@ -1,0 +1,64 @@
+"""LLMPrior (distributional) and Naive LLM (ObjNav): the LLM ranks the home's receptacles for the
+query (the paper's prompt, top T = 5 or 10); rank i gets mass proportional to exp(-i) (rank-softmax,
+temperature 1). A reply is repaired, never trusted blindly: see `prompts.parse_ranking`; the
+repairs are counted in `repairs` for the run summary."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from eval.llm.client import LLMClient
+from eval.llm.prompts import parse_ranking, ranking_prompt, receptacle_id
+from eval.methods.base import Prediction, ReceptacleMethod, receptacle_goals
+from eval.methods.priors import FreqPrior
+from eval.protocol import NUM_GOAL_SAMPLES, Query
+
+
+def rank_softmax(n: int, temperature: float = 1.0) -> np.ndarray:
+    weights = np.exp(-np.arange(n) / temperature)
+    return weights / weights.sum()
+
+
+class LLMRanking(ReceptacleMethod):
+    """The LLM's top-`top` receptacles as a distribution; FreqPrior fills a short reply."""
+
+    name = "llm_prior"
+    top = 5
+
+    def __init__(self, client: LLMClient, prior: FreqPrior):
+        self.client, self.prior = client, prior
+        self.checkpoints = prior.checkpoints
+        self.repairs: Counter = Counter()
+        self.replies: list[dict] = []  # prompt and reply of every query, for the logs
+
+    def ranking(self, query: Query) -> list[int]:
+        """Receptacle indices, most likely first."""
+        ids = [receptacle_id(query, r.index) for r in query.home.receptacles]
+        receptacles, p = self.prior.receptacle_probabilities(query)
+        fallback = [ids[int(receptacles[k])] for k in sorted(range(len(p)), key=lambda k: (-p[k], receptacles[k]))
+                    if p[k] > 0]
+        system, user = ranking_prompt(query, self.top)
+        reply = self.client.ask(system, user)
+        ranked, repairs = parse_ranking(reply, ids, fallback, self.top)
+        self.repairs.update(repairs)
+        self.replies.append({"user": user, "reply": reply, "repairs": repairs})
+        return [ids.index(token) for token in ranked]
+
+    def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
+        ranked = self.ranking(query)
+        return np.array(ranked), rank_softmax(len(ranked))
+
+
+class NaiveLLM(LLMRanking):
+    """ObjNav: the LLM's top 10 receptacles are the goal sequence."""
+
+    name = "naive_llm"
+    top = 10
+
+    def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
+        receptacles, p = self.receptacle_probabilities(query)
+        order = {int(r): k for k, r in enumerate(receptacles)}  # the LLM's order, even on equal masses
+        goals = receptacle_goals(query.home, receptacles, p, query.target_size)
+        return Prediction(None, sorted(goals, key=lambda goal: order[goal.receptacle]))

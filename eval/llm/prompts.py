@@ -1,0 +1,83 @@
+"""The paper's prompts for the LLM baselines, verbatim (docs/reference/llm_baselines.md), filled from
+a query: the scene at tau as a receptacle list, the hours as timestamps, the elapsed time."""
+
+from __future__ import annotations
+
+from eval.protocol import Query
+
+_WEEKDAYS = ("Monday", "Tuesday", "Wednesday", "Thursday", "Friday", "Saturday", "Sunday")
+
+RANKING_SYSTEM = (
+    "You are an agent that has to find an object that may have moved from its previous location. You will "
+    "be given the layout of receptacles in a scene and the object's previous location. Reason about where "
+    "the object is most likely to be now.")
+
+RANKING_USER = (
+    "You are an agent that has to find an object that could have moved from its previous location. You "
+    "know that on {tau} the environment has the following layout:\n{layout}.\nAlso, on {tau}, the {target} "
+    "{where}. {elapsed} later, it is now {tau_f}. From the list of receptacles above, enumerate the top {top} "
+    "most likely receptacles where the {target} can be found on {tau_f}, ordered from most to least likely. "
+    "Reply with one receptacle id per line, exactly as written in the list above. No commentary, no "
+    "numbering, no extra text.")
+
+
+def timestamp(hour: int) -> str:
+    """Hour `hour` of the trajectory as `Week W, Weekday HH:00`, from `Week 1, Monday 00:00`."""
+    day = hour // 24
+    return f"Week {day // 7 + 1}, {_WEEKDAYS[day % 7]} {hour % 24:02d}:00"
+
+
+def elapsed(hours: int) -> str:
+    days, rest = divmod(hours, 24)
+    return f"{days} day{'s' if days != 1 else ''} and {rest} hour{'s' if rest != 1 else ''}"
+
+
+def receptacle_id(query: Query, index: int) -> str:
+    return f"{query.home.receptacles[index].cls}_{index}"
+
+
+def layout(query: Query) -> str:
+    """M_tau: one bullet per receptacle with the object categories on it at tau, or "empty"."""
+    on: dict[int, list[str]] = {}
+    for k, receptacle in enumerate(query.assignment):
+        on.setdefault(int(receptacle), []).append(query.home.objects[k].cls)
+    return "\n".join(f"- {receptacle_id(query, r.index)}: {', '.join(on.get(r.index, [])) or 'empty'}"
+                     for r in query.home.receptacles)
+
+
+def ranking_prompt(query: Query, top: int) -> tuple[str, str]:
+    """(system, user) of LLMPrior (top = 5) and Naive LLM (top = 10)."""
+    current = int(query.assignment[query.target])
+    where = (f"is on {receptacle_id(query, current)}" if 0 <= current < len(query.home.receptacles)
+             else "is not on any of the listed receptacles")
+    return RANKING_SYSTEM, RANKING_USER.format(tau=timestamp(query.tau), tau_f=timestamp(query.tau_f),
+                                               layout=layout(query), target=query.target_class, where=where,
+                                               elapsed=elapsed(query.tau_f - query.tau), top=top)
+
+
+def parse_ranking(reply: str, ids: list[str], fallback: list[str], top: int) -> tuple[list[str], dict[str, int]]:
+    """The ranked ids of a reply, strictly but forgivingly: ids not in `ids` and repeats are dropped, a
+    short list is completed in `fallback` order (FreqPrior's), a long one cut to `top`. Returns the
+    ranking and the repairs made, counted by kind."""
+    known, ranked = set(ids), []
+    repairs = {"unknown_id": 0, "duplicate": 0, "completed": 0, "truncated": 0}
+    for line in reply.splitlines():
+        token = line.strip().lstrip("-*•").strip().strip("`'\".,")
+        if not token:
+            continue
+        if token not in known:
+            repairs["unknown_id"] += 1
+        elif token in ranked:
+            repairs["duplicate"] += 1
+        else:
+            ranked.append(token)
+    if len(ranked) > top:
+        repairs["truncated"] = len(ranked) - top
+        ranked = ranked[:top]
+    for candidate in fallback:
+        if len(ranked) >= top:
+            break
+        if candidate not in ranked:
+            ranked.append(candidate)
+            repairs["completed"] += 1
+    return ranked, repairs

@@ -1,0 +1,51 @@
+"""LLMPrior and Naive LLM on the stand-in server: rank-softmax masses, FreqPrior completion, goal order."""
+
+import numpy as np
+import pytest
+
+from eval.llm.client import LLMClient, LLMSettings
+from eval.llm.methods import LLMRanking, NaiveLLM, rank_softmax
+from eval.llm.prompts import receptacle_id
+from eval.methods.priors import FreqPrior
+from eval.protocol import query_at
+from sim.dataset import home_path, load_home, load_minival
+
+
+@pytest.fixture(scope="module")
+def query(data_root):
+    record = load_home(home_path(data_root, 1, "val", load_minival(data_root, 1)[0]))
+    return query_at(record.home, 1, record.assignment, record.boxes, 0, 10, 40)
+
+
+def test_the_ranking_becomes_rank_softmax_masses(llm_server, data_root, query):
+    url, server = llm_server
+    chosen = [3, 0, 7, 2, 4]
+    server.reply = lambda messages: "\n".join(receptacle_id(query, r) for r in chosen)
+    method = LLMRanking(LLMClient(LLMSettings(url=url)), FreqPrior(data_root, 1))
+    receptacles, p = method.receptacle_probabilities(query)
+    assert receptacles.tolist() == chosen and p == pytest.approx(rank_softmax(5))
+    assert p[0] / p[1] == pytest.approx(np.e) and sum(method.repairs.values()) == 0
+    samples = method.sample(query, 50, np.random.default_rng(0))
+    assert samples.shape == (50, 3)
+
+
+def test_a_useless_reply_is_completed_in_freqprior_order_and_counted(llm_server, data_root, query):
+    url, server = llm_server
+    server.reply = lambda messages: "I think it is probably in the kitchen."
+    prior = FreqPrior(data_root, 1)
+    method = NaiveLLM(LLMClient(LLMSettings(url=url)), prior)
+    goals = method.goals(query, np.zeros(2), np.random.default_rng(0)).goals
+    receptacles, p = prior.receptacle_probabilities(query)
+    expected = [int(receptacles[k]) for k in sorted(range(len(p)), key=lambda k: (-p[k], receptacles[k])) if p[k] > 0]
+    assert [g.receptacle for g in goals] == expected[:10]
+    assert method.repairs["unknown_id"] == 1 and method.repairs["completed"] == len(goals)
+    assert method.replies[-1]["reply"].startswith("I think")
+
+
+def test_naive_llm_visits_the_receptacles_in_the_llms_order(llm_server, data_root, query):
+    url, server = llm_server
+    chosen = [8, 1, 5]
+    server.reply = lambda messages: "\n".join(receptacle_id(query, r) for r in chosen)
+    goals = NaiveLLM(LLMClient(LLMSettings(url=url)), FreqPrior(data_root, 1)).goals(query, np.zeros(2), None).goals
+    assert [g.receptacle for g in goals][:3] == chosen and len(goals) <= 10
+    assert [g.mass for g in goals] == sorted((g.mass for g in goals), reverse=True)
