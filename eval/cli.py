@@ -55,3 +55,23 @@ def output_error(out: Path, exc: OSError) -> str:
     """The one line for an output folder that cannot be written (read-only, not a folder, disk full)."""
     return f"error: cannot write the results under {out}: {exc.strerror or exc}" + (
         f" ({exc.filename})" if exc.filename else "")
+
+
+def add_llm_options(parser: argparse.ArgumentParser) -> None:
+    """The options every LLM method shares (llm_prior, naive_llm)."""
+    from eval.llm.client import DEFAULT_MODEL, DEFAULT_URL
+
+    parser.add_argument("--llm-url", default=DEFAULT_URL,
+                        help=f"the LLM server, Ollama or OpenAI-compatible (default {DEFAULT_URL}, Ollama's)")
+    parser.add_argument("--llm-model", default=DEFAULT_MODEL, help=f"the model the server runs (default {DEFAULT_MODEL})")
+    parser.add_argument("--llm-concurrency", type=int, default=4, help="LLM requests in flight (default 4)")
+    parser.add_argument("--llm-cache", type=Path, default=Path("outputs") / "llm_cache.jsonl",
+                        help="every request and reply, for replay without a server and resuming "
+                             "(default outputs/llm_cache.jsonl)")
+
+
+def llm_settings(args: argparse.Namespace):
+    from eval.llm.client import LLMSettings
+
+    return LLMSettings(url=args.llm_url, model=args.llm_model, concurrency=max(1, args.llm_concurrency),
+                       cache=str(args.llm_cache), seed=getattr(args, "seed", 0))

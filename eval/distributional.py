@@ -25,8 +25,16 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from eval import metrics  # noqa: E402
-from eval.cli import add_checkpoint_options, add_data_option, add_workers_option, output_error  # noqa: E402
-from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
+from eval.cli import (  # noqa: E402
+    add_checkpoint_options,
+    add_data_option,
+    add_llm_options,
+    add_workers_option,
+    llm_settings,
+    output_error,
+)
+from eval.llm.client import LLMError  # noqa: E402
+from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map  # noqa: E402
 from eval.protocol import K_SAMPLES, MINIVAL_HOMES, query_at, query_pairs  # noqa: E402
 from eval.provenance import provenance  # noqa: E402
@@ -99,8 +107,8 @@ def distributional_table(summary: dict[str, dict], title: str) -> str:
 
 
 def _setup_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot_dir: Path | None, plots: int,
-                  plot_home: int | None, flowmaps_config: str) -> dict:
-    return dict(method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS),
+                  plot_home: int | None, flowmaps_config: str, llm) -> dict:
+    return dict(method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm),
                 habit=habit, data=data, seed=seed, plot_dir=plot_dir, plots=plots, plot_home=plot_home)
 
 
@@ -112,7 +120,7 @@ def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
 
 def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Path, seed: int,
         limit_homes: int | None = None, workers: int = 1, plots: int = 0, flowmaps_config: str = "cpu",
-        loaded: list[Path] | None = None) -> dict:
+        loaded: list[Path] | None = None, llm=None) -> dict:
     """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds).
     The checkpoints and tables the methods load are appended to `loaded`."""
     out.mkdir(parents=True, exist_ok=True)
@@ -121,11 +129,11 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
         for name in methods:
             per_habit = {}
             for habit in habits:
-                method = build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_METHODS)  # fail fast
+                method = build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm)
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
                 seeds = ensure_minival(data, habit)[:limit_homes]
-                setup_args = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config)
+                setup_args = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config, llm)
                 per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args),
                                      total=len(seeds), desc=f"{name} habit {habit}", unit="home"))
                 rows = [row for home_rows in per_home for row in home_rows]
@@ -141,9 +149,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python eval/distributional.py", description=__doc__.split("\n")[0])
     parser.add_argument("--habit", default="1", help="1, 2, 3 or all (default 1; all averages the three)")
     parser.add_argument("--methods", default=",".join(DISTRIBUTIONAL_METHODS),
-                        help=f"comma-separated, from {','.join(DISTRIBUTIONAL_METHODS)} (default: all of them)")
+                        help=f"comma-separated, from {','.join(DISTRIBUTIONAL_CHOICES)} (default: all but the LLM's, "
+                             f"{','.join(DISTRIBUTIONAL_METHODS)})")
     add_data_option(parser)
     add_checkpoint_options(parser)
+    add_llm_options(parser)
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the methods' sampling (default 0, the shipped results)")
     parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
@@ -158,17 +168,17 @@ def main(argv=None) -> int:
             return 2
         habits = [int(args.habit)]
     methods = [m for m in args.methods.split(",") if m]
-    unknown = [m for m in methods if m not in DISTRIBUTIONAL_METHODS]
+    unknown = [m for m in methods if m not in DISTRIBUTIONAL_CHOICES]
     if unknown or not methods:
         print(f"error: unknown method {unknown[0] if unknown else '(none)'!r}; choose from "
-              f"{', '.join(DISTRIBUTIONAL_METHODS)}", file=sys.stderr)
+              f"{', '.join(DISTRIBUTIONAL_CHOICES)}", file=sys.stderr)
         return 2
     out = args.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
     args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     started, loaded = time.perf_counter(), []
     try:
         summary = run(methods, habits, args.data, args.checkpoints, out, args.seed, args.homes, max(1, args.workers),
-                      max(0, args.plot), args.flowmaps_config, loaded)
+                      max(0, args.plot), args.flowmaps_config, loaded, llm_settings(args))
         seconds = time.perf_counter() - started
         title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
         table = distributional_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()},
@@ -178,7 +188,7 @@ def main(argv=None) -> int:
             "flowmaps_config": args.flowmaps_config, "homes": args.homes or MINIVAL_HOMES, "methods": summary,
             "provenance": provenance(args, list(dict.fromkeys(loaded)))}, indent=1) + "\n")
         (out / "table.md").write_text(table)
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, LLMError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # read-only, not a folder, disk full

@@ -28,9 +28,17 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from eval import metrics  # noqa: E402
-from eval.cli import add_checkpoint_options, add_data_option, add_workers_option, output_error  # noqa: E402
+from eval.cli import (  # noqa: E402
+    add_checkpoint_options,
+    add_data_option,
+    add_llm_options,
+    add_workers_option,
+    llm_settings,
+    output_error,
+)
+from eval.llm.client import LLMError  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
-from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method  # noqa: E402
+from eval.methods import CHECKPOINT_ROOTS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map_grouped  # noqa: E402
 from eval.protocol import protocol_values  # noqa: E402
 from eval.provenance import describe, provenance  # noqa: E402
@@ -42,8 +50,9 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
-                  run_provenance) -> dict:
-    return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS), data=data,
+                  run_provenance, llm) -> dict:
+    return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm),
+                data=data,
                 out=out, seed=seed, mcap=mcap, video=video, image_every=image_every, provenance=run_provenance)
 
 
@@ -132,6 +141,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                              "sampling (default 0, the shipped results)")
     add_data_option(parser)
     add_checkpoint_options(parser)
+    add_llm_options(parser)
     parser.add_argument("--out", type=Path, help="output folder (default outputs/objnav/habit<h>_<method>_<date>)")
     parser.add_argument("--video", action="store_true",
                         help="also write an mp4 per episode: camera view beside the top-down map (from the MCAP log)")
@@ -246,9 +256,11 @@ def main(argv=None) -> int:
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     run_key = {"method": args.method, "habit": args.habit, "seed": args.seed,
-               "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None}
+               "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None,
+               **({"llm_model": args.llm_model} if args.method in LLM_METHODS else {})}
     try:
-        method = build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS)
+        method = build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS,
+                              llm_settings(args))
         specs = episode_specs(args.data, args.habit, args.seed, args.episodes)
         done = rows_to_resume(out, run_key) if args.resume else {}
     except (FileNotFoundError, ValueError) as exc:
@@ -258,7 +270,7 @@ def main(argv=None) -> int:
     for record in run_provenance["checkpoints"]:
         print(f"{args.method} loads {describe(record)}")
     setup_args = (args.method, args.habit, args.data, checkpoints, out, args.seed, not args.no_mcap, args.video,
-                  image_every, args.flowmaps_config, run_provenance)
+                  image_every, args.flowmaps_config, run_provenance, llm_settings(args))
     started = time.perf_counter()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -266,6 +278,9 @@ def main(argv=None) -> int:
         rows = run_episodes(specs, done, setup_args, args.workers, out / "episodes.jsonl",
                             f"{args.method} habit {args.habit}")
         print(write_results(out, args, rows, specs[0], time.perf_counter() - started, run_provenance))
+    except LLMError as exc:  # the rows written so far stay, --resume continues
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except OSError as exc:  # read-only, not a folder, disk full: the rows written so far stay, --resume continues
         print(output_error(out, exc), file=sys.stderr)
         return 2

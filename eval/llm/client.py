@@ -36,6 +36,7 @@ class LLMClient:
         self.requests = 0  # sent to the server (cache hits are not)
         self._client = None
         self._count = threading.Lock()
+        self._memo: dict[str, str] = {}  # this run's replies, cache or not
 
     def _server(self):
         if self._client is None:
@@ -51,10 +52,11 @@ class LLMClient:
         messages = [{"role": "system", "content": system}, {"role": "user", "content": user}]
         options = {"temperature": 0.0, "seed": self.settings.seed, "json_schema": json_schema}
         key = request_key(self.settings.model, messages, options)
-        cached = self.cache.get(key) if self.cache is not None else None
+        cached = self._memo.get(key) or (self.cache.get(key) if self.cache is not None else None)
         if cached is not None:
             return cached
         reply = self._complete(messages, json_schema)
+        self._memo[key] = reply
         if self.cache is not None:
             self.cache.put(key, {"model": self.settings.model, "messages": messages, "options": options}, reply)
         return reply

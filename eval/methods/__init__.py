@@ -1,7 +1,8 @@
 """Every method by name: one registry, and the subsets that each protocol runs.
 
 Methods answer a `eval.protocol.Query`; `build_method` makes one for a habit from the data set root
-(FreqPrior's table) and the checkpoint roots (the trained models: FlowMaps, HOMER, SGM).
+(FreqPrior's table), the checkpoint roots (the trained models: FlowMaps, HOMER, SGM) and, for the
+methods that ask an LLM, the LLM settings (server, model, cache).
 """
 
 from __future__ import annotations
@@ -12,11 +13,14 @@ from pathlib import Path
 from eval.methods.base import Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
+LLM_METHODS = ("llm_prior", "naive_llm")  # need an LLM server (or a cache that holds every reply)
+DISTRIBUTIONAL_CHOICES = DISTRIBUTIONAL_METHODS + ("llm_prior",)  # the default run needs no server
 # Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
 # evaluation looks first; then the shipped checkpoints/. What you trained is what you evaluate.
 TRAINING_ROOT = Path("runs")
 CHECKPOINT_ROOTS = (TRAINING_ROOT, Path("checkpoints"))
-OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random")
+OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random",
+                  "naive_llm")
 
 
 def _flowmaps(habit, data, checkpoints, config):
@@ -96,14 +100,33 @@ BUILDERS: dict[str, Callable] = {
 }
 
 
+def _llm_ranking(kind: str):
+    def build(habit, data, checkpoints, llm):
+        from eval.llm.client import LLMClient
+        from eval.methods.llm import LLMRanking, NaiveLLM
+
+        return (NaiveLLM if kind == "naive_llm" else LLMRanking)(LLMClient(llm), _freqprior(habit, data, checkpoints,
+                                                                                           None))
+    return build
+
+
+LLM_BUILDERS: dict[str, Callable] = {name: _llm_ranking(name) for name in LLM_METHODS}
+
+
 def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] | Path, flowmaps_config: str = "cpu",
-                 choices: Sequence[str] = tuple(BUILDERS)) -> Method | OnlineMethod:
+                 choices: Sequence[str] = tuple(BUILDERS) + LLM_METHODS, llm=None) -> Method | OnlineMethod:
     """A method by name (one of `choices`); trained ones load their checkpoint of the habit from the
-    first root in `checkpoints` that holds one (FlowMaps: the `flowmaps_config` configuration)."""
+    first root in `checkpoints` that holds one (FlowMaps: the `flowmaps_config` configuration); the
+    LLM methods ask the server of `llm` (an `eval.llm.client.LLMSettings`; default: local Ollama)."""
     if name not in choices:
         raise ValueError(f"unknown method {name!r}; choose from {', '.join(choices)}")
-    return BUILDERS[name](habit, data, [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints),
-                          flowmaps_config)
+    roots = [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints)
+    if name in LLM_BUILDERS:
+        from eval.llm.client import LLMSettings
+
+        return LLM_BUILDERS[name](habit, data, roots, llm or LLMSettings())
+    return BUILDERS[name](habit, data, roots, flowmaps_config)
 
 
-__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "TRAINING_ROOT", "DISTRIBUTIONAL_METHODS", "OBJNAV_METHODS", "Method", "OnlineMethod", "build_method"]
+__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "DISTRIBUTIONAL_CHOICES", "DISTRIBUTIONAL_METHODS", "LLM_METHODS",
+           "OBJNAV_METHODS", "TRAINING_ROOT", "Method", "OnlineMethod", "build_method"]

@@ -78,3 +78,16 @@ def test_an_output_path_that_is_a_file_is_one_line(data_root, tmp_path, capsys):
                                 "--workers", "1", "--out", str(tmp_path / "file" / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: cannot write the results under") and err.count("\n") == 1
+
+
+def test_llm_prior_runs_against_a_server_with_its_requests_in_flight_together(data_root, tmp_path, llm_server):
+    url, server = llm_server
+    server.reply = lambda messages: "\n".join(line.split(":")[0].lstrip("- ")
+                                              for line in messages[-1]["content"].splitlines() if line.startswith("- "))
+    server.delay_s = 0.01
+    assert distributional.main(["--habit", "1", "--methods", "llm_prior", "--data", str(data_root), "--homes", "1",
+                                "--workers", "1", "--llm-url", url, "--llm-concurrency", "4",
+                                "--llm-cache", str(tmp_path / "cache.jsonl"), "--out", str(tmp_path / "out")]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())["methods"]["llm_prior"]
+    assert summary["minFDE"] > 0 and 0 <= summary["Rec@1"] <= 1
+    assert server.most_in_flight == 4 and len(server.requests) == len((tmp_path / "cache.jsonl").read_text().splitlines())

@@ -205,3 +205,31 @@ def test_a_killed_two_worker_run_keeps_its_finished_rows_and_resumes_to_the_clea
                        for line in path.read_text().splitlines()), key=lambda r: r["index"])
 
     assert rows(rows_file) == rows(tmp_path / "clean" / "episodes.jsonl")
+
+
+def test_an_llm_method_runs_replays_from_its_cache_and_fails_in_one_line(data_root, tmp_path, llm_server, capsys):
+    """naive_llm against the stand-in server; the same run replayed from the cache with no server; no
+    server and no cached reply: one line that says how to start one."""
+    url, server = llm_server
+    server.reply = lambda messages: "\n".join(line.split(":")[0].lstrip("- ")
+                                              for line in messages[-1]["content"].splitlines()
+                                              if line.startswith("- "))[::-1]  # reversed ids: half are unknown
+    cache = tmp_path / "cache.jsonl"
+    args = ["--habit", "1", "--method", "naive_llm", "--episodes", "2", "--data", str(data_root), "--no-mcap",
+            "--workers", "1", "--llm-cache", str(cache)]
+    assert objnav.main(args + ["--llm-url", url, "--out", str(tmp_path / "live")]) == 0
+    asked = len(server.requests)
+    assert asked == 2 and len(cache.read_text().splitlines()) == 2
+    stopped = "http://127.0.0.1:9"  # nothing listens there
+    assert objnav.main(args + ["--llm-url", stopped, "--out", str(tmp_path / "replay")]) == 0
+
+    def rows(name):
+        return [{k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
+                for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()]
+
+    assert rows("replay") == rows("live") and len(server.requests) == asked
+    capsys.readouterr()
+    assert objnav.main(args[:-2] + ["--llm-cache", str(tmp_path / "empty.jsonl"), "--llm-url", stopped,
+                                    "--out", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar: one line, no traceback
+    assert err.startswith("error: no LLM server answers at http://127.0.0.1:9") and "ollama serve" in err

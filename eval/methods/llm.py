@@ -46,6 +46,11 @@ class LLMRanking(ReceptacleMethod):
         self.replies.append({"user": user, "reply": reply, "repairs": repairs})
         return [ids.index(token) for token in ranked]
 
+    def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
+        """Ask for every query's ranking first, `concurrency` requests in flight, then sample."""
+        self.client.ask_many([ranking_prompt(query, self.top) for query in queries])
+        return super().sample_many(queries, k, rng)
+
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
         ranked = self.ranking(query)
         return np.array(ranked), rank_softmax(len(ranked))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from eval.llm.client import LLMClient, LLMSettings
-from eval.llm.methods import LLMRanking, NaiveLLM, rank_softmax
+from eval.methods.llm import LLMRanking, NaiveLLM, rank_softmax
 from eval.llm.prompts import receptacle_id
 from eval.methods.priors import FreqPrior
 from eval.protocol import query_at
