@@ -90,6 +90,18 @@ def outcomes_of(rows) -> list[metrics.EpisodeOutcome]:
     return [metrics.EpisodeOutcome(r["found_depth"], r["shortest_path"], r["path_length"], r["steps"]) for r in rows]
 
 
+def llm_repairs(rows: list[dict]) -> dict:
+    """The repairs made to the LLM's replies over the run, by kind (empty for other methods)."""
+    notes = [r.get("notes", {}).get("llm") for r in rows]
+    if not any(notes):
+        return {}
+    total: dict[str, int] = {}
+    for note in filter(None, notes):
+        for kind, count in note["repairs"].items():
+            total[kind] = total.get(kind, 0) + count
+    return {"llm_repairs": total, "llm_replies_repaired": sum(1 for n in notes if n and any(n["repairs"].values()))}
+
+
 def objnav_table(summaries: dict[str, dict], title: str) -> str:
     rows = ([name, str(s["episodes"]), *objnav_cells(s)] for name, s in summaries.items())
     return (f"### {title}\n\n" + markdown_table(["method", "episodes", *OBJNAV_COLUMNS], rows)
@@ -237,6 +249,7 @@ def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float,
         "method": args.method, "flowmaps_config": args.flowmaps_config, "habit": args.habit, "seed": args.seed,
         "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
+        **llm_repairs(rows),
         "wall_time_s": round(seconds, 1), "workers": args.workers, "protocol": protocol_values(),
         "first_spec": asdict(first_spec), "provenance": run_provenance}, indent=1) + "\n")
     table = objnav_table({args.method: summary}, title)

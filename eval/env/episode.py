@@ -4,6 +4,7 @@ success distance, the goals run out, or the step budget is spent. Every tick can
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -51,6 +52,7 @@ class EpisodeResult:
     # The ranked goals (the online planners': those asked for), best first: rank, point [x, y, z], mass,
     # receptacle (the method's, else the one whose top is nearest) and whether the robot went there.
     goals: list = field(default_factory=list)
+    notes: dict = field(default_factory=dict)  # the method's notes on the episode (an LLM's prompt, reply, repairs)
 
     def to_row(self) -> dict:
         row = asdict(self)
@@ -131,6 +133,7 @@ class _Track:
     steps: int = 0
     travelled: float = 0.0
     seen: bool = False
+    notes: dict = field(default_factory=dict)
 
     @property
     def time(self) -> float:
@@ -192,7 +195,8 @@ class EpisodeRunner:
             found_depth = max(goals_visited, 1)  # seen from the start pose or on the way to the first goal
         failure = None if found_depth is not None else ("step_budget" if track.steps >= budget else "mode_exhaustion")
         result = EpisodeResult(spec, method.name, query.target_class, found_depth, track.steps, track.travelled,
-                               shortest, failure, goals_visited, time.perf_counter() - started, goals=goals)
+                               shortest, failure, goals_visited, time.perf_counter() - started, goals=goals,
+                               notes=track.notes)
         logger.path(track.time, "executed", np.array(track.executed))
         logger.event(track.time, "info" if failure is None else "warning",
                      f"target seen at depth {found_depth}" if failure is None else f"failure: {failure}")
@@ -218,6 +222,9 @@ class EpisodeRunner:
             ranked = prediction.goals[:max_goals]
             track.logger.predictions(0.0, prediction.samples if prediction.samples is not None else np.zeros((0, 3)),
                                      self._located(ranked))
+            track.notes = prediction.notes or {}
+            for name, note in track.notes.items():
+                track.logger.event(0.0, "info", f"{name}: {json.dumps(note)}")
         visited: list[int] = []
         found_depth, goals_visited = None, 0
         track.seen = self.world.visible(query.target)

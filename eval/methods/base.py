@@ -45,6 +45,7 @@ class Prediction:
 
     samples: np.ndarray | None  # [N, 3]
     goals: list[Goal]
+    notes: dict | None = None  # what the method wants in the episode's row and log (an LLM's prompt and reply)
 
 
 class OnlineMethod(ABC):

@@ -43,7 +43,7 @@ class LLMRanking(ReceptacleMethod):
         reply = self.client.ask(system, user)
         ranked, repairs = parse_ranking(reply, ids, fallback, self.top)
         self.repairs.update(repairs)
-        self.replies.append({"user": user, "reply": reply, "repairs": repairs})
+        self.replies.append({"prompt": user, "reply": reply, "repairs": repairs})
         return [ids.index(token) for token in ranked]
 
     def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -66,4 +66,4 @@ class NaiveLLM(LLMRanking):
         receptacles, p = self.receptacle_probabilities(query)
         order = {int(r): k for k, r in enumerate(receptacles)}  # the LLM's order, even on equal masses
         goals = receptacle_goals(query.home, receptacles, p, query.target_size)
-        return Prediction(None, sorted(goals, key=lambda goal: order[goal.receptacle]))
+        return Prediction(None, sorted(goals, key=lambda goal: order[goal.receptacle]), notes={"llm": self.replies[-1]})

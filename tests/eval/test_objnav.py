@@ -228,6 +228,10 @@ def test_an_llm_method_runs_replays_from_its_cache_and_fails_in_one_line(data_ro
                 for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()]
 
     assert rows("replay") == rows("live") and len(server.requests) == asked
+    note = rows("live")[0]["notes"]["llm"]
+    assert note["prompt"].startswith("You are an agent") and note["reply"] and note["repairs"]["unknown_id"] > 0
+    summary = json.loads((tmp_path / "live" / "summary.json").read_text())
+    assert summary["llm_repairs"]["unknown_id"] >= note["repairs"]["unknown_id"] and summary["llm_replies_repaired"] == 2
     capsys.readouterr()
     assert objnav.main(args[:-2] + ["--llm-cache", str(tmp_path / "empty.jsonl"), "--llm-url", stopped,
                                     "--out", str(tmp_path / "none")]) == 2
