@@ -81,3 +81,75 @@ def parse_ranking(reply: str, ids: list[str], fallback: list[str], top: int) -> 
             ranked.append(candidate)
             repairs["completed"] += 1
     return ranked, repairs
+
+
+PROBABILITY_SYSTEM = (
+    "You are an expert assistant that estimates where household objects are likely to be found. Given a "
+    "scene's receptacle list and the object's previous location, you must output a probability for every "
+    "receptacle, indicating how likely the object currently rests on it. Probabilities may be unnormalized "
+    "but must be non-negative.")
+
+PROBABILITY_USER = (
+    "Behavioral context: {hint}.\n"
+    "You are an agent that has to find an object that could have moved from its previous location. On {tau} "
+    "the environment has the following layout:\n{layout}.\nAlso, on {tau}, the {target} {where}. {elapsed} "
+    "later, it is now {tau_f}. Estimate the probability that the {target} is on each of the receptacles listed "
+    "above on {tau_f}. Probabilities may be unnormalized but must be non-negative. Reply with one line per "
+    "receptacle in the exact form: `<receptacle_id>\\t<probability>`. Use every receptacle id from the list, "
+    "no extra commentary or numbering.")
+
+
+def habit_hint(query: Query) -> str:
+    """The paper's habit-specific hint, filled from the target's placement history up to tau."""
+    history = [int(r) for r in query.history_assignment[:, query.target] if r >= 0]
+    target = query.target_class
+    if query.habit == 2:
+        return (f"This {target} doesn't have a favorite spot. It is equally likely to be on any receptacle it "
+                f"can sit on")
+    if query.habit == 3:
+        recent = list(dict.fromkeys(reversed(history)))[:3]  # the last three distinct places, newest first
+        return (f"This {target} moves between receptacles quickly without dwelling. Past placements aren't strong "
+                f"predictors of where it is now. Recently seen at {', '.join(receptacle_id(query, r) for r in recent)}")
+    counts = sorted(((history.count(r), r) for r in set(history)), key=lambda c: (-c[0], c[1]))[:3]
+    shares = [(receptacle_id(query, r), round(100 * n / len(history))) for n, r in counts]
+    shares += [shares[-1]] * (3 - len(shares))  # fewer than three places: the last one repeats
+    return (f"This {target} has a few favorite places. Most often on {shares[0][0]} ({shares[0][1]}%), sometimes "
+            f"{shares[1][0]} ({shares[1][1]}%), and occasionally {shares[2][0]} ({shares[2][1]}%)")
+
+
+def probability_prompt(query: Query) -> tuple[str, str]:
+    """(system, user) of OSG+LLM and CEG+LLM: a probability for every receptacle."""
+    current = int(query.assignment[query.target])
+    where = (f"is on {receptacle_id(query, current)}" if 0 <= current < len(query.home.receptacles)
+             else "is not on any of the listed receptacles")
+    return PROBABILITY_SYSTEM, PROBABILITY_USER.format(
+        hint=habit_hint(query), tau=timestamp(query.tau), tau_f=timestamp(query.tau_f), layout=layout(query),
+        target=query.target_class, where=where, elapsed=elapsed(query.tau_f - query.tau))
+
+
+def parse_probabilities(reply: str, ids: list[str]) -> tuple[dict[str, float], dict[str, int]]:
+    """id -> non-negative weight from `<id>\\t<p>` lines; unknown ids, repeats, unreadable or negative
+    numbers are dropped and counted; ids the reply leaves out get 0 (counted as missing)."""
+    known, weights = set(ids), {}
+    repairs = {"unknown_id": 0, "duplicate": 0, "bad_number": 0, "missing": 0}
+    for line in reply.splitlines():
+        parts = line.strip().lstrip("-*•").replace(":", "\t").split()
+        if not parts:
+            continue
+        token = parts[0].strip("`'\".,")
+        if token not in known:
+            repairs["unknown_id"] += 1
+            continue
+        if token in weights:
+            repairs["duplicate"] += 1
+            continue
+        try:
+            value = float(parts[1].rstrip("%")) if len(parts) > 1 else float("nan")
+        except ValueError:
+            value = float("nan")
+        if not value >= 0 or value == float("inf"):
+            repairs["bad_number"] += 1
+            value = 0.0
+        weights[token] = value
+    repairs["missing"] = sum(1 for i in ids if i not in weights)
+    return {i: weights.get(i, 0.0) for i in ids}, repairs

@@ -13,14 +13,14 @@ from pathlib import Path
 from eval.methods.base import Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
-LLM_METHODS = ("llm_prior", "naive_llm")  # need an LLM server (or a cache that holds every reply)
+LLM_METHODS = ("llm_prior", "naive_llm", "osg_llm", "ceg_llm")  # need an LLM server (or a cache with every reply)
 DISTRIBUTIONAL_CHOICES = DISTRIBUTIONAL_METHODS + ("llm_prior",)  # the default run needs no server
 # Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
 # evaluation looks first; then the shipped checkpoints/. What you trained is what you evaluate.
 TRAINING_ROOT = Path("runs")
 CHECKPOINT_ROOTS = (TRAINING_ROOT, Path("checkpoints"))
 OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random",
-                  "naive_llm")
+                  "naive_llm", "osg_llm", "ceg_llm")
 
 
 def _flowmaps(habit, data, checkpoints, config):
@@ -100,17 +100,20 @@ BUILDERS: dict[str, Callable] = {
 }
 
 
-def _llm_ranking(kind: str):
+def _llm_method(name: str):
     def build(habit, data, checkpoints, llm):
         from eval.llm.client import LLMClient
-        from eval.methods.llm import LLMRanking, NaiveLLM
+        from eval.methods.baselines import ScoredSearch
+        from eval.methods.llm import LLMProbabilities, LLMRanking, NaiveLLM
 
-        return (NaiveLLM if kind == "naive_llm" else LLMRanking)(LLMClient(llm), _freqprior(habit, data, checkpoints,
-                                                                                           None))
+        client, prior = LLMClient(llm), _freqprior(habit, data, checkpoints, None)
+        if name in ("osg_llm", "ceg_llm"):
+            return ScoredSearch(LLMProbabilities(client, prior), name[:3], "llm")
+        return (NaiveLLM if name == "naive_llm" else LLMRanking)(client, prior)
     return build
 
 
-LLM_BUILDERS: dict[str, Callable] = {name: _llm_ranking(name) for name in LLM_METHODS}
+LLM_BUILDERS: dict[str, Callable] = {name: _llm_method(name) for name in LLM_METHODS}
 
 
 def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] | Path, flowmaps_config: str = "cpu",

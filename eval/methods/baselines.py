@@ -61,15 +61,17 @@ class LastSeen(Method):
 
 
 class ScoredSearch(OnlineMethod):
-    """OSG / CEG with the SP prior: re-score the unvisited receptacles from the agent's position
-    after every failed visit; visited ones get p = 0 and the rest is renormalised."""
+    """OSG / CEG: re-score the unvisited receptacles from the agent's position after every failed
+    visit; visited ones get p = 0 and the rest is renormalised. The probabilities come from the SP
+    prior (FreqPrior) or from an LLM."""
 
-    def __init__(self, prior: FreqPrior, kind: str):
+    def __init__(self, prior, kind: str, source: str = "sp"):
+        """`prior`: what gives the receptacle probabilities (FreqPrior for SP, an LLM for OSG+LLM / CEG+LLM)."""
         if kind not in ("osg", "ceg"):
             raise ValueError(f"unknown scored search {kind!r}; use 'osg' or 'ceg'")
         self.prior, self.kind = prior, kind
         self.checkpoints = prior.checkpoints
-        self.name = f"{kind}_sp"
+        self.name = f"{kind}_{source}"
 
     def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:
         if len(visited) >= MAX_RECEPTACLES:

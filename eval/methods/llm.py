@@ -1,7 +1,9 @@
-"""LLMPrior (distributional) and Naive LLM (ObjNav): the LLM ranks the home's receptacles for the
-query (the paper's prompt, top T = 5 or 10); rank i gets mass proportional to exp(-i) (rank-softmax,
-temperature 1). A reply is repaired, never trusted blindly: see `prompts.parse_ranking`; the
-repairs are counted in `repairs` for the run summary."""
+"""The LLM baselines. LLMPrior (distributional) and Naive LLM (ObjNav): the LLM ranks the home's
+receptacles for the query (the paper's prompt, top T = 5 or 10); rank i gets mass proportional to
+exp(-i) (rank-softmax, temperature 1). OSG+LLM and CEG+LLM: the LLM gives every receptacle a
+probability (with the habit hint), which the OSG / CEG planners search with. A reply is repaired,
+never trusted blindly (`prompts.parse_ranking`, `prompts.parse_probabilities`); the repairs are
+counted in `repairs` for the run summary."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from collections import Counter
 import numpy as np
 
 from eval.llm.client import LLMClient
-from eval.llm.prompts import parse_ranking, ranking_prompt, receptacle_id
+from eval.llm.prompts import parse_probabilities, parse_ranking, probability_prompt, ranking_prompt, receptacle_id
 from eval.methods.base import Prediction, ReceptacleMethod, receptacle_goals
 from eval.methods.priors import FreqPrior
 from eval.protocol import NUM_GOAL_SAMPLES, Query
@@ -67,3 +69,32 @@ class NaiveLLM(LLMRanking):
         order = {int(r): k for k, r in enumerate(receptacles)}  # the LLM's order, even on equal masses
         goals = receptacle_goals(query.home, receptacles, p, query.target_size)
         return Prediction(None, sorted(goals, key=lambda goal: order[goal.receptacle]), notes={"llm": self.replies[-1]})
+
+
+class LLMProbabilities(ReceptacleMethod):
+    """The LLM's probability for every receptacle (normalised); FreqPrior's when the reply gives all zero.
+    The planners ask once per re-plan: the client answers repeats of a prompt from memory."""
+
+    name = "llm_probabilities"
+
+    def __init__(self, client: LLMClient, prior: FreqPrior):
+        self.client, self.prior = client, prior
+        self.checkpoints = prior.checkpoints
+        self.repairs: Counter = Counter()
+        self._parsed: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
+        system, user = probability_prompt(query)
+        if user not in self._parsed:
+            ids = [receptacle_id(query, r.index) for r in query.home.receptacles]
+            weights, repairs = parse_probabilities(self.client.ask(system, user), ids)
+            self.repairs.update(repairs)
+            p = np.array([weights[i] for i in ids])
+            if p.sum() <= 0:
+                self.repairs["all_zero"] += 1
+                self._parsed[user] = self.prior.receptacle_probabilities(query)
+            else:
+                self._parsed[user] = np.arange(len(ids)), p / p.sum()
+            if len(self._parsed) > 256:
+                self._parsed.pop(next(iter(self._parsed)))
+        return self._parsed[user]

@@ -237,3 +237,14 @@ def test_an_llm_method_runs_replays_from_its_cache_and_fails_in_one_line(data_ro
                                     "--out", str(tmp_path / "none")]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar: one line, no traceback
     assert err.startswith("error: no LLM server answers at http://127.0.0.1:9") and "ollama serve" in err
+
+
+def test_ceg_llm_drives_an_episode(data_root, tmp_path, llm_server):
+    url, server = llm_server
+    server.reply = lambda messages: "\n".join(f"{line.split(':')[0].lstrip('- ')}\t1"
+                                              for line in messages[-1]["content"].splitlines() if line.startswith("- "))
+    assert objnav.main(["--habit", "1", "--method", "ceg_llm", "--episodes", "1", "--data", str(data_root),
+                        "--no-mcap", "--workers", "1", "--llm-url", url, "--llm-cache", str(tmp_path / "c.jsonl"),
+                        "--out", str(tmp_path / "out")]) == 0
+    row = json.loads((tmp_path / "out" / "episodes.jsonl").read_text())
+    assert row["method"] == "ceg_llm" and row["goals_visited"] >= 1 and len(server.requests) == 1

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from eval.llm.prompts import elapsed, parse_ranking, ranking_prompt, timestamp
+from eval.llm.prompts import elapsed, habit_hint, parse_probabilities, parse_ranking, probability_prompt, ranking_prompt, timestamp
 from eval.protocol import query_at
 from sim.dataset import home_path, load_home, load_minival
 
@@ -50,3 +50,33 @@ def test_replies_are_repaired_and_every_repair_counted(reply, ranked, repairs):
     got, counted = parse_ranking(reply, ids, fallback, top=3)
     assert got == ranked
     assert {k: v for k, v in counted.items() if v} == repairs
+
+
+def test_the_probability_prompt_carries_the_habit_hint_and_the_papers_wording(query):
+    system, user = probability_prompt(query)
+    assert system.startswith("You are an expert assistant that estimates where household objects")
+    assert user.startswith("Behavioral context: This Apple has a few favorite places. Most often on ")
+    assert user.split("\n")[0].endswith("%).") and ". Also, on Week 1, Monday 10:00, the Apple is on" in user.replace("\n", " ")
+    assert user.endswith("Use every receptacle id from the list, no extra commentary or numbering.")
+    assert "`<receptacle_id>\\t<probability>`" in user
+
+
+def test_the_habit_hints_follow_the_history(query):
+    history = query.history_assignment[:, query.target]
+    favourite = np.bincount(history[history >= 0]).argmax()
+    assert f"Most often on {query.home.receptacles[favourite].cls}_{favourite} (" in habit_hint(query)
+    balanced = dataclasses.replace(query, habit=2)
+    assert habit_hint(balanced) == ("This Apple doesn't have a favorite spot. It is equally likely to be on any "
+                                    "receptacle it can sit on")
+    moved = dataclasses.replace(query, habit=3, history_assignment=np.array([[4], [2], [2], [7], [2]]), target=0)
+    names = [f"{query.home.receptacles[r].cls}_{r}" for r in (2, 7, 4)]
+    assert habit_hint(moved).endswith(f"Recently seen at {', '.join(names)}")
+
+
+def test_probability_replies_are_repaired_and_counted():
+    ids = ["Sofa_1", "Bed_2", "Desk_3"]
+    weights, repairs = parse_probabilities("Sofa_1\t0.5\nBed_2: 30%\nTable_9\t0.2\nSofa_1\t0.9\nDesk_3\t-1", ids)
+    assert weights == {"Sofa_1": 0.5, "Bed_2": 30.0, "Desk_3": 0.0}
+    assert repairs == {"unknown_id": 1, "duplicate": 1, "bad_number": 1, "missing": 0}
+    weights, repairs = parse_probabilities("Bed_2 lots", ids)
+    assert weights == {"Sofa_1": 0.0, "Bed_2": 0.0, "Desk_3": 0.0} and repairs["missing"] == 2 and repairs["bad_number"] == 1

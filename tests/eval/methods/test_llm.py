@@ -49,3 +49,23 @@ def test_naive_llm_visits_the_receptacles_in_the_llms_order(llm_server, data_roo
     goals = NaiveLLM(LLMClient(LLMSettings(url=url)), FreqPrior(data_root, 1)).goals(query, np.zeros(2), None).goals
     assert [g.receptacle for g in goals][:3] == chosen and len(goals) <= 10
     assert [g.mass for g in goals] == sorted((g.mass for g in goals), reverse=True)
+
+
+def test_ceg_llm_searches_with_the_llms_probabilities(llm_server, data_root, query):
+    """The CEG planner with the LLM's p_i: the first goal maximises p / d; a visited receptacle is skipped."""
+    from eval.methods import build_method
+    from eval.llm.client import LLMSettings as Settings
+
+    url, server = llm_server
+    server.reply = lambda messages: f"{receptacle_id(query, 2)}\t0.7\n{receptacle_id(query, 5)}\t0.3"
+    method = build_method("ceg_llm", 1, data_root, [data_root], llm=Settings(url=url))
+    assert method.name == "ceg_llm"
+    first = method.next_goal(query, [], lambda point: 1.0)
+    assert first.receptacle == 2 and first.mass == pytest.approx(0.7)
+    second = method.next_goal(query, [2], lambda point: 1.0)
+    assert second.receptacle == 5 and second.mass == pytest.approx(1.0)
+    assert len(server.requests) == 1  # one prompt per query, asked once
+    server.reply = lambda messages: "nothing useful"
+    other = query.__class__(**{**query.__dict__, "tau_f": query.tau_f + 1})
+    receptacles, p = method.prior.receptacle_probabilities(other)
+    assert method.prior.repairs["all_zero"] == 1 and p.sum() == pytest.approx(1.0)
