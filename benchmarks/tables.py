@@ -23,6 +23,9 @@ from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_c
 RESULTS = Path(__file__).resolve().parent / "results"
 NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
 ORACLES = {"oracle_posterior"}
+# Rows that need an LLM server: listed with that note until their result files exist.
+LLM_DISTRIBUTIONAL, LLM_NAV = ("llm_prior",), ("naive_llm", "osg_llm", "ceg_llm")
+NEEDS_LLM = "needs an LLM server"
 
 
 def distributional(habit: int) -> dict[str, dict]:
@@ -46,7 +49,7 @@ def flowmaps_variants(kind: str, habit: int) -> list[tuple[str, Path]]:
 
 def objnav(habit: int) -> dict[str, dict]:
     rows = {}
-    for name in NAV_ORDER:
+    for name in NAV_ORDER + LLM_NAV:
         path = RESULTS / f"objnav_habit{habit}_{name}.json"
         if path.is_file():
             rows[name] = json.loads(path.read_text())["summary"]
@@ -56,14 +59,20 @@ def objnav(habit: int) -> dict[str, dict]:
     return rows
 
 
+def _waiting(names, rows: dict, columns) -> list[list[str]]:
+    return [[name, NEEDS_LLM, *[""] * (len(columns) - 1)] for name in names if name not in rows]
+
+
 def dist_table(rows: dict[str, dict], habit: int) -> str:
     return markdown_table([f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
-                          ([name, *distributional_cells(values)] for name, values in rows.items()))
+                          [[name, *distributional_cells(values)] for name, values in rows.items()]
+                          + _waiting(LLM_DISTRIBUTIONAL, rows, DISTRIBUTIONAL_COLUMNS))
 
 
 def nav_table(rows: dict[str, dict], habit: int) -> str:
     header = [f"habit {habit}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
-    return markdown_table(header, ([name, *objnav_cells(values)] for name, values in rows.items()))
+    return markdown_table(header, [[name, *objnav_cells(values)] for name, values in rows.items()]
+                          + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS))
 
 
 def receptacle_accuracy(habit: int) -> str:
