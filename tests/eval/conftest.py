@@ -3,17 +3,14 @@ stand-in LLM server."""
 
 from __future__ import annotations
 
-import json
 import math
-import threading
-import time
 from dataclasses import dataclass
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from eval.llm.standin import running_standin
 from eval.mcap_log import EpisodeLogger
 from sim.homes import generate_home
 
@@ -99,64 +96,9 @@ def episode(tmp_path_factory, home, object_boxes, camera_pose) -> SyntheticEpiso
     return SyntheticEpisode(path, renders=len(renders))
 
 
-# A stand-in LLM server on 127.0.0.1 (a free port, inside the test): the subset of the OpenAI-compatible
-# API the client uses (Ollama serves the same at /v1), answering deterministically. Its answers are test
-# fixtures, never results.
-
-
-class StandIn:
-    def __init__(self):
-        self.models = {"llama3.1:8b"}
-        self.reply = lambda messages: "no reply set"
-        self.delay_s = 0.0
-        self.requests: list[dict] = []
-        self.in_flight = self.most_in_flight = 0
-        self.lock = threading.Lock()
-
-
-def _handler(state: StandIn):
-    class Handler(BaseHTTPRequestHandler):
-        def log_message(self, *args):
-            pass
-
-        def _send(self, status: int, body: dict) -> None:
-            data = json.dumps(body).encode()
-            self.send_response(status)
-            self.send_header("Content-Type", "application/json")
-            self.send_header("Content-Length", str(len(data)))
-            self.end_headers()
-            self.wfile.write(data)
-
-        def do_POST(self):
-            body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-            if self.path != "/v1/chat/completions":
-                return self._send(404, {"error": {"message": f"no route {self.path}"}})
-            if body["model"] not in state.models:
-                return self._send(404, {"error": {"message": f"model '{body['model']}' not found",
-                                                  "type": "not_found_error"}})
-            with state.lock:
-                state.requests.append(body)
-                state.in_flight += 1
-                state.most_in_flight = max(state.most_in_flight, state.in_flight)
-            time.sleep(state.delay_s)
-            text = state.reply(body["messages"])
-            with state.lock:
-                state.in_flight -= 1
-            self._send(200, {"id": "standin", "object": "chat.completion", "created": 0, "model": body["model"],
-                             "choices": [{"index": 0, "finish_reason": "stop",
-                                          "message": {"role": "assistant", "content": text}}]})
-    return Handler
-
-
 @pytest.fixture
 def llm_server():
-    """(url, state) of a running stand-in server; stopped after the test."""
-    state = StandIn()
-    server = ThreadingHTTPServer(("127.0.0.1", 0), _handler(state))
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    try:
-        yield f"http://127.0.0.1:{server.server_address[1]}", state
-    finally:
-        server.shutdown()
-        server.server_close()
+    """(url, state) of a running stand-in LLM server (eval.llm.standin); stopped after the test. Its
+    answers are test fixtures, never results."""
+    with running_standin() as (url, state):
+        yield url, state

@@ -1,0 +1,69 @@
+"""A stand-in LLM server on 127.0.0.1 (a free port): the subset of the OpenAI-compatible API the client
+uses (Ollama serves the same at /v1), answering with whatever `reply` returns. For the tests and the
+client's overhead benchmark only: its answers are fixtures, never results."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from contextlib import contextmanager
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+
+class StandIn:
+    def __init__(self):
+        self.models = {"llama3.1:8b"}
+        self.reply = lambda messages: "no reply set"
+        self.delay_s = 0.0
+        self.requests: list[dict] = []
+        self.in_flight = self.most_in_flight = 0
+        self.lock = threading.Lock()
+
+
+def _handler(state: StandIn):
+    class Handler(BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+        def _send(self, status: int, body: dict) -> None:
+            data = json.dumps(body).encode()
+            self.send_response(status)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(data)))
+            self.end_headers()
+            self.wfile.write(data)
+
+        def do_POST(self):
+            body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+            if self.path != "/v1/chat/completions":
+                return self._send(404, {"error": {"message": f"no route {self.path}"}})
+            if body["model"] not in state.models:
+                return self._send(404, {"error": {"message": f"model '{body['model']}' not found",
+                                                  "type": "not_found_error"}})
+            with state.lock:
+                state.requests.append(body)
+                state.in_flight += 1
+                state.most_in_flight = max(state.most_in_flight, state.in_flight)
+            time.sleep(state.delay_s)
+            text = state.reply(body["messages"])
+            with state.lock:
+                state.in_flight -= 1
+            self._send(200, {"id": "standin", "object": "chat.completion", "created": 0, "model": body["model"],
+                             "choices": [{"index": 0, "finish_reason": "stop",
+                                          "message": {"role": "assistant", "content": text}}]})
+    return Handler
+
+
+@contextmanager
+def running_standin():
+    """(url, state) of a stand-in server running in a thread until the block ends."""
+    state = StandIn()
+    server = ThreadingHTTPServer(("127.0.0.1", 0), _handler(state))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}", state
+    finally:
+        server.shutdown()
+        server.server_close()
