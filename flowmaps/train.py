@@ -138,8 +138,11 @@ def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]],
     checkpoint_dir = output_dir / CHECKPOINT_DIR
     checkpoint = None
     if resume and (checkpoint_dir / METADATA_FILE).is_file():
-        checkpoint = load_checkpoint(checkpoint_dir, modules, expected_config=config, optimizer=optimizer,
-                                     generator=generator)
+        # A finished run (the VAE's last save adds the latent statistics and drops the optimiser) loads its
+        # weights only: there is nothing left to train, so calling again returns at once.
+        finished = load_checkpoint(checkpoint_dir, {}).step >= schedule.iterations
+        checkpoint = load_checkpoint(checkpoint_dir, modules, expected_config=config,
+                                     optimizer=None if finished else optimizer, generator=generator)
     step = checkpoint.step if checkpoint is not None else 0
     output_dir.mkdir(parents=True, exist_ok=True)
     device = _device(model)

@@ -98,6 +98,9 @@ def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path, tiny
     saved = load_checkpoint(tmp_path / "vae" / "last", {"vae": VAE(config.vae, config.latent_dim)})
     assert saved.step == 20
     torch.testing.assert_close(saved.latent_statistics.mean, statistics.mean)
+    again = train_vae(VAE(config.vae, config.latent_dim), config, iter(()), tmp_path / "vae",
+                      torch.Generator().manual_seed(0), validation_batches=validation, progress=False)
+    torch.testing.assert_close(again.mean, statistics.mean)  # a finished VAE returns at once, no batch drawn
 
     class Interrupted(Exception):
         pass
