@@ -24,7 +24,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
 ORACLES = {"oracle_posterior"}
 # Rows that need an LLM server: listed with that note until their result files exist.
-LLM_DISTRIBUTIONAL, LLM_NAV = ("llm_prior",), ("naive_llm", "osg_llm", "ceg_llm")
+LLM_DISTRIBUTIONAL, LLM_NAV = ("llm_prior",), ("naive_llm", "osg_llm", "ceg_llm", "tap_lgx")
 NEEDS_LLM = "needs an LLM server"
 
 

@@ -34,6 +34,7 @@ from eval.cli import (  # noqa: E402
     output_error,
 )
 from eval.llm.client import LLMError  # noqa: E402
+from eval.llm.prompts import merge_repair_summaries, repair_summary  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map  # noqa: E402
 from eval.protocol import K_SAMPLES, MINIVAL_HOMES, query_at, query_pairs  # noqa: E402
@@ -74,7 +75,9 @@ def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None =
     pairs = query_pairs(T)
     queries = [query_at(home, habit, record.assignment, record.boxes, target, tau, tau_f)
                for target in range(len(home.objects)) for tau, tau_f in pairs]
+    asked = len(getattr(method, "replies", ()))  # an LLM method's exchanges so far, one per query
     samples = method.sample_many(queries, K_SAMPLES, np.random.default_rng([seed, habit, home.seed]))
+    exchanges = list(getattr(method, "replies", ()))[asked:]
     for query, cloud in list(zip(queries, samples))[:plots]:
         plot_dir.mkdir(parents=True, exist_ok=True)
         name = f"{method.name}_habit{habit}_home{home.seed}_{query.target_class}_{query.tau}_{query.tau_f}.png"
@@ -92,6 +95,8 @@ def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None =
             row["Density"], row["Coverage"] = metrics.density_coverage(truths, pooled)
             p, q = metrics.floor_histograms(truths, pooled)
             row["TV"], row["JS"] = metrics.total_variation(p, q), metrics.jensen_shannon(p, q)
+        if exchanges:  # the prompts and replies themselves are in the LLM cache
+            row["llm"] = repair_summary(exchanges[target * len(pairs):(target + 1) * len(pairs)])
         rows.append(row)
     return rows
 
@@ -127,7 +132,7 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
     summary: dict[str, dict] = {}
     with open(out / "rows.jsonl", "w") as rows_file:
         for name in methods:
-            per_habit = {}
+            per_habit, llm_rows = {}, []
             for habit in habits:
                 method = build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm)
                 if loaded is not None:
@@ -140,8 +145,11 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
                 for row in rows:
                     rows_file.write(json.dumps({"method": name, **row}) + "\n")
                 per_habit[habit] = summarise(rows)
+                llm_rows += [row["llm"] for row in rows if "llm" in row]
             summary[name] = {c: float(np.mean([v[c] for v in per_habit.values()])) for c in per_habit[habits[0]]}
             summary[name]["per_habit"] = {str(h): v for h, v in per_habit.items()}
+            if llm_rows:
+                summary[name]["llm"] = merge_repair_summaries(llm_rows)
     return summary
 
 
@@ -181,7 +189,8 @@ def main(argv=None) -> int:
                       max(0, args.plot), args.flowmaps_config, loaded, llm_settings(args))
         seconds = time.perf_counter() - started
         title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
-        table = distributional_table({m: {k: v for k, v in s.items() if k != "per_habit"} for m, s in summary.items()},
+        table = distributional_table({m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")}
+                                      for m, s in summary.items()},
                                      title)
         (out / "summary.json").write_text(json.dumps({
             "habits": habits, "seed": args.seed, "seconds": round(seconds, 1), "workers": args.workers,

@@ -1,11 +1,12 @@
 """Inspect an episode log: topics, message counts, sim-time span, episode metadata and outcome.
 
-    python eval/inspect_log.py EPISODE.mcap [--video episode.mp4 [--fps F] [--camera-only]] [--plot topdown.png]
+    python eval/inspect_log.py EPISODE.mcap [--video episode.mp4 [--fps F] [--camera-only]] [--plot topdown.png] [--llm]
 
 `--video` writes the episode video (eval/episode_video.py: the camera view beside the top-down map, one
 frame per camera message, played at the log's own rate unless --fps is given); with `--camera-only` it
 is the plain camera topic. `--plot` draws the top-down scene with the executed trajectory, the logged
-paths, the method's samples and its ranked goals. Unreadable input exits with status 2.
+paths, the method's samples and its ranked goals. `--llm` prints an LLM method's exchanges (each prompt,
+reply and the repairs made to it). Unreadable input exits with status 2.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ if __package__ in (None, ""):  # run as `python eval/inspect_log.py`: import fro
 
 from eval.episode_plot import plot_episode  # noqa: E402
 from eval.episode_video import episode_video, write_camera_video  # noqa: E402
-from eval.mcap_log import LogReadError, LogSummary, read_summary, salvage  # noqa: E402
+from eval.mcap_log import LogReadError, LogSummary, read_messages, read_summary, salvage  # noqa: E402
 
 
 def format_summary(summary: LogSummary) -> str:
@@ -34,6 +35,21 @@ def format_summary(summary: LogSummary) -> str:
     return "\n".join(lines)
 
 
+def format_llm(path: Path) -> str:
+    """The log's LLM exchanges in order: time, step, choices, the user prompt, the reply and its repairs."""
+    lines = []
+    for _, t, exchange in read_messages(path, ["/llm"]):
+        step = exchange.get("step")
+        lines.append(f"  [{t:.1f} s]" + (f" step {step}" if step is not None else ""))
+        if exchange.get("choices"):
+            lines.append(f"    choices: {', '.join(exchange['choices'])}")
+        for key in ("prompt", "reply"):
+            lines.append(f"    {key}: " + exchange.get(key, "").replace("\n", "\n      "))
+        repairs = {kind: n for kind, n in exchange.get("repairs", {}).items() if n}
+        lines.append(f"    repairs: {repairs or 'none'}")
+    return "llm:\n" + ("\n".join(lines) if lines else "  no LLM exchanges logged")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("log", type=Path, help="an episode's .mcap file")
@@ -43,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fps", type=float, help="frames per second of simulated time, played in real time "
                                                    "(default 10; with --camera-only: the log's camera rate)")
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="write a top-down plot of the episode")
+    parser.add_argument("--llm", action="store_true", help="print the LLM's prompts and replies (LLM methods)")
     parser.add_argument("--salvage", type=Path, metavar="OUT.mcap",
                         help="copy the complete messages of a truncated or damaged log into a new, readable file")
     args = parser.parse_args(argv)
@@ -56,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"salvaged {kept} messages into {args.salvage}")
             args.log = args.salvage
         print(format_summary(read_summary(args.log)))
+        if args.llm:
+            print(format_llm(args.log))
         if args.video:
             write = write_camera_video if args.camera_only else episode_video
             frames = write(args.log, args.video, args.fps)

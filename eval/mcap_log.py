@@ -13,7 +13,7 @@ Usage (the episode loop; `t` is simulated time in seconds and becomes every mess
         log.event(t, "info", "target seen")
         log.outcome({"success": True, ...})
 
-Topics, all with Foxglove's standard schemas except the two JSON ones:
+Topics, all with Foxglove's standard schemas except the three JSON ones:
     /tf                    foxglove.FrameTransforms  world -> base, base -> camera (optical: z forward, y down)
     /camera/image          foxglove.CompressedImage  JPEG head-camera frames, every `image_every`-th call
     /scene                 foxglove.SceneUpdate      floor, walls, receptacles, objects, target (cubes, labels)
@@ -21,6 +21,7 @@ Topics, all with Foxglove's standard schemas except the two JSON ones:
     /predictions/goals     foxglove.SceneUpdate      ranked goals: sphere sized by mass, rank label, metadata
     /paths                 foxglove.SceneUpdate      one line strip per path name (same name replaces)
     /events                foxglove.Log              goal reached, target seen, failure, crash
+    /llm                   JSON (flowmaps.LLMExchange) an LLM method's prompts and replies, with the repairs made
     /episode/metadata      JSON (flowmaps.EpisodeMetadata)
     /episode/outcome       JSON (flowmaps.EpisodeOutcome)
 
@@ -87,6 +88,7 @@ TOPICS = {
     "/predictions/goals": "foxglove.SceneUpdate",
     "/paths": "foxglove.SceneUpdate",
     "/events": "foxglove.Log",
+    "/llm": "flowmaps.LLMExchange",
     "/episode/metadata": "flowmaps.EpisodeMetadata",
     "/episode/outcome": "flowmaps.EpisodeOutcome",
 }
@@ -118,6 +120,16 @@ OUTCOME_SCHEMA = {
         "goals": {"type": "array", "description": "the ranked goals, best first", "items": {
             "type": "object", "properties": {"rank": _INT, "point": _VECTOR, "mass": {"type": ["number", "null"]},
                                              "receptacle": _NULLABLE_INT, "visited": {"type": "boolean"}}}},
+    },
+}
+LLM_SCHEMA = {
+    "title": TOPICS["/llm"], "type": "object", "description": "one request to the LLM and its reply",
+    "properties": {
+        "step": {**_NULLABLE_INT, "description": "the exploration step that asked (TAP-LGX); null: once per episode"},
+        "system": _STRING, "prompt": {**_STRING, "description": "the user prompt"}, "reply": _STRING,
+        "choices": {"type": "array", "items": _STRING, "description": "the set the reply must pick from, if any"},
+        "repairs": {"type": "object", "description": "repairs made to the reply, by kind",
+                    "additionalProperties": _INT},
     },
 }
 LOG_LEVELS = {"debug": LogLevel.Debug, "info": LogLevel.Info, "warning": LogLevel.Warning,
@@ -217,6 +229,7 @@ class EpisodeLogger:
         self._events = LogChannel("/events", context=context)
         self._metadata = foxglove.Channel("/episode/metadata", context=context, schema=METADATA_SCHEMA)
         self._outcome = foxglove.Channel("/episode/outcome", context=context, schema=OUTCOME_SCHEMA)
+        self._llm = foxglove.Channel("/llm", context=context, schema=LLM_SCHEMA)
 
     def __enter__(self) -> EpisodeLogger:
         return self
@@ -385,6 +398,11 @@ class EpisodeLogger:
                              points=[Point3(x=p[0], y=p[1], z=p[2]) for p in xyz], color=_color(rgba))
         self._paths.log(SceneUpdate(entities=[SceneEntity(timestamp=_timestamp(t), frame_id=WORLD, id=name,
                                                           lines=[line])]), log_time=self._log_time(t))
+
+    def llm(self, t: float, exchange: dict) -> None:
+        """One LLM request and its reply (prompt, reply, repairs ...) at time t."""
+        data = json.dumps(exchange, default=_json_default, sort_keys=True).encode()
+        self._llm.log(data, log_time=self._log_time(t))
 
     def event(self, t: float, level: str, text: str) -> None:
         """An episode event ("goal 1 reached", "target seen", "step budget exhausted") as a Foxglove Log;

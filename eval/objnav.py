@@ -37,6 +37,7 @@ from eval.cli import (  # noqa: E402
     output_error,
 )
 from eval.llm.client import LLMError  # noqa: E402
+from eval.llm.prompts import repair_summary  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map_grouped  # noqa: E402
@@ -92,14 +93,8 @@ def outcomes_of(rows) -> list[metrics.EpisodeOutcome]:
 
 def llm_repairs(rows: list[dict]) -> dict:
     """The repairs made to the LLM's replies over the run, by kind (empty for other methods)."""
-    notes = [r.get("notes", {}).get("llm") for r in rows]
-    if not any(notes):
-        return {}
-    total: dict[str, int] = {}
-    for note in filter(None, notes):
-        for kind, count in note["repairs"].items():
-            total[kind] = total.get(kind, 0) + count
-    return {"llm_repairs": total, "llm_replies_repaired": sum(1 for n in notes if n and any(n["repairs"].values()))}
+    exchanges = [entry for row in rows for entry in row.get("notes", {}).get("llm", [])]
+    return repair_summary(exchanges) if exchanges else {}
 
 
 def objnav_table(summaries: dict[str, dict], title: str) -> str:

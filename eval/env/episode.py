@@ -13,6 +13,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from eval.env.explorer import Explorer
 from eval.env.world import World
 from eval.protocol import MAX_GOALS, PAIRS_PER_TARGET, STEP_BUDGET, TARGETS_PER_HOME, Goal, nearest_receptacle, query_at
 from robots.controller import TICK_S
@@ -117,6 +118,9 @@ class NullLogger:
     def event(self, t: float, level: str, message: str) -> None:
         pass
 
+    def llm(self, t: float, exchange: dict) -> None:
+        pass
+
     def outcome(self, values: dict) -> None:
         pass
 
@@ -215,6 +219,8 @@ class EpisodeRunner:
     def _search(self, query, method, rng: np.random.Generator, track: _Track, max_goals: int):
         """Visit the method's goals in order until the target is seen, they run out or the budget is spent:
         (depth of the goal that found the target or None, goals visited, the ranked goals as row entries)."""
+        if callable(getattr(method, "explore", None)):
+            return self._explore(query, method, rng, track)
         online = callable(getattr(method, "next_goal", None))
         ranked = []
         if not online:
@@ -222,9 +228,7 @@ class EpisodeRunner:
             ranked = prediction.goals[:max_goals]
             track.logger.predictions(0.0, prediction.samples if prediction.samples is not None else np.zeros((0, 3)),
                                      self._located(ranked))
-            track.notes = prediction.notes or {}
-            for name, note in track.notes.items():
-                track.logger.event(0.0, "info", f"{name}: {json.dumps(note)}")
+            self._add_notes(track, prediction.notes)
         visited: list[int] = []
         found_depth, goals_visited = None, 0
         track.seen = self.world.visible(query.target)
@@ -245,10 +249,35 @@ class EpisodeRunner:
             if track.over():
                 found_depth = depth if track.seen else None
                 break
-        goals = [{"rank": rank, "point": [float(v) for v in goal.point],
-                  "mass": None if goal.mass is None else float(goal.mass), "receptacle": goal.receptacle,
-                  "visited": rank <= goals_visited} for rank, goal in enumerate(self._located(ranked), start=1)]
-        return found_depth, goals_visited, goals
+        if online and callable(getattr(method, "notes", None)):
+            self._add_notes(track, method.notes(query))
+        return found_depth, goals_visited, self._goal_rows(ranked, goals_visited)
+
+    def _explore(self, query, method, rng: np.random.Generator, track: _Track):
+        """An exploring method drives the robot itself through an `Explorer`; each action is a goal."""
+        explorer = Explorer(self.world, self.grid, track, lambda point, depth: self._visit(point, depth, track),
+                            self._view)
+        track.seen = self.world.visible(query.target)
+        if not track.over():
+            method.explore(query, explorer, rng)
+        return explorer.found_depth, len(explorer.goals), self._goal_rows(explorer.goals, len(explorer.goals))
+
+    def _goal_rows(self, ranked: list[Goal], goals_visited: int) -> list[dict]:
+        return [{"rank": rank, "point": [float(v) for v in goal.point],
+                 "mass": None if goal.mass is None else float(goal.mass), "receptacle": goal.receptacle,
+                 "visited": rank <= goals_visited} for rank, goal in enumerate(self._located(ranked), start=1)]
+
+    @staticmethod
+    def _add_notes(track: _Track, notes: dict | None) -> None:
+        """A method's notes into the row; its LLM exchanges (notes["llm"], a list) onto the log's LLM topic."""
+        for name, note in (notes or {}).items():
+            if name == "llm":
+                track.notes.setdefault("llm", []).extend(note)
+                for entry in note:
+                    track.logger.llm(track.time, entry)
+            else:
+                track.notes[name] = note
+                track.logger.event(track.time, "info", f"{name}: {json.dumps(note)}")
 
     def _located(self, goals: list) -> list[Goal]:
         """The goals with a receptacle each: the method's, else the one whose top is nearest the point."""

@@ -51,6 +51,8 @@ class World:
         self.robot: Robot = names.bind(self.model)
         self.visibility = visibility
         self.object_bodies = np.array([self.model.body(f"obj/{o.cls}").id for o in home.objects], dtype=int)
+        self.receptacle_bodies = np.array([self.model.body(f"rec/{r.index}_{r.cls}").id for r in home.receptacles],
+                                          dtype=int)
         self.mocap = self.model.body_mocapid[self.object_bodies]
         self.object_boxes = np.zeros((len(home.objects), 6))
         # No multisampling: on llvmpipe 4x MSAA triples the cost of an RGB frame (the logged camera images),
@@ -146,6 +148,16 @@ class World:
                 return int(self.model.geom_bodyid[geom[0]])
             point = point + direction * (distance + 1e-4)
         return -1
+
+    def in_view(self, segmentation: np.ndarray | None = None) -> tuple[list[int], list[int]]:
+        """(object indices, receptacle indices) with at least `min_pixels` pixels in the head camera's
+        segmentation image now, at any distance: ground-truth perception of the home's vocabulary."""
+        segmentation = self.render("segmentation") if segmentation is None else segmentation
+        geoms, counts = np.unique(segmentation[segmentation >= 0], return_counts=True)
+        pixels = np.bincount(self.model.geom_bodyid[geoms], weights=counts, minlength=self.model.nbody)
+        seen = pixels >= self.visibility.min_pixels
+        return ([int(k) for k in np.flatnonzero(seen[self.object_bodies])],
+                [int(r) for r in np.flatnonzero(seen[self.receptacle_bodies])])
 
     def visible(self, k: int) -> bool:
         """Is object k seen now: close enough and enough of its pixels in the head camera's image."""

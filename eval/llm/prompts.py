@@ -3,6 +3,9 @@ a query: the scene at tau as a receptacle list, the hours as timestamps, the ela
 
 from __future__ import annotations
 
+import json
+import math
+
 from eval.protocol import Query
 
 _WEEKDAYS = ("Monday", "Tuesday", "Wednesday", "Thursday", "Friday", "Saturday", "Sunday")
@@ -153,3 +156,77 @@ def parse_probabilities(reply: str, ids: list[str]) -> tuple[dict[str, float], d
         weights[token] = value
     repairs["missing"] = sum(1 for i in ids if i not in weights)
     return {i: weights.get(i, 0.0) for i in ids}, repairs
+
+
+LGX_SYSTEM = (
+    "I am a smart robot trying to find a {target} in my house. The target sometimes moves between receptacles "
+    "over time; the lines below record where I have seen it or the scene before, and what I observed as I "
+    "walked around. Use this to reason about where it likely is now.\nMemory:\n{memory}")
+
+LGX_USER = ("I want to find a {target} in my house. Which object from [{visible}] should I go towards? "
+            "Reply in ONE word.")
+
+
+def lgx_prior_memory(query: Query) -> list[str]:
+    """TAP-LGX's memory seed: where the target was at every hour up to tau, oldest first."""
+    n_receptacles = len(query.home.receptacles)
+    return [f"[prior {timestamp(t)}] target on "
+            f"{receptacle_id(query, int(r)) if 0 <= int(r) < n_receptacles else 'no listed receptacle'}"
+            for t, r in enumerate(query.history_assignment[:, query.target])]
+
+
+def lgx_step_memory(step: int, pose, visible: list[str], outcome: str) -> str:
+    """One LGX step's memory entry: where the robot stood, what its scan saw and what it did."""
+    x, y, yaw = pose
+    seen = ", ".join(visible) if visible else "nothing"
+    return f"[step {step}] near ({x:.1f}, {y:.1f}) heading {round(math.degrees(yaw)) % 360} deg observed [{seen}] -> {outcome}"
+
+
+def lgx_prompt(query: Query, memory: list[str], visible: list[str]) -> tuple[str, str]:
+    """(system, user) of one TAP-LGX step: the rolling memory and the scan's visible objects."""
+    return (LGX_SYSTEM.format(target=query.target_class, memory="\n".join(memory)),
+            LGX_USER.format(target=query.target_class, visible=", ".join(visible)))
+
+
+def choice_schema(choices: list[str]) -> dict:
+    """The JSON schema that constrains a reply to one of `choices`."""
+    return {"type": "object", "properties": {"object": {"type": "string", "enum": list(choices)}},
+            "required": ["object"], "additionalProperties": False}
+
+
+def parse_choice(reply: str, choices: list[str], fallback: str) -> tuple[str, dict[str, int]]:
+    """The object a reply picks: `{"object": name}` (the schema's form) or a bare word, matched to
+    `choices` ignoring case; anything else takes `fallback`, counted as a repair by kind."""
+    repairs = {"not_json": 0, "unknown_object": 0}
+    text = reply.strip()
+    try:
+        value = json.loads(text)
+        name = value.get("object") if isinstance(value, dict) else value
+    except ValueError:
+        repairs["not_json"] = 1
+        name = text.split()[0].strip("`'\".,[]{}") if text.split() else ""
+    lowered = {choice.lower(): choice for choice in choices}
+    if not isinstance(name, str) or name.strip().lower() not in lowered:
+        repairs["unknown_object"] = 1
+        return fallback, repairs
+    return lowered[name.strip().lower()], repairs
+
+
+def repair_summary(exchanges: list[dict]) -> dict:
+    """A run's LLM exchanges summed up: replies, replies that needed a repair, and the repairs by kind."""
+    total: dict[str, int] = {}
+    for exchange in exchanges:
+        for kind, count in exchange["repairs"].items():
+            total[kind] = total.get(kind, 0) + count
+    return {"llm_replies": len(exchanges), "llm_repairs": total,
+            "llm_replies_repaired": sum(1 for e in exchanges if any(e["repairs"].values()))}
+
+
+def merge_repair_summaries(summaries: list[dict]) -> dict:
+    """Several `repair_summary` results (per object, per habit) as one."""
+    total: dict[str, int] = {}
+    for summary in summaries:
+        for kind, count in summary["llm_repairs"].items():
+            total[kind] = total.get(kind, 0) + count
+    return {"llm_replies": sum(s["llm_replies"] for s in summaries), "llm_repairs": total,
+            "llm_replies_repaired": sum(s["llm_replies_repaired"] for s in summaries)}

@@ -10,17 +10,17 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from eval.methods.base import Method, OnlineMethod
+from eval.methods.base import ExploringMethod, Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
-LLM_METHODS = ("llm_prior", "naive_llm", "osg_llm", "ceg_llm")  # need an LLM server (or a cache with every reply)
+LLM_METHODS = ("llm_prior", "naive_llm", "osg_llm", "ceg_llm", "tap_lgx")  # need an LLM server (or a cache with every reply)
 DISTRIBUTIONAL_CHOICES = DISTRIBUTIONAL_METHODS + ("llm_prior",)  # the default run needs no server
 # Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
 # evaluation looks first; then the shipped checkpoints/. What you trained is what you evaluate.
 TRAINING_ROOT = Path("runs")
 CHECKPOINT_ROOTS = (TRAINING_ROOT, Path("checkpoints"))
 OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random",
-                  "naive_llm", "osg_llm", "ceg_llm")
+                  "naive_llm", "osg_llm", "ceg_llm", "tap_lgx")
 
 
 def _flowmaps(habit, data, checkpoints, config):
@@ -107,6 +107,10 @@ def _llm_method(name: str):
         from eval.methods.llm import LLMProbabilities, LLMRanking, NaiveLLM
 
         client, prior = LLMClient(llm), _freqprior(habit, data, checkpoints, None)
+        if name == "tap_lgx":
+            from eval.methods.lgx import TapLGX
+
+            return TapLGX(client, prior)
         if name in ("osg_llm", "ceg_llm"):
             return ScoredSearch(LLMProbabilities(client, prior), name[:3], "llm")
         return (NaiveLLM if name == "naive_llm" else LLMRanking)(client, prior)
@@ -117,7 +121,8 @@ LLM_BUILDERS: dict[str, Callable] = {name: _llm_method(name) for name in LLM_MET
 
 
 def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] | Path, flowmaps_config: str = "cpu",
-                 choices: Sequence[str] = tuple(BUILDERS) + LLM_METHODS, llm=None) -> Method | OnlineMethod:
+                 choices: Sequence[str] = tuple(BUILDERS) + LLM_METHODS,
+                 llm=None) -> Method | OnlineMethod | ExploringMethod:
     """A method by name (one of `choices`); trained ones load their checkpoint of the habit from the
     first root in `checkpoints` that holds one (FlowMaps: the `flowmaps_config` configuration); the
     LLM methods ask the server of `llm` (an `eval.llm.client.LLMSettings`; default: local Ollama)."""

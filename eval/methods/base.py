@@ -1,6 +1,6 @@
 """What every method is: a `Method` answers a `Query` (eval.protocol) with samples (distributional) or
-ranked goals (ObjNav); an `OnlineMethod` is asked for one goal at a time; a `ReceptacleMethod` scores
-receptacles."""
+ranked goals (ObjNav); an `OnlineMethod` is asked for one goal at a time; an `ExploringMethod` drives
+the robot itself; a `ReceptacleMethod` scores receptacles."""
 
 from __future__ import annotations
 
@@ -57,6 +57,17 @@ class OnlineMethod(ABC):
     @abstractmethod
     def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:
         """The next receptacle to visit; `distance_to(point)` is the geodesic distance from the agent."""
+
+
+class ExploringMethod(ABC):
+    """Drives the robot itself through the episode's `eval.env.explorer.Explorer` (scan, advance, go to)."""
+
+    name = "exploring"
+    checkpoints: tuple[Path, ...] = ()
+
+    @abstractmethod
+    def explore(self, query: Query, explorer, rng: np.random.Generator) -> None:
+        """Search until `explorer.over` (target seen or ticks spent) or the method gives up."""
 
 
 class ReceptacleMethod(Method):

@@ -73,6 +73,10 @@ class ScoredSearch(OnlineMethod):
         self.checkpoints = prior.checkpoints
         self.name = f"{kind}_{source}"
 
+    def notes(self, query: Query) -> dict | None:
+        """What the prior wants in the episode's row and log (an LLM's prompt and reply), if anything."""
+        return self.prior.notes(query) if callable(getattr(self.prior, "notes", None)) else None
+
     def next_goal(self, query: Query, visited: list[int], distance_to) -> Goal | None:
         if len(visited) >= MAX_RECEPTACLES:
             return None

@@ -68,7 +68,7 @@ class NaiveLLM(LLMRanking):
         receptacles, p = self.receptacle_probabilities(query)
         order = {int(r): k for k, r in enumerate(receptacles)}  # the LLM's order, even on equal masses
         goals = receptacle_goals(query.home, receptacles, p, query.target_size)
-        return Prediction(None, sorted(goals, key=lambda goal: order[goal.receptacle]), notes={"llm": self.replies[-1]})
+        return Prediction(None, sorted(goals, key=lambda goal: order[goal.receptacle]), notes={"llm": [self.replies[-1]]})
 
 
 class LLMProbabilities(ReceptacleMethod):
@@ -81,20 +81,27 @@ class LLMProbabilities(ReceptacleMethod):
         self.client, self.prior = client, prior
         self.checkpoints = prior.checkpoints
         self.repairs: Counter = Counter()
-        self._parsed: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._parsed: dict[str, tuple[np.ndarray, np.ndarray, dict]] = {}
 
-    def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
+    def _answer(self, query: Query) -> tuple[np.ndarray, np.ndarray, dict]:
         system, user = probability_prompt(query)
         if user not in self._parsed:
             ids = [receptacle_id(query, r.index) for r in query.home.receptacles]
-            weights, repairs = parse_probabilities(self.client.ask(system, user), ids)
-            self.repairs.update(repairs)
+            reply = self.client.ask(system, user)
+            weights, repairs = parse_probabilities(reply, ids)
             p = np.array([weights[i] for i in ids])
-            if p.sum() <= 0:
-                self.repairs["all_zero"] += 1
-                self._parsed[user] = self.prior.receptacle_probabilities(query)
-            else:
-                self._parsed[user] = np.arange(len(ids)), p / p.sum()
+            repairs["all_zero"] = int(p.sum() <= 0)
+            self.repairs.update(repairs)
+            receptacles, p = self.prior.receptacle_probabilities(query) if p.sum() <= 0 else (np.arange(len(ids)),
+                                                                                            p / p.sum())
+            self._parsed[user] = receptacles, p, {"prompt": user, "reply": reply, "repairs": repairs}
             if len(self._parsed) > 256:
                 self._parsed.pop(next(iter(self._parsed)))
         return self._parsed[user]
+
+    def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
+        return self._answer(query)[:2]
+
+    def notes(self, query: Query) -> dict:
+        """The episode's LLM exchange (asked once per query; re-plans reuse the reply)."""
+        return {"llm": [self._answer(query)[2]]}

@@ -91,6 +91,8 @@ def episode(tmp_path_factory, home, object_boxes, camera_pose) -> SyntheticEpiso
             if k == 10:
                 log.event(k * spec.tick, "info", "goal 1 reached")
         log.path(spec.duration, "executed", [spec.base_pose(k)[:2] for k in range(spec.ticks)])
+        log.llm(spec.duration, {"step": None, "system": "s", "prompt": "where is it?", "reply": "CounterTop_3",
+                                "repairs": {"unknown_id": 0}})
         log.event(spec.duration, "info", "target seen")
         log.outcome({"success": True, "found_depth": 1, "steps": spec.ticks})
     return SyntheticEpisode(path, renders=len(renders))

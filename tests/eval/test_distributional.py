@@ -91,3 +91,6 @@ def test_llm_prior_runs_against_a_server_with_its_requests_in_flight_together(da
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())["methods"]["llm_prior"]
     assert summary["minFDE"] > 0 and 0 <= summary["Rec@1"] <= 1
     assert server.most_in_flight == 4 and len(server.requests) == len((tmp_path / "cache.jsonl").read_text().splitlines())
+    repairs = summary["llm"]  # every reply lists all the receptacles: each one is cut to the top 5
+    assert repairs["llm_replies"] == len(server.requests) == repairs["llm_replies_repaired"]
+    assert repairs["llm_repairs"]["truncated"] > 0 and repairs["llm_repairs"]["unknown_id"] == 0

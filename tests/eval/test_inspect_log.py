@@ -74,3 +74,10 @@ def test_a_truncated_log_is_salvaged_into_a_readable_one(episode, tmp_path, caps
     full, salvaged = read_summary(episode.path), read_summary(saved)
     assert 0 < kept == salvaged.message_count <= full.message_count
     assert salvaged.metadata == full.metadata and set(salvaged.topics) <= set(full.topics)
+
+
+def test_inspector_prints_the_llm_exchanges(episode, capsys):
+    assert inspect_log.main([str(episode.path), "--llm"]) == 0
+    out = capsys.readouterr().out
+    assert "flowmaps.LLMExchange" in out and "prompt: where is it?" in out and "reply: CounterTop_3" in out
+    assert "repairs: none" in out

@@ -228,10 +228,11 @@ def test_an_llm_method_runs_replays_from_its_cache_and_fails_in_one_line(data_ro
                 for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()]
 
     assert rows("replay") == rows("live") and len(server.requests) == asked
-    note = rows("live")[0]["notes"]["llm"]
+    [note] = rows("live")[0]["notes"]["llm"]
     assert note["prompt"].startswith("You are an agent") and note["reply"] and note["repairs"]["unknown_id"] > 0
     summary = json.loads((tmp_path / "live" / "summary.json").read_text())
     assert summary["llm_repairs"]["unknown_id"] >= note["repairs"]["unknown_id"] and summary["llm_replies_repaired"] == 2
+    assert summary["llm_replies"] == 2
     capsys.readouterr()
     assert objnav.main(args[:-2] + ["--llm-cache", str(tmp_path / "empty.jsonl"), "--llm-url", stopped,
                                     "--out", str(tmp_path / "none")]) == 2
@@ -248,3 +249,23 @@ def test_ceg_llm_drives_an_episode(data_root, tmp_path, llm_server):
                         "--out", str(tmp_path / "out")]) == 0
     row = json.loads((tmp_path / "out" / "episodes.jsonl").read_text())
     assert row["method"] == "ceg_llm" and row["goals_visited"] >= 1 and len(server.requests) == 1
+    [exchange] = row["notes"]["llm"]  # asked once; the re-plans reuse the reply
+    assert exchange["prompt"].startswith("Behavioral context:") and exchange["repairs"]["missing"] == 0
+
+
+def test_tap_lgx_runs_with_its_exchanges_in_the_row_the_summary_and_the_log(data_root, tmp_path, llm_server):
+    from eval.mcap_log import read_messages
+
+    url, server = llm_server
+    server.reply = lambda messages: json.dumps({"object": messages[-1]["content"].split("[", 1)[1].split(",")[0]})
+    assert objnav.main(["--habit", "1", "--method", "tap_lgx", "--episodes", "1", "--data", str(data_root),
+                        "--workers", "1", "--llm-url", url, "--llm-cache", str(tmp_path / "c.jsonl"),
+                        "--out", str(tmp_path / "out")]) == 0
+    row = json.loads((tmp_path / "out" / "episodes.jsonl").read_text())
+    exchanges = row["notes"]["llm"]
+    assert row["method"] == "tap_lgx" and len(exchanges) == len(server.requests) >= 1
+    assert 1 <= row["goals_visited"] <= row["notes"]["search"]["steps"] <= 30
+    logged = [message for _, _, message in read_messages(row["mcap"], ["/llm"])]
+    assert [m["prompt"] for m in logged] == [e["prompt"] for e in exchanges] and logged[0]["step"] == 1
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["llm_replies"] == len(exchanges) and summary["llm_replies_repaired"] == 0

@@ -1,6 +1,7 @@
 """The paper's prompts, filled from a query, and the forgiving parse of a ranking reply."""
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -80,3 +81,18 @@ def test_probability_replies_are_repaired_and_counted():
     assert repairs == {"unknown_id": 1, "duplicate": 1, "bad_number": 1, "missing": 0}
     weights, repairs = parse_probabilities("Bed_2 lots", ids)
     assert weights == {"Sofa_1": 0.0, "Bed_2": 0.0, "Desk_3": 0.0} and repairs["missing"] == 2 and repairs["bad_number"] == 1
+
+
+LGX_GOLDEN = Path(__file__).with_name("golden_tap_lgx_prompt.txt")
+
+
+def test_the_lgx_prompt_is_the_papers_template_filled_in(query):
+    """The golden file is the TAP-LGX template of docs/reference/llm_baselines.md for this query's memory
+    seed (the last 3 hours up to tau) and one step entry."""
+    from eval.llm.prompts import lgx_prior_memory, lgx_prompt, lgx_step_memory
+
+    memory = lgx_prior_memory(query)[-3:] + [lgx_step_memory(1, (1.04, 2.51, -math.pi / 2), ["Sink", "Mug"],
+                                                             "went toward Sink")]
+    system, user = lgx_prompt(query, memory, ["CounterTop", "Chair"])
+    assert f"{system}\n---\n{user}\n" == LGX_GOLDEN.read_text()
+    assert len(lgx_prior_memory(query)) == query.tau + 1
