@@ -335,17 +335,28 @@ class FollowResult:
         return float(np.linalg.norm(np.diff(self.poses[:, :2], axis=0), axis=1).sum())
 
 
+Tick = Callable[[BaseCommand, HeadTarget | None], None]  # one control tick under a base command and head setpoint
+
+
+def ticker(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, limits: BaseLimits = PMB2_LIMITS,
+           tick_s: float = TICK_S) -> Tick:
+    """The default `tick` of the behaviours: `advance_tick` on this model and data. An environment
+    passes its own step instead, so that a scripted agent acts only through it."""
+    return lambda base, head=None: advance_tick(model, data, robot, base, head, limits=limits, tick_s=tick_s)
+
+
 def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: np.ndarray, *,
                 max_ticks: int, replan: Callable[[np.ndarray], np.ndarray | None] | None = None,
                 max_replans: int = 3, limits: BaseLimits = PMB2_LIMITS,
                 config: FollowerConfig = FollowerConfig(),
-                until: Callable[[], bool] | None = None) -> FollowResult:
+                until: Callable[[], bool] | None = None, tick: Tick | None = None) -> FollowResult:
     """Drive along `path` until arrival, a failed replan, `max_ticks` ticks, or `until()` is true
-    after a tick (the episode's "target seen").
+    after a tick (the episode's "target seen"). `tick` advances one control tick (default `ticker`).
 
     On NEEDS_REPLAN, `replan(pose)` is asked for a new path from the current pose (None: no path);
     without a callback, or after `max_replans`, the run ends with NEEDS_REPLAN.
     """
+    tick = tick or ticker(model, data, robot, limits, config.tick_s)
     follower = PathFollower(path, limits, config, BaseCommand(*robot.base_ctrl(data)))
     poses, commands, statuses = [robot.base_pose(data)], [], []
     replans, penetration = 0, 0.0
@@ -361,7 +372,7 @@ def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: 
             command = follower.tick(pose)
         if follower.status is FollowStatus.ARRIVED:
             break
-        advance_tick(model, data, robot, command, limits=limits, tick_s=config.tick_s)
+        tick(command, None)
         poses.append(robot.base_pose(data))
         commands.append((command.v, command.omega))
         statuses.append(follower.status)

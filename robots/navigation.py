@@ -13,8 +13,8 @@ import mujoco
 import numpy as np
 
 from robots.controller import (
-    TICK_S, BaseCommand, FollowerConfig, FollowResult, Scan, ScanConfig, advance_tick, follow_path, limit_command,
-    rotation_speed, wrap_angle,
+    TICK_S, BaseCommand, FollowerConfig, FollowResult, Scan, ScanConfig, Tick, follow_path, limit_command,
+    rotation_speed, ticker, wrap_angle,
 )
 from robots.planner import OccupancyGrid
 from robots.tiago import PMB2_LIMITS, Robot
@@ -46,44 +46,46 @@ class Navigation:
 
 def navigate(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, grid: OccupancyGrid, goal_xy, *,
              max_ticks: int = 1000, max_replans: int = 5, config: FollowerConfig = FollowerConfig(),
-             until=None) -> Navigation:
+             until=None, tick: Tick | None = None) -> Navigation:
     """Plan from the robot's pose to `goal_xy` and follow, replanning from the current pose when stuck;
-    `until()` (checked after every tick) ends the drive early."""
+    `until()` (checked after every tick) ends the drive early; `tick` advances one control tick."""
     goal = np.asarray(goal_xy, dtype=float)[:2]
     path = grid.plan(robot.base_pose(data)[:2], goal)
     result = follow_path(model, data, robot, path, max_ticks=max_ticks, max_replans=max_replans, config=config,
-                         replan=lambda pose: grid.plan(pose[:2], path[-1]), until=until)
+                         replan=lambda pose: grid.plan(pose[:2], path[-1]), until=until, tick=tick)
     return Navigation(goal, path, result)
 
 
 def turn_to(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, yaw: float, *, max_ticks: int = 50,
-            tolerance: float = 0.05, until=None) -> int:
+            tolerance: float = 0.05, until=None, tick: Tick | None = None) -> int:
     """Turn in place to `yaw` under the base limits and stop; returns the ticks used (<= max_ticks).
-    `until()` (checked after every tick) ends the turn early."""
+    `until()` (checked after every tick) ends the turn early; `tick` advances one control tick."""
+    tick = tick or ticker(model, data, robot)
     command = BaseCommand(*robot.base_ctrl(data))
-    for tick in range(max_ticks):
-        if tick and until is not None and until():
-            return tick
+    for used in range(max_ticks):
+        if used and until is not None and until():
+            return used
         error = wrap_angle(yaw - float(robot.base_pose(data)[2]))
         if abs(error) <= tolerance and command == BaseCommand():
-            return tick
+            return used
         desired = BaseCommand(0.0, rotation_speed(error, PMB2_LIMITS, 2.0, TICK_S) if abs(error) > tolerance else 0.0)
         command = limit_command(desired, command, PMB2_LIMITS, TICK_S)
-        advance_tick(model, data, robot, command)
+        tick(command, None)
     return max_ticks
 
 
 def scan(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, config: ScanConfig = ScanConfig(),
-         max_ticks: int = 100, until=None) -> list[np.ndarray]:
+         max_ticks: int = 100, until=None, tick: Tick | None = None) -> list[np.ndarray]:
     """Run the scan behaviour at the current pose; returns the base pose after every tick.
-    `until()` (checked after every tick) ends the scan early."""
+    `until()` (checked after every tick) ends the scan early; `tick` advances one control tick."""
+    tick = tick or ticker(model, data, robot)
     behaviour = Scan(float(robot.base_pose(data)[2]), config=config, command=BaseCommand(*robot.base_ctrl(data)))
     poses = []
     for _ in range(max_ticks):
         step = behaviour.next(robot.base_pose(data))
         if step is None:
             break
-        advance_tick(model, data, robot, step[0], step[1])
+        tick(step[0], step[1])
         poses.append(robot.base_pose(data))
         if until is not None and until():
             break

@@ -275,6 +275,11 @@ class Robot:
     def set_torso_ctrl(self, data: mujoco.MjData, lift: float) -> None:
         data.ctrl[self.actuators[3]] = lift
 
+    def head_ctrl(self, data: mujoco.MjData) -> tuple[float, float]:
+        """The (pan, tilt) the head servos are tracking now."""
+        pan, tilt = data.ctrl[self.actuators[4:]]
+        return float(pan), float(tilt)
+
     def set_head_ctrl(self, data: mujoco.MjData, pan: float, tilt: float) -> None:
         data.ctrl[self.actuators[4:]] = pan, tilt
 

@@ -168,12 +168,16 @@ class _Track:
 class EpisodeRunner:
     """Runs episodes of one home (the world and occupancy grid are built once per home)."""
 
-    def __init__(self, record, world_start=(0.0, 0.0, 0.0), view_width: int | None = None):
-        """`view_width`: the width of the logged camera images (default: the visibility render's)."""
+    def __init__(self, record, world_start=(0.0, 0.0, 0.0), view_width: int | None = None, world: World | None = None,
+                 grid: OccupancyGrid | None = None, tick=None):
+        """`view_width`: the width of the logged camera images (default: the visibility render's).
+        `world`, `grid`, `tick`: run in a world and grid built elsewhere and advance each control tick
+        with `tick(base, head)` (an environment's step) instead of `robots.controller.advance_tick`."""
         self.record = record
         self.home = record.home
-        self.grid = OccupancyGrid.from_home(self.home)
-        self.world = World(self.home, world_start, view_width=view_width)
+        self.grid = grid or OccupancyGrid.from_home(self.home)
+        self.world = world or World(self.home, world_start, view_width=view_width)
+        self._tick = tick
         self._views: dict[tuple, np.ndarray] = {}
 
     def close(self) -> None:
@@ -256,7 +260,7 @@ class EpisodeRunner:
     def _explore(self, query, method, rng: np.random.Generator, track: _Track):
         """An exploring method drives the robot itself through an `Explorer`; each action is a goal."""
         explorer = Explorer(self.world, self.grid, track, lambda point, depth: self._visit(point, depth, track),
-                            self._view)
+                            self._view, self._tick)
         track.seen = self.world.visible(query.target)
         if not track.over():
             method.explore(query, explorer, rng)
@@ -294,7 +298,8 @@ class EpisodeRunner:
         pose = self._view(point)
         robot.set_head_ctrl(data, *DRIVE_POSTURE[1:])
         logger.event(track.time, "info", f"goal {depth} started")
-        navigation = navigate(model, data, robot, self.grid, pose[:2], max_ticks=track.left(), until=track.tick)
+        navigation = navigate(model, data, robot, self.grid, pose[:2], max_ticks=track.left(), until=track.tick,
+                              tick=self._tick)
         logger.path(track.time, f"planned_{depth}", navigation.planned)
         logger.event(track.time, "info", f"goal {depth} reached" if navigation.reached()
                      else f"goal {depth}: stopped {navigation.end_error:.2f} m short")
@@ -302,9 +307,9 @@ class EpisodeRunner:
             return
         x, y, _ = robot.base_pose(data)
         turn_to(model, data, robot, math.atan2(point[1] - y, point[0] - x), max_ticks=min(TURN_TICKS, track.left()),
-                until=track.tick)
+                until=track.tick, tick=self._tick)
         if not track.over():
-            scan(model, data, robot, max_ticks=min(SCAN_TICKS, track.left()), until=track.tick)
+            scan(model, data, robot, max_ticks=min(SCAN_TICKS, track.left()), until=track.tick, tick=self._tick)
 
     def _view(self, point) -> np.ndarray:
         """The free pose closest to a goal point that sees it (cached: goals repeat across episodes)."""

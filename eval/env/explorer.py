@@ -30,10 +30,11 @@ class Sighting:
 class Explorer:
     """The actions of an exploring method, over the episode's world, grid and track."""
 
-    def __init__(self, world, grid, track, visit: Callable[[np.ndarray, int], None], view: Callable):
-        """`visit(point, depth)`: the runner's drive-turn-scan at a point; `view(point)`: its viewing pose."""
+    def __init__(self, world, grid, track, visit: Callable[[np.ndarray, int], None], view: Callable, tick=None):
+        """`visit(point, depth)`: the runner's drive-turn-scan at a point; `view(point)`: its viewing pose;
+        `tick`: the runner's control tick (None: `advance_tick`)."""
         self.world, self.grid, self.track = world, grid, track
-        self._visit, self._view = visit, view
+        self._visit, self._view, self._tick = visit, view, tick
         self.goals: list[Goal] = []  # one per action: where it went
         self.found_depth: int | None = None
 
@@ -63,7 +64,7 @@ class Explorer:
             if view:
                 yaw = start[2] + view * 2 * math.pi / SCAN_VIEWS
                 turn_to(model, data, robot, math.atan2(math.sin(yaw), math.cos(yaw)),
-                        max_ticks=min(VIEW_TURN_TICKS, self.track.left()), until=self.track.tick)
+                        max_ticks=min(VIEW_TURN_TICKS, self.track.left()), until=self.track.tick, tick=self._tick)
             seen_objects, seen_receptacles = self.world.in_view()
             objects.update(seen_objects)
             receptacles.update(seen_receptacles)
@@ -99,7 +100,8 @@ class Explorer:
             waypoint = path[k - 1] + share * (path[k] - path[k - 1])
             model, data, robot = self.world.model, self.world.data, self.world.robot
             self.track.logger.event(self.track.time, "info", f"step {len(self.goals)}: advance {metres:g} m")
-            navigate(model, data, robot, self.grid, waypoint, max_ticks=self.track.left(), until=self.track.tick)
+            navigate(model, data, robot, self.grid, waypoint, max_ticks=self.track.left(), until=self.track.tick,
+                     tick=self._tick)
         self._settle()
 
     def go_to(self, point) -> None:
