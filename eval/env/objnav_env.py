@@ -221,8 +221,9 @@ class ObjNavEnvironment(dm_env.Environment):
         observation = {
             "base_pose": world.robot.base_pose(world.data).astype(np.float64),
             "posture": world.robot.posture(world.data).astype(np.float64),
-            "target_class": np.int32(OBJECT_CLASSES.index(query.target_class)),
-            "tau": np.int32(query.tau), "tau_f": np.int32(query.tau_f), "steps": np.int32(self.steps),
+            "target_class": np.array(OBJECT_CLASSES.index(query.target_class), np.int32),
+            "tau": np.array(query.tau, np.int32), "tau_f": np.array(query.tau_f, np.int32),
+            "steps": np.array(self.steps, np.int32),
             "receptacle_boxes": receptacle_boxes, "receptacle_classes": receptacle_classes,
             "object_boxes": object_boxes, "object_classes": object_classes, "object_receptacles": object_receptacles,
         }
@@ -230,5 +231,5 @@ class ObjNavEnvironment(dm_env.Environment):
             observation["rgb"] = world.render("rgb")
             observation["depth"] = world.render("depth").astype(np.float32)
         if self._goals is not None:
-            observation["goals"], observation["goal_count"] = self._goals, np.int32(self._goal_count)
+            observation["goals"], observation["goal_count"] = self._goals, np.array(self._goal_count, np.int32)
         return observation
