@@ -136,3 +136,24 @@ def test_the_scripted_agent_through_the_environment_equals_the_runner_row_for_ro
     for runner in runners.values():
         runner.close()
     env.close()
+
+
+def test_a_logged_agent_episode_reads_like_an_objnav_log(data_root, specs, tmp_path):
+    from eval.env_log import LoggedEnvironment
+    from eval.episode_plot import plot_episode
+    from eval.mcap_log import TOPICS, read_summary
+
+    env = LoggedEnvironment(ObjNavEnvironment(data_root, 1, episodes=specs, budget=12), tmp_path, image_every=4)
+    timestep = env.reset()
+    while not timestep.last():
+        timestep = env.step({"base": [0.4, 0.3], "head": [0.0, -0.45], "torso": [0.35]})
+    env.close()
+    [log] = env.logs
+    summary = read_summary(log)
+    logged = {"/tf", "/camera/image", "/scene", "/paths", "/events", "/episode/metadata", "/episode/outcome"}
+    assert logged <= set(summary.topics) <= set(TOPICS)  # a learned agent has no predictions to log
+    assert summary.topics["/tf"][1] == 13 and summary.topics["/camera/image"][1] == 4
+    assert summary.outcome["steps"] == 12 and summary.outcome["failure"] == "step_budget"
+    assert summary.outcome["path_length"] > 0.1 and summary.metadata["home_seed"] == specs[0].home_seed
+    plot_episode(log, tmp_path / "plot.png")
+    assert (tmp_path / "plot.png").stat().st_size > 1000
