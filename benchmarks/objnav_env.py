@@ -61,6 +61,13 @@ def speed(data: Path, habit: int, steps: int, images: bool) -> float:
     return steps / seconds
 
 
+def cpu_model() -> str:
+    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").is_file() else []:
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--habit", type=int, default=2)
@@ -74,7 +81,7 @@ def main() -> None:
     if not args.no_speed:
         result["steps_per_s"] = {"rgb_depth_160x120": round(speed(args.data, args.habit, args.speed_steps, True), 1),
                                  "no_images": round(speed(args.data, args.habit, args.speed_steps, False), 1)}
-        result["machine"] = {"cpu": platform.processor() or platform.machine(), "threads": 1}
+        result["machine"] = {"cpu": cpu_model(), "threads": 1}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
