@@ -157,3 +157,19 @@ def test_a_logged_agent_episode_reads_like_an_objnav_log(data_root, specs, tmp_p
     assert summary.outcome["path_length"] > 0.1 and summary.metadata["home_seed"] == specs[0].home_seed
     plot_episode(log, tmp_path / "plot.png")
     assert (tmp_path / "plot.png").stat().st_size > 1000
+
+
+def test_a_methods_ranked_goals_are_in_the_observation(data_root, specs):
+    method = build_method("freqprior", 1, data_root, [data_root])
+    env = ObjNavEnvironment(data_root, 1, episodes=specs, images=False,
+                            goals=lambda query, start: method.goals(query, start, np.random.default_rng(0)).goals)
+    timestep = env.reset(specs[0])
+    expected = method.goals(env.query, np.array(specs[0].start[:2]), np.random.default_rng(0)).goals
+    observation = timestep.observation
+    count = int(observation["goal_count"])
+    assert count == min(len(expected), 10) > 0
+    assert np.allclose(observation["goals"][:count, :3], [g.point for g in expected[:count]])
+    assert np.allclose(observation["goals"][count:], 0.0)
+    for name, spec in env.observation_spec().items():
+        spec.validate(observation[name])
+    env.close()
