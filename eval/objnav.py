@@ -39,7 +39,8 @@ from eval.cli import (  # noqa: E402
 from eval.llm.client import LLMError  # noqa: E402
 from eval.llm.prompts import repair_summary  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
-from eval.methods import CHECKPOINT_ROOTS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
+from eval.env.belief_search import PLANNERS  # noqa: E402
+from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map_grouped  # noqa: E402
 from eval.protocol import protocol_values  # noqa: E402
 from eval.provenance import describe, provenance  # noqa: E402
@@ -51,10 +52,10 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
-                  run_provenance, llm) -> dict:
+                  run_provenance, llm, search="paper", planner="lookahead") -> dict:
     return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm),
-                data=data,
-                out=out, seed=seed, mcap=mcap, video=video, image_every=image_every, provenance=run_provenance)
+                data=data, out=out, seed=seed, mcap=mcap, video=video, image_every=image_every,
+                provenance=run_provenance, search=search, planner=planner)
 
 
 def _run_spec(w: dict, spec) -> dict:
@@ -72,13 +73,14 @@ def _run_spec(w: dict, spec) -> dict:
 
 def _run_episode(w: dict, runner, spec):
     rng = np.random.default_rng([w["seed"], spec.habit, spec.index])
+    search = dict(search=w["search"], planner=w["planner"])
     if not w["mcap"]:
-        return runner.run(spec, w["method"], rng)
+        return runner.run(spec, w["method"], rng, **search)
     from eval.mcap_log import EpisodeLogger
 
     path = Path(w["out"]) / "mcap" / f"episode_{spec.index:04d}.mcap"
     with EpisodeLogger(path, image_every=w["image_every"], overwrite=True) as logger:
-        result = runner.run(spec, w["method"], rng, logger=logger, metadata={"provenance": w["provenance"]})
+        result = runner.run(spec, w["method"], rng, logger=logger, metadata={"provenance": w["provenance"]}, **search)
     result.mcap = str(path)
     if w["video"]:
         from eval.episode_video import episode_video
@@ -157,6 +159,13 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="log a camera image every N ticks (default 25, or 5 with --video; an RGB render "
                              "costs ~5 ms on llvmpipe, so dense images dominate the logging overhead)")
     parser.add_argument("--resume", action="store_true", help="skip episodes already in --out/episodes.jsonl")
+    parser.add_argument("--search", choices=("paper", "belief"), default="paper",
+                        help="paper: the method's ranked goals in order (the paper's protocol, default); belief: the "
+                             "method's belief over receptacles searched by the shared planner, with evidence from "
+                             "every frame (eval/env/belief_search.py)")
+    parser.add_argument("--planner", choices=PLANNERS, default="lookahead",
+                        help="with --search belief: lookahead (exact order of the heaviest receptacles, default) or "
+                             "greedy (mass / time)")
     return parser.parse_args(argv)
 
 
@@ -166,6 +175,8 @@ def argument_error(args) -> str | None:
         return f"unknown habit {args.habit}; use 1, 2 or 3"
     if args.method not in OBJNAV_METHODS:
         return f"unknown method {args.method!r}; choose from {', '.join(OBJNAV_METHODS)}"
+    if args.search == "belief" and args.method in EXPLORING_METHODS:
+        return f"{args.method} explores by itself and has no belief over receptacles; use --search paper"
     if args.video and args.no_mcap:
         return "--video is made from the MCAP camera topic; drop --no-mcap"
     if args.resume and args.out is None:
@@ -239,9 +250,10 @@ def run_episodes(specs, done: dict[int, dict], setup_args: tuple, workers: int, 
 def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float, run_provenance: dict) -> str:
     """summary.json, table.md and failures.png; returns the table."""
     summary = metrics.objnav_summary(outcomes_of(rows))
-    title = f"ObjNav, habit {args.habit}"
+    title = f"ObjNav, habit {args.habit}" + ("" if args.search == "paper" else f", belief search ({args.planner})")
     (out / "summary.json").write_text(json.dumps({
         "method": args.method, "flowmaps_config": args.flowmaps_config, "habit": args.habit, "seed": args.seed,
+        "search": args.search, **({"planner": args.planner} if args.search == "belief" else {}),
         "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
         **llm_repairs(rows),
@@ -262,10 +274,12 @@ def main(argv=None) -> int:
     checkpoints = args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"
+    label += "" if args.search == "paper" else f"_belief_{args.planner}"
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     run_key = {"method": args.method, "habit": args.habit, "seed": args.seed,
                "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None,
-               **({"llm_model": args.llm_model} if args.method in LLM_METHODS else {})}
+               **({"llm_model": args.llm_model} if args.method in LLM_METHODS else {}),
+               **({"search": "belief", "planner": args.planner} if args.search == "belief" else {})}
     try:
         method = build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS,
                               llm_settings(args))
@@ -278,7 +292,7 @@ def main(argv=None) -> int:
     for record in run_provenance["checkpoints"]:
         print(f"{args.method} loads {describe(record)}")
     setup_args = (args.method, args.habit, args.data, checkpoints, out, args.seed, not args.no_mcap, args.video,
-                  image_every, args.flowmaps_config, run_provenance, llm_settings(args))
+                  image_every, args.flowmaps_config, run_provenance, llm_settings(args), args.search, args.planner)
     started = time.perf_counter()
     try:
         out.mkdir(parents=True, exist_ok=True)

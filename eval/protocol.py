@@ -8,7 +8,7 @@ tau and tau_f; `history_*` (hours 0..tau) is there for the methods whose definit
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from sklearn.cluster import DBSCAN
@@ -23,6 +23,7 @@ TARGETS_PER_HOME = 5
 PAIRS_PER_TARGET = 5
 MAX_GOALS = 10
 NUM_GOAL_SAMPLES = 25
+BELIEF_SAMPLES = 100  # samples behind a sampling method's belief (the belief search)
 STEP_BUDGET = 1000  # control ticks of 0.2 s
 SUCCESS_DISTANCE = 1.25  # m, horizontal, robot axis to the target's centre
 # Distributional: per (home, object) N_TAU evenly spaced tau, up to TAU_F_PER_TAU evenly spaced tau_f
@@ -85,6 +86,23 @@ class Goal:
     point: np.ndarray
     mass: float
     receptacle: int | None = None  # set by receptacle-level methods
+
+
+@dataclass(frozen=True)
+class Belief:
+    """A method's answer as a probability over the home's receptacles: indices, masses summing to 1 and,
+    where the method has them, the points on each top that its mass stands for (FlowMaps' samples)."""
+
+    receptacles: np.ndarray  # [n] receptacle indices
+    mass: np.ndarray  # [n], sums to 1
+    points: dict = field(default_factory=dict)  # receptacle index -> [m, 3] points on its top
+
+    @classmethod
+    def of_points(cls, home: HomeSpec, points: np.ndarray) -> "Belief":
+        """Each point assigned to the receptacle top nearest it; masses are the shares of the points."""
+        owners = np.array([nearest_receptacle(home, p) for p in points])
+        receptacles, counts = np.unique(owners, return_counts=True)
+        return cls(receptacles, counts / counts.sum(), {int(r): points[owners == r] for r in receptacles})
 
 
 def nearest_receptacle(home: HomeSpec, point) -> int:

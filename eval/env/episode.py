@@ -13,6 +13,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from eval.env.belief_search import LOOKAHEAD, SERVICE_TICKS, TICKS_PER_M, SearchBelief, choose, visible_points
 from eval.env.explorer import Explorer
 from eval.env.world import World
 from eval.protocol import MAX_GOALS, PAIRS_PER_TARGET, STEP_BUDGET, TARGETS_PER_HOME, Goal, nearest_receptacle, query_at
@@ -138,6 +139,7 @@ class _Track:
     travelled: float = 0.0
     seen: bool = False
     notes: dict = field(default_factory=dict)
+    evidence: object = None  # called after every tick that does not end the episode (the belief search)
 
     @property
     def time(self) -> float:
@@ -162,6 +164,8 @@ class _Track:
         self.executed.append(xy)
         self.log_pose(self.time)
         self.seen = self.seen or self.world.visible(self.target)
+        if self.evidence is not None and not self.over():
+            self.evidence()
         return self.over()
 
 
@@ -179,14 +183,17 @@ class EpisodeRunner:
         self.world = world or World(self.home, world_start, view_width=view_width)
         self._tick = tick
         self._views: dict[tuple, np.ndarray] = {}
+        self._fields: dict[tuple, np.ndarray] = {}  # geodesic distance fields from viewing poses
 
     def close(self) -> None:
         self.world.close()
 
     def run(self, spec: EpisodeSpec, method, rng: np.random.Generator, logger=None, budget: int = STEP_BUDGET,
-            max_goals: int = MAX_GOALS, metadata: dict | None = None) -> EpisodeResult:
+            max_goals: int = MAX_GOALS, metadata: dict | None = None, search: str = "paper",
+            planner: str = "lookahead") -> EpisodeResult:
         """One episode of `method` (a `Method`, or an `OnlineMethod` asked goal by goal); `metadata` is
-        added to the logged episode metadata (the run's provenance)."""
+        added to the logged episode metadata (the run's provenance). `search="belief"`: the method's
+        belief searched by the shared planner (`eval.env.belief_search`) with evidence from every frame."""
         started = time.perf_counter()
         record, logger = self.record, logger or NullLogger()
         query = query_at(self.home, spec.habit, record.assignment, record.boxes, spec.target, spec.tau, spec.tau_f)
@@ -198,7 +205,12 @@ class EpisodeRunner:
                          "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist(), **(metadata or {})})
         logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
         track.log_pose(0.0)
-        found_depth, goals_visited, goals = self._search(query, method, rng, track, max_goals)
+        if search == "belief":
+            found_depth, goals_visited, goals = self._belief_search(query, method, rng, track, planner)
+        elif search == "paper":
+            found_depth, goals_visited, goals = self._search(query, method, rng, track, max_goals)
+        else:
+            raise ValueError(f"unknown search {search!r}; use 'paper' or 'belief'")
         if track.seen and found_depth is None:
             found_depth = max(goals_visited, 1)  # seen from the start pose or on the way to the first goal
         failure = None if found_depth is not None else ("step_budget" if track.steps >= budget else "mode_exhaustion")
@@ -266,6 +278,75 @@ class EpisodeRunner:
             method.explore(query, explorer, rng)
         return explorer.found_depth, len(explorer.goals), self._goal_rows(explorer.goals, len(explorer.goals))
 
+    def _belief_search(self, query, method, rng: np.random.Generator, track: _Track, planner: str):
+        """Visit receptacles in the planner's order, re-planned after every visit and whenever the frames
+        empty the current goal, until the target is seen, the belief has nowhere left or the budget ends."""
+        if not callable(getattr(method, "belief", None)):
+            raise ValueError(f"{method.name} has no belief over receptacles; it cannot run under --search belief")
+        belief = SearchBelief(self.home, method.belief(query, rng), query.target_size)
+        removed = []
+
+        def evidence() -> None:
+            seen = visible_points(self.world, belief.points, self.world.render("segmentation"))
+            mass = belief.observe(seen)
+            if mass > 0:
+                removed.append((round(track.time, 3), {int(r): int(m.sum()) for r, m in seen.items()}, mass))
+
+        track.evidence = evidence
+        track.seen = self.world.visible(query.target)
+        goals, plans, found_depth = [], [], None
+        while not track.over():
+            candidates = belief.candidates()
+            if not candidates:
+                break
+            masses = belief.masses()
+            chosen = self._plan(belief, candidates, planner)
+            point = belief.point(chosen)
+            total = sum(masses.values())
+            goals.append(Goal(point, masses[chosen] / total, chosen))
+            plans.append({"time": round(track.time, 3), "goal": chosen,
+                          "belief": {int(r): round(m / total, 5) for r, m in sorted(masses.items(), key=lambda i: -i[1])
+                                     if m / total >= 1e-4}})
+            track.logger.predictions(track.time, np.zeros((0, 3)), [Goal(belief.point(r), m / total, r)
+                                                                    for r, m in masses.items() if m > 0])
+            before = masses[chosen]
+            self._visit(point, len(goals), track, abandon=lambda: belief.masses()[chosen] < 0.1 * before)
+            if track.over():
+                found_depth = len(goals) if track.seen else None
+                break
+            belief.visited(chosen)
+        track.evidence = None
+        track.notes["belief_search"] = {"planner": planner, "plans": plans,
+                                        "evidence": [{"time": t, "points": p, "mass": round(m, 5)} for t, p, m in removed]}
+        return found_depth, len(goals), self._goal_rows(goals, len(goals))
+
+    def _plan(self, belief: SearchBelief, candidates: list[int], planner: str) -> int:
+        """The next receptacle: the planner over the heaviest LOOKAHEAD candidates, in ticks."""
+        masses = belief.masses()
+        top = sorted(candidates, key=lambda r: (-masses[r], r))[:LOOKAHEAD]
+        here = self.world.robot.base_pose(self.world.data)[:2]
+        views = [self._view(belief.point(r)) for r in top]
+        field_ = self.grid.distance_field(here)
+        start = np.array([self._field_at(field_, v) for v in views]) * TICKS_PER_M + SERVICE_TICKS
+        pair = np.array([[self._field_at(self._view_field(a), b) for b in views] for a in views]) * TICKS_PER_M \
+            + SERVICE_TICKS
+        reachable = np.isfinite(start)
+        if not reachable.any():
+            return top[0]
+        keep = np.flatnonzero(reachable)
+        weights = np.array([masses[top[k]] for k in keep])
+        rest = sum(masses.values()) - weights.sum()
+        return top[keep[choose(planner, start[keep], pair[np.ix_(keep, keep)], weights, rest)]]
+
+    def _view_field(self, view: np.ndarray) -> np.ndarray:
+        key = tuple(np.round(view[:2], 3))
+        if key not in self._fields:
+            self._fields[key] = self.grid.distance_field(view[:2])
+        return self._fields[key]
+
+    def _field_at(self, field_: np.ndarray, view: np.ndarray) -> float:
+        return float(field_[self.grid.raster.cell_of(view[:2])])
+
     def _goal_rows(self, ranked: list[Goal], goals_visited: int) -> list[dict]:
         return [{"rank": rank, "point": [float(v) for v in goal.point],
                  "mass": None if goal.mass is None else float(goal.mass), "receptacle": goal.receptacle,
@@ -292,14 +373,19 @@ class EpisodeRunner:
         field_ = self.grid.distance_field(self.world.robot.base_pose(self.world.data)[:2])
         return method.next_goal(query, visited, lambda p: self._field_at_view(field_, p))
 
-    def _visit(self, point, depth: int, track: _Track) -> None:
-        """Drive to the pose that views a goal point, turn to face it and scan, each until the episode ends."""
+    def _visit(self, point, depth: int, track: _Track, abandon=None) -> None:
+        """Drive to the pose that views a goal point, turn to face it and scan, each until the episode ends
+        (or, on the way, until `abandon()`: the belief search's goal emptied by what the camera saw)."""
         model, data, robot, logger = self.world.model, self.world.data, self.world.robot, track.logger
         pose = self._view(point)
         robot.set_head_ctrl(data, *DRIVE_POSTURE[1:])
         logger.event(track.time, "info", f"goal {depth} started")
-        navigation = navigate(model, data, robot, self.grid, pose[:2], max_ticks=track.left(), until=track.tick,
+        until = track.tick if abandon is None else (lambda: track.tick() or abandon())
+        navigation = navigate(model, data, robot, self.grid, pose[:2], max_ticks=track.left(), until=until,
                               tick=self._tick)
+        if abandon is not None and not track.over() and abandon():
+            logger.event(track.time, "info", f"goal {depth} abandoned: seen empty on the way")
+            return
         logger.path(track.time, f"planned_{depth}", navigation.planned)
         logger.event(track.time, "info", f"goal {depth} reached" if navigation.reached()
                      else f"goal {depth}: stopped {navigation.end_error:.2f} m short")

@@ -14,6 +14,7 @@ from eval.methods.base import ExploringMethod, Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
 LLM_METHODS = ("llm_prior", "naive_llm", "osg_llm", "ceg_llm", "tap_lgx")  # need an LLM server (or a cache with every reply)
+EXPLORING_METHODS = ("tap_lgx",)  # drive the robot themselves: no belief over receptacles, no --search belief
 DISTRIBUTIONAL_CHOICES = DISTRIBUTIONAL_METHODS + ("llm_prior",)  # the default run needs no server
 # Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
 # evaluation looks first; then the shipped checkpoints/. What you trained is what you evaluate.
@@ -136,5 +137,5 @@ def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] 
     return BUILDERS[name](habit, data, roots, flowmaps_config)
 
 
-__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "DISTRIBUTIONAL_CHOICES", "DISTRIBUTIONAL_METHODS", "LLM_METHODS",
+__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "DISTRIBUTIONAL_CHOICES", "DISTRIBUTIONAL_METHODS", "EXPLORING_METHODS", "LLM_METHODS",
            "OBJNAV_METHODS", "TRAINING_ROOT", "Method", "OnlineMethod", "build_method"]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.protocol import NUM_GOAL_SAMPLES, Goal, Query, rank_goals
+from eval.protocol import BELIEF_SAMPLES, NUM_GOAL_SAMPLES, Belief, Goal, Query, rank_goals
 from sim.homespec import HomeSpec
 
 
@@ -37,6 +37,10 @@ class Method(ABC):
         centres = self.sample(query, n, rng)
         boxes = np.concatenate([centres, np.tile(np.asarray(query.target_size), (len(centres), 1))], axis=1)
         return Prediction(centres, rank_goals(boxes, agent_xy))
+
+    def belief(self, query: Query, rng: np.random.Generator, n: int = BELIEF_SAMPLES) -> Belief:
+        """n samples, each on the receptacle top nearest it (the belief search's input)."""
+        return Belief.of_points(query.home, self.sample(query, n, rng))
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,10 @@ class ReceptacleMethod(Method):
     def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         receptacles, p = self.receptacle_probabilities(query)
         return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
+
+    def belief(self, query: Query, rng: np.random.Generator, n: int = BELIEF_SAMPLES) -> Belief:
+        receptacles, p = self.receptacle_probabilities(query)
+        return Belief(np.asarray(receptacles), np.asarray(p, dtype=float))
 
 
 def find_method_checkpoint(roots, habit: int, model: str, marker: str = "checkpoint.json") -> Path:

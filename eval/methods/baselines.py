@@ -7,7 +7,7 @@ import numpy as np
 
 from eval.methods.base import Method, OnlineMethod, Prediction, receptacle_goals, receptacle_point
 from eval.methods.priors import FreqPrior
-from eval.protocol import NUM_GOAL_SAMPLES, Goal, Query
+from eval.protocol import NUM_GOAL_SAMPLES, Belief, Goal, Query
 from sim.homespec import fits_on_surface
 
 MAX_RECEPTACLES = 10
@@ -28,6 +28,11 @@ class RandomOrder(Method):
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         picks = rng.choice(_candidates(query), size=k)
         return np.array([receptacle_point(query.home, int(r), query.target_size) for r in picks])
+
+    def belief(self, query: Query, rng: np.random.Generator, n: int = 0) -> Belief:
+        """Uniform over the receptacles the target fits on."""
+        candidates = _candidates(query)
+        return Belief(candidates, np.full(len(candidates), 1.0 / len(candidates)))
 
     def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         order = rng.permutation(_candidates(query))
@@ -59,6 +64,13 @@ class LastSeen(Method):
         goals[0] = Goal(query.object_boxes[query.target, :3].copy(), None, order[0])  # the exact last sighting
         return Prediction(None, goals[:MAX_RECEPTACLES])
 
+    def belief(self, query: Query, rng: np.random.Generator, n: int = 0) -> Belief:
+        """Its order as rank-softmax masses (rank i: mass proportional to exp(-i)), the first at the exact
+        last sighting."""
+        goals = self.goals(query, query.object_boxes[query.target, :2], rng).goals
+        mass = np.exp(-np.arange(len(goals)))
+        return Belief(np.array([g.receptacle for g in goals]), mass / mass.sum(), {goals[0].receptacle: goals[0].point[None]})
+
 
 class ScoredSearch(OnlineMethod):
     """OSG / CEG: re-score the unvisited receptacles from the agent's position after every failed
@@ -72,6 +84,11 @@ class ScoredSearch(OnlineMethod):
         self.prior, self.kind = prior, kind
         self.checkpoints = prior.checkpoints
         self.name = f"{kind}_{source}"
+
+    def belief(self, query: Query, rng: np.random.Generator, n: int = 0) -> Belief:
+        """The prior's: under the belief search, the shared planner replaces OSG's and CEG's rules."""
+        receptacles, p = self.prior.receptacle_probabilities(query)
+        return Belief(np.asarray(receptacles), np.asarray(p, dtype=float))
 
     def notes(self, query: Query) -> dict | None:
         """What the prior wants in the episode's row and log (an LLM's prompt and reply), if anything."""

@@ -9,7 +9,7 @@ from typing import Sequence
 import numpy as np
 
 from eval.methods.base import Method, Prediction, ReceptacleMethod, receptacle_goals
-from eval.protocol import NUM_GOAL_SAMPLES, Query
+from eval.protocol import NUM_GOAL_SAMPLES, Belief, Query
 from sim import catalog
 from sim.dataset import load_freq_prior
 from sim.habits import posterior
@@ -61,6 +61,9 @@ class OraclePosterior(Method):
     def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
         return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
+
+    def belief(self, query: Query, rng: np.random.Generator, n: int = 0) -> Belief:
+        return Belief(*posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f))
 
 
 class EmpiricalMean(Method):

@@ -269,3 +269,28 @@ def test_tap_lgx_runs_with_its_exchanges_in_the_row_the_summary_and_the_log(data
     assert [m["prompt"] for m in logged] == [e["prompt"] for e in exchanges] and logged[0]["step"] == 1
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["llm_replies"] == len(exchanges) and summary["llm_replies_repaired"] == 0
+
+
+def test_the_belief_search_gives_the_same_rows_on_any_worker_count_and_resumes(data_root, tmp_path):
+    args = ["--habit", "1", "--method", "freqprior", "--episodes", "4", "--data", str(data_root), "--no-mcap",
+            "--search", "belief"]
+    assert objnav.main(args + ["--workers", "1", "--out", str(tmp_path / "one")]) == 0
+    assert objnav.main(args + ["--workers", "2", "--out", str(tmp_path / "two")]) == 0
+
+    def rows(name):
+        return sorted(({k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
+                       for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()), key=lambda r: r["index"])
+
+    assert rows("one") == rows("two") and all("belief_search" in r["notes"] for r in rows("one"))
+    lines = (tmp_path / "one" / "episodes.jsonl").read_text().splitlines()
+    (tmp_path / "one" / "episodes.jsonl").write_text("\n".join(lines[:2]) + "\n")
+    assert objnav.main(args + ["--workers", "1", "--out", str(tmp_path / "one"), "--resume"]) == 0
+    assert rows("one") == rows("two")
+    summary = json.loads((tmp_path / "one" / "summary.json").read_text())
+    assert summary["search"] == "belief" and summary["planner"] == "lookahead"
+
+
+def test_an_exploring_method_under_the_belief_search_is_one_line(data_root, capsys):
+    assert objnav.main(["--habit", "1", "--method", "tap_lgx", "--search", "belief", "--data", str(data_root)]) == 2
+    assert capsys.readouterr().err.strip() == ("error: tap_lgx explores by itself and has no belief over receptacles; "
+                                               "use --search paper")
