@@ -24,6 +24,7 @@ SCENE_STYLES = {"floor": dict(facecolor="#eeeeee", edgecolor="none"),
 TARGET_COLOR = "#e31a1c"
 SAMPLE_COLOR = "#7b2cbf"
 GOAL_STYLE = dict(facecolor="#ffd60a", edgecolor="#b35c00")
+BELIEF_COLOR = "#1a73f2"  # receptacle tops under the belief search, opacity by mass
 
 
 def apply_scene_update(entities: dict[str, dict], message: dict) -> None:
@@ -78,6 +79,18 @@ def draw_samples(ax, samples: dict[str, dict], size: float = 6) -> list:
                        label="samples", zorder=6)]
 
 
+def draw_belief(ax, belief: dict[str, dict]) -> list:
+    """The belief search's masses (a /belief state): each receptacle top shaded by its mass."""
+    artists = []
+    for entity in belief.values():
+        for cube in entity["cubes"]:
+            position, size = cube["pose"]["position"], cube["size"]
+            artists.append(ax.add_patch(Rectangle((position["x"] - size["x"] / 2, position["y"] - size["y"] / 2),
+                                                  size["x"], size["y"], color=BELIEF_COLOR, lw=0,
+                                                  alpha=cube["color"]["a"], zorder=4)))
+    return artists
+
+
 def draw_goals(ax, goals: dict[str, dict], fontsize: float = 7, masses: bool = False) -> list:
     """The ranked goals (a /predictions/goals state): discs sized by mass, numbered by rank (with
     `masses`, "rank (mass)"); returns the artists."""
@@ -118,7 +131,7 @@ def plot_episode(path: Path, out: Path) -> None:
     """Top-down figure: floor, walls, receptacles, objects, target, trajectory, paths, samples, goals."""
     latest: dict[str, dict] = {}  # topic -> entity id -> entity, as the latest SceneUpdates leave them
     trajectory, metadata, outcome = [], None, None
-    for topic, _, message in read_messages(path, ["/scene", "/predictions/samples", "/predictions/goals",
+    for topic, _, message in read_messages(path, ["/scene", "/predictions/samples", "/predictions/goals", "/belief",
                                                   "/paths", "/tf", "/episode/metadata", "/episode/outcome"]):
         if topic == "/tf":
             trajectory += [(tf["translation"]["x"], tf["translation"]["y"]) for tf in message["transforms"]
@@ -149,6 +162,7 @@ def plot_episode(path: Path, out: Path) -> None:
     if trajectory:
         ax.plot(*xy[0], marker="o", color="black", markersize=7, linestyle="none", zorder=10, label="start")
         ax.plot(*xy[-1], marker="X", color="black", markersize=9, linestyle="none", zorder=10, label="end")
+    draw_belief(ax, latest.get("/belief", {}))  # the last belief: what the search had left
     draw_samples(ax, latest.get("/predictions/samples", {}))
     draw_goals(ax, latest.get("/predictions/goals", {}), masses=True)
     ax.set_aspect("equal")

@@ -30,9 +30,11 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from eval.episode_plot import (  # noqa: E402
+    BELIEF_COLOR,
     GOAL_STYLE,
     SAMPLE_COLOR,
     apply_scene_update,
+    draw_belief,
     draw_goals,
     draw_samples,
     draw_scene,
@@ -95,8 +97,8 @@ class EpisodeTrack:
     scene: dict[str, dict] = field(default_factory=dict)  # entity id -> entity (the last /scene state)
     metadata: dict | None = None
     outcome: dict | None = None
-    # (time, samples state, goals state) after each change of /predictions/samples or /predictions/goals
-    predictions: list[tuple[float, dict, dict]] = field(default_factory=list)
+    # (time, samples, goals, belief states) after each change of /predictions/samples, /predictions/goals or /belief
+    predictions: list[tuple[float, dict, dict, dict]] = field(default_factory=list)
     poses: list[tuple[float, float, float, float]] = field(default_factory=list)  # (t, x, y, yaw) world -> base
     goal_starts: list[tuple[float, int]] = field(default_factory=list)  # (t, k) of "goal k started"
     images: list[tuple[float, bytes]] = field(default_factory=list)  # (t, JPEG)
@@ -106,7 +108,8 @@ class EpisodeTrack:
         track = cls(Path(path))
         samples: dict[str, dict] = {}
         goals: dict[str, dict] = {}
-        for topic, t, message in read_messages(track.path, ["/scene", "/predictions/samples", "/predictions/goals",
+        belief: dict[str, dict] = {}
+        for topic, t, message in read_messages(track.path, ["/scene", "/predictions/samples", "/predictions/goals", "/belief",
                                                             "/tf", "/events", CAMERA_TOPIC, "/episode/metadata",
                                                             "/episode/outcome"]):
             if topic == CAMERA_TOPIC:
@@ -128,8 +131,9 @@ class EpisodeTrack:
             elif topic == "/scene":
                 apply_scene_update(track.scene, message)
             else:
-                apply_scene_update(samples if topic == "/predictions/samples" else goals, message)
-                state = (t, dict(samples), dict(goals))
+                apply_scene_update({"/predictions/samples": samples, "/predictions/goals": goals}.get(topic, belief),
+                                   message)
+                state = (t, dict(samples), dict(goals), dict(belief))
                 if track.predictions and track.predictions[-1][0] == t:
                     track.predictions[-1] = state  # samples and goals logged together: one state
                 else:
@@ -165,9 +169,11 @@ class MapCanvas:
         self.ax.set_ylim(y0, y1)
         self.ax.set_aspect("equal", adjustable="box")
         self.fig.text(0.5, 1 - 4 / height, _title(track), ha="center", va="top", fontsize=8)
-        has_samples = any(e["spheres"] for _, samples, _ in track.predictions for e in samples.values())
+        has_samples = any(e["spheres"] for _, samples, *_ in track.predictions for e in samples.values())
+        has_belief = any(e["cubes"] for *_, belief in track.predictions for e in belief.values())
         key = [Line2D([], [], marker="o", linestyle="none", color=SAMPLE_COLOR, alpha=0.5, label="samples")] * \
-            has_samples + [Patch(label="goals (rank)", **GOAL_STYLE), *target_handles]
+            has_samples + [Patch(label="belief", color=BELIEF_COLOR, alpha=0.6)] * has_belief + \
+            [Patch(label="goals (rank)", **GOAL_STYLE), *target_handles]
         self.fig.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, 1 - 18 / height), ncol=len(key),
                         fontsize=7, frameon=False, handlelength=1.5, columnspacing=1.0)
         self.fig.canvas.draw()
@@ -182,9 +188,10 @@ class MapCanvas:
         """World points [N, 2] (metres) as OpenCV pixel coordinates [N, 2] (int32)."""
         return np.rint(np.asarray(xy, dtype=float) * self.scale + self.offset).astype(np.int32)
 
-    def render(self, samples: dict, goals: dict) -> np.ndarray:
-        """The map with these samples and goals, HxWx3 uint8 RGB."""
-        artists = draw_samples(self.ax, samples, size=3) + draw_goals(self.ax, goals, fontsize=6)
+    def render(self, samples: dict, goals: dict, belief: dict | None = None) -> np.ndarray:
+        """The map with these samples, goals and belief, HxWx3 uint8 RGB."""
+        artists = draw_belief(self.ax, belief or {}) + draw_samples(self.ax, samples, size=3) + \
+            draw_goals(self.ax, goals, fontsize=6)
         self.fig.canvas.draw()
         image = np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3].copy()
         for artist in artists:
@@ -302,7 +309,7 @@ def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None
                 runs[-1][1] = k + 1
             else:
                 runs.append([k, k + 1, attempt])
-        prediction_times = [t for t, _, _ in track.predictions]
+        prediction_times = [t for t, *_ in track.predictions]
         image_times = [t for t, _ in track.images]
         budget = (track.metadata or {}).get("budget")
         end = max(pose_times[-1] if pose_times else 0.0, image_times[-1])
@@ -321,8 +328,8 @@ def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None
         def frame(t: float) -> np.ndarray:
             state = bisect.bisect_right(prediction_times, t) - 1
             if state not in bases:
-                samples, goals = track.predictions[state][1:] if state >= 0 else ({}, {})
-                bases[state] = canvas.render(samples, goals), _goal_pixels(canvas, goals)
+                samples, goals, belief = track.predictions[state][1:] if state >= 0 else ({}, {}, {})
+                bases[state] = canvas.render(samples, goals, belief), _goal_pixels(canvas, goals)
             base, goal_px = bases[state]
             image = base.copy()
             n = bisect.bisect_right(pose_times, t + 1e-9)  # poses logged up to this frame

@@ -19,6 +19,7 @@ Topics, all with Foxglove's standard schemas except the three JSON ones:
     /scene                 foxglove.SceneUpdate      floor, walls, receptacles, objects, target (cubes, labels)
     /predictions/samples   foxglove.SceneUpdate      the method's samples (small spheres)
     /predictions/goals     foxglove.SceneUpdate      ranked goals: sphere sized by mass, rank label, metadata
+    /belief                foxglove.SceneUpdate      the belief search's masses: each receptacle top shaded by its mass
     /paths                 foxglove.SceneUpdate      one line strip per path name (same name replaces)
     /events                foxglove.Log              goal reached, target seen, failure, crash
     /llm                   JSON (flowmaps.LLMExchange) an LLM method's prompts and replies, with the repairs made
@@ -86,6 +87,7 @@ TOPICS = {
     "/scene": "foxglove.SceneUpdate",
     "/predictions/samples": "foxglove.SceneUpdate",
     "/predictions/goals": "foxglove.SceneUpdate",
+    "/belief": "foxglove.SceneUpdate",
     "/paths": "foxglove.SceneUpdate",
     "/events": "foxglove.Log",
     "/llm": "flowmaps.LLMExchange",
@@ -225,6 +227,7 @@ class EpisodeLogger:
         self._scene = SceneUpdateChannel("/scene", context=context)
         self._samples = SceneUpdateChannel("/predictions/samples", context=context)
         self._goals = SceneUpdateChannel("/predictions/goals", context=context)
+        self._belief = SceneUpdateChannel("/belief", context=context)
         self._paths = SceneUpdateChannel("/paths", context=context)
         self._events = LogChannel("/events", context=context)
         self._metadata = foxglove.Channel("/episode/metadata", context=context, schema=METADATA_SCHEMA)
@@ -382,6 +385,23 @@ class EpisodeLogger:
                 metadata=_metadata(info)))
         deletion = SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)
         self._goals.log(SceneUpdate(deletions=[deletion], entities=entities), log_time=log_time)
+
+    def belief(self, t: float, home: HomeSpec, masses: dict[int, float]) -> None:
+        """The belief over receptacles (index -> mass, summing to 1) at time t: a thin cube over each top
+        with mass, more opaque the heavier; the receptacle and its mass in the metadata."""
+        heaviest = max(masses.values(), default=0.0)
+        cubes, info = [], {}
+        for r, mass in sorted(masses.items()):
+            if mass <= 0:
+                continue
+            x0, y0, x1, y1, z = home.receptacles[r].surface
+            alpha = 0.15 + 0.8 * mass / heaviest
+            cubes.append(CubePrimitive(pose=_pose(((x0 + x1) / 2, (y0 + y1) / 2, z + 0.01)),
+                                       size=Vector3(x=x1 - x0, y=y1 - y0, z=0.02), color=_color((0.1, 0.45, 0.95, alpha))))
+            info[str(r)] = f"{mass:.4f}"
+        self._belief.log(SceneUpdate(entities=[SceneEntity(timestamp=_timestamp(t), frame_id=WORLD, id="belief",
+                                                           cubes=cubes, metadata=_metadata(info))]),
+                         log_time=self._log_time(t))
 
     def path(self, t: float, name: str, points) -> None:
         """A path (points [N, 2] on the floor or [N, 3]) as a line strip named `name` ("planned",

@@ -113,6 +113,9 @@ class NullLogger:
     def predictions(self, t: float, samples, goals) -> None:
         pass
 
+    def belief(self, t: float, home, masses: dict) -> None:
+        pass
+
     def path(self, t: float, name: str, points) -> None:
         pass
 
@@ -291,6 +294,9 @@ class EpisodeRunner:
             mass = belief.observe(seen)
             if mass > 0:
                 removed.append((round(track.time, 3), {int(r): int(m.sum()) for r, m in seen.items()}, mass))
+                if mass >= 0.01:
+                    track.logger.event(track.time, "info", "seen empty: " + ", ".join(
+                        f"receptacle {r} ({int(m.sum())} points)" for r, m in seen.items()) + f", mass {mass:.3f}")
 
         track.evidence = evidence
         track.seen = self.world.visible(query.target)
@@ -307,8 +313,8 @@ class EpisodeRunner:
             plans.append({"time": round(track.time, 3), "goal": chosen,
                           "belief": {int(r): round(m / total, 5) for r, m in sorted(masses.items(), key=lambda i: -i[1])
                                      if m / total >= 1e-4}})
-            track.logger.predictions(track.time, np.zeros((0, 3)), [Goal(belief.point(r), m / total, r)
-                                                                    for r, m in masses.items() if m > 0])
+            track.logger.belief(track.time, self.home, {r: m / total for r, m in masses.items()})
+            track.logger.predictions(track.time, np.zeros((0, 3)), goals)  # the visit order so far
             before = masses[chosen]
             self._visit(point, len(goals), track, abandon=lambda: belief.masses()[chosen] < 0.1 * before)
             if track.over():

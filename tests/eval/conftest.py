@@ -83,6 +83,7 @@ def episode(tmp_path_factory, home, object_boxes, camera_pose) -> SyntheticEpiso
         log.scene(home, object_boxes, spec.target, t=0.0)
         goals = [(np.array([3.0, 4.0, 0.8]), 0.6), (np.array([6.0, 2.0, 0.5]), 0.3), (np.array([1.0, 1.0, 0.4]), None)]
         log.predictions(0.0, np.random.default_rng(0).uniform(0, 8, (25, 3)), goals)
+        log.belief(0.0, home, {0: 0.7, 1: 0.3})
         log.path(0.0, "planned", [[1.0, 2.0], [3.0, 4.0]])
         for k in range(spec.ticks):
             x, y, yaw = spec.base_pose(k)

@@ -28,7 +28,7 @@ def test_topics_schemas_counts_and_sim_log_times(episode):
         assert renders == images  # frames that are not logged are never rendered
         assert counts == {"/tf": ticks, "/camera/image": images, "/scene": 1, "/predictions/samples": 1,
                           "/predictions/goals": 1, "/paths": 2, "/events": 2, "/episode/metadata": 1,
-                          "/episode/outcome": 1, "/llm": 1}
+                          "/episode/outcome": 1, "/llm": 1, "/belief": 1}
         times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=False)]
         assert times == sorted(times)  # written in sim-time order
         tf_times = [m.log_time for _, _, m in reader.iter_messages(topics=["/tf"])]
