@@ -104,27 +104,39 @@ class SearchBelief:
         self.weights[r] *= VISIT_MISS
 
 
-def visible_points(world, points: dict[int, np.ndarray], segmentation: np.ndarray) -> dict[int, np.ndarray]:
+def visible_points(world, points: dict[int, np.ndarray], segmentation=None,
+                   live: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
     """For each receptacle, which of its top's points the head camera shows now, unoccluded and within the
-    success distance of the robot (horizontal): the pixel a point projects to belongs to that receptacle."""
+    success distance of the robot (horizontal): the pixel a point projects to belongs to that receptacle.
+    `segmentation`: the head camera's segmentation image (rendered here when needed and not given);
+    `live`: per receptacle, the points still worth testing (default all). Nothing is rendered when no
+    such point is within the success distance."""
     model, data, robot = world.model, world.data, world.robot
+    base = robot.base_pose(data)[:2]
+    near = {}
+    for r, p in points.items():
+        close = np.hypot(p[:, 0] - base[0], p[:, 1] - base[1]) <= SUCCESS_DISTANCE
+        if live is not None:
+            close &= live[r]
+        if close.any():
+            near[r] = close
+    if not near:
+        return {}
+    segmentation = world.render("segmentation") if segmentation is None else segmentation
     height, width = segmentation.shape
     position = data.cam_xpos[robot.camera]
     rotation = data.cam_xmat[robot.camera].reshape(3, 3)
     focal = (height / 2) / math.tan(math.radians(model.cam_fovy[robot.camera]) / 2)
-    base = robot.base_pose(data)[:2]
     pixel_body = np.where(segmentation >= 0, model.geom_bodyid[np.maximum(segmentation, 0)], -1)
     seen = {}
-    for r, p in points.items():
-        near = np.hypot(p[:, 0] - base[0], p[:, 1] - base[1]) <= SUCCESS_DISTANCE
-        if not near.any():
-            continue
+    for r, close in near.items():
+        p = points[r]
         local = (p - position) @ rotation  # camera frame: x right, y up, looking along -z
         ahead = local[:, 2] < -1e-6
         depth = np.where(ahead, -local[:, 2], 1.0)
         cols = np.floor(width / 2 + focal * local[:, 0] / depth).astype(int)
         rows = np.floor(height / 2 - focal * local[:, 1] / depth).astype(int)
-        inside = near & ahead & (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
+        inside = close & ahead & (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
         mask = np.zeros(len(p), bool)
         mask[inside] = pixel_body[rows[inside], cols[inside]] == world.receptacle_bodies[r]
         if mask.any():

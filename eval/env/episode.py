@@ -290,7 +290,7 @@ class EpisodeRunner:
         removed = []
 
         def evidence() -> None:
-            seen = visible_points(self.world, belief.points, self.world.render("segmentation"))
+            seen = visible_points(self.world, belief.points, live={r: w > 0 for r, w in belief.weights.items()})
             mass = belief.observe(seen)
             if mass > 0:
                 removed.append((round(track.time, 3), {int(r): int(m.sum()) for r, m in seen.items()}, mass))

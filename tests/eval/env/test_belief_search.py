@@ -85,11 +85,11 @@ def test_a_top_in_view_is_seen_and_one_behind_the_robot_is_not(record):
         world.robot.set_posture(world.data, 0.35, 0.0, -0.45)
         mujoco.mj_forward(world.model, world.data)
         points = {target.index: grid_points(target.surface, size)}
-        seen = visible_points(world, points, world.render("segmentation"))
+        seen = visible_points(world, points)
         assert target.index in seen and seen[target.index].mean() > 0.3
         world.robot.set_base_pose(world.data, pose[0], pose[1], pose[2] + np.pi)  # facing away
         mujoco.mj_forward(world.model, world.data)
-        assert visible_points(world, points, world.render("segmentation")) == {}
+        assert visible_points(world, points, world.render("segmentation")) == {}  # rendered: nothing in view
 
 
 def test_the_oracle_under_the_belief_search_finds_its_target_and_logs_its_plans(record):
