@@ -42,7 +42,7 @@ from eval.env.episode import episode_specs  # noqa: E402
 from eval.env.belief_search import PLANNERS  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map_grouped  # noqa: E402
-from eval.protocol import protocol_values  # noqa: E402
+from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
 from eval.provenance import describe, provenance  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
 from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
@@ -103,6 +103,14 @@ def objnav_table(summaries: dict[str, dict], title: str) -> str:
     rows = ([name, str(s["episodes"]), *objnav_cells(s)] for name, s in summaries.items())
     return (f"### {title}\n\n" + markdown_table(["method", "episodes", *OBJNAV_COLUMNS], rows)
             + "\n\nSR and SPL in %, path in metres, steps = 0.2 s control ticks.\n")
+
+
+def ticks_to_find(rows: list[dict]) -> dict:
+    """Control ticks to find the target: the mean over the episodes that found it, and over all with a
+    failure counted at the step budget (a lower bound of the expected time to find)."""
+    found = [r["steps"] for r in rows if r["found_depth"] is not None]
+    return {"found_mean": float(np.mean(found)) if found else None,
+            "censored_mean": float(np.mean([r["steps"] if r["found_depth"] is not None else STEP_BUDGET for r in rows]))}
 
 
 def failure_figure(rows, path: Path, title: str) -> None:
@@ -256,6 +264,7 @@ def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float,
         "search": args.search, **({"planner": args.planner} if args.search == "belief" else {}),
         "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
+        "ticks_to_find": ticks_to_find(rows),
         **llm_repairs(rows),
         "wall_time_s": round(seconds, 1), "workers": args.workers, "protocol": protocol_values(),
         "first_spec": asdict(first_spec), "provenance": run_provenance}, indent=1) + "\n")
