@@ -37,10 +37,14 @@ from eval.llm.client import LLMError  # noqa: E402
 from eval.llm.prompts import merge_repair_summaries, repair_summary  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
 from eval.parallel import parallel_map  # noqa: E402
-from eval.protocol import K_SAMPLES, MINIVAL_HOMES, query_at, query_pairs  # noqa: E402
+from eval.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs  # noqa: E402
 from eval.provenance import provenance  # noqa: E402
-from eval.tables import DISTRIBUTIONAL_COLUMNS, distributional_cells, markdown_table  # noqa: E402
+from eval.env.belief_search import floored  # noqa: E402
+from eval.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table  # noqa: E402
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
+
+BELIEF_K = (1, 5, 10)  # minFDE@K beside the protocol's 50
+
 
 def plot_query(path: Path, method_name: str, record, query, samples: np.ndarray) -> None:
     """Top-down figure of one query: the home plan, the K samples, the truth at tau (dashed) and tau_f (solid)."""
@@ -90,6 +94,9 @@ def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None =
         rec = [metrics.recall_at_1(s, g) for s, g in zip(mine, truths)]
         row = {"habit": habit, "home": home.seed, "object": obj.cls, "pairs": len(pairs),
                "minFDE": float(np.mean(fde)), "Rec@1": float(np.mean(rec))}
+        for k in BELIEF_K:
+            row[f"minFDE@{k}"] = float(np.mean([metrics.min_fde(s[:k], g) for s, g in zip(mine, truths)]))
+        row.update(belief_scores(method, record, queries[target * len(pairs):(target + 1) * len(pairs)], mine))
         if not method.is_point:
             pooled = np.concatenate(mine)
             row["Density"], row["Coverage"] = metrics.density_coverage(truths, pooled)
@@ -101,14 +108,35 @@ def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None =
     return rows
 
 
+def belief_scores(method, record, queries, samples) -> dict:
+    """Mean log-loss and Brier score of the method's belief on the true receptacle at tau_f, over the
+    object's queries where it rests on one. The belief: exact probabilities where the method has them, else
+    its samples on the tops they rest on; both with the belief search's floor on the compatible rest, so
+    that a receptacle no sample reached does not cost an infinite log-loss."""
+    losses, briers = [], []
+    for query, cloud in zip(queries, samples):
+        truth = int(record.assignment[query.tau_f, query.target])
+        if truth < 0:
+            continue
+        belief = method.belief(query, None) if method.exact_belief else Belief.of_points(query.home, cloud)
+        masses = floored(query.home, belief, query.target_size)
+        losses.append(metrics.receptacle_log_loss(masses, truth))
+        briers.append(metrics.receptacle_brier(masses, truth))
+    return {"LogLoss": float(np.mean(losses)), "Brier": float(np.mean(briers))} if losses else {}
+
+
 def summarise(rows: list[dict]) -> dict:
     """Means over (home, object) rows of each column present."""
-    return {c: float(np.mean([r[c] for r in rows])) for c in DISTRIBUTIONAL_COLUMNS if rows and c in rows[0]}
+    return {c: float(np.mean([r[c] for r in rows])) for c in DISTRIBUTIONAL_COLUMNS + BELIEF_COLUMNS
+            if rows and all(c in r for r in rows)}
 
 
 def distributional_table(summary: dict[str, dict], title: str) -> str:
     rows = ([name, *distributional_cells(values)] for name, values in summary.items())
-    return f"### {title}\n\n" + markdown_table(["method", *DISTRIBUTIONAL_COLUMNS], rows) + "\n"
+    beliefs = ([name, *belief_cells(values)] for name, values in summary.items())
+    return (f"### {title}\n\n" + markdown_table(["method", *DISTRIBUTIONAL_COLUMNS], rows) + "\n\n"
+            + f"### {title}: fewer samples, and the belief on the true receptacle\n\n"
+            + markdown_table(["method", *BELIEF_COLUMNS], beliefs) + "\n")
 
 
 def _setup_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot_dir: Path | None, plots: int,

@@ -43,6 +43,17 @@ def _point(name: str, values, min_width: int, max_width: int) -> np.ndarray:
 # Point prediction
 
 
+def receptacle_log_loss(masses: dict[int, float], truth: int) -> float:
+    """-ln of the belief's mass on the true receptacle (nats); inf when it has none."""
+    mass = masses.get(int(truth), 0.0)
+    return float(-np.log(mass)) if mass > 0 else float("inf")
+
+
+def receptacle_brier(masses: dict[int, float], truth: int) -> float:
+    """Brier score of a belief over receptacles: sum over receptacles of (mass - [is the true one])^2."""
+    return float(sum(m * m for r, m in masses.items() if r != int(truth)) + (1.0 - masses.get(int(truth), 0.0)) ** 2)
+
+
 def min_fde(samples, truth) -> float:
     """minFDE@K = min_k ||s_k - g||_2 in 3-D, for samples s [K, 3] and ground-truth centre g [3]."""
     samples = _points("samples", samples, 3, 3)

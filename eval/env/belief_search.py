@@ -49,18 +49,25 @@ def grid_points(surface, size, n: int = GRID) -> np.ndarray:
     return np.array([(x, y, z) for x in xs for y in ys])
 
 
+def floored(home: HomeSpec, belief: Belief, size, floor: float = FLOOR) -> dict[int, float]:
+    """The belief's masses (receptacle -> mass, summing to 1) with `floor` of the total spread evenly on
+    the compatible receptacles it gives none."""
+    compatible = [r.index for r in home.receptacles if fits_on_surface(size, r.surface)]
+    given = {int(r): float(m) for r, m in zip(belief.receptacles, belief.mass) if m > 0}
+    missing = [r for r in compatible if r not in given]
+    total = sum(given.values())
+    masses = {r: m / total * (1.0 - (floor if missing else 0.0)) for r, m in given.items()}
+    for r in missing:
+        masses[r] = floor / len(missing)
+    return masses
+
+
 class SearchBelief:
     """The belief of one search: per receptacle, points on its top and their masses."""
 
     def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR):
         self.home = home
-        compatible = [r.index for r in home.receptacles if fits_on_surface(size, r.surface)]
-        given = {int(r): float(m) for r, m in zip(belief.receptacles, belief.mass) if m > 0}
-        missing = [r for r in compatible if r not in given]
-        total = sum(given.values())
-        masses = {r: m / total * (1.0 - (floor if missing else 0.0)) for r, m in given.items()}
-        for r in missing:
-            masses[r] = floor / len(missing)
+        masses = floored(home, belief, size, floor)
         self.points: dict[int, np.ndarray] = {}
         self.weights: dict[int, np.ndarray] = {}
         for r, mass in masses.items():

@@ -22,6 +22,7 @@ class Method(ABC):
 
     name = "method"
     is_point = False
+    exact_belief = False  # True: `belief` is exact probabilities (no sampling); else it is made from samples
     checkpoints: tuple[Path, ...] = ()  # what it loaded (checkpoints, prior tables), for provenance
 
     @abstractmethod
@@ -77,6 +78,8 @@ class ExploringMethod(ABC):
 class ReceptacleMethod(Method):
     """A method that scores receptacles: goals are its top 10 receptacles, samples are drawn receptacle
     by probability, then uniformly on that receptacle's top (FreqPrior, HOMER, SGM)."""
+
+    exact_belief = True
 
     @abstractmethod
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:

@@ -52,6 +52,7 @@ class OraclePosterior(Method):
     """The exact habit posterior over receptacles, then the real placement field: the upper bound."""
 
     name = "oracle_posterior"
+    exact_belief = True
 
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)

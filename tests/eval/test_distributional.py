@@ -94,3 +94,13 @@ def test_llm_prior_runs_against_a_server_with_its_requests_in_flight_together(da
     repairs = summary["llm"]  # every reply lists all the receptacles: each one is cut to the top 5
     assert repairs["llm_replies"] == len(server.requests) == repairs["llm_replies_repaired"]
     assert repairs["llm_repairs"]["truncated"] > 0 and repairs["llm_repairs"]["unknown_id"] == 0
+
+
+def test_the_belief_columns_rank_the_oracle_first_and_fewer_samples_miss_more(one_worker):
+    out, summary, rows = one_worker
+    oracle, prior = summary["oracle_posterior"], summary["freqprior"]
+    assert oracle["LogLoss"] < prior["LogLoss"] and oracle["Brier"] < prior["Brier"]
+    for values in (oracle, prior):
+        assert values["minFDE@1"] >= values["minFDE@5"] >= values["minFDE@10"] >= values["minFDE"]
+    assert "| LogLoss | Brier |" in (out / "table.md").read_text()
+    assert all(0 <= r["Brier"] <= 2 and r["LogLoss"] >= 0 for r in rows)

@@ -277,3 +277,13 @@ def test_episode_outcome_is_frozen_and_validated():
         objnav_summary([])
     with pytest.raises(ValueError, match="depth K must be >= 1"):
         success_at_k([1], 0)
+
+
+def test_receptacle_log_loss_and_brier():
+    from eval.metrics import receptacle_brier, receptacle_log_loss
+
+    belief = {3: 0.5, 7: 0.25, 9: 0.25}
+    assert receptacle_log_loss(belief, 3) == pytest.approx(np.log(2))
+    assert receptacle_log_loss(belief, 4) == float("inf")
+    assert receptacle_brier(belief, 3) == pytest.approx(0.25 + 0.0625 + 0.0625)
+    assert receptacle_brier({3: 1.0}, 3) == 0.0 and receptacle_brier({3: 1.0}, 4) == pytest.approx(2.0)
