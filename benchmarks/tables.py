@@ -75,6 +75,58 @@ def nav_table(rows: dict[str, dict], habit: int) -> str:
                           + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS))
 
 
+BELIEF_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "random", "oracle_posterior")
+PLANNERS = ("lookahead", "greedy")
+
+
+def belief_search(habit: int, planner: str) -> dict[str, dict]:
+    """results/objnav_belief_<planner>_habit<h>_<method>.json (benchmarks/belief_search.py): method -> summary.json."""
+    rows = {}
+    for name in BELIEF_METHODS:
+        path = RESULTS / f"objnav_belief_{planner}_habit{habit}_{name}.json"
+        if path.is_file():
+            rows[name] = json.loads(path.read_text())
+    return rows
+
+
+def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
+    """Every method under the belief search beside its paper-protocol row, with the ticks to find."""
+    header = [f"habit {habit}", "search", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS),
+              "ticks to find", "mode exh."]
+    rows = []
+    for name, result in belief.items():
+        if name in nav:
+            rows.append([name, "paper", *objnav_cells(nav[name]), "", ""])
+        ticks = result.get("ticks_to_find", {}).get("censored_mean")
+        rows.append([name if name not in nav else "", f"belief ({planner})", *objnav_cells(result["summary"]),
+                     "" if ticks is None else f"{ticks:.0f}", str(result["failures"]["mode_exhaustion"])])
+    return markdown_table(header, rows)
+
+
+def belief_verdict(belief: dict[str, dict]) -> list[str]:
+    """FlowMaps under the belief search against the best non-oracle method, and its share of the
+    FreqPrior -> oracle gap on mSR and mSPL."""
+    if "flowmaps" not in belief:
+        return []
+    summary = {k: v["summary"] for k, v in belief.items()}
+    others = {k: v for k, v in summary.items() if k not in ORACLES and k != "flowmaps"}
+    lines = []
+    for column in ("SR@1", "mSR", "mSPL"):
+        if others:
+            best = max(others, key=lambda k: others[k][column])
+            fm, bv = 100 * summary["flowmaps"][column], 100 * others[best][column]
+            rank = 1 + sum(v[column] > summary["flowmaps"][column] for v in others.values())
+            lines.append(f"- belief search, {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> "
+                         f"FlowMaps ranks {rank} of {len(others) + 1} non-oracle methods")
+    if {"freqprior", "oracle_posterior"} <= set(summary):
+        for column in ("mSR", "mSPL"):
+            f, p, o = (summary[k][column] for k in ("flowmaps", "freqprior", "oracle_posterior"))
+            if o != p:
+                lines.append(f"- belief search, {column}: FlowMaps closes {100 * (f - p) / (o - p):.0f} % of the "
+                             f"FreqPrior -> OraclePosterior gap")
+    return lines
+
+
 def receptacle_accuracy(habit: int) -> str:
     """Top-1 / top-5 receptacle at tau_f on the minival queries (the learned baselines' accuracy commands)."""
     merged: dict[str, dict] = {}
@@ -122,6 +174,12 @@ def main() -> None:
         if accuracy:
             print(accuracy + "\n")
         print("\n".join(verdict(nav, dist)) + "\n")
+        for planner in PLANNERS:
+            belief = belief_search(habit, planner)
+            if belief:
+                print(f"Belief search ({planner}), habit {habit}:\n")
+                print(belief_table(nav, belief, habit, planner) + "\n")
+                print("\n".join(belief_verdict(belief)) + "\n")
     ablation_results = RESULTS / "ablations.json"  # python -m eval.ablations --results
     if ablation_results.is_file():
         from eval.ablations import tables
