@@ -2,7 +2,7 @@
 behind a standard interface, for learned agents (`eval/env/gym_env.py` wraps it for Gymnasium).
 
     env = ObjNavEnvironment(data, habit=2)          # the protocol's episodes in order (seed 0)
-    timestep = env.reset()                           # or env.reset(spec) for a given EpisodeSpec
+    timestep = env.reset()                           # or env.reset(env.make_spec(home, target, tau, tau_f))
     while not timestep.last():
         timestep = env.step({"base": [0.3, 0.0], "head": [0.0, -0.45], "torso": [0.35]})
 
@@ -93,6 +93,18 @@ class ObjNavEnvironment(dm_env.Environment):
         self._goals = self._goal_array(self.goals_of(self.query, np.array(spec.start[:2]))) if self.goals_of else None
         self._distance = self._geodesic() if self.shaped else 0.0
         return dm_env.restart(self._observation())
+
+    def make_spec(self, home_seed: int, target: int, tau: int, tau_f: int, start=None, seed: int = 0) -> EpisodeSpec:
+        """An episode of this habit given by home, target object, tau and tau_f; without `start`, a free start
+        pose drawn from (seed, home, target, tau, tau_f). Pass it to `reset`."""
+        if start is None:
+            record = load_home(home_path(self.data_root, self.habit, "val", home_seed))
+            grid = OccupancyGrid.from_home(record.home)
+            free = np.argwhere(grid.components == grid.main_component)
+            rng = np.random.default_rng([seed, self.habit, home_seed, target, tau, tau_f])
+            x, y = grid.raster.centres(free[rng.integers(len(free))][None])[0]
+            start = (float(x), float(y), float(rng.uniform(-np.pi, np.pi)))
+        return EpisodeSpec(-1, self.habit, home_seed, target, tau, tau_f, tuple(float(v) for v in start))
 
     def step(self, action: dict) -> dm_env.TimeStep:
         if self._done:

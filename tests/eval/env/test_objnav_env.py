@@ -173,3 +173,11 @@ def test_a_methods_ranked_goals_are_in_the_observation(data_root, specs):
     for name, spec in env.observation_spec().items():
         spec.validate(observation[name])
     env.close()
+
+
+def test_an_episode_given_by_home_target_and_hours(env, specs):
+    spec = env.make_spec(specs[0].home_seed, 2, 30, 90)
+    assert spec == env.make_spec(specs[0].home_seed, 2, 30, 90)  # the start pose is a function of the arguments
+    timestep = env.reset(spec)
+    assert timestep.first() and int(timestep.observation["tau"]) == 30 and int(timestep.observation["tau_f"]) == 90
+    assert env.grid.is_free(spec.start[:2]) and env.query.target == 2
