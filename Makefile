@@ -15,7 +15,7 @@ $(VENV)/.installed: pyproject.toml
 	  $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq $(EGL_PACKAGES); fi
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev,cluster]'
 	touch $@
 
 # The main job: ObjNav on habit 2 with the shipped FlowMaps checkpoint (625 episodes, MCAP logs).

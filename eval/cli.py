@@ -34,8 +34,14 @@ def flowmaps_config_name(value: str) -> str:
 
 
 def add_workers_option(parser: argparse.ArgumentParser) -> None:
+    """--workers, and where they run: --backend local|ray, --ray-address."""
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="worker processes (default: 2, or 1 on a single core); results do not depend on it")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local: worker processes on this machine (default); ray: one Ray task per home, on a "
+                             "local Ray cluster of --workers CPUs or the one at --ray-address")
+    parser.add_argument("--ray-address", default=None,
+                        help="with --backend ray: the cluster to join (default $RAY_ADDRESS, else a local one)")
 
 
 def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, batch: int, batch_help: str) -> None:

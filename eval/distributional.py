@@ -153,7 +153,7 @@ def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
 
 def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Path, seed: int,
         limit_homes: int | None = None, workers: int = 1, plots: int = 0, flowmaps_config: str = "cpu",
-        loaded: list[Path] | None = None, llm=None) -> dict:
+        loaded: list[Path] | None = None, llm=None, backend: str = "local", address: str | None = None) -> dict:
     """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds).
     The checkpoints and tables the methods load are appended to `loaded`."""
     out.mkdir(parents=True, exist_ok=True)
@@ -167,7 +167,8 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
                     loaded.extend(method.checkpoints)
                 seeds = ensure_minival(data, habit)[:limit_homes]
                 setup_args = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config, llm)
-                per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args),
+                per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args,
+                                                  backend=backend, address=address),
                                      total=len(seeds), desc=f"{name} habit {habit}", unit="home"))
                 rows = [row for home_rows in per_home for row in home_rows]
                 for row in rows:
@@ -214,7 +215,8 @@ def main(argv=None) -> int:
     started, loaded = time.perf_counter(), []
     try:
         summary = run(methods, habits, args.data, args.checkpoints, out, args.seed, args.homes, max(1, args.workers),
-                      max(0, args.plot), args.flowmaps_config, loaded, llm_settings(args))
+                      max(0, args.plot), args.flowmaps_config, loaded, llm_settings(args), args.backend,
+                      args.ray_address)
         seconds = time.perf_counter() - started
         title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
         table = distributional_table({m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")}

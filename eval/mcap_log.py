@@ -204,10 +204,14 @@ def _goal_fields(goal) -> tuple[np.ndarray, float | None, int | None]:
 class EpisodeLogger:
     """Writes one episode to one MCAP file; a context manager that closes the file even on exceptions."""
 
-    def __init__(self, path: str | Path, image_every: int = 5, jpeg_quality: int = 85, overwrite: bool = False):
+    def __init__(self, path: str | Path, image_every: int = 5, jpeg_quality: int = 85, overwrite: bool = False,
+                 destination: str | Path | None = None):
+        """`destination`: where the file will end up when it is written elsewhere first (a cluster worker
+        returns it as bytes): what the outcome names under "mcap" (default `path`)."""
         if image_every < 1:
             raise ValueError(f"image_every must be >= 1 (1 = every call), got {image_every}")
         self.file = Path(path)
+        self.destination = Path(destination) if destination is not None else self.file
         if self.file.exists() and not overwrite:
             raise FileExistsError(f"{self.file} exists: delete it or pass overwrite=True to replace it")
         self.file.parent.mkdir(parents=True, exist_ok=True)
@@ -270,7 +274,7 @@ class EpisodeLogger:
     def outcome(self, info: dict) -> None:
         """The episode's result and metrics (success, found depth, SPL, failure ...) at the latest time,
         with this log's file under "mcap"."""
-        self._json(self._outcome, {**info, "mcap": str(self.file)})
+        self._json(self._outcome, {**info, "mcap": str(self.destination)})
 
     def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None:
         """Base pose on the floor; `camera_pose` = (position [3], rotation [3, 3] or MuJoCo's flat [9]) in

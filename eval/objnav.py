@@ -52,10 +52,15 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
-                  run_provenance, llm, search="paper", planner="lookahead") -> dict:
+                  run_provenance, llm, search="paper", planner="lookahead", ship=False) -> dict:
+    """A worker's state. `ship`: write the episode files (MCAP, video) into a local scratch folder and
+    return them as bytes with the row, for a driver that alone writes the output folder (Ray)."""
+    import tempfile
+
     return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm),
-                data=data, out=out, seed=seed, mcap=mcap, video=video, image_every=image_every,
-                provenance=run_provenance, search=search, planner=planner)
+                data=data, out=Path(tempfile.mkdtemp(prefix="objnav_")) if ship else out, destination=out, seed=seed,
+                mcap=mcap, video=video, image_every=image_every, provenance=run_provenance, search=search,
+                planner=planner, ship=ship)
 
 
 def _run_spec(w: dict, spec) -> dict:
@@ -68,7 +73,16 @@ def _run_spec(w: dict, spec) -> dict:
         w["runner"] = EpisodeRunner(load_home(home_path(w["data"], spec.habit, "val", spec.home_seed)),
                                     view_width=VIDEO_CAMERA_WIDTH if w["video"] else None)
         w["home"] = spec.home_seed
-    return _run_episode(w, w["runner"], spec).to_row()
+    row = _run_episode(w, w["runner"], spec).to_row()
+    if w["ship"]:  # the files travel with the row; the driver writes them where the row says
+        files = {}
+        for kind, suffix in (("mcap", "mcap"), ("videos", "mp4")):
+            path = Path(w["out"]) / kind / f"episode_{spec.index:04d}.{suffix}"
+            if path.is_file():
+                files[f"{kind}/{path.name}"] = path.read_bytes()
+                path.unlink()
+        row["_files"] = files
+    return row
 
 
 def _run_episode(w: dict, runner, spec):
@@ -79,9 +93,10 @@ def _run_episode(w: dict, runner, spec):
     from eval.mcap_log import EpisodeLogger
 
     path = Path(w["out"]) / "mcap" / f"episode_{spec.index:04d}.mcap"
-    with EpisodeLogger(path, image_every=w["image_every"], overwrite=True) as logger:
+    destination = Path(w["destination"]) / "mcap" / path.name
+    with EpisodeLogger(path, image_every=w["image_every"], overwrite=True, destination=destination) as logger:
         result = runner.run(spec, w["method"], rng, logger=logger, metadata={"provenance": w["provenance"]}, **search)
-    result.mcap = str(path)
+    result.mcap = str(destination)
     if w["video"]:
         from eval.episode_video import episode_video
 
@@ -237,16 +252,22 @@ def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
 
 
 def run_episodes(specs, done: dict[int, dict], setup_args: tuple, workers: int, episodes_file: Path,
-                 desc: str) -> list[dict]:
+                 desc: str, backend: str = "local", address: str | None = None) -> list[dict]:
     """Every episode not in `done`, home by home over the workers; each row is appended to
-    `episodes_file` and flushed as its episode finishes. All rows (done and new), by episode index."""
+    `episodes_file` and flushed as its episode finishes (on Ray, as its home's task finishes, with the
+    episode files the worker returned). All rows (done and new), by episode index."""
     by_home: dict[int, list] = {}
     for spec in specs:
         if spec.index not in done:
             by_home.setdefault(spec.home_seed, []).append(spec)
     rows = list(done.values())
     with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=desc, unit="episode") as bar:
-        for row in parallel_map_grouped(_run_spec, by_home.values(), workers, _setup_worker, setup_args):
+        for row in parallel_map_grouped(_run_spec, by_home.values(), workers, _setup_worker, setup_args, backend,
+                                        address):
+            for name, data in row.pop("_files", {}).items():
+                target = episodes_file.parent / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
             sink.write(json.dumps(row) + "\n")
             sink.flush()
             rows.append(row)
@@ -301,13 +322,14 @@ def main(argv=None) -> int:
     for record in run_provenance["checkpoints"]:
         print(f"{args.method} loads {describe(record)}")
     setup_args = (args.method, args.habit, args.data, checkpoints, out, args.seed, not args.no_mcap, args.video,
-                  image_every, args.flowmaps_config, run_provenance, llm_settings(args), args.search, args.planner)
+                  image_every, args.flowmaps_config, run_provenance, llm_settings(args), args.search, args.planner,
+                  args.backend == "ray")
     started = time.perf_counter()
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / "run.json").write_text(json.dumps({**run_key, "provenance": run_provenance}, indent=1) + "\n")
         rows = run_episodes(specs, done, setup_args, args.workers, out / "episodes.jsonl",
-                            f"{args.method} habit {args.habit}")
+                            f"{args.method} habit {args.habit}", args.backend, args.ray_address)
         print(write_results(out, args, rows, specs[0], time.perf_counter() - started, run_provenance))
     except LLMError as exc:  # the rows written so far stay, --resume continues
         print(f"error: {exc}", file=sys.stderr)

@@ -1,11 +1,19 @@
 """Per-home work over worker processes: each worker is set up once (a method, a world), then maps
-items. Results do not depend on the worker count: every item draws from its own seeded generator."""
+items. Results do not depend on the worker count: every item draws from its own seeded generator.
+
+Two backends: `local` (spawned processes on this machine, `workers` of them) and `ray` (one Ray task
+per group or item on a Ray cluster: a local one started for the run with `workers` CPUs, or the
+cluster at `address` / RAY_ADDRESS). A Ray task whose worker process dies is retried by Ray; its
+results reach the caller only when the task finishes, so nothing is yielded twice."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
+
+BACKENDS = ("local", "ray")
+TASK_RETRIES = 3  # a Ray task whose worker dies runs again, up to this many times
 
 _WORKER: dict = {}
 
@@ -21,12 +29,51 @@ def _do(item):
     return _WORKER["work"](_WORKER["state"], item)
 
 
+def _run_group(setup: Callable, setup_args: tuple, work: Callable, items: list) -> list:
+    _start(setup, setup_args, work)
+    return [_do(item) for item in items]
+
+
+def _ray(workers: int, address: str | None):
+    """Ray, connected: to `address` (or RAY_ADDRESS) when given, else to a local cluster of `workers` CPUs."""
+    import os
+
+    import ray
+
+    if not ray.is_initialized():
+        address = address or os.environ.get("RAY_ADDRESS")
+        options = {} if address else {"num_cpus": max(1, workers)}
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False, **options)
+    return ray
+
+
+def _ray_tasks(groups: list[list], workers: int, setup: Callable, setup_args: tuple, work: Callable,
+               address: str | None, ordered: bool) -> Iterator[list]:
+    """One Ray task per group; yields each group's results (in `groups` order, or as tasks finish)."""
+    ray = _ray(workers, address)
+    remote = ray.remote(num_cpus=1, max_retries=TASK_RETRIES, retry_exceptions=False)(_run_group)
+    shared = ray.put(setup_args)  # one copy in the object store, whatever the number of tasks
+    refs = [remote.remote(setup, shared, work, group) for group in groups]
+    if ordered:
+        for ref in refs:
+            yield ray.get(ref)
+        return
+    while refs:
+        done, refs = ray.wait(refs, num_returns=1)
+        yield ray.get(done[0])
+
+
 def parallel_map(work: Callable, items: Iterable, workers: int, setup: Callable, setup_args: tuple = (),
-                 ordered: bool = True) -> Iterator:
+                 ordered: bool = True, backend: str = "local", address: str | None = None) -> Iterator:
     """Yield `work(state, item)` for every item, where `state = setup(*setup_args)` once per worker
-    (spawned processes; `workers` == 1 runs in this process). `ordered=False` yields results as they
-    finish. `work` and `setup` must be module-level functions (they are sent to the workers)."""
+    (spawned processes; `workers` == 1 runs in this process; with `backend="ray"`, once per item's task).
+    `ordered=False` yields results as they finish. `work` and `setup` must be module-level functions
+    (they are sent to the workers)."""
     items = list(items)
+    if backend == "ray":
+        for results in _ray_tasks([[item] for item in items], workers, setup, setup_args, work, address, ordered):
+            yield from results
+        return
     if workers > 1:
         with get_context("spawn").Pool(workers, initializer=_start, initargs=(setup, setup_args, work)) as pool:
             yield from (pool.imap(_do, items) if ordered else pool.imap_unordered(_do, items))
@@ -37,13 +84,17 @@ def parallel_map(work: Callable, items: Iterable, workers: int, setup: Callable,
 
 
 def parallel_map_grouped(work: Callable, groups: Iterable[Iterable], workers: int, setup: Callable,
-                         setup_args: tuple = ()) -> Iterator:
+                         setup_args: tuple = (), backend: str = "local", address: str | None = None) -> Iterator:
     """Yield `work(state, item)` for every item of every group as each finishes. A group's items run in
     one worker, one at a time and in order, so the worker can keep what they share (a home's world);
-    a free worker takes the next group. Each result reaches the caller as soon as it exists, so the
-    caller can write it at once."""
+    a free worker takes the next group. Locally each result reaches the caller as soon as it exists, so
+    the caller can write it at once; on Ray a group is one task and its results come when it finishes."""
     groups = [list(group) for group in groups]
     groups = [group for group in groups if group]
+    if backend == "ray":
+        for results in _ray_tasks(groups, workers, setup, setup_args, work, address, ordered=False):
+            yield from results
+        return
     if workers <= 1 or len(groups) <= 1:
         _start(setup, setup_args, work)
         for group in groups:

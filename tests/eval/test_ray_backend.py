@@ -1,0 +1,98 @@
+"""The Ray backend: a local Ray cluster of 2 CPUs gives the rows (and the MCAP logs, message by message)
+of the local backend, the distributional protocol's results likewise, and a worker killed mid-run costs
+no episode and duplicates none."""
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from eval import distributional, objnav
+from eval.mcap_log import read_messages
+
+ray = pytest.importorskip("ray")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield
+    ray.shutdown()
+
+
+def _rows(path):
+    return sorted(({k: v for k, v in json.loads(line).items() if k not in ("wall_time_s", "mcap")}
+                   for line in path.read_text().splitlines()), key=lambda r: r["index"])
+
+
+def _messages(path):
+    """The log's messages without what names the run's options and files (provenance, paths, wall time)."""
+    kept = []
+    for topic, t, message in read_messages(path):
+        if topic == "/episode/metadata":
+            message = {k: v for k, v in message.items() if k != "provenance"}
+        elif topic == "/episode/outcome":
+            message = {k: v for k, v in message.items() if k not in ("wall_time_s", "mcap")}
+        kept.append((topic, t, message))
+    return kept
+
+
+def test_objnav_on_ray_equals_local(cluster, data_root, tmp_path):
+    args = ["--habit", "1", "--method", "freqprior", "--episodes", "6", "--data", str(data_root), "--workers", "2"]
+    assert objnav.main(args + ["--out", str(tmp_path / "local")]) == 0
+    assert objnav.main(args + ["--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
+    assert _rows(tmp_path / "ray" / "episodes.jsonl") == _rows(tmp_path / "local" / "episodes.jsonl")
+    for k in range(6):
+        name = f"episode_{k:04d}.mcap"
+        assert _messages(tmp_path / "ray" / "mcap" / name) == _messages(tmp_path / "local" / "mcap" / name)
+    row = json.loads((tmp_path / "ray" / "episodes.jsonl").read_text().splitlines()[0])
+    assert row["mcap"].startswith(str(tmp_path / "ray"))  # the driver's folder, not the worker's scratch
+
+
+def test_distributional_on_ray_equals_local(cluster, data_root, tmp_path):
+    args = ["--habit", "1", "--methods", "freqprior,oracle_posterior", "--data", str(data_root), "--workers", "2"]
+    assert distributional.main(args + ["--out", str(tmp_path / "local")]) == 0
+    assert distributional.main(args + ["--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
+    local, on_ray = (json.loads((tmp_path / name / "summary.json").read_text())["methods"] for name in ("local", "ray"))
+    assert local == on_ray
+    assert (tmp_path / "local" / "rows.jsonl").read_text() == (tmp_path / "ray" / "rows.jsonl").read_text()
+
+
+def _task_processes() -> list[int]:
+    """The Ray worker processes running a task of `eval.parallel` now (Ray titles them ray::_run_group)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if b"_run_group" in (entry / "cmdline").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+def test_a_killed_worker_costs_no_episode_and_duplicates_none(cluster, data_root, tmp_path):
+    out = tmp_path / "killed"
+    args = ["--habit", "1", "--method", "freqprior", "--episodes", "10", "--data", str(data_root), "--workers", "2",
+            "--no-mcap", "--backend", "ray", "--out", str(out)]
+    result = {}
+    run = threading.Thread(target=lambda: result.update(code=objnav.main(args)))
+    run.start()
+    killed = None
+    deadline = time.time() + 60
+    while killed is None and time.time() < deadline and run.is_alive():
+        for pid in _task_processes():
+            os.kill(pid, signal.SIGKILL)  # the worker process running a home's task dies once
+            killed = pid
+            break
+        time.sleep(0.05)
+    run.join(timeout=300)
+    assert killed is not None and result["code"] == 0
+    indices = [json.loads(line)["index"] for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert sorted(indices) == list(range(10))
+    assert objnav.main(args[:-2] + ["--backend", "local", "--out", str(out), "--resume"]) == 0  # across backends
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 10
