@@ -3,6 +3,8 @@ arguments of the training entry points (`python -m flowmaps.train_vae`, `python 
 
 from __future__ import annotations
 
+import dataclasses
+
 import argparse
 from pathlib import Path
 from dataclasses import dataclass, fields
@@ -97,11 +99,12 @@ def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
 
 
 def batches(root: Path, habit: int, split: str, batch_size: int, rng: np.random.Generator,
-            queries_per_scene: int = 1) -> Iterator[TrainingBatch]:
-    """Endless batches of `batch_size` samples; with `queries_per_scene` = Q, batch_size / Q scenes."""
+            queries_per_scene: int = 1, shard: tuple[int, int] = (0, 1)) -> Iterator[TrainingBatch]:
+    """Endless batches of `batch_size` samples; with `queries_per_scene` = Q, batch_size / Q scenes;
+    `shard` = (rank, ranks): from that rank's share of the homes."""
     if batch_size % queries_per_scene:
         raise ValueError(f"batch size {batch_size} is not a multiple of queries_per_scene {queries_per_scene}")
-    stream = stream_samples(root, habit, split, rng, queries_per_scene=queries_per_scene)
+    stream = stream_samples(root, habit, split, rng, queries_per_scene=queries_per_scene, shard=shard)
     while True:
         yield collate([next(stream) for _ in range(batch_size)], queries_per_scene)
 
@@ -126,13 +129,36 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("runs"), help="runs root; the run is <out>/habit<h>/<config>")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                   help="auto: CUDA when available (bf16 autocast), else CPU; under torchrun each rank its local GPU")
+    p.add_argument("--steps", type=int, help="train this many steps instead of the configuration's (a short run)")
     p.add_argument("--no-resume", action="store_true", help="start afresh even if the run folder has a checkpoint")
     return p
 
 
+def rank_rng(seed: int, ranks) -> np.random.Generator:
+    """The data stream's generator: the single-process one on one rank, one per rank on several."""
+    return np.random.default_rng(seed if ranks.world == 1 else [seed, ranks.rank])
+
+
 def setup(args) -> tuple[FlowMapsConfig, torch.Generator]:
+    """The configuration and the run's generator; sets args.device (a torch.device) and args.ranks (the
+    data-parallel ranks of a torchrun launch, flowmaps.distributed). `--steps` shortens both schedules
+    (the flow checks that its VAE was trained under the same one: pass the same --steps to both)."""
+    from flowmaps.distributed import init_ranks, resolve_device
+
     torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)  # dropout draws from torch's global generator
+    args.device = resolve_device(args.device)
+    args.ranks = init_ranks(args.device)
+    seed = args.seed + 7919 * args.ranks.rank  # each rank its own stream (rank 0: the single-process one)
+    torch.manual_seed(seed)  # dropout draws from torch's global generator
     config = CONFIGS[args.config]().with_ablations(*args.ablation)
-    return config, torch.Generator().manual_seed(args.seed)
+    if args.steps is not None:  # a short run: logs, checkpoints and validations at least every quarter of it
+        def short(schedule):
+            every = max(1, args.steps // 4)
+            return dataclasses.replace(schedule, iterations=args.steps, checkpoint_every=min(schedule.checkpoint_every, every),
+                                       validation_every=min(schedule.validation_every, every),
+                                       log_every=min(schedule.log_every, every))
+        config = dataclasses.replace(config, vae_training=short(config.vae_training),
+                                     flow_training=short(config.flow_training))
+    return config, torch.Generator(device=args.device).manual_seed(seed)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import shutil
 import time
 from pathlib import Path
@@ -28,6 +29,7 @@ from tqdm import tqdm
 from flowmaps.checkpoints import METADATA_FILE, Checkpoint, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
 from flowmaps.configs import COUPLINGS, FlowMapsConfig, OptimiserConfig
 from flowmaps.data import TrainingBatch
+from flowmaps.distributed import SINGLE, Ranks, average_gradients, barrier
 from flowmaps.ema import ema_decay, update_ema
 from flowmaps.flow import condot_path, ot_coupling, sample_logit_normal
 from flowmaps.network import FlowMapsNetwork
@@ -82,8 +84,9 @@ def flow_matching_loss(network: FlowMapsNetwork, vae: VAE, statistics: LatentSta
 def train_vae(vae: VAE, config: FlowMapsConfig, train_batches: Iterator[TrainingBatch], output_dir: str | Path,
               generator: torch.Generator, validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
               statistics_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
-              resume: bool = True, progress: bool = True) -> LatentStatistics:
-    """Train the VAE, then compute the latent statistics over `statistics_batches` (default: validation)."""
+              resume: bool = True, progress: bool = True, ranks: Ranks = SINGLE) -> LatentStatistics:
+    """Train the VAE, then compute the latent statistics over `statistics_batches` (default: validation).
+    `ranks`: data-parallel training (flowmaps.distributed); rank 0 writes."""
     statistics_source = statistics_batches or validation_batches
     if statistics_source is None:
         raise ValueError("train_vae needs statistics_batches (the train split) or validation_batches "
@@ -95,20 +98,22 @@ def train_vae(vae: VAE, config: FlowMapsConfig, train_batches: Iterator[Training
                 "class_ce": terms.class_ce, "kl": terms.kl}
 
     checkpoint = _fit(vae, "vae", loss, config, config.vae_training, train_batches, Path(output_dir), generator,
-                      validation_batches, resume, progress)
+                      validation_batches, resume, progress, ranks=ranks)
     if checkpoint is not None and checkpoint.latent_statistics is not None:
         return checkpoint.latent_statistics
     statistics = compute_latent_statistics(
         vae, ((batch.target_boxes, batch.query_class) for batch in statistics_source()), generator)
-    save_checkpoint(Path(output_dir) / CHECKPOINT_DIR, config, {"vae": vae}, config.vae_training.iterations,
-                    statistics, generator=generator)
+    if ranks.main:
+        save_checkpoint(Path(output_dir) / CHECKPOINT_DIR, config, {"vae": vae}, config.vae_training.iterations,
+                        statistics, generator=generator, info=_batch_info(config.vae_training, ranks))
+    barrier(ranks)
     return statistics
 
 
 def train_flow(network: FlowMapsNetwork, vae: VAE, statistics: LatentStatistics, config: FlowMapsConfig,
                train_batches: Iterator[TrainingBatch], output_dir: str | Path, generator: torch.Generator,
                validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
-               resume: bool = True, progress: bool = True) -> FlowMapsNetwork:
+               resume: bool = True, progress: bool = True, ranks: Ranks = SINGLE) -> FlowMapsNetwork:
     """Train the flow on a frozen VAE; returns the EMA network (the one to sample from)."""
     vae.eval().requires_grad_(False)
 
@@ -119,7 +124,8 @@ def train_flow(network: FlowMapsNetwork, vae: VAE, statistics: LatentStatistics,
     ema_network.load_state_dict(network.state_dict())
     ema_network.eval().requires_grad_(False)
     _fit(network, "network", loss, config, config.flow_training, train_batches, Path(output_dir), generator,
-         validation_batches, resume, progress, ema_model=ema_network, frozen={"vae": vae}, statistics=statistics)
+         validation_batches, resume, progress, ema_model=ema_network, frozen={"vae": vae}, statistics=statistics,
+         ranks=ranks)
     return ema_network
 
 
@@ -128,8 +134,10 @@ def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]],
          generator: torch.Generator, validation_batches: Callable[[], Iterable[TrainingBatch]] | None,
          resume: bool, progress: bool, ema_model: nn.Module | None = None,
          frozen: dict[str, nn.Module] | None = None,
-         statistics: LatentStatistics | None = None) -> Checkpoint | None:
+         statistics: LatentStatistics | None = None, ranks: Ranks = SINGLE) -> Checkpoint | None:
     """The loop both trainings share: AdamW + cosine, optional EMA, validation, checkpoints, metrics log.
+    With several `ranks`, the gradients are averaged over them before every step (each rank feeds its own
+    batches) and rank 0 alone logs, validates and saves; the checkpoint records the effective batch.
 
     Returns the checkpoint resumed from, or None for a fresh run.
     """
@@ -143,21 +151,26 @@ def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]],
         finished = load_checkpoint(checkpoint_dir, {}).step >= schedule.iterations
         checkpoint = load_checkpoint(checkpoint_dir, modules, expected_config=config,
                                      optimizer=None if finished else optimizer, generator=generator)
+        if ranks.rank:  # rank 0's saved stream, folded with the rank: each rank keeps a stream of its own
+            generator.manual_seed(int(torch.randint(2**62, (1,), generator=generator)) + ranks.rank)
     step = checkpoint.step if checkpoint is not None else 0
     output_dir.mkdir(parents=True, exist_ok=True)
     device = _device(model)
     evaluated = ema_model if ema_model is not None else model
-    with open(output_dir / METRICS_FILE, "a") as log, \
-            tqdm(total=schedule.iterations, initial=step, desc=f"train {name}", disable=not progress) as bar:
+    with (open(output_dir / METRICS_FILE, "a") if ranks.main else open(os.devnull, "w")) as log, \
+            tqdm(total=schedule.iterations, initial=step, desc=f"train {name}",
+                 disable=not progress or not ranks.main) as bar:
         started, samples = time.perf_counter(), 0
         while step < schedule.iterations:
             batch = next(train_batches).to(device)
             model.train()
             for group in optimizer.param_groups:
                 group["lr"] = learning_rate(step, schedule)
-            terms = loss_fn(model, batch, step, generator)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=device.type == "cuda"):  # bf16 on GPUs
+                terms = loss_fn(model, batch, step, generator)
             optimizer.zero_grad(set_to_none=True)
             terms["loss"].backward()
+            average_gradients(model, ranks)
             optimizer.step()
             if ema_model is not None:
                 update_ema(ema_model, model, ema_decay(step, config.ema))
@@ -173,14 +186,20 @@ def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]],
                 log.flush()
                 bar.set_postfix(loss=f"{record['loss']:.4f}")
                 started, samples = time.perf_counter(), 0
-            if validation_batches is not None and (step % schedule.validation_every == 0
-                                                   or step == schedule.iterations):
+            if ranks.main and validation_batches is not None and (step % schedule.validation_every == 0
+                                                                  or step == schedule.iterations):
                 value = _validation_loss(evaluated, loss_fn, validation_batches(), step, device)
                 log.write(json.dumps({"model": name, "step": step, "validation_loss": value}) + "\n")
                 log.flush()
-            if step % schedule.checkpoint_every == 0 or step == schedule.iterations:
-                save_checkpoint(checkpoint_dir, config, modules, step, statistics, optimizer, generator)
+            if (step % schedule.checkpoint_every == 0 or step == schedule.iterations) and ranks.main:
+                save_checkpoint(checkpoint_dir, config, modules, step, statistics, optimizer, generator,
+                                info=_batch_info(schedule, ranks))
+    barrier(ranks)
     return checkpoint
+
+
+def _batch_info(schedule: OptimiserConfig, ranks: Ranks) -> dict:
+    return {"ranks": ranks.world, "batch_per_rank": schedule.batch_size, "effective_batch": schedule.batch_size * ranks.world}
 
 
 @torch.no_grad()
@@ -230,9 +249,7 @@ def main(argv=None) -> int:
     """Train the flow of one habit on the frozen VAE of `python -m flowmaps.train_vae`."""
     import sys
 
-    import numpy as np
-
-    from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
+    from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, rank_rng, run_dir, setup
 
     args = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.").parse_args(argv)
     config, generator = setup(args)
@@ -252,8 +269,8 @@ def main(argv=None) -> int:
         size = config.flow_training.batch_size
         # One scene per sample and a fixed size, so validation losses compare across configurations.
         validation = fixed_batches(args.data, args.habit, "val", VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, seed=1)
-        train = batches(args.data, args.habit, "train", size, np.random.default_rng(args.seed + 1),
-                        config.flow_training.queries_per_scene)
+        train = batches(args.data, args.habit, "train", size, rank_rng(args.seed + 1, args.ranks),
+                        config.flow_training.queries_per_scene, shard=args.ranks.shard)
     except (CheckpointError, FileNotFoundError) as exc:
         print(f"error: {exc}; train the VAE first: python -m flowmaps.train_vae --habit {args.habit} "
               f"--config {args.config}", file=sys.stderr)
@@ -263,8 +280,9 @@ def main(argv=None) -> int:
         return 2
     network = FlowMapsNetwork(config.network, config.latent_dim).to(args.device)
     train_flow(network, vae, statistics, config, train, run / "flow", generator,
-               validation_batches=lambda: validation, resume=not args.no_resume)
-    print(f"flow checkpoint: {run / 'flow' / CHECKPOINT_DIR}")
+               validation_batches=lambda: validation, resume=not args.no_resume, ranks=args.ranks)
+    if args.ranks.main:
+        print(f"flow checkpoint: {run / 'flow' / CHECKPOINT_DIR}")
     return 0
 
 

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 
-from flowmaps.data import VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
+from flowmaps.data import VALIDATION_BATCHES, batches, fixed_batches, parser, rank_rng, run_dir, setup
 from flowmaps.train import train_vae
 from flowmaps.vae import VAE
 
@@ -22,7 +21,8 @@ def main(argv=None) -> int:
     size = config.vae_training.batch_size
     try:
         validation = fixed_batches(args.data, args.habit, "val", size, VALIDATION_BATCHES, seed=1)
-        train = batches(args.data, args.habit, "train", size, np.random.default_rng(args.seed))
+        train = batches(args.data, args.habit, "train", size, rank_rng(args.seed, args.ranks),
+                        shard=args.ranks.shard)
     except FileNotFoundError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -30,8 +30,9 @@ def main(argv=None) -> int:
     vae = VAE(config.vae, config.latent_dim).to(args.device)
     statistics_source = fixed_batches(args.data, args.habit, "train", size, 16, seed=2)
     train_vae(vae, config, train, out, generator, validation_batches=lambda: validation,
-              statistics_batches=lambda: statistics_source, resume=not args.no_resume)
-    print(f"VAE checkpoint: {out / 'last'}")
+              statistics_batches=lambda: statistics_source, resume=not args.no_resume, ranks=args.ranks)
+    if args.ranks.main:
+        print(f"VAE checkpoint: {out / 'last'}")
     return 0
 
 

@@ -233,16 +233,20 @@ def samples_at_one_tau(record: HomeRecord, rng: np.random.Generator, n: int) -> 
 
 
 def stream_samples(root: Path, habit: int, split: str, rng: np.random.Generator, pool_size: int = 128,
-                   refresh_every: int = 16, queries_per_scene: int = 1) -> Iterator[Sample]:
+                   refresh_every: int = 16, queries_per_scene: int = 1,
+                   shard: tuple[int, int] = (0, 1)) -> Iterator[Sample]:
     """Endless training samples from a pool of `pool_size` loaded homes; every `refresh_every`
     scenes one home of the pool is swapped for another random file, so memory stays bounded
     (about 250 kB a home) whatever the split's size, and a batch mixes many homes.
 
     With `queries_per_scene` = Q > 1 the samples come in runs of Q that share one home and one tau
-    (`samples_at_one_tau`), so a trainer can encode the scene once for Q queries."""
+    (`samples_at_one_tau`), so a trainer can encode the scene once for Q queries. `shard` = (k, n):
+    only every n-th home file from the k-th (one rank of a data-parallel training)."""
     if queries_per_scene < 1:
         raise ValueError(f"queries_per_scene must be >= 1; got {queries_per_scene}")
-    files = split_files(root, habit, split)
+    files = split_files(root, habit, split)[shard[0]::shard[1]]
+    if not files:
+        raise FileNotFoundError(f"shard {shard[0]} of {shard[1]} of {root} habit {habit} {split} holds no home")
     pool = [load_home(files[int(k)]) for k in rng.integers(len(files), size=min(pool_size, len(files)))]
     while True:
         for _ in range(refresh_every):
