@@ -36,7 +36,7 @@ from eval.cli import (  # noqa: E402
 from eval.llm.client import LLMError  # noqa: E402
 from eval.llm.prompts import merge_repair_summaries, repair_summary  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
-from eval.parallel import parallel_map  # noqa: E402
+from sim.parallel import parallel_map  # noqa: E402
 from eval.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs  # noqa: E402
 from eval.provenance import provenance  # noqa: E402
 from eval.env.belief_search import floored  # noqa: E402

@@ -41,7 +41,7 @@ from eval.llm.prompts import repair_summary  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
 from eval.env.belief_search import PLANNERS  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
-from eval.parallel import parallel_map_grouped  # noqa: E402
+from sim.parallel import parallel_map_grouped  # noqa: E402
 from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
 from eval.provenance import describe, provenance  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402

@@ -57,19 +57,15 @@ def trajectory_rng(habit: int, seed: int) -> np.random.Generator:
     return np.random.default_rng([habit, seed])
 
 
-def write_home(root: Path, habit: int, split: str, seed: int) -> Path:
-    """Generate one home and its trajectory under `habit`; atomic write, skipped when present."""
+def home_file(habit: int, seed: int) -> bytes:
+    """The stored file of one home and its trajectory under `habit` (a deterministic .npz)."""
     from sim.habits import simulate
     from sim.homes import generate_home
 
-    path = home_path(root, habit, split, seed)
-    if path.exists():
-        return path
     home = generate_home(seed)
     trajectory = simulate(home, habit, trajectory_rng(habit, seed))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
-    save_npz(tmp, {
+    buffer = io.BytesIO()
+    save_npz(buffer, {
         "home_json": np.array(home.to_json()),
         "assignment": trajectory.assignment.astype(np.int16),
         "boxes": trajectory.boxes.astype(np.float32),
@@ -80,7 +76,21 @@ def write_home(root: Path, habit: int, split: str, seed: int) -> Path:
         "habit": np.int16(habit),
         "seed": np.int64(seed),
     })
+    return buffer.getvalue()
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
+    tmp.write_bytes(data)
     os.replace(tmp, path)
+
+
+def write_home(root: Path, habit: int, split: str, seed: int) -> Path:
+    """Generate one home and its trajectory under `habit`; atomic write, skipped when present."""
+    path = home_path(root, habit, split, seed)
+    if not path.exists():
+        _write_atomic(path, home_file(habit, seed))
     return path
 
 
@@ -98,6 +108,16 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 def _write_job(job) -> int:
     write_home(*job)
     return job[3]
+
+
+def _no_state():
+    return None
+
+
+def _file_job(state, job) -> tuple[tuple, bytes]:
+    """A home's file, made on a worker and returned to the driver (the Ray backend)."""
+    _, habit, _, seed = job
+    return job, home_file(habit, seed)
 
 
 @dataclass(frozen=True)
@@ -178,13 +198,22 @@ def ensure_minival(root: Path, habit: int) -> list[int]:
     return load_minival(root, habit)
 
 
-def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1) -> None:
-    """Generate (or complete) a habit's data set, then its minival list and FreqPrior table."""
+def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1, backend: str = "local",
+          address: str | None = None) -> None:
+    """Generate (or complete) a habit's data set, then its minival list and FreqPrior table. With
+    `backend="ray"` the homes are made by Ray tasks and written here (sim.parallel)."""
     jobs = [(root, habit, split, seed) for split, n in (("train", n_train), ("val", n_val))
             for seed in split_seeds(split, n) if not home_path(root, habit, split, seed).exists()]
     done = n_train + n_val - len(jobs)
     with tqdm(total=n_train + n_val, initial=done, desc=f"habit {habit} homes", unit="home") as bar:
-        if workers > 1:
+        if backend == "ray":
+            from sim.parallel import parallel_map
+
+            for (_, _, split, seed), data in parallel_map(_file_job, jobs, workers, _no_state, backend="ray",
+                                                          address=address, ordered=False):
+                _write_atomic(home_path(root, habit, split, seed), data)
+                bar.update()
+        elif workers > 1:
             with get_context("spawn").Pool(workers) as pool:
                 for _ in pool.imap_unordered(_write_job, jobs, chunksize=4):
                     bar.update()
@@ -261,6 +290,10 @@ def main(argv=None) -> int:
     parser.add_argument("--val", type=int, default=918, help="validation homes (default 918)")
     parser.add_argument("--out", type=Path, default=Path("data"), help="output folder (default data/)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local: worker processes here (default); ray: Ray tasks that return the files")
+    parser.add_argument("--ray-address", help="with --backend ray: the cluster to join (default $RAY_ADDRESS, "
+                                              "else a local one of --workers CPUs)")
     args = parser.parse_args(argv)
     habits = HABIT_IDS if args.habit == "all" else None
     if habits is None:
@@ -273,7 +306,7 @@ def main(argv=None) -> int:
         return 2
     try:
         for habit in habits:
-            build(args.out, habit, args.train, args.val, args.workers)
+            build(args.out, habit, args.train, args.val, args.workers, args.backend, args.ray_address)
             print(f"habit {habit}: {args.train} train + {args.val} val homes under {args.out / f'habit{habit}'}")
     except (DataError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)

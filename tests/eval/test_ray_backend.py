@@ -63,7 +63,7 @@ def test_distributional_on_ray_equals_local(cluster, data_root, tmp_path):
 
 
 def _task_processes() -> list[int]:
-    """The Ray worker processes running a task of `eval.parallel` now (Ray titles them ray::_run_group)."""
+    """The Ray worker processes running a task of `sim.parallel` now (Ray titles them ray::_run_group)."""
     found = []
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
@@ -96,3 +96,15 @@ def test_a_killed_worker_costs_no_episode_and_duplicates_none(cluster, data_root
     assert sorted(indices) == list(range(10))
     assert objnav.main(args[:-2] + ["--backend", "local", "--out", str(out), "--resume"]) == 0  # across backends
     assert len((out / "episodes.jsonl").read_text().splitlines()) == 10
+
+
+def test_the_data_set_on_ray_is_byte_identical(cluster, tmp_path):
+    from sim.dataset import build
+
+    build(tmp_path / "local", 1, n_train=3, n_val=2, workers=1)
+    build(tmp_path / "ray", 1, n_train=3, n_val=2, workers=2, backend="ray")
+    local = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("*") if p.is_file())
+    on_ray = sorted(p.relative_to(tmp_path / "ray") for p in (tmp_path / "ray").rglob("*") if p.is_file())
+    assert local == on_ray and len(local) == 5 + 2  # 5 homes, the minival list and the FreqPrior table
+    for name in local:
+        assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name

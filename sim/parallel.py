@@ -1,5 +1,5 @@
-"""Per-home work over worker processes: each worker is set up once (a method, a world), then maps
-items. Results do not depend on the worker count: every item draws from its own seeded generator.
+"""Per-home work over worker processes: each worker is set up once (a method, a world, nothing), then
+maps items (the evaluations, the data set's homes). Results do not depend on the worker count: every item draws from its own seeded generator.
 
 Two backends: `local` (spawned processes on this machine, `workers` of them) and `ray` (one Ray task
 per group or item on a Ray cluster: a local one started for the run with `workers` CPUs, or the
@@ -19,9 +19,12 @@ _WORKER: dict = {}
 
 
 def _start(setup: Callable, setup_args: tuple, work: Callable) -> None:
-    import torch
+    try:
+        import torch
 
-    torch.set_num_threads(1)  # workers x one thread each use the cores best
+        torch.set_num_threads(1)  # workers x one thread each use the cores best
+    except ImportError:
+        pass
     _WORKER.update(state=setup(*setup_args), work=work)
 
 
