@@ -128,3 +128,13 @@ def test_flowmaps_train_on_two_ranks_records_its_batch_and_resumes_after_a_kill(
     assert all(r["loss"] == r["loss"] for r in records if "loss" in r)  # finite, not NaN
     final = json.loads((run / "flow" / "last" / "checkpoint.json").read_text())
     assert final["step"] == 40
+
+
+def test_homer_and_sgm_train_on_two_ranks(data_root, tmp_path):
+    common = ["--habit", "1", "--data", str(data_root), "--out", str(tmp_path), "--steps", "4", "--batch", "2"]
+    for model in ("homer", "sgm"):
+        run = _torchrun(2, "-m", f"eval.methods.{model}", "train", *common)
+        assert run.returncode == 0, run.stderr[-2000:]
+        info = json.loads((tmp_path / "habit1" / model / "checkpoint.json").read_text())["info"]
+        assert (info["ranks"], info["batch_per_rank"], info["effective_batch"]) == (2, 2, 4), model
+        assert info["train_homes"] == 2

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from flowmaps.distributed import SINGLE, Ranks, average_gradients, barrier, init_ranks
+
 from eval.methods.base import find_method_checkpoint
 from eval.methods.homer.config import DEFAULT_BATCH, DEFAULT_STEPS, HomerConfig
 from eval.methods.homer.graph import GraphBatch, HomeTable, home_graph
@@ -50,13 +52,14 @@ def load_homer(directory: str | Path, optimizer: torch.optim.Optimizer | None = 
 
 
 def load_table(data: Path, habit: int, split: str, config: HomerConfig, limit: int | None = None,
-               seeds: list[int] | None = None, progress: bool = True) -> HomeTable:
+               seeds: list[int] | None = None, progress: bool = True, shard: tuple[int, int] = (0, 1)) -> HomeTable:
+    """The split's homes (the first `limit`; with `shard` = (k, n), every n-th of them from the k-th)."""
     from tqdm import tqdm
 
     from sim.dataset import home_path, load_home, split_files
 
     files = [home_path(data, habit, split, s) for s in seeds] if seeds is not None else split_files(data, habit, split)
-    files = files[:limit] if limit else files
+    files = (files[:limit] if limit else files)[shard[0]::shard[1]]
     graphs, assignments = [], []
     for path in tqdm(files, desc=f"habit {habit} {split} homes", unit="home", disable=not progress):
         record = load_home(path)
@@ -76,11 +79,13 @@ def draw_batch(table: HomeTable, rng: np.random.Generator, size: int, config: Ho
     return table.batch(homes, tau, tau_f, config)
 
 
-def train_step(model: GraphTranslator, optimizer: torch.optim.Optimizer, batch: GraphBatch) -> float:
+def train_step(model: GraphTranslator, optimizer: torch.optim.Optimizer, batch: GraphBatch,
+               ranks: Ranks = SINGLE) -> float:
     model.train()
     loss = location_loss(model.run(batch), batch.targets)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
+    average_gradients(model, ranks)
     optimizer.step()
     return float(loss.detach())
 
@@ -88,38 +93,47 @@ def train_step(model: GraphTranslator, optimizer: torch.optim.Optimizer, batch: 
 def train(data: Path, habit: int, out: Path, steps: int = DEFAULT_STEPS, batch_homes: int = DEFAULT_BATCH,
           seed: int = 0, fresh: bool = False, save_every: int = 500, limit_homes: int | None = None,
           progress: bool = True) -> Path:
-    """Train one cross-home model on a habit's train split; deterministic given `seed`; resumes from `out`."""
+    """Train one cross-home model on a habit's train split; deterministic given `seed`; resumes from `out`.
+    Under torchrun, data-parallel (flowmaps.distributed): each rank its shard of the homes, gradients
+    averaged, rank 0 saves."""
     from tqdm import tqdm
 
     torch.set_num_threads(1)
+    ranks = init_ranks(torch.device("cpu"))
     config = HomerConfig(habit=habit, steps=steps, batch_homes=batch_homes, seed=seed)
     directory = checkpoint_dir(out, habit)
     model = build_model(config)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    rng = np.random.default_rng([seed, habit])
+    rng = np.random.default_rng([seed, habit] if ranks.world == 1 else [seed, habit, ranks.rank])
     start, seconds, cpu_seconds = 0, 0.0, 0.0
     if not fresh and (directory / "checkpoint.json").is_file():
         start, seconds, cpu_seconds = _resume(directory, config, model, optimizer, rng)
+        if ranks.rank:  # rank 0's saved stream, folded with the rank and the step
+            rng = np.random.default_rng([seed, habit, ranks.rank, start])
         if start >= steps:
             print(f"{directory}: already trained for {start} steps; pass --fresh to retrain")
             return directory
-    table = load_table(data, habit, "train", config, limit=limit_homes, progress=progress)
+    table = load_table(data, habit, "train", config, limit=limit_homes, progress=progress and ranks.main,
+                       shard=ranks.shard)
     began, began_cpu = time.perf_counter(), time.process_time()
     running = None
 
     def info(loss: float) -> dict:
-        return {"rng_state": rng.bit_generator.state, "train_homes": len(table), "loss": loss,
+        return {"rng_state": rng.bit_generator.state, "train_homes": len(table) * ranks.world, "loss": loss,
+                "ranks": ranks.world, "batch_per_rank": batch_homes, "effective_batch": batch_homes * ranks.world,
                 "train_seconds": round(seconds + time.perf_counter() - began, 1),
                 "train_cpu_seconds": round(cpu_seconds + time.process_time() - began_cpu, 1), "data": str(data)}
 
-    with tqdm(total=steps, initial=start, desc=f"homer habit {habit}", unit="step", disable=not progress) as bar:
+    with tqdm(total=steps, initial=start, desc=f"homer habit {habit}", unit="step",
+              disable=not progress or not ranks.main) as bar:
         for step in range(start, steps):
-            loss = train_step(model, optimizer, draw_batch(table, rng, batch_homes, config))
+            loss = train_step(model, optimizer, draw_batch(table, rng, batch_homes, config), ranks)
             running = loss if running is None else 0.98 * running + 0.02 * loss
             bar.update()
             bar.set_postfix(loss=f"{running:.3f}")
-            if (step + 1) % save_every == 0 or step + 1 == steps:
+            if ((step + 1) % save_every == 0 or step + 1 == steps) and ranks.main:
                 save_homer(directory, model, config, step + 1, optimizer, info(running))
+    barrier(ranks)
     return directory
 
 

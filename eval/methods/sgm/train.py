@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from flowmaps.distributed import average_gradients, barrier, init_ranks
 from tqdm import tqdm
 
 from eval.methods.sgm.graph import HomeLayout, SceneGraph, build_graph, home_layout
@@ -80,11 +82,14 @@ def sample_batch(pool: HomePool, rng: np.random.Generator, n_graphs: int):
 
 def train(data: Path, habit: int, config: SGMConfig, out: Path | None = None, progress: bool = True,
           pool_size: int = POOL_SIZE) -> tuple[SGMNetwork, dict]:
-    """Train on the habit's train split; with `out`, write the checkpoint there. Returns (network, stats)."""
+    """Train on the habit's train split; with `out`, write the checkpoint there. Returns (network, stats).
+    Under torchrun, data-parallel (flowmaps.distributed): each rank its shard of the homes, gradients
+    averaged, rank 0 saves."""
     torch.set_num_threads(1)
+    ranks = init_ranks(torch.device("cpu"))
     table = load_freq_prior(data, habit)
-    files = split_files(data, habit, "train")
-    rng = np.random.default_rng([config.seed, habit])
+    files = split_files(data, habit, "train")[ranks.rank::ranks.world]
+    rng = np.random.default_rng([config.seed, habit] if ranks.world == 1 else [config.seed, habit, ranks.rank])
     started, cpu_started = time.perf_counter(), time.process_time()
     losses = []
     with torch.random.fork_rng(devices=[]):
@@ -93,13 +98,14 @@ def train(data: Path, habit: int, config: SGMConfig, out: Path | None = None, pr
         network.train()
         optimizer = torch.optim.Adam(network.parameters(), lr=config.lr)
         pool = HomePool(files, table, rng, pool_size)
-        bar = tqdm(range(config.steps), desc=f"sgm habit {habit}", unit="step", disable=not progress)
+        bar = tqdm(range(config.steps), desc=f"sgm habit {habit}", unit="step", disable=not progress or not ranks.main)
         for step in bar:
             graphs, queries, targets = sample_batch(pool, rng, config.graphs_per_batch)
             batch = collate(graphs, queries, targets)
             loss = weighted_bce(network(batch), batch.labels, batch.mask)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            average_gradients(network, ranks)
             optimizer.step()
             losses.append(loss.item())
             pool.refresh()
@@ -108,10 +114,13 @@ def train(data: Path, habit: int, config: SGMConfig, out: Path | None = None, pr
     network.eval()
     stats = {"steps": config.steps, "seconds": round(time.perf_counter() - started, 1),
              "cpu_seconds": round(time.process_time() - cpu_started, 1),
-             "final_loss": float(np.mean(losses[-100:])) if losses else None, "train_homes": len(files)}
-    if out is not None:
+             "final_loss": float(np.mean(losses[-100:])) if losses else None, "train_homes": len(files) * ranks.world,
+             **({"ranks": ranks.world, "batch_per_rank": config.graphs_per_batch,
+                 "effective_batch": config.graphs_per_batch * ranks.world} if ranks.world > 1 else {})}
+    if out is not None and ranks.main:
         save_checkpoint(out, config, {"network": network}, config.steps, optimizer=optimizer,
                         info={"method": "sgm", "habit": habit, "data": str(data), **stats})
+    barrier(ranks)
     return network, stats
 
 
