@@ -92,12 +92,12 @@ def belief_search(habit: int, planner: str) -> dict[str, dict]:
 def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
     """Every method under the belief search beside its paper-protocol row, with the ticks to find."""
     header = [f"habit {habit}", "search", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS),
-              "ticks to find", "mode exh."]
+              "ticks to find (found)", "mode exh."]
     rows = []
     for name, result in belief.items():
         if name in nav:
             rows.append([name, "paper", *objnav_cells(nav[name]), "", ""])
-        ticks = result.get("ticks_to_find", {}).get("censored_mean")
+        ticks = result.get("ticks_to_find", {}).get("found_mean")
         rows.append([name if name not in nav else "", f"belief ({planner})", *objnav_cells(result["summary"]),
                      "" if ticks is None else f"{ticks:.0f}", str(result["failures"]["mode_exhaustion"])])
     return markdown_table(header, rows)

@@ -294,3 +294,12 @@ def test_an_exploring_method_under_the_belief_search_is_one_line(data_root, caps
     assert objnav.main(["--habit", "1", "--method", "tap_lgx", "--search", "belief", "--data", str(data_root)]) == 2
     assert capsys.readouterr().err.strip() == ("error: tap_lgx explores by itself and has no belief over receptacles; "
                                                "use --search paper")
+
+
+def test_a_missing_model_is_one_line_and_exit_2(data_root, tmp_path, llm_server, capsys):
+    url, _ = llm_server
+    assert objnav.main(["--habit", "1", "--method", "naive_llm", "--episodes", "1", "--data", str(data_root),
+                        "--no-mcap", "--workers", "1", "--llm-url", url, "--llm-model", "nope:1b",
+                        "--llm-cache", str(tmp_path / "c.jsonl"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith(f"error: the LLM server at {url} has no model 'nope:1b'") and "ollama pull nope:1b" in err
