@@ -1,7 +1,7 @@
 """Receptacle accuracy at tau_f of a receptacle-ranking method, beside FreqPrior, LastSeen and the oracle.
 
     python -m eval.receptacle_accuracy --habit 1 --method homer      # or: flowmaps-accuracy --habit 1 --method sgm
-        [--data data] [--checkpoints DIR ...] [--homes N] [--out FILE]
+        [--data data] [--checkpoints DIR ...] [--homes N] [--out FILE] [--workers 2] [--backend local|ray]
 
 Queries: the distributional protocol's, every object of each of the 25 minival homes at the (tau, tau_f)
 pairs of `eval.protocol.query_pairs(T)` (8970 queries a habit); the method sees what a Query shows (the
@@ -40,13 +40,14 @@ if __package__ in (None, ""):  # run as a script: python eval/receptacle_accurac
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from eval.cli import add_data_option  # noqa: E402
+from eval.cli import add_data_option, add_workers_option  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
 from eval.provenance import checkpoint_record, code_version, options  # noqa: E402
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
 from eval.protocol import Query, query_at, query_pairs  # noqa: E402
 from eval.tables import markdown_table  # noqa: E402
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
+from sim.parallel import parallel_map  # noqa: E402
 
 RECEPTACLE_METHODS = ("homer", "sgm", "freqprior", "last_seen", "oracle_posterior")
 REFERENCES = ("freqprior", "last_seen", "oracle_posterior")
@@ -92,35 +93,54 @@ def _checkpoint_record(method: str, habit: int, checkpoints) -> dict:
             "config": metadata.get("config")}
 
 
+def _setup_worker(names: tuple[str, ...], habit: int, data: Path, checkpoints) -> dict:
+    return dict(methods={name: build_method(name, habit, data, checkpoints, choices=RECEPTACLE_METHODS)
+                         for name in names}, habit=habit, data=data)
+
+
+def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int]]:
+    """One minival home: the true receptacle's rank under each method, the seconds each spent, the horizons."""
+    habit, data = w["habit"], w["data"]
+    home_record = load_home(home_path(data, habit, "val", seed))
+    home, assignment = home_record.home, home_record.assignment  # `.home` parses the JSON: once, shared
+    queries = [query_at(home, habit, assignment, home_record.boxes, target, tau, tau_f)
+               for target in range(len(home.objects)) for tau, tau_f in query_pairs(len(assignment))]
+    truths = [int(assignment[q.tau_f, q.target]) for q in queries]
+    rng = np.random.default_rng([0, seed])  # the methods ranked here draw nothing; a home's own stream anyway
+    ranks, seconds = {}, {}
+    for name, method in w["methods"].items():
+        started = time.perf_counter()
+        rankings = ranked_receptacles(method, queries, rng)
+        seconds[name] = time.perf_counter() - started
+        ranks[name] = [rank_of(ranking, truth) for ranking, truth in zip(rankings, truths)]
+    return ranks, seconds, [q.tau_f - q.tau for q in queries]
+
+
 def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None = None,
-             progress: bool = True) -> dict:
+             progress: bool = True, workers: int = 1, backend: str = "local", address: str | None = None) -> dict:
     """Top-K receptacle accuracy of `method` and of the references on the minival queries (the result
-    file's layout: see the module docstring). Errors: FileNotFoundError / ValueError naming what is missing."""
+    file's layout: see the module docstring), home by home over `workers` (sim.parallel). Errors:
+    FileNotFoundError / ValueError naming what is missing."""
     if method not in RECEPTACLE_METHODS:
         raise ValueError(f"unknown method {method!r}; choose from {', '.join(RECEPTACLE_METHODS)}")
     checkpoints = [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints)
     names = (method,) + tuple(name for name in REFERENCES if name != method)
-    methods = {name: build_method(name, habit, data, checkpoints, choices=RECEPTACLE_METHODS) for name in names}
+    methods = _setup_worker(names, habit, data, checkpoints)["methods"]  # here first: a bad checkpoint is one line
     record = _checkpoint_record(method, habit, checkpoints)  # after loading, which names a bad checkpoint
     record["loaded"] = [checkpoint_record(path) for path in dict.fromkeys(
         path for built in methods.values() for path in built.checkpoints)]
     seeds = ensure_minival(data, habit)[:homes]
-    rng = np.random.default_rng(0)
     ranks: dict[str, list[float]] = {name: [] for name in names}
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []
-    for seed in tqdm(seeds, desc=f"{method} habit {habit} minival", unit="home", disable=not progress):
-        home_record = load_home(home_path(data, habit, "val", seed))
-        home, assignment = home_record.home, home_record.assignment  # `.home` parses the JSON: once, shared
-        queries = [query_at(home, habit, assignment, home_record.boxes, target, tau, tau_f)
-                   for target in range(len(home.objects)) for tau, tau_f in query_pairs(len(assignment))]
-        truths = [int(assignment[q.tau_f, q.target]) for q in queries]
+    per_home = parallel_map(_home_ranks, seeds, workers, _setup_worker, (names, habit, data, checkpoints),
+                            backend=backend, address=address)
+    for home_ranks, home_seconds, home_horizons in tqdm(per_home, total=len(seeds), desc=f"{method} habit {habit} minival",
+                                                        unit="home", disable=not progress):
         for name in names:
-            started = time.perf_counter()
-            rankings = ranked_receptacles(methods[name], queries, rng)
-            seconds[name] += time.perf_counter() - started
-            ranks[name] += [rank_of(ranking, truth) for ranking, truth in zip(rankings, truths)]
-        horizons += [q.tau_f - q.tau for q in queries]
+            ranks[name] += home_ranks[name]
+            seconds[name] += home_seconds[name]
+        horizons += home_horizons
     horizon = np.array(horizons)
 
     def scores(mask: np.ndarray) -> dict:
@@ -154,6 +174,7 @@ def main(argv=None) -> int:
                         help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
                              "default: runs/, where training writes, then the shipped checkpoints/)")
     parser.add_argument("--homes", type=int, help="only the first N minival homes (a quick look)")
+    add_workers_option(parser)
     parser.add_argument("--out", type=Path,
                         help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json)")
     args = parser.parse_args(argv)
@@ -170,7 +191,8 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)  # the shipped results were measured on one thread
     try:
-        result = accuracy(args.method, args.habit, args.data, args.checkpoints or list(CHECKPOINT_ROOTS), args.homes)
+        result = accuracy(args.method, args.habit, args.data, args.checkpoints or list(CHECKPOINT_ROOTS), args.homes,
+                          workers=max(1, args.workers), backend=args.backend, address=args.ray_address)
     except (FileNotFoundError, ValueError) as exc:  # CheckpointError and DataError are ValueErrors
         print(f"error: {exc}", file=sys.stderr)
         return 2

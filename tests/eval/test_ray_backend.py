@@ -108,3 +108,12 @@ def test_the_data_set_on_ray_is_byte_identical(cluster, tmp_path):
     assert local == on_ray and len(local) == 5 + 2  # 5 homes, the minival list and the FreqPrior table
     for name in local:
         assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "ray" / name).read_bytes(), name
+
+
+def test_receptacle_accuracy_on_ray_equals_one_worker(cluster, data_root):
+    from eval.receptacle_accuracy import accuracy
+
+    one = accuracy("freqprior", 1, data_root, [data_root], progress=False, workers=1)
+    on_ray = accuracy("freqprior", 1, data_root, [data_root], progress=False, workers=2, backend="ray")
+    strip = lambda result: {name: {k: v for k, v in m.items() if k != "seconds"} for name, m in result["methods"].items()}
+    assert strip(one) == strip(on_ray) and one["by_horizon"] == on_ray["by_horizon"] and one["queries"] > 0
