@@ -38,7 +38,7 @@ from eval.llm.prompts import merge_repair_summaries, repair_summary  # noqa: E40
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
 from sim.parallel import parallel_map  # noqa: E402
 from eval.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs  # noqa: E402
-from eval.provenance import provenance  # noqa: E402
+from eval.provenance import provenance, shipped_inputs  # noqa: E402
 from eval.env.belief_search import floored  # noqa: E402
 from eval.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table  # noqa: E402
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
@@ -166,7 +166,9 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
                 seeds = ensure_minival(data, habit)[:limit_homes]
-                setup_args = (name, habit, data, checkpoints, seed, out / "plots", plots, seeds[0], flowmaps_config, llm)
+                inputs = (data, checkpoints) if backend != "ray" else \
+                    shipped_inputs(data, [habit], checkpoints, method.checkpoints)  # with the settings, once
+                setup_args = (name, habit, *inputs, seed, out / "plots", plots, seeds[0], flowmaps_config, llm)
                 per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args,
                                                   backend=backend, address=address),
                                      total=len(seeds), desc=f"{name} habit {habit}", unit="home"))

@@ -43,7 +43,7 @@ from eval.env.belief_search import PLANNERS  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
 from sim.parallel import parallel_map_grouped  # noqa: E402
 from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
-from eval.provenance import describe, provenance  # noqa: E402
+from eval.provenance import describe, provenance, shipped_inputs  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
 from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
 
@@ -321,7 +321,10 @@ def main(argv=None) -> int:
     run_provenance = provenance(args, list(method.checkpoints))
     for record in run_provenance["checkpoints"]:
         print(f"{args.method} loads {describe(record)}")
-    setup_args = (args.method, args.habit, args.data, checkpoints, out, args.seed, not args.no_mcap, args.video,
+    data, roots = args.data, checkpoints
+    if args.backend == "ray":  # the workers get the minival homes and the loaded checkpoints with the settings
+        data, roots = shipped_inputs(args.data, [args.habit], checkpoints, method.checkpoints)
+    setup_args = (args.method, args.habit, data, roots, out, args.seed, not args.no_mcap, args.video,
                   image_every, args.flowmaps_config, run_provenance, llm_settings(args), args.search, args.planner,
                   args.backend == "ray")
     started = time.perf_counter()

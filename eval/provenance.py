@@ -70,3 +70,20 @@ def options(args: argparse.Namespace) -> dict:
 
 def provenance(args: argparse.Namespace, checkpoints: list[Path]) -> dict:
     return {"checkpoints": [checkpoint_record(p) for p in checkpoints], "code": code_version(), "options": options(args)}
+
+
+def shipped_inputs(data: Path, habits, checkpoints, loaded) -> tuple:
+    """What Ray workers read, packed to travel with the run's settings (`sim.parallel.ship`): the data set's
+    minival homes, minival lists and FreqPrior tables of `habits`, and under each checkpoint root the
+    files the methods loaded (`loaded`, their `checkpoints`). Returns (data, [checkpoint roots]) to pass
+    in place of the paths."""
+    from sim.dataset import home_path, load_minival
+    from sim.parallel import ship
+
+    wanted = []
+    for habit in habits:
+        folder = Path(data) / f"habit{habit}"
+        wanted += [folder / "minival.json", folder / "freq_prior.json"]
+        wanted += [home_path(data, habit, "val", seed) for seed in load_minival(data, habit)]
+    roots = [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints)
+    return ship(data, wanted), [ship(root, loaded) for root in roots]

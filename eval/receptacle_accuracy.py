@@ -42,7 +42,7 @@ from tqdm import tqdm  # noqa: E402
 
 from eval.cli import add_data_option, add_workers_option  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
-from eval.provenance import checkpoint_record, code_version, options  # noqa: E402
+from eval.provenance import checkpoint_record, code_version, options, shipped_inputs  # noqa: E402
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
 from eval.protocol import Query, query_at, query_pairs  # noqa: E402
 from eval.tables import markdown_table  # noqa: E402
@@ -133,7 +133,9 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
     ranks: dict[str, list[float]] = {name: [] for name in names}
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []
-    per_home = parallel_map(_home_ranks, seeds, workers, _setup_worker, (names, habit, data, checkpoints),
+    inputs = (data, checkpoints) if backend != "ray" else shipped_inputs(
+        data, [habit], checkpoints, [path for built in methods.values() for path in built.checkpoints])
+    per_home = parallel_map(_home_ranks, seeds, workers, _setup_worker, (names, habit, *inputs),
                             backend=backend, address=address)
     for home_ranks, home_seconds, home_horizons in tqdm(per_home, total=len(seeds), desc=f"{method} habit {habit} minival",
                                                         unit="home", disable=not progress):

@@ -8,14 +8,68 @@ results reach the caller only when the task finishes, so nothing is yielded twic
 
 from __future__ import annotations
 
+import hashlib
+import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
 from multiprocessing import get_context
+from pathlib import Path
 
 BACKENDS = ("local", "ray")
 TASK_RETRIES = 3  # a Ray task whose worker dies runs again, up to this many times
 
 _WORKER: dict = {}
+_UNPACKED: dict[str, Path] = {}  # shipment key -> its local copy, once per worker process
+
+
+@dataclass(frozen=True)
+class Shipped:
+    """Files that travel with a run's settings (through Ray's object store, once), so that the workers need
+    no shared filesystem: a setup argument that stands for the folder `root` of the driver; a worker gets a
+    local copy of these files and the argument becomes its path."""
+
+    root: str
+    files: tuple[tuple[str, bytes], ...]  # (path relative to root, content)
+
+    def key(self) -> str:
+        digest = hashlib.sha256(self.root.encode())
+        for name, data in self.files:
+            digest.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
+        return digest.hexdigest()[:16]
+
+    def local(self) -> Path:
+        key = self.key()
+        if key not in _UNPACKED:
+            folder = Path(tempfile.mkdtemp(prefix=f"shipped_{key}_"))
+            for name, data in self.files:
+                (folder / name).parent.mkdir(parents=True, exist_ok=True)
+                (folder / name).write_bytes(data)
+            _UNPACKED[key] = folder
+        return _UNPACKED[key]
+
+
+def ship(root, paths) -> Shipped:
+    """`paths` (files or folders, under `root`) packed for the workers; paths outside `root` are left out."""
+    root = Path(root).resolve()
+    files = {}
+    for path in paths:
+        path = Path(path).resolve()
+        if not path.exists() or not path.is_relative_to(root):
+            continue
+        for file in sorted(path.rglob("*")) if path.is_dir() else [path]:
+            if file.is_file():
+                files[str(file.relative_to(root))] = file.read_bytes()
+    return Shipped(str(root), tuple(sorted(files.items())))
+
+
+def _unpacked(value):
+    """A setup argument with every `Shipped` in it (or in a list or tuple) replaced by its local copy."""
+    if isinstance(value, Shipped):
+        return value.local()
+    if isinstance(value, (list, tuple)):
+        return type(value)(_unpacked(v) for v in value)
+    return value
 
 
 def _start(setup: Callable, setup_args: tuple, work: Callable) -> None:
@@ -25,7 +79,7 @@ def _start(setup: Callable, setup_args: tuple, work: Callable) -> None:
         torch.set_num_threads(1)  # workers x one thread each use the cores best
     except ImportError:
         pass
-    _WORKER.update(state=setup(*setup_args), work=work)
+    _WORKER.update(state=setup(*(_unpacked(arg) for arg in setup_args)), work=work)
 
 
 def _do(item):

@@ -117,3 +117,23 @@ def test_receptacle_accuracy_on_ray_equals_one_worker(cluster, data_root):
     on_ray = accuracy("freqprior", 1, data_root, [data_root], progress=False, workers=2, backend="ray")
     strip = lambda result: {name: {k: v for k, v in m.items() if k != "seconds"} for name, m in result["methods"].items()}
     assert strip(one) == strip(on_ray) and one["by_horizon"] == on_ray["by_horizon"] and one["queries"] > 0
+
+
+def test_shipped_inputs_unpack_to_a_local_copy_of_exactly_those_files(tmp_path):
+    from sim.parallel import _unpacked, ship
+
+    root = tmp_path / "data"
+    (root / "habit1" / "val").mkdir(parents=True)
+    (root / "habit1" / "val" / "a.npz").write_bytes(b"home a")
+    (root / "habit1" / "val" / "b.npz").write_bytes(b"home b")
+    (root / "habit1" / "minival.json").write_text("{}")
+    (tmp_path / "elsewhere.txt").write_text("outside the root")
+    shipped = ship(root, [root / "habit1" / "val" / "a.npz", root / "habit1" / "minival.json",
+                          tmp_path / "elsewhere.txt", root / "missing.json"])
+    local = _unpacked(shipped)
+    assert local != root and sorted(str(p.relative_to(local)) for p in local.rglob("*") if p.is_file()) == \
+        ["habit1/minival.json", "habit1/val/a.npz"]
+    assert (local / "habit1" / "val" / "a.npz").read_bytes() == b"home a"
+    assert _unpacked([shipped, 3]) == [local, 3]  # once per process, inside lists too
+    folder = ship(root, [root / "habit1"])
+    assert [name for name, _ in folder.files] == ["habit1/minival.json", "habit1/val/a.npz", "habit1/val/b.npz"]
