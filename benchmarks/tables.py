@@ -127,6 +127,18 @@ def belief_verdict(belief: dict[str, dict]) -> list[str]:
     return lines
 
 
+def planner_table(habit: int) -> str:
+    """Lookahead against greedy on the methods measured under both: SR@1, mSR and mSPL."""
+    both = {planner: belief_search(habit, planner) for planner in PLANNERS}
+    names = [name for name in BELIEF_METHODS if all(name in both[p] for p in PLANNERS)]
+    if not names:
+        return ""
+    header = [f"habit {habit}", *(f"{c} {p}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
+    rows = [[name, *(f"{100 * both[p][name]['summary'][c]:.1f}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
+            for name in names]
+    return markdown_table(header, rows)
+
+
 def receptacle_accuracy(habit: int) -> str:
     """Top-1 / top-5 receptacle at tau_f on the minival queries (the learned baselines' accuracy commands)."""
     merged: dict[str, dict] = {}
@@ -174,6 +186,9 @@ def main() -> None:
         if accuracy:
             print(accuracy + "\n")
         print("\n".join(verdict(nav, dist)) + "\n")
+        comparison = planner_table(habit)
+        if comparison:
+            print(f"Planners compared, habit {habit}:\n\n{comparison}\n")
         for planner in PLANNERS:
             belief = belief_search(habit, planner)
             if belief:
