@@ -264,7 +264,11 @@ def test_tap_lgx_runs_with_its_exchanges_in_the_row_the_summary_and_the_log(data
     row = json.loads((tmp_path / "out" / "episodes.jsonl").read_text())
     exchanges = row["notes"]["llm"]
     assert row["method"] == "tap_lgx" and len(exchanges) == len(server.requests) >= 1
-    assert 1 <= row["goals_visited"] <= row["notes"]["search"]["steps"] <= 30
+    search = row["notes"]["search"]
+    # one action per step: an advance after each LLM choice, a visit on lock-on, an advance when nothing is seen
+    assert row["goals_visited"] == len(exchanges) + search["lock_on"] + search["nothing_visible"]
+    assert search["steps"] - row["goals_visited"] in (0, 1)  # 1: the last step's scan ended the episode
+    assert row["failure"] in (None, "step_budget") and (row["found_depth"] is None) == (row["failure"] is not None)
     logged = [message for _, _, message in read_messages(row["mcap"], ["/llm"])]
     assert [m["prompt"] for m in logged] == [e["prompt"] for e in exchanges] and logged[0]["step"] == 1
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())

@@ -14,7 +14,7 @@ import pytest
 from eval import distributional, objnav
 from eval.mcap_log import read_messages
 
-ray = pytest.importorskip("ray")
+import ray  # noqa: E402  (the cluster extra, which the test command installs: a missing Ray fails here)
 
 
 @pytest.fixture(scope="module")

@@ -169,6 +169,11 @@ def test_the_real_body_scans_360_degrees_and_advances_2_m(data_root):
     assert sighting.receptacles and all(0 <= r < len(record.home.receptacles) for r in sighting.receptacles)
     turned = method.poses[1][2] - method.poses[0][2]
     assert math.isclose(math.remainder(turned, 2 * math.pi), -2 * math.pi / SCAN_VIEWS, abs_tol=0.1)  # 7 of 8 turns
-    moved = result.path_length
-    assert 1.6 < moved < 2.4, moved
+    # The advance ends on the planned path, 2 m along it from where the scan left the robot.
+    path = grid.plan(method.poses[1][:2], runner._view(method.point)[:2])
+    arcs = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    assert arcs[-1] > 2.5  # far enough that the advance stops short of the goal
+    k = int(np.searchsorted(arcs, 2.0))
+    expected = path[k - 1] + (2.0 - arcs[k - 1]) / (arcs[k] - arcs[k - 1]) * (path[k] - path[k - 1])
+    assert np.linalg.norm(method.poses[2][:2] - expected) < 0.3, (method.poses[2], expected)
     assert result.goals_visited == 1 and result.goals[0]["visited"]
