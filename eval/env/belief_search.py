@@ -83,6 +83,9 @@ class SearchBelief:
         """Unnormalised mass left per receptacle."""
         return {r: float(w.sum()) for r, w in self.weights.items()}
 
+    def mass(self, r: int) -> float:
+        return float(self.weights[r].sum())
+
     def normalised(self) -> dict[int, float]:
         masses = self.masses()
         total = sum(masses.values())
@@ -112,19 +115,19 @@ class SearchBelief:
 
 
 def visible_points(world, points: dict[int, np.ndarray], segmentation=None,
-                   live: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
+                   weights: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
     """For each receptacle, which of its top's points the head camera shows now, unoccluded and within the
     success distance of the robot (horizontal): the pixel a point projects to belongs to that receptacle.
     `segmentation`: the head camera's segmentation image (rendered here when needed and not given);
-    `live`: per receptacle, the points still worth testing (default all). Nothing is rendered when no
-    such point is within the success distance."""
+    `weights`: per receptacle, the points' masses: those with none are not tested (default: all are).
+    Nothing is rendered when no point to test is within the success distance."""
     model, data, robot = world.model, world.data, world.robot
     base = robot.base_pose(data)[:2]
     near = {}
     for r, p in points.items():
         close = np.hypot(p[:, 0] - base[0], p[:, 1] - base[1]) <= SUCCESS_DISTANCE
-        if live is not None:
-            close &= live[r]
+        if weights is not None:
+            close &= weights[r] > 0
         if close.any():
             near[r] = close
     if not near:

@@ -290,7 +290,7 @@ class EpisodeRunner:
         removed = []
 
         def evidence() -> None:
-            seen = visible_points(self.world, belief.points, live={r: w > 0 for r, w in belief.weights.items()})
+            seen = visible_points(self.world, belief.points, weights=belief.weights)
             mass = belief.observe(seen)
             if mass > 0:
                 removed.append((round(track.time, 3), {int(r): int(m.sum()) for r, m in seen.items()}, mass))
@@ -316,7 +316,7 @@ class EpisodeRunner:
             track.logger.belief(track.time, self.home, {r: m / total for r, m in masses.items()})
             track.logger.predictions(track.time, np.zeros((0, 3)), goals)  # the visit order so far
             before = masses[chosen]
-            self._visit(point, len(goals), track, abandon=lambda: belief.masses()[chosen] < 0.1 * before)
+            self._visit(point, len(goals), track, abandon=lambda: belief.mass(chosen) < 0.1 * before)
             if track.over():
                 found_depth = len(goals) if track.seen else None
                 break
@@ -416,5 +416,4 @@ class EpisodeRunner:
         return self._views[key]
 
     def _field_at_view(self, field_: np.ndarray, point) -> float:
-        cell = self.grid.raster.cell_of(self._view(point)[:2])
-        return float(field_[cell])
+        return self._field_at(field_, self._view(point))
