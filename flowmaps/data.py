@@ -136,11 +136,6 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
-def rank_rng(seed: int, ranks) -> np.random.Generator:
-    """The data stream's generator: the single-process one on one rank, one per rank on several."""
-    return np.random.default_rng(seed if ranks.world == 1 else [seed, ranks.rank])
-
-
 def setup(args) -> tuple[FlowMapsConfig, torch.Generator]:
     """The configuration and the run's generator; sets args.device (a torch.device) and args.ranks (the
     data-parallel ranks of a torchrun launch, flowmaps.distributed). `--steps` shortens both schedules

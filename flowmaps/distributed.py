@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
@@ -27,6 +28,11 @@ class Ranks:
     @property
     def main(self) -> bool:
         return self.rank == 0
+
+    def rng(self, seed) -> "np.random.Generator":
+        """A data stream's generator: the single-process one (`seed`, an int or a list) on one rank, one of
+        each rank's own on several."""
+        return np.random.default_rng(seed if self.world == 1 else [*np.atleast_1d(seed).tolist(), self.rank])
 
     @property
     def shard(self) -> tuple[int, int]:

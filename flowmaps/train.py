@@ -249,7 +249,7 @@ def main(argv=None) -> int:
     """Train the flow of one habit on the frozen VAE of `python -m flowmaps.train_vae`."""
     import sys
 
-    from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, rank_rng, run_dir, setup
+    from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
 
     args = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.").parse_args(argv)
     config, generator = setup(args)
@@ -269,7 +269,7 @@ def main(argv=None) -> int:
         size = config.flow_training.batch_size
         # One scene per sample and a fixed size, so validation losses compare across configurations.
         validation = fixed_batches(args.data, args.habit, "val", VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, seed=1)
-        train = batches(args.data, args.habit, "train", size, rank_rng(args.seed + 1, args.ranks),
+        train = batches(args.data, args.habit, "train", size, args.ranks.rng(args.seed + 1),
                         config.flow_training.queries_per_scene, shard=args.ranks.shard)
     except (CheckpointError, FileNotFoundError) as exc:
         print(f"error: {exc}; train the VAE first: python -m flowmaps.train_vae --habit {args.habit} "

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 
-from flowmaps.data import VALIDATION_BATCHES, batches, fixed_batches, parser, rank_rng, run_dir, setup
+from flowmaps.data import VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
 from flowmaps.train import train_vae
 from flowmaps.vae import VAE
 
@@ -21,7 +21,7 @@ def main(argv=None) -> int:
     size = config.vae_training.batch_size
     try:
         validation = fixed_batches(args.data, args.habit, "val", size, VALIDATION_BATCHES, seed=1)
-        train = batches(args.data, args.habit, "train", size, rank_rng(args.seed, args.ranks),
+        train = batches(args.data, args.habit, "train", size, args.ranks.rng(args.seed),
                         shard=args.ranks.shard)
     except FileNotFoundError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -104,7 +104,7 @@ def train(data: Path, habit: int, out: Path, steps: int = DEFAULT_STEPS, batch_h
     directory = checkpoint_dir(out, habit)
     model = build_model(config)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    rng = np.random.default_rng([seed, habit] if ranks.world == 1 else [seed, habit, ranks.rank])
+    rng = ranks.rng([seed, habit])
     start, seconds, cpu_seconds = 0, 0.0, 0.0
     if not fresh and (directory / "checkpoint.json").is_file():
         start, seconds, cpu_seconds = _resume(directory, config, model, optimizer, rng)

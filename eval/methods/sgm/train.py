@@ -89,7 +89,7 @@ def train(data: Path, habit: int, config: SGMConfig, out: Path | None = None, pr
     ranks = init_ranks(torch.device("cpu"))
     table = load_freq_prior(data, habit)
     files = split_files(data, habit, "train")[ranks.rank::ranks.world]
-    rng = np.random.default_rng([config.seed, habit] if ranks.world == 1 else [config.seed, habit, ranks.rank])
+    rng = ranks.rng([config.seed, habit])
     started, cpu_started = time.perf_counter(), time.process_time()
     losses = []
     with torch.random.fork_rng(devices=[]):
