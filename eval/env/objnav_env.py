@@ -12,8 +12,8 @@ fixed sizes with class -1), the target's class, tau and tau_f, the robot's base 
 head camera's RGB and depth at 160x120 (`images=False` leaves them out), and, when a `goals` function is
 given, a method's ranked goals. An episode ends on success (the target seen within 1.25 m, the
 protocol's rule: reward 1, discount 0) or after the 1000-tick budget (a truncation: discount 1).
-`shaped=True` adds the decrease of the geodesic distance to the target's viewing pose (metres) to
-every reward. Stepping after the last step starts the next episode, as dm_env specifies.
+`shaped=True` adds the decrease of the geodesic distance to the target's viewing pose (metres, on the
+occupancy grid) to every reward. Stepping after the last step starts the next episode, as dm_env specifies.
 
 Actions: a NaN, an infinity or a wrong shape raises ValueError (nothing is applied); values outside
 the bounds are clipped to them (base speeds to the PMB2 limits, head and torso to their joint ranges).
@@ -91,7 +91,10 @@ class ObjNavEnvironment(dm_env.Environment):
         self.shortest_path = shortest_to_target(self.grid, spec.start[:2], self.target_centre)
         self.seen = world.visible(spec.target)
         self._goals = self._goal_array(self.goals_of(self.query, np.array(spec.start[:2]))) if self.goals_of else None
+        if self.shaped:  # geodesic distances to the target's viewing pose, one field for the episode
+            self._field = self.grid.distance_field(self.grid.viewing_pose(self.target_centre, from_xy=spec.start[:2])[:2])
         self._distance = self._geodesic() if self.shaped else 0.0
+        self._scene = self._scene_arrays()  # what the agent is told of tau: fixed for the episode
         return dm_env.restart(self._observation())
 
     def make_spec(self, home_seed: int, target: int, tau: int, tau_f: int, start=None, seed: int = 0) -> EpisodeSpec:
@@ -206,7 +209,7 @@ class ObjNavEnvironment(dm_env.Environment):
         return dm_env.transition(reward, observation)
 
     def _geodesic(self) -> float:
-        return shortest_to_target(self.grid, self.world.robot.base_pose(self.world.data)[:2], self.target_centre)
+        return float(self._field[self.grid.raster.cell_of(self.world.robot.base_pose(self.world.data)[:2])])
 
     def _goal_array(self, goals: list[Goal]) -> np.ndarray:
         array = np.zeros((MAX_GOALS, 4), np.float32)
@@ -215,8 +218,8 @@ class ObjNavEnvironment(dm_env.Environment):
         self._goal_count = min(len(goals), MAX_GOALS)
         return array
 
-    def _observation(self) -> dict:
-        world, query = self.world, self.query
+    def _scene_arrays(self) -> dict:
+        query = self.query
         home = query.home
         receptacle_boxes = np.zeros((MAX_RECEPTACLES, 6), np.float32)
         receptacle_classes = np.full(MAX_RECEPTACLES, -1, np.int32)
@@ -230,14 +233,20 @@ class ObjNavEnvironment(dm_env.Environment):
         object_boxes[:n] = query.object_boxes
         object_classes[:n] = [OBJECT_CLASSES.index(o.cls) for o in home.objects]
         object_receptacles[:n] = query.assignment
+        scene = {"target_class": np.array(OBJECT_CLASSES.index(query.target_class), np.int32),
+                 "tau": np.array(query.tau, np.int32), "tau_f": np.array(query.tau_f, np.int32),
+                 "receptacle_boxes": receptacle_boxes, "receptacle_classes": receptacle_classes,
+                 "object_boxes": object_boxes, "object_classes": object_classes,
+                 "object_receptacles": object_receptacles}
+        return scene
+
+    def _observation(self) -> dict:
+        world = self.world
         observation = {
             "base_pose": world.robot.base_pose(world.data).astype(np.float64),
             "posture": world.robot.posture(world.data).astype(np.float64),
-            "target_class": np.array(OBJECT_CLASSES.index(query.target_class), np.int32),
-            "tau": np.array(query.tau, np.int32), "tau_f": np.array(query.tau_f, np.int32),
             "steps": np.array(self.steps, np.int32),
-            "receptacle_boxes": receptacle_boxes, "receptacle_classes": receptacle_classes,
-            "object_boxes": object_boxes, "object_classes": object_classes, "object_receptacles": object_receptacles,
+            **{name: array.copy() for name, array in self._scene.items()},  # agents keep what they are given
         }
         if self.images:
             observation["rgb"] = world.render("rgb")
