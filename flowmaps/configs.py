@@ -179,13 +179,13 @@ def cpu() -> FlowMapsConfig:
 
 
 def ablation() -> FlowMapsConfig:
-    """The shared recipe of the ablation study: `cpu` with half the flow steps (9000, the cosine
-    schedule shortened with it; ~41 min a habit on two threads), so that the base and its five
-    ablations train for three habits in a few sittings. Every ablated row differs from this base by
-    the ablated part alone (`python -m flowmaps.ablations`)."""
+    """The shared recipe of the ablation study: `cpu` with a quarter of the flow steps (4500, the
+    cosine schedule shortened with it), so that one habit's base and five ablations train in one
+    sitting of about 90 minutes (two runs side by side, one thread each, ~25 min a flow). Every
+    ablated row differs from this base by the ablated part alone (`python -m flowmaps.ablations`)."""
     base = cpu()
     return dataclasses.replace(base, name="ablation",
-                               flow_training=dataclasses.replace(base.flow_training, iterations=9000))
+                               flow_training=dataclasses.replace(base.flow_training, iterations=4500))
 
 
 CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "ablation": ablation}
