@@ -2,12 +2,15 @@
 distributional protocol and ObjNav, per habit and averaged over the habits, with paired standard
 errors against the base (per object for minFDE, per episode for SR).
 
-    python -m eval.ablations --habits 1 2 3        # after python -m flowmaps.ablations --habits 1 2 3
+    python -m eval.ablations --habits 1 --results   # after python -m flowmaps.ablations --habits 1
 
 Each run writes into <out>/<row>/habit<h>/{distributional,objnav}/ and resumes (ObjNav rows already
-there are kept; a finished distributional run is read back), then <out>/ablations.json and
-<out>/tables.md; `--results` also copies the JSON to benchmarks/results/ablations.json, which
-`python benchmarks/tables.py` renders into the README.
+there are kept; a finished distributional run is read back), then one compact record file per habit
+(<out>/habit<h>.json: summaries, per-object minFDE, per-episode found depth), and the tables over
+every habit file in <out> (<out>/ablations.json, <out>/tables.md). With `--results` the habit files
+go to benchmarks/results/ablations/ and the tables cover every habit there, so habits evaluated in
+separate sittings combine; `python benchmarks/tables.py` renders benchmarks/results/ablations.json
+into the README.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from flowmaps.configs import ABLATIONS  # noqa: E402
 
 ROWS = {RECIPE: "full model", **{f"{RECIPE}+{a}": a.replace("_", " ") for a in ABLATIONS}}
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "ablations.json"
+PER_HABIT = RESULTS.with_suffix("")  # benchmarks/results/ablations/habit<h>.json, one file a habit
 
 
 def run_row(row: str, habit: int, args, out: Path) -> tuple[list[dict], list[dict]]:
@@ -52,30 +56,39 @@ def run_row(row: str, habit: int, args, out: Path) -> tuple[list[dict], list[dic
     return read(dist_dir / "rows.jsonl"), read(nav_dir / "episodes.jsonl")
 
 
-def min_fde_by_object(habits: dict) -> dict:
-    """(habit, home, object) -> minFDE@50 of a row's distributional runs."""
-    return {(h, r["home"], r["object"]): r["minFDE"] for h, (dist, _) in habits.items() for r in dist}
+def record(dist: list[dict], nav: list[dict]) -> dict:
+    """What the tables need of one row on one habit: both protocols' summaries, and the per-object
+    minFDE@50 ("<home>/<object>") and per-episode found depth (None: not found) for the paired errors."""
+    return {"distributional": distributional.summarise(dist),
+            "objnav": metrics.objnav_summary(objnav.outcomes_of(nav)),
+            "minFDE": {f"{r['home']}/{r['object']}": round(float(r["minFDE"]), 6) for r in dist},
+            "found_depth": {str(r["index"]): r["found_depth"] for r in nav}}
 
 
-def found_by_episode(habits: dict, k: int) -> dict:
+def min_fde_by_object(habits: dict[str, dict]) -> dict:
+    """(habit, "<home>/<object>") -> minFDE@50 of a row's records."""
+    return {(h, key): value for h, rec in habits.items() for key, value in rec["minFDE"].items()}
+
+
+def found_by_episode(habits: dict[str, dict], k: int) -> dict:
     """(habit, episode) -> 1.0 when the target was found within the first k goals."""
-    return {(h, r["index"]): float(r["found_depth"] is not None and r["found_depth"] <= k)
-            for h, (_, nav) in habits.items() for r in nav}
+    return {(h, key): float(depth is not None and depth <= k)
+            for h, rec in habits.items() for key, depth in rec["found_depth"].items()}
 
 
-def compare(results: dict[str, dict[int, tuple[list[dict], list[dict]]]]) -> dict:
-    """Per row: the two protocols' summaries per habit and averaged, and the paired differences to the
-    base (minFDE per (habit, home, object); SR@1 and SR@10 per (habit, episode))."""
+def compare(records: dict[str, dict[str, dict]]) -> dict:
+    """Per row: the two protocols' summaries per habit and averaged over the habits, and the paired
+    differences to the base (minFDE per (habit, home, object); SR@1 and SR@10 per (habit, episode)).
+    records: row -> habit ("1") -> `record`."""
     table = {}
-    for row, habits in results.items():
+    for row, habits in records.items():
         entry = {"label": ROWS[row], "per_habit": {
-            str(h): {"distributional": distributional.summarise(dist),
-                     "objnav": metrics.objnav_summary(objnav.outcomes_of(nav))} for h, (dist, nav) in habits.items()}}
+            h: {"distributional": rec["distributional"], "objnav": rec["objnav"]} for h, rec in sorted(habits.items())}}
         for protocol in ("distributional", "objnav"):
             values = [h[protocol] for h in entry["per_habit"].values()]
             entry[protocol] = {c: float(np.mean([v[c] for v in values])) for c in values[0]}
         if row != RECIPE:
-            base = results[RECIPE]
+            base = records[RECIPE]
             entry["minus_base"] = {}
             for name, keyed in (("minFDE", min_fde_by_object), ("SR@1", lambda r: found_by_episode(r, 1)),
                                 ("SR@10", lambda r: found_by_episode(r, 10))):
@@ -85,12 +98,14 @@ def compare(results: dict[str, dict[int, tuple[list[dict], list[dict]]]]) -> dic
     return table
 
 
-def tables(result: dict) -> str:
-    """The two tables in the paper's layout (averaged over the habits), with the paired differences."""
-    def delta(entry, name, scale=1.0, digits=3):
-        d = entry.get("minus_base", {}).get(name)
-        return "" if d is None else f"{scale * d['mean']:+.{digits}f} ± {scale * d['standard_error']:.{digits}f}"
+def delta(entry: dict, name: str, scale: float = 1.0, digits: int = 3) -> str:
+    d = entry.get("minus_base", {}).get(name)
+    return "" if d is None else f"{scale * d['mean']:+.{digits}f} ± {scale * d['standard_error']:.{digits}f}"
 
+
+def tables(result: dict) -> str:
+    """The two tables in the paper's layout (averaged over the habits), with the paired differences,
+    and one table per habit beside them (the headline columns)."""
     habits = sorted({h for entry in result.values() for h in entry["per_habit"]})
     dist = markdown_table(["ablation", *DISTRIBUTIONAL_COLUMNS, "minFDE - base (SE)"],
                           ([e["label"], *distributional_cells(e["distributional"]), delta(e, "minFDE")]
@@ -98,8 +113,27 @@ def tables(result: dict) -> str:
     nav = markdown_table(["ablation", *OBJNAV_COLUMNS, "SR@1 - base (SE, pts)", "SR@10 - base (SE, pts)"],
                          ([e["label"], *objnav_cells(e["objnav"]), delta(e, "SR@1", 100, 1), delta(e, "SR@10", 100, 1)]
                           for e in result.values()))
-    return (f"### Ablations, distributional (mean over habits {', '.join(habits)})\n\n{dist}\n\n"
+    text = (f"### Ablations, distributional (mean over habits {', '.join(habits)})\n\n{dist}\n\n"
             f"### Ablations, ObjNav (mean over habits {', '.join(habits)})\n\n{nav}\n")
+    for habit in habits:
+        rows = []
+        for e in result.values():
+            d, n = e["per_habit"][habit]["distributional"], e["per_habit"][habit]["objnav"]
+            rows.append([e["label"], f"{d['minFDE']:.3f}", f"{d['TV']:.3f}", f"{d['JS']:.3f}",
+                         *(f"{100 * n[c]:.1f}" for c in ("SR@1", "SR@10", "mSR", "mSPL"))])
+        table = markdown_table(["ablation", "minFDE", "TV", "JS", "SR@1", "SR@10", "mSR", "mSPL"], rows)
+        text += f"\nHabit {habit}:\n\n{table}\n"
+    return text
+
+
+def load_records(directory: Path) -> dict[str, dict[str, dict]]:
+    """row -> habit -> record, from the per-habit files `--results` writes (habit<h>.json)."""
+    records: dict[str, dict[str, dict]] = {}
+    for path in sorted(directory.glob("habit*.json")):
+        habit = path.stem.removeprefix("habit")
+        for row, rec in json.loads(path.read_text()).items():
+            records.setdefault(row, {})[habit] = rec
+    return records
 
 
 def main(argv=None) -> int:
@@ -114,12 +148,20 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("outputs") / "ablations",
                         help="where the runs and the tables go (default outputs/ablations/)")
     parser.add_argument("--results", action="store_true",
-                        help=f"also write the JSON to {RESULTS.relative_to(RESULTS.parents[2])} for the README")
+                        help=f"also write each habit's records to {PER_HABIT.relative_to(RESULTS.parents[2])}/ and the tables "
+                             f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for the README")
     args = parser.parse_args(argv)
     try:
-        results = {row: {habit: run_row(row, habit, args, args.out) for habit in args.habits} for row in ROWS}
-        result = compare(results)
+        evaluated = {str(habit): {row: record(*run_row(row, habit, args, args.out)) for row in ROWS}
+                     for habit in args.habits}
         args.out.mkdir(parents=True, exist_ok=True)
+        for habit, rows in evaluated.items():
+            (args.out / f"habit{habit}.json").write_text(json.dumps(rows) + "\n")
+        if args.results:  # the habits evaluated now join those already in benchmarks/results/ablations/
+            PER_HABIT.mkdir(parents=True, exist_ok=True)
+            for habit in evaluated:
+                shutil.copyfile(args.out / f"habit{habit}.json", PER_HABIT / f"habit{habit}.json")
+        result = compare(load_records(PER_HABIT if args.results else args.out))
         (args.out / "ablations.json").write_text(json.dumps(result, indent=1) + "\n")
         text = tables(result)
         (args.out / "tables.md").write_text(text)

@@ -1,5 +1,7 @@
 """The ablation tables: summaries per row, paired differences to the base, the two tables."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -14,11 +16,13 @@ def fake_rows(rng, shift: float, found_rate: float):
     return dist, nav
 
 
+def fake_records(rng):
+    return {row: {habit: ablations.record(*fake_rows(rng, 0.05 * (row != "ablation"), 0.8 if row == "ablation" else 0.5))
+                  for habit in ("1", "2")} for row in ablations.ROWS}
+
+
 def test_rows_are_compared_with_the_base_on_the_same_objects_and_episodes():
-    rng = np.random.default_rng(0)
-    results = {row: {habit: fake_rows(rng, 0.05 * (row != "ablation"), 0.8 if row == "ablation" else 0.5)
-                     for habit in (1, 2)} for row in ablations.ROWS}
-    result = ablations.compare(results)
+    result = ablations.compare(fake_records(np.random.default_rng(0)))
     assert list(result) == list(ablations.ROWS) and "minus_base" not in result["ablation"]
     worse = result["ablation+no_query_class"]
     assert worse["label"] == "no query class" and set(worse["per_habit"]) == {"1", "2"}
@@ -32,6 +36,20 @@ def test_rows_are_compared_with_the_base_on_the_same_objects_and_episodes():
     text = ablations.tables(result)
     assert "### Ablations, distributional (mean over habits 1, 2)" in text and "| full model |" in text
     assert "| no query class |" in text and "+0.05" in text and " ± " in text
+    assert "\nHabit 1:\n" in text and "\nHabit 2:\n" in text
+
+
+def test_habits_written_apart_combine_into_one_table(tmp_path):
+    records = fake_records(np.random.default_rng(1))
+    for habit in ("1", "2"):
+        rows = {row: json.loads(json.dumps(habits[habit])) for row, habits in records.items()}
+        (tmp_path / f"habit{habit}.json").write_text(json.dumps(rows))
+    loaded = ablations.load_records(tmp_path)
+    assert ablations.compare(loaded) == ablations.compare(json.loads(json.dumps(records)))
+    (tmp_path / "habit2.json").unlink()
+    only_one = ablations.compare(ablations.load_records(tmp_path))
+    assert set(only_one["ablation"]["per_habit"]) == {"1"}
+    assert only_one["ablation+no_scene_class"]["minus_base"]["SR@1"]["n"] == 40
 
 
 def test_missing_runs_are_one_line(tmp_path, data_root, capsys):
