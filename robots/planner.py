@@ -50,41 +50,68 @@ class OccupancyGrid(FreeSpace):
         closeness = np.clip(1.0 - (self.clearance - self.inflation) / COMFORT, 0.0, 1.0)
         return np.where(self.free, 1.0 + COMFORT_WEIGHT * closeness, np.inf)
 
-    def _segment_cells(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-        """Cells under the straight segment a -> b, sampled every quarter cell; None if it leaves the raster."""
-        samples = max(2, int(np.ceil(np.linalg.norm(b - a) / (self.raster.resolution / 4))) + 1)
-        points = a + np.linspace(0.0, 1.0, samples)[:, None] * (b - a)
-        cells = np.floor((points - self.raster.origin) / self.raster.resolution).astype(int)
-        return cells if (cells >= 0).all() and (cells < self.raster.shape).all() else None
+    def _segments_cells(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cells under straight segments a_k -> b_k ([K, 2] each), every one sampled every quarter
+        cell: (cells [S, 2], starts [K] each segment's first row, inside [K] whether it stays on the raster).
 
-    def _segment_clearance(self, a: np.ndarray, b: np.ndarray) -> float:
-        """Least clearance (m) along the straight segment a -> b; 0 when it leaves the raster."""
-        cells = self._segment_cells(a, b)
-        return 0.0 if cells is None else float(self.clearance[cells[:, 0], cells[:, 1]].min())
+        The samples are value for value those of `np.linspace(0, 1, n)` on each segment (k / (n - 1),
+        the last one 1), with n from the segment's length as `np.linalg.norm` gives it (`vecdot` is
+        the same dot product), so one call decides exactly what one call per segment would."""
+        d = b - a
+        samples = np.maximum(2, np.ceil(np.sqrt(np.vecdot(d, d)) / (self.raster.resolution / 4)).astype(int) + 1)
+        starts = np.cumsum(samples) - samples
+        owner = np.repeat(np.arange(len(samples)), samples)
+        t = (np.arange(samples.sum()) - starts[owner]) * (1.0 / (samples - 1))[owner]
+        t[starts + samples - 1] = 1.0
+        points = a[owner] + t[:, None] * d[owner]
+        cells = np.floor((points - self.raster.origin) / self.raster.resolution).astype(int)
+        valid = ((cells >= 0) & (cells < self.raster.shape)).all(axis=1)
+        inside = np.logical_and.reduceat(valid, starts)
+        return np.where(valid[:, None], cells, 0), starts, inside
+
+    def _segments_clearance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Least clearance (m) along each straight segment a_k -> b_k; 0 where one leaves the raster."""
+        cells, starts, inside = self._segments_cells(a, b)
+        least = np.minimum.reduceat(self.clearance[cells[:, 0], cells[:, 1]], starts)
+        return np.where(inside, least, 0.0)
+
+    def segments_clear(self, a_xy, b_xy, mask: np.ndarray | None = None) -> np.ndarray:
+        """`segment_clear` of each segment a_k -> b_k ([K, 2], or one point broadcast), [K] bool."""
+        a, b = np.broadcast_arrays(np.asarray(a_xy, dtype=float).reshape(-1, 2), np.asarray(b_xy, dtype=float).reshape(-1, 2))
+        if not len(a):
+            return np.zeros(0, dtype=bool)
+        if mask is None:
+            return self._segments_clearance(a, b) > self.inflation
+        cells, starts, inside = self._segments_cells(a, b)
+        return inside & ~np.logical_or.reduceat(mask[cells[:, 0], cells[:, 1]], starts)
 
     def segment_clear(self, a_xy, b_xy, mask: np.ndarray | None = None) -> bool:
         """No cell of `mask` (default: the non-free cells) under the straight segment a -> b; a
         segment leaving the raster is blocked."""
-        a, b = np.asarray(a_xy, dtype=float), np.asarray(b_xy, dtype=float)
-        if mask is None:
-            return self._segment_clearance(a, b) > self.inflation
-        cells = self._segment_cells(a, b)
-        return cells is not None and not mask[cells[:, 0], cells[:, 1]].any()
+        return bool(self.segments_clear(a_xy, b_xy, mask)[0])
 
     def simplify(self, path: np.ndarray) -> np.ndarray:
         """String pulling of a path through free cells: keep only the vertices needed for straight
-        segments that keep min(inflation + COMFORT, the path's own clearance there) of clearance."""
+        segments that keep min(inflation + COMFORT, the path's own clearance there) of clearance.
+
+        From each kept vertex (the anchor) the next is the last before the first later vertex whose
+        segment from the anchor falls short; the later vertices are tested a growing batch at a time."""
         path = np.asarray(path, dtype=float)
         cells = np.floor((path - self.raster.origin) / self.raster.resolution).astype(int)
         vertex_clearance = self.clearance[cells[:, 0], cells[:, 1]]
         kept, anchor = [0], 0
         while anchor < len(path) - 1:
-            reach = anchor + 1
-            while reach + 1 < len(path):
-                needed = min(self.inflation + COMFORT, vertex_clearance[anchor:reach + 2].min())
-                if self._segment_clearance(path[anchor], path[reach + 1]) < needed - 1e-9:
+            reach, batch = len(path) - 1, 8  # every later vertex seen: the last one
+            # needed[j - anchor] = min(inflation + COMFORT, least vertex clearance over anchor..j)
+            needed = np.minimum(self.inflation + COMFORT, np.minimum.accumulate(vertex_clearance[anchor:]))
+            first = anchor + 2
+            while first < len(path):
+                ends = np.arange(first, min(first + batch, len(path)))
+                short = self._segments_clearance(np.broadcast_to(path[anchor], (len(ends), 2)), path[ends]) < needed[ends - anchor] - 1e-9
+                if short.any():
+                    reach = int(ends[np.argmax(short)]) - 1
                     break
-                reach += 1
+                first, batch = ends[-1] + 1, 2 * batch
             kept.append(reach)
             anchor = reach
         return path[kept]
@@ -131,8 +158,7 @@ class OccupancyGrid(FreeSpace):
         near = self._main_tree.query_ball_point(goal_xy, distance)
         candidates = self.raster.centres(self._main_cells[near]) if near else np.zeros((0, 2))
         if self.view_blockers is not None:
-            sees = [self.segment_clear(c, goal_xy, self.view_blockers) for c in candidates]
-            candidates = candidates[np.array(sees, dtype=bool)] if len(candidates) else candidates
+            candidates = candidates[self.segments_clear(candidates, goal_xy, self.view_blockers)]
         if not len(candidates):
             stand = self.nearest_free(goal_xy)
         elif from_xy is None:

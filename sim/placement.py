@@ -109,7 +109,7 @@ class FootprintSampler:
     hi: np.ndarray
     span: np.ndarray
     cdf: np.ndarray | None  # [H + 1] over [uniform, hotspots], ending in 1; None when F is one centre
-    table: np.ndarray  # [H, 7, 2] per hotspot: a, b, Phi(a), Phi(b) - Phi(a), mu, s, sign (one gather a draw)
+    table: np.ndarray  # [1 + H, 7, 2] per component: a, b, Phi(a), Phi(b) - Phi(a), mu, s, sign (one gather a draw)
     mu: np.ndarray  # [H, 2] hotspot centres and standard deviations
     s: np.ndarray
     rect: tuple[float, float, float, float]  # F
@@ -136,6 +136,7 @@ class FootprintSampler:
         a, b = np.where(flip, -zhi, zlo), np.where(flip, -zlo, zhi)
         ca, cb = ndtr(a), ndtr(b)
         table = np.stack([a, b, ca, cb - ca, mu, s, np.where(flip, -1.0, 1.0)], axis=1)
+        table = np.concatenate([table[:1], table])  # indexed by component: 0 is the uniform part
         x0, y0, x1, y1, _ = fld.surface
         fx0, fy0, fx1, fy1 = rect
         grid_x = np.linspace(fx0, fx1, max(2, int(math.ceil((fx1 - fx0) / GRID_STEP)) + 1))
@@ -148,12 +149,15 @@ class FootprintSampler:
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.cdf is None:  # the footprint exactly fills the surface: one centre left
             return np.tile((self.lo + self.hi) / 2, (n, 1))
-        comp = self.cdf.searchsorted(rng.random(n), side="right")  # choice_index on a cached CDF
-        a, b, ca, dc, mu, s, sign = self.table[np.maximum(comp - 1, 0)].transpose(1, 0, 2)
+        # One draw of the 5n numbers that random(n), random((n, 2)), random((n, 2)) take in turn.
+        u = rng.random(5 * n)
+        comp = self.cdf.searchsorted(u[:n], side="right")  # choice_index on a cached CDF
+        # table row k is hotspot k's (row 0 repeats hotspot 1 for the uniform draws, whose normal is unused)
+        a, b, ca, dc, mu, s, sign = self.table[comp].transpose(1, 0, 2)
         # min(max(.)) is np.clip without its Python wrapper, value for value
-        x = np.minimum(np.maximum(ndtri(ca + dc * rng.random((n, 2))), a), b)
+        x = np.minimum(np.maximum(ndtri(ca + dc * u[n:3 * n].reshape(n, 2)), a), b)
         normal = mu + s * (sign * x)  # sign * x is exactly where(flip, -x, x)
-        uniform = self.lo + self.span * rng.random((n, 2))
+        uniform = self.lo + self.span * u[3 * n:].reshape(n, 2)
         return np.minimum(np.maximum(np.where((comp == 0)[:, None], uniform, normal), self.lo), self.hi)
 
     def grid_density(self, extra_x: np.ndarray, extra_y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -270,6 +274,20 @@ class _Surfaces:
     children: tuple[tuple[tuple[float, float, float, float], ...], ...]  # small receptacles on each
     plan: "SurfacePlan"
     _reserved: dict = field(default_factory=dict, repr=False, compare=False)
+    _footprints: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def footprint(self, rec_index: int, size) -> tuple:
+        """(sampler, w, d, z, grow) of an object of `size` on a receptacle: its field's sampler for the
+        footprint, the footprint, the box centre's height and the half footprint less 1e-9 that the
+        overlap test grows blocked rectangles by."""
+        key = (rec_index, size if isinstance(size, tuple) else tuple(map(float, size)))
+        out = self._footprints.get(key)
+        if out is None:
+            fld = self.fields[rec_index]
+            w, d = footprint_on(size, fld.surface)
+            grow = np.array([-w / 2 + 1e-9, -d / 2 + 1e-9, w / 2 - 1e-9, d / 2 - 1e-9])
+            out = self._footprints[key] = (fld.sampler((w, d)), w, d, fld.surface[4] + size[2] / 2, grow)
+        return out
 
     def reserved(self, i: int, rec_index: int) -> np.ndarray:
         """[R, 4] what object i must keep off on a surface: the other admitted objects' slots, the small receptacles."""
@@ -290,17 +308,24 @@ def _surfaces(home: HomeSpec) -> _Surfaces:
 
 def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator, blocked: np.ndarray):
     """A box on `rec_index` clear of the floor rectangles `blocked` [R, 4] (the small receptacles on it included)."""
-    fld = surf.fields[rec_index]
-    w, d = footprint_on(size, fld.surface)
-    sampler = fld.sampler((w, d))
-    z = fld.surface[4] + size[2] / 2
-
-    def box(cx, cy):
-        return (float(cx), float(cy), z, w, d, float(size[2]))
-
+    sampler, w, d, z, grow = surf.footprint(rec_index, size)
     # A centre (cx, cy) puts the footprint's interior into blocked rectangle r's iff it lies inside r
     # grown by the half footprint less 1e-9 (touching is allowed): open intervals per axis, [R, 2] each.
-    grow = np.array([-w / 2 + 1e-9, -d / 2 + 1e-9, w / 2 - 1e-9, d / 2 - 1e-9])
+    grown = blocked + grow
+    centres = sampler.sample(rng, REJECTION_TRIES)
+    hit = ((centres[:, None, :] > grown[:, :2]) & (centres[:, None, :] < grown[:, 2:])).all(axis=2).any(axis=1)
+    first = int(hit.argmin())  # the first free centre, if any
+    if hit[first]:  # none free: draw from a grid of free centres
+        cx, cy = _grid_centre(surf, rec_index, size, blocked, rng)
+    else:
+        cx, cy = centres[first]
+    return (float(cx), float(cy), z, w, d, float(size[2]))
+
+
+def _grid_centre(surf: _Surfaces, rec_index: int, size, blocked: np.ndarray, rng: np.random.Generator) -> tuple[float, float]:
+    """The fallback: a centre drawn from the field restricted to a GRID_STEP grid of centres clear of
+    `blocked` [R, 4], plus the centres pushed against something."""
+    sampler, w, d, z, grow = surf.footprint(rec_index, size)
     grown = blocked + grow
     lo, hi = grown[:, :2], grown[:, 2:]
 
@@ -309,13 +334,8 @@ def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator,
         c = c[:, None]
         return (c > lo[:, axis]) & (c < hi[:, axis])
 
-    centres = sampler.sample(rng, REJECTION_TRIES)
-    inside = (centres[:, None, :] > lo) & (centres[:, None, :] < hi)  # [n, R, 2]
-    ok = np.flatnonzero(~(inside[..., 0] & inside[..., 1]).any(axis=-1))
-    if len(ok):
-        return box(centres[ok[0], 0], centres[ok[0], 1])
-    # A GRID_STEP grid plus the centres pushed against something: sliding any free centre left, then
-    # down, stops at x in {fx0, o.x1 + w/2}, y in {fy0, o.y1 + d/2} and stays free, so none is missed.
+    # Sliding any free centre left, then down, stops at x in {fx0, o.x1 + w/2}, y in {fy0, o.y1 + d/2}
+    # and stays free, so the grid plus those centres misses no free region.
     extra_x, extra_y = blocked[:, 2] + w / 2, blocked[:, 3] + d / 2
     extra_x, extra_y = extra_x[extra_x <= sampler.rect[2] + 1e-12], extra_y[extra_y <= sampler.rect[3] + 1e-12]
     xs, ys, density = sampler.grid_density(extra_x, extra_y)
@@ -327,7 +347,7 @@ def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator,
                              f"({surf.receptacle_classes[rec_index]}) of home {surf.seed}: {len(blocked)} "
                              f"things block it; send only objects that surface_plan admitted there")
     k = int(choice_index(rng, weights / weights.sum()))
-    return box(xs[k // len(ys)], ys[k % len(ys)])
+    return float(xs[k // len(ys)]), float(ys[k % len(ys)])
 
 
 def choice_index(rng: np.random.Generator, p: np.ndarray, n: int | None = None):
