@@ -165,7 +165,7 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
                 method = build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm)
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
-                seeds = ensure_minival(data, habit)[:limit_homes]
+                seeds = ensure_minival(data, habit, workers)[:limit_homes]
                 inputs = (data, checkpoints) if backend != "ray" else \
                     shipped_inputs(data, [habit], checkpoints, method.checkpoints)  # with the settings, once
                 setup_args = (name, habit, *inputs, seed, out / "plots", plots, seeds[0], flowmaps_config, llm)

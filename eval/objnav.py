@@ -313,7 +313,7 @@ def main(argv=None) -> int:
     try:
         method = build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS,
                               llm_settings(args))
-        specs = episode_specs(args.data, args.habit, args.seed, args.episodes)
+        specs = episode_specs(args.data, args.habit, args.seed, args.episodes, args.workers)
         done = rows_to_resume(out, run_key) if args.resume else {}
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

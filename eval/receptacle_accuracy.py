@@ -129,7 +129,7 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
     record = _checkpoint_record(method, habit, checkpoints)  # after loading, which names a bad checkpoint
     record["loaded"] = [checkpoint_record(path) for path in dict.fromkeys(
         path for built in methods.values() for path in built.checkpoints)]
-    seeds = ensure_minival(data, habit)[:homes]
+    seeds = ensure_minival(data, habit, workers)[:homes]
     ranks: dict[str, list[float]] = {name: [] for name in names}
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []

@@ -187,15 +187,29 @@ def load_minival(root: Path, habit: int) -> list[int]:
     return json.loads(path.read_text())["seeds"]
 
 
-def ensure_minival(root: Path, habit: int) -> list[int]:
-    """The minival seeds of a habit, generating those homes (about a second each) when the data set is
-    not there: evaluation runs on a fresh clone without the full data set."""
+def ensure_minival(root: Path, habit: int, workers: int = 1) -> list[int]:
+    """The minival seeds of a habit, generating those homes (a fraction of a second each, on `workers`
+    processes) when the data set is not there: evaluation runs on a fresh clone without the full data set."""
     if not (Path(root) / f"habit{habit}" / "minival.json").is_file():
         seeds = split_seeds("val", MINIVAL_SIZE)
-        for seed in tqdm(seeds, desc=f"habit {habit} minival homes", unit="home"):
-            write_home(root, habit, "val", seed)
+        jobs = [(root, habit, "val", seed) for seed in seeds if not home_path(root, habit, "val", seed).exists()]
+        with tqdm(total=len(seeds), initial=len(seeds) - len(jobs), desc=f"habit {habit} minival homes",
+                  unit="home") as bar:
+            _write_homes(jobs, workers, bar)
         (Path(root) / f"habit{habit}" / "minival.json").write_text(json.dumps({"habit": habit, "seeds": seeds}) + "\n")
     return load_minival(root, habit)
+
+
+def _write_homes(jobs: list[tuple], workers: int, bar) -> None:
+    """Write the homes of `jobs` ((root, habit, split, seed) each), on `workers` spawned processes."""
+    if workers > 1 and len(jobs) > 1:
+        with get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for _ in pool.imap_unordered(_write_job, jobs, chunksize=max(1, min(4, len(jobs) // (4 * workers)))):
+                bar.update()
+    else:
+        for job in jobs:
+            _write_job(job)
+            bar.update()
 
 
 def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1, backend: str = "local",
@@ -213,14 +227,8 @@ def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1, ba
                                                           address=address, ordered=False):
                 _write_atomic(home_path(root, habit, split, seed), data)
                 bar.update()
-        elif workers > 1:
-            with get_context("spawn").Pool(workers) as pool:
-                for _ in pool.imap_unordered(_write_job, jobs, chunksize=4):
-                    bar.update()
         else:
-            for job in jobs:
-                _write_job(job)
-                bar.update()
+            _write_homes(jobs, workers, bar)
     folder = Path(root) / f"habit{habit}"
     minival = split_seeds("val", min(MINIVAL_SIZE, n_val))
     (folder / "minival.json").write_text(json.dumps({"habit": habit, "seeds": minival}) + "\n")

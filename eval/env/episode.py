@@ -72,11 +72,12 @@ def shortest_to_target(grid: OccupancyGrid, start_xy, target_centre) -> float:
     return _path_length(grid.plan(start_xy, pose[:2]))
 
 
-def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None) -> list[EpisodeSpec]:
+def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None, workers: int = 1) -> list[EpisodeSpec]:
     """The ObjNav protocol's episodes, a pure function of (habit, seed): per minival home, 5 targets x 5
-    (tau, tau_f) pairs and a random free start pose each; the first `episodes` of them when given."""
+    (tau, tau_f) pairs and a random free start pose each; the first `episodes` of them when given.
+    Missing minival homes are generated first, on `workers` processes."""
     specs = []
-    for home_seed in ensure_minival(data, habit):
+    for home_seed in ensure_minival(data, habit, workers):
         record = load_home(home_path(data, habit, "val", home_seed))
         rng = np.random.default_rng([seed, habit, home_seed])
         grid = OccupancyGrid.from_home(record.home)
