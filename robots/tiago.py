@@ -218,6 +218,7 @@ class RobotNames:
             base_body=base,
             bodies=subtree,
             geoms=geoms,
+            own_geom=np.isin(np.arange(model.ngeom), geoms),
         )
 
 
@@ -234,6 +235,7 @@ class Robot:
     base_body: int
     bodies: np.ndarray
     geoms: np.ndarray
+    own_geom: np.ndarray  # [ngeom] whether each geom of the model is one of the robot's (a lookup per contact)
 
     def base_pose(self, data: mujoco.MjData) -> np.ndarray:
         """World pose [x, y, yaw], yaw wrapped to [-pi, pi)."""
@@ -297,7 +299,9 @@ class Robot:
     def max_penetration(self, data: mujoco.MjData) -> float:
         """Deepest penetration (m, >= 0) among the current contacts that involve the robot."""
         contacts = data.contact
-        mine = np.isin(contacts.geom1, self.geoms) | np.isin(contacts.geom2, self.geoms)
+        if not len(contacts.dist):
+            return 0.0
+        mine = self.own_geom[contacts.geom1] | self.own_geom[contacts.geom2]
         return float(max(0.0, -contacts.dist[mine].min())) if mine.any() else 0.0
 
 
