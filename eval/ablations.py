@@ -89,13 +89,80 @@ def compare(records: dict[str, dict[str, dict]]) -> dict:
             entry[protocol] = {c: float(np.mean([v[c] for v in values])) for c in values[0]}
         if row != RECIPE:
             base = records[RECIPE]
-            entry["minus_base"] = {}
-            for name, keyed in (("minFDE", min_fde_by_object), ("SR@1", lambda r: found_by_episode(r, 1)),
-                                ("SR@10", lambda r: found_by_episode(r, 10))):
-                differences, mean, error = paired_difference(keyed(habits), keyed(base))
-                entry["minus_base"][name] = {"mean": mean, "standard_error": error, "n": len(differences)}
+            entry["minus_base"] = paired(habits, base)
+            for h in entry["per_habit"]:
+                entry["per_habit"][h]["minus_base"] = paired({h: habits[h]}, {h: base[h]})
         table[row] = entry
     return table
+
+
+def paired(habits: dict[str, dict], base: dict[str, dict]) -> dict:
+    """A row's paired differences to the base: minFDE per object, SR@1 and SR@10 per episode."""
+    out = {}
+    for name, keyed in (("minFDE", min_fde_by_object), ("SR@1", lambda r: found_by_episode(r, 1)),
+                        ("SR@10", lambda r: found_by_episode(r, 10))):
+        differences, mean, error = paired_difference(keyed(habits), keyed(base))
+        out[name] = {"mean": mean, "standard_error": error, "n": len(differences)}
+    return out
+
+
+HARM_SE = 2.0  # a difference counts as harm when it is worse than the base by more than 2 standard errors
+
+
+def claims(result: dict) -> list[str]:
+    """The paper's reading of its ablations, one claim at a time, checked on these rows (mean over the
+    habits, paired standard errors): confirmed or not, with the numbers."""
+    base = result[RECIPE]
+    rows = {row: e for row, e in result.items() if row != RECIPE}
+
+    def worse(e: dict, name: str) -> bool:  # minFDE up or SR@1 down by more than HARM_SE standard errors
+        d = e["minus_base"][name]
+        sign = 1.0 if name == "minFDE" else -1.0
+        return sign * d["mean"] > HARM_SE * d["standard_error"]
+
+    def rise(e: dict) -> float:
+        return e["minus_base"]["minFDE"]["mean"] / base["distributional"]["minFDE"]
+
+    def drop(e: dict) -> float:
+        return -e["minus_base"]["SR@1"]["mean"] / max(base["objnav"]["SR@1"], 1e-9)
+
+    def numbers(e: dict) -> str:
+        m, s = e["minus_base"]["minFDE"], e["minus_base"]["SR@1"]
+        return (f"minFDE {m['mean']:+.3f} ± {m['standard_error']:.3f} m ({100 * rise(e):+.0f} %), "
+                f"SR@1 {100 * s['mean']:+.1f} ± {100 * s['standard_error']:.1f} pts")
+
+    def per_habit_worse(e: dict) -> bool:
+        return all(h["minus_base"]["minFDE"]["mean"] > 0 and h["minus_base"]["SR@1"]["mean"] <= 0
+                   for h in e["per_habit"].values())
+
+    def verdict(ok: bool) -> str:
+        return "confirmed" if ok else "not confirmed"
+
+    lines = []
+    query, scene, types = (rows.get(f"{RECIPE}+{a}") for a in ("no_query_class", "no_scene_class", "no_type_emb"))
+    minor = [rows[f"{RECIPE}+{a}"] for a in ("no_scene_encoder", "linear_bbox_emb") if f"{RECIPE}+{a}" in rows]
+    if query is not None:
+        others = [e for e in rows.values() if e is not query]
+        most = all(rise(query) > rise(e) and drop(query) > drop(e) for e in others)
+        lines.append(f"- Removing the query class hurts most, especially ObjNav (the largest harm on both protocols, "
+                     f"SR@1 falling by a larger share than minFDE rises): {verdict(most and drop(query) > rise(query))} "
+                     f"({numbers(query)}; the largest harm on both: {'yes' if most else 'no'}; SR@1 falls by "
+                     f"{100 * drop(query):.0f} % of the base against a {100 * rise(query):.0f} % rise of minFDE).")
+    if scene is not None:
+        lines.append(f"- Removing the scene classes hurts substantially: "
+                     f"{verdict(worse(scene, 'minFDE') and worse(scene, 'SR@1'))} ({numbers(scene)}).")
+    if types is not None and scene is not None:
+        mild = (types["minus_base"]["minFDE"]["mean"] > 0 and types["minus_base"]["SR@1"]["mean"] <= 0
+                and rise(types) < rise(scene) and drop(types) < drop(scene))
+        lines.append(f"- Removing the type embedding hurts mildly (less than the scene classes): {verdict(mild)} "
+                     f"({numbers(types)}).")
+    for e in minor:
+        bound = types if types is not None else scene
+        less = bound is None or (rise(e) <= rise(bound) and drop(e) <= drop(bound))
+        lines.append(f"- {e['label'].capitalize()} hurts less but consistently (worse on every habit, less than "
+                     f"the type embedding): {verdict(less and per_habit_worse(e))} ({numbers(e)}; worse on every "
+                     f"habit: {'yes' if per_habit_worse(e) else 'no'}).")
+    return lines
 
 
 def delta(entry: dict, name: str, scale: float = 1.0, digits: int = 3) -> str:
@@ -115,6 +182,7 @@ def tables(result: dict) -> str:
                           for e in result.values()))
     text = (f"### Ablations, distributional (mean over habits {', '.join(habits)})\n\n{dist}\n\n"
             f"### Ablations, ObjNav (mean over habits {', '.join(habits)})\n\n{nav}\n")
+    text += "\n" + "\n".join(claims(result)) + "\n"
     for habit in habits:
         rows = []
         for e in result.values():

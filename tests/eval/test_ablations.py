@@ -58,3 +58,31 @@ def test_missing_runs_are_one_line(tmp_path, data_root, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: the distributional run of ablation on habit 1 failed")
     assert any("--config ablation" in line for line in err)
+
+
+def test_the_papers_claims_are_checked_one_at_a_time():
+    rng = np.random.default_rng(2)
+    harm = {"ablation": (0.0, 0.9), "ablation+no_query_class": (0.10, 0.2), "ablation+no_scene_class": (0.06, 0.6),
+            "ablation+no_type_emb": (0.03, 0.8), "ablation+no_scene_encoder": (0.01, 0.85),
+            "ablation+linear_bbox_emb": (0.01, 0.85)}
+
+    def records(harm):
+        out = {}
+        for row, (shift, rate) in harm.items():
+            out[row] = {}
+            for habit in ("1", "2"):
+                dist, nav = fake_rows(rng, shift, rate)
+                nav = [{**r, "found_depth": 1 if r["index"] < int(rate * 40) else None} for r in nav]
+                out[row][habit] = ablations.record(dist, nav)
+        return out
+
+    lines = ablations.claims(ablations.compare(records(harm)))
+    assert len(lines) == 5
+    assert lines[0].startswith("- Removing the query class hurts most, especially ObjNav") and ": confirmed" in lines[0]
+    assert ": confirmed" in lines[1] and ": confirmed" in lines[2]
+    assert all(": confirmed" in line and "worse on every habit: yes" in line for line in lines[3:])
+    harm["ablation+no_type_emb"] = (0.10, 0.5)  # worse than the scene classes: not mild
+    harm["ablation+linear_bbox_emb"] = (-0.02, 0.9)  # no harm at all
+    lines = ablations.claims(ablations.compare(records(harm)))
+    assert "type embedding hurts mildly (less than the scene classes): not confirmed" in lines[2]
+    assert "Linear bbox emb hurts less but consistently" in lines[4] and ": not confirmed" in lines[4]
