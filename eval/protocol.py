@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from sklearn.cluster import DBSCAN
 
 from sim.homespec import HomeSpec
 
@@ -126,6 +125,8 @@ def rank_goals(boxes: np.ndarray, agent_xy: np.ndarray, eps: float = 1.0, min_sa
     boxes = np.asarray(boxes, dtype=np.float64)
     if boxes.ndim != 2 or boxes.shape[1] != 6 or len(boxes) == 0:
         raise ValueError(f"boxes must be a non-empty [N, 6] array; got shape {boxes.shape}")
+    from sklearn.cluster import DBSCAN  # imported here: about a second, and only sampling methods cluster
+
     labels = DBSCAN(eps=eps, min_samples=min_samples).fit(boxes[:, :2]).labels_
     groups = [np.flatnonzero(labels == label) for label in np.unique(labels[labels >= 0])]
     groups += [np.array([index]) for index in np.flatnonzero(labels < 0)]
