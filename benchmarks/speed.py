@@ -85,7 +85,7 @@ def digest(folder: Path) -> str:
     return h.hexdigest()[:16]
 
 
-def main_job(trees: dict[str, Path], work: Path, repeats: int) -> dict:
+def main_job(trees: dict[str, Path], work: Path, repeats: int, keep: Path | None = None) -> dict:
     times, outputs = {name: [] for name in trees}, {}
     for k in range(repeats):
         for name, tree in trees.items():
@@ -94,6 +94,10 @@ def main_job(trees: dict[str, Path], work: Path, repeats: int) -> dict:
                                           "--workers", "2", "--data", str(data), "--out", str(out)],
                                    {"MUJOCO_GL": "egl"}))
             outputs[name] = rows(out / "episodes.jsonl")
+            if keep is not None and name == "after" and k == repeats - 1:
+                keep.mkdir(parents=True, exist_ok=True)
+                for file in ("episodes.jsonl", "summary.json"):
+                    shutil.copyfile(out / file, keep / file)
             if k < repeats - 1:
                 shutil.rmtree(work / f"main_{name}_{k}")
     before, after = outputs["before"], outputs["after"]
@@ -164,6 +168,8 @@ def main() -> int:
                         help="data: train and validation homes each (default 200; 0: the whole habit-3 data set)")
     parser.add_argument("--skip", default="", help=f"comma-separated parts to leave out ({', '.join(PARTS)})")
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--keep-main", type=Path, help="copy the new code's main-job episodes.jsonl and summary.json here "
+                        "(for benchmarks/cost_growth.py --run)")
     args = parser.parse_args()
     skip = {s for s in args.skip.split(",") if s}
     if skip - set(PARTS):
@@ -182,7 +188,7 @@ def main() -> int:
                            "after": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                                                    capture_output=True, text=True).stdout.strip(),
                            "repeats": args.repeats})
-            parts = {"main": lambda: main_job(trees, work, args.repeats),
+            parts = {"main": lambda: main_job(trees, work, args.repeats, args.keep_main),
                      "data": lambda: data_generation(trees, work, args.repeats, args.homes),
                      "query": lambda: query(trees, work, args.repeats),
                      "distributional": lambda: distributional(trees, work, args.repeats)}
