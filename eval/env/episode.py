@@ -81,19 +81,31 @@ def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None
         record = load_home(home_path(data, habit, "val", home_seed))
         rng = np.random.default_rng([seed, habit, home_seed])
         grid = OccupancyGrid.from_home(record.home)
-        free = np.argwhere(grid.components == grid.main_component)
         T, n_objects = record.assignment.shape
         targets = rng.choice(n_objects, size=min(TARGETS_PER_HOME, n_objects), replace=False)
         for target in sorted(int(t) for t in targets):
             for _ in range(PAIRS_PER_TARGET):
                 tau = int(rng.integers(0, T - 1))
                 tau_f = int(rng.integers(tau + 1, T))
-                x, y = grid.raster.centres(free[rng.integers(len(free))][None])[0]
-                yaw = float(rng.uniform(-np.pi, np.pi))
-                specs.append(EpisodeSpec(len(specs), habit, home_seed, target, tau, tau_f, (float(x), float(y), yaw)))
+                specs.append(EpisodeSpec(len(specs), habit, home_seed, target, tau, tau_f, random_start(grid, rng)))
                 if episodes is not None and len(specs) >= episodes:
                     return specs
     return specs
+
+
+def random_start(grid: OccupancyGrid, rng: np.random.Generator) -> tuple[float, float, float]:
+    """A start pose (x, y, yaw): the centre of a uniform free cell of the main component, a uniform heading."""
+    free = np.argwhere(grid.components == grid.main_component)
+    x, y = grid.raster.centres(free[rng.integers(len(free))][None])[0]
+    return float(x), float(y), float(rng.uniform(-np.pi, np.pi))
+
+
+def start_episode(world: World, record, spec: EpisodeSpec) -> None:
+    """The world at the spec's tau_f, the robot at its start pose in the driving posture."""
+    world.set_time(record, spec.tau_f)
+    world.robot.set_base_pose(world.data, *spec.start)
+    world.robot.set_posture(world.data, *DRIVE_POSTURE)
+    mujoco.mj_forward(world.model, world.data)
 
 
 class NullLogger:
@@ -229,11 +241,7 @@ class EpisodeRunner:
 
     def _reset(self, spec: EpisodeSpec) -> float:
         """The world at tau_f, the robot at the start in its driving posture; the shortest path's length."""
-        world, data, robot = self.world, self.world.data, self.world.robot
-        world.set_time(self.record, spec.tau_f)
-        robot.set_base_pose(data, *spec.start)
-        robot.set_posture(data, *DRIVE_POSTURE)
-        mujoco.mj_forward(world.model, data)
+        start_episode(self.world, self.record, spec)
         return shortest_to_target(self.grid, spec.start[:2], self.record.boxes[spec.tau_f, spec.target, :3])
 
     def _search(self, query, method, rng: np.random.Generator, track: _Track, max_goals: int):

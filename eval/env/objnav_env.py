@@ -25,11 +25,10 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import dm_env
-import mujoco
 import numpy as np
 from dm_env import specs
 
-from eval.env.episode import DRIVE_POSTURE, EpisodeSpec, episode_specs, shortest_to_target
+from eval.env.episode import EpisodeSpec, episode_specs, random_start, shortest_to_target, start_episode
 from eval.env.world import World
 from eval.protocol import MAX_GOALS, STEP_BUDGET, Goal, Query, query_at
 from robots.controller import BaseCommand, HeadTarget, advance_tick
@@ -80,11 +79,8 @@ class ObjNavEnvironment(dm_env.Environment):
             self.world = World(self.record.home, (0.0, 0.0, 0.0))  # as the runner builds it: identical physics
             self.grid = OccupancyGrid.from_home(self.record.home)
             self._home = (spec.habit, spec.home_seed)
-        world, robot = self.world, self.world.robot
-        world.set_time(self.record, spec.tau_f)
-        robot.set_base_pose(world.data, *spec.start)
-        robot.set_posture(world.data, *DRIVE_POSTURE)
-        mujoco.mj_forward(world.model, world.data)
+        world = self.world
+        start_episode(world, self.record, spec)
         self.spec, self.steps, self._done = spec, 0, False
         self.query = query_at(self.record.home, spec.habit, self.record.assignment, self.record.boxes, spec.target,
                               spec.tau, spec.tau_f)
@@ -102,11 +98,8 @@ class ObjNavEnvironment(dm_env.Environment):
         pose drawn from (seed, home, target, tau, tau_f). Pass it to `reset`."""
         if start is None:
             record = load_home(home_path(self.data_root, self.habit, "val", home_seed))
-            grid = OccupancyGrid.from_home(record.home)
-            free = np.argwhere(grid.components == grid.main_component)
-            rng = np.random.default_rng([seed, self.habit, home_seed, target, tau, tau_f])
-            x, y = grid.raster.centres(free[rng.integers(len(free))][None])[0]
-            start = (float(x), float(y), float(rng.uniform(-np.pi, np.pi)))
+            start = random_start(OccupancyGrid.from_home(record.home),
+                                 np.random.default_rng([seed, self.habit, home_seed, target, tau, tau_f]))
         return EpisodeSpec(-1, self.habit, home_seed, target, tau, tau_f, tuple(float(v) for v in start))
 
     def step(self, action: dict) -> dm_env.TimeStep:
