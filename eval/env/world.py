@@ -60,6 +60,7 @@ class World:
         self.model.vis.quality.offsamples = 0
         # Geoms outside the head camera's view are not drawn (same pixels, cheaper frames).
         self._renderer = CameraRenderer(self.model, self.robot.camera, visibility.height, visibility.width)
+        self._segmentation: tuple | None = None  # (state, image) of the last segmentation render
         self._viewer = None if view_width is None else CameraRenderer(
             self.model, self.robot.camera, round(view_width / CAMERA_ASPECT), view_width)
         mujoco.mj_forward(self.model, self.data)
@@ -105,7 +106,12 @@ class World:
         if kind == "rgb":
             return renderer.rgb(self.data)
         if kind == "segmentation":
-            return renderer.segmentation(self.data)
+            # One render a state: the visibility test and the belief search's evidence ask for the same
+            # frame in the same tick. The state is the simulation time, the joints and the moved objects.
+            state = (self.data.time, self.data.qpos.tobytes(), self.data.mocap_pos.tobytes())
+            if self._segmentation is None or self._segmentation[0] != state:
+                self._segmentation = (state, renderer.segmentation(self.data))
+            return self._segmentation[1].copy()
         if kind != "depth":
             raise ValueError(f"unknown render kind {kind!r}; use 'rgb', 'depth' or 'segmentation'")
         renderer.enable_depth_rendering()
