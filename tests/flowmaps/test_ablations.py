@@ -14,9 +14,9 @@ def test_every_flow_waits_for_the_vae_it_uses(tmp_path):
     assert "--threads" in listed["habit1/ablation/flow"].command
 
 
-def test_the_recipe_is_cpu_with_half_the_flow_steps():
+def test_the_recipe_is_cpu_with_a_quarter_of_the_flow_steps():
     cpu, recipe = CONFIGS["cpu"](), CONFIGS["ablation"]()
-    assert recipe.flow_training.iterations * 2 == cpu.flow_training.iterations
+    assert recipe.flow_training.iterations * 4 == cpu.flow_training.iterations
     assert recipe.vae == cpu.vae and recipe.network == cpu.network
 
 
