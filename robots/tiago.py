@@ -299,8 +299,6 @@ class Robot:
     def max_penetration(self, data: mujoco.MjData) -> float:
         """Deepest penetration (m, >= 0) among the current contacts that involve the robot."""
         contacts = data.contact
-        if not len(contacts.dist):
-            return 0.0
         mine = self.own_geom[contacts.geom1] | self.own_geom[contacts.geom2]
         return float(max(0.0, -contacts.dist[mine].min())) if mine.any() else 0.0
 

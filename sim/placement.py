@@ -316,17 +316,18 @@ def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator,
     hit = ((centres[:, None, :] > grown[:, :2]) & (centres[:, None, :] < grown[:, 2:])).all(axis=2).any(axis=1)
     first = int(hit.argmin())  # the first free centre, if any
     if hit[first]:  # none free: draw from a grid of free centres
-        cx, cy = _grid_centre(surf, rec_index, size, blocked, rng)
+        cx, cy = _grid_centre(surf, rec_index, sampler, (w, d), blocked, grown, rng)
     else:
         cx, cy = centres[first]
     return (float(cx), float(cy), z, w, d, float(size[2]))
 
 
-def _grid_centre(surf: _Surfaces, rec_index: int, size, blocked: np.ndarray, rng: np.random.Generator) -> tuple[float, float]:
+def _grid_centre(surf: _Surfaces, rec_index: int, sampler: FootprintSampler, footprint: tuple[float, float],
+                 blocked: np.ndarray, grown: np.ndarray, rng: np.random.Generator) -> tuple[float, float]:
     """The fallback: a centre drawn from the field restricted to a GRID_STEP grid of centres clear of
-    `blocked` [R, 4], plus the centres pushed against something."""
-    sampler, w, d, z, grow = surf.footprint(rec_index, size)
-    grown = blocked + grow
+    `blocked` [R, 4] (`grown`: the same rectangles grown by the half footprint), plus the centres
+    pushed against something."""
+    w, d = footprint
     lo, hi = grown[:, :2], grown[:, 2:]
 
     def across(c: np.ndarray, axis: int) -> np.ndarray:

@@ -101,7 +101,8 @@ class World:
         self.teleport_objects(trajectory.boxes[tau])
 
     def render(self, kind: str = "rgb") -> np.ndarray:
-        """Head-camera image: 'rgb' [H, W, 3] uint8, 'depth' [H, W] metres, 'segmentation' [H, W] geom id (-1 none)."""
+        """Head-camera image: 'rgb' [H, W, 3] uint8, 'depth' [H, W] metres, 'segmentation' [H, W] geom id (-1 none;
+        read-only, rendered once a state)."""
         renderer = self._renderer
         if kind == "rgb":
             return renderer.rgb(self.data)
@@ -110,8 +111,10 @@ class World:
             # frame in the same tick. The state is the simulation time, the joints and the moved objects.
             state = (self.data.time, self.data.qpos.tobytes(), self.data.mocap_pos.tobytes())
             if self._segmentation is None or self._segmentation[0] != state:
-                self._segmentation = (state, renderer.segmentation(self.data))
-            return self._segmentation[1].copy()
+                image = renderer.segmentation(self.data)
+                image.flags.writeable = False  # shared by the callers of this state
+                self._segmentation = (state, image)
+            return self._segmentation[1]
         if kind != "depth":
             raise ValueError(f"unknown render kind {kind!r}; use 'rgb', 'depth' or 'segmentation'")
         renderer.enable_depth_rendering()

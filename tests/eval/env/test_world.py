@@ -185,3 +185,18 @@ def test_culled_lean_frames_equal_mujoco_renderer_frames(scene, plain_frame):
     finally:
         plain.close()
     assert max(culled) > 10 and min(culled) < max(culled)  # the views did hide geoms, not all alike
+
+
+def test_segmentation_is_rendered_once_a_state(scene):
+    world, yaw, boxes = scene
+    _reset(world, yaw, boxes)
+    first = world.render("segmentation")
+    assert world.render("segmentation") is first and not first.flags.writeable
+    moved = boxes.copy()
+    moved[0, :3] = [0.0, 0.0, -5.0]  # the object leaves the table: a new state, a new frame
+    world.teleport_objects(moved)
+    after = world.render("segmentation")
+    assert after is not first and np.array_equal(after, world._renderer.segmentation(world.data))
+    assert not np.array_equal(after, first)
+    for _ in _views(world, yaw, boxes, [(0.4, -0.5)]):  # the robot turns: a new frame
+        assert np.array_equal(world.render("segmentation"), world._renderer.segmentation(world.data))
