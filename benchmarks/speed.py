@@ -73,8 +73,10 @@ def run(tree: Path, command: list[str], env: dict | None = None) -> float:
 
 
 def rows(path: Path) -> list[dict]:
-    return [{k: v for k, v in json.loads(line).items() if k not in VOLATILE}
-            for line in path.read_text().splitlines() if line.strip()]
+    """An episodes.jsonl's rows by episode index (workers write them in the order their homes finish)."""
+    found = [{k: v for k, v in json.loads(line).items() if k not in VOLATILE}
+             for line in path.read_text().splitlines() if line.strip()]
+    return sorted(found, key=lambda row: row["index"])
 
 
 def digest(folder: Path) -> str:
@@ -186,8 +188,8 @@ def main() -> int:
                            "before": subprocess.run(["git", "rev-parse", "--short", args.before], cwd=ROOT,
                                                     capture_output=True, text=True).stdout.strip(),
                            "after": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                                                   capture_output=True, text=True).stdout.strip(),
-                           "repeats": args.repeats})
+                                                   capture_output=True, text=True).stdout.strip()})
+            result.pop("repeats", None)  # each part records its own
             parts = {"main": lambda: main_job(trees, work, args.repeats, args.keep_main),
                      "data": lambda: data_generation(trees, work, args.repeats, args.homes),
                      "query": lambda: query(trees, work, args.repeats),
@@ -202,6 +204,7 @@ def main() -> int:
                     entry["speedup"] = round(fastest["before"] / fastest["after"], 3)
                 elif "before" in entry:
                     entry["speedup"] = round(entry["before"]["one_query_25_ms"] / entry["after"]["one_query_25_ms"], 3)
+                entry["repeats"] = args.repeats
                 result[name] = entry
                 print(json.dumps(entry, indent=1), flush=True)
                 args.out.write_text(json.dumps(result, indent=1) + "\n")
