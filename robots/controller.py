@@ -158,15 +158,19 @@ def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base:
     torso_target = robot.torso_ctrl(data) if torso is None else torso
     dt = model.opt.timestep
     n = substeps(model, tick_s)
+    # The setpoints evolve by the rate limits alone (mj_step leaves data.ctrl as it is), so they are
+    # carried as floats between the substeps instead of read back from data.ctrl each time.
+    ctrl, (i_v, i_omega), i_lift = data.ctrl, robot.base_actuators, robot.torso_actuator
+    v, omega = robot.base_ctrl(data)
+    lift = robot.torso_ctrl(data)
     for done in range(n):
-        v, omega = robot.base_ctrl(data)
-        lift = robot.torso_ctrl(data)
         if v == base.v and omega == base.omega and lift == torso_target:
             mujoco.mj_step(model, data, nstep=n - done)  # setpoints reached: step the rest at once
             return
-        robot.set_base_ctrl(data, rate_limit(base.v, v, limits.accel, dt),
-                            rate_limit(base.omega, omega, limits.alpha, dt))
-        robot.set_torso_ctrl(data, rate_limit(torso_target, lift, TORSO_SPEED, dt))
+        v = rate_limit(base.v, v, limits.accel, dt)
+        omega = rate_limit(base.omega, omega, limits.alpha, dt)
+        lift = rate_limit(torso_target, lift, TORSO_SPEED, dt)
+        ctrl[i_v], ctrl[i_omega], ctrl[i_lift] = v, omega, lift
         mujoco.mj_step(model, data)
 
 

@@ -263,6 +263,16 @@ class Robot:
         data.qvel[self.dof[3:]] = 0.0
         data.ctrl[self.actuators[3:]] = values
 
+    @property
+    def base_actuators(self) -> tuple[int, int]:
+        """The indices in `MjData.ctrl` of the base's (v, omega) setpoints."""
+        return int(self.actuators[0]), int(self.actuators[1])
+
+    @property
+    def torso_actuator(self) -> int:
+        """The index in `MjData.ctrl` of the torso lift setpoint."""
+        return int(self.actuators[3])
+
     def base_ctrl(self, data: mujoco.MjData) -> tuple[float, float]:
         """The (v, omega) the base servos are tracking now."""
         v, omega = data.ctrl[self.actuators[:2]]
