@@ -9,7 +9,8 @@ interpreter (same packages). Parts: `main` (eval/objnav.py --habit 2 --method fl
 2 workers, MCAP on, minival homes generated in a fresh data folder as on a fresh clone), `data`
 (python -m sim.dataset --habit 3 --workers 2 on the first `--homes` train and validation homes
 each, or the whole data set with --homes 0), `query` (one query x 25 samples on one thread, the
-fastest of 30; and one scene x 10 objects x 100 samples), `distributional` (eval/distributional.py
+fastest of 30 in a process, over 4 x `--repeats` processes a tree taken in turns; and one scene x
+10 objects x 100 samples), `distributional` (eval/distributional.py
 --habit 2 --methods flowmaps,freqprior, 2 workers). Times are wall clock, the fastest of
 `--repeats` runs per tree; only meaningful on an otherwise idle machine. Writes
 benchmarks/results/speed.json.
@@ -33,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "speed.json"
 PARTS = ("main", "data", "query", "distributional")
 VOLATILE = ("wall_time_s", "mcap")  # per-run fields of an episode row
+QUERY_PROCESSES = 4  # query processes per tree and repeat, alternating between the trees (the fastest counts)
 
 QUERY = r"""
 import hashlib, json, sys, time
@@ -126,7 +128,7 @@ def data_generation(trees: dict[str, Path], work: Path, repeats: int, homes: int
 def query(trees: dict[str, Path], work: Path, repeats: int) -> dict:
     data = work / "query_data"
     found = {name: [] for name in trees}
-    for _ in range(repeats):
+    for _ in range(QUERY_PROCESSES * repeats):  # one process differs from the next by more than the code may
         for name, tree in trees.items():
             done = subprocess.run([sys.executable, "-c", QUERY, str(data)], cwd=tree, capture_output=True, text=True,
                                   check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
@@ -137,6 +139,7 @@ def query(trees: dict[str, Path], work: Path, repeats: int) -> dict:
                      "ten_objects_100_ms": min(1000 * r["ten_objects_100_s"] for r in runs),
                      "digests": [runs[0]["one_query_digest"], runs[0]["ten_objects_digest"]]}
     out["identical"] = out["before"]["digests"] == out["after"]["digests"]
+    out["processes_per_tree"] = len(found["after"])
     return out
 
 
