@@ -87,21 +87,45 @@ def arc_lengths(path: np.ndarray) -> np.ndarray:
 
 def point_at(path: np.ndarray, arcs: np.ndarray, s: float) -> np.ndarray:
     """The point at arc length s along the path (clamped to its ends)."""
-    s = min(max(s, 0.0), arcs[-1])
-    return np.array([np.interp(s, arcs, path[:, 0]), np.interp(s, arcs, path[:, 1])])
+    return PathSegments.of(path, arcs).point_at(s)
+
+
+@dataclass(frozen=True)
+class PathSegments:
+    """What projecting onto one path needs of it, computed once per path (a follower projects every tick)."""
+
+    arcs: np.ndarray
+    start: np.ndarray  # [n-1, 2] segment starts
+    seg: np.ndarray  # [n-1, 2] segment vectors
+    seg_len: np.ndarray
+    denominator: np.ndarray  # squared lengths, floored
+    xs: np.ndarray  # the path's coordinates, contiguous
+    ys: np.ndarray
+
+    @classmethod
+    def of(cls, path: np.ndarray, arcs: np.ndarray) -> PathSegments:
+        seg_len = np.diff(arcs)
+        return cls(arcs, path[:-1], path[1:] - path[:-1], seg_len, np.maximum(seg_len**2, 1e-12),
+                   np.ascontiguousarray(path[:, 0]), np.ascontiguousarray(path[:, 1]))
+
+    def project(self, point: np.ndarray, s_low: float, s_high: float) -> float:
+        """Arc length of the point of the path nearest to `point`, searched within [s_low, s_high]."""
+        t = np.clip(np.einsum("ij,ij->i", point - self.start, self.seg) / self.denominator, 0.0, 1.0)
+        s = np.clip(self.arcs[:-1] + t * self.seg_len, s_low, s_high)
+        # Re-evaluate the clipped candidates so the search window is honoured exactly.
+        nearest = np.stack([np.interp(s, self.arcs, self.xs), np.interp(s, self.arcs, self.ys)], axis=1)
+        return float(s[np.argmin(np.linalg.norm(nearest - point, axis=1))])
+
+    def point_at(self, s: float) -> np.ndarray:
+        """The point at arc length s along the path (clamped to its ends)."""
+        s = min(max(s, 0.0), self.arcs[-1])
+        return np.array([np.interp(s, self.arcs, self.xs), np.interp(s, self.arcs, self.ys)])
 
 
 def project_on_path(path: np.ndarray, arcs: np.ndarray, point: np.ndarray,
                     s_low: float, s_high: float) -> float:
     """Arc length of the point of the path nearest to `point`, searched within [s_low, s_high]."""
-    start, end = path[:-1], path[1:]
-    seg = end - start
-    seg_len = np.diff(arcs)
-    t = np.clip(np.einsum("ij,ij->i", point - start, seg) / np.maximum(seg_len**2, 1e-12), 0.0, 1.0)
-    s = np.clip(arcs[:-1] + t * seg_len, s_low, s_high)
-    # Re-evaluate the clipped candidates so the search window is honoured exactly.
-    nearest = np.stack([np.interp(s, arcs, path[:, 0]), np.interp(s, arcs, path[:, 1])], axis=1)
-    return float(s[np.argmin(np.linalg.norm(nearest - point, axis=1))])
+    return PathSegments.of(path, arcs).project(point, s_low, s_high)
 
 
 def to_robot_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -234,6 +258,7 @@ class PathFollower:
         """Follow a new path (e.g. after a replan); the current command carries over."""
         self.path = _check_path(path)
         self.arcs = arc_lengths(self.path)
+        self._segments = PathSegments.of(self.path, self.arcs)
         self.progress = 0.0
         self.status = FollowStatus.FOLLOWING
         self._history: deque[tuple[float, float]] = deque(maxlen=self.config.stuck_ticks + 1)
@@ -264,14 +289,13 @@ class PathFollower:
 
     def _pursue(self, pose: np.ndarray) -> BaseCommand:
         cfg = self.config
-        self.progress = project_on_path(self.path, self.arcs, pose[:2], self.progress,
-                                        self.progress + cfg.projection_window)
+        self.progress = self._segments.project(pose[:2], self.progress, self.progress + cfg.projection_window)
         end = self.path[-1]
         if np.linalg.norm(end - pose[:2]) < cfg.goal_tolerance:
             self.status = FollowStatus.ARRIVED
             return BaseCommand()
         lookahead = min(max(abs(self.command.v) * cfg.lookahead_time, cfg.lookahead_min), cfg.lookahead_max)
-        local = to_robot_frame(pose, point_at(self.path, self.arcs, self.progress + lookahead))
+        local = to_robot_frame(pose, self._segments.point_at(self.progress + lookahead))
         if self.remaining < lookahead:
             local = to_robot_frame(pose, end)
         heading_error = math.atan2(local[1], local[0])
