@@ -65,13 +65,27 @@ def summarise(records: list[dict]) -> dict:
             "failed": sum(not r["found"] for r in records)}
 
 
+def run_command(run: Path, rows: list[dict]) -> str:
+    """The eval/objnav.py command that made a run's rows (from its run.json where it has one)."""
+    info = json.loads((run / "run.json").read_text()) if (run / "run.json").is_file() else {}
+    options = info.get("provenance", {}).get("options", {})
+    parts = ["python eval/objnav.py", f"--habit {rows[0]['habit']}", f"--method {rows[0]['method']}", "--search belief"]
+    if info.get("planner", "lookahead") != "lookahead":
+        parts.append(f"--planner {info['planner']}")
+    if options.get("episodes"):
+        parts.append(f"--episodes {options['episodes']}")
+    return " ".join(parts + ["--no-mcap"])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", type=Path, nargs="+", help="eval/objnav.py --search belief output folders")
     parser.add_argument("--data", type=Path, default=ROOT / "data")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
-    result = {"visit_miss_constant": VISIT_MISS, "lost_below": LOST, "runs": {}}
+    # runs measured earlier stay, under their habit and method, unless measured again now
+    earlier = json.loads(args.out.read_text()).get("runs", {}) if args.out.is_file() else {}
+    result = {"visit_miss_constant": VISIT_MISS, "lost_below": LOST, "runs": earlier}
     for run in args.runs:
         path = run / "episodes.jsonl"
         if not path.is_file():
@@ -87,7 +101,7 @@ def main() -> int:
                 record = homes[row["home_seed"]] = load_home(home_path(args.data, row["habit"], "val", row["home_seed"]))
             records.append(episode_record(row, int(record.assignment[row["tau_f"], row["target"]])))
         summary = summarise(records)
-        result["runs"][f"habit{rows[0]['habit']}_{rows[0]['method']}"] = {"folder": str(run), **summary}
+        result["runs"][f"habit{rows[0]['habit']}_{rows[0]['method']}"] = {"command": run_command(run, rows), **summary}
         print(f"{run}: {json.dumps(summary)}")
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"written {args.out}")
