@@ -92,9 +92,10 @@ class SearchBelief:
         return {r: m / total for r, m in masses.items()} if total > 0 else masses
 
     def candidates(self) -> list[int]:
-        """Receptacles with mass left that have not had their visits."""
-        return [r for r, m in self.masses().items()
-                if m > 1e-12 and self.visits.get(r, 0) < MAX_VISITS_PER_RECEPTACLE]
+        """Receptacles with mass left that have not had their visits; once every one has had them, every
+        receptacle with mass left (a visit only lowers the mass, so the belief never runs out)."""
+        left = [r for r, m in self.masses().items() if m > 1e-12]
+        return [r for r in left if self.visits.get(r, 0) < MAX_VISITS_PER_RECEPTACLE] or left
 
     def point(self, r: int) -> np.ndarray:
         """Where to look on a top: the mass-weighted mean of its points still unseen."""

@@ -66,6 +66,11 @@ def test_the_belief_has_a_floor_on_every_compatible_receptacle_and_loses_what_is
         for _ in range(MAX_VISITS_PER_RECEPTACLE):
             assert r in belief.candidates() or r == compatible[0]
             belief.visited(r)
+    # Once every receptacle has had its visits, those with mass left are candidates again (a visit
+    # lowers the mass, it does not remove it); one seen empty never comes back.
+    assert sorted(belief.candidates()) == sorted(compatible[1:])
+    assert all(belief.mass(r) > 0 for r in compatible[1:])
+    belief.observe({r: np.ones(len(belief.points[r]), bool) for r in compatible})
     assert belief.candidates() == []
 
 
