@@ -85,14 +85,10 @@ def arc_lengths(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
 
-def point_at(path: np.ndarray, arcs: np.ndarray, s: float) -> np.ndarray:
-    """The point at arc length s along the path (clamped to its ends)."""
-    return PathSegments.of(path, arcs).point_at(s)
-
-
 @dataclass(frozen=True)
 class PathSegments:
-    """What projecting onto one path needs of it, computed once per path (a follower projects every tick)."""
+    """One path's segments, computed once per path (a follower projects onto it every tick): the
+    nearest point within a window of arc length, and the point at an arc length."""
 
     arcs: np.ndarray
     start: np.ndarray  # [n-1, 2] segment starts
@@ -120,12 +116,6 @@ class PathSegments:
         """The point at arc length s along the path (clamped to its ends)."""
         s = min(max(s, 0.0), self.arcs[-1])
         return np.array([np.interp(s, self.arcs, self.xs), np.interp(s, self.arcs, self.ys)])
-
-
-def project_on_path(path: np.ndarray, arcs: np.ndarray, point: np.ndarray,
-                    s_low: float, s_high: float) -> float:
-    """Arc length of the point of the path nearest to `point`, searched within [s_low, s_high]."""
-    return PathSegments.of(path, arcs).project(point, s_low, s_high)
 
 
 def to_robot_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:

@@ -34,7 +34,8 @@ def room(x: float, y: float, yaw: float, timestep: float = 0.002, boxes=(*WALLS,
 
 def distance_to_path(path: np.ndarray, points: np.ndarray) -> np.ndarray:
     arcs = ctl.arc_lengths(path)
-    dense = np.array([ctl.point_at(path, arcs, s) for s in np.arange(0.0, arcs[-1] + 0.005, 0.005)])
+    segments = ctl.PathSegments.of(path, arcs)
+    dense = np.array([segments.point_at(s) for s in np.arange(0.0, arcs[-1] + 0.005, 0.005)])
     return np.linalg.norm(points[:, None, :] - dense[None], axis=2).min(axis=1)
 
 
@@ -62,12 +63,13 @@ def test_path_geometry():
     path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0]])
     arcs = ctl.arc_lengths(path)
     np.testing.assert_allclose(arcs, [0.0, 2.0, 3.0])
-    np.testing.assert_allclose(ctl.point_at(path, arcs, 2.5), [2.0, 0.5])
-    np.testing.assert_allclose(ctl.point_at(path, arcs, 9.0), [2.0, 1.0])
-    assert ctl.project_on_path(path, arcs, np.array([1.0, 0.3]), 0.0, 3.0) == pytest.approx(1.0)
+    segments = ctl.PathSegments.of(path, arcs)
+    np.testing.assert_allclose(segments.point_at(2.5), [2.0, 0.5])
+    np.testing.assert_allclose(segments.point_at(9.0), [2.0, 1.0])
+    assert segments.project(np.array([1.0, 0.3]), 0.0, 3.0) == pytest.approx(1.0)
     # The window keeps the projection from jumping ahead to a nearer later part of the path.
-    assert ctl.project_on_path(path, arcs, np.array([1.9, 0.6]), 0.0, 1.5) == pytest.approx(1.5)
-    assert ctl.project_on_path(path, arcs, np.array([1.9, 0.6]), 0.0, 3.0) == pytest.approx(2.6)
+    assert segments.project(np.array([1.9, 0.6]), 0.0, 1.5) == pytest.approx(1.5)
+    assert segments.project(np.array([1.9, 0.6]), 0.0, 3.0) == pytest.approx(2.6)
 
 
 def test_pursuit_curvature_is_the_arc_through_the_point():
@@ -151,7 +153,7 @@ def test_follows_random_polylines_and_grid_staircases():
         path = corners
         if trial % 2:  # the 5 cm cells a grid planner returns, unsmoothed
             arcs = ctl.arc_lengths(corners)
-            dense = np.array([ctl.point_at(corners, arcs, s) for s in np.arange(0.0, arcs[-1], 0.05)])
+            dense = np.array([ctl.PathSegments.of(corners, arcs).point_at(s) for s in np.arange(0.0, arcs[-1], 0.05)])
             path = np.vstack([np.round(dense / 0.05) * 0.05, corners[-1]])
         result = ctl.follow_path(model, data, robot, path, max_ticks=400)
         assert result.status is ctl.FollowStatus.ARRIVED, f"trial {trial}"
