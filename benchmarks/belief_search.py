@@ -1,7 +1,9 @@
 """The belief search measured: every method with a belief, on the habits, under each planner, through
-`eval/objnav.py --search belief` (625 episodes each, no MCAP). Each run's summary.json is copied to
-benchmarks/results/objnav_belief_<planner>_habit<h>_<method>.json; runs whose file exists are skipped,
-so the sweep resumes.
+`eval/objnav.py --search belief` (625 episodes each, no MCAP). Each run's summary.json, with every
+episode's found depth and SPL at the find (for paired comparisons between methods), goes to
+benchmarks/results/objnav_belief_<planner>_habit<h>_<method>.json; runs whose file holds the
+per-episode record are skipped, so the sweep resumes. Each lookahead run is also read by
+benchmarks/evidence_misses.py (the evidence rule's measurements, results/evidence_misses.json).
 
     python benchmarks/belief_search.py --habits 2 --planners lookahead greedy [--workers 2]
 
@@ -12,11 +14,17 @@ shared planner replaces their own rules, so their rows would be FreqPrior's.
 from __future__ import annotations
 
 import argparse
-import shutil
+import json
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from eval.metrics import spl  # noqa: E402
 
 METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posterior", "random")
 RESULTS = Path(__file__).parent / "results"
@@ -24,6 +32,26 @@ RESULTS = Path(__file__).parent / "results"
 
 def result_path(planner: str, habit: int, method: str) -> Path:
     return RESULTS / f"objnav_belief_{planner}_habit{habit}_{method}.json"
+
+
+def per_episode(run: Path) -> dict:
+    """Found depth (None: not found) and SPL at the find, rounded to 4 decimals, in episode order."""
+    rows = sorted((json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()),
+                  key=lambda r: r["index"])
+    shortest, travelled = ([r[k] for r in rows] for k in ("shortest_path", "path_length"))
+    return {"index": [r["index"] for r in rows], "found_depth": [r["found_depth"] for r in rows],
+            "spl_found": [round(spl(True, s, p), 4) for s, p in zip(shortest, travelled)]}
+
+
+def write_result(target: Path, run: Path) -> None:
+    """The run's summary.json, one key a line, with its per-episode record, one line a list."""
+    text = json.dumps({**json.loads((run / "summary.json").read_text()), "per_episode": None}, indent=1)
+    episodes = ",\n  ".join(f"{json.dumps(k)}: {json.dumps(v)}" for k, v in per_episode(run).items())
+    target.write_text(text.replace('"per_episode": null', f'"per_episode": {{\n  {episodes}\n }}') + "\n")
+
+
+def measured(target: Path) -> bool:
+    return target.is_file() and "per_episode" in json.loads(target.read_text())
 
 
 def main() -> int:
@@ -39,7 +67,7 @@ def main() -> int:
         for habit in args.habits:
             for method in args.methods:
                 target = result_path(planner, habit, method)
-                if target.is_file() and args.episodes is None:
+                if measured(target) and args.episodes is None:
                     continue
                 with tempfile.TemporaryDirectory() as out:
                     command = [sys.executable, "eval/objnav.py", "--habit", str(habit), "--method", method,
@@ -54,7 +82,10 @@ def main() -> int:
                     print("\n".join(line for line in run.stdout.splitlines() if line.startswith(f"| {method}")),
                           flush=True)
                     if args.episodes is None:
-                        shutil.copy(Path(out) / "summary.json", target)
+                        write_result(target, Path(out))
+                        if planner == "lookahead":
+                            subprocess.run([sys.executable, str(Path(__file__).parent / "evidence_misses.py"), out,
+                                            "--data", str(args.data)], check=True, capture_output=True)
     return 0
 
 

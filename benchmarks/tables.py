@@ -18,6 +18,7 @@ import argparse
 import json
 from pathlib import Path
 
+from eval.metrics import episode_scores, paired_difference
 from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -103,6 +104,20 @@ def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, plan
     return markdown_table(header, rows)
 
 
+def paired_note(a: dict, b: dict, column: str) -> str:
+    """", difference <d> ± <SE> pts paired over <n> episodes" where both runs hold per-episode records."""
+    if "per_episode" not in a or "per_episode" not in b:
+        return ""
+
+    def scores(run: dict) -> dict:
+        episodes = run["per_episode"]
+        return {i: episode_scores(d, s)[column]
+                for i, d, s in zip(episodes["index"], episodes["found_depth"], episodes["spl_found"])}
+
+    differences, mean, error = paired_difference(scores(a), scores(b))
+    return f" (difference {100 * mean:+.1f} ± {100 * error:.1f} pts, paired over {len(differences)} episodes)"
+
+
 def belief_verdict(belief: dict[str, dict]) -> list[str]:
     """FlowMaps under the belief search against the best non-oracle method, and its share of the
     FreqPrior -> oracle gap on mSR and mSPL."""
@@ -117,7 +132,8 @@ def belief_verdict(belief: dict[str, dict]) -> list[str]:
             fm, bv = 100 * summary["flowmaps"][column], 100 * others[best][column]
             rank = 1 + sum(v[column] > summary["flowmaps"][column] for v in others.values())
             lines.append(f"- belief search, {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> "
-                         f"FlowMaps ranks {rank} of {len(others) + 1} non-oracle methods")
+                         f"FlowMaps ranks {rank} of {len(others) + 1} non-oracle methods"
+                         + paired_note(belief["flowmaps"], belief[best], column))
     if {"freqprior", "oracle_posterior"} <= set(summary):
         for column in ("mSR", "mSPL"):
             f, p, o = (summary[k][column] for k in ("flowmaps", "freqprior", "oracle_posterior"))

@@ -317,6 +317,21 @@ def mspl(episodes: Sequence[EpisodeOutcome], max_depth: int = 10) -> float:
     return float(np.mean([spl_at_k(episodes, k) for k in range(1, max_depth + 1)]))
 
 
+def episode_scores(found_depth: int | None, spl_found: float, max_depth: int = 10) -> dict[str, float]:
+    """One episode's share of SR@1, mSR and mSPL: their means over a run's episodes are the run's
+    rates, so two runs on the same episodes can be compared episode by episode (paired).
+
+    found_depth: as in `EpisodeOutcome`; spl_found: the episode's SPL had it succeeded,
+    spl(True, shortest_path, path_length). Found at depth d <= K_max, an episode counts in SR@K for
+    the K_max - d + 1 depths K >= d, so its mSR share is (K_max - d + 1) / K_max and its mSPL share
+    that times spl_found.
+    """
+    _check_depth(max_depth)
+    d = found_depth
+    share = 0.0 if d is None or d > max_depth else (max_depth - d + 1) / max_depth
+    return {"SR@1": float(d == 1), "mSR": share, "mSPL": share * spl_found}
+
+
 def objnav_summary(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
     """The paper's ObjNav columns: SR@1/5/10, mSR, SPL@1/5/10, mSPL, mean path (m), mean steps.
 

@@ -10,6 +10,7 @@ from scipy.spatial.distance import cdist, cityblock, jensenshannon
 from eval.metrics import (
     EpisodeOutcome,
     density_coverage,
+    episode_scores,
     floor_histograms,
     jensen_shannon,
     min_fde,
@@ -263,6 +264,18 @@ def test_objnav_summary_has_the_paper_columns():
             "steps": 550.0,
         }
     )
+
+
+def test_episode_scores_average_to_the_run_rates():
+    episodes = [*four_episodes(), EpisodeOutcome(found_depth=12, shortest_path=3.0, path_length=30.0, steps=900),
+                EpisodeOutcome(found_depth=10, shortest_path=2.0, path_length=8.0, steps=400)]
+    scores = [episode_scores(e.found_depth, spl(True, e.shortest_path, e.path_length)) for e in episodes]
+    summary = objnav_summary(episodes)
+    for column in ("SR@1", "mSR", "mSPL"):
+        assert np.mean([s[column] for s in scores]) == pytest.approx(summary[column])
+    # found at the last counted depth: one depth of ten, at its SPL; deeper than ten: nothing
+    assert scores[-1] == pytest.approx({"SR@1": 0.0, "mSR": 0.1, "mSPL": 0.025})
+    assert scores[-2] == {"SR@1": 0.0, "mSR": 0.0, "mSPL": 0.0}
 
 
 def test_episode_outcome_is_frozen_and_validated():
