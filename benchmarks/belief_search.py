@@ -6,6 +6,10 @@ per-episode record are skipped, so the sweep resumes. Each lookahead run is also
 benchmarks/evidence_misses.py (the evidence rule's measurements, results/evidence_misses.json).
 
     python benchmarks/belief_search.py --habits 2 --planners lookahead greedy [--workers 2]
+    python benchmarks/belief_search.py --habits 1 --planners lookahead --point-miss 0.2   # a trial rule
+
+`--point-miss P` (a point of a top seen empty keeps P of its mass, instead of none) writes to
+benchmarks/results/trials/objnav_belief_<planner>_miss<P>_habit<h>_<method>.json.
 
 osg_sp and ceg_sp are not in the sweep: under the belief search their belief is FreqPrior's and the
 shared planner replaces their own rules, so their rows would be FreqPrior's.
@@ -30,7 +34,9 @@ METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posteri
 RESULTS = Path(__file__).parent / "results"
 
 
-def result_path(planner: str, habit: int, method: str) -> Path:
+def result_path(planner: str, habit: int, method: str, point_miss: float = 0.0) -> Path:
+    if point_miss:
+        return RESULTS / "trials" / f"objnav_belief_{planner}_miss{point_miss:g}_habit{habit}_{method}.json"
     return RESULTS / f"objnav_belief_{planner}_habit{habit}_{method}.json"
 
 
@@ -61,12 +67,14 @@ def main() -> int:
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--point-miss", type=float, default=0.0,
+                        help="the share of its mass a point seen empty keeps (default 0: the adopted hard zero)")
     parser.add_argument("--episodes", type=int, help="only the first N episodes (a quick look; not written to results)")
     args = parser.parse_args()
     for planner in args.planners:
         for habit in args.habits:
             for method in args.methods:
-                target = result_path(planner, habit, method)
+                target = result_path(planner, habit, method, args.point_miss)
                 if measured(target) and args.episodes is None:
                     continue
                 with tempfile.TemporaryDirectory() as out:
@@ -74,6 +82,7 @@ def main() -> int:
                                "--search", "belief", "--planner", planner, "--no-mcap", "--workers",
                                str(args.workers), "--data", str(args.data), "--out", out]
                     command += ["--episodes", str(args.episodes)] if args.episodes else []
+                    command += ["--point-miss", str(args.point_miss)] if args.point_miss else []
                     print(" ".join(command[1:]), flush=True)
                     run = subprocess.run(command, capture_output=True, text=True)
                     if run.returncode != 0:
@@ -83,7 +92,7 @@ def main() -> int:
                           flush=True)
                     if args.episodes is None:
                         write_result(target, Path(out))
-                        if planner == "lookahead":
+                        if planner == "lookahead" and not args.point_miss:
                             subprocess.run([sys.executable, str(Path(__file__).parent / "evidence_misses.py"), out,
                                             "--data", str(args.data)], check=True, capture_output=True)
     return 0

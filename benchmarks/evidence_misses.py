@@ -72,6 +72,8 @@ def run_command(run: Path, rows: list[dict]) -> str:
     parts = ["python eval/objnav.py", f"--habit {rows[0]['habit']}", f"--method {rows[0]['method']}", "--search belief"]
     if info.get("planner", "lookahead") != "lookahead":
         parts.append(f"--planner {info['planner']}")
+    if info.get("point_miss"):
+        parts.append(f"--point-miss {info['point_miss']}")
     if options.get("episodes"):
         parts.append(f"--episodes {options['episodes']}")
     return " ".join(parts + ["--no-mcap"])

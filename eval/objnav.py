@@ -39,7 +39,7 @@ from eval.cli import (  # noqa: E402
 from eval.llm.client import LLMError  # noqa: E402
 from eval.llm.prompts import repair_summary  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
-from eval.env.belief_search import PLANNERS  # noqa: E402
+from eval.env.belief_search import PLANNERS, POINT_MISS  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
 from sim.parallel import parallel_map_grouped  # noqa: E402
 from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
@@ -52,7 +52,8 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
-                  run_provenance, llm, search="paper", planner="lookahead", ship=False) -> dict:
+                  run_provenance, llm, search="paper", planner="lookahead", ship=False,
+                  point_miss=POINT_MISS) -> dict:
     """A worker's state. `ship`: write the episode files (MCAP, video) into a local scratch folder and
     return them as bytes with the row, for a driver that alone writes the output folder (Ray)."""
     import tempfile
@@ -60,7 +61,7 @@ def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video,
     return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm),
                 data=data, out=Path(tempfile.mkdtemp(prefix="objnav_")) if ship else out, destination=out, seed=seed,
                 mcap=mcap, video=video, image_every=image_every, provenance=run_provenance, search=search,
-                planner=planner, ship=ship)
+                planner=planner, point_miss=point_miss, ship=ship)
 
 
 def _run_spec(w: dict, spec) -> dict:
@@ -87,7 +88,7 @@ def _run_spec(w: dict, spec) -> dict:
 
 def _run_episode(w: dict, runner, spec):
     rng = np.random.default_rng([w["seed"], spec.habit, spec.index])
-    search = dict(search=w["search"], planner=w["planner"])
+    search = dict(search=w["search"], planner=w["planner"], point_miss=w["point_miss"])
     if not w["mcap"]:
         return runner.run(spec, w["method"], rng, **search)
     from eval.mcap_log import EpisodeLogger
@@ -189,6 +190,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--planner", choices=PLANNERS, default="lookahead",
                         help="with --search belief: lookahead (exact order of the heaviest receptacles, default) or "
                              "greedy (mass / time)")
+    parser.add_argument("--point-miss", type=float, default=POINT_MISS,
+                        help="with --search belief: the share of its mass a point of a top keeps when first seen "
+                             f"empty, in [0, 1) (default {POINT_MISS}: seen empty is empty)")
     return parser.parse_args(argv)
 
 
@@ -200,6 +204,10 @@ def argument_error(args) -> str | None:
         return f"unknown method {args.method!r}; choose from {', '.join(OBJNAV_METHODS)}"
     if args.search == "belief" and args.method in EXPLORING_METHODS:
         return f"{args.method} explores by itself and has no belief over receptacles; use --search paper"
+    if not 0.0 <= args.point_miss < 1.0:
+        return f"--point-miss must be in [0, 1), got {args.point_miss}"
+    if args.point_miss != POINT_MISS and args.search != "belief":
+        return "--point-miss applies to the belief search; add --search belief"
     if args.video and args.no_mcap:
         return "--video is made from the MCAP camera topic; drop --no-mcap"
     if args.resume and args.out is None:
@@ -239,7 +247,7 @@ def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
     differs = [f"{k} {before[k]!r} (asked {run_key[k]!r})" for k in run_key if k in before and before[k] != run_key[k]]
     if differs:
         raise ValueError(f"{out} holds another run ({', '.join(differs)}); --resume continues only the same "
-                         f"method, habit, seed and FlowMaps configuration, so pick a new --out")
+                         f"method, habit, seed, FlowMaps configuration and search, so pick a new --out")
     if intact < sum(map(len, lines)):
         print(f"warning: {episodes_file}: the last line is torn ({sum(map(len, lines)) - intact} bytes, no complete "
               f"row); dropping it, its episode runs again", file=sys.stderr)
@@ -283,6 +291,7 @@ def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float,
     (out / "summary.json").write_text(json.dumps({
         "method": args.method, "flowmaps_config": args.flowmaps_config, "habit": args.habit, "seed": args.seed,
         "search": args.search, **({"planner": args.planner} if args.search == "belief" else {}),
+        **({"point_miss": args.point_miss} if args.point_miss != POINT_MISS else {}),
         "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
         "ticks_to_find": ticks_to_find(rows),
@@ -305,11 +314,13 @@ def main(argv=None) -> int:
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"
     label += "" if args.search == "paper" else f"_belief_{args.planner}"
+    label += "" if args.point_miss == POINT_MISS else f"_miss{args.point_miss:g}"
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     run_key = {"method": args.method, "habit": args.habit, "seed": args.seed,
                "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None,
                **({"llm_model": args.llm_model} if args.method in LLM_METHODS else {}),
-               **({"search": "belief", "planner": args.planner} if args.search == "belief" else {})}
+               **({"search": "belief", "planner": args.planner, "point_miss": args.point_miss}
+                  if args.search == "belief" else {})}
     try:
         method = build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS,
                               llm_settings(args))
@@ -326,7 +337,7 @@ def main(argv=None) -> int:
         data, roots = shipped_inputs(args.data, [args.habit], checkpoints, method.checkpoints)
     setup_args = (args.method, args.habit, data, roots, out, args.seed, not args.no_mcap, args.video,
                   image_every, args.flowmaps_config, run_provenance, llm_settings(args), args.search, args.planner,
-                  args.backend == "ray")
+                  args.backend == "ray", args.point_miss)
     started = time.perf_counter()
     try:
         out.mkdir(parents=True, exist_ok=True)

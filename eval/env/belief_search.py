@@ -9,8 +9,9 @@ top (`GRID` x `GRID`); each point carries an equal share of its receptacle's mas
 
 Evidence: after every control tick, the points of every top that the head camera shows unoccluded
 (the segmentation pixel a point projects to belongs to that receptacle) within the success distance
-are empty, since the target was not seen; they lose their mass. A completed visit multiplies what
-its top has left by `VISIT_MISS`.
+are empty, since the target was not seen; the first time a point is seen it keeps `point_miss` of
+its mass (default `POINT_MISS`, 0: the hard zero), and is not tested again. A completed visit
+multiplies what its top has left by `VISIT_MISS`.
 
 Planner: expected time in control ticks, with travel at `TICKS_PER_M` along the geodesic between
 viewing poses plus `SERVICE_TICKS` for the turn and scan of a visit. `greedy` takes the largest
@@ -33,6 +34,7 @@ from sim.homespec import HomeSpec, fits_on_surface
 FLOOR = 0.02
 GRID = 4
 VISIT_MISS = 0.25
+POINT_MISS = 0.0  # the share of its mass a point keeps when first seen empty (--point-miss)
 MAX_VISITS_PER_RECEPTACLE = 2
 LOOKAHEAD = 7
 DRIVE_SPEED = 0.5  # m/s, a typical cruise of the pure-pursuit controller
@@ -65,8 +67,10 @@ def floored(home: HomeSpec, belief: Belief, size, floor: float = FLOOR) -> dict[
 class SearchBelief:
     """The belief of one search: per receptacle, points on its top and their masses."""
 
-    def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR):
-        self.home = home
+    def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR, point_miss: float = POINT_MISS):
+        if not 0.0 <= point_miss < 1.0:
+            raise ValueError(f"point_miss must be in [0, 1), got {point_miss}")
+        self.home, self.point_miss = home, point_miss
         masses = floored(home, belief, size, floor)
         self.points: dict[int, np.ndarray] = {}
         self.weights: dict[int, np.ndarray] = {}
@@ -76,6 +80,7 @@ class SearchBelief:
             points[:, 2] = surface[4]  # on the top itself: what the camera must see to call it empty
             self.points[r] = points
             self.weights[r] = np.full(len(points), mass / len(points))
+        self.unseen = {r: np.ones(len(p), bool) for r, p in self.points.items()}
         self.initial = self.masses()
         self.visits: dict[int, int] = {}
 
@@ -102,12 +107,22 @@ class SearchBelief:
         w = self.weights[r]
         return (self.points[r] * w[:, None]).sum(axis=0) / w.sum() if w.sum() > 0 else self.points[r].mean(axis=0)
 
+    def untested(self) -> dict[int, np.ndarray]:
+        """Per receptacle, the masses of its points not yet seen (0 for those seen): what to test next."""
+        return {r: np.where(self.unseen[r], w, 0.0) for r, w in self.weights.items()}
+
+    def all_seen(self, r: int) -> bool:
+        return not self.unseen[r].any()
+
     def observe(self, seen: dict[int, np.ndarray]) -> float:
-        """Points seen empty (receptacle -> bool mask) lose their mass; returns the mass removed."""
+        """Points seen empty (receptacle -> bool mask) for the first time keep `point_miss` of their mass;
+        returns the mass removed."""
         removed = 0.0
         for r, mask in seen.items():
-            removed += float(self.weights[r][mask].sum())
-            self.weights[r][mask] = 0.0
+            new = mask & self.unseen[r]
+            removed += float(self.weights[r][new].sum()) * (1.0 - self.point_miss)
+            self.weights[r][new] *= self.point_miss
+            self.unseen[r][new] = False
         return removed
 
     def visited(self, r: int) -> None:

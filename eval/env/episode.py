@@ -13,7 +13,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from eval.env.belief_search import LOOKAHEAD, SERVICE_TICKS, TICKS_PER_M, SearchBelief, choose, visible_points
+from eval.env.belief_search import (
+    LOOKAHEAD,
+    POINT_MISS,
+    SERVICE_TICKS,
+    TICKS_PER_M,
+    SearchBelief,
+    choose,
+    visible_points,
+)
 from eval.env.explorer import Explorer
 from eval.env.world import World
 from eval.protocol import MAX_GOALS, PAIRS_PER_TARGET, STEP_BUDGET, TARGETS_PER_HOME, Goal, nearest_receptacle, query_at
@@ -206,10 +214,11 @@ class EpisodeRunner:
 
     def run(self, spec: EpisodeSpec, method, rng: np.random.Generator, logger=None, budget: int = STEP_BUDGET,
             max_goals: int = MAX_GOALS, metadata: dict | None = None, search: str = "paper",
-            planner: str = "lookahead") -> EpisodeResult:
+            planner: str = "lookahead", point_miss: float = POINT_MISS) -> EpisodeResult:
         """One episode of `method` (a `Method`, or an `OnlineMethod` asked goal by goal); `metadata` is
         added to the logged episode metadata (the run's provenance). `search="belief"`: the method's
-        belief searched by the shared planner (`eval.env.belief_search`) with evidence from every frame."""
+        belief searched by the shared planner (`eval.env.belief_search`) with evidence from every frame;
+        `point_miss`: the share of its mass a point of a top keeps when seen empty."""
         started = time.perf_counter()
         record, logger = self.record, logger or NullLogger()
         query = query_at(self.home, spec.habit, record.assignment, record.boxes, spec.target, spec.tau, spec.tau_f)
@@ -222,7 +231,7 @@ class EpisodeRunner:
         logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
         track.log_pose(0.0)
         if search == "belief":
-            found_depth, goals_visited, goals = self._belief_search(query, method, rng, track, planner)
+            found_depth, goals_visited, goals = self._belief_search(query, method, rng, track, planner, point_miss)
         elif search == "paper":
             found_depth, goals_visited, goals = self._search(query, method, rng, track, max_goals)
         else:
@@ -290,16 +299,17 @@ class EpisodeRunner:
             method.explore(query, explorer, rng)
         return explorer.found_depth, len(explorer.goals), self._goal_rows(explorer.goals, len(explorer.goals))
 
-    def _belief_search(self, query, method, rng: np.random.Generator, track: _Track, planner: str):
+    def _belief_search(self, query, method, rng: np.random.Generator, track: _Track, planner: str,
+                       point_miss: float = POINT_MISS):
         """Visit receptacles in the planner's order, re-planned after every visit and whenever the frames
         empty the current goal, until the target is seen, the belief has nowhere left or the budget ends."""
         if not callable(getattr(method, "belief", None)):
             raise ValueError(f"{method.name} has no belief over receptacles; it cannot run under --search belief")
-        belief = SearchBelief(self.home, method.belief(query, rng), query.target_size)
+        belief = SearchBelief(self.home, method.belief(query, rng), query.target_size, point_miss=point_miss)
         removed = []
 
         def evidence() -> None:
-            seen = visible_points(self.world, belief.points, weights=belief.weights)
+            seen = visible_points(self.world, belief.points, weights=belief.untested())
             mass = belief.observe(seen)
             if mass > 0:
                 removed.append((round(track.time, 3), {int(r): int(m.sum()) for r, m in seen.items()}, mass))
@@ -325,13 +335,16 @@ class EpisodeRunner:
             track.logger.belief(track.time, self.home, {r: m / total for r, m in masses.items()})
             track.logger.predictions(track.time, np.zeros((0, 3)), goals)  # the visit order so far
             before = masses[chosen]
-            self._visit(point, len(goals), track, abandon=lambda: belief.mass(chosen) < 0.1 * before)
+            # a goal whose top the frames have emptied (most of its mass, or every point) is given up
+            self._visit(point, len(goals), track,
+                        abandon=lambda: belief.mass(chosen) < 0.1 * before or belief.all_seen(chosen))
             if track.over():
                 found_depth = len(goals) if track.seen else None
                 break
             belief.visited(chosen)
         track.evidence = None
-        track.notes["belief_search"] = {"planner": planner, "plans": plans,
+        track.notes["belief_search"] = {"planner": planner, **({"point_miss": point_miss} if point_miss else {}),
+                                        "plans": plans,
                                         "evidence": [{"time": t, "points": p, "mass": round(m, 5)} for t, p, m in removed]}
         return found_depth, len(goals), self._goal_rows(goals, len(goals))
 

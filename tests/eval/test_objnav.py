@@ -294,6 +294,28 @@ def test_the_belief_search_gives_the_same_rows_on_any_worker_count_and_resumes(d
     assert summary["search"] == "belief" and summary["planner"] == "lookahead"
 
 
+def test_a_point_miss_share_is_recorded_and_a_resume_must_ask_the_same(data_root, tmp_path, capsys):
+    args = ["--habit", "1", "--method", "oracle_posterior", "--episodes", "2", "--data", str(data_root), "--no-mcap",
+            "--search", "belief", "--workers", "1", "--out", str(tmp_path / "soft")]
+    assert objnav.main(args + ["--point-miss", "0.3"]) == 0
+    summary = json.loads((tmp_path / "soft" / "summary.json").read_text())
+    assert summary["point_miss"] == 0.3
+    rows = [json.loads(line) for line in (tmp_path / "soft" / "episodes.jsonl").read_text().splitlines()]
+    assert all(r["notes"]["belief_search"]["point_miss"] == 0.3 for r in rows)
+    capsys.readouterr()
+    assert objnav.main(args + ["--resume"]) == 2  # the default hard zero is another run
+    assert "point_miss 0.3 (asked 0.0)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--search", "belief", "--point-miss", "1"], "--point-miss must be in [0, 1), got 1.0"),
+    (["--point-miss", "0.2"], "--point-miss applies to the belief search; add --search belief"),
+])
+def test_a_bad_point_miss_is_one_line(data_root, capsys, extra, message):
+    assert objnav.main(["--habit", "1", "--method", "freqprior", "--data", str(data_root)] + extra) == 2
+    assert capsys.readouterr().err.strip() == f"error: {message}"
+
+
 def test_an_exploring_method_under_the_belief_search_is_one_line(data_root, capsys):
     assert objnav.main(["--habit", "1", "--method", "tap_lgx", "--search", "belief", "--data", str(data_root)]) == 2
     assert capsys.readouterr().err.strip() == ("error: tap_lgx explores by itself and has no belief over receptacles; "

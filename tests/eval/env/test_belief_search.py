@@ -74,6 +74,27 @@ def test_the_belief_has_a_floor_on_every_compatible_receptacle_and_loses_what_is
     assert belief.candidates() == []
 
 
+def test_a_point_seen_empty_keeps_its_miss_share_once_and_is_not_tested_again(record):
+    home = record.home
+    size = home.objects[0].size
+    compatible = [r.index for r in home.receptacles if fits_on_surface(size, r.surface)]
+    hard = SearchBelief(home, Belief(np.array([compatible[0]]), np.array([1.0])), size)
+    soft = SearchBelief(home, Belief(np.array([compatible[0]]), np.array([1.0])), size, point_miss=0.2)
+    r, n = compatible[0], len(hard.points[compatible[0]])
+    half = np.arange(n) < n // 2
+    assert hard.observe({r: half}) == pytest.approx((1 - FLOOR) / 2)
+    assert soft.observe({r: half}) == pytest.approx(0.8 * (1 - FLOOR) / 2)
+    assert soft.mass(r) == pytest.approx((1 - FLOOR) * (0.5 + 0.5 * 0.2))
+    # seen again: nothing more is taken, and the seen points are no longer tested
+    assert soft.observe({r: half}) == 0.0 and soft.mass(r) == pytest.approx((1 - FLOOR) * 0.6)
+    assert not soft.untested()[r][half].any() and soft.untested()[r][~half].all()
+    assert not soft.all_seen(r)
+    soft.observe({r: ~half})
+    assert soft.all_seen(r) and soft.mass(r) == pytest.approx((1 - FLOOR) * 0.2) and r in soft.candidates()
+    with pytest.raises(ValueError, match="point_miss must be in"):
+        SearchBelief(home, Belief(np.array([r]), np.array([1.0])), size, point_miss=1.0)
+
+
 def test_a_top_in_view_is_seen_and_one_behind_the_robot_is_not(record):
     home = record.home
     grid = OccupancyGrid.from_home(home)
