@@ -187,9 +187,12 @@ def tables(result: dict) -> str:
         rows = []
         for e in result.values():
             d, n = e["per_habit"][habit]["distributional"], e["per_habit"][habit]["objnav"]
+            own = e["per_habit"][habit]
             rows.append([e["label"], f"{d['minFDE']:.3f}", f"{d['TV']:.3f}", f"{d['JS']:.3f}",
-                         *(f"{100 * n[c]:.1f}" for c in ("SR@1", "SR@10", "mSR", "mSPL"))])
-        table = markdown_table(["ablation", "minFDE", "TV", "JS", "SR@1", "SR@10", "mSR", "mSPL"], rows)
+                         *(f"{100 * n[c]:.1f}" for c in ("SR@1", "SR@10", "mSR", "mSPL")),
+                         delta(own, "minFDE"), delta(own, "SR@1", 100, 1)])
+        table = markdown_table(["ablation", "minFDE", "TV", "JS", "SR@1", "SR@10", "mSR", "mSPL",
+                                "minFDE - base (SE)", "SR@1 - base (SE, pts)"], rows)
         text += f"\nHabit {habit}:\n\n{table}\n"
     return text
 
