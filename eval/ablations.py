@@ -3,11 +3,14 @@ distributional protocol and ObjNav, per habit and averaged over the habits, with
 errors against the base (per object for minFDE, per episode for SR).
 
     python -m eval.ablations --habits 1 --results   # after python -m flowmaps.ablations --habits 1
+    python -m eval.ablations --habits 2 --rows no_type_emb no_scene_encoder --results   # some rows only
 
 Each run writes into <out>/<row>/habit<h>/{distributional,objnav}/ and resumes (ObjNav rows already
 there are kept; a finished distributional run is read back), then one compact record file per habit
 (<out>/habit<h>.json: summaries, per-object minFDE, per-episode found depth), and the tables over
-every habit file in <out> (<out>/ablations.json, <out>/tables.md). With `--results` the habit files
+every habit file in <out> (<out>/ablations.json, <out>/tables.md). `--rows` evaluates some rows only;
+they join the rows already in the habit's file, so a habit's rows may be evaluated in separate
+sittings, and a habit joins the tables once all six rows are recorded. With `--results` the habit files
 go to benchmarks/results/ablations/ and the tables cover every habit there, so habits evaluated in
 separate sittings combine; `python benchmarks/tables.py` renders benchmarks/results/ablations.json
 into the README.
@@ -30,7 +33,7 @@ from eval import distributional, metrics, objnav  # noqa: E402
 from eval.cli import add_data_option, add_workers_option, output_error  # noqa: E402
 from eval.metrics import paired_difference  # noqa: E402
 from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells  # noqa: E402
-from flowmaps.ablations import RECIPE  # noqa: E402
+from flowmaps.ablations import RECIPE, ROW_NAMES  # noqa: E402
 from flowmaps.configs import ABLATIONS  # noqa: E402
 
 ROWS = {RECIPE: "full model", **{f"{RECIPE}+{a}": a.replace("_", " ") for a in ABLATIONS}}
@@ -56,13 +59,28 @@ def run_row(row: str, habit: int, args, out: Path) -> tuple[list[dict], list[dic
     return read(dist_dir / "rows.jsonl"), read(nav_dir / "episodes.jsonl")
 
 
-def record(dist: list[dict], nav: list[dict]) -> dict:
+def row_name(name: str) -> str:
+    """A --rows name (base, or an ablation) as the row it stands for."""
+    return RECIPE if name == "base" else f"{RECIPE}+{name}"
+
+
+def record(dist: list[dict], nav: list[dict], checkpoints: list[dict] | None = None) -> dict:
     """What the tables need of one row on one habit: both protocols' summaries, and the per-object
-    minFDE@50 ("<home>/<object>") and per-episode found depth (None: not found) for the paired errors."""
-    return {"distributional": distributional.summarise(dist),
+    minFDE@50 ("<home>/<object>") and per-episode found depth (None: not found) for the paired errors;
+    with the checkpoints evaluated (path, sha256, step), so a row retrained in another sitting can be
+    checked against them."""
+    return {**({"checkpoints": checkpoints} if checkpoints else {}),
+            "distributional": distributional.summarise(dist),
             "objnav": metrics.objnav_summary(objnav.outcomes_of(nav)),
             "minFDE": {f"{r['home']}/{r['object']}": round(float(r["minFDE"]), 6) for r in dist},
             "found_depth": {str(r["index"]): r["found_depth"] for r in nav}}
+
+
+def checkpoints_of(row: str, habit: int, out: Path) -> list[dict]:
+    """The checkpoints a row's ObjNav run loaded (path, sha256, step), from its summary."""
+    summary = out / row / f"habit{habit}" / "objnav" / "summary.json"
+    loaded = json.loads(summary.read_text())["provenance"]["checkpoints"] if summary.is_file() else []
+    return [{k: c.get(k) for k in ("path", "sha256", "step")} for c in loaded]
 
 
 def min_fde_by_object(habits: dict[str, dict]) -> dict:
@@ -79,7 +97,9 @@ def found_by_episode(habits: dict[str, dict], k: int) -> dict:
 def compare(records: dict[str, dict[str, dict]]) -> dict:
     """Per row: the two protocols' summaries per habit and averaged over the habits, and the paired
     differences to the base (minFDE per (habit, home, object); SR@1 and SR@10 per (habit, episode)).
-    records: row -> habit ("1") -> `record`."""
+    records: row -> habit ("1") -> `record`. Only the habits with all six rows recorded are compared."""
+    complete = complete_habits(records)
+    records = {row: {h: rec for h, rec in habits.items() if h in complete} for row, habits in records.items()}
     table = {}
     for row, habits in records.items():
         entry = {"label": ROWS[row], "per_habit": {
@@ -197,6 +217,12 @@ def tables(result: dict) -> str:
     return text
 
 
+def complete_habits(records: dict[str, dict[str, dict]]) -> list[str]:
+    """The habits every row of the study has a record of."""
+    habits = {h for rows in records.values() for h in rows}
+    return sorted(h for h in habits if all(h in records.get(row, {}) for row in ROWS))
+
+
 def load_records(directory: Path) -> dict[str, dict[str, dict]]:
     """row -> habit -> record, from the per-habit files `--results` writes (habit<h>.json)."""
     records: dict[str, dict[str, dict]] = {}
@@ -214,6 +240,9 @@ def main(argv=None) -> int:
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where the study's runs are read (repeatable; default: runs/, then checkpoints/)")
     add_workers_option(parser)
+    parser.add_argument("--rows", nargs="+", choices=ROW_NAMES, metavar="ROW",
+                        help=f"evaluate only these rows ({', '.join(ROW_NAMES)}; default all); they join the rows "
+                             "already recorded for the habit")
     parser.add_argument("--homes", type=int, help="distributional: only the first N minival homes (a quick look)")
     parser.add_argument("--episodes", type=int, help="ObjNav: only the first N episodes (a quick look)")
     parser.add_argument("--out", type=Path, default=Path("outputs") / "ablations",
@@ -223,16 +252,27 @@ def main(argv=None) -> int:
                              f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for the README")
     args = parser.parse_args(argv)
     try:
-        evaluated = {str(habit): {row: record(*run_row(row, habit, args, args.out)) for row in ROWS}
-                     for habit in args.habits}
+        rows = [row_name(name) for name in args.rows] if args.rows else list(ROWS)
+        evaluated = {str(habit): {row: record(*run_row(row, habit, args, args.out), checkpoints_of(row, habit, args.out))
+                                  for row in rows} for habit in args.habits}
         args.out.mkdir(parents=True, exist_ok=True)
-        for habit, rows in evaluated.items():
-            (args.out / f"habit{habit}.json").write_text(json.dumps(rows) + "\n")
-        if args.results:  # the habits evaluated now join those already in benchmarks/results/ablations/
-            PER_HABIT.mkdir(parents=True, exist_ok=True)
-            for habit in evaluated:
-                shutil.copyfile(args.out / f"habit{habit}.json", PER_HABIT / f"habit{habit}.json")
-        result = compare(load_records(PER_HABIT if args.results else args.out))
+        folders = [args.out] + ([PER_HABIT] if args.results else [])  # with --results, the habits evaluated now
+        for folder in folders:                                          # join those in benchmarks/results/ablations/
+            folder.mkdir(parents=True, exist_ok=True)
+            for habit, recorded in evaluated.items():
+                path = folder / f"habit{habit}.json"
+                earlier = json.loads(path.read_text()) if path.is_file() else {}
+                merged = {row: recorded.get(row, earlier.get(row)) for row in ROWS if row in recorded or row in earlier}
+                path.write_text(json.dumps(merged) + "\n")
+        records = load_records(PER_HABIT if args.results else args.out)
+        for habit in sorted({h for habits in records.values() for h in habits} - set(complete_habits(records))):
+            have = [ROWS[row] for row in ROWS if habit in records.get(row, {})]
+            print(f"habit {habit}: {len(have)} of {len(ROWS)} rows recorded ({', '.join(have)}); it joins the tables "
+                  f"when all are")
+        if not complete_habits(records):
+            print("no habit has all its rows recorded yet: no tables")
+            return 0
+        result = compare(records)
         (args.out / "ablations.json").write_text(json.dumps(result, indent=1) + "\n")
         text = tables(result)
         (args.out / "tables.md").write_text(text)

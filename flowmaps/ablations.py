@@ -4,6 +4,7 @@ last checkpoint, so the study spans as many sittings as it needs; finished runs 
 
     python -m flowmaps.ablations --habits 1 2 3            # or one habit: --habits 1
     python -m flowmaps.ablations --habits 1 --dry-run      # the commands, one per line
+    python -m flowmaps.ablations --habits 2 --rows no_type_emb no_scene_encoder   # some rows only
 
 Per habit, two VAEs train first (the base's, which the four network ablations share, and the one
 of `linear_bbox_emb`, which changes the VAE's box embedding), then the six flows. Writes
@@ -37,18 +38,24 @@ def run_name(ablation: str | None) -> str:
     return RECIPE if ablation is None else f"{RECIPE}+{ablation}"
 
 
-def jobs(habits: list[int], data: Path, out: Path) -> list[Job]:
-    """Every training step of the study, with the steps each waits for."""
+ROW_NAMES = ("base", *ABLATIONS)  # --rows: the full model and the ablations
+
+
+def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None) -> list[Job]:
+    """Every training step of the study (of `rows` only, with the VAEs they need: names from
+    ROW_NAMES, default all), with the steps each waits for."""
+    wanted = [None if name == "base" else name for name in (rows or ROW_NAMES)]
+    vaes = {a if a in OWN_VAE else None for a in wanted}
     listed = []
     for habit in habits:
         def command(module: str, ablation: str | None) -> list[str]:
             return [sys.executable, "-m", module, "--habit", str(habit), "--config", RECIPE, "--threads", "1",
                     "--data", str(data), "--out", str(out)] + (["--ablation", ablation] if ablation else [])
 
-        for ablation in (None, *OWN_VAE):
+        for ablation in (a for a in (None, *OWN_VAE) if a in vaes):
             listed.append(Job(f"habit{habit}/{run_name(ablation)}/vae", command("flowmaps.train_vae", ablation),
                               out / f"habit{habit}" / run_name(ablation) / "train_vae.log"))
-        for ablation in (None, *ABLATIONS):
+        for ablation in (a for a in (None, *ABLATIONS) if a in wanted):
             vae = f"habit{habit}/{run_name(ablation if ablation in OWN_VAE else None)}/vae"
             listed.append(Job(f"habit{habit}/{run_name(ablation)}/flow", command("flowmaps.train", ablation),
                               out / f"habit{habit}" / run_name(ablation) / "train.log", after=[vae]))
@@ -92,9 +99,11 @@ def main(argv=None) -> int:
     parser.add_argument("--parallel", type=int, default=2, help="runs at a time, one thread each (default 2)")
     parser.add_argument("--data", type=Path, default=Path("data"), help="data set root (default data/)")
     parser.add_argument("--out", type=Path, default=Path("runs"), help="runs root (default runs/)")
+    parser.add_argument("--rows", nargs="+", choices=ROW_NAMES, metavar="ROW",
+                        help=f"train only these rows and the VAEs they need ({', '.join(ROW_NAMES)}; default all)")
     parser.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
     args = parser.parse_args(argv)
-    listed = jobs(args.habits, args.data, args.out)
+    listed = jobs(args.habits, args.data, args.out, args.rows)
     if args.dry_run:
         print("\n".join(" ".join(job.command[1:]).replace("-m ", "python -m ", 1) for job in listed))
         return 0

@@ -86,3 +86,32 @@ def test_the_papers_claims_are_checked_one_at_a_time():
     lines = ablations.claims(ablations.compare(records(harm)))
     assert "type embedding hurts mildly (less than the scene classes): not confirmed" in lines[2]
     assert "Linear bbox emb hurts less but consistently" in lines[4] and ": not confirmed" in lines[4]
+
+
+def test_a_habit_joins_the_tables_once_all_its_rows_are_recorded():
+    records = fake_records(np.random.default_rng(1))
+    del records["ablation+no_type_emb"]["2"]
+    assert ablations.complete_habits(records) == ["1"]
+    result = ablations.compare(records)
+    assert all(set(entry["per_habit"]) == {"1"} for entry in result.values())
+
+
+def test_rows_evaluated_in_separate_sittings_join_the_habits_file(tmp_path, monkeypatch, capsys):
+    rng = np.random.default_rng(2)
+    evaluated = []
+
+    def run_row(row, habit, args, out):
+        evaluated.append(row)
+        return fake_rows(rng, 0.05 * (row != "ablation"), 0.7)
+
+    monkeypatch.setattr(ablations, "run_row", run_row)
+    out = tmp_path / "out"
+    assert ablations.main(["--habits", "2", "--rows", "base", "no_query_class", "--out", str(out)]) == 0
+    assert "habit 2: 2 of 6 rows recorded (full model, no query class)" in capsys.readouterr().out
+    assert not (out / "ablations.json").exists()
+    rest = [name for name in ablations.ROW_NAMES if name not in ("base", "no_query_class")]
+    assert ablations.main(["--habits", "2", "--rows", *rest, "--out", str(out)]) == 0
+    assert evaluated == list(ablations.ROWS)  # each row evaluated once, over the two sittings
+    assert list(json.loads((out / "habit2.json").read_text())) == list(ablations.ROWS)
+    result = json.loads((out / "ablations.json").read_text())
+    assert set(result) == set(ablations.ROWS) and set(result["ablation+no_query_class"]["per_habit"]) == {"2"}

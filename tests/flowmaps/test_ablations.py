@@ -14,6 +14,14 @@ def test_every_flow_waits_for_the_vae_it_uses(tmp_path):
     assert "--threads" in listed["habit1/ablation/flow"].command
 
 
+def test_some_rows_train_with_the_vaes_they_need_only(tmp_path):
+    names = [job.name for job in jobs([2], tmp_path / "data", tmp_path / "runs", ["no_type_emb", "no_scene_encoder"])]
+    assert names == ["habit2/ablation/vae", "habit2/ablation+no_type_emb/flow", "habit2/ablation+no_scene_encoder/flow"]
+    names = [job.name for job in jobs([1], tmp_path / "data", tmp_path / "runs", ["linear_bbox_emb"])]
+    assert names == ["habit1/ablation+linear_bbox_emb/vae", "habit1/ablation+linear_bbox_emb/flow"]
+    assert len(jobs([1], tmp_path / "data", tmp_path / "runs", ["base"])) == 2
+
+
 def test_the_recipe_is_cpu_with_a_quarter_of_the_flow_steps():
     cpu, recipe = CONFIGS["cpu"](), CONFIGS["ablation"]()
     assert recipe.flow_training.iterations * 4 == cpu.flow_training.iterations
