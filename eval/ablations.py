@@ -33,7 +33,7 @@ from eval import distributional, metrics, objnav  # noqa: E402
 from eval.cli import add_data_option, add_workers_option, output_error  # noqa: E402
 from eval.metrics import paired_difference  # noqa: E402
 from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells  # noqa: E402
-from flowmaps.ablations import RECIPE, ROW_NAMES  # noqa: E402
+from flowmaps.ablations import RECIPE, ROW_NAMES, run_name  # noqa: E402
 from flowmaps.configs import ABLATIONS  # noqa: E402
 
 ROWS = {RECIPE: "full model", **{f"{RECIPE}+{a}": a.replace("_", " ") for a in ABLATIONS}}
@@ -57,11 +57,6 @@ def run_row(row: str, habit: int, args, out: Path) -> tuple[list[dict], list[dic
         raise RuntimeError(f"the ObjNav run of {row} on habit {habit} failed (see above)")
     read = lambda path: [json.loads(line) for line in path.read_text().splitlines() if line.strip()]  # noqa: E731
     return read(dist_dir / "rows.jsonl"), read(nav_dir / "episodes.jsonl")
-
-
-def row_name(name: str) -> str:
-    """A --rows name (base, or an ablation) as the row it stands for."""
-    return RECIPE if name == "base" else f"{RECIPE}+{name}"
 
 
 def record(dist: list[dict], nav: list[dict], checkpoints: list[dict] | None = None) -> dict:
@@ -252,7 +247,7 @@ def main(argv=None) -> int:
                              f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for the README")
     args = parser.parse_args(argv)
     try:
-        rows = [row_name(name) for name in args.rows] if args.rows else list(ROWS)
+        rows = [run_name(None if name == "base" else name) for name in args.rows] if args.rows else list(ROWS)
         evaluated = {str(habit): {row: record(*run_row(row, habit, args, args.out), checkpoints_of(row, habit, args.out))
                                   for row in rows} for habit in args.habits}
         args.out.mkdir(parents=True, exist_ok=True)

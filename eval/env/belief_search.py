@@ -107,10 +107,6 @@ class SearchBelief:
         w = self.weights[r]
         return (self.points[r] * w[:, None]).sum(axis=0) / w.sum() if w.sum() > 0 else self.points[r].mean(axis=0)
 
-    def untested(self) -> dict[int, np.ndarray]:
-        """Per receptacle, the masses of its points not yet seen (0 for those seen): what to test next."""
-        return {r: np.where(self.unseen[r], w, 0.0) for r, w in self.weights.items()}
-
     def all_seen(self, r: int) -> bool:
         return not self.unseen[r].any()
 
@@ -131,19 +127,20 @@ class SearchBelief:
 
 
 def visible_points(world, points: dict[int, np.ndarray], segmentation=None,
-                   weights: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
+                   untested: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
     """For each receptacle, which of its top's points the head camera shows now, unoccluded and within the
     success distance of the robot (horizontal): the pixel a point projects to belongs to that receptacle.
     `segmentation`: the head camera's segmentation image (rendered here when needed and not given);
-    `weights`: per receptacle, the points' masses: those with none are not tested (default: all are).
+    `untested`: per receptacle, a mask of the points to test (default: all; the search passes those
+    not yet seen, `SearchBelief.unseen`).
     Nothing is rendered when no point to test is within the success distance."""
     model, data, robot = world.model, world.data, world.robot
     base = robot.base_pose(data)[:2]
     near = {}
     for r, p in points.items():
         close = np.hypot(p[:, 0] - base[0], p[:, 1] - base[1]) <= SUCCESS_DISTANCE
-        if weights is not None:
-            close &= weights[r] > 0
+        if untested is not None:
+            close &= untested[r]
         if close.any():
             near[r] = close
     if not near:

@@ -309,7 +309,7 @@ class EpisodeRunner:
         removed = []
 
         def evidence() -> None:
-            seen = visible_points(self.world, belief.points, weights=belief.untested())
+            seen = visible_points(self.world, belief.points, untested=belief.unseen)
             mass = belief.observe(seen)
             if mass > 0:
                 removed.append((round(track.time, 3), {int(r): int(m.sum()) for r, m in seen.items()}, mass))

@@ -87,7 +87,7 @@ def test_a_point_seen_empty_keeps_its_miss_share_once_and_is_not_tested_again(re
     assert soft.mass(r) == pytest.approx((1 - FLOOR) * (0.5 + 0.5 * 0.2))
     # seen again: nothing more is taken, and the seen points are no longer tested
     assert soft.observe({r: half}) == 0.0 and soft.mass(r) == pytest.approx((1 - FLOOR) * 0.6)
-    assert not soft.untested()[r][half].any() and soft.untested()[r][~half].all()
+    assert not soft.unseen[r][half].any() and soft.unseen[r][~half].all()
     assert not soft.all_seen(r)
     soft.observe({r: ~half})
     assert soft.all_seen(r) and soft.mass(r) == pytest.approx((1 - FLOOR) * 0.2) and r in soft.candidates()
