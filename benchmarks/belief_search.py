@@ -7,9 +7,12 @@ benchmarks/evidence_misses.py (the evidence rule's measurements, results/evidenc
 
     python benchmarks/belief_search.py --habits 2 --planners lookahead greedy [--workers 2]
     python benchmarks/belief_search.py --habits 1 --planners lookahead --point-miss 0.2   # a trial rule
+    python benchmarks/belief_search.py --habits 2 --planners lookahead --methods flowmaps --spread 0.2
 
-`--point-miss P` (a point of a top seen empty keeps P of its mass, instead of none) writes to
-benchmarks/results/trials/objnav_belief_<planner>_miss<P>_habit<h>_<method>.json.
+The trial rules write to benchmarks/results/trials/objnav_belief_<planner>_<rule>_habit<h>_<method>.json:
+`--point-miss P` (a point of a top seen empty keeps P of its mass, instead of none; <rule> miss<P>),
+`--spread S` (S of each top's mass on a grid over the top beside the method's own points; only
+FlowMaps has such points; <rule> spread<S>).
 
 osg_sp and ceg_sp are not in the sweep: under the belief search their belief is FreqPrior's and the
 shared planner replaces their own rules, so their rows would be FreqPrior's.
@@ -28,15 +31,16 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from eval.env.belief_search import EvidenceRule  # noqa: E402
 from eval.metrics import spl  # noqa: E402
 
 METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posterior", "random")
 RESULTS = Path(__file__).parent / "results"
 
 
-def result_path(planner: str, habit: int, method: str, point_miss: float = 0.0) -> Path:
-    if point_miss:
-        return RESULTS / "trials" / f"objnav_belief_{planner}_miss{point_miss:g}_habit{habit}_{method}.json"
+def result_path(planner: str, habit: int, method: str, rule: EvidenceRule = EvidenceRule()) -> Path:
+    if rule.trial():
+        return RESULTS / "trials" / f"objnav_belief_{planner}{rule.label()}_habit{habit}_{method}.json"
     return RESULTS / f"objnav_belief_{planner}_habit{habit}_{method}.json"
 
 
@@ -69,12 +73,15 @@ def main() -> int:
     parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--point-miss", type=float, default=0.0,
                         help="the share of its mass a point seen empty keeps (default 0: the adopted hard zero)")
+    parser.add_argument("--spread", type=float, default=0.0,
+                        help="the share of a top's mass a method's own points leave to a grid over the top (default 0)")
     parser.add_argument("--episodes", type=int, help="only the first N episodes (a quick look; not written to results)")
     args = parser.parse_args()
+    rule = EvidenceRule(point_miss=args.point_miss, spread=args.spread)
     for planner in args.planners:
         for habit in args.habits:
             for method in args.methods:
-                target = result_path(planner, habit, method, args.point_miss)
+                target = result_path(planner, habit, method, rule)
                 if measured(target) and args.episodes is None:
                     continue
                 with tempfile.TemporaryDirectory() as out:
@@ -83,6 +90,7 @@ def main() -> int:
                                str(args.workers), "--data", str(args.data), "--out", out]
                     command += ["--episodes", str(args.episodes)] if args.episodes else []
                     command += ["--point-miss", str(args.point_miss)] if args.point_miss else []
+                    command += ["--spread", str(args.spread)] if args.spread else []
                     print(" ".join(command[1:]), flush=True)
                     run = subprocess.run(command, capture_output=True, text=True)
                     if run.returncode != 0:
@@ -92,7 +100,7 @@ def main() -> int:
                           flush=True)
                     if args.episodes is None:
                         write_result(target, Path(out))
-                        if planner == "lookahead" and not args.point_miss:
+                        if planner == "lookahead" and not rule.trial():
                             subprocess.run([sys.executable, str(Path(__file__).parent / "evidence_misses.py"), out,
                                             "--data", str(args.data)], check=True, capture_output=True)
     return 0

@@ -74,6 +74,8 @@ def run_command(run: Path, rows: list[dict]) -> str:
         parts.append(f"--planner {info['planner']}")
     if info.get("point_miss"):
         parts.append(f"--point-miss {info['point_miss']}")
+    if info.get("spread"):
+        parts.append(f"--spread {info['spread']}")
     if options.get("episodes"):
         parts.append(f"--episodes {options['episodes']}")
     return " ".join(parts + ["--no-mcap"])

@@ -39,7 +39,7 @@ from eval.cli import (  # noqa: E402
 from eval.llm.client import LLMError  # noqa: E402
 from eval.llm.prompts import repair_summary  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
-from eval.env.belief_search import PLANNERS, POINT_MISS  # noqa: E402
+from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
 from sim.parallel import parallel_map_grouped  # noqa: E402
 from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
@@ -53,7 +53,7 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
                   run_provenance, llm, search="paper", planner="lookahead", ship=False,
-                  point_miss=POINT_MISS) -> dict:
+                  rule=EvidenceRule()) -> dict:
     """A worker's state. `ship`: write the episode files (MCAP, video) into a local scratch folder and
     return them as bytes with the row, for a driver that alone writes the output folder (Ray)."""
     import tempfile
@@ -61,7 +61,7 @@ def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video,
     return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm),
                 data=data, out=Path(tempfile.mkdtemp(prefix="objnav_")) if ship else out, destination=out, seed=seed,
                 mcap=mcap, video=video, image_every=image_every, provenance=run_provenance, search=search,
-                planner=planner, point_miss=point_miss, ship=ship)
+                planner=planner, rule=rule, ship=ship)
 
 
 def _run_spec(w: dict, spec) -> dict:
@@ -88,7 +88,7 @@ def _run_spec(w: dict, spec) -> dict:
 
 def _run_episode(w: dict, runner, spec):
     rng = np.random.default_rng([w["seed"], spec.habit, spec.index])
-    search = dict(search=w["search"], planner=w["planner"], point_miss=w["point_miss"])
+    search = dict(search=w["search"], planner=w["planner"], rule=w["rule"])
     if not w["mcap"]:
         return runner.run(spec, w["method"], rng, **search)
     from eval.mcap_log import EpisodeLogger
@@ -193,6 +193,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--point-miss", type=float, default=POINT_MISS,
                         help="with --search belief: the share of its mass a point of a top keeps when first seen "
                              f"empty, in [0, 1) (default {POINT_MISS}: seen empty is empty)")
+    parser.add_argument("--spread", type=float, default=SPREAD,
+                        help="with --search belief: the share of a top's mass a method's own points (FlowMaps' samples) "
+                             f"leave to a grid over the top, in [0, 1) (default {SPREAD}: all on its points)")
     return parser.parse_args(argv)
 
 
@@ -204,10 +207,11 @@ def argument_error(args) -> str | None:
         return f"unknown method {args.method!r}; choose from {', '.join(OBJNAV_METHODS)}"
     if args.search == "belief" and args.method in EXPLORING_METHODS:
         return f"{args.method} explores by itself and has no belief over receptacles; use --search paper"
-    if not 0.0 <= args.point_miss < 1.0:
-        return f"--point-miss must be in [0, 1), got {args.point_miss}"
-    if args.point_miss != POINT_MISS and args.search != "belief":
-        return "--point-miss applies to the belief search; add --search belief"
+    for option, value, default in (("--point-miss", args.point_miss, POINT_MISS), ("--spread", args.spread, SPREAD)):
+        if not 0.0 <= value < 1.0:
+            return f"{option} must be in [0, 1), got {value}"
+        if value != default and args.search != "belief":
+            return f"{option} applies to the belief search; add --search belief"
     if args.video and args.no_mcap:
         return "--video is made from the MCAP camera topic; drop --no-mcap"
     if args.resume and args.out is None:
@@ -284,6 +288,10 @@ def run_episodes(specs, done: dict[int, dict], setup_args: tuple, workers: int, 
     return sorted(rows, key=lambda r: r["index"])
 
 
+def evidence_rule(args) -> EvidenceRule:
+    return EvidenceRule(point_miss=args.point_miss, spread=args.spread)
+
+
 def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float, run_provenance: dict) -> str:
     """summary.json, table.md and failures.png; returns the table."""
     summary = metrics.objnav_summary(outcomes_of(rows))
@@ -291,7 +299,7 @@ def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float,
     (out / "summary.json").write_text(json.dumps({
         "method": args.method, "flowmaps_config": args.flowmaps_config, "habit": args.habit, "seed": args.seed,
         "search": args.search, **({"planner": args.planner} if args.search == "belief" else {}),
-        **({"point_miss": args.point_miss} if args.point_miss != POINT_MISS else {}),
+        **evidence_rule(args).trial(),
         "summary": summary,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
         "ticks_to_find": ticks_to_find(rows),
@@ -314,12 +322,12 @@ def main(argv=None) -> int:
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"
     label += "" if args.search == "paper" else f"_belief_{args.planner}"
-    label += "" if args.point_miss == POINT_MISS else f"_miss{args.point_miss:g}"
+    label += evidence_rule(args).label()
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     run_key = {"method": args.method, "habit": args.habit, "seed": args.seed,
                "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None,
                **({"llm_model": args.llm_model} if args.method in LLM_METHODS else {}),
-               **({"search": "belief", "planner": args.planner, "point_miss": args.point_miss}
+               **({"search": "belief", "planner": args.planner, "point_miss": args.point_miss, "spread": args.spread}
                   if args.search == "belief" else {})}
     try:
         method = build_method(args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS,
@@ -337,7 +345,7 @@ def main(argv=None) -> int:
         data, roots = shipped_inputs(args.data, [args.habit], checkpoints, method.checkpoints)
     setup_args = (args.method, args.habit, data, roots, out, args.seed, not args.no_mcap, args.video,
                   image_every, args.flowmaps_config, run_provenance, llm_settings(args), args.search, args.planner,
-                  args.backend == "ray", args.point_miss)
+                  args.backend == "ray", evidence_rule(args))
     started = time.perf_counter()
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -5,12 +5,13 @@ chosen to minimise the expected time to find the object, and evidence from what 
 Belief: the method's masses over receptacles, and a floor (`FLOOR` of the total, spread evenly) on
 the compatible receptacles it gives none, so the search never runs out before they do. Each
 receptacle's mass sits on points of its top: the method's own (FlowMaps' samples) or a grid over the
-top (`GRID` x `GRID`); each point carries an equal share of its receptacle's mass.
+top (`GRID` x `GRID`); each point carries an equal share of its receptacle's mass. A trial rule,
+`spread`, leaves that share of a top's mass to the grid beside the method's own points.
 
 Evidence: after every control tick, the points of every top that the head camera shows unoccluded
 (the segmentation pixel a point projects to belongs to that receptacle) within the success distance
 are empty, since the target was not seen; the first time a point is seen it keeps `point_miss` of
-its mass (default `POINT_MISS`, 0: the hard zero), and is not tested again. A completed visit
+its mass (`EvidenceRule.point_miss`, default 0: the hard zero), and is not tested again. A completed visit
 multiplies what its top has left by `VISIT_MISS`.
 
 Planner: expected time in control ticks, with travel at `TICKS_PER_M` along the geodesic between
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -35,6 +37,7 @@ FLOOR = 0.02
 GRID = 4
 VISIT_MISS = 0.25
 POINT_MISS = 0.0  # the share of its mass a point keeps when first seen empty (--point-miss)
+SPREAD = 0.0  # the share of a top's mass a method's own points leave to the grid over the top (--spread)
 MAX_VISITS_PER_RECEPTACLE = 2
 LOOKAHEAD = 7
 DRIVE_SPEED = 0.5  # m/s, a typical cruise of the pure-pursuit controller
@@ -64,22 +67,51 @@ def floored(home: HomeSpec, belief: Belief, size, floor: float = FLOOR) -> dict[
     return masses
 
 
+@dataclass(frozen=True)
+class EvidenceRule:
+    """How what the camera shows changes the belief. The defaults are the rule in use; the others are
+    trials, measured against it (`--point-miss`, `--spread`)."""
+
+    point_miss: float = POINT_MISS  # the share of its mass a point keeps when first seen empty
+    spread: float = SPREAD  # the share of a top's mass a method's own points leave to the grid over the top
+
+    def __post_init__(self):
+        for f in fields(self):
+            if not 0.0 <= getattr(self, f.name) < 1.0:
+                raise ValueError(f"{f.name} must be in [0, 1), got {getattr(self, f.name)}")
+
+    def trial(self) -> dict[str, float]:
+        """The settings that differ from the rule in use (what a run's records name)."""
+        return {k: v for k, v in asdict(self).items() if v != getattr(EvidenceRule(), k)}
+
+    def label(self) -> str:
+        """A file-name suffix naming the trial settings: '' for the rule in use, else e.g. '_miss0.2'."""
+        short = {"point_miss": "miss", "spread": "spread"}
+        return "".join(f"_{short[k]}{v:g}" for k, v in self.trial().items())
+
+
 class SearchBelief:
     """The belief of one search: per receptacle, points on its top and their masses."""
 
-    def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR, point_miss: float = POINT_MISS):
-        if not 0.0 <= point_miss < 1.0:
-            raise ValueError(f"point_miss must be in [0, 1), got {point_miss}")
-        self.home, self.point_miss = home, point_miss
+    def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR,
+                 rule: EvidenceRule = EvidenceRule()):
+        self.home, self.point_miss = home, rule.point_miss
         masses = floored(home, belief, size, floor)
         self.points: dict[int, np.ndarray] = {}
         self.weights: dict[int, np.ndarray] = {}
         for r, mass in masses.items():
             surface = home.receptacles[r].surface
-            points = np.asarray(belief.points.get(r, grid_points(surface, size)), dtype=float).reshape(-1, 3).copy()
+            grid = grid_points(surface, size)
+            own = r in belief.points
+            points = np.asarray(belief.points[r] if own else grid, dtype=float).reshape(-1, 3)
+            weights = np.full(len(points), mass / len(points))
+            if own and rule.spread > 0:  # a share of the mass on the grid, beside the method's points
+                weights = np.concatenate([weights * (1.0 - rule.spread), np.full(len(grid), mass * rule.spread / len(grid))])
+                points = np.concatenate([points, grid])
+            points = points.copy()
             points[:, 2] = surface[4]  # on the top itself: what the camera must see to call it empty
             self.points[r] = points
-            self.weights[r] = np.full(len(points), mass / len(points))
+            self.weights[r] = weights
         self.unseen = {r: np.ones(len(p), bool) for r, p in self.points.items()}
         self.initial = self.masses()
         self.visits: dict[int, int] = {}

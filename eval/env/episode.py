@@ -15,7 +15,7 @@ import numpy as np
 
 from eval.env.belief_search import (
     LOOKAHEAD,
-    POINT_MISS,
+    EvidenceRule,
     SERVICE_TICKS,
     TICKS_PER_M,
     SearchBelief,
@@ -214,11 +214,11 @@ class EpisodeRunner:
 
     def run(self, spec: EpisodeSpec, method, rng: np.random.Generator, logger=None, budget: int = STEP_BUDGET,
             max_goals: int = MAX_GOALS, metadata: dict | None = None, search: str = "paper",
-            planner: str = "lookahead", point_miss: float = POINT_MISS) -> EpisodeResult:
+            planner: str = "lookahead", rule: EvidenceRule = EvidenceRule()) -> EpisodeResult:
         """One episode of `method` (a `Method`, or an `OnlineMethod` asked goal by goal); `metadata` is
         added to the logged episode metadata (the run's provenance). `search="belief"`: the method's
         belief searched by the shared planner (`eval.env.belief_search`) with evidence from every frame;
-        `point_miss`: the share of its mass a point of a top keeps when seen empty."""
+        `rule`: how the frames change the belief (the rule in use unless a trial's)."""
         started = time.perf_counter()
         record, logger = self.record, logger or NullLogger()
         query = query_at(self.home, spec.habit, record.assignment, record.boxes, spec.target, spec.tau, spec.tau_f)
@@ -231,7 +231,7 @@ class EpisodeRunner:
         logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
         track.log_pose(0.0)
         if search == "belief":
-            found_depth, goals_visited, goals = self._belief_search(query, method, rng, track, planner, point_miss)
+            found_depth, goals_visited, goals = self._belief_search(query, method, rng, track, planner, rule)
         elif search == "paper":
             found_depth, goals_visited, goals = self._search(query, method, rng, track, max_goals)
         else:
@@ -300,12 +300,12 @@ class EpisodeRunner:
         return explorer.found_depth, len(explorer.goals), self._goal_rows(explorer.goals, len(explorer.goals))
 
     def _belief_search(self, query, method, rng: np.random.Generator, track: _Track, planner: str,
-                       point_miss: float = POINT_MISS):
+                       rule: EvidenceRule = EvidenceRule()):
         """Visit receptacles in the planner's order, re-planned after every visit and whenever the frames
         empty the current goal, until the target is seen, the belief has nowhere left or the budget ends."""
         if not callable(getattr(method, "belief", None)):
             raise ValueError(f"{method.name} has no belief over receptacles; it cannot run under --search belief")
-        belief = SearchBelief(self.home, method.belief(query, rng), query.target_size, point_miss=point_miss)
+        belief = SearchBelief(self.home, method.belief(query, rng), query.target_size, rule=rule)
         removed = []
 
         def evidence() -> None:
@@ -343,7 +343,7 @@ class EpisodeRunner:
                 break
             belief.visited(chosen)
         track.evidence = None
-        track.notes["belief_search"] = {"planner": planner, **({"point_miss": point_miss} if point_miss else {}),
+        track.notes["belief_search"] = {"planner": planner, **rule.trial(),
                                         "plans": plans,
                                         "evidence": [{"time": t, "points": p, "mass": round(m, 5)} for t, p, m in removed]}
         return found_depth, len(goals), self._goal_rows(goals, len(goals))

@@ -307,11 +307,26 @@ def test_a_point_miss_share_is_recorded_and_a_resume_must_ask_the_same(data_root
     assert "point_miss 0.3 (asked 0.0)" in capsys.readouterr().err
 
 
+def test_a_spread_run_is_named_recorded_and_another_run_than_the_rule_in_use(data_root, tmp_path, capsys):
+    args = ["--habit", "1", "--method", "flowmaps", "--episodes", "1", "--data", str(data_root), "--no-mcap",
+            "--search", "belief", "--workers", "1", "--out", str(tmp_path / "spread")]
+    assert objnav.main(args + ["--spread", "0.25"]) == 0
+    summary = json.loads((tmp_path / "spread" / "summary.json").read_text())
+    assert summary["spread"] == 0.25 and "point_miss" not in summary
+    rows = [json.loads(line) for line in (tmp_path / "spread" / "episodes.jsonl").read_text().splitlines()]
+    assert rows[0]["notes"]["belief_search"]["spread"] == 0.25
+    capsys.readouterr()
+    assert objnav.main(args + ["--resume"]) == 2
+    assert "spread 0.25 (asked 0.0)" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--search", "belief", "--point-miss", "1"], "--point-miss must be in [0, 1), got 1.0"),
     (["--point-miss", "0.2"], "--point-miss applies to the belief search; add --search belief"),
+    (["--search", "belief", "--spread", "1.5"], "--spread must be in [0, 1), got 1.5"),
+    (["--spread", "0.2"], "--spread applies to the belief search; add --search belief"),
 ])
-def test_a_bad_point_miss_is_one_line(data_root, capsys, extra, message):
+def test_a_bad_trial_rule_is_one_line(data_root, capsys, extra, message):
     assert objnav.main(["--habit", "1", "--method", "freqprior", "--data", str(data_root)] + extra) == 2
     assert capsys.readouterr().err.strip() == f"error: {message}"
 

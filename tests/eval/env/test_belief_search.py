@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from eval.env.belief_search import (
-    FLOOR, MAX_VISITS_PER_RECEPTACLE, SearchBelief, best_order, brute_force_order, choose, expected_time, grid_points,
+    FLOOR, GRID, MAX_VISITS_PER_RECEPTACLE, EvidenceRule, SearchBelief, best_order, brute_force_order, choose, expected_time, grid_points,
     visible_points,
 )
 from eval.env.episode import EpisodeRunner, EpisodeSpec
@@ -79,7 +79,7 @@ def test_a_point_seen_empty_keeps_its_miss_share_once_and_is_not_tested_again(re
     size = home.objects[0].size
     compatible = [r.index for r in home.receptacles if fits_on_surface(size, r.surface)]
     hard = SearchBelief(home, Belief(np.array([compatible[0]]), np.array([1.0])), size)
-    soft = SearchBelief(home, Belief(np.array([compatible[0]]), np.array([1.0])), size, point_miss=0.2)
+    soft = SearchBelief(home, Belief(np.array([compatible[0]]), np.array([1.0])), size, rule=EvidenceRule(point_miss=0.2))
     r, n = compatible[0], len(hard.points[compatible[0]])
     half = np.arange(n) < n // 2
     assert hard.observe({r: half}) == pytest.approx((1 - FLOOR) / 2)
@@ -92,7 +92,40 @@ def test_a_point_seen_empty_keeps_its_miss_share_once_and_is_not_tested_again(re
     soft.observe({r: ~half})
     assert soft.all_seen(r) and soft.mass(r) == pytest.approx((1 - FLOOR) * 0.2) and r in soft.candidates()
     with pytest.raises(ValueError, match="point_miss must be in"):
-        SearchBelief(home, Belief(np.array([r]), np.array([1.0])), size, point_miss=1.0)
+        EvidenceRule(point_miss=1.0)
+
+
+def test_a_spread_leaves_its_share_of_a_top_to_the_grid_beside_the_methods_points(record):
+    home = record.home
+    size = home.objects[0].size
+    compatible = [r.index for r in home.receptacles if fits_on_surface(size, r.surface)]
+    r, other = compatible[0], compatible[1]
+    x0, y0, x1, y1, z = home.receptacles[r].surface
+    own = np.array([[(x0 + x1) / 2, (y0 + y1) / 2, z]] * 3)  # three samples at the top's centre
+    belief = Belief(np.array([r, other]), np.array([0.5, 0.5]), points={r: own})
+    plain = SearchBelief(home, belief, size)
+    spread = SearchBelief(home, belief, size, rule=EvidenceRule(spread=0.25))
+    assert len(plain.points[r]) == 3 and len(spread.points[r]) == 3 + GRID * GRID
+    assert spread.mass(r) == pytest.approx(plain.mass(r)) and spread.masses() == pytest.approx(plain.masses())
+    assert spread.weights[r][:3].sum() == pytest.approx(0.75 * plain.mass(r))
+    # a method without points on a top gets the grid either way: the spread changes nothing there
+    assert np.array_equal(spread.points[other], plain.points[other])
+    assert np.array_equal(spread.weights[other], plain.weights[other])
+    # the samples seen empty take the method's share only; the grid's share stays until it is seen too
+    samples = np.arange(len(spread.points[r])) < 3
+    assert plain.observe({r: np.ones(3, bool)}) == pytest.approx(plain.masses()[other])
+    assert spread.observe({r: samples}) == pytest.approx(0.75 * spread.masses()[other])
+    assert spread.mass(r) == pytest.approx(0.25 * spread.masses()[other])
+    spread.observe({r: ~samples})
+    assert spread.mass(r) == 0.0 and spread.all_seen(r)
+
+
+def test_an_evidence_rule_names_only_its_trial_settings():
+    assert EvidenceRule().trial() == {} and EvidenceRule().label() == ""
+    assert EvidenceRule(point_miss=0.2).label() == "_miss0.2"
+    assert EvidenceRule(spread=0.25).trial() == {"spread": 0.25} and EvidenceRule(spread=0.25).label() == "_spread0.25"
+    with pytest.raises(ValueError, match="spread must be in"):
+        EvidenceRule(spread=-0.1)
 
 
 def test_a_top_in_view_is_seen_and_one_behind_the_robot_is_not(record):
