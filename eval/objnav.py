@@ -207,11 +207,12 @@ def argument_error(args) -> str | None:
         return f"unknown method {args.method!r}; choose from {', '.join(OBJNAV_METHODS)}"
     if args.search == "belief" and args.method in EXPLORING_METHODS:
         return f"{args.method} explores by itself and has no belief over receptacles; use --search paper"
-    for option, value, default in (("--point-miss", args.point_miss, POINT_MISS), ("--spread", args.spread, SPREAD)):
-        if not 0.0 <= value < 1.0:
-            return f"{option} must be in [0, 1), got {value}"
-        if value != default and args.search != "belief":
-            return f"{option} applies to the belief search; add --search belief"
+    try:  # the rule checks its own ranges; its messages name the fields, the options use dashes
+        trial = evidence_rule(args).trial()
+    except ValueError as exc:
+        return "--" + str(exc).replace("_", "-")
+    if trial and args.search != "belief":
+        return f"--{next(iter(trial)).replace('_', '-')} applies to the belief search; add --search belief"
     if args.video and args.no_mcap:
         return "--video is made from the MCAP camera topic; drop --no-mcap"
     if args.resume and args.out is None:

@@ -95,7 +95,7 @@ class SearchBelief:
 
     def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR,
                  rule: EvidenceRule = EvidenceRule()):
-        self.home, self.point_miss = home, rule.point_miss
+        self.home, self.rule = home, rule
         masses = floored(home, belief, size, floor)
         self.points: dict[int, np.ndarray] = {}
         self.weights: dict[int, np.ndarray] = {}
@@ -148,8 +148,8 @@ class SearchBelief:
         removed = 0.0
         for r, mask in seen.items():
             new = mask & self.unseen[r]
-            removed += float(self.weights[r][new].sum()) * (1.0 - self.point_miss)
-            self.weights[r][new] *= self.point_miss
+            removed += float(self.weights[r][new].sum()) * (1.0 - self.rule.point_miss)
+            self.weights[r][new] *= self.rule.point_miss
             self.unseen[r][new] = False
         return removed
 
