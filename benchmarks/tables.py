@@ -1,13 +1,21 @@
 """The README's results tables, rendered from benchmarks/results/*.json (no numbers typed by hand).
 
-    python benchmarks/tables.py
+    python benchmarks/tables.py                 # print every table
+    python benchmarks/tables.py --readme        # write them into README.md's generated blocks
+    python benchmarks/tables.py --readme --check   # exit 1 if README.md differs from the result files
+
+The README marks each table it shows as a generated block, `<!-- begin generated: NAME ... -->` to
+`<!-- end generated: NAME -->`; the text between is this script's rendering of NAME and nothing else:
+habit<h> (the paper-protocol tables of habit h), belief-<planner>-habit<h> (the belief search beside
+the paper protocol), planners-habit<h> (lookahead against greedy), ablations (the study's summary
+tables and the paper's claims) and ablations-habits (one table per habit).
 
 Distributional numbers of habit h come from results/distributional_habit<h>.json, else from
 results/distributional_all.json (`eval/distributional.py --habit all`). FlowMaps trained under another
 configuration (`--flowmaps-config C`) adds a row flowmaps_C from results/distributional_habit<h>_flowmaps_C.json
 and results/objnav_habit<h>_flowmaps_C.json.
 
-Prints, per habit: the distributional table, the ObjNav table of every method with a
+Per habit: the distributional table, the ObjNav table of every method with a
 results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
 and FlowMaps' share of the FreqPrior -> OraclePosterior gap on minFDE@50.
 """
@@ -16,12 +24,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import sys
 from pathlib import Path
 
 from eval.metrics import episode_scores, paired_difference
 from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells
 
 RESULTS = Path(__file__).resolve().parent / "results"
+README = Path(__file__).resolve().parents[1] / "README.md"
 NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
 ORACLES = {"oracle_posterior"}
 # Rows that need an LLM server: listed with that note until their result files exist.
@@ -189,34 +200,86 @@ def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
     return lines
 
 
-def main() -> None:
-    argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args()
+def habit_block(habit: int) -> str:
+    """A habit's paper-protocol results: the distributional and ObjNav tables, receptacle accuracy,
+    and FlowMaps against the best non-oracle method."""
+    dist, nav = distributional(habit), objnav(habit)
+    parts = [dist_table(dist, habit) if dist else "", nav_table(nav, habit) if nav else "",
+             receptacle_accuracy(habit), "\n".join(verdict(nav, dist))]
+    return "\n\n".join(part for part in parts if part)
+
+
+def blocks() -> dict[str, str]:
+    """Every table the README shows, by the name of its generated block, from the result files there are."""
+    rendered = {}
     for habit in (1, 2, 3):
-        dist, nav = distributional(habit), objnav(habit)
-        print(f"## Habit {habit}\n")
-        if dist:
-            print(dist_table(dist, habit) + "\n")
-        if nav:
-            print(nav_table(nav, habit) + "\n")
-        accuracy = receptacle_accuracy(habit)
-        if accuracy:
-            print(accuracy + "\n")
-        print("\n".join(verdict(nav, dist)) + "\n")
-        comparison = planner_table(habit)
-        if comparison:
-            print(f"Planners compared, habit {habit}:\n\n{comparison}\n")
+        rendered[f"habit{habit}"] = habit_block(habit)
+        rendered[f"planners-habit{habit}"] = planner_table(habit)
+        nav = objnav(habit)
         for planner in PLANNERS:
             belief = belief_search(habit, planner)
             if belief:
-                print(f"Belief search ({planner}), habit {habit}:\n")
-                print(belief_table(nav, belief, habit, planner) + "\n")
-                print("\n".join(belief_verdict(belief)) + "\n")
+                rendered[f"belief-{planner}-habit{habit}"] = (belief_table(nav, belief, habit, planner) + "\n\n"
+                                                              + "\n".join(belief_verdict(belief)))
     ablation_results = RESULTS / "ablations.json"  # python -m eval.ablations --results
     if ablation_results.is_file():
-        from eval.ablations import tables
+        from eval.ablations import habit_tables, summary_tables
 
-        print(tables(json.loads(ablation_results.read_text())))
+        result = json.loads(ablation_results.read_text())
+        rendered["ablations"], rendered["ablations-habits"] = summary_tables(result, "####"), habit_tables(result)
+    return {name: text.strip() for name, text in rendered.items() if text.strip()}
+
+
+BLOCK = re.compile(r"(?P<begin><!-- begin generated: (?P<name>[\w-]+)[^>]*-->\n)(?P<body>.*?)"
+                   r"(?P<end><!-- end generated: (?P=name) -->)", re.S)
+
+
+def rewrite(text: str, rendered: dict[str, str]) -> tuple[str, list[str]]:
+    """`text` with every generated block's body replaced by its rendering; and the names of the blocks
+    there is nothing to render for (kept as they are)."""
+    missing = []
+
+    def body(match: re.Match) -> str:
+        name = match["name"]
+        if name not in rendered:
+            missing.append(name)
+            return match[0]
+        return f"{match['begin']}\n{rendered[name]}\n\n{match['end']}"
+
+    return BLOCK.sub(body, text), missing
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--readme", type=Path, nargs="?", const=README, metavar="PATH",
+                        help="write the tables into the README's generated blocks (default README.md)")
+    parser.add_argument("--check", action="store_true",
+                        help="with --readme: change nothing, exit 1 if a block differs from its rendering")
+    args = parser.parse_args(argv)
+    rendered = blocks()
+    if args.readme is None:
+        for name, text in rendered.items():
+            print(f"<!-- {name} -->\n\n{text}\n")
+        return 0
+    try:
+        text = args.readme.read_text()
+    except OSError as exc:
+        print(f"error: cannot read {args.readme}: {exc.strerror}", file=sys.stderr)
+        return 2
+    new, missing = rewrite(text, rendered)
+    for name in missing:
+        print(f"{args.readme}: block {name} has no result files to render it from; left as it is", file=sys.stderr)
+    if args.check:
+        stale = [m["name"] for m, n in zip(BLOCK.finditer(text), BLOCK.finditer(new)) if m[0] != n[0]]
+        for name in stale:
+            print(f"{args.readme}: block {name} differs from the result files (python benchmarks/tables.py --readme)",
+                  file=sys.stderr)
+        return 1 if stale or missing else 0
+    if new != text:
+        args.readme.write_text(new)
+    print(f"{args.readme}: {len(BLOCK.findall(text)) - len(missing)} generated blocks written")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -185,31 +185,40 @@ def delta(entry: dict, name: str, scale: float = 1.0, digits: int = 3) -> str:
     return "" if d is None else f"{scale * d['mean']:+.{digits}f} ± {scale * d['standard_error']:.{digits}f}"
 
 
-def tables(result: dict) -> str:
+def summary_tables(result: dict, heading: str = "###") -> str:
     """The two tables in the paper's layout (averaged over the habits), with the paired differences,
-    and one table per habit beside them (the headline columns)."""
-    habits = sorted({h for entry in result.values() for h in entry["per_habit"]})
+    and the paper's claims checked against them."""
+    habits = ", ".join(sorted({h for entry in result.values() for h in entry["per_habit"]}))
     dist = markdown_table(["ablation", *DISTRIBUTIONAL_COLUMNS, "minFDE - base (SE)"],
                           ([e["label"], *distributional_cells(e["distributional"]), delta(e, "minFDE")]
                            for e in result.values()))
     nav = markdown_table(["ablation", *OBJNAV_COLUMNS, "SR@1 - base (SE, pts)", "SR@10 - base (SE, pts)"],
                          ([e["label"], *objnav_cells(e["objnav"]), delta(e, "SR@1", 100, 1), delta(e, "SR@10", 100, 1)]
                           for e in result.values()))
-    text = (f"### Ablations, distributional (mean over habits {', '.join(habits)})\n\n{dist}\n\n"
-            f"### Ablations, ObjNav (mean over habits {', '.join(habits)})\n\n{nav}\n")
-    text += "\n" + "\n".join(claims(result)) + "\n"
-    for habit in habits:
+    return (f"{heading} Ablations, distributional (mean over habits {habits})\n\n{dist}\n\n"
+            f"{heading} Ablations, ObjNav (mean over habits {habits})\n\n{nav}\n\n" + "\n".join(claims(result)) + "\n")
+
+
+def habit_tables(result: dict) -> str:
+    """One table per habit (the headline columns), with the paired differences of that habit."""
+    parts = []
+    for habit in sorted({h for entry in result.values() for h in entry["per_habit"]}):
         rows = []
         for e in result.values():
-            d, n = e["per_habit"][habit]["distributional"], e["per_habit"][habit]["objnav"]
             own = e["per_habit"][habit]
+            d, n = own["distributional"], own["objnav"]
             rows.append([e["label"], f"{d['minFDE']:.3f}", f"{d['TV']:.3f}", f"{d['JS']:.3f}",
                          *(f"{100 * n[c]:.1f}" for c in ("SR@1", "SR@10", "mSR", "mSPL")),
                          delta(own, "minFDE"), delta(own, "SR@1", 100, 1)])
         table = markdown_table(["ablation", "minFDE", "TV", "JS", "SR@1", "SR@10", "mSR", "mSPL",
                                 "minFDE - base (SE)", "SR@1 - base (SE, pts)"], rows)
-        text += f"\nHabit {habit}:\n\n{table}\n"
-    return text
+        parts.append(f"Habit {habit}:\n\n{table}\n")
+    return "\n".join(parts)
+
+
+def tables(result: dict) -> str:
+    """The summary tables with the claims, then one table per habit."""
+    return summary_tables(result) + "\n" + habit_tables(result)
 
 
 def complete_habits(records: dict[str, dict[str, dict]]) -> list[str]:
