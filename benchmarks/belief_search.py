@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from eval.env.belief_search import EvidenceRule  # noqa: E402
+from eval.env.belief_search import POINT_MISS, SPREAD, EvidenceRule  # noqa: E402
 from eval.metrics import spl  # noqa: E402
 
 METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posterior", "random")
@@ -71,10 +71,11 @@ def main() -> int:
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--point-miss", type=float, default=0.0,
-                        help="the share of its mass a point seen empty keeps (default 0: the adopted hard zero)")
-    parser.add_argument("--spread", type=float, default=0.0,
-                        help="the share of a top's mass a method's own points leave to a grid over the top (default 0)")
+    parser.add_argument("--point-miss", type=float, default=POINT_MISS,
+                        help=f"the share of its mass a point seen empty keeps (default {POINT_MISS:g}, the rule in use)")
+    parser.add_argument("--spread", type=float, default=SPREAD,
+                        help=f"the share of a top's mass a method's own points leave to a grid over the top "
+                             f"(default {SPREAD:g}, the rule in use)")
     parser.add_argument("--episodes", type=int, help="only the first N episodes (a quick look; not written to results)")
     args = parser.parse_args()
     rule = EvidenceRule(point_miss=args.point_miss, spread=args.spread)
@@ -89,8 +90,7 @@ def main() -> int:
                                "--search", "belief", "--planner", planner, "--no-mcap", "--workers",
                                str(args.workers), "--data", str(args.data), "--out", out]
                     command += ["--episodes", str(args.episodes)] if args.episodes else []
-                    command += ["--point-miss", str(args.point_miss)] if args.point_miss else []
-                    command += ["--spread", str(args.spread)] if args.spread else []
+                    command += rule.options()
                     print(" ".join(command[1:]), flush=True)
                     run = subprocess.run(command, capture_output=True, text=True)
                     if run.returncode != 0:

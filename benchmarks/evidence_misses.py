@@ -20,13 +20,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from eval.env.belief_search import VISIT_MISS  # noqa: E402
+from eval.env.belief_search import VISIT_MISS, EvidenceRule  # noqa: E402
 from sim.dataset import home_path, load_home  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "evidence_misses.json"
@@ -72,10 +73,8 @@ def run_command(run: Path, rows: list[dict]) -> str:
     parts = ["python eval/objnav.py", f"--habit {rows[0]['habit']}", f"--method {rows[0]['method']}", "--search belief"]
     if info.get("planner", "lookahead") != "lookahead":
         parts.append(f"--planner {info['planner']}")
-    if info.get("point_miss"):
-        parts.append(f"--point-miss {info['point_miss']}")
-    if info.get("spread"):
-        parts.append(f"--spread {info['spread']}")
+    rule = EvidenceRule(**{f.name: info[f.name] for f in fields(EvidenceRule) if f.name in info})
+    parts += rule.options()
     if options.get("episodes"):
         parts.append(f"--episodes {options['episodes']}")
     return " ".join(parts + ["--no-mcap"])

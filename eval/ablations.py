@@ -33,7 +33,7 @@ from eval import distributional, metrics, objnav  # noqa: E402
 from eval.cli import add_data_option, add_workers_option, output_error  # noqa: E402
 from eval.metrics import paired_difference  # noqa: E402
 from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells  # noqa: E402
-from flowmaps.ablations import RECIPE, ROW_NAMES, run_name  # noqa: E402
+from flowmaps.ablations import RECIPE, ROW_NAMES, ablation_of, run_name  # noqa: E402
 from flowmaps.configs import ABLATIONS  # noqa: E402
 
 ROWS = {RECIPE: "full model", **{f"{RECIPE}+{a}": a.replace("_", " ") for a in ABLATIONS}}
@@ -256,7 +256,7 @@ def main(argv=None) -> int:
                              f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for the README")
     args = parser.parse_args(argv)
     try:
-        rows = [run_name(None if name == "base" else name) for name in args.rows] if args.rows else list(ROWS)
+        rows = [run_name(ablation_of(name)) for name in args.rows] if args.rows else list(ROWS)
         evaluated = {str(habit): {row: record(*run_row(row, habit, args, args.out), checkpoints_of(row, habit, args.out))
                                   for row in rows} for habit in args.habits}
         args.out.mkdir(parents=True, exist_ok=True)

@@ -41,10 +41,15 @@ def run_name(ablation: str | None) -> str:
 ROW_NAMES = ("base", *ABLATIONS)  # --rows: the full model and the ablations
 
 
+def ablation_of(row: str) -> str | None:
+    """The ablation a --rows name stands for: None for the full model (`base`)."""
+    return None if row == "base" else row
+
+
 def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None) -> list[Job]:
     """Every training step of the study (of `rows` only, with the VAEs they need: names from
     ROW_NAMES, default all), with the steps each waits for."""
-    wanted = [None if name == "base" else name for name in (rows or ROW_NAMES)]
+    wanted = [ablation_of(name) for name in (rows or ROW_NAMES)]
     vaes = {a if a in OWN_VAE else None for a in wanted}
     listed = []
     for habit in habits:

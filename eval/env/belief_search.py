@@ -89,6 +89,11 @@ class EvidenceRule:
         short = {"point_miss": "miss", "spread": "spread"}
         return "".join(f"_{short[k]}{v:g}" for k, v in self.trial().items())
 
+    def options(self) -> list[str]:
+        """The command-line options that select this rule (`eval/objnav.py --search belief`): none for
+        the rule in use."""
+        return [part for k, v in self.trial().items() for part in (f"--{k.replace('_', '-')}", f"{v:g}")]
+
 
 class SearchBelief:
     """The belief of one search: per receptacle, points on its top and their masses."""

@@ -124,6 +124,8 @@ def test_an_evidence_rule_names_only_its_trial_settings():
     assert EvidenceRule().trial() == {} and EvidenceRule().label() == ""
     assert EvidenceRule(point_miss=0.2).label() == "_miss0.2"
     assert EvidenceRule(spread=0.25).trial() == {"spread": 0.25} and EvidenceRule(spread=0.25).label() == "_spread0.25"
+    assert EvidenceRule().options() == []
+    assert EvidenceRule(point_miss=0.2, spread=0.25).options() == ["--point-miss", "0.2", "--spread", "0.25"]
     with pytest.raises(ValueError, match="spread must be in"):
         EvidenceRule(spread=-0.1)
 
