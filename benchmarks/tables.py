@@ -29,7 +29,8 @@ import sys
 from pathlib import Path
 
 from eval.metrics import episode_scores, paired_difference
-from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells
+from eval.tables import (BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, belief_cells, distributional_cells,
+                          markdown_table, objnav_cells)
 
 RESULTS = Path(__file__).resolve().parent / "results"
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -79,6 +80,14 @@ def dist_table(rows: dict[str, dict], habit: int) -> str:
     return markdown_table([f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
                           [[name, *distributional_cells(values)] for name, values in rows.items()]
                           + _waiting(LLM_DISTRIBUTIONAL, rows, DISTRIBUTIONAL_COLUMNS))
+
+
+def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
+    """minFDE with fewer samples and the belief on the true receptacle at tau_f, for the methods measured so."""
+    measured = {name: values for name, values in rows.items() if any(c in values for c in BELIEF_COLUMNS)}
+    if not measured:
+        return ""
+    return markdown_table([f"habit {habit}", *BELIEF_COLUMNS], [[name, *belief_cells(v)] for name, v in measured.items()])
 
 
 def nav_table(rows: dict[str, dict], habit: int) -> str:
@@ -167,7 +176,8 @@ def planner_table(habit: int) -> str:
 
 
 def receptacle_accuracy(habit: int) -> str:
-    """Top-1 / top-5 receptacle at tau_f on the minival queries (the learned baselines' accuracy commands)."""
+    """Top-1 / top-5 receptacle at tau_f on the minival queries (the learned baselines' accuracy commands),
+    and the log-loss and Brier score of each method's belief where the files hold them."""
     merged: dict[str, dict] = {}
     for model in ("homer", "sgm"):
         path = RESULTS / f"receptacle_accuracy_habit{habit}_{model}.json"
@@ -176,8 +186,11 @@ def receptacle_accuracy(habit: int) -> str:
                 merged.setdefault(name, values)
     if not merged:
         return ""
-    return markdown_table([f"habit {habit}", "top-1 receptacle", "top-5 receptacle"],
-                          ([name, f"{100 * v['top1']:.1f}", f"{100 * v['top5']:.1f}"] for name, v in merged.items()))
+    scored = any("LogLoss" in v for v in merged.values())  # the belief's scores, in files written since they exist
+    return markdown_table([f"habit {habit}", "top-1 receptacle", "top-5 receptacle", *(["log-loss", "Brier"] * scored)],
+                          ([name, f"{100 * v['top1']:.1f}", f"{100 * v['top5']:.1f}",
+                            *([f"{v[c]:.3f}" if c in v else "" for c in ("LogLoss", "Brier")] * scored)]
+                           for name, v in merged.items()))
 
 
 def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
@@ -204,7 +217,7 @@ def habit_block(habit: int) -> str:
     """A habit's paper-protocol results: the distributional and ObjNav tables, receptacle accuracy,
     and FlowMaps against the best non-oracle method."""
     dist, nav = distributional(habit), objnav(habit)
-    parts = [dist_table(dist, habit) if dist else "", nav_table(nav, habit) if nav else "",
+    parts = [dist_table(dist, habit) if dist else "", belief_dist_table(dist, habit), nav_table(nav, habit) if nav else "",
              receptacle_accuracy(habit), "\n".join(verdict(nav, dist))]
     return "\n\n".join(part for part in parts if part)
 

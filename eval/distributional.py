@@ -113,16 +113,13 @@ def belief_scores(method, record, queries, samples) -> dict:
     object's queries where it rests on one. The belief: exact probabilities where the method has them, else
     its samples on the tops they rest on; both with the belief search's floor on the compatible rest, so
     that a receptacle no sample reached does not cost an infinite log-loss."""
-    losses, briers = [], []
+    pairs = []
     for query, cloud in zip(queries, samples):
         truth = int(record.assignment[query.tau_f, query.target])
-        if truth < 0:
-            continue
-        belief = method.belief(query, None) if method.exact_belief else Belief.of_points(query.home, cloud)
-        masses = floored(query.home, belief, query.target_size)
-        losses.append(metrics.receptacle_log_loss(masses, truth))
-        briers.append(metrics.receptacle_brier(masses, truth))
-    return {"LogLoss": float(np.mean(losses)), "Brier": float(np.mean(briers))} if losses else {}
+        if truth >= 0:
+            belief = method.belief(query, None) if method.exact_belief else Belief.of_points(query.home, cloud)
+            pairs.append((floored(query.home, belief, query.target_size), truth))
+    return metrics.belief_scores(pairs)
 
 
 def summarise(rows: list[dict]) -> dict:

@@ -4,7 +4,7 @@ Pure functions over numpy arrays; definitions follow `docs/reference/models.md` 
 in metres, the floor plane is (x, y), rates are fractions in [0, 1].
 """
 
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +52,16 @@ def receptacle_log_loss(masses: dict[int, float], truth: int) -> float:
 def receptacle_brier(masses: dict[int, float], truth: int) -> float:
     """Brier score of a belief over receptacles: sum over receptacles of (mass - [is the true one])^2."""
     return float(sum(m * m for r, m in masses.items() if r != int(truth)) + (1.0 - masses.get(int(truth), 0.0)) ** 2)
+
+
+def belief_scores(beliefs: Iterable[tuple[Mapping[int, float], int]]) -> dict[str, float]:
+    """Mean log-loss and Brier score over (belief, true receptacle) pairs, the belief a mass per receptacle;
+    {} when there are none."""
+    pairs = list(beliefs)
+    if not pairs:
+        return {}
+    return {"LogLoss": float(np.mean([receptacle_log_loss(m, t) for m, t in pairs])),
+            "Brier": float(np.mean([receptacle_brier(m, t) for m, t in pairs]))}
 
 
 def min_fde(samples, truth) -> float:

@@ -11,6 +11,10 @@ Methods (`RECEPTACLE_METHODS`, built by the registry `eval.methods.build_method`
 last_seen, oracle_posterior. The table and the JSON list the chosen method, then freqprior, last_seen and
 oracle_posterior (`REFERENCES`) measured on the same queries.
 
+Beside the ranks, each method's belief (`Method.belief`, floored as the belief search floors it) is scored
+on the true receptacle at tau_f: mean log-loss (nats) and Brier score over the queries whose object rests
+on a receptacle then, as `eval/distributional.py` scores FlowMaps' (the same queries, the same floor).
+
 Ranking and ties (one rule for every method, the order of ObjNav's receptacle goals,
 `eval.methods.base.receptacle_goals`): a `ReceptacleMethod` (homer, sgm, freqprior) ranks its receptacles
 by probability, highest first, equal probabilities by the lower receptacle index, and never ranks a
@@ -20,7 +24,7 @@ oracle_posterior: its posterior by the same rule). Top-K: the true receptacle is
 
 Writes --out (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json): habit, method,
 homes, queries, checkpoint (the trained method's directory, else null), checkpoint_step, training (the
-checkpoint's training record), config, protocol, methods {name: {top1, top5, seconds}} and by_horizon
+checkpoint's training record), config, protocol, methods {name: {top1, top5, LogLoss, Brier, seconds}} and by_horizon
 {"<=24h" | "1-7d" | ">7d": {queries, name: {top1, top5}}}. Minival homes missing from --data are
 generated (as eval/objnav.py does); FreqPrior falls back to the table shipped beside the checkpoints.
 """
@@ -40,7 +44,9 @@ if __package__ in (None, ""):  # run as a script: python eval/receptacle_accurac
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from eval import metrics  # noqa: E402
 from eval.cli import add_data_option, add_workers_option  # noqa: E402
+from eval.env.belief_search import floored  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
 from eval.provenance import checkpoint_record, code_version, options, shipped_inputs  # noqa: E402
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
@@ -98,8 +104,16 @@ def _setup_worker(names: tuple[str, ...], habit: int, data: Path, checkpoints) -
                          for name in names}, habit=habit, data=data)
 
 
-def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int]]:
-    """One minival home: the true receptacle's rank under each method, the seconds each spent, the horizons."""
+def belief_pairs(method: Method, queries: list[Query], truths: list[int],
+                 rng: np.random.Generator) -> list[tuple[dict[int, float], int]]:
+    """(the method's belief with the belief search's floor, the true receptacle) of each query whose object
+    rests on a receptacle at tau_f: what the log-loss and Brier score are taken over."""
+    return [(floored(q.home, method.belief(q, rng), q.target_size), t) for q, t in zip(queries, truths) if t >= 0]
+
+
+def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int], dict]:
+    """One minival home: the true receptacle's rank under each method, the seconds each spent, the horizons,
+    and each method's (belief, truth) pairs."""
     habit, data = w["habit"], w["data"]
     home_record = load_home(home_path(data, habit, "val", seed))
     home, assignment = home_record.home, home_record.assignment  # `.home` parses the JSON: once, shared
@@ -107,13 +121,14 @@ def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int]]:
                for target in range(len(home.objects)) for tau, tau_f in query_pairs(len(assignment))]
     truths = [int(assignment[q.tau_f, q.target]) for q in queries]
     rng = np.random.default_rng([0, seed])  # the methods ranked here draw nothing; a home's own stream anyway
-    ranks, seconds = {}, {}
+    ranks, seconds, beliefs = {}, {}, {}
     for name, method in w["methods"].items():
         started = time.perf_counter()
         rankings = ranked_receptacles(method, queries, rng)
         seconds[name] = time.perf_counter() - started
         ranks[name] = [rank_of(ranking, truth) for ranking, truth in zip(rankings, truths)]
-    return ranks, seconds, [q.tau_f - q.tau for q in queries]
+        beliefs[name] = belief_pairs(method, queries, truths, rng)
+    return ranks, seconds, [q.tau_f - q.tau for q in queries], beliefs
 
 
 def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None = None,
@@ -133,15 +148,17 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
     ranks: dict[str, list[float]] = {name: [] for name in names}
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []
+    beliefs: dict[str, list] = {name: [] for name in names}
     inputs = (data, checkpoints) if backend != "ray" else shipped_inputs(
         data, [habit], checkpoints, [path for built in methods.values() for path in built.checkpoints])
     per_home = parallel_map(_home_ranks, seeds, workers, _setup_worker, (names, habit, *inputs),
                             backend=backend, address=address)
-    for home_ranks, home_seconds, home_horizons in tqdm(per_home, total=len(seeds), desc=f"{method} habit {habit} minival",
-                                                        unit="home", disable=not progress):
+    for home_ranks, home_seconds, home_horizons, home_beliefs in tqdm(
+            per_home, total=len(seeds), desc=f"{method} habit {habit} minival", unit="home", disable=not progress):
         for name in names:
             ranks[name] += home_ranks[name]
             seconds[name] += home_seconds[name]
+            beliefs[name] += home_beliefs[name]
         horizons += home_horizons
     horizon = np.array(horizons)
 
@@ -151,7 +168,8 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
     overall = scores(np.ones(len(horizon), dtype=bool))
     return {"habit": habit, "method": method, "homes": len(seeds), "queries": len(horizon), **record,
             "protocol": PROTOCOL,
-            "methods": {name: overall[name] | {"seconds": round(seconds[name], 1)} for name in names},
+            "methods": {name: overall[name] | metrics.belief_scores(beliefs[name]) | {"seconds": round(seconds[name], 1)}
+                        for name in names},
             "by_horizon": {label: {"queries": int(((horizon >= lo) & (horizon <= hi)).sum()),
                                    **scores((horizon >= lo) & (horizon <= hi))}
                            for label, lo, hi in HORIZON_BUCKETS}}
@@ -159,9 +177,11 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
 
 def accuracy_table(result: dict) -> str:
     """The result as a markdown table: top-1 / top-5 in %, top-1 per horizon bucket, seconds spent ranking."""
-    header = ["method", "top-1", "top-5"] + [f"top-1 {label}" for label, _, _ in HORIZON_BUCKETS] + ["seconds"]
+    header = (["method", "top-1", "top-5"] + [f"top-1 {label}" for label, _, _ in HORIZON_BUCKETS]
+              + ["log-loss", "Brier", "seconds"])
     rows = ([name, f"{100 * s['top1']:.1f}", f"{100 * s['top5']:.1f}"]
             + [f"{100 * result['by_horizon'][label][name]['top1']:.1f}" for label, _, _ in HORIZON_BUCKETS]
+            + [f"{s[c]:.3f}" if c in s else "" for c in ("LogLoss", "Brier")]
             + [f"{s['seconds']:.1f}"] for name, s in result["methods"].items())
     return (f"### Receptacle accuracy at tau_f, habit {result['habit']} ({result['queries']} queries, "
             f"{result['homes']} minival homes)\n\n" + markdown_table(header, rows) + "\n")

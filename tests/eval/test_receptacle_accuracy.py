@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from eval.env.belief_search import floored
 from eval.methods.base import ReceptacleMethod
 from eval.methods.homer import train as train_homer
 from eval.methods.priors import FreqPrior
@@ -92,8 +93,16 @@ def test_homer_beside_the_references(setup, tmp_path, capsys):
         better = np.sum(p > p_true) + np.sum((p == p_true) & (receptacles < t))
         oracle_top5.append(p_true > 0 and better < 5)
     assert result["methods"]["oracle_posterior"]["top5"] == pytest.approx(np.mean(oracle_top5))
+    # The beliefs' scores: FreqPrior's floored probabilities on the true receptacle, where the object rests on one.
+    on_top = [(q, int(t)) for q, t in zip(queries, truth) if t >= 0]
+    masses = [floored(q.home, prior.belief(q, None), q.target_size) for q, _ in on_top]
+    assert result["methods"]["freqprior"]["LogLoss"] == pytest.approx(np.mean([-np.log(m[t]) for m, (_, t) in
+                                                                               zip(masses, on_top)]))
+    brier = [sum(v * v for r, v in m.items() if r != t) + (1 - m[t]) ** 2 for m, (_, t) in zip(masses, on_top)]
+    assert result["methods"]["freqprior"]["Brier"] == pytest.approx(np.mean(brier))
     for name, scores in result["methods"].items():
         assert 0 <= scores["top1"] <= scores["top5"] <= 1 and scores["seconds"] >= 0
+        assert scores["LogLoss"] >= 0 and 0 <= scores["Brier"] <= 2
         short = result["by_horizon"]["<=24h"]
         assert 0 <= short[name]["top1"] <= short[name]["top5"] <= 1
     printed = capsys.readouterr().out
