@@ -11,8 +11,8 @@ benchmarks/evidence_misses.py (the evidence rule's measurements, results/evidenc
 
 The trial rules write to benchmarks/results/trials/objnav_belief_<planner>_<rule>_habit<h>_<method>.json:
 `--point-miss P` (a point of a top seen empty keeps P of its mass, instead of none; <rule> miss<P>),
-`--spread S` (S of each top's mass on a grid over the top beside the method's own points; only
-FlowMaps has such points; <rule> spread<S>).
+`--spread S` (S of each top's mass on a grid over the top beside the method's own points: FlowMaps'
+samples, and last_seen's exact last sighting on its first receptacle; <rule> spread<S>).
 
 osg_sp and ceg_sp are not in the sweep: under the belief search their belief is FreqPrior's and the
 shared planner replaces their own rules, so their rows would be FreqPrior's.

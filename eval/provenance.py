@@ -1,13 +1,17 @@
 """What a result was made from: the checkpoints a run loaded (path, content hash, configuration,
-training step), the code version and the options. `run.json`, `summary.json` and every MCAP log
-carry it, so a number can always be traced to the model behind it."""
+training step), the code version, the options and the machine (CPU model, library versions: physics and
+sampling agree to the last bit on one machine, not between CPUs). `run.json`, `summary.json` and every
+MCAP log carry it, so a number can always be traced to the model behind it."""
 
 from __future__ import annotations
 
 import argparse
 import hashlib
 import json
+import os
+import platform
 import subprocess
+from importlib import metadata
 from pathlib import Path
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -56,6 +60,24 @@ def code_version() -> dict:
     return {"git_commit": commit, "dirty": None if status is None else bool(status)}
 
 
+def machine() -> dict:
+    """The CPU model (Linux: /proc/cpuinfo; else the platform's name for it), its core count, Python and
+    the versions of the libraries whose arithmetic the results depend on."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    versions = {}
+    for package in ("numpy", "scipy", "mujoco", "torch"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = None
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), **versions}
+
+
 def options(args: argparse.Namespace) -> dict:
     """Every command-line option, paths as strings."""
     def plain(value):
@@ -69,7 +91,8 @@ def options(args: argparse.Namespace) -> dict:
 
 
 def provenance(args: argparse.Namespace, checkpoints: list[Path]) -> dict:
-    return {"checkpoints": [checkpoint_record(p) for p in checkpoints], "code": code_version(), "options": options(args)}
+    return {"checkpoints": [checkpoint_record(p) for p in checkpoints], "code": code_version(), "options": options(args),
+            "machine": machine()}
 
 
 def shipped_inputs(data: Path, habits, checkpoints, loaded) -> tuple:

@@ -48,7 +48,7 @@ from eval import metrics  # noqa: E402
 from eval.cli import add_data_option, add_workers_option  # noqa: E402
 from eval.env.belief_search import floored  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
-from eval.provenance import checkpoint_record, code_version, options, shipped_inputs  # noqa: E402
+from eval.provenance import checkpoint_record, code_version, machine, options, shipped_inputs  # noqa: E402
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
 from eval.protocol import Query, query_at, query_pairs  # noqa: E402
 from eval.tables import markdown_table  # noqa: E402
@@ -219,7 +219,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("benchmarks/results") / f"receptacle_accuracy_habit{args.habit}_{args.method}.json"
-    result["code"], result["options"] = code_version(), options(args)
+    result["code"], result["options"], result["machine"] = code_version(), options(args), machine()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(result, indent=1) + "\n")

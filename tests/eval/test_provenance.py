@@ -4,6 +4,9 @@ import argparse
 import json
 from pathlib import Path
 
+import mujoco
+import numpy
+
 from eval.provenance import checkpoint_record, code_version, content_hash, describe, provenance
 
 SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints" / "habit2" / "cpu"
@@ -36,5 +39,8 @@ def test_a_run_records_its_options_and_code(tmp_path):
     record = provenance(args, [table])
     assert record["options"] == {"checkpoints": ["checkpoints"], "habit": 2, "out": str(tmp_path / "out")}
     assert record["checkpoints"] == [{"path": str(table), "sha256": content_hash(table)}]
+    machine = record["machine"]  # results agree to the last bit on one machine, not between CPUs: say which
+    assert machine["cpu"] and machine["cores"] >= 1 and machine["numpy"] == numpy.__version__
+    assert machine["mujoco"] == mujoco.__version__
     code = code_version()
     assert code["git_commit"] is None or len(code["git_commit"]) == 40
