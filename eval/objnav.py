@@ -194,8 +194,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="with --search belief: the share of its mass a point of a top keeps when first seen "
                              f"empty, in [0, 1) (default {POINT_MISS}: seen empty is empty)")
     parser.add_argument("--spread", type=float, default=SPREAD,
-                        help="with --search belief: the share of a top's mass a method's own points (FlowMaps' samples) "
-                             f"leave to a grid over the top, in [0, 1) (default {SPREAD}: all on its points)")
+                        help="with --search belief: the share of a top's mass a method's own points (FlowMaps' samples, "
+                             f"last_seen's sighting) leave to a grid over the top, in [0, 1) (default {SPREAD}; 0: all on "
+                             "its points)")
     return parser.parse_args(argv)
 
 

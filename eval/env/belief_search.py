@@ -5,8 +5,9 @@ chosen to minimise the expected time to find the object, and evidence from what 
 Belief: the method's masses over receptacles, and a floor (`FLOOR` of the total, spread evenly) on
 the compatible receptacles it gives none, so the search never runs out before they do. Each
 receptacle's mass sits on points of its top: the method's own (FlowMaps' samples) or a grid over the
-top (`GRID` x `GRID`); each point carries an equal share of its receptacle's mass. A trial rule,
-`spread`, leaves that share of a top's mass to the grid beside the method's own points.
+top (`GRID` x `GRID`); each point carries an equal share of its receptacle's mass. Where a method has
+points of its own, `spread` (`EvidenceRule.spread`, default 0.2) of the top's mass sits on the grid
+beside them, so that a part of the right top seen empty does not take the whole top's mass with it.
 
 Evidence: after every control tick, the points of every top that the head camera shows unoccluded
 (the segmentation pixel a point projects to belongs to that receptacle) within the success distance
@@ -37,7 +38,8 @@ FLOOR = 0.02
 GRID = 4
 VISIT_MISS = 0.25
 POINT_MISS = 0.0  # the share of its mass a point keeps when first seen empty (--point-miss)
-SPREAD = 0.0  # the share of a top's mass a method's own points leave to the grid over the top (--spread)
+SPREAD = 0.2  # the share of a top's mass a method's own points leave to the grid over the top (--spread);
+# measured against 0 on every habit (benchmarks/README.md#belief-search-evidence)
 MAX_VISITS_PER_RECEPTACLE = 2
 LOOKAHEAD = 7
 DRIVE_SPEED = 0.5  # m/s, a typical cruise of the pure-pursuit controller

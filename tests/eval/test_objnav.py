@@ -317,14 +317,14 @@ def test_a_spread_run_is_named_recorded_and_another_run_than_the_rule_in_use(dat
     assert rows[0]["notes"]["belief_search"]["spread"] == 0.25
     capsys.readouterr()
     assert objnav.main(args + ["--resume"]) == 2
-    assert "spread 0.25 (asked 0.0)" in capsys.readouterr().err
+    assert "spread 0.25 (asked 0.2)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("extra, message", [
     (["--search", "belief", "--point-miss", "1"], "--point-miss must be in [0, 1), got 1.0"),
     (["--point-miss", "0.2"], "--point-miss applies to the belief search; add --search belief"),
     (["--search", "belief", "--spread", "1.5"], "--spread must be in [0, 1), got 1.5"),
-    (["--spread", "0.2"], "--spread applies to the belief search; add --search belief"),
+    (["--spread", "0"], "--spread applies to the belief search; add --search belief"),
 ])
 def test_a_bad_trial_rule_is_one_line(data_root, capsys, extra, message):
     assert objnav.main(["--habit", "1", "--method", "freqprior", "--data", str(data_root)] + extra) == 2

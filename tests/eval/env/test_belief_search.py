@@ -103,7 +103,7 @@ def test_a_spread_leaves_its_share_of_a_top_to_the_grid_beside_the_methods_point
     x0, y0, x1, y1, z = home.receptacles[r].surface
     own = np.array([[(x0 + x1) / 2, (y0 + y1) / 2, z]] * 3)  # three samples at the top's centre
     belief = Belief(np.array([r, other]), np.array([0.5, 0.5]), points={r: own})
-    plain = SearchBelief(home, belief, size)
+    plain = SearchBelief(home, belief, size, rule=EvidenceRule(spread=0.0))
     spread = SearchBelief(home, belief, size, rule=EvidenceRule(spread=0.25))
     assert len(plain.points[r]) == 3 and len(spread.points[r]) == 3 + GRID * GRID
     assert spread.mass(r) == pytest.approx(plain.mass(r)) and spread.masses() == pytest.approx(plain.masses())
