@@ -12,7 +12,8 @@ and its evidence events (points seen empty, mass removed). Counted per run:
 - episodes where points of the true receptacle were seen empty before the target was found, the
   share of its mass so removed, and episodes that failed after its mass fell below 1 % of the belief:
   what a per-point miss probability instead of a hard zero could rescue.
-Writes benchmarks/results/evidence_misses.json.
+Writes benchmarks/results/evidence_misses.json: one entry a run, keyed habit<h>_<method>, with the trial
+rule's label after it for a run under another rule than the one in use (habit2_flowmaps_spread0).
 """
 
 from __future__ import annotations
@@ -66,15 +67,24 @@ def summarise(records: list[dict]) -> dict:
             "failed": sum(not r["found"] for r in records)}
 
 
+def run_info(run: Path) -> dict:
+    return json.loads((run / "run.json").read_text()) if (run / "run.json").is_file() else {}
+
+
+def run_rule(run: Path) -> EvidenceRule:
+    """The evidence rule a run was made under (from its run.json; the rule in use where it has none)."""
+    info = run_info(run)
+    return EvidenceRule(**{f.name: info[f.name] for f in fields(EvidenceRule) if f.name in info})
+
+
 def run_command(run: Path, rows: list[dict]) -> str:
     """The eval/objnav.py command that made a run's rows (from its run.json where it has one)."""
-    info = json.loads((run / "run.json").read_text()) if (run / "run.json").is_file() else {}
+    info = run_info(run)
     options = info.get("provenance", {}).get("options", {})
     parts = ["python eval/objnav.py", f"--habit {rows[0]['habit']}", f"--method {rows[0]['method']}", "--search belief"]
     if info.get("planner", "lookahead") != "lookahead":
         parts.append(f"--planner {info['planner']}")
-    rule = EvidenceRule(**{f.name: info[f.name] for f in fields(EvidenceRule) if f.name in info})
-    parts += rule.options()
+    parts += run_rule(run).options()
     if options.get("episodes"):
         parts.append(f"--episodes {options['episodes']}")
     return " ".join(parts + ["--no-mcap"])
@@ -86,7 +96,7 @@ def main() -> int:
     parser.add_argument("--data", type=Path, default=ROOT / "data")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
-    # runs measured earlier stay, under their habit and method, unless measured again now
+    # runs measured earlier stay, under their habit, method and rule, unless measured again now
     earlier = json.loads(args.out.read_text()).get("runs", {}) if args.out.is_file() else {}
     result = {"visit_miss_constant": VISIT_MISS, "lost_below": LOST, "runs": earlier}
     for run in args.runs:
@@ -104,7 +114,8 @@ def main() -> int:
                 record = homes[row["home_seed"]] = load_home(home_path(args.data, row["habit"], "val", row["home_seed"]))
             records.append(episode_record(row, int(record.assignment[row["tau_f"], row["target"]])))
         summary = summarise(records)
-        result["runs"][f"habit{rows[0]['habit']}_{rows[0]['method']}"] = {"command": run_command(run, rows), **summary}
+        key = f"habit{rows[0]['habit']}_{rows[0]['method']}{run_rule(run).label()}"  # a trial rule's runs apart
+        result["runs"][key] = {"command": run_command(run, rows), **summary}
         print(f"{run}: {json.dumps(summary)}")
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"written {args.out}")
