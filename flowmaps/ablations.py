@@ -5,6 +5,7 @@ last checkpoint, so the study spans as many sittings as it needs; finished runs 
     python -m flowmaps.ablations --habits 1 2 3            # or one habit: --habits 1
     python -m flowmaps.ablations --habits 1 --dry-run      # the commands, one per line
     python -m flowmaps.ablations --habits 2 --rows no_type_emb no_scene_encoder   # some rows only
+    python -m flowmaps.ablations --habits 3 --rows base no_query_class --shipped-vae  # the shipped VAE
 
 Per habit, two VAEs train first (the base's, which the four network ablations share, and the one
 of `linear_bbox_emb`, which changes the VAE's box embedding), then the six flows. Writes
@@ -24,6 +25,7 @@ from flowmaps.configs import ABLATIONS
 
 RECIPE = "ablation"
 OWN_VAE = ("linear_bbox_emb",)  # the ablations that change the VAE and so train their own
+SHIPPED_VAE = "cpu"  # with --shipped-vae: the shipped configuration whose VAE the base VAE's rows adopt
 
 
 @dataclass
@@ -46,11 +48,14 @@ def ablation_of(row: str) -> str | None:
     return None if row == "base" else row
 
 
-def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None) -> list[Job]:
+def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None,
+         shipped_vae: Path | None = None) -> list[Job]:
     """Every training step of the study (of `rows` only, with the VAEs they need: names from
-    ROW_NAMES, default all), with the steps each waits for."""
+    ROW_NAMES, default all), with the steps each waits for. With `shipped_vae` (a checkpoints root),
+    the rows on the base VAE adopt the shipped `cpu` checkpoint's VAE (`SHIPPED_VAE`: the same VAE
+    settings) instead of training one, so rows trained in separate sittings share one VAE."""
     wanted = [ablation_of(name) for name in (rows or ROW_NAMES)]
-    vaes = {a if a in OWN_VAE else None for a in wanted}
+    vaes = {a if a in OWN_VAE else None for a in wanted} - ({None} if shipped_vae else set())
     listed = []
     for habit in habits:
         def command(module: str, ablation: str | None) -> list[str]:
@@ -61,9 +66,12 @@ def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None
             listed.append(Job(f"habit{habit}/{run_name(ablation)}/vae", command("flowmaps.train_vae", ablation),
                               out / f"habit{habit}" / run_name(ablation) / "train_vae.log"))
         for ablation in (a for a in (None, *ABLATIONS) if a in wanted):
-            vae = f"habit{habit}/{run_name(ablation if ablation in OWN_VAE else None)}/vae"
-            listed.append(Job(f"habit{habit}/{run_name(ablation)}/flow", command("flowmaps.train", ablation),
-                              out / f"habit{habit}" / run_name(ablation) / "train.log", after=[vae]))
+            own = ablation if ablation in OWN_VAE else None
+            adopt = shipped_vae is not None and own is None
+            vae = f"habit{habit}/{run_name(own)}/vae"
+            listed.append(Job(f"habit{habit}/{run_name(ablation)}/flow", command("flowmaps.train", ablation)
+                              + (["--vae-from", str(shipped_vae / f"habit{habit}" / SHIPPED_VAE)] if adopt else []),
+                              out / f"habit{habit}" / run_name(ablation) / "train.log", after=[] if adopt else [vae]))
     return listed
 
 
@@ -106,9 +114,19 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs"), help="runs root (default runs/)")
     parser.add_argument("--rows", nargs="+", choices=ROW_NAMES, metavar="ROW",
                         help=f"train only these rows and the VAEs they need ({', '.join(ROW_NAMES)}; default all)")
+    parser.add_argument("--shipped-vae", type=Path, nargs="?", const=Path("checkpoints"), metavar="ROOT",
+                        help=f"the rows on the base VAE adopt the VAE of the shipped `{SHIPPED_VAE}` checkpoint under ROOT "
+                             "(default checkpoints/; the same VAE settings) instead of training one: one VAE for "
+                             "rows trained in separate sittings")
     parser.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
     args = parser.parse_args(argv)
-    listed = jobs(args.habits, args.data, args.out, args.rows)
+    if args.shipped_vae is not None:
+        missing = [h for h in args.habits if not (args.shipped_vae / f"habit{h}" / SHIPPED_VAE / "checkpoint.json").is_file()]
+        if missing:
+            print(f"error: no shipped {SHIPPED_VAE} checkpoint for habit(s) {missing} under {args.shipped_vae}",
+                  file=sys.stderr)
+            return 2
+    listed = jobs(args.habits, args.data, args.out, args.rows, args.shipped_vae)
     if args.dry_run:
         print("\n".join(" ".join(job.command[1:]).replace("-m ", "python -m ", 1) for job in listed))
         return 0

@@ -14,6 +14,7 @@ seed it (torch.manual_seed) in the entry point for bit-exact reruns.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -26,7 +27,7 @@ import torch
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from flowmaps.checkpoints import METADATA_FILE, Checkpoint, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
+from flowmaps.checkpoints import METADATA_FILE, MODEL_FILE, Checkpoint, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
 from flowmaps.configs import COUPLINGS, FlowMapsConfig, OptimiserConfig
 from flowmaps.data import TrainingBatch
 from flowmaps.distributed import SINGLE, Ranks, average_gradients, barrier
@@ -241,6 +242,28 @@ def _vae_with_same_settings(out: Path, habit: int, config: FlowMapsConfig) -> Pa
     return None
 
 
+def adopt_vae(source: Path, run: Path, config: FlowMapsConfig) -> Path:
+    """Write the VAE (and latent statistics) of the checkpoint `source`, e.g. a shipped one under
+    checkpoints/, as the VAE checkpoint of the run folder `run`, so that its flow trains on it; the
+    source must have been trained with `config`'s VAE settings. The copy's provenance names the source
+    and its checksum. Returns the written checkpoint folder."""
+    source = Path(source)
+    stored = read_checkpoint_config(source)
+    if stored != _usable_vae_config(config, stored):
+        differences = [f"{key}: {getattr(stored, key)} (wanted {getattr(config, key)})"
+                       for key in ("latent_dim", "vae", "vae_training") if getattr(stored, key) != getattr(config, key)]
+        raise CheckpointError(f"{source}: its VAE was trained with other settings than {config.name}'s: "
+                              + "; ".join(differences))
+    vae = VAE(stored.vae, stored.latent_dim)
+    loaded = load_checkpoint(source, {"vae": vae})
+    if loaded.latent_statistics is None:
+        raise CheckpointError(f"{source}: holds no latent statistics")
+    return save_checkpoint(run / "vae" / CHECKPOINT_DIR, stored, {"vae": vae}, stored.vae_training.iterations,
+                           loaded.latent_statistics,
+                           info={"adopted_from": str(source),
+                                 "adopted_model_sha256": hashlib.sha256((source / MODEL_FILE).read_bytes()).hexdigest()})
+
+
 def _device(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
 
@@ -251,7 +274,11 @@ def main(argv=None) -> int:
 
     from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
 
-    args = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.").parse_args(argv)
+    cli = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.")
+    cli.add_argument("--vae-from", type=Path, metavar="CHECKPOINT",
+                     help="when the run has no VAE yet, adopt this checkpoint's (e.g. the shipped checkpoints/habit1/cpu; "
+                          "it must have the configuration's VAE settings) instead of one trained by train_vae")
+    args = cli.parse_args(argv)
     config, generator = setup(args)
     run = run_dir(args.out, args.habit, config)
     vae = VAE(config.vae, config.latent_dim).to(args.device)
@@ -259,6 +286,9 @@ def main(argv=None) -> int:
         # The VAE must match everything but the name and the flow's schedule (retuning the flow keeps the
         # VAE; a configuration with the same VAE settings, e.g. an ablation after cpu, adopts a copy of it).
         vae_dir = run / "vae" / CHECKPOINT_DIR
+        if not (vae_dir / METADATA_FILE).is_file() and args.vae_from is not None:
+            adopt_vae(args.vae_from, run, config)
+            print(f"adopted the VAE of {args.vae_from}")
         if not (vae_dir / METADATA_FILE).is_file():
             donor = _vae_with_same_settings(args.out, args.habit, config)
             if donor is not None:
