@@ -227,3 +227,32 @@ def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(data_
     assert flow["step"] == 30 and flow["config"]["name"] == "tiny_long"
     vae_a = (tmp_path / "habit1" / "tiny" / "vae" / "last" / "model.safetensors").read_bytes()
     assert vae_a == (tmp_path / "habit1" / "tiny_long" / "vae" / "last" / "model.safetensors").read_bytes()
+
+
+def test_a_flow_adopts_the_vae_of_a_given_checkpoint_with_the_same_vae_settings(data_root, tmp_path, monkeypatch,
+                                                                               capsys, tiny_config):
+    """`--vae-from`: the flow of another configuration trains on the VAE of a checkpoint elsewhere (the
+    shipped one, here a tiny stand-in), with its weights and statistics; other VAE settings are refused."""
+    longer = lambda: dataclasses.replace(tiny_config().with_ablations("no_query_class"), name="tiny_long")
+    other_vae = lambda: dataclasses.replace(tiny_config(), name="tiny_wide",
+                                            vae=dataclasses.replace(tiny_config().vae, width=48))
+    for name, factory in (("tiny", tiny_config), ("tiny_long", longer), ("tiny_wide", other_vae)):
+        monkeypatch.setitem(flowmaps.data.CONFIGS, name, factory)
+    common = ["--habit", "1", "--data", str(data_root), "--threads", "1"]
+    assert flowmaps.train_vae.main(common + ["--out", str(tmp_path / "shipped"), "--config", "tiny"]) == 0
+    source = tmp_path / "shipped" / "habit1" / "tiny" / "vae" / "last"
+    runs = ["--out", str(tmp_path / "runs"), "--vae-from", str(source)]
+    assert flowmaps.train.main(common + runs + ["--config", "tiny_wide"]) == 2
+    assert "trained with other settings than tiny_wide's: vae:" in capsys.readouterr().err
+    assert flowmaps.train.main(common + runs + ["--config", "tiny_long"]) == 0
+    assert f"adopted the VAE of {source}" in capsys.readouterr().out
+    copy = tmp_path / "runs" / "habit1" / "tiny_long" / "vae" / "last"
+    stored = json.loads((copy / "checkpoint.json").read_text())
+    assert stored["info"]["adopted_from"] == str(source) and len(stored["info"]["adopted_model_sha256"]) == 64
+    a, b = VAE(tiny_config().vae, 4), VAE(tiny_config().vae, 4)
+    stats_a, stats_b = load_checkpoint(source, {"vae": a}).latent_statistics, load_checkpoint(copy, {"vae": b}).latent_statistics
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    assert torch.equal(stats_a.mean, stats_b.mean) and torch.equal(stats_a.std, stats_b.std)
+    flow = load_checkpoint(tmp_path / "runs" / "habit1" / "tiny_long" / "flow" / "last", {"vae": b})
+    assert flow.config.name == "tiny_long" and all(
+        torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))  # trained on it, frozen
