@@ -97,6 +97,11 @@ class Belief:
     points: dict = field(default_factory=dict)  # receptacle index -> [m, 3] points on its top
 
     @classmethod
+    def of_probabilities(cls, receptacles, p) -> "Belief":
+        """A receptacle-level method's belief: its (receptacle indices, probabilities summing to 1)."""
+        return cls(np.asarray(receptacles), np.asarray(p, dtype=float))
+
+    @classmethod
     def of_points(cls, home: HomeSpec, points: np.ndarray) -> "Belief":
         """Each point assigned to the receptacle top nearest it; masses are the shares of the points."""
         owners = np.array([nearest_receptacle(home, p) for p in points])

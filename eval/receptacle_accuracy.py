@@ -50,7 +50,7 @@ from eval.env.belief_search import floored  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
 from eval.provenance import checkpoint_record, code_version, machine, options, shipped_inputs  # noqa: E402
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
-from eval.protocol import Query, query_at, query_pairs  # noqa: E402
+from eval.protocol import Belief, Query, query_at, query_pairs  # noqa: E402
 from eval.tables import markdown_table  # noqa: E402
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
 from sim.parallel import parallel_map  # noqa: E402
@@ -65,14 +65,22 @@ PROTOCOL = ("eval.protocol.query_pairs(T) queries: minival homes x every object 
             "index, probability 0 never ranked; methods without probabilities in their goal order)")
 
 
-def ranked_receptacles(method: Method, queries: list[Query], rng: np.random.Generator) -> list[list[int]]:
-    """Each query's receptacles, best first, as far as top-K needs (the tie rule of the module docstring).
+def receptacle_answers(method: Method, queries: list[Query]) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    """A ReceptacleMethod's (receptacles, probabilities) of each query, computed once for both its ranking
+    and its belief (`probabilities_many`, SGM's, answers the queries in one batch); None for other methods."""
+    if not isinstance(method, ReceptacleMethod):
+        return None
+    many = getattr(method, "probabilities_many", None)
+    return many(queries) if many is not None else [method.receptacle_probabilities(q) for q in queries]
 
-    A ReceptacleMethod with `probabilities_many` (SGM) answers the queries in one batch."""
+
+def ranked_receptacles(method: Method, queries: list[Query], rng: np.random.Generator,
+                       answers: list | None = None) -> list[list[int]]:
+    """Each query's receptacles, best first, as far as top-K needs (the tie rule of the module docstring);
+    a ReceptacleMethod ranks its `answers` (`receptacle_answers`, computed here when not given)."""
     depth = max(TOP_K)
-    if isinstance(method, ReceptacleMethod):
-        many = getattr(method, "probabilities_many", None)
-        answers = many(queries) if many is not None else [method.receptacle_probabilities(q) for q in queries]
+    answers = receptacle_answers(method, queries) if answers is None else answers
+    if answers is not None:
         return [[g.receptacle for g in receptacle_goals(q.home, r, p, q.target_size, limit=depth)]
                 for q, (r, p) in zip(queries, answers)]
     rankings = []
@@ -104,11 +112,14 @@ def _setup_worker(names: tuple[str, ...], habit: int, data: Path, checkpoints) -
                          for name in names}, habit=habit, data=data)
 
 
-def belief_pairs(method: Method, queries: list[Query], truths: list[int],
-                 rng: np.random.Generator) -> list[tuple[dict[int, float], int]]:
+def belief_pairs(method: Method, queries: list[Query], truths: list[int], rng: np.random.Generator,
+                 answers: list | None = None) -> list[tuple[dict[int, float], int]]:
     """(the method's belief with the belief search's floor, the true receptacle) of each query whose object
-    rests on a receptacle at tau_f: what the log-loss and Brier score are taken over."""
-    return [(floored(q.home, method.belief(q, rng), q.target_size), t) for q, t in zip(queries, truths) if t >= 0]
+    rests on a receptacle at tau_f: what the log-loss and Brier score are taken over. A ReceptacleMethod's
+    belief is its `answers` when given (`ReceptacleMethod.belief` of the same probabilities)."""
+    beliefs = ([Belief.of_probabilities(*a) for a in answers] if answers is not None
+               else [method.belief(q, rng) if t >= 0 else None for q, t in zip(queries, truths)])
+    return [(floored(q.home, b, q.target_size), t) for q, t, b in zip(queries, truths, beliefs) if t >= 0]
 
 
 def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int], dict]:
@@ -124,10 +135,11 @@ def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int], dict]:
     ranks, seconds, beliefs = {}, {}, {}
     for name, method in w["methods"].items():
         started = time.perf_counter()
-        rankings = ranked_receptacles(method, queries, rng)
+        answers = receptacle_answers(method, queries)
+        rankings = ranked_receptacles(method, queries, rng, answers)
         seconds[name] = time.perf_counter() - started
         ranks[name] = [rank_of(ranking, truth) for ranking, truth in zip(rankings, truths)]
-        beliefs[name] = belief_pairs(method, queries, truths, rng)
+        beliefs[name] = belief_pairs(method, queries, truths, rng, answers)
     return ranks, seconds, [q.tau_f - q.tau for q in queries], beliefs
 
 

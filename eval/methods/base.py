@@ -98,8 +98,7 @@ class ReceptacleMethod(Method):
         return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
 
     def belief(self, query: Query, rng: np.random.Generator, n: int = BELIEF_SAMPLES) -> Belief:
-        receptacles, p = self.receptacle_probabilities(query)
-        return Belief(np.asarray(receptacles), np.asarray(p, dtype=float))
+        return Belief.of_probabilities(*self.receptacle_probabilities(query))
 
 
 def find_method_checkpoint(roots, habit: int, model: str, marker: str = "checkpoint.json") -> Path:
