@@ -8,7 +8,8 @@ The README marks each table it shows as a generated block, `<!-- begin generated
 `<!-- end generated: NAME -->`; the text between is this script's rendering of NAME and nothing else:
 habit<h> (the paper-protocol tables of habit h), belief-<planner>-habit<h> (the belief search beside
 the paper protocol), planners-habit<h> (lookahead against greedy), ablations (the study's summary
-tables and the paper's claims) and ablations-habits (one table per habit).
+tables and the paper's claims), ablations-habits (one table per habit) and ablations-seed-noise (the
+base retrained with another seed beside the ablations).
 
 Distributional numbers of habit h come from results/distributional_habit<h>.json, else from
 results/distributional_all.json (`eval/distributional.py --habit all`). FlowMaps trained under another
@@ -240,6 +241,11 @@ def blocks() -> dict[str, str]:
 
         result = json.loads(ablation_results.read_text())
         rendered["ablations"], rendered["ablations-habits"] = summary_tables(result, "####"), habit_tables(result)
+    noise = sorted(RESULTS.glob("ablation_seed_noise_habit*.json"))  # benchmarks/ablation_seed_noise.py
+    if noise:
+        from eval.ablations import seed_noise_table
+
+        rendered["ablations-seed-noise"] = "\n".join(seed_noise_table(json.loads(p.read_text())) for p in noise)
     return {name: text.strip() for name, text in rendered.items() if text.strip()}
 
 

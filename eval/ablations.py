@@ -216,6 +216,21 @@ def habit_tables(result: dict) -> str:
     return "\n".join(parts)
 
 
+def seed_noise_table(noise: dict) -> str:
+    """The base retrained with another seed beside the ablations, each paired against the base of one
+    habit (`benchmarks/ablation_seed_noise.py`'s result): how far retraining alone moves a row."""
+    rows = [[f"full model, seed {noise['seed']} (retrained)", *_differences(noise["seed_minus_base"])]]
+    rows += [[label, *_differences(d)] for label, d in noise["ablation_minus_base"].items()]
+    table = markdown_table(["habit " + str(noise["habit"]), "minFDE - base (SE)", "SR@1 - base (SE, pts)",
+                            "SR@10 - base (SE, pts)"], rows)
+    return f"{table}\n"
+
+
+def _differences(d: dict) -> list[str]:
+    return [delta({"minus_base": d}, "minFDE"), delta({"minus_base": d}, "SR@1", 100, 1),
+            delta({"minus_base": d}, "SR@10", 100, 1)]
+
+
 def tables(result: dict) -> str:
     """The summary tables with the claims, then one table per habit."""
     return summary_tables(result) + "\n" + habit_tables(result)

@@ -115,3 +115,15 @@ def test_rows_evaluated_in_separate_sittings_join_the_habits_file(tmp_path, monk
     assert list(json.loads((out / "habit2.json").read_text())) == list(ablations.ROWS)
     result = json.loads((out / "ablations.json").read_text())
     assert set(result) == set(ablations.ROWS) and set(result["ablation+no_query_class"]["per_habit"]) == {"2"}
+
+
+def test_the_retrained_base_is_shown_beside_the_ablations_paired_against_the_base():
+    rng = np.random.default_rng(3)
+    base, seeded, ablated = (ablations.record(*fake_rows(rng, shift, rate)) for shift, rate in
+                             ((0.0, 0.8), (0.001, 0.8), (0.05, 0.5)))
+    noise = {"habit": 3, "seed": 1, "seed_minus_base": ablations.paired({"3": seeded}, {"3": base}),
+             "ablation_minus_base": {"no query class": ablations.paired({"3": ablated}, {"3": base})}}
+    assert noise["seed_minus_base"]["minFDE"]["mean"] == pytest.approx(0.001, abs=0.01)
+    lines = ablations.seed_noise_table(noise).splitlines()
+    assert lines[0] == "| habit 3 | minFDE - base (SE) | SR@1 - base (SE, pts) | SR@10 - base (SE, pts) |"
+    assert lines[2].startswith("| full model, seed 1 (retrained) | ") and lines[3].startswith("| no query class | +0.0")
