@@ -8,8 +8,10 @@ last checkpoint, so the study spans as many sittings as it needs; finished runs 
     python -m flowmaps.ablations --habits 3 --rows base no_query_class --shipped-vae  # the shipped VAE
 
 Per habit, two VAEs train first (the base's, which the four network ablations share, and the one
-of `linear_bbox_emb`, which changes the VAE's box embedding), then the six flows. Writes
-<out>/habit<h>/ablation[+<name>]/ with a train.log per step.
+of `linear_bbox_emb`, which changes the VAE's box embedding), then the six flows. With --shipped-vae
+the base's VAE is not trained: the five rows on it adopt the VAE of the shipped `cpu` checkpoint
+(the recipe's VAE settings), so rows trained in separate sittings, on other machines, share one
+VAE. Writes <out>/habit<h>/ablation[+<name>]/ with a train.log per step.
 """
 
 from __future__ import annotations
