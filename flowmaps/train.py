@@ -249,13 +249,9 @@ def adopt_vae(source: Path, run: Path, config: FlowMapsConfig) -> Path:
     and its checksum. Returns the written checkpoint folder."""
     source = Path(source)
     stored = read_checkpoint_config(source)
-    if stored != _usable_vae_config(config, stored):
-        differences = [f"{key}: {getattr(stored, key)} (wanted {getattr(config, key)})"
-                       for key in ("latent_dim", "vae", "vae_training") if getattr(stored, key) != getattr(config, key)]
-        raise CheckpointError(f"{source}: its VAE was trained with other settings than {config.name}'s: "
-                              + "; ".join(differences))
-    vae = VAE(stored.vae, stored.latent_dim)
-    loaded = load_checkpoint(source, {"vae": vae})
+    vae = VAE(config.vae, config.latent_dim)
+    # the check every VAE load makes: the source's config must equal it with this config's VAE settings
+    loaded = load_checkpoint(source, {"vae": vae}, expected_config=_usable_vae_config(config, stored))
     if loaded.latent_statistics is None:
         raise CheckpointError(f"{source}: holds no latent statistics")
     return save_checkpoint(run / "vae" / CHECKPOINT_DIR, stored, {"vae": vae}, stored.vae_training.iterations,

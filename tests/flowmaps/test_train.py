@@ -243,7 +243,7 @@ def test_a_flow_adopts_the_vae_of_a_given_checkpoint_with_the_same_vae_settings(
     source = tmp_path / "shipped" / "habit1" / "tiny" / "vae" / "last"
     runs = ["--out", str(tmp_path / "runs"), "--vae-from", str(source)]
     assert flowmaps.train.main(common + runs + ["--config", "tiny_wide"]) == 2
-    assert "trained with other settings than tiny_wide's: vae:" in capsys.readouterr().err
+    assert "config does not match: vae.width: checkpoint 32, expected 48" in capsys.readouterr().err
     assert flowmaps.train.main(common + runs + ["--config", "tiny_long"]) == 0
     assert f"adopted the VAE of {source}" in capsys.readouterr().out
     copy = tmp_path / "runs" / "habit1" / "tiny_long" / "vae" / "last"
