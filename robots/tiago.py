@@ -27,6 +27,7 @@ each other (contype 2, conaffinity 1 against the world's default 1/1).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -34,6 +35,8 @@ import numpy as np
 
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco
+
+from robots.contact_guard import ContactGuard
 
 BASE_RADIUS = 0.27
 BASE_MASS = 30.0
@@ -209,6 +212,9 @@ class RobotNames:
                            f"compiled from the spec given to attach_robot(..., prefix={self.prefix!r})") from None
         subtree = np.flatnonzero(model.body_rootid == model.body_rootid[base])
         geoms = np.flatnonzero(np.isin(model.geom_bodyid, subtree))
+        bounds = posture_bounds()
+        colliding = np.array([model.geom(self.name(g)).id for g in bounds])
+        reach, low, high = np.array(list(bounds.values())).T
         return Robot(
             names=self,
             qpos=np.array([j.qposadr[0] for j in joints]),
@@ -219,6 +225,8 @@ class RobotNames:
             bodies=subtree,
             geoms=geoms,
             own_geom=np.isin(np.arange(model.ngeom), geoms),
+            contact_guard=ContactGuard.build(model, colliding, reach, low, high, np.array([j.qposadr[0] for j in joints[:2]]),
+                                             np.array([j.dofadr[0] for j in joints[:2]]), actuators[0]),
         )
 
 
@@ -236,6 +244,7 @@ class Robot:
     bodies: np.ndarray
     geoms: np.ndarray
     own_geom: np.ndarray  # [ngeom] whether each geom of the model is one of the robot's (a lookup per contact)
+    contact_guard: ContactGuard | None = None  # which substeps may skip collision detection (advance_tick)
 
     def base_pose(self, data: mujoco.MjData) -> np.ndarray:
         """World pose [x, y, yaw], yaw wrapped to [-pi, pi)."""
@@ -311,6 +320,61 @@ class Robot:
         contacts = data.contact
         mine = self.own_geom[contacts.geom1] | self.own_geom[contacts.geom2]
         return float(max(0.0, -contacts.dist[mine].min())) if mine.any() else 0.0
+
+
+POSTURE_STEP = math.radians(2.0)  # spacing of the head angles `posture_bounds` samples
+
+
+@functools.cache
+def posture_bounds() -> dict[str, tuple[float, float, float]]:
+    """{collision geom name: (reach, low, high)} of the robot alone, over every posture: the largest
+    horizontal distance of the geom from the base's axis, its lowest and highest point above the floor.
+
+    The torso's slide is taken at both ends of its range (a slide moves a geom along a line), the head's
+    pan and tilt every POSTURE_STEP over theirs including the ends; between samples a point moves by at
+    most its distance from a hinge's axis times half a step per hinge, which widens each bound."""
+    model = robot_spec().compile()
+    data = mujoco.MjData(model)
+    geoms = np.flatnonzero((model.geom_contype | model.geom_conaffinity) > 0)
+    names = [model.geom(g).name for g in geoms]
+    lift, pan, tilt = (model.joint(j) for j in ("torso_lift", "head_pan", "head_tilt"))
+    hinges = np.array([pan.id, tilt.id])
+    under = _subtree(model, model.jnt_bodyid[hinges])
+
+    def samples(joint) -> np.ndarray:
+        low, high = model.jnt_range[joint.id]
+        return np.linspace(low, high, int(math.ceil((high - low) / POSTURE_STEP)) + 1)
+
+    postures = [(q_lift, q_pan, q_tilt) for q_lift in model.jnt_range[lift.id] for q_pan in samples(pan)
+                for q_tilt in samples(tilt)]
+    xpos, xmat, anchors = [], [], []
+    for posture in postures:
+        data.qpos[[lift.qposadr[0], pan.qposadr[0], tilt.qposadr[0]]] = posture
+        mujoco.mj_kinematics(model, data)
+        xpos.append(data.geom_xpos[geoms].copy())
+        xmat.append(data.geom_xmat[geoms].copy())
+        anchors.append(data.xanchor[hinges].copy())
+    xpos, rot, anchors = np.array(xpos), np.array(xmat).reshape(len(postures), len(geoms), 3, 3), np.array(anchors)
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    local = model.geom_aabb[geoms, None, :3] + corners * model.geom_aabb[geoms, None, 3:]  # [g, 8, 3]
+    points = xpos[:, :, None, :] + np.einsum("pgij,gkj->pgki", rot, local)  # [postures, g, 8, 3]
+    horizontal = np.linalg.norm(points[..., :2], axis=3).max(axis=2)
+    # an upright cylinder reaches its radius beyond its centre, less than its box's corners
+    cylinder = (np.abs(rot[..., 2, 2]) > 1 - 1e-12) & (model.geom_type[geoms] == _CYLINDER)
+    horizontal = np.where(cylinder, np.linalg.norm(xpos[..., :2], axis=2) + model.geom_size[geoms, 0], horizontal)
+    to_axes = np.linalg.norm(points[:, :, :, None, :] - anchors[:, None, None], axis=4).max(axis=2)  # [p, g, hinges]
+    slack = (to_axes * under[model.geom_bodyid[geoms]]).sum(axis=2).max(axis=0) * POSTURE_STEP / 2
+    reach, low, high = horizontal.max(axis=0), points[..., 2].min(axis=(0, 2)), points[..., 2].max(axis=(0, 2))
+    return {name: (float(r + s), float(lo - s), float(hi + s)) for name, r, lo, hi, s in zip(names, reach, low, high, slack)}
+
+
+def _subtree(model: mujoco.MjModel, roots: np.ndarray) -> np.ndarray:
+    """[nbody, len(roots)] whether each body is in each root's subtree."""
+    inside = np.zeros((model.nbody, len(roots)), dtype=bool)
+    inside[roots, np.arange(len(roots))] = True
+    for b in range(1, model.nbody):  # parents come before their children
+        inside[b] |= inside[model.body_parentid[b]]
+    return inside
 
 
 def check_posture(*, torso: float | None = None, pan: float | None = None, tilt: float | None = None) -> None:
