@@ -56,8 +56,8 @@ def geom_boxes(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) ->
 class ContactGuard:
     """How many of a tick's next physics substeps can find no contact (see the module docstring)."""
 
-    low: np.ndarray  # [B, 2] horizontal corners of the static boxes the robot could reach
-    high: np.ndarray
+    centre: np.ndarray  # [B, 2] horizontal centres and half sizes of the static boxes the robot could reach
+    half: np.ndarray
     need: np.ndarray  # [B] the reach of the robot geoms whose heights meet each box's
     x_adr: int  # qpos / qvel addresses of the base's x and y joints
     y_adr: int
@@ -93,7 +93,7 @@ class ContactGuard:
         need = np.where(meets, reach[None, :], -np.inf).max(axis=1)
         keep = need > -np.inf
         v_lo, v_hi = model.actuator_ctrlrange[drive] if model.actuator_ctrllimited[drive] else (-np.inf, np.inf)
-        return ContactGuard(box_low[keep, :2].copy(), box_high[keep, :2].copy(), need[keep],
+        return ContactGuard((box_low[keep, :2] + box_high[keep, :2]) / 2, (box_high[keep, :2] - box_low[keep, :2]) / 2, need[keep],
                             int(base_qpos[0]), int(base_qpos[1]), int(base_dof[0]), int(base_dof[1]),
                             float(max(abs(v_lo), abs(v_hi))))
 
@@ -102,10 +102,8 @@ class ContactGuard:
         if not len(self.need):
             return n
         qpos, qvel = data.qpos, data.qvel
-        x, y = qpos[self.x_adr], qpos[self.y_adr]
-        dx = np.maximum(np.maximum(self.low[:, 0] - x, x - self.high[:, 0]), 0.0)
-        dy = np.maximum(np.maximum(self.low[:, 1] - y, y - self.high[:, 1]), 0.0)
-        room = float((np.sqrt(dx * dx + dy * dy) - self.need).min()) - MARGIN
+        gap = np.maximum(np.abs(qpos[[self.x_adr, self.y_adr]] - self.centre) - self.half, 0.0)  # [B, 2]
+        room = float((np.sqrt(np.einsum("bi,bi->b", gap, gap)) - self.need).min()) - MARGIN
         if room <= 0:
             return 0
         speed = max(math.hypot(qvel[self.vx_adr], qvel[self.vy_adr]), self.drive_max) + SPEED_SLACK

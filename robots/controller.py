@@ -180,26 +180,28 @@ def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base:
     # The first `free` substeps cannot touch anything: they skip collision detection (same values).
     free = 0 if robot.contact_guard is None else robot.contact_guard.free_substeps(data, dt, n)
     flags = model.opt.disableflags
-    skip = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
+    option = model.opt
+    if free:
+        option.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
     try:
         for done in range(n):
+            if done == free and free:
+                option.disableflags = flags
             if v == base.v and omega == base.omega and lift == torso_target:
                 if done < free:  # setpoints reached: step the rest at once
-                    model.opt.disableflags = skip
                     mujoco.mj_step(model, data, nstep=free - done)
+                    option.disableflags = flags
                     done = free
                 if done < n:
-                    model.opt.disableflags = flags
                     mujoco.mj_step(model, data, nstep=n - done)
                 return
             v = rate_limit(base.v, v, limits.accel, dt)
             omega = rate_limit(base.omega, omega, limits.alpha, dt)
             lift = rate_limit(torso_target, lift, TORSO_SPEED, dt)
             ctrl[i_v], ctrl[i_omega], ctrl[i_lift] = v, omega, lift
-            model.opt.disableflags = skip if done < free else flags
             mujoco.mj_step(model, data)
     finally:
-        model.opt.disableflags = flags
+        option.disableflags = flags
 
 
 # ---------------------------------------------------------------------------------------------

@@ -246,10 +246,14 @@ class Robot:
     own_geom: np.ndarray  # [ngeom] whether each geom of the model is one of the robot's (a lookup per contact)
     contact_guard: ContactGuard | None = None  # which substeps may skip collision detection (advance_tick)
 
+    @functools.cached_property
+    def _base_qpos(self) -> tuple[int, int, int]:
+        return tuple(int(i) for i in self.qpos[:3])
+
     def base_pose(self, data: mujoco.MjData) -> np.ndarray:
         """World pose [x, y, yaw], yaw wrapped to [-pi, pi)."""
-        x, y, yaw = data.qpos[self.qpos[:3]]
-        return np.array([x, y, (yaw + math.pi) % (2 * math.pi) - math.pi])
+        qpos, (i, j, k) = data.qpos, self._base_qpos
+        return np.array([qpos[i], qpos[j], (qpos[k] + math.pi) % (2 * math.pi) - math.pi])
 
     def base_velocity(self, data: mujoco.MjData) -> np.ndarray:
         """[forward, lateral, yaw rate] of the base in its own frame (m/s, m/s, rad/s)."""
