@@ -17,11 +17,12 @@ The bound, per control tick:
   (the floors, 2 cm under the base) is dropped, and each other one needs the largest reach among the
   robot geoms whose heights meet its;
 - the base axis moves at most `speed * t` in t seconds, with speed = max(the base's speed now, the
-  drive's largest setpoint) + SPEED_SLACK: the force-limited velocity servos only pull the speed
-  towards setpoints no larger than that, and nothing else pushes the base while it touches nothing
-  (the slack covers the torso's and head's reactions on the base: over 3000 ticks of random commands
-  with the head and torso swinging, and over 20 FlowMaps episodes, the speed never exceeded
-  max(speed at the tick's start, 1 m/s) at any substep).
+  largest drive setpoint of the tick) + SPEED_SLACK: the force-limited velocity servo only pulls the
+  speed towards the setpoint, which ramps from its value now to the tick's command, and nothing else
+  pushes the base while it touches nothing. The slack covers the torso's and head's reactions on the
+  base and the lateral grip: over 3000 ticks of random commands with the head and torso swinging, and
+  over 20 FlowMaps episodes, the speed exceeded max(speed at the tick's start, setpoints) by at most
+  0.013 m/s at any substep.
 Substep k of a tick (its collision pass sees the state after k substeps) then finds no contact while
 every box's horizontal distance from the axis exceeds its need plus speed * k * dt + MARGIN.
 A world with anything else the robot could touch (a collidable mocap or jointed body, a plane that is
@@ -31,7 +32,7 @@ not a floor under the robot) gets no guard: every substep runs collision detecti
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -64,6 +65,7 @@ class ContactGuard:
     vx_adr: int
     vy_adr: int
     drive_max: float  # m/s, the drive's largest setpoint magnitude
+    _last: list = field(default_factory=lambda: [0.0, 0.0, -math.inf], repr=False)  # x, y, room of the last box test
 
     @staticmethod
     def build(model: mujoco.MjModel, robot_geoms: np.ndarray, reach: np.ndarray, low: np.ndarray,
@@ -97,14 +99,22 @@ class ContactGuard:
                             int(base_qpos[0]), int(base_qpos[1]), int(base_dof[0]), int(base_dof[1]),
                             float(max(abs(v_lo), abs(v_hi))))
 
-    def free_substeps(self, data: mujoco.MjData, dt: float, n: int) -> int:
-        """How many of the next `n` substeps of `dt` seconds can find no contact (0 to n)."""
+    def free_substeps(self, data: mujoco.MjData, dt: float, n: int, setpoint: float | None = None) -> int:
+        """How many of the next `n` substeps of `dt` seconds can find no contact (0 to n); `setpoint`:
+        the largest drive setpoint magnitude over them (default: the drive's control limit)."""
         if not len(self.need):
             return n
         qpos, qvel = data.qpos, data.qvel
-        gap = np.maximum(np.abs(qpos[[self.x_adr, self.y_adr]] - self.centre) - self.half, 0.0)  # [B, 2]
-        room = float((np.sqrt(np.einsum("bi,bi->b", gap, gap)) - self.need).min()) - MARGIN
+        setpoint = self.drive_max if setpoint is None else min(setpoint, self.drive_max)
+        speed = max(math.hypot(qvel[self.vx_adr], qvel[self.vy_adr]), setpoint) + SPEED_SLACK
+        x, y = float(qpos[self.x_adr]), float(qpos[self.y_adr])
+        last_x, last_y, last_room = self._last
+        # Moving by d shrinks the room by at most d: when that alone leaves enough, skip the box test.
+        room = last_room - math.hypot(x - last_x, y - last_y)
+        if room < n * speed * dt:
+            gap = np.maximum(np.abs(np.array([x, y]) - self.centre) - self.half, 0.0)  # [B, 2]
+            room = float((np.sqrt(np.einsum("bi,bi->b", gap, gap)) - self.need).min()) - MARGIN
+            self._last[:] = x, y, room
         if room <= 0:
             return 0
-        speed = max(math.hypot(qvel[self.vx_adr], qvel[self.vy_adr]), self.drive_max) + SPEED_SLACK
         return min(n, int(room / (speed * dt)))

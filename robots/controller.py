@@ -178,7 +178,8 @@ def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base:
     v, omega = robot.base_ctrl(data)
     lift = robot.torso_ctrl(data)
     # The first `free` substeps cannot touch anything: they skip collision detection (same values).
-    free = 0 if robot.contact_guard is None else robot.contact_guard.free_substeps(data, dt, n)
+    # The drive's setpoint ramps from v to base.v: no larger than either over the tick.
+    free = 0 if robot.contact_guard is None else robot.contact_guard.free_substeps(data, dt, n, max(abs(v), abs(base.v)))
     flags = model.opt.disableflags
     option = model.opt
     if free:

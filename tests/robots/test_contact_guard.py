@@ -84,6 +84,8 @@ def test_free_substeps_shrink_near_obstacles():
     # the box's face at x = 1.9: the base shell (0.27 m) 3 cm away leaves 1 cm beyond the margin
     robot.set_base_pose(data, 1.9 - 0.27 - 0.03, 1.6, 0.0)
     assert guard.free_substeps(data, dt, 40) == int(0.01 / (1.25 * dt))
+    # standing, with no forward setpoint this tick: the slack alone bounds the speed
+    assert guard.free_substeps(data, dt, 40, setpoint=0.0) == int(0.01 / (0.25 * dt))
     robot.set_base_pose(data, 1.9 - 0.27 - 0.01, 1.6, 0.0)
     assert guard.free_substeps(data, dt, 40) == 0
 
