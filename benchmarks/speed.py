@@ -208,7 +208,7 @@ def main() -> int:
                 elif "before" in entry:
                     entry["speedup"] = round(entry["before"]["one_query_25_ms"] / entry["after"]["one_query_25_ms"], 3)
                 entry["repeats"] = args.repeats
-                entry.update({k: result[k] for k in ("date", "before", "after")})  # parts are measured in different runs
+                entry["measured"] = {k: result[k] for k in ("date", "before", "after")}  # parts are measured in different runs
                 result[name] = entry
                 print(json.dumps(entry, indent=1), flush=True)
                 args.out.write_text(json.dumps(result, indent=1) + "\n")
