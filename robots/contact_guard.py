@@ -26,8 +26,9 @@ The bound, per control tick:
 Substep k of a tick (its collision pass sees the state after k substeps) then finds no contact while
 every box's horizontal distance from the axis exceeds its need plus speed * k * dt + MARGIN.
 A world with anything else the robot could touch (a collidable mocap or jointed body, a plane that is
-not a floor under the robot) gets no guard: every substep runs collision detection. MuJoCo's rules
-for contacts and the flag: docs/reference/mujoco.md.
+not a floor under the robot) gets no guard: every substep runs collision detection. The boxes are
+taken when the robot is bound (`RobotNames.bind`): a model whose static geoms are moved or resized
+afterwards needs binding again. MuJoCo's rules for contacts and the flag: docs/reference/mujoco.md.
 """
 
 from __future__ import annotations
