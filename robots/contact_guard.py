@@ -46,13 +46,22 @@ MARGIN = 0.02  # m of clearance kept on top of the bound
 _PLANE = mujoco.mjtGeom.mjGEOM_PLANE
 
 
+_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+
+
+def box_corners(model: mujoco.MjModel, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+    """The 8 world corners [..., G, 8, 3] of geoms' own bounding boxes (`geom_aabb`, in the geom's
+    frame) at world poses xpos [..., G, 3] and xmat [..., G, 9] (any leading batch axes)."""
+    rot = xmat.reshape(*xmat.shape[:-1], 3, 3)
+    local = model.geom_aabb[geoms, None, :3] + _CORNERS * model.geom_aabb[geoms, None, 3:]  # [G, 8, 3]
+    return xpos[..., None, :] + np.einsum("...gij,gkj->...gki", rot, local)
+
+
 def geom_boxes(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World-axis-aligned boxes (low [G, 3], high [G, 3]) around geoms, from their own bounding boxes
-    (`geom_aabb`, in the geom's frame) at the poses in `data` (after kinematics)."""
-    rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
-    centre = data.geom_xpos[geoms] + np.einsum("gij,gj->gi", rot, model.geom_aabb[geoms, :3])
-    half = np.einsum("gij,gj->gi", np.abs(rot), model.geom_aabb[geoms, 3:])
-    return centre - half, centre + half
+    """World-axis-aligned boxes (low [G, 3], high [G, 3]) around geoms at the poses in `data` (after
+    kinematics): the extremes of `box_corners`."""
+    corners = box_corners(model, geoms, data.geom_xpos[geoms], data.geom_xmat[geoms])
+    return corners.min(axis=-2), corners.max(axis=-2)
 
 
 @dataclass(frozen=True, eq=False)

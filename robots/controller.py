@@ -188,13 +188,13 @@ def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base:
         for done in range(n):
             if done == free and free:
                 option.disableflags = flags
-            if v == base.v and omega == base.omega and lift == torso_target:
-                if done < free:  # setpoints reached: step the rest at once
-                    mujoco.mj_step(model, data, nstep=free - done)
+            if v == base.v and omega == base.omega and lift == torso_target:  # step the rest at once
+                skipping = max(free - done, 0)
+                if skipping:
+                    mujoco.mj_step(model, data, nstep=skipping)
                     option.disableflags = flags
-                    done = free
-                if done < n:
-                    mujoco.mj_step(model, data, nstep=n - done)
+                if n - done - skipping:
+                    mujoco.mj_step(model, data, nstep=n - done - skipping)
                 return
             v = rate_limit(base.v, v, limits.accel, dt)
             omega = rate_limit(base.omega, omega, limits.alpha, dt)

@@ -36,7 +36,7 @@ import numpy as np
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco
 
-from robots.contact_guard import ContactGuard
+from robots.contact_guard import ContactGuard, box_corners
 
 BASE_RADIUS = 0.27
 BASE_MASS = 30.0
@@ -358,13 +358,11 @@ def posture_bounds() -> dict[str, tuple[float, float, float]]:
         xpos.append(data.geom_xpos[geoms].copy())
         xmat.append(data.geom_xmat[geoms].copy())
         anchors.append(data.xanchor[hinges].copy())
-    xpos, rot, anchors = np.array(xpos), np.array(xmat).reshape(len(postures), len(geoms), 3, 3), np.array(anchors)
-    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-    local = model.geom_aabb[geoms, None, :3] + corners * model.geom_aabb[geoms, None, 3:]  # [g, 8, 3]
-    points = xpos[:, :, None, :] + np.einsum("pgij,gkj->pgki", rot, local)  # [postures, g, 8, 3]
+    xpos, xmat, anchors = np.array(xpos), np.array(xmat), np.array(anchors)
+    points = box_corners(model, geoms, xpos, xmat)  # [postures, g, 8, 3]
     horizontal = np.linalg.norm(points[..., :2], axis=3).max(axis=2)
-    # an upright cylinder reaches its radius beyond its centre, less than its box's corners
-    cylinder = (np.abs(rot[..., 2, 2]) > 1 - 1e-12) & (model.geom_type[geoms] == _CYLINDER)
+    # an upright cylinder (its own z axis vertical) reaches its radius beyond its centre, less than its box's corners
+    cylinder = (np.abs(xmat[..., 8]) > 1 - 1e-12) & (model.geom_type[geoms] == _CYLINDER)
     horizontal = np.where(cylinder, np.linalg.norm(xpos[..., :2], axis=2) + model.geom_size[geoms, 0], horizontal)
     to_axes = np.linalg.norm(points[:, :, :, None, :] - anchors[:, None, None], axis=4).max(axis=2)  # [p, g, hinges]
     slack = (to_axes * under[model.geom_bodyid[geoms]]).sum(axis=2).max(axis=0) * POSTURE_STEP / 2
