@@ -187,12 +187,12 @@ def main() -> int:
                        capture_output=True)
         try:
             trees = {"before": before, "after": ROOT}
-            result.update({"date": time.strftime("%Y-%m-%d"), "cpu": cpu_model(), "cores": os.cpu_count(),
-                           "before": subprocess.run(["git", "rev-parse", "--short", args.before], cwd=ROOT,
-                                                    capture_output=True, text=True).stdout.strip(),
-                           "after": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                                                   capture_output=True, text=True).stdout.strip()})
-            result.pop("repeats", None)  # each part records its own
+            # what each part was measured on: parts are measured in different runs, so each keeps its own
+            measured = {"date": time.strftime("%Y-%m-%d"), "cpu": cpu_model(), "cores": os.cpu_count(),
+                        "before": subprocess.run(["git", "rev-parse", "--short", args.before], cwd=ROOT,
+                                                 capture_output=True, text=True).stdout.strip(),
+                        "after": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                                                capture_output=True, text=True).stdout.strip()}
             parts = {"main": lambda: main_job(trees, work, args.repeats, args.keep_main),
                      "data": lambda: data_generation(trees, work, args.repeats, args.homes),
                      "query": lambda: query(trees, work, args.repeats),
@@ -208,7 +208,7 @@ def main() -> int:
                 elif "before" in entry:
                     entry["speedup"] = round(entry["before"]["one_query_25_ms"] / entry["after"]["one_query_25_ms"], 3)
                 entry["repeats"] = args.repeats
-                entry["measured"] = {k: result[k] for k in ("date", "before", "after")}  # parts are measured in different runs
+                entry["measured"] = measured
                 result[name] = entry
                 print(json.dumps(entry, indent=1), flush=True)
                 args.out.write_text(json.dumps(result, indent=1) + "\n")
