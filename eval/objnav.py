@@ -41,7 +41,7 @@ from eval.llm.prompts import repair_summary  # noqa: E402
 from eval.env.episode import episode_specs  # noqa: E402
 from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
-from sim.parallel import parallel_map_grouped  # noqa: E402
+from sim.parallel import parallel_map_grouped, preload  # noqa: E402
 from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
 from eval.provenance import describe, provenance, shipped_inputs  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
@@ -49,6 +49,9 @@ from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
 
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibility renders at 160 x 120)
+# What every local worker imports for its episodes (about 3 s, mostly torch and scikit-learn), made once
+# in the fork server while this process loads the method and the episodes (sim.parallel.preload).
+WORKER_MODULES = ("eval.env.episode", "eval.mcap_log", "torch", "sklearn.cluster")
 
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
@@ -320,6 +323,8 @@ def main(argv=None) -> int:
     if error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    if args.backend == "local" and args.workers > 1:
+        preload(WORKER_MODULES + (("eval.methods.flowmaps_method",) if "flowmaps" in args.method else ()))
     checkpoints = args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"

@@ -24,7 +24,6 @@ import os
 import sys
 import zipfile
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Iterator
 
@@ -201,9 +200,11 @@ def ensure_minival(root: Path, habit: int, workers: int = 1) -> list[int]:
 
 
 def _write_homes(jobs: list[tuple], workers: int, bar) -> None:
-    """Write the homes of `jobs` ((root, habit, split, seed) each), on `workers` spawned processes."""
+    """Write the homes of `jobs` ((root, habit, split, seed) each), on `workers` processes (sim.parallel)."""
     if workers > 1 and len(jobs) > 1:
-        with get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+        from sim.parallel import worker_context
+
+        with worker_context().Pool(min(workers, len(jobs))) as pool:
             for _ in pool.imap_unordered(_write_job, jobs, chunksize=max(1, min(4, len(jobs) // (4 * workers)))):
                 bar.update()
     else:

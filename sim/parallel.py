@@ -1,7 +1,8 @@
 """Per-home work over worker processes: each worker is set up once (a method, a world, nothing), then
 maps items (the evaluations, the data set's homes). Results do not depend on the worker count: every item draws from its own seeded generator.
 
-Two backends: `local` (spawned processes on this machine, `workers` of them) and `ray` (one Ray task
+Two backends: `local` (processes on this machine, `workers` of them, forked from a server process where
+the platform has one, else spawned: `worker_context`, `preload`) and `ray` (one Ray task
 per group or item on a Ray cluster: a local one started for the run with `workers` CPUs, or the
 cluster at `address` / RAY_ADDRESS). A Ray task whose worker process dies is retried by Ray; its
 results reach the caller only when the task finishes, so nothing is yielded twice."""
@@ -13,7 +14,7 @@ import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 
 BACKENDS = ("local", "ray")
@@ -61,6 +62,26 @@ def ship(root, paths) -> Shipped:
             if file.is_file():
                 files[str(file.relative_to(root))] = file.read_bytes()
     return Shipped(str(root), tuple(sorted(files.items())))
+
+
+def worker_context():
+    """How local workers start: forked from multiprocessing's fork server where the platform has one
+    (Linux, macOS), else spawned. Both give a worker a fresh process whose state comes from its setup
+    alone; the fork server lets `preload` make the imports once instead of in every worker."""
+    return get_context("forkserver" if "forkserver" in get_all_start_methods() else "spawn")
+
+
+def preload(modules: Iterable[str]) -> None:
+    """Start the fork server now, importing `modules` and the main script there, so that the local
+    workers forked from it later start without importing them, and the imports run beside the caller's
+    own start-up instead of after it. Call it before the first local workers start (a running server
+    keeps what it imported); nothing where workers are spawned (Windows)."""
+    if worker_context().get_start_method() != "forkserver":
+        return
+    from multiprocessing import forkserver
+
+    forkserver.set_forkserver_preload(["__main__", *modules])
+    forkserver.ensure_running()
 
 
 def _unpacked(value):
@@ -123,7 +144,7 @@ def _ray_tasks(groups: list[list], workers: int, setup: Callable, setup_args: tu
 def parallel_map(work: Callable, items: Iterable, workers: int, setup: Callable, setup_args: tuple = (),
                  ordered: bool = True, backend: str = "local", address: str | None = None) -> Iterator:
     """Yield `work(state, item)` for every item, where `state = setup(*setup_args)` once per worker
-    (spawned processes; `workers` == 1 runs in this process; with `backend="ray"`, once per item's task).
+    (local worker processes, `worker_context`; `workers` == 1 runs in this process; with `backend="ray"`, once per item's task).
     `ordered=False` yields results as they finish. `work` and `setup` must be module-level functions
     (they are sent to the workers)."""
     items = list(items)
@@ -132,7 +153,7 @@ def parallel_map(work: Callable, items: Iterable, workers: int, setup: Callable,
             yield from results
         return
     if workers > 1:
-        with get_context("spawn").Pool(workers, initializer=_start, initargs=(setup, setup_args, work)) as pool:
+        with worker_context().Pool(workers, initializer=_start, initargs=(setup, setup_args, work)) as pool:
             yield from (pool.imap(_do, items) if ordered else pool.imap_unordered(_do, items))
     else:
         _start(setup, setup_args, work)
@@ -158,7 +179,7 @@ def parallel_map_grouped(work: Callable, groups: Iterable[Iterable], workers: in
             for item in group:
                 yield _do(item)
         return
-    context = get_context("spawn")
+    context = worker_context()
     executors = [ProcessPoolExecutor(1, mp_context=context, initializer=_start, initargs=(setup, setup_args, work))
                  for _ in range(min(workers, len(groups)))]
     waiting = iter(groups)
