@@ -268,9 +268,18 @@ def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
     return {row["index"]: row for row in rows}
 
 
+def _expected_cost(data: Path, group: list) -> float:
+    """A home's episodes' relative cost: their number times the home's open floor (its rooms' floor less
+    the receptacles' tops), which grows with the paths driven (benchmarks/README.md, "Speed")."""
+    home = load_home(home_path(data, group[0].habit, "val", group[0].home_seed)).home
+    tops = sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1, _ in (r.surface for r in home.receptacles))
+    return len(group) * (home.area - tops)
+
+
 def run_episodes(specs, done: dict[int, dict], setup_args: tuple, workers: int, episodes_file: Path,
-                 desc: str, backend: str = "local", address: str | None = None) -> list[dict]:
-    """Every episode not in `done`, home by home over the workers; each row is appended to
+                 desc: str, backend: str = "local", address: str | None = None, data: Path | None = None) -> list[dict]:
+    """Every episode not in `done`, home by home over the workers (with the data set root `data`, the
+    homes expected to take longest first); each row is appended to
     `episodes_file` and flushed as its episode finishes (on Ray, as its home's task finishes, with the
     episode files the worker returned). All rows (done and new), by episode index."""
     by_home: dict[int, list] = {}
@@ -278,13 +287,16 @@ def run_episodes(specs, done: dict[int, dict], setup_args: tuple, workers: int, 
         if spec.index not in done:
             by_home.setdefault(spec.home_seed, []).append(spec)
     rows = list(done.values())
+    # The homes that take longest first, so that the last ones to run are short and no worker idles long
+    # at the end (a home's episodes always run in order on one worker, so the rows are the same).
+    groups = sorted(by_home.values(), key=lambda group: -_expected_cost(data, group)) if data else list(by_home.values())
     with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=desc, unit="episode") as bar:
-        for row in parallel_map_grouped(_run_spec, by_home.values(), workers, _setup_worker, setup_args, backend,
+        for row in parallel_map_grouped(_run_spec, groups, workers, _setup_worker, setup_args, backend,
                                         address):
-            for name, data in row.pop("_files", {}).items():
+            for name, content in row.pop("_files", {}).items():
                 target = episodes_file.parent / name
                 target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_bytes(data)
+                target.write_bytes(content)
             sink.write(json.dumps(row) + "\n")
             sink.flush()
             rows.append(row)
@@ -358,7 +370,7 @@ def main(argv=None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "run.json").write_text(json.dumps({**run_key, "provenance": run_provenance}, indent=1) + "\n")
         rows = run_episodes(specs, done, setup_args, args.workers, out / "episodes.jsonl",
-                            f"{args.method} habit {args.habit}", args.backend, args.ray_address)
+                            f"{args.method} habit {args.habit}", args.backend, args.ray_address, args.data)
         print(write_results(out, args, rows, specs[0], time.perf_counter() - started, run_provenance))
     except LLMError as exc:  # the rows written so far stay, --resume continues
         print(f"error: {exc}", file=sys.stderr)

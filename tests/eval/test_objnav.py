@@ -344,3 +344,26 @@ def test_a_missing_model_is_one_line_and_exit_2(data_root, tmp_path, llm_server,
                         "--llm-cache", str(tmp_path / "c.jsonl"), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith(f"error: the LLM server at {url} has no model 'nope:1b'") and "ollama pull nope:1b" in err
+
+
+def test_the_homes_expected_to_take_longest_run_first(data_root, tmp_path, monkeypatch):
+    """run_episodes hands the homes to the workers by expected cost (episodes x open floor), largest first."""
+    from sim.dataset import home_path, load_home
+
+    specs = episode_specs(data_root, 1, 0)
+    handed = []
+
+    def record(work, groups, *args):
+        handed.extend(groups)
+        return iter(())
+
+    monkeypatch.setattr(objnav, "parallel_map_grouped", record)
+    objnav.run_episodes(specs, {}, (), 2, tmp_path / "episodes.jsonl", "test", data=data_root)
+    costs = [objnav._expected_cost(data_root, group) for group in handed]
+    assert len(handed) == len({s.home_seed for s in specs}) >= 2 and costs == sorted(costs, reverse=True)
+    assert all(group == [s for s in specs if s.home_seed == group[0].home_seed] for group in handed)
+    home = load_home(home_path(data_root, 1, "val", handed[0][0].home_seed)).home
+    assert costs[0] < len(handed[0]) * home.area  # the receptacles' tops are taken off the floor
+    handed.clear()
+    objnav.run_episodes(specs, {}, (), 2, tmp_path / "again.jsonl", "test")  # without the data root: protocol order
+    assert [g[0].home_seed for g in handed] == list(dict.fromkeys(s.home_seed for s in specs))
