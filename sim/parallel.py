@@ -75,7 +75,8 @@ def preload(modules: Iterable[str]) -> None:
     """Start the fork server now, importing `modules` and the main script there, so that the local
     workers forked from it later start without importing them, and the imports run beside the caller's
     own start-up instead of after it. Call it before the first local workers start (a running server
-    keeps what it imported); nothing where workers are spawned (Windows)."""
+    keeps what it imported, and the workers get the environment variables it started with); nothing
+    where workers are spawned (Windows)."""
     if worker_context().get_start_method() != "forkserver":
         return
     from multiprocessing import forkserver
