@@ -67,7 +67,8 @@ def ship(root, paths) -> Shipped:
 def worker_context():
     """How local workers start: forked from multiprocessing's fork server where the platform has one
     (Linux, macOS), else spawned. Both give a worker a fresh process whose state comes from its setup
-    alone; the fork server lets `preload` make the imports once instead of in every worker."""
+    alone; the fork server lets `preload` make the imports once instead of in every worker
+    (docs/reference/multiprocessing.md)."""
     return get_context("forkserver" if "forkserver" in get_all_start_methods() else "spawn")
 
 
