@@ -49,8 +49,9 @@ from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
 
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibility renders at 160 x 120)
-# What every local worker imports for its episodes (about 3 s, mostly torch and scikit-learn), made once
-# in the fork server while this process loads the method and the episodes (sim.parallel.preload).
+# What the local workers import for their episodes (about 3 s: torch, which every worker sets up, and
+# scikit-learn, which clusters sampled goals), made once in the fork server while this process loads
+# the method and the episodes (sim.parallel.preload); FlowMaps' code is added for FlowMaps runs.
 WORKER_MODULES = ("eval.env.episode", "eval.mcap_log", "torch", "sklearn.cluster")
 
 

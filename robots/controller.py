@@ -180,8 +180,8 @@ def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base:
     # The first `free` substeps cannot touch anything: they skip collision detection (same values).
     # The drive's setpoint ramps from v to base.v: no larger than either over the tick.
     free = 0 if robot.contact_guard is None else robot.contact_guard.free_substeps(data, dt, n, max(abs(v), abs(base.v)))
-    flags = model.opt.disableflags
     option = model.opt
+    flags = option.disableflags
     if free:
         option.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
     try:
