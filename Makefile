@@ -16,6 +16,8 @@ $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev,cluster]'
+	@# numba compiles data generation's placement loop once and caches it beside the source (sim/__pycache__)
+	$(PY) -c "import sim.placement_kernel"
 	touch $@
 
 # The main job: ObjNav on habit 2 with the shipped FlowMaps checkpoint (625 episodes, MCAP logs).

@@ -45,13 +45,14 @@ from sim.parallel import parallel_map_grouped, preload  # noqa: E402
 from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
 from eval.provenance import describe, provenance, shipped_inputs  # noqa: E402
 from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
-from sim.dataset import HABIT_IDS, home_path, load_home  # noqa: E402
+from sim.dataset import HABIT_IDS, home_path, load_home, minival_ready  # noqa: E402
 
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibility renders at 160 x 120)
 # What the local workers import for their episodes (about 3 s: torch, which every worker sets up, and
 # scikit-learn, which clusters sampled goals), made once in the fork server while this process loads
-# the method and the episodes (sim.parallel.preload); FlowMaps' code is added for FlowMaps runs.
+# the method and the episodes (sim.parallel.preload); FlowMaps' code is added for FlowMaps runs, and
+# the compiled placement loop when the workers first generate missing minival homes.
 WORKER_MODULES = ("eval.env.episode", "eval.mcap_log", "torch", "sklearn.cluster")
 
 
@@ -337,7 +338,8 @@ def main(argv=None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     if args.backend == "local" and args.workers > 1:
-        preload(WORKER_MODULES + (("eval.methods.flowmaps_method",) if "flowmaps" in args.method else ()))
+        preload(WORKER_MODULES + (("eval.methods.flowmaps_method",) if "flowmaps" in args.method else ())
+                + (() if minival_ready(args.data, args.habit) else ("sim.placement_kernel",)))  # generation first
     checkpoints = args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
     label = args.method if args.method != "flowmaps" or args.flowmaps_config == "cpu" else f"flowmaps_{args.flowmaps_config}"

@@ -186,10 +186,15 @@ def load_minival(root: Path, habit: int) -> list[int]:
     return json.loads(path.read_text())["seeds"]
 
 
+def minival_ready(root: Path, habit: int) -> bool:
+    """Whether a habit's minival list is there (its homes are written before it)."""
+    return (Path(root) / f"habit{habit}" / "minival.json").is_file()
+
+
 def ensure_minival(root: Path, habit: int, workers: int = 1) -> list[int]:
     """The minival seeds of a habit, generating those homes (a fraction of a second each, on `workers`
     processes) when the data set is not there: evaluation runs on a fresh clone without the full data set."""
-    if not (Path(root) / f"habit{habit}" / "minival.json").is_file():
+    if not minival_ready(root, habit):
         seeds = split_seeds("val", MINIVAL_SIZE)
         jobs = [(root, habit, "val", seed) for seed in seeds if not home_path(root, habit, "val", seed).exists()]
         with tqdm(total=len(seeds), initial=len(seeds) - len(jobs), desc=f"habit {habit} minival homes",

@@ -133,3 +133,41 @@ def test_rest_on_nearest_surface_moves_points_onto_the_tops_the_object_fits():
                                [[0.1, 0.15, 0.55]])
     # nowhere to rest: the points come back as they were
     np.testing.assert_array_equal(placement.rest_on_nearest_surface(points, (5.0, 5.0, 0.1), surfaces), points)
+
+
+def _numpy_trajectory(home, assignment, rng):
+    """trajectory_boxes placement by placement with numpy (`place_objects`, then `_move` each hour with a move)."""
+    surf, sizes = placement._surfaces(home), [o.size for o in home.objects]
+    out = np.zeros(assignment.shape + (6,))
+    boxes = placement.place_objects(home, assignment[0], rng)
+    rects = placement._rects(boxes)
+    out[0] = boxes
+    moves = assignment[1:] != assignment[:-1]
+    for t in range(1, len(assignment)):
+        if moves[t - 1].any():
+            placement._move(surf, sizes, assignment[t], rng, boxes, rects, ~moves[t - 1], np.flatnonzero(moves[t - 1]))
+        out[t] = boxes
+    return out
+
+
+@pytest.mark.parametrize("guard", [None, 1.0])
+def test_the_compiled_trajectory_is_numpys_placement_value_for_value(guard, monkeypatch):
+    """The compiled loop gives numpy's boxes bit for bit and leaves the generator where numpy does; with
+    guard 1 every grid fallback is redrawn by numpy from the same random number."""
+    fallbacks = []
+    grid_centre = placement._grid_centre
+    monkeypatch.setattr(placement, "_grid_centre", lambda *a: fallbacks.append(1) or grid_centre(*a))
+    for seed, habit in [(0, 3), (4, 1), (7, 2)]:
+        home = generate_home(seed)
+        rng = np.random.default_rng([habit, seed])
+        assignment, _ = habits.sample_assignments(home, habit, rng)
+        state, before = rng.bit_generator.state, len(fallbacks)
+        expected = _numpy_trajectory(home, assignment[0], rng)
+        after = rng.random(3)
+        rng.bit_generator.state = state
+        drawn = len(fallbacks) - before
+        got = placement.trajectory_boxes(home, assignment[0], rng, guard=guard)
+        assert got.dtype == expected.dtype and np.array_equal(got.view(np.int64), expected.view(np.int64)), (seed, habit)
+        np.testing.assert_array_equal(rng.random(3), after)
+        if guard == 1.0:
+            assert len(fallbacks) - before == 2 * drawn > 0  # numpy drew every fallback again, and there were some
