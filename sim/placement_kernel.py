@@ -2,7 +2,8 @@
 
 The loop does what `placement._move` does call by call - the object's occupied and reserved
 rectangles, the 32 rejection draws of its `FootprintSampler`, the first free draw, else the grid
-fallback - on arrays packed by `sim.placement`, and returns where it needs Python:
+fallback - on arrays packed by `sim.placement`, and returns where it needs Python (the numba facts
+this relies on are in docs/reference/numba.md):
 
 - The rejection draws are exact: the same IEEE operations in the same order as numpy's, and
   `ndtri` is scipy's own C function (`scipy.special.cython_special`), called through its address.
