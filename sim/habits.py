@@ -379,16 +379,20 @@ def habit_model(home: HomeSpec, habit: int) -> HabitModel:
     stay = background_stay(habit)
     phase = h.phase_of_hour()
     phase_dist = [phase_places(home, h, cls, cand, q, order) for cls, cand, q in zip(classes, candidates, home_dist)]
-    background = []
-    for q, qj in zip(home_dist, phase_dist):
-        if len(qj) == 1:
-            background.append(np.broadcast_to(q, (T, len(q))))
-            continue
-        m = np.zeros((T, len(q)))
-        m[0] = qj[phase[0]]
+    background = [np.broadcast_to(q, (T, len(q))) for q in home_dist]  # one phase: q at every hour
+    multi = [i for i, qj in enumerate(phase_dist) if len(qj) > 1]
+    if multi:
+        # m_t = sigma_{t-1} m_{t-1} + (1 - sigma_{t-1}) q_j(t), for every object with phases at once: the
+        # rows are zero-padded to the widest, and each element is the same two products and one sum
+        q_all = np.zeros((len(multi), len(phase_dist[multi[0]]), max(len(home_dist[i]) for i in multi)))
+        for row, i in enumerate(multi):
+            q_all[row, :, :len(home_dist[i])] = phase_dist[i]
+        m = np.zeros((T,) + q_all[:, 0].shape)
+        m[0] = q_all[:, phase[0]]
         for t in range(1, T):
-            m[t] = stay[t - 1] * m[t - 1] + (1 - stay[t - 1]) * qj[phase[t]]
-        background.append(m)
+            m[t] = stay[t - 1] * m[t - 1] + (1 - stay[t - 1]) * q_all[:, phase[t]]
+        for row, i in enumerate(multi):
+            background[i] = np.ascontiguousarray(m[:, row, :len(home_dist[i])])
     return HabitModel(h, classes, tuple(candidates), kernels, marginals, stay, tuple(home_dist), usage,
                       tuple(use_dist), phase, tuple(phase_dist), tuple(background))
 
