@@ -8,7 +8,8 @@ the home's rooms and receptacles, with a least-squares fit of seconds per episod
 and receptacles). Sampling: one habit-2 query on one thread, 25 to 400 samples, the fastest of 10.
 Data generation: habit 3, `python -m sim.dataset --workers 2` on N train homes (and one validation
 homes), fresh folder each, and one home at a time on one process for the per-home cost against its
-size. Only meaningful on an otherwise idle machine. Writes benchmarks/results/cost_growth.json.
+size. Only meaningful on an otherwise idle machine. Writes benchmarks/results/cost_growth.json (each part
+with the date it was measured; without --run the episode part keeps its last values).
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def sampling(data: Path) -> dict:
 
 
 def generation(counts: list[int], per_home: int) -> dict:
-    from sim.dataset import home_file
+    from sim.dataset import VAL_SEED_BASE, home_file
     from sim.homes import generate_home
 
     totals = {}
@@ -103,6 +104,7 @@ def generation(counts: list[int], per_home: int) -> dict:
                             "--workers", "2", "--out", tmp], cwd=ROOT, check=True, capture_output=True)
             totals[str(n)] = time.perf_counter() - start
     homes = []
+    home_file(3, VAL_SEED_BASE + 999)  # warm-up: the imports and the compiled placement loop's load stay out
     for seed in range(per_home):
         start = time.perf_counter()
         home_file(3, seed)
@@ -127,11 +129,17 @@ def main() -> int:
     args = parser.parse_args()
     if args.run is not None and not (args.run / "episodes.jsonl").is_file():
         parser.error(f"{args.run} holds no episodes.jsonl; give a finished eval/objnav.py output folder")
-    result = {"date": time.strftime("%Y-%m-%d")}
+    # each part records the day it was measured; a part left out (episodes without --run) keeps its last values
+    result = json.loads(args.out.read_text()) if args.out.is_file() else {}
+    day = result.pop("date", None)
+    for part in ("episodes", "sampling", "generation"):
+        if part in result and day is not None:
+            result[part].setdefault("date", day)
+    today = time.strftime("%Y-%m-%d")
     if args.run is not None:
-        result["episodes"] = episodes(args.run, args.data)
-    result["sampling"] = sampling(args.data)
-    result["generation"] = generation(args.homes, args.per_home)
+        result["episodes"] = {**episodes(args.run, args.data), "date": today}
+    result["sampling"] = {**sampling(args.data), "date": today}
+    result["generation"] = {**generation(args.homes, args.per_home), "date": today}
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
     return 0
