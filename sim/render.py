@@ -44,20 +44,27 @@ class FrustumCuller:
                 geoms.append(entry.objid)
         self._entries, self._geoms, self._size = np.array(entries, dtype=int), np.array(geoms, dtype=int), scene.ngeom
 
+    def outside(self, data: mujoco.MjData, geoms: np.ndarray) -> np.ndarray:
+        """[n] whether each of the model geoms `geoms` [n] lies wholly outside the view in `data`'s state:
+        its bounding sphere, grown by `margin`, beyond one side plane or behind the camera. Such a geom
+        covers no pixel, culled or not (the margin keeps rounding away from the decision); planes
+        (radius 0) are never outside. Only meaningful where the culler is `enabled`."""
+        rotation = data.cam_xmat[self.camera].reshape(3, 3)
+        local = (data.geom_xpos[geoms] - data.cam_xpos[self.camera]) @ rotation  # camera axes, -z forward
+        x, y, z = local.T
+        rbound = self.model.geom_rbound[geoms]
+        radius = rbound + self.margin
+        (sin_x, cos_x), (sin_y, cos_y) = self._sin_cos
+        return ((z > radius) | (np.abs(x) * cos_x + z * sin_x > radius)
+                | (np.abs(y) * cos_y + z * sin_y > radius)) & (rbound > 0)
+
     def cull(self, scene: mujoco.MjvScene, data: mujoco.MjData) -> int:
         """Hide the geoms outside the view in `scene` (just updated from `data`); returns how many."""
         if not self.enabled:
             return 0
         if scene.ngeom != self._size:
             self._map(scene)
-        rotation = data.cam_xmat[self.camera].reshape(3, 3)
-        local = (data.geom_xpos[self._geoms] - data.cam_xpos[self.camera]) @ rotation  # camera axes, -z forward
-        x, y, z = local.T
-        radius = self.model.geom_rbound[self._geoms] + self.margin
-        (sin_x, cos_x), (sin_y, cos_y) = self._sin_cos
-        outside = ((z > radius) | (np.abs(x) * cos_x + z * sin_x > radius)
-                   | (np.abs(y) * cos_y + z * sin_y > radius))
-        hidden = self._entries[outside]
+        hidden = self._entries[self.outside(data, self._geoms)]
         for index in hidden.tolist():
             scene.geoms[index].type = mujoco.mjtGeom.mjGEOM_NONE
         return len(hidden)

@@ -126,8 +126,7 @@ class World:
 
     def target_pixels(self, k: int, segmentation: np.ndarray | None = None) -> int:
         segmentation = self.render("segmentation") if segmentation is None else segmentation
-        geoms = np.flatnonzero(self.model.geom_bodyid == self.object_bodies[k])
-        return int(np.isin(segmentation, geoms).sum())
+        return int(np.isin(segmentation, self.object_geoms(k)).sum())
 
     def horizontal_distance(self, k: int) -> float:
         x, y, _ = self.robot.base_pose(self.data)
@@ -169,7 +168,17 @@ class World:
                 [int(r) for r in np.flatnonzero(seen[self.receptacle_bodies])])
 
     def visible(self, k: int) -> bool:
-        """Is object k seen now: close enough and enough of its pixels in the head camera's image."""
+        """Is object k seen now: close enough and enough of its pixels in the head camera's image.
+
+        Where every geom of the object lies wholly outside the camera's view (`FrustumCuller.outside`)
+        it has no pixel, so the frame is not rendered."""
         if self.horizontal_distance(k) > self.visibility.distance:
             return False
+        culler = self._renderer.culler
+        if culler is not None and culler.enabled and culler.outside(self.data, self.object_geoms(k)).all():
+            return 0 >= self.visibility.min_pixels
         return self.target_pixels(k) >= self.visibility.min_pixels
+
+    def object_geoms(self, k: int) -> np.ndarray:
+        """Model geom ids of object k."""
+        return np.flatnonzero(self.model.geom_bodyid == self.object_bodies[k])

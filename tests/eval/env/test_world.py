@@ -200,3 +200,22 @@ def test_segmentation_is_rendered_once_a_state(scene):
     assert not np.array_equal(after, first)
     for _ in _views(world, yaw, boxes, [(0.4, -0.5)]):  # the robot turns: a new frame
         assert np.array_equal(world.render("segmentation"), world._renderer.segmentation(world.data))
+
+
+def test_a_target_wholly_out_of_view_is_unseen_without_a_frame(scene, plain_frame):
+    """`visible` renders no frame where every geom of the target lies outside the view; over a full turn
+    of the base, with the head up, down and to the side, its answer is a plain renderer's pixel count's."""
+    world, yaw, boxes = scene
+    plain = mujoco.Renderer(world.model, height=world.visibility.height, width=world.visibility.width)
+    geoms, skipped, rendered = world.object_geoms(0), 0, 0
+    poses = [(turn, tilt) for turn in np.linspace(0.0, 2 * np.pi, 36, endpoint=False) for tilt in (-0.9, -0.5, 0.1)]
+    try:
+        for _ in _views(world, yaw, boxes, poses):
+            pixels = int(np.isin(plain_frame(plain, world.data, world.robot.camera, "segmentation"), geoms).sum())
+            out = bool(world._renderer.culler.outside(world.data, geoms).all())
+            assert not out or pixels == 0
+            assert world.visible(0) == (pixels >= world.visibility.min_pixels)
+            skipped, rendered = skipped + out, rendered + (not out)
+    finally:
+        plain.close()
+    assert skipped > 10 and rendered > 10  # both branches ran
