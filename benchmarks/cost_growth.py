@@ -131,10 +131,6 @@ def main() -> int:
         parser.error(f"{args.run} holds no episodes.jsonl; give a finished eval/objnav.py output folder")
     # each part records the day it was measured; a part left out (episodes without --run) keeps its last values
     result = json.loads(args.out.read_text()) if args.out.is_file() else {}
-    day = result.pop("date", None)
-    for part in ("episodes", "sampling", "generation"):
-        if part in result and day is not None:
-            result[part].setdefault("date", day)
     today = time.strftime("%Y-%m-%d")
     if args.run is not None:
         result["episodes"] = {**episodes(args.run, args.data), "date": today}

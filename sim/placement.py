@@ -528,7 +528,7 @@ def trajectory_boxes(home: HomeSpec, assignment: np.ndarray, rng: np.random.Gene
     hour, obj = np.nonzero(~keep)  # the placements, hour by hour, in object order
     recs = rows[hour, obj]
     packed = _Packed(surf, sizes, obj, recs)
-    calls = np.stack([hour, obj, recs, packed.ids, packed.ids], axis=1).astype(np.int64)
+    calls = np.stack([hour, obj, recs, packed.ids], axis=1).astype(np.int64)
     boxes, rects, placed = np.zeros((n, 6)), np.zeros((n, 4)), np.zeros(n, dtype=bool)
     out = np.zeros((len(hours), n, 6))
     state = rng.bit_generator.state

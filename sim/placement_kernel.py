@@ -27,7 +27,7 @@ from numba import types
 from numba.extending import get_cython_function_address
 
 GUARD = 1e-9  # how far a fallback's random number must lie from its cell's CDF ends to be trusted
-DONE, REDRAW, NO_ROOM = 0, 1, 2  # what the loop returns with: finished, redraw a fallback in numpy, no free spot
+DONE, HAND_BACK = 0, 1  # how the loop returns: finished, or a fallback for numpy (not vouched for, or no free spot)
 
 llvm.add_symbol("flowmaps_scipy_ndtri", get_cython_function_address("scipy.special.cython_special", "ndtri"))
 _ndtri = types.ExternalFunction("flowmaps_scipy_ndtri", types.float64(types.float64))
@@ -74,7 +74,7 @@ def _rejection(s, lo, hi, span, cdf, n_cdf, table, buf, pos, tries, grown, n_blo
 @numba.njit(cache=True, nogil=True)
 def _fallback(s, w, d, rect, ud, total, coef, mu, sd, n_hot, grid_off, grid_n, gx, gy,
               blocked, grown, n_blocked, u, scratch, guard):
-    """The grid fallback's cell for random number u: (status, x, y), status DONE, REDRAW or NO_ROOM."""
+    """The grid fallback's cell for random number u: (status, x, y), status DONE or HAND_BACK."""
     fx0, fy0, fx1, fy1 = rect[s, 0], rect[s, 1], rect[s, 2], rect[s, 3]
     ox, nx, oy, ny = grid_off[s, 0], grid_n[s, 0], grid_off[s, 1], grid_n[s, 1]
     H = n_hot[s]
@@ -117,18 +117,18 @@ def _fallback(s, w, d, rect, ud, total, coef, mu, sd, n_hot, grid_off, grid_n, g
                 g += ex[i, h] * ey[j, h]
             weights[k] = (ud[s] + g) / norm
             summed += weights[k]
-    if summed <= 0:
-        return NO_ROOM, 0.0, 0.0
+    if summed <= 0:  # no free spot: numpy's fallback raises the error
+        return HAND_BACK, 0.0, 0.0
     running, previous = 0.0, 0.0
     for k in range(mx * my):  # the first cell whose CDF value exceeds u
         running += weights[k]
         cdf = running / summed
         if cdf > u:
             if cdf - u <= guard or (k > 0 and u - previous <= guard) or weights[k] <= 0:
-                return REDRAW, 0.0, 0.0
+                return HAND_BACK, 0.0, 0.0
             return DONE, xs[k // my], ys[k % my]
         previous = cdf
-    return REDRAW, 0.0, 0.0
+    return HAND_BACK, 0.0, 0.0
 
 
 _i8, _f8, _b1 = types.int64, types.float64, types.boolean
@@ -143,11 +143,12 @@ _SIGNATURE = types.UniTuple(_i8, 3)(
 def place_calls(start, pos, calls, keep, rows, sizes_z, boxes, rects, placed, out,
                 lo, hi, span, cdf, n_cdf, table, footprint, rect, ud, total, coef, mu, sd, n_hot,
                 grid_off, grid_n, gx, gy, reserved, reserved_off, buf, tries, guard):
-    """Run calls[start:] ([C, 5]: hour, object, receptacle, sampler id, reserved id).
+    """Run calls[start:] ([C, 4]: hour, object, receptacle, the pair's id in the packed arrays).
 
     Hour h's placed mask starts as keep[h] and rows[h] is its assignment; out[h] gets the boxes when
-    its last call is done. `tries`: placement.REJECTION_TRIES; `guard`: GUARD (a test passes 1 to send every fallback to numpy). Returns (call, pos, status): the call it stopped at (len(calls) when
-    done), the next unused random number in buf, and why it stopped.
+    its last call is done. `tries`: placement.REJECTION_TRIES; `guard`: GUARD (a test passes 1 to hand
+    every fallback back). Returns (call, pos, status): the call it stopped at (len(calls) when done), the
+    next unused random number in buf, and why it stopped.
     """
     n_calls, n_obj = calls.shape[0], rows.shape[1]
     max_r = n_obj + reserved.shape[0]
@@ -155,7 +156,7 @@ def place_calls(start, pos, calls, keep, rows, sizes_z, boxes, rects, placed, ou
     grown = np.empty((max_r, 4))
     scratch = np.empty(0)
     for c in range(start, n_calls):
-        h, i, rec, s, res = calls[c, 0], calls[c, 1], calls[c, 2], calls[c, 3], calls[c, 4]
+        h, i, rec, s = calls[c, 0], calls[c, 1], calls[c, 2], calls[c, 3]
         if c == 0 or calls[c - 1, 0] != h:
             placed[:] = keep[h]
         n_blocked = 0
@@ -163,7 +164,7 @@ def place_calls(start, pos, calls, keep, rows, sizes_z, boxes, rects, placed, ou
             if placed[j] and rows[h, j] == rec:
                 blocked[n_blocked] = rects[j]
                 n_blocked += 1
-        for r in range(reserved_off[res], reserved_off[res + 1]):
+        for r in range(reserved_off[s], reserved_off[s + 1]):
             blocked[n_blocked] = reserved[r]
             n_blocked += 1
         w, d = footprint[s, 0], footprint[s, 1]

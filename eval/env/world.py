@@ -51,6 +51,7 @@ class World:
         self.robot: Robot = names.bind(self.model)
         self.visibility = visibility
         self.object_bodies = np.array([self.model.body(f"obj/{o.cls}").id for o in home.objects], dtype=int)
+        self._object_geoms = [np.flatnonzero(self.model.geom_bodyid == body) for body in self.object_bodies]
         self.receptacle_bodies = np.array([self.model.body(f"rec/{r.index}_{r.cls}").id for r in home.receptacles],
                                           dtype=int)
         self.mocap = self.model.body_mocapid[self.object_bodies]
@@ -181,4 +182,4 @@ class World:
 
     def object_geoms(self, k: int) -> np.ndarray:
         """Model geom ids of object k."""
-        return np.flatnonzero(self.model.geom_bodyid == self.object_bodies[k])
+        return self._object_geoms[k]
