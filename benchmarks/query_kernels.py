@@ -32,6 +32,8 @@ from torch.utils._pytree import tree_map
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from benchmarks.speed import cpu_model  # noqa: E402
+
 RESULTS = ROOT / "benchmarks" / "results" / "query_kernels.json"
 
 
@@ -180,12 +182,10 @@ def main() -> int:
     kernels_s = sum(seconds for (_, view), (_, seconds) in by_op.items() if not view)
     views_s = sum(seconds for (_, view), (_, seconds) in by_op.items() if view)
     rows = sorted(by_op.items(), key=lambda item: -item[1][1])
-    cpu = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
     result = {
         "measured": {"date": time.strftime("%Y-%m-%d"), "commit": subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip(),
-            "cpu": next((line.split(":", 1)[1].strip() for line in cpu.splitlines() if line.startswith("Model name")),
-                        ""), "avx512": "avx512f" in cpu, "threads": 1},
+            "cpu": cpu_model(), "capability": torch.backends.cpu.get_cpu_capability(), "threads": 1},
         "habit": args.habit, "samples": args.samples,
         "query_ms": round(1000 * query_s, 2), "aten_calls": len(recorder.calls),
         "call_overhead_us": round(1e6 * overhead_s, 2), "kernels_ms": round(1000 * kernels_s, 2),
