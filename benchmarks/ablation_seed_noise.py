@@ -26,7 +26,7 @@ if __package__ in (None, ""):  # python benchmarks/ablation_seed_noise.py: impor
 
 from eval.ablations import PER_HABIT, ROWS, checkpoints_of, paired, record, run_row  # noqa: E402
 from eval.cli import add_data_option, add_workers_option  # noqa: E402
-from eval.provenance import machine  # noqa: E402
+from eval.core.provenance import machine  # noqa: E402
 from flowmaps.ablations import RECIPE  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"

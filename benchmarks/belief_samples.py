@@ -19,9 +19,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from eval.env.episode import episode_specs  # noqa: E402
+from eval.env.episodes import episode_specs  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
-from eval.protocol import Belief, query_at  # noqa: E402
+from eval.core.protocol import Belief, query_at  # noqa: E402
 from sim.dataset import home_path, load_home  # noqa: E402
 
 COUNTS = (25, 50, 100, 200)

@@ -32,7 +32,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from eval.env.belief_search import POINT_MISS, SPREAD, EvidenceRule  # noqa: E402
-from eval.metrics import spl  # noqa: E402
+from eval.core.metrics import spl  # noqa: E402
 
 METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posterior", "random")
 RESULTS = Path(__file__).parent / "results"

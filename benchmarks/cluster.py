@@ -35,7 +35,7 @@ def _rows(out: Path) -> list[dict]:
 
 
 def _messages(path: Path) -> list:
-    from eval.mcap_log import read_messages
+    from eval.logs.reader import read_messages
 
     kept = []
     for topic, t, message in read_messages(path):

@@ -17,10 +17,12 @@ import av
 import cv2
 import numpy as np
 
-from eval.env.episode import EpisodeRunner, episode_specs
-from eval.episode_plot import plot_episode
-from eval.episode_video import episode_video
-from eval.mcap_log import EpisodeLogger
+from eval.env.episodes import episode_specs
+
+from eval.env.runner import EpisodeRunner
+from eval.logs.episode_plot import plot_episode
+from eval.logs.episode_video import episode_video
+from eval.logs.writer import EpisodeLogger
 from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method
 from eval.objnav import VIDEO_CAMERA_WIDTH, VIDEO_IMAGE_EVERY
 from sim.dataset import home_path, load_home

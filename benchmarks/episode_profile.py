@@ -32,9 +32,9 @@ GROUPS = (
     ("controller and robot (Python)", lambda f, n: f.endswith(("robots/controller.py", "robots/tiago.py",
                                                              "robots/navigation.py"))),
     ("planner (paths, viewing poses)", lambda f, n: f.endswith("robots/planner.py") or "skimage" in f),
-    ("logging (MCAP)", lambda f, n: f.endswith("eval/mcap_log.py") or "/mcap" in f or "foxglove" in f),
+    ("logging (MCAP)", lambda f, n: "eval/logs/" in f or "/mcap" in f or "foxglove" in f),
     ("visibility and world", lambda f, n: f.endswith(("eval/env/world.py", "eval/env/belief_search.py"))),
-    ("episode loop", lambda f, n: f.endswith("eval/env/episode.py")),
+    ("episode loop", lambda f, n: f.endswith(("eval/env/runner.py", "eval/env/search.py"))),
 )
 
 
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     from eval import objnav
-    from eval.env.episode import episode_specs
+    from eval.env.episodes import episode_specs
     from sim.dataset import home_path, load_home
 
     specs = episode_specs(args.data, args.habit, 0)

@@ -23,8 +23,8 @@ import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
 import numpy as np
 import torch
 
-from eval.protocol import query_pairs
-from eval.protocol import query_at
+from eval.core.protocol import query_pairs
+from eval.core.protocol import query_at
 from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
 from eval.methods.priors import FreqPrior
 from sim.dataset import ensure_minival, home_path, load_home

@@ -21,9 +21,9 @@ import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
 import numpy as np
 import torch
 
-from eval.env.episode import EpisodeRunner
-from eval.mcap_log import EpisodeLogger
-from eval.env.episode import episode_specs
+from eval.env.runner import EpisodeRunner
+from eval.logs.writer import EpisodeLogger
+from eval.env.episodes import episode_specs
 from eval.methods import CHECKPOINT_ROOTS, build_method
 from eval.objnav import DEFAULT_IMAGE_EVERY
 from sim.dataset import home_path, load_home

@@ -23,7 +23,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from eval.env.episode import episode_specs  # noqa: E402
+from eval.env.episodes import episode_specs  # noqa: E402
 from eval.env.objnav_env import ObjNavEnvironment  # noqa: E402
 from eval.env.scripted_agent import ScriptedAgent  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402

@@ -16,8 +16,8 @@ from pathlib import Path
 import av
 from mcap.reader import make_reader
 
-from eval.episode_video import DEFAULT_FPS, episode_video
-from eval.mcap_log import read_summary
+from eval.logs.episode_video import DEFAULT_FPS, episode_video
+from eval.logs.reader import read_summary
 
 TOPICS = {"/tf", "/camera/image", "/scene", "/paths", "/events", "/episode/metadata", "/episode/outcome"}
 

@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from eval.metrics import paired_min_fde
+from eval.core.metrics import paired_min_fde
 
 
 def per_object(paths: list[Path], method: str) -> dict[tuple, float]:

@@ -29,8 +29,8 @@ import re
 import sys
 from pathlib import Path
 
-from eval.metrics import episode_scores, paired_difference
-from eval.tables import (BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, belief_cells, distributional_cells,
+from eval.core.metrics import episode_scores, paired_difference
+from eval.core.tables import (BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, belief_cells, distributional_cells,
                           markdown_table, objnav_cells)
 
 RESULTS = Path(__file__).resolve().parent / "results"

@@ -24,17 +24,16 @@ import shutil
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):  # python eval/ablations.py: import from the repository root, not from eval/
-    sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from eval import distributional, metrics, objnav  # noqa: E402
-from eval.cli import add_data_option, add_workers_option, output_error  # noqa: E402
-from eval.metrics import paired_difference  # noqa: E402
-from eval.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells  # noqa: E402
-from flowmaps.ablations import RECIPE, ROW_NAMES, ablation_of, run_name  # noqa: E402
-from flowmaps.configs import ABLATIONS  # noqa: E402
+from eval import distributional, objnav
+from eval.core import metrics
+from eval.cli import add_data_option, add_workers_option, output_error
+from eval.core.metrics import paired_difference
+from eval.core.tables import DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, distributional_cells, markdown_table, objnav_cells
+from flowmaps.ablations import RECIPE, ROW_NAMES, ablation_of, run_name
+from flowmaps.configs import ABLATIONS
 
 ROWS = {RECIPE: "full model", **{f"{RECIPE}+{a}": a.replace("_", " ") for a in ABLATIONS}}
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "ablations.json"

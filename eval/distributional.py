@@ -18,14 +18,12 @@ import sys
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):  # python eval/distributional.py: import from the repository root, not from eval/
-    sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+import numpy as np
+from tqdm import tqdm
 
-from eval import metrics  # noqa: E402
-from eval.cli import (  # noqa: E402
+from eval.core import metrics
+from eval.cli import (
     add_checkpoint_options,
     add_data_option,
     add_llm_options,
@@ -33,15 +31,15 @@ from eval.cli import (  # noqa: E402
     llm_settings,
     output_error,
 )
-from eval.llm.client import LLMError  # noqa: E402
-from eval.llm.prompts import merge_repair_summaries, repair_summary  # noqa: E402
-from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method  # noqa: E402
-from sim.parallel import parallel_map  # noqa: E402
-from eval.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs  # noqa: E402
-from eval.provenance import provenance, shipped_inputs  # noqa: E402
-from eval.env.belief_search import floored  # noqa: E402
-from eval.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table  # noqa: E402
-from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
+from eval.llm.client import LLMError
+from eval.llm.prompts import merge_repair_summaries, repair_summary
+from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method
+from sim.parallel import parallel_map
+from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
+from eval.core.provenance import provenance, shipped_inputs
+from eval.env.belief_search import floored
+from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table
+from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
 
 BELIEF_K = (1, 5, 10)  # minFDE@K beside the protocol's 50
 

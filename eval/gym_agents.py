@@ -18,12 +18,12 @@ import numpy as np
 from tqdm import tqdm
 
 import eval.env.gym_env  # noqa: F401  (registers FlowMapsSuite/ObjNav-v0)
-from eval import metrics
+from eval.core import metrics
 from eval.cli import add_data_option
-from eval.env.episode import episode_specs
+from eval.env.episodes import episode_specs
 from eval.env.scripted_agent import ScriptedAgent
 from eval.methods import CHECKPOINT_ROOTS, build_method
-from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
+from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
 from sim.dataset import HABIT_IDS
 
 

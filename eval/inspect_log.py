@@ -2,7 +2,7 @@
 
     python eval/inspect_log.py EPISODE.mcap [--video episode.mp4 [--fps F] [--camera-only]] [--plot topdown.png] [--llm]
 
-`--video` writes the episode video (eval/episode_video.py: the camera view beside the top-down map, one
+`--video` writes the episode video (eval/logs/episode_video.py: the camera view beside the top-down map, one
 frame per camera message, played at the log's own rate unless --fps is given); with `--camera-only` it
 is the plain camera topic. `--plot` draws the top-down scene with the executed trajectory, the logged
 paths, the method's samples and its ranked goals. `--llm` prints an LLM method's exchanges (each prompt,
@@ -15,12 +15,11 @@ import argparse
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as `python eval/inspect_log.py`: import from the repo root, not eval/
-    sys.path[0] = str(Path(__file__).resolve().parent.parent)
 
-from eval.episode_plot import plot_episode  # noqa: E402
-from eval.episode_video import episode_video, write_camera_video  # noqa: E402
-from eval.mcap_log import LogReadError, LogSummary, read_messages, read_summary, salvage  # noqa: E402
+from eval.logs.episode_plot import plot_episode
+from eval.logs.episode_video import episode_video, write_camera_video
+from eval.logs.reader import LogReadError, LogSummary, read_messages, read_summary
+from eval.logs.salvage import salvage
 
 
 def format_summary(summary: LogSummary) -> str:

@@ -2,7 +2,7 @@
 
     python eval/objnav.py --habit 2 --method flowmaps      # or: python -m eval.objnav, flowmaps-objnav
 
-Defaults reproduce the paper's protocol (eval.protocol): the 25 minival homes x 5 target objects x 5
+Defaults reproduce the paper's protocol (eval.core.protocol): the 25 minival homes x 5 target objects x 5
 (tau, tau_f) pairs (625 episodes), K = 10 ranked goals, a 1000-step budget (one step = one 0.2 s
 control tick), success when the target is seen within 1.25 m (at least 10 of its pixels in the head
 camera's 160x120 segmentation render; eval.env.world). The world is set to tau_f; the method sees the
@@ -21,14 +21,12 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-if __package__ in (None, ""):  # python eval/objnav.py: import from the repository root, not from eval/
-    sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+import numpy as np
+from tqdm import tqdm
 
-from eval import metrics  # noqa: E402
-from eval.cli import (  # noqa: E402
+from eval.core import metrics
+from eval.cli import (
     add_checkpoint_options,
     add_data_option,
     add_llm_options,
@@ -36,16 +34,16 @@ from eval.cli import (  # noqa: E402
     llm_settings,
     output_error,
 )
-from eval.llm.client import LLMError  # noqa: E402
-from eval.llm.prompts import repair_summary  # noqa: E402
-from eval.env.episode import episode_specs  # noqa: E402
-from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule  # noqa: E402
-from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method  # noqa: E402
-from sim.parallel import parallel_map_grouped, preload  # noqa: E402
-from eval.protocol import STEP_BUDGET, protocol_values  # noqa: E402
-from eval.provenance import describe, provenance, shipped_inputs  # noqa: E402
-from eval.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells  # noqa: E402
-from sim.dataset import HABIT_IDS, home_path, load_home, minival_ready  # noqa: E402
+from eval.llm.client import LLMError
+from eval.llm.prompts import repair_summary
+from eval.env.episodes import episode_specs
+from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule
+from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method
+from sim.parallel import parallel_map_grouped, preload
+from eval.core.protocol import STEP_BUDGET, protocol_values
+from eval.core.provenance import describe, provenance, shipped_inputs
+from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
+from sim.dataset import HABIT_IDS, home_path, load_home, minival_ready
 
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibility renders at 160 x 120)
@@ -53,7 +51,7 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 # scikit-learn, which clusters sampled goals), made once in the fork server while this process loads
 # the method and the episodes (sim.parallel.preload); FlowMaps' code is added for FlowMaps runs, and
 # the compiled placement loop when the workers first generate missing minival homes.
-WORKER_MODULES = ("eval.env.episode", "eval.mcap_log", "torch", "sklearn.cluster")
+WORKER_MODULES = ("eval.env.runner", "eval.logs.writer", "torch", "sklearn.cluster")
 
 
 def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video, image_every, flowmaps_config,
@@ -63,15 +61,17 @@ def _setup_worker(method_name, habit, data, checkpoints, out, seed, mcap, video,
     return them as bytes with the row, for a driver that alone writes the output folder (Ray)."""
     import tempfile
 
-    return dict(method=build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm),
-                data=data, out=Path(tempfile.mkdtemp(prefix="objnav_")) if ship else out, destination=out, seed=seed,
-                mcap=mcap, video=video, image_every=image_every, provenance=run_provenance, search=search,
-                planner=planner, rule=rule, ship=ship)
+    from eval.env.search import search_for
+
+    method = build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm)
+    return dict(method=method, data=data, out=Path(tempfile.mkdtemp(prefix="objnav_")) if ship else out,
+                destination=out, seed=seed, mcap=mcap, video=video, image_every=image_every,
+                provenance=run_provenance, search=search_for(method, search, planner=planner, rule=rule), ship=ship)
 
 
 def _run_spec(w: dict, spec) -> dict:
     """One episode's row; the worker keeps its home's world and grid until the home changes."""
-    from eval.env.episode import EpisodeRunner
+    from eval.env.runner import EpisodeRunner
 
     if w.get("home") != spec.home_seed:
         if "runner" in w:
@@ -93,18 +93,18 @@ def _run_spec(w: dict, spec) -> dict:
 
 def _run_episode(w: dict, runner, spec):
     rng = np.random.default_rng([w["seed"], spec.habit, spec.index])
-    search = dict(search=w["search"], planner=w["planner"], rule=w["rule"])
     if not w["mcap"]:
-        return runner.run(spec, w["method"], rng, **search)
-    from eval.mcap_log import EpisodeLogger
+        return runner.run(spec, w["method"], rng, search=w["search"])
+    from eval.logs.writer import EpisodeLogger
 
     path = Path(w["out"]) / "mcap" / f"episode_{spec.index:04d}.mcap"
     destination = Path(w["destination"]) / "mcap" / path.name
     with EpisodeLogger(path, image_every=w["image_every"], overwrite=True, destination=destination) as logger:
-        result = runner.run(spec, w["method"], rng, logger=logger, metadata={"provenance": w["provenance"]}, **search)
+        result = runner.run(spec, w["method"], rng, logger=logger, metadata={"provenance": w["provenance"]},
+                            search=w["search"])
     result.mcap = str(destination)
     if w["video"]:
-        from eval.episode_video import episode_video
+        from eval.logs.episode_video import episode_video
 
         episode_video(path, Path(w["out"]) / "videos" / f"episode_{spec.index:04d}.mp4")
     return result

@@ -4,7 +4,7 @@
         [--data data] [--checkpoints DIR ...] [--homes N] [--out FILE] [--workers 2] [--backend local|ray]
 
 Queries: the distributional protocol's, every object of each of the 25 minival homes at the (tau, tau_f)
-pairs of `eval.protocol.query_pairs(T)` (8970 queries a habit); the method sees what a Query shows (the
+pairs of `eval.core.protocol.query_pairs(T)` (8970 queries a habit); the method sees what a Query shows (the
 scene at tau and the history up to tau), the answer is the receptacle that holds the object at tau_f.
 
 Methods (`RECEPTACLE_METHODS`, built by the registry `eval.methods.build_method`): homer, sgm, freqprior,
@@ -38,29 +38,27 @@ import sys
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as a script: python eval/receptacle_accuracy.py
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+import numpy as np
+from tqdm import tqdm
 
-from eval import metrics  # noqa: E402
-from eval.cli import add_data_option, add_workers_option  # noqa: E402
-from eval.env.belief_search import floored  # noqa: E402
-from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
-from eval.provenance import checkpoint_record, code_version, machine, options, shipped_inputs  # noqa: E402
-from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals  # noqa: E402
-from eval.protocol import Belief, Query, query_at, query_pairs  # noqa: E402
-from eval.tables import markdown_table  # noqa: E402
-from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home  # noqa: E402
-from sim.parallel import parallel_map  # noqa: E402
+from eval.core import metrics
+from eval.cli import add_data_option, add_workers_option
+from eval.env.belief_search import floored
+from eval.methods import CHECKPOINT_ROOTS, build_method
+from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
+from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals
+from eval.core.protocol import Belief, Query, query_at, query_pairs
+from eval.core.tables import markdown_table
+from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
+from sim.parallel import parallel_map
 
 RECEPTACLE_METHODS = ("homer", "sgm", "freqprior", "last_seen", "oracle_posterior")
 REFERENCES = ("freqprior", "last_seen", "oracle_posterior")
 TRAINED = ("homer", "sgm")  # the methods with a checkpoint <root>/habit<h>/<method>
 TOP_K = (1, 5)
 HORIZON_BUCKETS = (("<=24h", 1, 24), ("1-7d", 25, 168), (">7d", 169, 672))
-PROTOCOL = ("eval.protocol.query_pairs(T) queries: minival homes x every object x (tau, tau_f); top-K when the "
+PROTOCOL = ("eval.core.protocol.query_pairs(T) queries: minival homes x every object x (tau, tau_f); top-K when the "
             "receptacle at tau_f is among the K first of the method's ranking (by probability, ties by receptacle "
             "index, probability 0 never ranked; methods without probabilities in their goal order)")
 

@@ -35,8 +35,8 @@ def copy_of_the_packages(tmp_path: Path) -> Path:
 @pytest.mark.parametrize("module, line, broken", [
     ("sim/homes.py", "from robots.planner import OccupancyGrid", "sim <- robots <- eval"),
     ("robots/planner.py", "import eval.env.world", "sim <- robots <- eval"),
-    ("flowmaps/predict.py", "from eval.protocol import Goal", "flowmaps depends on sim only"),
-    ("eval/env/episode.py", "from eval.mcap_log import EpisodeLogger", "inside eval: protocol <- env <- the rest"),
+    ("flowmaps/predict.py", "from eval.core.protocol import Goal", "flowmaps depends on sim only"),
+    ("eval/logs/writer.py", "import eval.env.world", "inside eval: the commands <- methods, env <- cli <- logs, llm <- core"),
     ("sim/habits.py", "from sim import habit_stats", "no import cycles between sibling modules"),
 ])
 def test_a_forbidden_import_breaks_a_contract(tmp_path, module, line, broken):

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from eval.protocol import Goal, nearest_receptacle
+from eval.core.protocol import Goal, nearest_receptacle
 from robots.navigation import navigate, turn_to
 
 SCAN_VIEWS = 8  # headings 45 degrees apart: the head camera's ~58-degree field of view overlaps between them

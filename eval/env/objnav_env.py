@@ -28,9 +28,11 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from eval.env.episode import EpisodeSpec, episode_specs, random_start, shortest_to_target, start_episode
+from eval.core.records import EpisodeSpec
+
+from eval.env.episodes import episode_specs, random_start, shortest_to_target, start_episode
 from eval.env.world import World
-from eval.protocol import MAX_GOALS, STEP_BUDGET, Goal, Query, query_at
+from eval.core.protocol import MAX_GOALS, STEP_BUDGET, Goal, Query, query_at
 from robots.controller import BaseCommand, HeadTarget, advance_tick
 from robots.planner import OccupancyGrid
 from robots.tiago import HEAD_PAN_RANGE, HEAD_TILT_RANGE, PMB2_LIMITS, TORSO_RANGE

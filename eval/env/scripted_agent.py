@@ -8,7 +8,9 @@ from __future__ import annotations
 import dm_env
 import numpy as np
 
-from eval.env.episode import EpisodeResult, EpisodeRunner, EpisodeSpec
+from eval.core.records import EpisodeResult, EpisodeSpec
+
+from eval.env.runner import EpisodeRunner
 
 
 class ScriptedAgent:

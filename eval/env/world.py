@@ -18,7 +18,7 @@ import sim  # noqa: F401  (MUJOCO_GL before mujoco)
 import mujoco
 import numpy as np
 
-from eval.protocol import SUCCESS_DISTANCE
+from eval.core.protocol import SUCCESS_DISTANCE
 from robots.tiago import CAMERA_ASPECT, Robot, attach_robot
 from sim.homespec import HomeSpec
 from sim.mjcf import home_spec

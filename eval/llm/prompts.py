@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 
-from eval.protocol import Query
+from eval.core.protocol import Query
 
 _WEEKDAYS = ("Monday", "Tuesday", "Wednesday", "Thursday", "Friday", "Saturday", "Sunday")
 

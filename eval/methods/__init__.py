@@ -1,6 +1,6 @@
 """Every method by name: one registry, and the subsets that each protocol runs.
 
-Methods answer a `eval.protocol.Query`; `build_method` makes one for a habit from the data set root
+Methods answer a `eval.core.protocol.Query`; `build_method` makes one for a habit from the data set root
 (FreqPrior's table), the checkpoint roots (the trained models: FlowMaps, HOMER, SGM) and, for the
 methods that ask an LLM, the LLM settings (server, model, cache).
 """

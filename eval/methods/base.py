@@ -1,4 +1,4 @@
-"""What every method is: a `Method` answers a `Query` (eval.protocol) with samples (distributional) or
+"""What every method is: a `Method` answers a `Query` (eval.core.protocol) with samples (distributional) or
 ranked goals (ObjNav); an `OnlineMethod` is asked for one goal at a time; an `ExploringMethod` drives
 the robot itself; a `ReceptacleMethod` scores receptacles."""
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.protocol import BELIEF_SAMPLES, NUM_GOAL_SAMPLES, Belief, Goal, Query, rank_goals
+from eval.core.protocol import BELIEF_SAMPLES, NUM_GOAL_SAMPLES, Belief, Goal, Query, rank_goals
 from sim.homespec import HomeSpec
 
 

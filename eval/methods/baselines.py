@@ -7,7 +7,7 @@ import numpy as np
 
 from eval.methods.base import Method, OnlineMethod, Prediction, receptacle_goals, receptacle_point
 from eval.methods.priors import FreqPrior
-from eval.protocol import NUM_GOAL_SAMPLES, Belief, Goal, Query
+from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Goal, Query
 from sim.homespec import fits_on_surface
 
 MAX_RECEPTACLES = 10

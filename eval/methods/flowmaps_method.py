@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from eval.methods.base import Method
-from eval.protocol import Query
+from eval.core.protocol import Query
 from flowmaps.checkpoints import read_checkpoint_config
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays

@@ -22,7 +22,7 @@ from eval.llm.client import LLMClient
 from eval.llm.prompts import choice_schema, lgx_prior_memory, lgx_prompt, lgx_step_memory, parse_choice
 from eval.methods.base import ExploringMethod, receptacle_point
 from eval.methods.priors import FreqPrior
-from eval.protocol import Query
+from eval.core.protocol import Query
 
 LGX_STEPS = 30
 MEMORY_ENTRIES = 30

@@ -15,7 +15,7 @@ from eval.llm.client import LLMClient
 from eval.llm.prompts import parse_probabilities, parse_ranking, probability_prompt, ranking_prompt, receptacle_id
 from eval.methods.base import Prediction, ReceptacleMethod, receptacle_goals
 from eval.methods.priors import FreqPrior
-from eval.protocol import NUM_GOAL_SAMPLES, Query
+from eval.core.protocol import NUM_GOAL_SAMPLES, Query
 
 
 def rank_softmax(n: int, temperature: float = 1.0) -> np.ndarray:

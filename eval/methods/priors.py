@@ -9,7 +9,7 @@ from typing import Sequence
 import numpy as np
 
 from eval.methods.base import Method, Prediction, ReceptacleMethod, receptacle_goals
-from eval.protocol import NUM_GOAL_SAMPLES, Belief, Query
+from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Query
 from sim import catalog
 from sim.dataset import load_freq_prior
 from sim.habits import posterior

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from eval.llm.standin import running_standin
-from eval.mcap_log import EpisodeLogger
+from eval.logs.writer import EpisodeLogger
 from sim.homes import generate_home
 
 # The head camera's MuJoCo axes in the base frame (robots/tiago.py): x = -y_base, y = z_base, -z = forward.

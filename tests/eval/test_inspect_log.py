@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from eval import inspect_log
-from eval.mcap_log import read_summary
+from eval.logs.reader import read_summary
 
 REPO = Path(__file__).resolve().parents[2]
 

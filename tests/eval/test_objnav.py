@@ -5,8 +5,8 @@ import json
 import pytest
 
 from eval import objnav
-from eval.env.episode import episode_specs
-from eval.mcap_log import read_summary
+from eval.env.episodes import episode_specs
+from eval.logs.reader import read_summary
 
 
 def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
@@ -85,7 +85,7 @@ def test_a_model_trained_into_the_default_place_is_the_one_evaluated(data_root, 
     """HOMER trained with the defaults lands in runs/, which evaluation reads before the shipped
     checkpoints/; run.json names the checkpoint and its content hash."""
     from eval.methods.homer.__main__ import main as homer_main
-    from eval.provenance import REPOSITORY, content_hash
+    from eval.core.provenance import REPOSITORY, content_hash
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "checkpoints").symlink_to(REPOSITORY / "checkpoints")  # the shipped models, as in a clone
@@ -181,7 +181,7 @@ def test_a_killed_two_worker_run_keeps_its_finished_rows_and_resumes_to_the_clea
     import sys
     import time
 
-    from eval.provenance import REPOSITORY
+    from eval.core.provenance import REPOSITORY
 
     args = ["--habit", "1", "--method", "freqprior", "--episodes", "10", "--data", str(data_root), "--no-mcap"]
     assert objnav.main(args + ["--workers", "1", "--out", str(tmp_path / "clean")]) == 0
@@ -254,7 +254,7 @@ def test_ceg_llm_drives_an_episode(data_root, tmp_path, llm_server):
 
 
 def test_tap_lgx_runs_with_its_exchanges_in_the_row_the_summary_and_the_log(data_root, tmp_path, llm_server):
-    from eval.mcap_log import read_messages
+    from eval.logs.reader import read_messages
 
     url, server = llm_server
     server.reply = lambda messages: json.dumps({"object": messages[-1]["content"].split("[", 1)[1].split(",")[0]})

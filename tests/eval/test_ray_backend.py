@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from eval import distributional, objnav
-from eval.mcap_log import read_messages
+from eval.logs.reader import read_messages
 
 import ray  # noqa: E402  (the cluster extra, which the test command installs: a missing Ray fails here)
 

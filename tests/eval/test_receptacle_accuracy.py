@@ -14,7 +14,7 @@ from eval.methods.homer import train as train_homer
 from eval.methods.priors import FreqPrior
 from eval.methods.sgm import SGMConfig
 from eval.methods.sgm import train as train_sgm
-from eval.protocol import query_at, query_pairs
+from eval.core.protocol import query_at, query_pairs
 from eval.receptacle_accuracy import (HORIZON_BUCKETS, RECEPTACLE_METHODS, accuracy, main, rank_of,
                                       ranked_receptacles)
 from sim.dataset import home_path, load_home, load_minival

@@ -12,7 +12,7 @@ from eval.methods.homer.config import HomerConfig
 from eval.methods.homer.graph import HomeTable, home_graph
 from eval.methods.homer.model import GraphTranslator, parent_probabilities
 from eval.methods.homer.train import find_homer_checkpoint, load_homer
-from eval.protocol import Query
+from eval.core.protocol import Query
 from sim.homespec import MAX_OBJECTS, HomeSpec
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from eval.methods.base import ReceptacleMethod
-from eval.protocol import Query
+from eval.core.protocol import Query
 from eval.methods.sgm.graph import HomeLayout, SceneGraph, build_graph, home_layout
 from eval.methods.sgm.model import SGMNetwork, collate
 from eval.methods.sgm.train import load_network

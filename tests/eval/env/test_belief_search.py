@@ -8,10 +8,12 @@ from eval.env.belief_search import (
     FLOOR, GRID, MAX_VISITS_PER_RECEPTACLE, EvidenceRule, SearchBelief, best_order, brute_force_order, choose, expected_time, grid_points,
     visible_points,
 )
-from eval.env.episode import EpisodeRunner, EpisodeSpec
+from eval.core.records import EpisodeSpec
+from eval.env.runner import EpisodeRunner
+from eval.env.search import BeliefSearch
 from eval.env.world import World
 from eval.methods.priors import OraclePosterior
-from eval.protocol import Belief
+from eval.core.protocol import Belief
 from robots.planner import OccupancyGrid
 from sim.dataset import home_path, load_home
 from sim.homespec import fits_on_surface
@@ -158,8 +160,8 @@ def test_the_oracle_under_the_belief_search_finds_its_target_and_logs_its_plans(
     tau, tau_f, target = 10, 12, 0
     start = runner.grid.raster.centres(np.argwhere(runner.grid.components == runner.grid.main_component)[:1])[0]
     spec = EpisodeSpec(0, 1, record.seed, target, tau, tau_f, (float(start[0]), float(start[1]), 0.0))
-    first = runner.run(spec, OraclePosterior(), np.random.default_rng(0), search="belief").to_row()
-    again = runner.run(spec, OraclePosterior(), np.random.default_rng(0), search="belief").to_row()
+    first = runner.run(spec, OraclePosterior(), np.random.default_rng(0), search=BeliefSearch()).to_row()
+    again = runner.run(spec, OraclePosterior(), np.random.default_rng(0), search=BeliefSearch()).to_row()
     runner.close()
     assert first["found_depth"] is not None and first["failure"] is None
     plans = first["notes"]["belief_search"]["plans"]

@@ -7,7 +7,9 @@ import pytest
 from absl.testing import absltest
 from dm_env import test_utils
 
-from eval.env.episode import EpisodeRunner, episode_specs
+from eval.env.episodes import episode_specs
+
+from eval.env.runner import EpisodeRunner
 from eval.env.objnav_env import ObjNavEnvironment
 from eval.env.scripted_agent import ScriptedAgent
 from eval.methods import build_method
@@ -139,9 +141,10 @@ def test_the_scripted_agent_through_the_environment_equals_the_runner_row_for_ro
 
 
 def test_a_logged_agent_episode_reads_like_an_objnav_log(data_root, specs, tmp_path):
-    from eval.env_log import LoggedEnvironment
-    from eval.episode_plot import plot_episode
-    from eval.mcap_log import TOPICS, read_summary
+    from eval.logs.env_log import LoggedEnvironment
+    from eval.logs.episode_plot import plot_episode
+    from eval.logs.reader import read_summary
+    from eval.logs.schemas import TOPICS
 
     env = LoggedEnvironment(ObjNavEnvironment(data_root, 1, episodes=specs, budget=12), tmp_path, image_every=4)
     timestep = env.reset()

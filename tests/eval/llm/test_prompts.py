@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from eval.llm.prompts import elapsed, habit_hint, parse_probabilities, parse_ranking, probability_prompt, ranking_prompt, timestamp
-from eval.protocol import query_at
+from eval.core.protocol import query_at
 from sim.dataset import home_path, load_home, load_minival
 
 GOLDEN = Path(__file__).with_name("golden_llm_prior_prompt.txt")

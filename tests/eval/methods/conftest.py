@@ -2,7 +2,7 @@
 
 import pytest
 
-from eval.protocol import query_at
+from eval.core.protocol import query_at
 from sim.dataset import home_path, load_home
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from eval.protocol import query_at
+from eval.core.protocol import query_at
 from eval.methods.homer import (Homer, HomerConfig, build_model, draw_batch, home_graph, load_homer, load_table,
                                 location_loss, parent_probabilities, save_homer, time_context, train)
 from eval.methods.homer.__main__ import main

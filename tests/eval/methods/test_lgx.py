@@ -8,7 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from eval.env.episode import EpisodeRunner, EpisodeSpec
+from eval.core.records import EpisodeSpec
+
+from eval.env.runner import EpisodeRunner
 from eval.env.explorer import SCAN_VIEWS, Sighting
 from eval.llm.client import LLMClient, LLMSettings
 from eval.llm.prompts import lgx_prior_memory
@@ -170,7 +172,7 @@ def test_the_real_body_scans_360_degrees_and_advances_2_m(data_root):
     turned = method.poses[1][2] - method.poses[0][2]
     assert math.isclose(math.remainder(turned, 2 * math.pi), -2 * math.pi / SCAN_VIEWS, abs_tol=0.1)  # 7 of 8 turns
     # The advance ends on the planned path, 2 m along it from where the scan left the robot.
-    path = grid.plan(method.poses[1][:2], runner._view(method.point)[:2])
+    path = grid.plan(method.poses[1][:2], runner.view(method.point)[:2])
     arcs = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     assert arcs[-1] > 2.5  # far enough that the advance stops short of the goal
     k = int(np.searchsorted(arcs, 2.0))

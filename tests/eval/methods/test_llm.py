@@ -7,7 +7,7 @@ from eval.llm.client import LLMClient, LLMSettings
 from eval.methods.llm import LLMRanking, NaiveLLM, rank_softmax
 from eval.llm.prompts import receptacle_id
 from eval.methods.priors import FreqPrior
-from eval.protocol import query_at
+from eval.core.protocol import query_at
 from sim.dataset import home_path, load_home, load_minival
 
 

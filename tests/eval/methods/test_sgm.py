@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from eval.protocol import query_at
+from eval.core.protocol import query_at
 from eval.methods.priors import FreqPrior
 from eval.methods.sgm import SGM, SGMConfig, SGMNetwork, load_network, train
 from eval.methods.sgm.__main__ import main as sgm_main

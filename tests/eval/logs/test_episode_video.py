@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from eval import objnav
-from eval.episode_video import EpisodeTrack, MapCanvas, decode_camera_frame, episode_video, outcome_lines, pose_at
-from eval.mcap_log import EpisodeLogger, LogReadError, read_summary
+from eval.logs.episode_video import EpisodeTrack, MapCanvas, decode_camera_frame, episode_video, outcome_lines, pose_at
+from eval.logs.reader import LogReadError, read_summary
+from eval.logs.writer import EpisodeLogger
 
 TICK = 0.2
 TICKS = 40

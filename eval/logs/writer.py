@@ -1,4 +1,5 @@
-"""Episode logs: one MCAP file per episode, written with Foxglove's SDK, and read back for inspection.
+"""Writing episode logs: one MCAP file per episode, through Foxglove's SDK, and the logger interface
+(`EpisodeLog`) that the episode runner writes to, with `NullLogger` for an episode that is not logged.
 
 Usage (the episode loop; `t` is simulated time in seconds and becomes every message's log time):
 
@@ -13,7 +14,7 @@ Usage (the episode loop; `t` is simulated time in seconds and becomes every mess
         log.event(t, "info", "target seen")
         log.outcome({"success": True, ...})
 
-Topics, all with Foxglove's standard schemas except the three JSON ones:
+Topics (`eval.logs.schemas`), all with Foxglove's standard schemas except the three JSON ones:
     /tf                    foxglove.FrameTransforms  world -> base, base -> camera (optical: z forward, y down)
     /camera/image          foxglove.CompressedImage  JPEG head-camera frames, every `image_every`-th call
     /scene                 foxglove.SceneUpdate      floor, walls, receptacles, objects, target (cubes, labels)
@@ -28,19 +29,16 @@ Topics, all with Foxglove's standard schemas except the three JSON ones:
 
 The file is written in LZ4 chunks (the `mcap` reader has no zstd without the `zstandard` package) and
 flushed at every event; leaving the `with` block on an exception logs the exception on /events and closes
-the file, so a crashed episode still leaves a readable log. Reading: `mcap` with mcap-protobuf-support,
-which builds each message class from the descriptors its schema record carries (`FoxgloveDecoder`).
+the file, so a crashed episode still leaves a readable log. Reading: `eval.logs.reader`.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import struct
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import BinaryIO
+from typing import Protocol, runtime_checkable
 
 import cv2
 import foxglove
@@ -71,69 +69,72 @@ from foxglove.messages import (
     Timestamp,
     Vector3,
 )
-from google.protobuf.message import DecodeError
-from mcap.decoder import DecoderFactory
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
+from eval.logs.schemas import BASE, CAMERA, LLM_SCHEMA, METADATA_SCHEMA, OUTCOME_SCHEMA, WORLD
 from sim.homespec import HomeSpec
 from sim.raster import wall_rect
 
-WORLD, BASE, CAMERA = "world", "base", "camera"
-TOPICS = {
-    "/tf": "foxglove.FrameTransforms",
-    "/camera/image": "foxglove.CompressedImage",
-    "/scene": "foxglove.SceneUpdate",
-    "/predictions/samples": "foxglove.SceneUpdate",
-    "/predictions/goals": "foxglove.SceneUpdate",
-    "/belief": "foxglove.SceneUpdate",
-    "/paths": "foxglove.SceneUpdate",
-    "/events": "foxglove.Log",
-    "/llm": "flowmaps.LLMExchange",
-    "/episode/metadata": "flowmaps.EpisodeMetadata",
-    "/episode/outcome": "flowmaps.EpisodeOutcome",
-}
-_NUMBER, _INT, _STRING = {"type": "number"}, {"type": "integer"}, {"type": "string"}
-_NULLABLE_INT = {"type": ["integer", "null"]}
-_VECTOR = {"type": "array", "items": _NUMBER}
-_BOX = {"type": "array", "items": _NUMBER, "minItems": 6, "maxItems": 6,
-        "description": "(cx, cy, cz, sx, sy, sz) in metres"}
-# JSON schemas of the two episode records: every field the runner writes, so Foxglove and readers know them.
-METADATA_SCHEMA = {
-    "title": TOPICS["/episode/metadata"], "type": "object", "description": "episode configuration",
-    "properties": {
-        "method": _STRING, "index": _INT, "habit": _INT, "home_seed": _INT, "target": _INT, "tau": _INT,
-        "tau_f": _INT, "start": {**_VECTOR, "description": "(x, y, yaw) of the start pose"},
-        "target_class": _STRING, "shortest_path_m": _NUMBER, "budget": _INT,
-        "target_box_tau": _BOX, "target_box_tau_f": _BOX,
-        "provenance": {"type": "object", "description": "checkpoints (path, sha256, config, step), code, options"},
-    },
-}
-OUTCOME_SCHEMA = {
-    "title": TOPICS["/episode/outcome"], "type": "object", "description": "episode result and metrics",
-    "properties": {
-        "method": _STRING, "index": _INT, "habit": _INT, "home_seed": _INT, "target": _INT, "tau": _INT,
-        "tau_f": _INT, "start": _VECTOR, "target_class": _STRING,
-        "found_depth": {**_NULLABLE_INT, "description": "rank of the goal at which the target was seen; null: not found"},
-        "steps": _INT, "path_length": _NUMBER, "shortest_path": _NUMBER,
-        "failure": {"type": ["string", "null"], "enum": [None, "mode_exhaustion", "step_budget"]},
-        "goals_visited": _INT, "wall_time_s": _NUMBER, "mcap": {"type": ["string", "null"]},
-        "goals": {"type": "array", "description": "the ranked goals, best first", "items": {
-            "type": "object", "properties": {"rank": _INT, "point": _VECTOR, "mass": {"type": ["number", "null"]},
-                                             "receptacle": _NULLABLE_INT, "visited": {"type": "boolean"}}}},
-    },
-}
-LLM_SCHEMA = {
-    "title": TOPICS["/llm"], "type": "object", "description": "one request to the LLM and its reply",
-    "properties": {
-        "step": {**_NULLABLE_INT, "description": "the exploration step that asked (TAP-LGX); null: once per episode"},
-        "system": _STRING, "prompt": {**_STRING, "description": "the user prompt"}, "reply": _STRING,
-        "choices": {"type": "array", "items": _STRING, "description": "the set the reply must pick from, if any"},
-        "repairs": {"type": "object", "description": "repairs made to the reply, by kind",
-                    "additionalProperties": _INT},
-    },
-}
+
+@runtime_checkable
+class EpisodeLog(Protocol):
+    """What the episode runner writes an episode to; `t` is simulated time in seconds. `EpisodeLogger`
+    writes it to an MCAP file, `NullLogger` drops it."""
+
+    def metadata(self, info: dict) -> None: ...
+
+    def scene(self, home: HomeSpec, object_boxes, target_index: int, t: float = 0.0) -> None: ...
+
+    def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None: ...
+
+    def image(self, t: float, rgb: np.ndarray | Callable[[], np.ndarray]) -> bool: ...
+
+    def predictions(self, t: float, samples, goals: Sequence) -> None: ...
+
+    def belief(self, t: float, home: HomeSpec, masses: dict[int, float]) -> None: ...
+
+    def path(self, t: float, name: str, points) -> None: ...
+
+    def event(self, t: float, level: str, text: str) -> None: ...
+
+    def llm(self, t: float, exchange: dict) -> None: ...
+
+    def outcome(self, info: dict) -> None: ...
+
+
+class NullLogger(EpisodeLog):
+    """The log of an episode that is not logged: every record is dropped (no image is rendered)."""
+
+    def metadata(self, info: dict) -> None:
+        pass
+
+    def scene(self, home: HomeSpec, object_boxes, target_index: int, t: float = 0.0) -> None:
+        pass
+
+    def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None:
+        pass
+
+    def image(self, t: float, rgb: np.ndarray | Callable[[], np.ndarray]) -> bool:
+        return False
+
+    def predictions(self, t: float, samples, goals: Sequence) -> None:
+        pass
+
+    def belief(self, t: float, home: HomeSpec, masses: dict[int, float]) -> None:
+        pass
+
+    def path(self, t: float, name: str, points) -> None:
+        pass
+
+    def event(self, t: float, level: str, text: str) -> None:
+        pass
+
+    def llm(self, t: float, exchange: dict) -> None:
+        pass
+
+    def outcome(self, info: dict) -> None:
+        pass
+
+
 LOG_LEVELS = {"debug": LogLevel.Debug, "info": LogLevel.Info, "warning": LogLevel.Warning,
               "error": LogLevel.Error, "fatal": LogLevel.Fatal}
 
@@ -201,7 +202,7 @@ def _goal_fields(goal) -> tuple[np.ndarray, float | None, int | None]:
     return np.asarray(point, dtype=float), mass, None
 
 
-class EpisodeLogger:
+class EpisodeLogger(EpisodeLog):
     """Writes one episode to one MCAP file; a context manager that closes the file even on exceptions."""
 
     def __init__(self, path: str | Path, image_every: int = 5, jpeg_quality: int = 85, overwrite: bool = False,
@@ -436,162 +437,3 @@ class EpisodeLogger:
         self._events.log(Log(timestamp=_timestamp(t), level=LOG_LEVELS[level], message=text, name="episode"),
                          log_time=self._log_time(t))
         self._writer.flush()
-
-
-# ---------------------------------------------------------------------------------------------- reading
-
-
-class LogReadError(Exception):
-    """An episode log that cannot be read; the message names the file and the problem."""
-
-
-def _as_dict(message) -> dict:
-    """A protobuf message as a dict (field name -> value) with proto3 defaults for absent fields: nested
-    messages as dicts (None when absent), repeated fields as lists, enums as ints, bytes as bytes."""
-    out = {}
-    for field in message.DESCRIPTOR.fields:
-        value = getattr(message, field.name)
-        if field.is_repeated:
-            out[field.name] = [_as_dict(v) for v in value] if field.message_type else list(value)
-        elif field.message_type:
-            out[field.name] = _as_dict(value) if message.HasField(field.name) else None
-        else:
-            out[field.name] = value
-    return out
-
-
-class FoxgloveDecoder(DecoderFactory):
-    """`mcap` decoder for these logs: Foxglove protobuf messages (classes built by mcap-protobuf-support
-    from the FileDescriptorSet in their schema record) and JSON messages, both as dicts."""
-
-    def __init__(self) -> None:
-        self._protobuf = ProtobufDecoderFactory()
-
-    def decoder_for(self, message_encoding: str, schema) -> Callable[[bytes], dict] | None:
-        if message_encoding == "json":
-            return json.loads
-        decode = self._protobuf.decoder_for(message_encoding, schema)
-        return None if decode is None else (lambda data: _as_dict(decode(data)))
-
-
-@dataclass
-class LogSummary:
-    """What `inspect_log` prints: topics with schema and count, sim-time span, metadata and outcome."""
-
-    path: Path
-    topics: dict[str, tuple[str, int]]  # topic -> (schema name, message count)
-    start: float  # seconds of simulated time
-    end: float
-    metadata: dict | None
-    outcome: dict | None
-
-    @property
-    def duration(self) -> float:
-        return self.end - self.start
-
-    @property
-    def message_count(self) -> int:
-        return sum(count for _, count in self.topics.values())
-
-
-_MAGIC = b"\x89MCAP0\r\n"
-# What the mcap reader (and protobuf) raise on a file that is not an MCAP file, ends early or holds bad messages.
-_READ_ERRORS = (McapError, DecodeError, struct.error, ValueError, KeyError, IndexError, EOFError, RuntimeError,
-                OSError)
-
-
-def _open_reader(path: Path, handle):
-    try:
-        reader = make_reader(handle, decoder_factories=[FoxgloveDecoder()])
-        summary = reader.get_summary()
-    except _READ_ERRORS as exc:
-        raise LogReadError(_unreadable(path, handle, exc)) from None
-    if summary is None or summary.statistics is None:
-        raise LogReadError(f"{path}: the MCAP file has no summary section with statistics; "
-                           "write episode logs with eval.mcap_log.EpisodeLogger")
-    return reader, summary
-
-
-def _unreadable(path: Path, handle: BinaryIO, exc: Exception) -> str:
-    handle.seek(0)
-    if handle.read(len(_MAGIC)) != _MAGIC:
-        return f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)"
-    handle.seek(0, 2)
-    size = handle.tell()
-    handle.seek(max(size - len(_MAGIC), 0))
-    if size < 2 * len(_MAGIC) or handle.read(len(_MAGIC)) != _MAGIC:
-        return (f"{path}: truncated MCAP file (no end magic: its writer was killed before closing it); "
-                f"rerun the episode, or salvage its messages: python -m eval.inspect_log {path} --salvage OUT.mcap")
-    return f"{path}: damaged MCAP file ({type(exc).__name__}: {exc}); rerun the episode"
-
-
-def salvage(path: str | Path, out: str | Path) -> int:
-    """Copy every complete message of a truncated or damaged log into a new, indexed MCAP file (the
-    stream is read record by record until it breaks); returns the number of messages kept."""
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
-    from mcap.writer import Writer
-
-    path, handle = _open(path)
-    kept, schemas, channels = 0, {}, {}
-    with handle, open(out, "wb") as sink:
-        writer = Writer(sink)
-        writer.start()
-        try:
-            for record in StreamReader(handle, emit_chunks=False).records:
-                if isinstance(record, Schema) and record.id not in schemas:
-                    schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
-                elif isinstance(record, Channel) and record.id not in channels:
-                    channels[record.id] = writer.register_channel(record.topic, record.message_encoding,
-                                                                  schemas.get(record.schema_id, 0), record.metadata)
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    writer.add_message(channels[record.channel_id], record.log_time, record.data,
-                                       record.publish_time, record.sequence)
-                    kept += 1
-        except _READ_ERRORS:
-            pass  # the end of what survived
-        writer.finish()
-    return kept
-
-
-def _open(path: str | Path) -> tuple[Path, BinaryIO]:
-    path = Path(path)
-    if not path.exists():
-        raise LogReadError(f"{path}: no such file")
-    if not path.is_file():
-        raise LogReadError(f"{path}: not a file (pass an .mcap episode log)")
-    try:
-        return path, open(path, "rb")
-    except OSError as exc:
-        raise LogReadError(f"{path}: cannot be opened ({exc.strerror})") from None
-
-
-def read_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, float, dict]]:
-    """(topic, sim time in seconds, decoded message) in log-time order, for `topics` (default all)."""
-    path, handle = _open(path)
-    with handle:
-        reader, _ = _open_reader(path, handle)
-        try:
-            for _, channel, message, decoded in reader.iter_decoded_messages(
-                    topics=None if topics is None else list(topics)):
-                yield channel.topic, message.log_time / 1e9, decoded
-        except _READ_ERRORS as exc:
-            raise LogReadError(_unreadable(path, handle, exc)) from None
-
-
-def read_summary(path: str | Path) -> LogSummary:
-    """Topics, counts, sim-time span, the last metadata and outcome messages of an episode log."""
-    path, handle = _open(path)
-    with handle:
-        _, summary = _open_reader(path, handle)
-    stats = summary.statistics
-    topics = {}
-    for channel_id, channel in sorted(summary.channels.items(), key=lambda item: item[1].topic):
-        schema = summary.schemas.get(channel.schema_id)
-        topics[channel.topic] = (schema.name if schema else "", stats.channel_message_counts.get(channel_id, 0))
-    info = {topic: None for topic in ("/episode/metadata", "/episode/outcome")}
-    for topic, _, message in read_messages(path, [t for t in info if t in topics]):
-        info[topic] = message
-    span = (stats.message_start_time / 1e9, stats.message_end_time / 1e9) if stats.message_count else (0.0, 0.0)
-    return LogSummary(path=path, topics=topics, start=span[0], end=span[1],
-                      metadata=info["/episode/metadata"], outcome=info["/episode/outcome"])

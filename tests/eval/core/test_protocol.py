@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from eval.protocol import MAX_PAIRS, query_pairs, rank_goals
+from eval.core.protocol import MAX_PAIRS, query_pairs, rank_goals
 
 
 def boxes_at(points):

@@ -14,7 +14,9 @@ import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless back
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
-from eval.mcap_log import BASE, WORLD, LogReadError, read_messages  # noqa: E402
+from eval.logs.reader import LogReadError, read_messages  # noqa: E402
+
+from eval.logs.schemas import BASE, WORLD  # noqa: E402
 
 SCENE_STYLES = {"floor": dict(facecolor="#eeeeee", edgecolor="none"),
                 "walls": dict(facecolor="#555555", edgecolor="none"),

@@ -1,6 +1,6 @@
 """MCAP logs of any agent's episodes in the environment: `LoggedEnvironment` wraps an
 `ObjNavEnvironment` (a `gymnasium` `ObjNavGymEnv` exposes it as `.env`) and writes one log per
-episode with the ObjNav logs' topics (`eval/mcap_log.py`), so `eval/inspect_log.py` and the episode
+episode with the ObjNav logs' topics (`eval/logs/writer.py`), so `eval/inspect_log.py` and the episode
 video work on a learned agent's episodes.
 
     env = LoggedEnvironment(ObjNavEnvironment(data, habit=2), "outputs/agent_logs")
@@ -20,7 +20,7 @@ from pathlib import Path
 import dm_env
 import numpy as np
 
-from eval.mcap_log import EpisodeLogger
+from eval.logs.writer import EpisodeLogger
 from robots.controller import TICK_S
 
 

@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless back
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from eval.episode_plot import (  # noqa: E402
+from eval.logs.episode_plot import (  # noqa: E402
     BELIEF_COLOR,
     GOAL_STYLE,
     SAMPLE_COLOR,
@@ -40,9 +40,10 @@ from eval.episode_plot import (  # noqa: E402
     draw_scene,
     draw_target,
 )
-from eval.mcap_log import BASE, WORLD, LogReadError, read_messages  # noqa: E402
+from eval.logs.reader import LogReadError, read_messages  # noqa: E402
+from eval.logs.schemas import BASE, WORLD  # noqa: E402
 from robots.controller import TICK_S  # noqa: E402
-from eval.video import write_mp4  # noqa: E402
+from eval.logs.video import write_mp4  # noqa: E402
 
 CAMERA_TOPIC = "/camera/image"
 HEIGHT = 480  # both panels, pixels

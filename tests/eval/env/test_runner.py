@@ -2,7 +2,11 @@
 
 import numpy as np
 
-from eval.env.episode import EpisodeRunner, EpisodeSpec, episode_specs
+from eval.core.records import EpisodeSpec
+
+from eval.env.episodes import episode_specs
+
+from eval.env.runner import EpisodeRunner
 from eval.methods.priors import OraclePosterior
 from sim.dataset import home_path, load_home
 
@@ -21,7 +25,7 @@ def test_oracle_finds_a_visible_target_at_depth_one(data_root):
     record = load_home(home_path(data_root, 1, "val", 1_000_000))
     runner = EpisodeRunner(record)
     tau, tau_f, target = 10, 12, 0  # two hours: the oracle is near-certain
-    stand = runner._view(record.boxes[tau_f, target, :3])
+    stand = runner.view(record.boxes[tau_f, target, :3])
     away = float(stand[2] + np.pi)
     spec = EpisodeSpec(0, 1, 1_000_000, target, tau, tau_f, (float(stand[0]), float(stand[1]), away))
     result = runner.run(spec, OraclePosterior(), np.random.default_rng(0))
@@ -33,6 +37,6 @@ def test_oracle_finds_a_visible_target_at_depth_one(data_root):
 def test_a_predicted_goal_outside_the_house_goes_to_the_nearest_reachable_pose(data_root):
     record = load_home(home_path(data_root, 1, "val", 1_000_000))
     runner = EpisodeRunner(record)
-    pose = runner._view(np.array([-20.0, 3.0, 0.8]))
+    pose = runner.view(np.array([-20.0, 3.0, 0.8]))
     runner.close()
     assert runner.grid.is_free(pose[:2]) and runner.grid.component_of(pose[:2]) == runner.grid.main_component

@@ -7,9 +7,9 @@ from pathlib import Path
 import mujoco
 import numpy
 
-from eval.provenance import checkpoint_record, code_version, content_hash, describe, provenance
+from eval.core.provenance import checkpoint_record, code_version, content_hash, describe, provenance
 
-SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints" / "habit2" / "cpu"
+SHIPPED = Path(__file__).resolve().parents[3] / "checkpoints" / "habit2" / "cpu"
 
 
 def test_the_hash_follows_the_content(tmp_path):

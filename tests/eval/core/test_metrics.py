@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import cdist, cityblock, jensenshannon
 
-from eval.metrics import (
+from eval.core.metrics import (
     EpisodeOutcome,
     density_coverage,
     episode_scores,
@@ -293,7 +293,7 @@ def test_episode_outcome_is_frozen_and_validated():
 
 
 def test_receptacle_log_loss_and_brier():
-    from eval.metrics import receptacle_brier, receptacle_log_loss
+    from eval.core.metrics import receptacle_brier, receptacle_log_loss
 
     belief = {3: 0.5, 7: 0.25, 9: 0.25}
     assert receptacle_log_loss(belief, 3) == pytest.approx(np.log(2))

@@ -4,7 +4,7 @@ import av
 import numpy as np
 import pytest
 
-from eval.video import write_mp4
+from eval.logs.video import write_mp4
 
 
 def gradient_frames(n: int, height: int, width: int):

@@ -8,7 +8,11 @@ import pytest
 from foxglove.messages import LinePrimitive, LinePrimitiveLineType, Log, LogLevel, Point3, Timestamp
 from mcap.reader import make_reader
 
-from eval.mcap_log import TOPICS, EpisodeLogger, FoxgloveDecoder, read_messages, read_summary
+from eval.logs.reader import FoxgloveDecoder, read_messages, read_summary
+
+from eval.logs.schemas import TOPICS
+
+from eval.logs.writer import EpisodeLogger
 
 
 def test_topics_schemas_counts_and_sim_log_times(episode):
@@ -104,7 +108,7 @@ def test_a_corrupt_message_is_a_clear_read_error(tmp_path):
     """A valid file whose protobuf payload is garbage: `read_messages` names the file, no traceback."""
     from mcap.writer import Writer
 
-    from eval.mcap_log import LogReadError
+    from eval.logs.reader import LogReadError
 
     log = Log(timestamp=Timestamp(1, 0), level=LogLevel.Info, message="ok")
     record = _record(log)
