@@ -28,8 +28,9 @@ import numpy as np
 from tqdm import tqdm
 
 import sim  # noqa: F401
-from robots.controller import PathFollower, advance_tick
+from robots.follower import PathFollower
 from robots.planner import OccupancyGrid
+from robots.stepping import advance_tick
 from robots.tiago import CAMERA_FOVY_DEG, CAMERA_HFOV_DEG
 from sim.homes import generate_home
 from eval.env.visibility_cases import CUBE, case_home, constructed_cases, observe, place, pose_robot

@@ -21,7 +21,7 @@ import dm_env
 import numpy as np
 
 from eval.mcap_log import EpisodeLogger
-from robots.controller import TICK_S
+from robots.stepping import TICK_S
 
 
 class LoggedEnvironment(dm_env.Environment):

@@ -41,7 +41,7 @@ from eval.episode_plot import (  # noqa: E402
     draw_target,
 )
 from eval.mcap_log import BASE, WORLD, LogReadError, read_messages  # noqa: E402
-from robots.controller import TICK_S  # noqa: E402
+from robots.stepping import TICK_S  # noqa: E402
 from eval.video import write_mp4  # noqa: E402
 
 CAMERA_TOPIC = "/camera/image"

@@ -12,10 +12,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from robots.controller import (
-    TICK_S, BaseCommand, FollowerConfig, FollowResult, Scan, ScanConfig, Tick, follow_path, limit_command,
-    rotation_speed, ticker, wrap_angle,
-)
+from robots.follower import FollowerConfig, FollowResult, follow_path, rotation_speed, wrap_angle
+from robots.scan import Scan, ScanConfig
+from robots.stepping import TICK_S, BaseCommand, Tick, limit_command, ticker
 from robots.planner import OccupancyGrid
 from robots.tiago import PMB2_LIMITS, Robot
 

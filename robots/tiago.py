@@ -17,7 +17,7 @@ Every actuator is force-limited, so a blocked robot presses on a wall with at mo
 and the contact solver keeps the base out (measured: under 7 mm at a 1 m/s impact, 0.1 mm pressing).
 The grip is far stiffer than an explicit integrator tolerates, hence the `implicitfast` integrator
 (`attach_robot` sets it on the world). Acceleration limits are enforced by whoever writes ctrl
-(`robots.controller.advance_tick` ramps ctrl within a tick).
+(`robots.stepping.advance_tick` ramps ctrl within a tick).
 
 Joint values are world quantities: the base joints' reference values are the start pose, so
 `qpos[base_x, base_y, base_yaw]` is the world pose (x, y, yaw) whatever the start pose was, and

@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from eval.protocol import SUCCESS_DISTANCE, Belief
-from robots.controller import TICK_S
+from robots.stepping import TICK_S
 from sim.homespec import HomeSpec, fits_on_surface
 
 FLOOR = 0.02

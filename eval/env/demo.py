@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 
 import sim  # noqa: E402, F401
 
-from robots.controller import BaseCommand, HeadTarget, advance_tick  # noqa: E402
+from robots.stepping import BaseCommand, HeadTarget, advance_tick  # noqa: E402
 from robots.navigation import navigate, scan, turn_to  # noqa: E402
 from robots.planner import OccupancyGrid  # noqa: E402
 from sim.freespace import reachable_receptacles  # noqa: E402

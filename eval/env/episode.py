@@ -25,7 +25,7 @@ from eval.env.belief_search import (
 from eval.env.explorer import Explorer
 from eval.env.world import World
 from eval.protocol import MAX_GOALS, PAIRS_PER_TARGET, STEP_BUDGET, TARGETS_PER_HOME, Goal, nearest_receptacle, query_at
-from robots.controller import TICK_S
+from robots.stepping import TICK_S
 from robots.navigation import navigate, scan, turn_to
 from robots.planner import OccupancyGrid
 from sim.dataset import ensure_minival, home_path, load_home
@@ -200,7 +200,7 @@ class EpisodeRunner:
                  grid: OccupancyGrid | None = None, tick=None):
         """`view_width`: the width of the logged camera images (default: the visibility render's).
         `world`, `grid`, `tick`: run in a world and grid built elsewhere and advance each control tick
-        with `tick(base, head)` (an environment's step) instead of `robots.controller.advance_tick`."""
+        with `tick(base, head)` (an environment's step) instead of `robots.stepping.advance_tick`."""
         self.record = record
         self.home = record.home
         self.grid = grid or OccupancyGrid.from_home(self.home)

@@ -31,7 +31,7 @@ from dm_env import specs
 from eval.env.episode import EpisodeSpec, episode_specs, random_start, shortest_to_target, start_episode
 from eval.env.world import World
 from eval.protocol import MAX_GOALS, STEP_BUDGET, Goal, Query, query_at
-from robots.controller import BaseCommand, HeadTarget, advance_tick
+from robots.stepping import BaseCommand, HeadTarget, advance_tick
 from robots.planner import OccupancyGrid
 from robots.tiago import HEAD_PAN_RANGE, HEAD_TILT_RANGE, PMB2_LIMITS, TORSO_RANGE
 from sim.catalog import OBJECT_CLASSES, RECEPTACLE_CLASSES
@@ -111,7 +111,7 @@ class ObjNavEnvironment(dm_env.Environment):
         return self._after_tick()
 
     def tick(self, base: BaseCommand, head: HeadTarget | None) -> dm_env.TimeStep:
-        """One step from a scripted agent's command (`robots.controller.Tick`): no head setpoint keeps
+        """One step from a scripted agent's command (`robots.stepping.Tick`): no head setpoint keeps
         the current one, the torso holds its setpoint."""
         robot, data = self.world.robot, self.world.data
         pan, tilt = (head.pan, head.tilt) if head is not None else robot.head_ctrl(data)

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from robots import controller as ctl
+from robots.stepping import TICK_S, BaseCommand, HeadTarget, advance_tick, limit_command
 from robots import tiago
 import mujoco
 
-from tests.robots.test_controller import room
+from tests.robots.test_stepping import room
 
 STATE = ("qpos", "qvel", "act", "qacc", "qacc_warmstart", "ctrl", "time")
 
@@ -44,7 +44,7 @@ def test_posture_bounds_hold_in_random_postures():
 def _drive(model, data, robot, commands):
     states = []
     for v, omega, pan, tilt, lift in commands:
-        ctl.advance_tick(model, data, robot, ctl.BaseCommand(v, omega), ctl.HeadTarget(pan, tilt), lift)
+        advance_tick(model, data, robot, BaseCommand(v, omega), HeadTarget(pan, tilt), lift)
         states.append(b"".join(np.asarray(getattr(data, f)).tobytes() for f in STATE))
     return states
 
@@ -57,8 +57,8 @@ def test_guarded_ticks_equal_full_ticks_bit_for_bit():
     rng = np.random.default_rng(1)
     commands, v, omega = [], 0.0, 0.0
     for _ in range(400):
-        target = ctl.BaseCommand(rng.uniform(-0.2, 1.0), rng.uniform(-1.05, 1.05))
-        limited = ctl.limit_command(target, ctl.BaseCommand(v, omega), tiago.PMB2_LIMITS, ctl.TICK_S)
+        target = BaseCommand(rng.uniform(-0.2, 1.0), rng.uniform(-1.05, 1.05))
+        limited = limit_command(target, BaseCommand(v, omega), tiago.PMB2_LIMITS, TICK_S)
         v, omega = limited.v, limited.omega
         commands.append((v, omega, rng.uniform(-1.3, 1.3), rng.uniform(-1.0, 0.78), rng.uniform(0.0, 0.35)))
     guarded = _drive(model, data, robot, commands)
@@ -70,7 +70,7 @@ def test_guarded_ticks_equal_full_ticks_bit_for_bit():
     contacts, skipped = 0, 0
     for v, omega, pan, tilt, lift in commands:
         skipped += robot3.contact_guard.free_substeps(data3, model3.opt.timestep, 40)
-        ctl.advance_tick(model3, data3, robot3, ctl.BaseCommand(v, omega), ctl.HeadTarget(pan, tilt), lift)
+        advance_tick(model3, data3, robot3, BaseCommand(v, omega), HeadTarget(pan, tilt), lift)
         contacts += data3.ncon > 0
     assert skipped > 0 and contacts > 0
 

@@ -6,7 +6,7 @@ import pytest
 import sim  # noqa: F401
 import mujoco
 
-from robots.controller import FollowStatus
+from robots.follower import FollowStatus
 from robots.navigation import navigate, turn_to
 from robots.planner import OccupancyGrid
 from robots.tiago import attach_robot

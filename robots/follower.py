@@ -1,8 +1,4 @@
-"""Base control: regulated pure pursuit along a planned path, stuck recovery, and a scan at goals.
-
-One environment step is one control tick: `advance_tick` applies one command for `tick_s` (0.2 s)
-of simulated time, ramping the base servos' setpoints substep by substep so that the PMB2
-accelerations hold in the physics too, not only between ticks.
+"""Regulated pure pursuit along a planned path, with stuck detection and recovery.
 
 Regulated pure pursuit (Macenski et al., 2023), per tick, from the pose (x, y, yaw):
   s      = arc length of the pose's projection on the path (searched ahead of the last value);
@@ -31,28 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robots.tiago import (
-    CAMERA_HFOV_DEG, HEAD_PAN_RANGE, PMB2_LIMITS, TORSO_SPEED, BaseLimits, Robot, check_posture,
-)
+from robots.stepping import TICK_S, BaseCommand, Tick, limit_command, ticker
+from robots.tiago import PMB2_LIMITS, BaseLimits, Robot
 import mujoco
-
-TICK_S = 0.2
-
-
-@dataclass(frozen=True)
-class BaseCommand:
-    """Forward speed v (m/s) and yaw rate omega (rad/s) in the robot frame."""
-
-    v: float = 0.0
-    omega: float = 0.0
-
-
-@dataclass(frozen=True)
-class HeadTarget:
-    """Head pan and tilt setpoints (rad; pan positive left, tilt positive up)."""
-
-    pan: float = 0.0
-    tilt: float = 0.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -62,22 +39,6 @@ class HeadTarget:
 def wrap_angle(angle: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
-def rate_limit(target: float, current: float, max_rate: float, dt: float) -> float:
-    """Move `current` towards `target` by at most max_rate * dt (landing exactly on it)."""
-    step = max_rate * dt
-    if abs(target - current) <= step:
-        return target
-    return current + math.copysign(step, target - current)
-
-
-def limit_command(desired: BaseCommand, previous: BaseCommand, limits: BaseLimits, dt: float) -> BaseCommand:
-    """Clip to the speed ranges, then rate-limit both speeds against the previous command."""
-    v = min(max(desired.v, limits.v_min), limits.v_max)
-    omega = min(max(desired.omega, -limits.omega_max), limits.omega_max)
-    return BaseCommand(rate_limit(v, previous.v, limits.accel, dt),
-                       rate_limit(omega, previous.omega, limits.alpha, dt))
 
 
 def arc_lengths(path: np.ndarray) -> np.ndarray:
@@ -142,67 +103,6 @@ def rotation_speed(heading_error: float, limits: BaseLimits, gain: float, dt: fl
     error = abs(heading_error)
     magnitude = min(limits.omega_max, gain * error, stopping_speed(error, limits.alpha, dt))
     return math.copysign(magnitude, heading_error)
-
-
-# ---------------------------------------------------------------------------------------------
-# Physics stepping
-
-
-def substeps(model: mujoco.MjModel, tick_s: float = TICK_S) -> int:
-    """Number of mj_step calls in one control tick."""
-    n = round(tick_s / model.opt.timestep)
-    if n < 1 or abs(n * model.opt.timestep - tick_s) > 1e-9:
-        raise ValueError(f"tick_s={tick_s} is not a multiple of the model timestep {model.opt.timestep}; "
-                         "choose a timestep that divides the tick (e.g. 0.002 or 0.005 s)")
-    return n
-
-
-def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base: BaseCommand,
-                 head: HeadTarget | None = None, torso: float | None = None, *,
-                 limits: BaseLimits = PMB2_LIMITS, tick_s: float = TICK_S) -> None:
-    """Simulate one control tick: base setpoints ramp towards `base` at the acceleration limits,
-    the torso setpoint slews at TORSO_SPEED towards `torso`, the head servos get `head`
-    (None keeps the current setpoint)."""
-    if limit_command(base, base, limits, tick_s) != base:
-        raise ValueError(f"{base} is outside the base limits {limits}; pass it through limit_command")
-    if head is not None:
-        check_posture(pan=head.pan, tilt=head.tilt)
-        robot.set_head_ctrl(data, head.pan, head.tilt)
-    check_posture(torso=torso)
-    torso_target = robot.torso_ctrl(data) if torso is None else torso
-    dt = model.opt.timestep
-    n = substeps(model, tick_s)
-    # The setpoints evolve by the rate limits alone (mj_step leaves data.ctrl as it is), so they are
-    # carried as floats between the substeps instead of read back from data.ctrl each time.
-    ctrl, (i_v, i_omega), i_lift = data.ctrl, robot.base_actuators, robot.torso_actuator
-    v, omega = robot.base_ctrl(data)
-    lift = robot.torso_ctrl(data)
-    # The first `free` substeps cannot touch anything: they skip collision detection (same values).
-    # The drive's setpoint ramps from v to base.v: no larger than either over the tick.
-    free = 0 if robot.contact_guard is None else robot.contact_guard.free_substeps(data, dt, n, max(abs(v), abs(base.v)))
-    option = model.opt
-    flags = option.disableflags
-    if free:
-        option.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
-    try:
-        for done in range(n):
-            if done == free and free:
-                option.disableflags = flags
-            if v == base.v and omega == base.omega and lift == torso_target:  # step the rest at once
-                skipping = max(free - done, 0)
-                if skipping:
-                    mujoco.mj_step(model, data, nstep=skipping)
-                    option.disableflags = flags
-                if n - done - skipping:
-                    mujoco.mj_step(model, data, nstep=n - done - skipping)
-                return
-            v = rate_limit(base.v, v, limits.accel, dt)
-            omega = rate_limit(base.omega, omega, limits.alpha, dt)
-            lift = rate_limit(torso_target, lift, TORSO_SPEED, dt)
-            ctrl[i_v], ctrl[i_omega], ctrl[i_lift] = v, omega, lift
-            mujoco.mj_step(model, data)
-    finally:
-        option.disableflags = flags
 
 
 # ---------------------------------------------------------------------------------------------
@@ -370,16 +270,6 @@ class FollowResult:
         return float(np.linalg.norm(np.diff(self.poses[:, :2], axis=0), axis=1).sum())
 
 
-Tick = Callable[[BaseCommand, HeadTarget | None], None]  # one control tick under a base command and head setpoint
-
-
-def ticker(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, limits: BaseLimits = PMB2_LIMITS,
-           tick_s: float = TICK_S) -> Tick:
-    """The default `tick` of the behaviours: `advance_tick` on this model and data. An environment
-    passes its own step instead, so that a scripted agent acts only through it."""
-    return lambda base, head=None: advance_tick(model, data, robot, base, head, limits=limits, tick_s=tick_s)
-
-
 def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: np.ndarray, *,
                 max_ticks: int, replan: Callable[[np.ndarray], np.ndarray | None] | None = None,
                 max_replans: int = 3, limits: BaseLimits = PMB2_LIMITS,
@@ -419,74 +309,3 @@ def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: 
         status = FollowStatus.OUT_OF_BUDGET
     return FollowResult(status, replans, np.array(poses), np.array(commands).reshape(-1, 2), statuses,
                         penetration)
-
-
-# ---------------------------------------------------------------------------------------------
-# Scan at a goal
-
-
-@dataclass(frozen=True)
-class ScanConfig:
-    tilts: tuple[float, ...] = (0.0, -0.7)  # level, then down onto table tops
-    overlap: float = 0.2  # share of the horizontal field of view seen by two neighbouring pan stops
-    turn_around: bool = True  # turn the base by pi and sweep again, to see all around
-    turn_tolerance: float = 0.05
-    rotate_gain: float = 2.0
-    tick_s: float = TICK_S
-
-
-def pan_stops(overlap: float) -> np.ndarray:
-    """Evenly spaced pan angles over the head's range, neighbours at most (1 - overlap) fov apart."""
-    low, high = HEAD_PAN_RANGE
-    spacing = (1.0 - overlap) * math.radians(CAMERA_HFOV_DEG)
-    return np.linspace(low, high, math.ceil((high - low) / spacing) + 1)
-
-
-def head_sweep(config: ScanConfig) -> list[HeadTarget]:
-    """Head setpoints, one per tick: each tilt row pans across, alternating direction."""
-    stops = pan_stops(config.overlap)
-    return [HeadTarget(float(pan), tilt)
-            for row, tilt in enumerate(config.tilts)
-            for pan in (stops if row % 2 == 0 else stops[::-1])]
-
-
-class Scan:
-    """Looking around at a goal, one tick at a time: `next(pose)` gives the base command and head
-    setpoint for the next tick, or None when done. A head sweep, then (with turn_around) a turn in
-    place by pi and the sweep backwards, then the head back to level and forward."""
-
-    def __init__(self, start_yaw: float, limits: BaseLimits = PMB2_LIMITS, config: ScanConfig = ScanConfig(),
-                 command: BaseCommand = BaseCommand()):
-        self.limits = limits
-        self.config = config
-        self.command = command
-        if not config.tilts:
-            raise ValueError("ScanConfig.tilts is empty; give at least one head tilt, e.g. (0.0,)")
-        for tilt in config.tilts:
-            check_posture(tilt=tilt)
-        sweep = head_sweep(config)
-        # The backward sweep starts at the stop the turn was made at, which the last turn tick saw.
-        self._first, self._second = list(sweep), list(reversed(sweep))[1:] if config.turn_around else []
-        self._turn_target = wrap_angle(start_yaw + math.pi) if config.turn_around else None
-        self._head = sweep[0]
-
-    def next(self, pose: np.ndarray) -> tuple[BaseCommand, HeadTarget] | None:
-        desired = BaseCommand()
-        if self._first:
-            self._head = self._first.pop(0)
-        elif self._turn_target is not None:
-            error = wrap_angle(self._turn_target - float(pose[2]))
-            if abs(error) > self.config.turn_tolerance:
-                omega = rotation_speed(error, self.limits, self.config.rotate_gain, self.config.tick_s)
-                desired = BaseCommand(0.0, omega)
-            elif self.command == BaseCommand():
-                self._turn_target = None
-                self._head = self._second.pop(0)
-        elif self._second:
-            self._head = self._second.pop(0)
-        elif self._head != HeadTarget():
-            self._head = HeadTarget()
-        elif self.command == BaseCommand():
-            return None
-        self.command = limit_command(desired, self.command, self.limits, self.config.tick_s)
-        return self.command, self._head
