@@ -117,15 +117,15 @@ def other_products(calls: list[tuple]) -> list[dict]:
 def compiled_steps(predictor, scene, classes, tau_f, samples: int) -> dict:
     """The 20 Euler steps of the query through `torch.compile` (inductor) against the frozen graph:
     time for the 20 and the largest difference of the result (the compiled kernels round otherwise)."""
+    from flowmaps import inference
     from flowmaps.flow import euler_times
-    from flowmaps.network import _planned_velocity
 
     network = predictor.network
     with torch.inference_mode():
-        context = network.encode_scene(scene, frozen=True)
-        plan = network.plan(euler_times(predictor.step_size), tau_f, classes, context, frozen=True)
+        context = inference.encode_scene(network, scene, frozen=True)
+        plan = inference.plan(network, euler_times(predictor.step_size), tau_f, classes, context, frozen=True)
         z0 = torch.randn((1, samples, network.latent_dim), generator=torch.Generator().manual_seed(0))
-        compiled = torch.compile(lambda z, terms: _planned_velocity(network, z, terms, None), dynamic=False)
+        compiled = torch.compile(lambda z, terms: inference._planned_velocity(network, z, terms, None), dynamic=False)
 
         def solve(step):
             z = z0

@@ -9,6 +9,7 @@ import torch
 from torch import Tensor
 
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
+from flowmaps import inference
 from flowmaps.flow import euler_solve, euler_times
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import SceneTokens, denormalise_boxes
@@ -45,9 +46,9 @@ class FlowMapsPredictor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each.
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
-        keys/values are computed for all Euler steps at once (`FlowMapsNetwork.plan`) and shared by its
+        keys/values are computed for all Euler steps at once (`inference.plan`) and shared by its
         N samples; on the CPU the map encoder and each step run as TorchScript-frozen graphs
-        (`FlowMapsNetwork.frozen`).
+        (`inference.frozen_graph`).
         """
         if scene.batch_size != 1:
             raise ValueError(f"sample_boxes takes one scene (B = 1); got B = {scene.batch_size}. "
@@ -57,12 +58,12 @@ class FlowMapsPredictor:
                              f"{tuple(query_classes.shape)} and {tuple(tau_f.shape)}")
         device = next(self.network.parameters()).device
         queries = query_classes.shape[0]
-        context = self.network.encode_scene(scene.to(device), frozen=True).index(torch.zeros(queries, dtype=torch.long,
-                                                                                device=device))
+        context = inference.encode_scene(self.network, scene.to(device), frozen=True).index(
+            torch.zeros(queries, dtype=torch.long, device=device))
         query_classes, tau_f = query_classes.to(device), tau_f.to(device)
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
-        plan = self.network.plan(euler_times(self.step_size, device, z0.dtype), tau_f, query_classes, context,
-                                 frozen=True)
+        plan = inference.plan(self.network, euler_times(self.step_size, device, z0.dtype), tau_f, query_classes,
+                              context, frozen=True)
         z1 = euler_solve(plan, z0, self.step_size)
         boxes, _ = self.vae.decode(self.statistics.destandardise(z1))
         return denormalise_boxes(boxes)
