@@ -36,7 +36,7 @@ irreducible ambiguity of the layout becomes multimodality. The habit then shapes
       q(c) or h(c) proportional to w(c)^k [w(c) >= f max w],
 with k, f and decay per habit (`HABITS`): preference concentrates on one or two favoured instances,
 balanced spreads evenly over the relevant ones, dynamic follows w loosely and moves often. Places a
-surface did not admit the object to (`sim.placement.surface_plan`, so that room is never short) get
+surface did not admit the object to (`sim.surfaces.surface_plan`, so that room is never short) get
 weight 0 and the rest is renormalised.
 
 Exact posterior (`posterior`). Given z_tau the objects are independent: an episode's draws depend only
@@ -62,7 +62,8 @@ import numpy as np
 
 from sim import catalog
 from sim.homespec import HomeSpec
-from sim.placement import surface_plan, trajectory_boxes
+from sim.placement_driver import trajectory_boxes
+from sim.surfaces import surface_plan
 
 T = 672
 HOURS_PER_DAY = 24
@@ -370,7 +371,7 @@ def habit_model(home: HomeSpec, habit: int) -> HabitModel:
     for cls, q in zip(classes, home_dist):
         if not q.any():
             raise ValueError(f"{cls} has no place left under habit {habit} in home {home.seed}: its "
-                             f"relevant receptacles are reserved by other objects (sim.placement.surface_plan)")
+                             f"relevant receptacles are reserved by other objects (sim.surfaces.surface_plan)")
     kernels = activity_matrices(habit)
     marginals = np.zeros((T, K))
     marginals[0] = RHYTHM[0]

@@ -13,10 +13,8 @@ that would is rejected, and after REJECTION_TRIES the field is drawn from on a g
 (GRID_STEP apart, plus the centres pushed against an obstacle, so no free region is missed). The box rests on the surface: cz = z + sz / 2. An object keeps its box while it stays on the
 same receptacle.
 
-Room is guaranteed by a per-home `surface_plan`: every surface admits a set of objects whose footprints
-pack (bottom-left) around its small receptacles, and each admitted object owns its packed slot. An
-object keeps out of the other admitted objects' slots, so its own slot is free whenever it arrives,
-whatever the others do; the habits never send an object to a surface that did not admit it.
+Room comes from the per-home `sim.surfaces.surface_plan`: an object keeps out of the slots it gives
+the other objects admitted on its surface.
 """
 
 from __future__ import annotations
@@ -28,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import ndtr, ndtri
 
-from sim import catalog
 from sim.homespec import HomeSpec
+from sim.surfaces import PlacementError, SurfacePlan, _rect, footprint_on, surface_plan
 
 SPREAD = 0.2  # weight of the uniform part of every field
 MAX_HOTSPOTS = 3
@@ -37,10 +35,6 @@ HOTSPOT_SIGMA = (0.06, 0.18)  # hotspot standard deviation as a fraction of the 
 REJECTION_TRIES = 32
 GRID_STEP = 0.02  # metres
 _HOTSPOT_STREAM = 0x40750  # keeps the hotspot draws apart from any other use of the home seed
-
-
-class PlacementError(RuntimeError):
-    """No free spot is left on a surface for an object."""
 
 
 @dataclass(frozen=True)
@@ -208,17 +202,6 @@ def placement_fields(home: HomeSpec) -> tuple[PlacementField, ...]:
     return tuple(fields)
 
 
-def footprint_on(size, surface) -> tuple[float, float]:
-    """(w, d) of an object of `size` on `surface`: as it lies, else turned by 90 degrees."""
-    w, d = surface[2] - surface[0], surface[3] - surface[1]
-    if size[0] <= w and size[1] <= d:
-        return float(size[0]), float(size[1])
-    if size[1] <= w and size[0] <= d:
-        return float(size[1]), float(size[0])
-    raise PlacementError(f"an object of footprint {size[0]:.2f} x {size[1]:.2f} m does not fit on a "
-                         f"{w:.2f} x {d:.2f} m surface either way round; it is not compatible with it")
-
-
 def rest_on_nearest_surface(points, size, surfaces) -> np.ndarray:
     """Each point [N, 3] moved to the nearest centre where an object of `size` could rest: on one of
     the `surfaces` [R, 5] (x0, y0, x1, y1, z) its footprint fits on, footprint inside the top, box
@@ -245,16 +228,6 @@ def placement_density(home: HomeSpec, rec_index: int, size, xy) -> np.ndarray:
     """Density of an object's centre xy [..., 2] on receptacle `rec_index` (per m^2, free surface)."""
     field = placement_fields(home)[rec_index]
     return field.density(footprint_on(size, field.surface), xy)
-
-
-def _overlaps(rect, others) -> bool:
-    """Interior overlap of a floor rectangle with any of `others` (touching is allowed)."""
-    return any(rect[0] < o[2] - 1e-9 and o[0] < rect[2] - 1e-9 and rect[1] < o[3] - 1e-9 and o[1] < rect[3] - 1e-9
-               for o in others)
-
-
-def _rect(box) -> tuple[float, float, float, float]:
-    return (box[0] - box[3] / 2, box[1] - box[4] / 2, box[0] + box[3] / 2, box[1] + box[4] / 2)
 
 
 def sample_on_receptacle(home: HomeSpec, rec_index: int, size, rng: np.random.Generator, occupied=(),
@@ -365,99 +338,6 @@ def choice_index(rng: np.random.Generator, p: np.ndarray, n: int | None = None):
     return cdf.searchsorted(rng.random(n), side="right")
 
 
-@dataclass(frozen=True)
-class SurfacePlan:
-    """Which objects each surface admits, and the slot (floor rectangle) each admitted object owns."""
-
-    slots: dict[tuple[int, int], tuple[float, float, float, float]] = field(default_factory=dict)
-
-    def admitted(self, rec_index: int) -> list[int]:
-        return list(self._admitted.get(rec_index, ()))
-
-    @functools.cached_property
-    def _admitted(self) -> dict[int, tuple[int, ...]]:
-        out: dict[int, list[int]] = {}
-        for i, rec in sorted(self.slots):
-            out.setdefault(rec, []).append(i)
-        return {rec: tuple(members) for rec, members in out.items()}
-
-
-def pack(home: HomeSpec, rec_index: int, sizes) -> list[tuple[float, float, float, float]] | None:
-    """Bottom-left packing of footprints around the small receptacles on a surface, or None.
-
-    Larger footprints go first; each takes the lowest, then leftmost, free position among the
-    corners made by the surface edges and what is already there. Returns the rects in `sizes` order.
-    """
-    surface = home.receptacles[rec_index].surface
-    x0, y0, x1, y1, _ = surface
-    try:
-        prints = [footprint_on(size, surface) for size in sizes]
-    except PlacementError:
-        return None
-    placed = [_rect(r.box) for r in home.receptacles if r.parent == rec_index]
-    out: list = [None] * len(prints)
-    for i in sorted(range(len(prints)), key=lambda i: (-prints[i][0] * prints[i][1], i)):
-        w, d = prints[i]
-        xs = sorted({x0, *(o[2] for o in placed)})
-        ys = sorted({y0, *(o[3] for o in placed)})
-        spot = next(((x, y) for y in ys for x in xs
-                     if x + w <= x1 + 1e-9 and y + d <= y1 + 1e-9 and not _overlaps((x, y, x + w, y + d), placed)),
-                    None)
-        if spot is None:
-            return None
-        out[i] = (spot[0], spot[1], spot[0] + w, spot[1] + d)
-        placed.append(out[i])
-    return out
-
-
-@functools.lru_cache(maxsize=64)
-def surface_plan(home: HomeSpec) -> SurfacePlan:
-    """Admit (object, receptacle) pairs while each surface's admitted footprints still `pack`.
-
-    Pairs are ranked by the catalog's preference compat(cls, type) * roomweight(cls, room). First every
-    object gets its most preferred place that still admits it (objects with the fewest candidates first,
-    larger surfaces first among equals), so each keeps somewhere to be; then all other pairs in rank order.
-    """
-    recs = home.receptacles
-    sizes = [o.size for o in home.objects]
-    candidates = [home.compatible_receptacles(o.cls) for o in home.objects]
-
-    def preference(i: int, rec: int) -> float:
-        cls = home.objects[i].cls
-        room_type = home.rooms[recs[rec].room].type
-        return catalog.compatibility(cls, recs[rec].cls) * catalog.room_weight(catalog.OBJECT_ROOM_WEIGHTS, cls, room_type)
-
-    def area(rec: int) -> float:
-        x0, y0, x1, y1, _ = recs[rec].surface
-        return (x1 - x0) * (y1 - y0)
-
-    admitted: dict[int, list[int]] = {}
-    slots: dict[tuple[int, int], tuple[float, float, float, float]] = {}
-
-    def admit(i: int, rec: int) -> bool:
-        if (i, rec) in slots:
-            return False
-        members = admitted.get(rec, []) + [i]
-        rects = pack(home, rec, [sizes[j] for j in members])
-        if rects is None:
-            return False
-        admitted[rec] = members
-        slots.update({(j, rec): r for j, r in zip(members, rects)})
-        return True
-
-    def ranked(i: int) -> list[int]:
-        return sorted(candidates[i], key=lambda rec: (-preference(i, rec), -area(rec), rec))
-
-    for i in sorted(range(len(sizes)), key=lambda i: (len(candidates[i]), i)):
-        if not any(admit(i, rec) for rec in ranked(i)):
-            raise PlacementError(f"{home.objects[i].cls} fits on none of its receptacles in home {home.seed} "
-                                 f"next to the objects admitted before it; the home needs more surfaces")
-    pairs = sorted((-preference(i, rec), i, rec) for i in range(len(sizes)) for rec in candidates[i])
-    for _, i, rec in pairs:
-        admit(i, rec)
-    return SurfacePlan(slots)
-
-
 def place_objects(home: HomeSpec, assignment_t, rng: np.random.Generator, previous_assignment=None,
                   previous_boxes=None) -> np.ndarray:
     """Boxes [N_obj, 6] of every object given its receptacle at one hour.
@@ -502,113 +382,3 @@ def _move(surf: _Surfaces, sizes, assignment_t, rng, boxes, rects, placed, movin
         occupied = rects[placed & (assignment_t == rec)]
         box = _sample_box(surf, rec, sizes[i], rng, np.concatenate([occupied, surf.reserved(i, rec)]))
         boxes[i], rects[i], placed[i] = box, _rect(box), True
-
-
-def trajectory_boxes(home: HomeSpec, assignment: np.ndarray, rng: np.random.Generator, *, guard: float | None = None) -> np.ndarray:
-    """Boxes [T, N_obj, 6] along an assignment [T, N_obj]; a box changes only when its object moves.
-
-    The values and the generator's final state are those of `place_objects` at hour 0 followed by
-    `_move` at every hour with a move; the placements run in one compiled loop (`sim.placement_kernel`).
-    `guard`: how far a grid fallback's random number must lie from its cell's CDF ends for the loop to
-    keep its cell (default `placement_kernel.GUARD`; 1 redraws every fallback with numpy).
-    """
-    from sim import placement_kernel as kernel
-
-    assignment = np.asarray(assignment)
-    surf, sizes = _surfaces(home), [o.size for o in home.objects]
-    n = len(sizes)
-    if assignment.ndim != 2 or assignment.shape[1] != n:
-        raise ValueError(f"assignment must hold one receptacle index per hour and object ([T, {n}]), "
-                         f"got shape {assignment.shape}")
-    moves = assignment[1:] != assignment[:-1]
-    hours = np.concatenate([[0], np.flatnonzero(moves.any(axis=1)) + 1])  # hour 0 and every hour with a move
-    keep = np.zeros((len(hours), n), dtype=bool)  # who keeps its box at the start of each such hour
-    keep[1:] = ~moves[hours[1:] - 1]
-    rows = np.ascontiguousarray(assignment[hours], dtype=np.int64)
-    hour, obj = np.nonzero(~keep)  # the placements, hour by hour, in object order
-    recs = rows[hour, obj]
-    packed = _Packed(surf, sizes, obj, recs)
-    calls = np.stack([hour, obj, recs, packed.ids], axis=1).astype(np.int64)
-    boxes, rects, placed = np.zeros((n, 6)), np.zeros((n, 4)), np.zeros(n, dtype=bool)
-    out = np.zeros((len(hours), n, 6))
-    state = rng.bit_generator.state
-    buf = rng.random((5 * REJECTION_TRIES + 1) * len(calls))  # the most a placement can draw, each
-    drawn = _Drawn(buf)
-    call = 0
-    while True:
-        call, drawn.pos, status = kernel.place_calls(call, drawn.pos, calls, keep, rows, packed.size_z, boxes, rects,
-                                                     placed, out, *packed.arrays, buf, REJECTION_TRIES,
-                                                     kernel.GUARD if guard is None else guard)
-        if status == kernel.DONE:
-            break
-        # a fallback the compiled loop could not vouch for (or no room): numpy draws it, from the same number
-        h, i, rec = (int(v) for v in calls[call, :3])
-        sampler, w, d, z, grow = surf.footprint(rec, sizes[i])
-        blocked = np.concatenate([rects[placed & (rows[h] == rec)], surf.reserved(i, rec)])
-        cx, cy = _grid_centre(surf, rec, sampler, (w, d), blocked, blocked + grow, drawn)
-        boxes[i] = (cx, cy, z, w, d, float(sizes[i][2]))
-        rects[i], placed[i] = _rect(boxes[i]), True
-        if call == len(calls) - 1 or calls[call + 1, 0] != h:
-            out[h] = boxes
-        call += 1
-    rng.bit_generator.state = state
-    rng.random(drawn.pos)  # leave the generator where drawing one number at a time would have
-    # every hour shows the boxes of the last hour with a move
-    return out[np.searchsorted(hours, np.arange(len(assignment)), side="right") - 1]
-
-
-class _Drawn:
-    """Random numbers drawn in advance, handed out in order (`random()` as `Generator.random()`)."""
-
-    def __init__(self, buf: np.ndarray):
-        self.buf, self.pos = buf, 0
-
-    def random(self, size=None) -> float:
-        if size is not None:
-            raise ValueError("_Drawn hands out one number at a time")
-        self.pos += 1
-        return float(self.buf[self.pos - 1])
-
-
-class _Packed:
-    """A home's samplers and reserved rectangles as the arrays `placement_kernel.place_calls` reads,
-    one entry per (object, receptacle) pair that the placements use."""
-
-    def __init__(self, surf: "_Surfaces", sizes, objects: np.ndarray, recs: np.ndarray):
-        self.surf, self.sizes = surf, sizes
-        self.size_z = np.array([float(size[2]) for size in sizes])
-        pairs, self.ids = np.unique(objects * len(surf.fields) + recs, return_inverse=True)
-        self.pairs = [(int(p) // len(surf.fields), int(p) % len(surf.fields)) for p in pairs]
-        for i, rec in self.pairs:
-            if (i, rec) not in surf.plan.slots:
-                raise PlacementError(f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
-                                     f"admit it to; assignments must come from sim.habits")
-        self._pack()
-
-    def _pack(self) -> None:
-        entries = [self.surf.footprint(rec, self.sizes[i]) for i, rec in self.pairs]
-        S, H = len(entries), MAX_HOTSPOTS
-        lo, hi, span = np.zeros((S, 2)), np.zeros((S, 2)), np.zeros((S, 2))
-        cdf, n_cdf, table = np.full((S, H + 1), np.inf), np.zeros(S, dtype=np.int64), np.zeros((S, H + 1, 7, 2))
-        footprint, rect, ud, total = np.zeros((S, 3)), np.zeros((S, 4)), np.zeros(S), np.zeros(S)
-        coef, mu, sd, n_hot = np.zeros((S, H)), np.zeros((S, H, 2)), np.ones((S, H, 2)), np.zeros(S, dtype=np.int64)
-        grid_n = np.array([(len(e[0].grid_x), len(e[0].grid_y)) for e in entries], dtype=np.int64).reshape(S, 2)
-        grid_off = np.zeros((S, 2), dtype=np.int64)
-        grid_off[1:] = np.cumsum(grid_n, axis=0)[:-1]
-        gx, gy = np.zeros(grid_n[:, 0].sum()), np.zeros(grid_n[:, 1].sum())
-        for k, (sampler, w, d, z, _) in enumerate(entries):
-            h = len(sampler.mu)
-            lo[k], hi[k], span[k] = sampler.lo, sampler.hi, sampler.span
-            if sampler.cdf is not None:
-                cdf[k, :h + 1], n_cdf[k] = sampler.cdf, h + 1
-            table[k, :h + 1] = sampler.table
-            footprint[k], rect[k], ud[k], total[k] = (w, d, z), sampler.rect, sampler.uniform_density, sampler.total
-            coef[k, :h], mu[k, :h], sd[k, :h], n_hot[k] = sampler.coef, sampler.mu, sampler.s, h
-            (ox, oy), (nx, ny) = grid_off[k], grid_n[k]
-            gx[ox:ox + nx], gy[oy:oy + ny] = sampler.grid_x, sampler.grid_y
-        rects = [self.surf.reserved(i, rec) for i, rec in self.pairs]
-        offsets = np.zeros(len(rects) + 1, dtype=np.int64)
-        offsets[1:] = np.cumsum([len(r) for r in rects])
-        reserved = np.concatenate(rects) if rects else np.zeros((0, 4))
-        self.arrays = (lo, hi, span, cdf, n_cdf, table, footprint, rect, ud, total, coef, mu, sd, n_hot,
-                       grid_off, grid_n, gx, gy, reserved, offsets)

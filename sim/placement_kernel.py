@@ -1,8 +1,8 @@
-"""The compiled loop of `sim.placement.trajectory_boxes`: every placement of a trajectory in one call.
+"""The compiled loop of `sim.placement_driver.trajectory_boxes`: every placement of a trajectory in one call.
 
 The loop does what `placement._move` does call by call - the object's occupied and reserved
 rectangles, the 32 rejection draws of its `FootprintSampler`, the first free draw, else the grid
-fallback - on arrays packed by `sim.placement`, and returns where it needs Python (the numba facts
+fallback - on arrays packed by `sim.placement_driver`, and returns where it needs Python (the numba facts
 this relies on are in docs/reference/numba.md):
 
 - The rejection draws are exact: the same IEEE operations in the same order as numpy's, and

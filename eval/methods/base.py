@@ -116,7 +116,7 @@ def find_method_checkpoint(roots, habit: int, model: str, marker: str = "checkpo
 
 def uniform_on_surface(surface, size, rng: np.random.Generator) -> np.ndarray:
     """A centre drawn uniformly among those that keep the object's footprint on the surface."""
-    from sim.placement import footprint_on
+    from sim.surfaces import footprint_on
 
     w, d = footprint_on(size, surface)
     x0, y0, x1, y1, z = surface

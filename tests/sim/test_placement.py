@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim import habits, placement
+from sim import habits, placement, placement_driver, surfaces
 from sim.homes import generate_home
 from sim.homespec import boxes_overlap
 
@@ -51,7 +51,7 @@ def test_every_admitted_object_fits_at_once():
     rng = np.random.default_rng(0)
     for seed in range(8):
         home = generate_home(seed)
-        plan = placement.surface_plan(home)
+        plan = surfaces.surface_plan(home)
         for rec in {rec for _, rec in plan.slots}:
             members = plan.admitted(rec)
             for _ in range(5):
@@ -96,7 +96,7 @@ def test_hotspots_are_stable_per_home_and_receptacle():
 def test_too_large_an_object_is_refused_with_the_reason():
     home = generate_home(0)
     rec = home.receptacles[0]
-    with pytest.raises(placement.PlacementError, match="does not fit"):
+    with pytest.raises(surfaces.PlacementError, match="does not fit"):
         placement.sample_on_receptacle(home, rec.index, (5.0, 5.0, 0.1), np.random.default_rng(0))
 
 
@@ -166,7 +166,7 @@ def test_the_compiled_trajectory_is_numpys_placement_value_for_value(guard, monk
         after = rng.random(3)
         rng.bit_generator.state = state
         drawn = len(fallbacks) - before
-        got = placement.trajectory_boxes(home, assignment[0], rng, guard=guard)
+        got = placement_driver.trajectory_boxes(home, assignment[0], rng, guard=guard)
         assert got.dtype == expected.dtype and np.array_equal(got.view(np.int64), expected.view(np.int64)), (seed, habit)
         np.testing.assert_array_equal(rng.random(3), after)
         if guard == 1.0:
