@@ -17,7 +17,7 @@ from eval.env.episodes import DRIVE_POSTURE, shortest_to_target, start_episode
 from eval.env.search import Search, search_for
 from eval.env.world import World
 from eval.logs.writer import EpisodeLog, NullLogger
-from robots.controller import TICK_S
+from robots.stepping import TICK_S
 from robots.navigation import navigate, scan, turn_to
 from robots.planner import OccupancyGrid
 
@@ -75,7 +75,7 @@ class EpisodeRunner:
                  grid: OccupancyGrid | None = None, tick=None):
         """`view_width`: the width of the logged camera images (default: the visibility render's).
         `world`, `grid`, `tick`: run in a world and grid built elsewhere and advance each control tick
-        with `tick(base, head)` (an environment's step) instead of `robots.controller.advance_tick`."""
+        with `tick(base, head)` (an environment's step) instead of `robots.stepping.advance_tick`."""
         self.record = record
         self.home = record.home
         self.grid = grid or OccupancyGrid.from_home(self.home)

@@ -42,7 +42,7 @@ from eval.logs.episode_plot import (  # noqa: E402
 )
 from eval.logs.reader import LogReadError, read_messages  # noqa: E402
 from eval.logs.schemas import BASE, WORLD  # noqa: E402
-from robots.controller import TICK_S  # noqa: E402
+from robots.stepping import TICK_S  # noqa: E402
 from eval.logs.video import write_mp4  # noqa: E402
 
 CAMERA_TOPIC = "/camera/image"
