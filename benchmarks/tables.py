@@ -1,10 +1,12 @@
-"""The README's results tables, rendered from benchmarks/results/*.json (no numbers typed by hand).
+"""The results tables of README.md and docs/results.md, rendered from benchmarks/results/*.json (no numbers
+typed by hand).
 
     python benchmarks/tables.py                 # print every table
-    python benchmarks/tables.py --readme        # write them into README.md's generated blocks
-    python benchmarks/tables.py --readme --check   # exit 1 if README.md differs from the result files
+    python benchmarks/tables.py --readme        # write them into the generated blocks of README.md and docs/results.md
+    python benchmarks/tables.py --readme --check   # exit 1 if a block differs from the result files
 
-The README marks each table it shows as a generated block, `<!-- begin generated: NAME ... -->` to
+README.md holds the headline tables (habit<h>), docs/results.md the others. Each file marks each table it
+shows as a generated block, `<!-- begin generated: NAME ... -->` to
 `<!-- end generated: NAME -->`; the text between is this script's rendering of NAME and nothing else:
 habit<h> (the paper-protocol tables of habit h), belief-<planner>-habit<h> (the belief search beside
 the paper protocol), planners-habit<h> (lookahead against greedy), ablations (the study's summary
@@ -35,6 +37,9 @@ from eval.tables import (BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS,
 
 RESULTS = Path(__file__).resolve().parent / "results"
 README = Path(__file__).resolve().parents[1] / "README.md"
+# The other files with generated blocks, relative to the README's folder: written and checked with it
+# (required beside the project's README.md, taken where present beside any other).
+PAGES = ("docs/results.md",)
 NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
 ORACLES = {"oracle_posterior"}
 # Rows that need an LLM server: listed with that note until their result files exist.
@@ -268,10 +273,41 @@ def rewrite(text: str, rendered: dict[str, str]) -> tuple[str, list[str]]:
     return BLOCK.sub(body, text), missing
 
 
+def targets(readme: Path) -> list[Path]:
+    """The README and the pages beside it whose generated blocks are written and checked with it."""
+    pages = [readme.parent / page for page in PAGES]
+    required = readme.resolve() == README.resolve()
+    return [readme, *(page for page in pages if required or page.is_file())]
+
+
+def update(path: Path, rendered: dict[str, str], check: bool) -> int:
+    """Write (or with `check`, compare) one file's generated blocks: 0, 1 if a block is stale or has
+    nothing to render it from (check only), 2 if the file cannot be read."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        print(f"error: cannot read {path}: {exc.strerror}", file=sys.stderr)
+        return 2
+    new, missing = rewrite(text, rendered)
+    for name in missing:
+        print(f"{path}: block {name} has no result files to render it from; left as it is", file=sys.stderr)
+    if check:
+        stale = [m["name"] for m, n in zip(BLOCK.finditer(text), BLOCK.finditer(new)) if m[0] != n[0]]
+        for name in stale:
+            print(f"{path}: block {name} differs from the result files (python benchmarks/tables.py --readme)",
+                  file=sys.stderr)
+        return 1 if stale or missing else 0
+    if new != text:
+        path.write_text(new)
+    print(f"{path}: {len(BLOCK.findall(text)) - len(missing)} generated blocks written")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--readme", type=Path, nargs="?", const=README, metavar="PATH",
-                        help="write the tables into the README's generated blocks (default README.md)")
+                        help="write the tables into the generated blocks of the README (default README.md) "
+                             f"and of the pages beside it ({', '.join(PAGES)})")
     parser.add_argument("--check", action="store_true",
                         help="with --readme: change nothing, exit 1 if a block differs from its rendering")
     args = parser.parse_args(argv)
@@ -280,24 +316,7 @@ def main(argv=None) -> int:
         for name, text in rendered.items():
             print(f"<!-- {name} -->\n\n{text}\n")
         return 0
-    try:
-        text = args.readme.read_text()
-    except OSError as exc:
-        print(f"error: cannot read {args.readme}: {exc.strerror}", file=sys.stderr)
-        return 2
-    new, missing = rewrite(text, rendered)
-    for name in missing:
-        print(f"{args.readme}: block {name} has no result files to render it from; left as it is", file=sys.stderr)
-    if args.check:
-        stale = [m["name"] for m, n in zip(BLOCK.finditer(text), BLOCK.finditer(new)) if m[0] != n[0]]
-        for name in stale:
-            print(f"{args.readme}: block {name} differs from the result files (python benchmarks/tables.py --readme)",
-                  file=sys.stderr)
-        return 1 if stale or missing else 0
-    if new != text:
-        args.readme.write_text(new)
-    print(f"{args.readme}: {len(BLOCK.findall(text)) - len(missing)} generated blocks written")
-    return 0
+    return max(update(path, rendered, args.check) for path in targets(args.readme))
 
 
 if __name__ == "__main__":
