@@ -10,10 +10,10 @@ there are kept; a finished distributional run is read back), then one compact re
 (<out>/habit<h>.json: summaries, per-object minFDE, per-episode found depth), and the tables over
 every habit file in <out> (<out>/ablations.json, <out>/tables.md). `--rows` evaluates some rows only;
 they join the rows already in the habit's file, so a habit's rows may be evaluated in separate
-sittings, and a habit joins the tables once all six rows are recorded. With `--results` the habit files
+runs, and a habit joins the tables once all six rows are recorded. With `--results` the habit files
 go to benchmarks/results/ablations/ and the tables cover every habit there, so habits evaluated in
-separate sittings combine; `python benchmarks/tables.py` renders benchmarks/results/ablations.json
-into the README.
+separate runs combine; `python benchmarks/tables.py` renders benchmarks/results/ablations.json
+into docs/results.md.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def run_row(row: str, habit: int, args, out: Path) -> tuple[list[dict], list[dic
 def record(dist: list[dict], nav: list[dict], checkpoints: list[dict] | None = None) -> dict:
     """What the tables need of one row on one habit: both protocols' summaries, and the per-object
     minFDE@50 ("<home>/<object>") and per-episode found depth (None: not found) for the paired errors;
-    with the checkpoints evaluated (path, sha256, step), so a row retrained in another sitting can be
+    with the checkpoints evaluated (path, sha256, step), so a row retrained in another run can be
     checked against them."""
     return {**({"checkpoints": checkpoints} if checkpoints else {}),
             "distributional": distributional.summarise(dist),
@@ -267,7 +267,7 @@ def main(argv=None) -> int:
                         help="where the runs and the tables go (default outputs/ablations/)")
     parser.add_argument("--results", action="store_true",
                         help=f"also write each habit's records to {PER_HABIT.relative_to(RESULTS.parents[2])}/ and the tables "
-                             f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for the README")
+                             f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for docs/results.md")
     args = parser.parse_args(argv)
     try:
         rows = [run_name(ablation_of(name)) for name in args.rows] if args.rows else list(ROWS)

@@ -1,6 +1,6 @@
 """Train the ablation study: per habit, the shared `ablation` recipe and each of its five ablations,
 two runs at a time with one thread each (the fastest use of two cores). Every run resumes from its
-last checkpoint, so the study spans as many sittings as it needs; finished runs return at once.
+last checkpoint, so the study spans as many invocations as it needs; finished runs return at once.
 
     python -m flowmaps.ablations --habits 1 2 3            # or one habit: --habits 1
     python -m flowmaps.ablations --habits 1 --dry-run      # the commands, one per line
@@ -10,7 +10,7 @@ last checkpoint, so the study spans as many sittings as it needs; finished runs 
 Per habit, two VAEs train first (the base's, which the four network ablations share, and the one
 of `linear_bbox_emb`, which changes the VAE's box embedding), then the six flows. With --shipped-vae
 the base's VAE is not trained: the five rows on it adopt the VAE of the shipped `cpu` checkpoint
-(the recipe's VAE settings), so rows trained in separate sittings, on other machines, share one
+(the recipe's VAE settings), so rows trained in separate invocations, on other machines, share one
 VAE. Writes <out>/habit<h>/ablation[+<name>]/ with a train.log per step.
 """
 
@@ -55,7 +55,7 @@ def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None
     """Every training step of the study (of `rows` only, with the VAEs they need: names from
     ROW_NAMES, default all), with the steps each waits for. With `shipped_vae` (a checkpoints root),
     the rows on the base VAE adopt the shipped `cpu` checkpoint's VAE (`SHIPPED_VAE`: the same VAE
-    settings) instead of training one, so rows trained in separate sittings share one VAE."""
+    settings) instead of training one, so rows trained in separate invocations share one VAE."""
     wanted = [ablation_of(name) for name in (rows or ROW_NAMES)]
     vaes = {a if a in OWN_VAE else None for a in wanted} - ({None} if shipped_vae else set())
     listed = []
@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     parser.add_argument("--shipped-vae", type=Path, nargs="?", const=Path("checkpoints"), metavar="ROOT",
                         help=f"the rows on the base VAE adopt the VAE of the shipped `{SHIPPED_VAE}` checkpoint under ROOT "
                              "(default checkpoints/; the same VAE settings) instead of training one: one VAE for "
-                             "rows trained in separate sittings")
+                             "rows trained in separate invocations")
     parser.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
     args = parser.parse_args(argv)
     if args.shipped_vae is not None:

@@ -180,8 +180,8 @@ def cpu() -> FlowMapsConfig:
 
 def ablation() -> FlowMapsConfig:
     """The shared recipe of the ablation study: `cpu` with a quarter of the flow steps (4500, the
-    cosine schedule shortened with it), so that one habit's base and five ablations train in one
-    sitting of about 90 minutes (two runs side by side, one thread each, ~25 min a flow). Every
+    cosine schedule shortened with it), so that one habit's base and five ablations train in about
+    90 minutes (two runs side by side, one thread each, ~25 min a flow). Every
     ablated row differs from this base by the ablated part alone (`python -m flowmaps.ablations`)."""
     base = cpu()
     return dataclasses.replace(base, name="ablation",

@@ -96,7 +96,7 @@ def test_a_habit_joins_the_tables_once_all_its_rows_are_recorded():
     assert all(set(entry["per_habit"]) == {"1"} for entry in result.values())
 
 
-def test_rows_evaluated_in_separate_sittings_join_the_habits_file(tmp_path, monkeypatch, capsys):
+def test_rows_evaluated_in_separate_runs_join_the_habits_file(tmp_path, monkeypatch, capsys):
     rng = np.random.default_rng(2)
     evaluated = []
 
@@ -111,7 +111,7 @@ def test_rows_evaluated_in_separate_sittings_join_the_habits_file(tmp_path, monk
     assert not (out / "ablations.json").exists()
     rest = [name for name in ablations.ROW_NAMES if name not in ("base", "no_query_class")]
     assert ablations.main(["--habits", "2", "--rows", *rest, "--out", str(out)]) == 0
-    assert evaluated == list(ablations.ROWS)  # each row evaluated once, over the two sittings
+    assert evaluated == list(ablations.ROWS)  # each row evaluated once, over the two runs
     assert list(json.loads((out / "habit2.json").read_text())) == list(ablations.ROWS)
     result = json.loads((out / "ablations.json").read_text())
     assert set(result) == set(ablations.ROWS) and set(result["ablation+no_query_class"]["per_habit"]) == {"2"}
