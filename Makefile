@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 SEED ?= 7
 
-.PHONY: run demo test test-all benchmarks data checkpoints results clean
+.PHONY: run demo lint test test-all benchmarks data checkpoints results clean
 
 EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
@@ -27,6 +27,11 @@ run: $(VENV)/.installed
 # The homes demo: a labelled plan of one procedural home beside MuJoCo's offscreen render.
 demo: $(VENV)/.installed
 	$(PY) -m sim.homes --seed $(SEED) --png outputs/home_$(SEED).png
+
+# ruff's lint rules and formatting (pyproject.toml), both as CI checks them.
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
