@@ -16,7 +16,7 @@ from eval.core.records import EpisodeResult, EpisodeSpec
 from eval.env.episodes import DRIVE_POSTURE, shortest_to_target, start_episode
 from eval.env.search import Search, search_for
 from eval.env.world import World
-from eval.logs.writer import EpisodeLog, NullLogger
+from eval.logs.interface import EpisodeLog, NullLogger
 from robots.stepping import TICK_S
 from robots.navigation import navigate, scan, turn_to
 from robots.planner import OccupancyGrid

@@ -1,5 +1,5 @@
-"""Writing episode logs: one MCAP file per episode, through Foxglove's SDK, and the logger interface
-(`EpisodeLog`) that the episode runner writes to, with `NullLogger` for an episode that is not logged.
+"""Writing episode logs: one MCAP file per episode, through Foxglove's SDK (`EpisodeLogger`, an
+`eval.logs.interface.EpisodeLog`).
 
 Usage (the episode loop; `t` is simulated time in seconds and becomes every message's log time):
 
@@ -38,7 +38,6 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Protocol, runtime_checkable
 
 import cv2
 import foxglove
@@ -70,69 +69,10 @@ from foxglove.messages import (
     Vector3,
 )
 
+from eval.logs.interface import EpisodeLog
 from eval.logs.schemas import BASE, CAMERA, LLM_SCHEMA, METADATA_SCHEMA, OUTCOME_SCHEMA, WORLD
 from sim.homespec import HomeSpec
 from sim.raster import wall_rect
-
-
-@runtime_checkable
-class EpisodeLog(Protocol):
-    """What the episode runner writes an episode to; `t` is simulated time in seconds. `EpisodeLogger`
-    writes it to an MCAP file, `NullLogger` drops it."""
-
-    def metadata(self, info: dict) -> None: ...
-
-    def scene(self, home: HomeSpec, object_boxes, target_index: int, t: float = 0.0) -> None: ...
-
-    def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None: ...
-
-    def image(self, t: float, rgb: np.ndarray | Callable[[], np.ndarray]) -> bool: ...
-
-    def predictions(self, t: float, samples, goals: Sequence) -> None: ...
-
-    def belief(self, t: float, home: HomeSpec, masses: dict[int, float]) -> None: ...
-
-    def path(self, t: float, name: str, points) -> None: ...
-
-    def event(self, t: float, level: str, text: str) -> None: ...
-
-    def llm(self, t: float, exchange: dict) -> None: ...
-
-    def outcome(self, info: dict) -> None: ...
-
-
-class NullLogger(EpisodeLog):
-    """The log of an episode that is not logged: every record is dropped (no image is rendered)."""
-
-    def metadata(self, info: dict) -> None:
-        pass
-
-    def scene(self, home: HomeSpec, object_boxes, target_index: int, t: float = 0.0) -> None:
-        pass
-
-    def pose(self, t: float, x: float, y: float, yaw: float, camera_pose=None) -> None:
-        pass
-
-    def image(self, t: float, rgb: np.ndarray | Callable[[], np.ndarray]) -> bool:
-        return False
-
-    def predictions(self, t: float, samples, goals: Sequence) -> None:
-        pass
-
-    def belief(self, t: float, home: HomeSpec, masses: dict[int, float]) -> None:
-        pass
-
-    def path(self, t: float, name: str, points) -> None:
-        pass
-
-    def event(self, t: float, level: str, text: str) -> None:
-        pass
-
-    def llm(self, t: float, exchange: dict) -> None:
-        pass
-
-    def outcome(self, info: dict) -> None:
-        pass
 
 
 LOG_LEVELS = {"debug": LogLevel.Debug, "info": LogLevel.Info, "warning": LogLevel.Warning,

@@ -9,7 +9,8 @@ import pytest
 
 from eval.core.records import EpisodeResult, EpisodeSpec
 from eval.logs.schemas import OUTCOME_SCHEMA, json_type
-from eval.logs.writer import EpisodeLog, EpisodeLogger, NullLogger
+from eval.logs.interface import EpisodeLog, NullLogger
+from eval.logs.writer import EpisodeLogger
 
 RECORDS = [name for name, value in vars(EpisodeLog).items() if callable(value) and not name.startswith("_")]
 
