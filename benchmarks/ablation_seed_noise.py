@@ -15,26 +15,20 @@ row, its differences to the base, and each ablation's difference beside them.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 from types import SimpleNamespace
 
-if __package__ in (None, ""):  # python benchmarks/ablation_seed_noise.py: import from the repository root
-    sys.path[0] = str(Path(__file__).resolve().parents[1])
-
-from eval.ablations import PER_HABIT, ROWS, checkpoints_of, paired, record, run_row  # noqa: E402
-from eval.cli import add_data_option, add_workers_option  # noqa: E402
-from eval.core.provenance import machine  # noqa: E402
-from flowmaps.ablations import RECIPE  # noqa: E402
-
-RESULTS = Path(__file__).resolve().parent / "results"
+from eval.ablations import PER_HABIT, ROWS, checkpoints_of, paired, record, run_row
+from eval.cli import add_workers_option
+from flowmaps.ablations import RECIPE
+from harness import RESULTS, add_data_option, add_habit_option, parser as benchmark_parser, write_result
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python benchmarks/ablation_seed_noise.py", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habit", type=int, required=True, choices=(1, 2, 3))
+    parser = benchmark_parser(__doc__)
+    add_habit_option(parser)
     parser.add_argument("--seed", type=int, required=True, help="the training seed of the retrained base (the study's is 0)")
     parser.add_argument("--runs", type=Path, required=True, help="runs root holding <runs>/habit<h>/ablation of that seed")
     add_data_option(parser)
@@ -64,12 +58,11 @@ def main(argv=None) -> int:
     h = str(args.habit)
     noise = paired({h: seeded}, {h: rows[RECIPE]})
     ablations = {ROWS[row]: paired({h: rec}, {h: rows[RECIPE]}) for row, rec in rows.items() if row != RECIPE and rec}
-    result = {"habit": args.habit, "seed": args.seed, "flow_step": step, "machine": machine(),
+    result = {"habit": args.habit, "seed": args.seed, "flow_step": step,
               "base": {k: rows[RECIPE][k] for k in ("distributional", "objnav", "checkpoints") if k in rows[RECIPE]},
               "seeded": {k: seeded[k] for k in ("distributional", "objnav", "checkpoints") if k in seeded},
               "seed_minus_base": noise, "ablation_minus_base": ablations}
-    path = RESULTS / f"ablation_seed_noise_habit{args.habit}.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
+    path = write_result(RESULTS / f"ablation_seed_noise_habit{args.habit}.json", result)
     for name, d in {f"seed {args.seed}": noise, **ablations}.items():
         cells = ", ".join(f"{k} {100 * v['mean'] if k != 'minFDE' else v['mean']:+.3f} ± "
                           f"{100 * v['standard_error'] if k != 'minFDE' else v['standard_error']:.3f}" for k, v in d.items())

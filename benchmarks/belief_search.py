@@ -20,22 +20,17 @@ shared planner replaces their own rules, so their rows would be FreqPrior's.
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from eval.env.belief_search import POINT_MISS, SPREAD, EvidenceRule  # noqa: E402
-from eval.core.metrics import spl  # noqa: E402
+from eval.core.metrics import per_episode_record
+from eval.env.belief_search import POINT_MISS, SPREAD, EvidenceRule
+from harness import RESULTS, add_habits_option, parser as benchmark_parser, write_result
 
 METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posterior", "random")
-RESULTS = Path(__file__).parent / "results"
 
 
 def result_path(planner: str, habit: int, method: str, rule: EvidenceRule = EvidenceRule()) -> Path:
@@ -44,20 +39,12 @@ def result_path(planner: str, habit: int, method: str, rule: EvidenceRule = Evid
     return RESULTS / f"objnav_belief_{planner}_habit{habit}_{method}.json"
 
 
-def per_episode(run: Path) -> dict:
-    """Found depth (None: not found) and SPL at the find, rounded to 4 decimals, in episode order."""
-    rows = sorted((json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()),
-                  key=lambda r: r["index"])
-    shortest, travelled = ([r[k] for r in rows] for k in ("shortest_path", "path_length"))
-    return {"index": [r["index"] for r in rows], "found_depth": [r["found_depth"] for r in rows],
-            "spl_found": [round(spl(True, s, p), 4) for s, p in zip(shortest, travelled)]}
-
-
-def write_result(target: Path, run: Path) -> None:
-    """The run's summary.json, one key a line, with its per-episode record, one line a list."""
-    text = json.dumps({**json.loads((run / "summary.json").read_text()), "per_episode": None}, indent=1)
-    episodes = ",\n  ".join(f"{json.dumps(k)}: {json.dumps(v)}" for k, v in per_episode(run).items())
-    target.write_text(text.replace('"per_episode": null', f'"per_episode": {{\n  {episodes}\n }}') + "\n")
+def write_run(target: Path, run: Path) -> None:
+    """The run's summary.json, one key a line, with its per-episode record (`per_episode_record`: found
+    depth and SPL at the find, for paired comparisons), one line a list."""
+    rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()]
+    write_result(target, {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
+                 one_line=("per_episode",))
 
 
 def measured(target: Path) -> bool:
@@ -65,12 +52,11 @@ def measured(target: Path) -> bool:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habits", type=int, nargs="+", default=[1, 2, 3])
+    parser = benchmark_parser(__doc__, data=True)
+    add_habits_option(parser)
     parser.add_argument("--planners", nargs="+", default=["lookahead", "greedy"])
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--point-miss", type=float, default=POINT_MISS,
                         help=f"the share of its mass a point seen empty keeps (default {POINT_MISS:g}, the rule in use)")
     parser.add_argument("--spread", type=float, default=SPREAD,
@@ -99,7 +85,7 @@ def main() -> int:
                     print("\n".join(line for line in run.stdout.splitlines() if line.startswith(f"| {method}")),
                           flush=True)
                     if args.episodes is None:
-                        write_result(target, Path(out))
+                        write_run(target, Path(out))
                         if planner == "lookahead" and not rule.trial():
                             subprocess.run([sys.executable, str(Path(__file__).parent / "evidence_misses.py"), out,
                                             "--data", str(args.data)], check=True, capture_output=True)

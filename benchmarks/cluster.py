@@ -9,7 +9,6 @@ Writes benchmarks/results/cluster.json. Wall times include starting the workers 
 
 from __future__ import annotations
 
-import argparse
 import json
 import socket
 import subprocess
@@ -17,6 +16,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from harness import add_habit_option, parser as benchmark_parser, write_result
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 
@@ -46,32 +47,27 @@ def _messages(path: Path) -> list:
 
 
 def ddp_difference() -> float:
-    """Largest |parameter difference| after 20 steps: 2 gloo ranks x 8 against 1 process x 16 (the test's script)."""
-    sys.path.insert(0, str(REPOSITORY / "tests" / "flowmaps"))
+    """Largest |parameter difference| after 20 steps: 2 gloo ranks x 8 against 1 process x 16
+    (`flowmaps.rank_split`, as tests/flowmaps/test_distributed.py runs it)."""
     import torch
 
-    from test_distributed import SCRIPT
-
     with tempfile.TemporaryDirectory() as tmp:
-        script = Path(tmp) / "fit.py"
-        script.write_text(SCRIPT)
-        subprocess.run([sys.executable, str(script), f"{tmp}/one"], cwd=REPOSITORY, check=True, capture_output=True)
+        subprocess.run([sys.executable, "-m", "flowmaps.rank_split", f"{tmp}/one"], cwd=REPOSITORY, check=True,
+                       capture_output=True)
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             port = s.getsockname()[1]
         subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-addr",
-                        "127.0.0.1", "--master-port", str(port), str(script), f"{tmp}/two"], cwd=REPOSITORY,
+                        "127.0.0.1", "--master-port", str(port), "-m", "flowmaps.rank_split", f"{tmp}/two"], cwd=REPOSITORY,
                        check=True, capture_output=True)
         a, b = torch.load(f"{tmp}/one/params.pt"), torch.load(f"{tmp}/two/params.pt")
         return max(float((a[k] - b[k]).abs().max()) for k in a)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habit", type=int, default=2)
+    parser = benchmark_parser(__doc__, out="cluster.json", data=True)
+    add_habit_option(parser, default=2)
     parser.add_argument("--episodes", type=int, default=25)
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "cluster.json")
     args = parser.parse_args()
     args.data = args.data.resolve()
     with tempfile.TemporaryDirectory() as tmp:
@@ -83,7 +79,7 @@ def main() -> None:
                   "rows_equal": _rows(local) == _rows(ray), "mcap_logs_equal_message_by_message": f"{same_logs}/{len(logs)}",
                   "wall_s": {k: round(v, 1) for k, v in seconds.items()},
                   "ddp_max_parameter_difference": ddp_difference()}
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
 
 

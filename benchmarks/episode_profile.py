@@ -9,7 +9,6 @@ minival home with the most rooms. Writes benchmarks/results/episode_profile.json
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import json
 import os
@@ -20,9 +19,8 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-RESULTS = ROOT / "benchmarks" / "results" / "episode_profile.json"
+
+from harness import add_habit_option, parser as benchmark_parser, write_result  # noqa: E402
 
 # (group, test on a pstats key (file, line, function)); the first that matches takes the function
 GROUPS = (
@@ -47,13 +45,11 @@ def group_of(key) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habit", type=int, default=2, choices=(1, 2, 3))
+    parser = benchmark_parser(__doc__, out="episode_profile.json", data=True)
+    add_habit_option(parser, default=2)
     parser.add_argument("--method", default="flowmaps")
     parser.add_argument("--home", type=int, help="a minival home's seed (default: the one with the most rooms)")
-    parser.add_argument("--data", type=Path, default=ROOT / "data")
     parser.add_argument("--no-mcap", action="store_true")
-    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
     import torch
@@ -91,8 +87,7 @@ def main(argv=None) -> int:
               "episodes": len(rows), "seconds": round(seconds, 2), "control_ticks": steps,
               "mj_step_calls": mj_calls, "ms_per_tick": round(1000 * seconds / max(steps, 1), 3),
               "share": {g: round(t / total, 4) for g, t in sorted(own.items(), key=lambda i: -i[1])}}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(f"{len(rows)} episodes of home {args.home} (habit {args.habit}, {args.method}): {seconds:.1f} s, "
           f"{steps} control ticks ({result['ms_per_tick']} ms a tick), {mj_calls} physics steps")
     print("| part | share of the time |\n|---|---|")

@@ -18,20 +18,15 @@ rule's label after it for a run under another rule than the one in use (habit2_f
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from dataclasses import fields
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from eval.env.belief_search import VISIT_MISS, EvidenceRule
+from harness import parser as benchmark_parser, write_result
+from sim.dataset import home_path, load_home
 
-from eval.env.belief_search import VISIT_MISS, EvidenceRule  # noqa: E402
-from sim.dataset import home_path, load_home  # noqa: E402
-
-RESULTS = ROOT / "benchmarks" / "results" / "evidence_misses.json"
 LOST = 0.01  # the true receptacle's share of the belief below which it counts as given up
 
 
@@ -91,10 +86,8 @@ def run_command(run: Path, rows: list[dict]) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchmark_parser(__doc__, out="evidence_misses.json", data=True)
     parser.add_argument("runs", type=Path, nargs="+", help="eval/objnav.py --search belief output folders")
-    parser.add_argument("--data", type=Path, default=ROOT / "data")
-    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     # runs measured earlier stay, under their habit, method and rule, unless measured again now
     earlier = json.loads(args.out.read_text()).get("runs", {}) if args.out.is_file() else {}
@@ -117,7 +110,7 @@ def main() -> int:
         key = f"habit{rows[0]['habit']}_{rows[0]['method']}{run_rule(run).label()}"  # a trial rule's runs apart
         result["runs"][key] = {"command": run_command(run, rows), **summary}
         print(f"{run}: {json.dumps(summary)}")
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(f"written {args.out}")
     return 0
 

@@ -10,11 +10,8 @@ seed gives byte-identical JSON and an identical compiled model. Writes benchmark
 
 from __future__ import annotations
 
-import argparse
 import json
-import platform
 import time
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -24,12 +21,12 @@ from sim.freespace import reachable_receptacles
 from sim.homes import generate_home
 from sim.homespec import HomeSpec, validate
 from sim.mjcf import compile_home, home_spec
+from harness import parser as benchmark_parser, write_result
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
+    parser = benchmark_parser(__doc__, out="homes.json")
     parser.add_argument("--seeds", type=int, default=500)
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "homes.json")
     args = parser.parse_args()
     rows, failures = [], []
     for seed in tqdm(range(args.seeds), desc="homes"):
@@ -63,7 +60,6 @@ def main() -> None:
     result = {
         "command": f"python benchmarks/homes.py --seeds {args.seeds}",
         "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
         "homes": args.seeds,
         "failures": failures,
         "rooms_per_home": {str(r): int(c) for r, c in zip(rooms, counts)},
@@ -77,8 +73,7 @@ def main() -> None:
                                      "median": round(float(np.median(total)), 1),
                                      "p95": round(float(np.percentile(total, 95)), 1)},
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
     print(f"wrote {args.out}")
 

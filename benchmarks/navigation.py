@@ -14,11 +14,8 @@ second (one process). The geodesic is the string-pulled shortest grid path (no c
 
 from __future__ import annotations
 
-import argparse
 import json
-import platform
 import time
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -30,6 +27,7 @@ from robots.planner import OccupancyGrid
 from robots.tiago import attach_robot
 from sim.homes import generate_home
 from sim.mjcf import home_spec
+from harness import parser as benchmark_parser, write_result
 
 
 def draw_task(grid: OccupancyGrid, rng: np.random.Generator,
@@ -44,13 +42,12 @@ def draw_task(grid: OccupancyGrid, rng: np.random.Generator,
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
+    parser = benchmark_parser(__doc__, out="navigation.json")
     parser.add_argument("--homes", type=int, default=50)
     parser.add_argument("--goals", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-ticks", type=int, default=1000)
     parser.add_argument("--min-distance", type=float, default=1.0)
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "navigation.json")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     rows, follow_time, ticks = [], 0.0, 0
@@ -99,10 +96,9 @@ def main() -> None:
         replans_total=int(sum(r["replans"] for r in rows)),
         statuses={s: sum(r["status"] == s for r in rows) for s in sorted({r["status"] for r in rows})},
         failures=[r for r in rows if not r["reached"]],
-        python=platform.python_version(), machine=platform.machine(), date=time.strftime("%Y-%m-%d"),
+        date=time.strftime("%Y-%m-%d"),
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(dict(summary=summary, runs=rows), indent=1))
+    write_result(args.out, dict(summary=summary, runs=rows))
     shown = {k: v for k, v in summary.items() if k != "failures"}
     print(json.dumps(shown, indent=1))
     print(f"{len(summary['failures'])} failures; results written to {args.out}")

@@ -9,10 +9,8 @@ Writes benchmarks/results/objnav_env.json. Speed is only meaningful on an idle m
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -27,6 +25,7 @@ from eval.env.episodes import episode_specs  # noqa: E402
 from eval.env.objnav_env import ObjNavEnvironment  # noqa: E402
 from eval.env.scripted_agent import ScriptedAgent  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
+from harness import add_habit_option, cpu_model, parser, write_result  # noqa: E402
 
 FIELDS = ("found_depth", "steps", "path_length", "shortest_path", "failure", "goals_visited", "goals")
 
@@ -61,29 +60,19 @@ def speed(data: Path, habit: int, steps: int, images: bool) -> float:
     return steps / seconds
 
 
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").is_file() else []:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habit", type=int, default=2)
-    parser.add_argument("--episodes", type=int, default=25)
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--speed-steps", type=int, default=2000)
-    parser.add_argument("--no-speed", action="store_true", help="only the row comparison")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "objnav_env.json")
-    args = parser.parse_args()
+    options = parser(__doc__, out="objnav_env.json", data=True)
+    add_habit_option(options, default=2)
+    options.add_argument("--episodes", type=int, default=25)
+    options.add_argument("--speed-steps", type=int, default=2000)
+    options.add_argument("--no-speed", action="store_true", help="only the row comparison")
+    args = options.parse_args()
     result = {"habit": args.habit, "equivalence": equivalence(args.data, args.habit, args.episodes)}
     if not args.no_speed:
         result["steps_per_s"] = {"rgb_depth_160x120": round(speed(args.data, args.habit, args.speed_steps, True), 1),
                                  "no_images": round(speed(args.data, args.habit, args.speed_steps, False), 1)}
         result["machine"] = {"cpu": cpu_model(), "threads": 1}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
 
 

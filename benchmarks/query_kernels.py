@@ -18,7 +18,6 @@ Writes benchmarks/results/query_kernels.json and prints the table.
 
 from __future__ import annotations
 
-import argparse
 import collections
 import json
 import subprocess
@@ -30,11 +29,9 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils._pytree import tree_map
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from benchmarks.speed import cpu_model  # noqa: E402
+from harness import add_habit_option, cpu_model, parser as benchmark_parser, write_result
 
-RESULTS = ROOT / "benchmarks" / "results" / "query_kernels.json"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class Recorder(TorchDispatchMode):
@@ -142,12 +139,10 @@ def compiled_steps(predictor, scene, classes, tau_f, samples: int) -> dict:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habit", type=int, default=2)
+    parser = benchmark_parser(__doc__, out="query_kernels.json", data=True)
+    add_habit_option(parser, default=2)
     parser.add_argument("--samples", type=int, default=25)
     parser.add_argument("--repeats", type=int, default=30, help="timed queries (default 30; the fastest counts)")
-    parser.add_argument("--data", default="data")
-    parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--compiled", action="store_true",
                         help="also time the Euler steps through torch.compile (about 20 s to compile)")
     args = parser.parse_args()
@@ -195,7 +190,7 @@ def main() -> int:
         "ops": [{"op": name, "view": view, "calls": calls, "ms": round(1000 * seconds, 3),
                  "share_of_query": round(seconds / query_s, 3)} for (name, view), (calls, seconds) in rows],
     }
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(f"one query x {args.samples} samples: {result['query_ms']} ms; its {len(recorder.calls)} ATen calls "
           f"replayed alone: {result['kernels_ms']} ms of kernels and {result['views_ms']} ms of views (less "
           f"{result['call_overhead_us']} us a call), so the same kernels allow at most "

@@ -18,11 +18,9 @@ benchmarks/results/speed.json.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -30,8 +28,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from harness import cpu_model, parser as benchmark_parser, write_result
+
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results" / "speed.json"
 PARTS = ("main", "data", "query", "distributional")
 VOLATILE = ("wall_time_s", "mcap")  # per-run fields of an episode row
 QUERY_PROCESSES = 4  # query processes per tree and repeat, alternating between the trees (the fastest counts)
@@ -157,22 +156,13 @@ def distributional(trees: dict[str, Path], work: Path, repeats: int) -> dict:
             "identical": outputs["before"] == outputs["after"], "seconds": times}
 
 
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        return next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
-    except (OSError, StopIteration):
-        return platform.processor()
-
-
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchmark_parser(__doc__, out="speed.json")
     parser.add_argument("--before", required=True, help="the commit to compare against")
     parser.add_argument("--repeats", type=int, default=2, help="runs per tree and part (default 2; the fastest counts)")
     parser.add_argument("--homes", type=int, default=200,
                         help="data: train and validation homes each (default 200; 0: the whole habit-3 data set)")
     parser.add_argument("--skip", default="", help=f"comma-separated parts to leave out ({', '.join(PARTS)})")
-    parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--keep-main", type=Path, help="copy the new code's main-job episodes.jsonl and summary.json here "
                         "(for benchmarks/cost_growth.py --run)")
     args = parser.parse_args()
@@ -211,7 +201,7 @@ def main() -> int:
                 entry["measured"] = measured
                 result[name] = entry
                 print(json.dumps(entry, indent=1), flush=True)
-                args.out.write_text(json.dumps(result, indent=1) + "\n")
+                write_result(args.out, result)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(before)], cwd=ROOT, capture_output=True)
     print(f"written {args.out}")

@@ -17,12 +17,9 @@ Writes benchmarks/results/visibility.json.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import platform
 import time
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -34,6 +31,7 @@ from robots.tiago import CAMERA_FOVY_DEG, CAMERA_HFOV_DEG
 from sim.homes import generate_home
 from eval.env.visibility_cases import CUBE, case_home, constructed_cases, observe, place, pose_robot
 from eval.env.world import World
+from harness import parser as benchmark_parser, write_result
 
 
 def in_image(world: World, point: np.ndarray) -> bool:
@@ -128,14 +126,13 @@ def steps_per_second(seed: int, ticks: int, mode: str, rng: np.random.Generator)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
+    parser = benchmark_parser(__doc__, out="visibility.json")
     parser.add_argument("--pairs", type=int, default=1000)
     parser.add_argument("--homes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--case-home", type=int, default=3)
     parser.add_argument("--speed-ticks", type=int, default=2000)
     parser.add_argument("--speed-repeats", type=int, default=3)
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "visibility.json")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
 
@@ -166,10 +163,8 @@ def main() -> None:
     summary = dict(case_home=home.seed, cases=cases, cases_wrong=wrong, pairs=len(rows),
                    seen_by_render=int(sum(r["render"] for r in rows)), seen_by_ray=int(sum(r["ray"] for r in rows)),
                    agreement_percent=100.0 * agree, categories=categories, min_pixels=min_pixels,
-                   steps_per_second=speed, python=platform.python_version(), machine=platform.machine(),
-                   date=time.strftime("%Y-%m-%d"))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(dict(summary=summary, pairs=rows), indent=1))
+                   steps_per_second=speed, date=time.strftime("%Y-%m-%d"))
+    write_result(args.out, dict(summary=summary, pairs=rows))
     print(json.dumps({k: v for k, v in summary.items() if k != "cases"}, indent=1))
     print(f"results written to {args.out}")
     if wrong:

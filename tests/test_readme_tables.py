@@ -2,25 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
+
+from eval.core import readme_tables
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def tables():
-    spec = importlib.util.spec_from_file_location("tables", REPO / "benchmarks" / "tables.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_every_generated_block_of_the_readme_equals_its_rendering(capsys):
-    assert tables().main(["--readme", str(REPO / "README.md"), "--check"]) == 0, capsys.readouterr().err
+    assert readme_tables.main(["--readme", str(REPO / "README.md"), "--check"]) == 0, capsys.readouterr().err
 
 
 def test_a_block_is_rewritten_between_its_markers_and_one_without_results_is_kept():
-    module = tables()
+    module = readme_tables
     text = ("intro\n<!-- begin generated: a (note) -->\nold a\n<!-- end generated: a -->\nmiddle\n"
             "<!-- begin generated: b -->\nold b\n<!-- end generated: b -->\n")
     new, missing = module.rewrite(text, {"a": "| new |"})
@@ -37,7 +31,7 @@ def test_check_fails_on_a_changed_number_and_names_the_block(tmp_path, capsys):
     row = text.index("| flowmaps |", start)
     cell = text.index("|", row + 12)
     readme.write_text(text[:cell + 2] + "9" + text[cell + 3:])  # the first digit of flowmaps' first number
-    module = tables()
+    module = readme_tables
     assert module.main(["--readme", str(readme), "--check"]) == 1
     assert "block habit1 differs" in capsys.readouterr().err
     assert module.main(["--readme", str(readme)]) == 0

@@ -342,6 +342,25 @@ def episode_scores(found_depth: int | None, spl_found: float, max_depth: int = 1
     return {"SR@1": float(d == 1), "mSR": share, "mSPL": share * spl_found}
 
 
+def per_episode_record(rows: Iterable[Mapping]) -> dict[str, list]:
+    """A run's episodes (episodes.jsonl rows, any order) as what pairs them with another run's: index,
+    found depth (None: not found) and SPL at the find (rounded to 4 decimals), in episode order."""
+    rows = sorted(rows, key=lambda r: r["index"])
+    return {"index": [r["index"] for r in rows], "found_depth": [r["found_depth"] for r in rows],
+            "spl_found": [round(spl(True, r["shortest_path"], r["path_length"]), 4) for r in rows]}
+
+
+def paired_episodes(a: Mapping[str, Sequence], b: Mapping[str, Sequence],
+                    column: str) -> tuple[np.ndarray, float, float]:
+    """Two runs' `per_episode_record`s paired by episode index on one of `episode_scores`' columns
+    (SR@1, mSR, mSPL): `paired_difference` of their per-episode scores, a minus b."""
+    def scores(record: Mapping[str, Sequence]) -> dict:
+        return {i: episode_scores(d, s)[column]
+                for i, d, s in zip(record["index"], record["found_depth"], record["spl_found"])}
+
+    return paired_difference(scores(a), scores(b))
+
+
 def objnav_summary(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
     """The paper's ObjNav columns: SR@1/5/10, mSR, SPL@1/5/10, mSPL, mean path (m), mean steps.
 

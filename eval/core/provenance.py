@@ -14,7 +14,7 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-REPOSITORY = Path(__file__).resolve().parents[1]
+REPOSITORY = Path(__file__).resolve().parents[2]
 
 
 def content_hash(path: Path) -> str:
@@ -60,22 +60,46 @@ def code_version() -> dict:
     return {"git_commit": commit, "dirty": None if status is None else bool(status)}
 
 
-def machine() -> dict:
-    """The CPU model (Linux: /proc/cpuinfo; else the platform's name for it), its core count, Python and
-    the versions of the libraries whose arithmetic the results depend on."""
-    cpu = platform.processor() or platform.machine()
+def cpu_model() -> str:
+    """The CPU's model name (Linux: /proc/cpuinfo; else the platform's name for it)."""
     try:
-        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                   if line.startswith("model name"))
+        return next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                    if line.startswith("model name"))
     except (OSError, StopIteration):
-        pass
+        return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    """The CPU model (`cpu_model`), its core count, Python and the versions of the libraries whose
+    arithmetic the results depend on."""
     versions = {}
     for package in ("numpy", "scipy", "mujoco", "torch"):
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = None
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), **versions}
+    return {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(), **versions}
+
+
+def stamp() -> dict:
+    """What a benchmark's result file records of where it was measured: the code version and the machine."""
+    return {"code": code_version(), "machine": machine()}
+
+
+def write_result(path: Path, result: dict, *, one_line: tuple[str, ...] = ()) -> Path:
+    """Write a benchmark's result as JSON (indent 1, a final newline), with `stamp()` under the key
+    "stamp" (beside whatever the result holds, a run's own "provenance" included); the folder is made
+    if missing. Each key in `one_line` holds a dict whose entries are written one a line (long
+    per-episode lists stay readable). Returns the path."""
+    path = Path(path)
+    result = {**result, "stamp": stamp()}
+    text = json.dumps({k: None if k in one_line else v for k, v in result.items()}, indent=1)
+    for key in one_line:
+        entries = ",\n  ".join(f"{json.dumps(k)}: {json.dumps(v)}" for k, v in result[key].items())
+        text = text.replace(f"{json.dumps(key)}: null", f"{json.dumps(key)}: {{\n  {entries}\n }}", 1)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text + "\n")
+    return path
 
 
 def options(args: argparse.Namespace) -> dict:

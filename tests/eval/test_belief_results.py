@@ -1,21 +1,22 @@
 """The belief sweep's result files: the per-episode record round-trips, and the README's paired
 comparison of two methods is the mean and standard error of their per-episode differences."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from eval.core.metrics import per_episode_record
+from eval.core.provenance import write_result
+from eval.core.readme_tables import paired_note
 
 
-def load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def write_belief_result(target: Path, run: Path) -> None:
+    """As benchmarks/belief_search.py writes a run's result file: its summary.json with the per-episode record."""
+    rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()]
+    write_result(target, {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
+                 one_line=("per_episode",))
 
 
 def fake_run(folder: Path, depths: list, paths: list) -> Path:
@@ -28,37 +29,34 @@ def fake_run(folder: Path, depths: list, paths: list) -> Path:
 
 
 def test_result_file_holds_the_summary_and_every_episode(tmp_path):
-    belief_search = load("belief_search")
     run = fake_run(tmp_path / "a", [1, None, 3, 12], [2.0, 9.0, 4.0, 3.0])
     target = tmp_path / "result.json"
-    belief_search.write_result(target, run)
-    result = json.loads(target.read_text())
+    write_belief_result(target, run)
+    text = target.read_text()
+    result = json.loads(text)
     assert result["summary"] == {"episodes": 4}
     assert result["per_episode"] == {"index": [0, 1, 2, 3], "found_depth": [1, None, 3, 12],
                                      "spl_found": [1.0, 0.2222, 0.5, 0.6667]}
-    assert belief_search.measured(target)
-    target.write_text(json.dumps({"summary": {}}))  # a file from before the per-episode record: measured again
-    assert not belief_search.measured(target)
+    assert '\n  "found_depth": [1, null, 3, 12],\n' in text  # one line a list
+    assert set(result["stamp"]) == {"code", "machine"} and result["stamp"]["machine"]["cpu"]
 
 
 def test_paired_note_is_the_per_episode_difference(tmp_path):
-    belief_search, tables = load("belief_search"), load("tables")
     runs = {}
     for name, depths in (("a", [1, 1, 2, None, 1]), ("b", [2, 1, 1, 4, None])):
-        belief_search.write_result(tmp_path / f"{name}.json", fake_run(tmp_path / name, depths, [2.0] * 5))
+        write_belief_result(tmp_path / f"{name}.json", fake_run(tmp_path / name, depths, [2.0] * 5))
         runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
     difference = np.array([1, 0, -1, 0, 1], dtype=float)  # SR@1 of a minus b, episode by episode
-    note = tables.paired_note(runs["a"], runs["b"], "SR@1")
+    note = paired_note(runs["a"], runs["b"], "SR@1")
     assert note == (f" (difference {100 * difference.mean():+.1f} ± "
                     f"{100 * difference.std(ddof=1) / np.sqrt(5):.1f} pts, paired over 5 episodes)")
     msr = np.array([1.0 - 0.9, 0.0, 0.9 - 1.0, 0.0 - 0.7, 1.0 - 0.0])
-    assert f"{100 * msr.mean():+.1f}" in tables.paired_note(runs["a"], runs["b"], "mSR")
-    assert tables.paired_note({"summary": {}}, runs["b"], "SR@1") == ""
+    assert f"{100 * msr.mean():+.1f}" in paired_note(runs["a"], runs["b"], "mSR")
+    assert paired_note({"summary": {}}, runs["b"], "SR@1") == ""
 
 
 @pytest.mark.parametrize("column", ["SR@1", "mSR", "mSPL"])
 def test_paired_note_of_a_run_against_itself_is_zero(tmp_path, column):
-    belief_search, tables = load("belief_search"), load("tables")
-    belief_search.write_result(tmp_path / "a.json", fake_run(tmp_path / "a", [1, 3, None], [2.0, 5.0, 1.0]))
+    write_belief_result(tmp_path / "a.json", fake_run(tmp_path / "a", [1, 3, None], [2.0, 5.0, 1.0]))
     run = json.loads((tmp_path / "a.json").read_text())
-    assert tables.paired_note(run, run, column) == " (difference +0.0 ± 0.0 pts, paired over 3 episodes)"
+    assert paired_note(run, run, column) == " (difference +0.0 ± 0.0 pts, paired over 3 episodes)"

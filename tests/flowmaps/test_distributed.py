@@ -15,48 +15,6 @@ import torch
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 
-# The training loop of flowmaps.train on a deterministic regression, so that the only difference between
-# the two runs is how the batch is split over ranks: rank r of R takes rows [r B, (r + 1) B) of step s's
-# 2B-row batch, one rank takes all of them.
-SCRIPT = r'''
-import dataclasses, sys
-from pathlib import Path
-import torch
-from flowmaps.configs import CONFIGS
-from flowmaps.distributed import init_ranks
-from flowmaps.train import _fit
-
-out, total = Path(sys.argv[1]), 16
-ranks = init_ranks(torch.device("cpu"))
-per_rank = total // ranks.world
-torch.manual_seed(0)
-model = torch.nn.Sequential(torch.nn.Linear(8, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1))
-config = CONFIGS["cpu"]()
-schedule = dataclasses.replace(config.vae_training, iterations=20, batch_size=per_rank, warmup_steps=2,
-                               log_every=5, checkpoint_every=10, validation_every=100)
-
-class Batch:
-    def __init__(self, x, y):
-        self.x, self.y, self.size = x, y, len(x)
-    def to(self, device):
-        return self
-
-def batches():
-    for step in range(10**6):
-        g = torch.Generator().manual_seed(step)
-        x = torch.randn(total, 8, generator=g)
-        y = torch.sin(x.sum(dim=1, keepdim=True))
-        rows = slice(ranks.rank * per_rank, (ranks.rank + 1) * per_rank)
-        yield Batch(x[rows], y[rows])
-
-loss = lambda m, batch, step, noise: {"loss": ((m(batch.x) - batch.y) ** 2).mean()}
-_fit(model, "model", loss, config, schedule, batches(), out, torch.Generator().manual_seed(0), None,
-     resume=False, progress=False, ranks=ranks)
-if ranks.main:
-    torch.save(model.state_dict(), out / "params.pt")
-'''
-
-
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -85,13 +43,13 @@ def _kill_all(marker: str) -> None:
 
 
 def test_two_ranks_of_batch_b_train_as_one_rank_of_batch_2b(tmp_path):
-    script = tmp_path / "fit.py"
-    script.write_text(SCRIPT)
+    """flowmaps.rank_split: the training loop on a deterministic regression, one process against two ranks."""
     one, two = tmp_path / "one", tmp_path / "two"
-    single = subprocess.run([sys.executable, str(script), str(one)], cwd=REPOSITORY, capture_output=True, text=True,
+    single = subprocess.run([sys.executable, "-m", "flowmaps.rank_split", str(one)], cwd=REPOSITORY,
+                            capture_output=True, text=True,
                             timeout=300)
     assert single.returncode == 0, single.stderr[-2000:]
-    double = _torchrun(2, str(script), str(two))
+    double = _torchrun(2, "-m", "flowmaps.rank_split", str(two))
     assert double.returncode == 0, double.stderr[-2000:]
     a, b = torch.load(one / "params.pt"), torch.load(two / "params.pt")
     for name in a:

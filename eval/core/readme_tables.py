@@ -1,0 +1,294 @@
+"""The README's results tables, rendered from benchmarks/results/*.json (no numbers typed by hand);
+`python benchmarks/tables.py` runs `main`.
+
+    python benchmarks/tables.py                 # print every table
+    python benchmarks/tables.py --readme        # write them into README.md's generated blocks
+    python benchmarks/tables.py --readme --check   # exit 1 if README.md differs from the result files
+
+The README marks each table it shows as a generated block, `<!-- begin generated: NAME ... -->` to
+`<!-- end generated: NAME -->`; the text between is this script's rendering of NAME and nothing else:
+habit<h> (the paper-protocol tables of habit h), belief-<planner>-habit<h> (the belief search beside
+the paper protocol), planners-habit<h> (lookahead against greedy), ablations (the study's summary
+tables and the paper's claims), ablations-habits (one table per habit) and ablations-seed-noise (the
+base retrained with another seed beside the ablations).
+
+Distributional numbers of habit h come from results/distributional_habit<h>.json, else from
+results/distributional_all.json (`eval/distributional.py --habit all`). FlowMaps trained under another
+configuration (`--flowmaps-config C`) adds a row flowmaps_C from results/distributional_habit<h>_flowmaps_C.json
+and results/objnav_habit<h>_flowmaps_C.json.
+
+Per habit: the distributional table, the ObjNav table of every method with a
+results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
+and FlowMaps' share of the FreqPrior -> OraclePosterior gap on minFDE@50.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+from eval.core.metrics import paired_episodes
+from eval.core.provenance import REPOSITORY
+from eval.core.tables import (BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, belief_cells, distributional_cells,
+                              habit_tables, markdown_table, objnav_cells, seed_noise_table, summary_tables)
+from sim.dataset import HABIT_IDS
+
+RESULTS = REPOSITORY / "benchmarks" / "results"
+README = REPOSITORY / "README.md"
+NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
+ORACLES = {"oracle_posterior"}
+# Rows that need an LLM server: listed with that note until their result files exist.
+LLM_DISTRIBUTIONAL, LLM_NAV = ("llm_prior",), ("naive_llm", "osg_llm", "ceg_llm", "tap_lgx")
+NEEDS_LLM = "needs an LLM server"
+
+
+def distributional(habit: int) -> dict[str, dict]:
+    path = RESULTS / f"distributional_habit{habit}.json"
+    path = path if path.is_file() else RESULTS / "distributional_all.json"
+    if not path.is_file():
+        return {}
+    methods = json.loads(path.read_text())["methods"]
+    rows = {name: values["per_habit"][str(habit)] for name, values in methods.items()
+            if str(habit) in values.get("per_habit", {})}
+    for variant, path in flowmaps_variants("distributional", habit):
+        rows[variant] = json.loads(path.read_text())["methods"]["flowmaps"]["per_habit"][str(habit)]
+    return dict(sorted(rows.items(), key=lambda item: not item[0].startswith("flowmaps")))
+
+
+def flowmaps_variants(kind: str, habit: int) -> list[tuple[str, Path]]:
+    """(flowmaps_<config>, results file) of FlowMaps under configurations other than the default."""
+    prefix = f"{kind}_habit{habit}_"
+    return [(path.stem[len(prefix):], path) for path in sorted(RESULTS.glob(f"{prefix}flowmaps_*.json"))]
+
+
+def objnav(habit: int) -> dict[str, dict]:
+    rows = {}
+    for name in NAV_ORDER + LLM_NAV:
+        path = RESULTS / f"objnav_habit{habit}_{name}.json"
+        if path.is_file():
+            rows[name] = json.loads(path.read_text())["summary"]
+        if name == "flowmaps":
+            for variant, variant_path in flowmaps_variants("objnav", habit):
+                rows[variant] = json.loads(variant_path.read_text())["summary"]
+    return rows
+
+
+def _waiting(names, rows: dict, columns) -> list[list[str]]:
+    return [[name, NEEDS_LLM, *[""] * (len(columns) - 1)] for name in names if name not in rows]
+
+
+def dist_table(rows: dict[str, dict], habit: int) -> str:
+    return markdown_table([f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
+                          [[name, *distributional_cells(values)] for name, values in rows.items()]
+                          + _waiting(LLM_DISTRIBUTIONAL, rows, DISTRIBUTIONAL_COLUMNS))
+
+
+def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
+    """minFDE with fewer samples and the belief on the true receptacle at tau_f, for the methods measured so."""
+    measured = {name: values for name, values in rows.items() if any(c in values for c in BELIEF_COLUMNS)}
+    if not measured:
+        return ""
+    return markdown_table([f"habit {habit}", *BELIEF_COLUMNS], [[name, *belief_cells(v)] for name, v in measured.items()])
+
+
+def nav_table(rows: dict[str, dict], habit: int) -> str:
+    header = [f"habit {habit}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
+    return markdown_table(header, [[name, *objnav_cells(values)] for name, values in rows.items()]
+                          + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS))
+
+
+BELIEF_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "random", "oracle_posterior")
+PLANNERS = ("lookahead", "greedy")
+
+
+def belief_search(habit: int, planner: str) -> dict[str, dict]:
+    """results/objnav_belief_<planner>_habit<h>_<method>.json (benchmarks/belief_search.py): method -> summary.json."""
+    rows = {}
+    for name in BELIEF_METHODS:
+        path = RESULTS / f"objnav_belief_{planner}_habit{habit}_{name}.json"
+        if path.is_file():
+            rows[name] = json.loads(path.read_text())
+    return rows
+
+
+def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
+    """Every method under the belief search beside its paper-protocol row, with the ticks to find."""
+    header = [f"habit {habit}", "search", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS),
+              "ticks to find (found)", "mode exh."]
+    rows = []
+    for name, result in belief.items():
+        if name in nav:
+            rows.append([name, "paper", *objnav_cells(nav[name]), "", ""])
+        ticks = result.get("ticks_to_find", {}).get("found_mean")
+        rows.append([name if name not in nav else "", f"belief ({planner})", *objnav_cells(result["summary"]),
+                     "" if ticks is None else f"{ticks:.0f}", str(result["failures"]["mode_exhaustion"])])
+    return markdown_table(header, rows)
+
+
+def paired_note(a: dict, b: dict, column: str) -> str:
+    """", difference <d> ± <SE> pts paired over <n> episodes" where both runs hold per-episode records."""
+    if "per_episode" not in a or "per_episode" not in b:
+        return ""
+    differences, mean, error = paired_episodes(a["per_episode"], b["per_episode"], column)
+    return f" (difference {100 * mean:+.1f} ± {100 * error:.1f} pts, paired over {len(differences)} episodes)"
+
+
+def belief_verdict(belief: dict[str, dict]) -> list[str]:
+    """FlowMaps under the belief search against the best non-oracle method, and its share of the
+    FreqPrior -> oracle gap on mSR and mSPL."""
+    if "flowmaps" not in belief:
+        return []
+    summary = {k: v["summary"] for k, v in belief.items()}
+    others = {k: v for k, v in summary.items() if k not in ORACLES and k != "flowmaps"}
+    lines = []
+    for column in ("SR@1", "mSR", "mSPL"):
+        if others:
+            best = max(others, key=lambda k: others[k][column])
+            fm, bv = 100 * summary["flowmaps"][column], 100 * others[best][column]
+            rank = 1 + sum(v[column] > summary["flowmaps"][column] for v in others.values())
+            lines.append(f"- belief search, {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> "
+                         f"FlowMaps ranks {rank} of {len(others) + 1} non-oracle methods"
+                         + paired_note(belief["flowmaps"], belief[best], column))
+    if {"freqprior", "oracle_posterior"} <= set(summary):
+        for column in ("mSR", "mSPL"):
+            f, p, o = (summary[k][column] for k in ("flowmaps", "freqprior", "oracle_posterior"))
+            if o != p:
+                lines.append(f"- belief search, {column}: FlowMaps closes {100 * (f - p) / (o - p):.0f} % of the "
+                             f"FreqPrior -> OraclePosterior gap")
+    return lines
+
+
+def planner_table(habit: int) -> str:
+    """Lookahead against greedy on the methods measured under both: SR@1, mSR and mSPL."""
+    both = {planner: belief_search(habit, planner) for planner in PLANNERS}
+    names = [name for name in BELIEF_METHODS if all(name in both[p] for p in PLANNERS)]
+    if not names:
+        return ""
+    header = [f"habit {habit}", *(f"{c} {p}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
+    rows = [[name, *(f"{100 * both[p][name]['summary'][c]:.1f}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
+            for name in names]
+    return markdown_table(header, rows)
+
+
+def receptacle_accuracy(habit: int) -> str:
+    """Top-1 / top-5 receptacle at tau_f on the minival queries (the learned baselines' accuracy commands),
+    and the log-loss and Brier score of each method's belief where the files hold them."""
+    merged: dict[str, dict] = {}
+    for model in ("homer", "sgm"):
+        path = RESULTS / f"receptacle_accuracy_habit{habit}_{model}.json"
+        if path.is_file():
+            for name, values in json.loads(path.read_text())["methods"].items():
+                merged.setdefault(name, values)
+    if not merged:
+        return ""
+    scored = any("LogLoss" in v for v in merged.values())  # the belief's scores, in files written since they exist
+    return markdown_table([f"habit {habit}", "top-1 receptacle", "top-5 receptacle", *(["log-loss", "Brier"] * scored)],
+                          ([name, f"{100 * v['top1']:.1f}", f"{100 * v['top5']:.1f}",
+                            *([f"{v[c]:.3f}" if c in v else "" for c in ("LogLoss", "Brier")] * scored)]
+                           for name, v in merged.items()))
+
+
+def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
+    lines = []
+    flowmaps = [k for k in {**nav, **dist} if k.startswith("flowmaps")]
+    for fm_name in (k for k in flowmaps if k in nav):
+        others = {k: v for k, v in nav.items() if k not in ORACLES and not k.startswith("flowmaps")}
+        for column in ("SR@1", "mSR"):
+            if others:
+                best = max(others, key=lambda k: others[k][column])
+                fm, bv = 100 * nav[fm_name][column], 100 * others[best][column]
+                word = "best" if fm >= bv else "NOT the best"
+                lines.append(f"- {column}: {fm_name} {fm:.1f} vs best non-oracle {best} {bv:.1f} -> FlowMaps is {word}")
+    for fm_name in (k for k in flowmaps if k in dist):
+        if {"freqprior", "oracle_posterior"} <= set(dist):
+            f, p, o = (dist[k]["minFDE"] for k in (fm_name, "freqprior", "oracle_posterior"))
+            share = (p - f) / (p - o) if p != o else float("nan")
+            lines.append(f"- minFDE@50: freqprior {p:.3f}, {fm_name} {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
+                         f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap")
+    return lines
+
+
+def habit_block(habit: int) -> str:
+    """A habit's paper-protocol results: the distributional and ObjNav tables, receptacle accuracy,
+    and FlowMaps against the best non-oracle method."""
+    dist, nav = distributional(habit), objnav(habit)
+    parts = [dist_table(dist, habit) if dist else "", belief_dist_table(dist, habit), nav_table(nav, habit) if nav else "",
+             receptacle_accuracy(habit), "\n".join(verdict(nav, dist))]
+    return "\n\n".join(part for part in parts if part)
+
+
+def blocks() -> dict[str, str]:
+    """Every table the README shows, by the name of its generated block, from the result files there are."""
+    rendered = {}
+    for habit in HABIT_IDS:
+        rendered[f"habit{habit}"] = habit_block(habit)
+        rendered[f"planners-habit{habit}"] = planner_table(habit)
+        nav = objnav(habit)
+        for planner in PLANNERS:
+            belief = belief_search(habit, planner)
+            if belief:
+                rendered[f"belief-{planner}-habit{habit}"] = (belief_table(nav, belief, habit, planner) + "\n\n"
+                                                              + "\n".join(belief_verdict(belief)))
+    ablation_results = RESULTS / "ablations.json"  # python -m eval.ablations --results
+    if ablation_results.is_file():
+        result = json.loads(ablation_results.read_text())
+        rendered["ablations"], rendered["ablations-habits"] = summary_tables(result, "####"), habit_tables(result)
+    noise = sorted(RESULTS.glob("ablation_seed_noise_habit*.json"))  # benchmarks/ablation_seed_noise.py
+    if noise:
+        rendered["ablations-seed-noise"] = "\n".join(seed_noise_table(json.loads(p.read_text())) for p in noise)
+    return {name: text.strip() for name, text in rendered.items() if text.strip()}
+
+
+BLOCK = re.compile(r"(?P<begin><!-- begin generated: (?P<name>[\w-]+)[^>]*-->\n)(?P<body>.*?)"
+                   r"(?P<end><!-- end generated: (?P=name) -->)", re.S)
+
+
+def rewrite(text: str, rendered: dict[str, str]) -> tuple[str, list[str]]:
+    """`text` with every generated block's body replaced by its rendering; and the names of the blocks
+    there is nothing to render for (kept as they are)."""
+    missing = []
+
+    def body(match: re.Match) -> str:
+        name = match["name"]
+        if name not in rendered:
+            missing.append(name)
+            return match[0]
+        return f"{match['begin']}\n{rendered[name]}\n\n{match['end']}"
+
+    return BLOCK.sub(body, text), missing
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python benchmarks/tables.py", description=__doc__.split("\n")[0])
+    parser.add_argument("--readme", type=Path, nargs="?", const=README, metavar="PATH",
+                        help="write the tables into the README's generated blocks (default README.md)")
+    parser.add_argument("--check", action="store_true",
+                        help="with --readme: change nothing, exit 1 if a block differs from its rendering")
+    args = parser.parse_args(argv)
+    rendered = blocks()
+    if args.readme is None:
+        for name, text in rendered.items():
+            print(f"<!-- {name} -->\n\n{text}\n")
+        return 0
+    try:
+        text = args.readme.read_text()
+    except OSError as exc:
+        print(f"error: cannot read {args.readme}: {exc.strerror}", file=sys.stderr)
+        return 2
+    new, missing = rewrite(text, rendered)
+    for name in missing:
+        print(f"{args.readme}: block {name} has no result files to render it from; left as it is", file=sys.stderr)
+    if args.check:
+        stale = [m["name"] for m, n in zip(BLOCK.finditer(text), BLOCK.finditer(new)) if m[0] != n[0]]
+        for name in stale:
+            print(f"{args.readme}: block {name} differs from the result files (python benchmarks/tables.py --readme)",
+                  file=sys.stderr)
+        return 1 if stale or missing else 0
+    if new != text:
+        args.readme.write_text(new)
+    print(f"{args.readme}: {len(BLOCK.findall(text)) - len(missing)} generated blocks written")
+    return 0
+
