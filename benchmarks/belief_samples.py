@@ -9,10 +9,8 @@ Writes benchmarks/results/belief_samples.json.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -22,6 +20,7 @@ import torch  # noqa: E402
 from eval.env.episodes import episode_specs  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
 from eval.core.protocol import Belief, query_at  # noqa: E402
+from harness import add_habit_option, parser as benchmark_parser, write_result  # noqa: E402
 from sim.dataset import home_path, load_home  # noqa: E402
 
 COUNTS = (25, 50, 100, 200)
@@ -33,12 +32,10 @@ def total_variation(a: Belief, b: Belief) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habit", type=int, default=2)
+    parser = benchmark_parser(__doc__, out="belief_samples.json", data=True)
+    add_habit_option(parser, default=2)
     parser.add_argument("--queries", type=int, default=40)
     parser.add_argument("--reference", type=int, default=500)
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "belief_samples.json")
     args = parser.parse_args()
     torch.set_num_threads(1)
     method = build_method("flowmaps", args.habit, args.data, list(CHECKPOINT_ROOTS))
@@ -56,7 +53,7 @@ def main() -> None:
     result = {"habit": args.habit, "queries": len(specs), "reference_samples": args.reference,
               "samples": {str(n): {"tv_between_two_draws": float(np.mean(noise[n])),
                                    "tv_to_reference": float(np.mean(error[n]))} for n in COUNTS}}
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
 
 

@@ -14,7 +14,6 @@ with the date it was measured; without --run the episode part keeps its last val
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -27,8 +26,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from harness import parser as benchmark_parser, write_result  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results" / "cost_growth.json"
 SAMPLE_COUNTS = (25, 50, 100, 200, 400)
 
 
@@ -120,12 +120,10 @@ def generation(counts: list[int], per_home: int) -> dict:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchmark_parser(__doc__, out="cost_growth.json", data=True)
     parser.add_argument("--run", type=Path, help="a finished eval/objnav.py output folder (episode costs)")
-    parser.add_argument("--data", type=Path, default=ROOT / "data")
     parser.add_argument("--homes", type=int, nargs="+", default=[50, 100, 200], help="data generation sizes")
     parser.add_argument("--per-home", type=int, default=60, help="homes timed one at a time (default 60)")
-    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     if args.run is not None and not (args.run / "episodes.jsonl").is_file():
         parser.error(f"{args.run} holds no episodes.jsonl; give a finished eval/objnav.py output folder")
@@ -136,7 +134,7 @@ def main() -> int:
         result["episodes"] = {**episodes(args.run, args.data), "date": today}
     result["sampling"] = {**sampling(args.data), "date": today}
     result["generation"] = {**generation(args.homes, args.per_home), "date": today}
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
     return 0
 

@@ -10,7 +10,6 @@ Writes <out>/episode_<i>_plot.png, <out>/episode_<i>_video.jpg (a frame mid-epis
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import av
@@ -18,13 +17,13 @@ import cv2
 import numpy as np
 
 from eval.env.episodes import episode_specs
-
 from eval.env.runner import EpisodeRunner
 from eval.logs.episode_plot import plot_episode
 from eval.logs.episode_video import episode_video
 from eval.logs.writer import EpisodeLogger
 from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method
 from eval.objnav import VIDEO_CAMERA_WIDTH, VIDEO_IMAGE_EVERY
+from harness import add_data_option, add_out_option, parser as benchmark_parser
 from sim.dataset import home_path, load_home
 
 HABIT, METHOD, SEED = 2, "flowmaps", 0
@@ -38,11 +37,12 @@ def video_frames(mp4: Path, picks: list[float]) -> list[np.ndarray]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--episodes", type=int, nargs="+", default=[165, 546, 255],
                         help="episode indices of the main job (default: a success, a mode exhaustion, a step budget)")
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "examples")
+    add_data_option(parser)
+    add_out_option(parser, Path(__file__).resolve().parents[1] / "docs" / "examples",
+                   "the figures' folder (default docs/examples)")
     args = parser.parse_args()
 
     specs = {s.index: s for s in episode_specs(args.data, HABIT, SEED)}

@@ -10,7 +10,6 @@ minival home with the most rooms. Writes benchmarks/results/episode_profile.json
 from __future__ import annotations
 
 import cProfile
-import json
 import os
 import pstats
 import sys
@@ -21,6 +20,8 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from harness import add_habit_option, parser as benchmark_parser, write_result  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # (group, test on a pstats key (file, line, function)); the first that matches takes the function
 GROUPS = (

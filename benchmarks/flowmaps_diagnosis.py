@@ -14,7 +14,6 @@ it). Writes benchmarks/results/flowmaps_diagnosis_habit<h>[_<config>].json.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -27,6 +26,7 @@ from eval.core.protocol import query_pairs
 from eval.core.protocol import query_at
 from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
 from eval.methods.priors import FreqPrior
+from harness import RESULTS, add_habit_option, add_out_option, parser as benchmark_parser, write_result
 from sim.dataset import ensure_minival, home_path, load_home
 
 K = 50
@@ -49,13 +49,14 @@ def off_surface(points: np.ndarray, surfaces: np.ndarray, height: float) -> np.n
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--habit", type=int, default=1)
+    parser = benchmark_parser(__doc__, data=True)
+    add_habit_option(parser, default=1)
     parser.add_argument("--homes", type=int, default=6)
     parser.add_argument("--pairs", type=int, default=10)
-    parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--checkpoints", type=Path, default=Path("checkpoints"))
     parser.add_argument("--flowmaps-config", default="cpu")
+    add_out_option(parser, None, "the result file (default benchmarks/results/flowmaps_diagnosis_habit<h>.json, "
+                                 "_<config> appended for a --flowmaps-config other than cpu)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     started = time.perf_counter()
@@ -102,8 +103,7 @@ def main() -> None:
                                        for m in [(v[:, 6] >= low) & (v[:, 6] < high)] if m.any()]}
     result["seconds"] = round(time.perf_counter() - started, 1)
     suffix = "" if args.flowmaps_config == "cpu" else f"_{args.flowmaps_config}"
-    out = Path("benchmarks/results") / f"flowmaps_diagnosis_habit{args.habit}{suffix}.json"
-    out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out or RESULTS / f"flowmaps_diagnosis_habit{args.habit}{suffix}.json", result)
     print(json.dumps(result, indent=1))
 
 

@@ -11,10 +11,8 @@ shared; the minimum is the cost).
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -25,6 +23,7 @@ from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.train import flow_matching_loss, make_optimizer
 from flowmaps.vae import VAE, LatentStatistics, vae_loss
+from harness import parser as benchmark_parser, write_result
 from sim.dataset import stream_samples
 
 
@@ -39,10 +38,8 @@ def fastest(step, repeats: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser = benchmark_parser(__doc__, out="flowmaps_speed.json", data=True)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "flowmaps_speed.json")
     parser.add_argument("--latency-only", action="store_true", help="skip the training steps; keep their figures")
     parser.add_argument("--configs", default="cpu,paper", help=f"comma-separated, of {', '.join(sorted(CONFIGS))}")
     args = parser.parse_args()
@@ -96,7 +93,7 @@ def main() -> None:
         entry["parameters_M"] = round(sum(p.numel() for p in network.parameters()) / 1e6, 2)
         results["configs"][name] = entry
         print(name, json.dumps(entry), flush=True)
-    args.out.write_text(json.dumps(results, indent=1) + "\n")
+    write_result(args.out, results)
     print(f"wrote {args.out}")
 
 

@@ -14,7 +14,6 @@ Writes benchmarks/results/habits.json.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -22,8 +21,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from harness import add_habits_option, parser as benchmark_parser, write_result
 from sim import catalog
-from sim.dataset import HABIT_IDS, load_freq_prior, load_minival, trajectory_rng
+from sim.dataset import load_freq_prior, load_minival, trajectory_rng
 from sim.habit_stats import habit_statistics
 from sim.habits import T, posterior, simulate
 from sim.homes import generate_home
@@ -94,18 +94,15 @@ def evaluate_habit(habit: int, data: Path) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--habits", default="1,2,3")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "habits.json")
+    parser = benchmark_parser(__doc__, out="habits.json", data=True)
+    add_habits_option(parser)
     args = parser.parse_args()
-    habits = [int(h) for h in args.habits.split(",") if int(h) in HABIT_IDS]
+    habits = args.habits
     started = time.perf_counter()
     result = {"command": "python benchmarks/habits.py", "date": time.strftime("%Y-%m-%d"),
               "habits": {str(h): evaluate_habit(h, args.data) for h in habits}}
     result["seconds"] = round(time.perf_counter() - started, 1)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
     print(f"wrote {args.out}")
 

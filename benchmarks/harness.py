@@ -16,6 +16,7 @@ record the evaluation commands keep in their provenance.
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -33,7 +34,9 @@ def parser(doc: str | None = None, *, out: str | Path | None = None, out_help: s
            data: bool = False) -> argparse.ArgumentParser:
     """A benchmark's parser, described by its docstring's first paragraph; with `out`, --out (a name
     is under benchmarks/results/); with `data`, --data."""
-    made = argparse.ArgumentParser(description=doc.split("\n\n")[0] if doc else None)
+    script = Path(sys.argv[0])
+    prog = f"python benchmarks/{script.name}" if script.resolve().parent == RESULTS.parent else None
+    made = argparse.ArgumentParser(prog=prog, description=doc.split("\n\n")[0] if doc else None)
     if data:
         add_data_option(made)
     if out is not None:
@@ -41,11 +44,14 @@ def parser(doc: str | None = None, *, out: str | Path | None = None, out_help: s
     return made
 
 
-def add_out_option(parser: argparse.ArgumentParser, default: str | Path, help: str | None = None) -> None:
-    default = Path(default)
-    default = default if default.is_absolute() or len(default.parts) > 1 else RESULTS / default
-    shown = default.relative_to(RESULTS.parent.parent) if default.is_relative_to(RESULTS.parent.parent) else default
-    parser.add_argument("--out", type=Path, default=default, help=help or f"the result file (default {shown})")
+def add_out_option(parser: argparse.ArgumentParser, default: str | Path | None, help: str | None = None) -> None:
+    """--out: a bare file name is under benchmarks/results/; None leaves the default to the script (`help` says it)."""
+    if default is not None:
+        default = Path(default)
+        default = default if default.is_absolute() or len(default.parts) > 1 else RESULTS / default
+        shown = default.relative_to(RESULTS.parent.parent) if default.is_relative_to(RESULTS.parent.parent) else default
+        help = help or f"the result file (default {shown})"
+    parser.add_argument("--out", type=Path, default=default, help=help)
 
 
 def add_habit_option(parser: argparse.ArgumentParser, default: int | None = None) -> None:

@@ -10,7 +10,6 @@ concurrency is the most requests the server saw at once while each answer takes 
 
 from __future__ import annotations
 
-import argparse
 import json
 import tempfile
 import time
@@ -18,12 +17,12 @@ from pathlib import Path
 
 from eval.llm.client import LLMClient, LLMSettings
 from eval.llm.standin import running_standin
+from harness import parser as benchmark_parser, write_result
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchmark_parser(__doc__, out="llm_client.json")
     parser.add_argument("--requests", type=int, default=200)
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "llm_client.json")
     args = parser.parse_args()
     result = {}
     with running_standin() as (url, server), tempfile.TemporaryDirectory() as tmp:
@@ -45,8 +44,7 @@ def main() -> None:
             client.ask_many([("s", f"c{concurrency} q{k}") for k in range(32)])
             result[f"concurrency_{concurrency}"] = {"most_in_flight": server.most_in_flight,
                                                     "seconds_for_32": round(time.perf_counter() - started, 2)}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
     print(f"wrote {args.out}")
 

@@ -11,7 +11,6 @@ variants see the same load. Writes benchmarks/results/logging_overhead_habit<h>_
 
 from __future__ import annotations
 
-import argparse
 import json
 import tempfile
 import time
@@ -26,17 +25,20 @@ from eval.logs.writer import EpisodeLogger
 from eval.env.episodes import episode_specs
 from eval.methods import CHECKPOINT_ROOTS, build_method
 from eval.objnav import DEFAULT_IMAGE_EVERY
+from harness import RESULTS, add_data_option, add_habit_option, add_out_option, parser as benchmark_parser, write_result
 from sim.dataset import home_path, load_home
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--habit", type=int, default=1)
+    parser = benchmark_parser(__doc__)
+    add_habit_option(parser, default=1)
     parser.add_argument("--method", default="freqprior")
     parser.add_argument("--homes", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--image-every", type=int, default=DEFAULT_IMAGE_EVERY)
-    parser.add_argument("--data", type=Path, default=Path("data"))
+    add_data_option(parser)
+    add_out_option(parser, None, "the result file (default benchmarks/results/"
+                                 "logging_overhead_habit<h>_<method>_every<n>.json)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     specs = episode_specs(args.data, args.habit, 0)
@@ -71,9 +73,8 @@ def main() -> None:
               "seconds_without": round(best["without"], 2), "seconds_with": round(best["with"], 2),
               "overhead": round(best["with"] / best["without"] - 1, 3), "all_times": times,
               "mcap_bytes_per_episode": size // max(1, len(chosen))}
-    Path("benchmarks/results").mkdir(parents=True, exist_ok=True)
     name = f"logging_overhead_habit{args.habit}_{args.method}_every{args.image_every}.json"
-    (Path("benchmarks/results") / name).write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out or RESULTS / name, result)
     print(json.dumps(result, indent=1))
 
 

@@ -7,7 +7,6 @@ and they reach the episode's end (10 frames per simulated second, then the outco
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -18,12 +17,13 @@ from mcap.reader import make_reader
 
 from eval.logs.episode_video import DEFAULT_FPS, episode_video
 from eval.logs.reader import read_summary
+from harness import parser as benchmark_parser
 
 TOPICS = {"/tf", "/camera/image", "/scene", "/paths", "/events", "/episode/metadata", "/episode/outcome"}
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser()
+    parser = benchmark_parser(__doc__)
     parser.add_argument("folder", type=Path)
     parser.add_argument("--videos", type=int, default=3)
     args = parser.parse_args()

@@ -9,12 +9,12 @@ which a is lower.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
 from eval.core.metrics import paired_min_fde
+from harness import parser as benchmark_parser
 
 
 def per_object(paths: list[Path], method: str) -> dict[tuple, float]:
@@ -23,7 +23,7 @@ def per_object(paths: list[Path], method: str) -> dict[tuple, float]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python benchmarks/paired_minfde.py", description=__doc__.split("\n")[0])
+    parser = benchmark_parser(__doc__.split("\n")[0])
     parser.add_argument("rows", type=Path, nargs="+", help="rows.jsonl of eval/distributional.py runs")
     parser.add_argument("--a", default="flowmaps")
     parser.add_argument("--b", default="freqprior")

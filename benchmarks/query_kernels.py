@@ -19,7 +19,6 @@ Writes benchmarks/results/query_kernels.json and prints the table.
 from __future__ import annotations
 
 import collections
-import json
 import subprocess
 import sys
 import time

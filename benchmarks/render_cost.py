@@ -15,12 +15,10 @@ Writes benchmarks/results/render_cost.json.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import math
 import time
-from pathlib import Path
 
 import sim  # noqa: F401  (MUJOCO_GL before mujoco)
 import mujoco
@@ -31,6 +29,7 @@ from robots.planner import OccupancyGrid
 from sim.dataset import MINIVAL_SIZE, home_path, load_home, split_seeds
 from sim.mjcf import GROUND_GRID_M
 from eval.env.world import World
+from harness import add_habit_option, parser as benchmark_parser, write_result
 
 
 def segmentation(renderer: mujoco.Renderer, world: World) -> np.ndarray:
@@ -49,14 +48,12 @@ def rgb(renderer: mujoco.Renderer, world: World) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--habit", type=int, default=2)
+    parser = benchmark_parser(__doc__, out="render_cost.json", data=True)
+    add_habit_option(parser, default=2)
     parser.add_argument("--homes", type=int, default=4)
     parser.add_argument("--views", type=int, default=100)
     parser.add_argument("--old-grid", type=float, default=0.1)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "render_cost.json")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     seeds = split_seeds("val", MINIVAL_SIZE)[: args.homes]
@@ -126,8 +123,7 @@ def main() -> None:
                                 for kind in ("rgb", "segmentation")
                                 for age, grid in (("new", GROUND_GRID_M), ("old", args.old_grid))},
               "note": "new = the world's CameraRenderer (ground grid, culling, lean reads); old = mujoco.Renderer, old grid", **totals}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out, result)
     print(json.dumps(result, indent=1))
 
 

@@ -8,7 +8,6 @@ Writes benchmarks/results/vae_habit<h>.json.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -20,14 +19,16 @@ from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.data import fixed_batches
 from flowmaps.tokens import denormalise_boxes
 from flowmaps.vae import VAE
+from harness import RESULTS, add_data_option, add_habit_option, add_out_option, parser as benchmark_parser, write_result
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--habit", type=int, default=1)
+    parser = benchmark_parser(__doc__)
+    add_habit_option(parser, default=1)
     parser.add_argument("--run", type=Path)
-    parser.add_argument("--data", type=Path, default=Path("data"))
+    add_data_option(parser)
     parser.add_argument("--batches", type=int, default=20)
+    add_out_option(parser, None, "the result file (default benchmarks/results/vae_habit<h>.json)")
     args = parser.parse_args()
     run = args.run or Path("runs") / f"habit{args.habit}" / "cpu" / "vae" / "last"
     config = read_checkpoint_config(run)
@@ -58,8 +59,7 @@ def main() -> None:
                           "centre_error_m_median": round(float(np.median(centre)), 4),
                           "size_error_m_mean": round(float(np.mean(size)), 4), "class_accuracy": round(correct / n, 4)},
               "from_sample": {"centre_error_m_mean": round(float(np.mean(centre_z)), 4), "class_accuracy": round(correct_z / n, 4)}}
-    out = Path(__file__).parent / "results" / f"vae_habit{args.habit}.json"
-    out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(args.out or RESULTS / f"vae_habit{args.habit}.json", result)
     print(json.dumps(result, indent=1))
 
 

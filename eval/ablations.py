@@ -34,6 +34,7 @@ from eval.core.metrics import paired_difference
 from eval.core.tables import claims, habit_tables, seed_noise_table, summary_tables  # noqa: F401  (the study's tables)
 from flowmaps.ablations import RECIPE, ROW_NAMES, ablation_of, run_name
 from flowmaps.configs import ABLATIONS
+from sim.dataset import HABIT_IDS
 
 ROWS = {RECIPE: "full model", **{f"{RECIPE}+{a}": a.replace("_", " ") for a in ABLATIONS}}
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "ablations.json"
@@ -143,7 +144,7 @@ def load_records(directory: Path) -> dict[str, dict[str, dict]]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.ablations", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habits", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3))
+    parser.add_argument("--habits", type=int, nargs="+", default=list(HABIT_IDS), choices=HABIT_IDS)
     add_data_option(parser)
     parser.add_argument("--checkpoints", type=Path, action="append",
                         help="where the study's runs are read (repeatable; default: runs/, then checkpoints/)")

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 from flowmaps.configs import ABLATIONS, CONFIGS
+from sim.dataset import HABIT_IDS
 
 
 def add_data_option(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +47,7 @@ def add_workers_option(parser: argparse.ArgumentParser) -> None:
 
 def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, batch: int, batch_help: str) -> None:
     """The options of the learned baselines' training commands (HOMER, SGM)."""
-    parser.add_argument("--habit", type=int, required=True, choices=(1, 2, 3))
+    parser.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
     parser.add_argument("--data", type=Path, default=Path("data"),
                         help="data set root with the habit's train split (default data/)")
     parser.add_argument("--out", type=Path, default=Path("runs"),

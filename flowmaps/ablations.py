@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flowmaps.configs import ABLATIONS
+from sim.dataset import HABIT_IDS
 
 RECIPE = "ablation"
 OWN_VAE = ("linear_bbox_emb",)  # the ablations that change the VAE and so train their own
@@ -110,7 +111,7 @@ def run(listed: list[Job], parallel: int) -> int:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m flowmaps.ablations", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--habits", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3))
+    parser.add_argument("--habits", type=int, nargs="+", default=list(HABIT_IDS), choices=HABIT_IDS)
     parser.add_argument("--parallel", type=int, default=2, help="runs at a time, one thread each (default 2)")
     parser.add_argument("--data", type=Path, default=Path("data"), help="data set root (default data/)")
     parser.add_argument("--out", type=Path, default=Path("runs"), help="runs root (default runs/)")

@@ -23,7 +23,7 @@ from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config, save_c
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.train import CHECKPOINT_DIR
 from flowmaps.vae import VAE
-from sim.dataset import split_files
+from sim.dataset import HABIT_IDS, split_files
 
 
 def _last_validation(metrics_file: Path) -> dict:
@@ -60,7 +60,7 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path) -> P
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m flowmaps.export", description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("--habit", type=int, required=True, choices=(1, 2, 3))
+    parser.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
     parser.add_argument("--config", default="cpu", help="the trained configuration (default cpu)")
     parser.add_argument("--runs", type=Path, default=Path("runs"),
                         help="training runs root, where <runs>/habit<h>/<config> is read (default runs/)")

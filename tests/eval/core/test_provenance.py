@@ -1,4 +1,5 @@
-"""Provenance: the content hash of what a run loaded, its configuration and step, the code version."""
+"""Provenance: the content hash of what a run loaded, its configuration and step, the code version, and the
+stamp on a benchmark's result file."""
 
 import argparse
 import json
@@ -7,7 +8,8 @@ from pathlib import Path
 import mujoco
 import numpy
 
-from eval.core.provenance import checkpoint_record, code_version, content_hash, describe, provenance
+from eval.core.provenance import (REPOSITORY, checkpoint_record, code_version, content_hash, cpu_model, describe,
+                                  machine, provenance, write_result)
 
 SHIPPED = Path(__file__).resolve().parents[3] / "checkpoints" / "habit2" / "cpu"
 
@@ -44,3 +46,18 @@ def test_a_run_records_its_options_and_code(tmp_path):
     assert machine["mujoco"] == mujoco.__version__
     code = code_version()
     assert code["git_commit"] is None or len(code["git_commit"]) == 40
+
+
+def test_a_result_file_is_stamped_with_the_commit_and_the_machine(tmp_path):
+    path = write_result(tmp_path / "sub" / "result.json", {"a": 1, "per_episode": {"index": [0, 1], "x": [None, 2.5]}},
+                        one_line=("per_episode",))
+    text = path.read_text()
+    assert text.endswith("}\n") and '\n  "index": [0, 1],\n  "x": [null, 2.5]\n' in text  # a list a line
+    result = json.loads(text)
+    assert result["a"] == 1 and result["per_episode"] == {"index": [0, 1], "x": [None, 2.5]}
+    assert result["stamp"] == {"code": code_version(), "machine": machine()}
+    assert result["stamp"]["machine"]["cpu"] == cpu_model() != ""
+
+
+def test_the_code_version_is_read_in_the_repository():
+    assert (REPOSITORY / "pyproject.toml").is_file()
