@@ -31,7 +31,7 @@ from eval import distributional, objnav
 from eval.core import metrics
 from eval.cli import add_data_option, add_workers_option, output_error
 from eval.core.metrics import paired_difference
-from eval.core.tables import claims, habit_tables, seed_noise_table, summary_tables  # noqa: F401  (the study's tables)
+from eval.core.tables import habit_tables, summary_tables
 from flowmaps.ablations import RECIPE, ROW_NAMES, ablation_of, run_name
 from flowmaps.configs import ABLATIONS
 from sim.dataset import HABIT_IDS

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from eval import ablations
+from eval.core.tables import claims, seed_noise_table
 
 
 def fake_rows(rng, shift: float, found_rate: float):
@@ -76,14 +77,14 @@ def test_the_papers_claims_are_checked_one_at_a_time():
                 out[row][habit] = ablations.record(dist, nav)
         return out
 
-    lines = ablations.claims(ablations.compare(records(harm)))
+    lines = claims(ablations.compare(records(harm)))
     assert len(lines) == 5
     assert lines[0].startswith("- Removing the query class hurts most, especially ObjNav") and ": confirmed" in lines[0]
     assert ": confirmed" in lines[1] and ": confirmed" in lines[2]
     assert all(": confirmed" in line and "worse on every habit: yes" in line for line in lines[3:])
     harm["ablation+no_type_emb"] = (0.10, 0.5)  # worse than the scene classes: not mild
     harm["ablation+linear_bbox_emb"] = (-0.02, 0.9)  # no harm at all
-    lines = ablations.claims(ablations.compare(records(harm)))
+    lines = claims(ablations.compare(records(harm)))
     assert "type embedding hurts mildly (less than the scene classes): not confirmed" in lines[2]
     assert "Linear bbox emb hurts less but consistently" in lines[4] and ": not confirmed" in lines[4]
 
@@ -124,6 +125,6 @@ def test_the_retrained_base_is_shown_beside_the_ablations_paired_against_the_bas
     noise = {"habit": 3, "seed": 1, "seed_minus_base": ablations.paired({"3": seeded}, {"3": base}),
              "ablation_minus_base": {"no query class": ablations.paired({"3": ablated}, {"3": base})}}
     assert noise["seed_minus_base"]["minFDE"]["mean"] == pytest.approx(0.001, abs=0.01)
-    lines = ablations.seed_noise_table(noise).splitlines()
+    lines = seed_noise_table(noise).splitlines()
     assert lines[0] == "| habit 3 | minFDE - base (SE) | SR@1 - base (SE, pts) | SR@10 - base (SE, pts) |"
     assert lines[2].startswith("| full model, seed 1 (retrained) | ") and lines[3].startswith("| no query class | +0.0")
