@@ -25,8 +25,10 @@ from tqdm import tqdm
 from sim import catalog
 from sim.dataset import HABIT_IDS, load_freq_prior, load_minival, trajectory_rng
 from sim.habit_stats import habit_statistics
-from sim.habits import T, posterior, simulate
+from sim.habits import T
 from sim.homes import generate_home
+from sim.posterior import posterior
+from sim.trajectory import simulate
 
 HORIZONS = (1, 6, 24, 72, 168, 336)
 TAUS_PER_HORIZON = 12

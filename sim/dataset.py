@@ -58,8 +58,8 @@ def trajectory_rng(habit: int, seed: int) -> np.random.Generator:
 
 def home_file(habit: int, seed: int) -> bytes:
     """The stored file of one home and its trajectory under `habit` (a deterministic .npz)."""
-    from sim.habits import simulate
     from sim.homes import generate_home
+    from sim.trajectory import simulate
 
     home = generate_home(seed)
     trajectory = simulate(home, habit, trajectory_rng(habit, seed))

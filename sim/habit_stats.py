@@ -3,7 +3,7 @@
     python -m sim.habit_stats --habit 1 --homes 20
     python -m sim.habit_stats --homes 50 --json outputs/habit_stats.json --plot outputs/habits.png
 
-Per habit, over every object of every home (assignments from `sim.habits.sample_assignments`):
+Per habit, over every object of every home (assignments from `sim.trajectory.sample_assignments`):
 - dwell time (h): mean length of a stay, pooled over objects: sum of hours / sum of stays
   (a stay = a maximal run on one receptacle; moves + 1 per object);
 - moves per day: receptacle changes per object per 24 h;
@@ -26,6 +26,8 @@ import numpy as np
 from tqdm import tqdm
 
 from sim import habits
+from sim.posterior import posterior
+from sim.trajectory import sample_assignments
 
 STATS = ("dwell_h", "moves_per_day", "entropy_bits", "moved_24h")
 MODE_HORIZONS = (1, 6, 24, 168)  # hours: 1 h, 6 h, a day, a week
@@ -66,7 +68,7 @@ def habit_statistics(homes, habit: int, seed: int = 0, modes: bool = False) -> d
     mode_counts = {h: [] for h in MODE_HORIZONS}
     for home in homes:
         rng = np.random.default_rng([seed, home.seed, habit])
-        assignment, _ = habits.sample_assignments(home, habit, rng)
+        assignment, _ = sample_assignments(home, habit, rng)
         for name, values in assignment_statistics(assignment[0]).items():
             per_object[name].append(values)
         if modes:
@@ -90,7 +92,7 @@ def posterior_modes(home, habit: int, assignment: np.ndarray) -> dict[int, list[
         counts = []
         for tau in np.linspace(0, habits.T - 1 - h, MODE_TAUS).astype(int):
             for obj in home.objects:
-                _, p = habits.posterior(home, habit, obj.cls, assignment[tau], int(tau), int(tau + h))
+                _, p = posterior(home, habit, obj.cls, assignment[tau], int(tau), int(tau + h))
                 counts.append(int((p >= MODE_MASS).sum()))
         out[h] = counts
     return out
@@ -108,7 +110,7 @@ def plot_trajectories(home, object_cls: str, path: Path, days: int = 14, seed: i
     fig, axes = plt.subplots(len(habits.HABITS), 1, figsize=(12, 2.4 * len(habits.HABITS)), sharex=True)
     for ax, habit in zip(np.atleast_1d(axes), sorted(habits.HABITS)):
         rng = np.random.default_rng([seed, home.seed, habit])
-        assignment, _ = habits.sample_assignments(home, habit, rng, hours=hours)
+        assignment, _ = sample_assignments(home, habit, rng, hours=hours)
         where = assignment[0, :, i]
         visited = sorted(set(where.tolist()), key=lambda r: -int((where == r).sum()))
         row = {r: k for k, r in enumerate(visited)}

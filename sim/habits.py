@@ -1,4 +1,4 @@
-"""Habits: where each dynamic object is, hour by hour, as a Markov model with an exact posterior.
+"""Habits: where each dynamic object is, hour by hour, as a Markov model.
 
 Time is integer hours tau in [0, T), T = 672 (four weeks); hour of day tau % 24, weekday
 (tau // 24) % 7 with 0 = Monday (5, 6 = the weekend). Every object lives on its candidate receptacles
@@ -39,18 +39,7 @@ balanced spreads evenly over the relevant ones, dynamic follows w loosely and mo
 surface did not admit the object to (`sim.surfaces.surface_plan`, so that room is never short) get
 weight 0 and the rest is renormalised.
 
-Exact posterior (`posterior`). Given z_tau the objects are independent: an episode's draws depend only
-on z, and the background chains on nothing but the clock. With m^i_tau the background marginal,
-      L_i(z) = p(x^i_tau | z_tau = z) = u_i(z) h_i(x^i | z) + (1 - u_i(z)) m^i_tau(x^i),
-      p(z_tau = z | scene) proportional to p(z_tau = z) prod_i L_i(z).
-For the query object, P(in use | z, x) = u h(x | z) / L(z). Propagating to tau_f, with
-C(z) = prod_t A_t[z, z] (the episode lasts) and B = prod_t A_t - diag(C) (it ended, z_tau_f = z'):
-      p(x_tau_f) = sum_z p(z | scene) { C(z) [P(use) e_x + P(free) b] + sum_z' B[z, z'] [u(z') h(. | z')
-                   + (1 - u(z')) (P(use) m_tau_f + P(free) b)] },
-where b = S e_x + sum_t (1 - sigma_t) prod_{s > t} sigma_s q_{j(t+1)} is the background propagated
-from x (S = prod_t sigma_t; with one phase b = S e_x + (1 - S) q) and m_t = m_{t-1} P_{t-1} is
-precomputed per object (m_0 = q_{j(0)}). Only K x K products and closed forms: exact, and cheap enough
-to answer every query of an evaluation.
+The model's exact posterior is `sim.posterior`; its runs, drawn hour by hour, are `sim.trajectory`.
 """
 
 from __future__ import annotations
@@ -62,7 +51,6 @@ import numpy as np
 
 from sim import catalog
 from sim.homespec import HomeSpec
-from sim.placement_driver import trajectory_boxes
 from sim.surfaces import surface_plan
 
 T = 672
@@ -415,189 +403,3 @@ def transition_matrices(home: HomeSpec, habit: int, object_cls: str) -> np.ndarr
     n = q.shape[1]
     s = model.stay[:, None, None]
     return s * np.eye(n) + (1 - s) * q[:, None, :]
-
-
-def _categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Index k with cum[k-1] < u <= cum[k] along the last axis; u in (0, 1], cum ends in exactly 1."""
-    return (cum < u[..., None]).sum(-1)
-
-
-def _hold(values: np.ndarray, events: np.ndarray, carry: np.ndarray) -> np.ndarray:
-    """x[k] = values[k] where events[k], else x[k - 1] (x[-1] = carry): a state that is redrawn on events.
-
-    values [C, ...], events broadcastable to it, carry values.shape[1:].
-    """
-    if len(values) == 1:
-        return np.where(events, values, carry[None])
-    events = np.broadcast_to(events, values.shape)
-    steps = np.arange(1, len(values) + 1).reshape((-1,) + (1,) * (values.ndim - 1))
-    last = np.maximum.accumulate(np.where(events, steps, 0), axis=0)  # 0: nothing since the carry
-    return np.take_along_axis(np.concatenate([carry[None], values]), last, axis=0)
-
-
-def _cumulative(p: np.ndarray) -> np.ndarray:
-    """Cumulative sums along the last axis that end in exactly 1 wherever a row has mass."""
-    cum = np.cumsum(p, axis=-1)
-    total = cum[..., -1:]
-    cum = np.where(total > 0, cum / np.where(total > 0, total, 1.0), 1.0)
-    cum[..., -1] = 1.0
-    return cum
-
-
-def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_rollouts: int = 1,
-                       hours: int = T) -> tuple[np.ndarray, np.ndarray]:
-    """Draw `n_rollouts` independent runs of the model over the first `hours` hours.
-
-    Returns (assignment [n_rollouts, hours, N_obj] receptacle indices, activity [n_rollouts, hours]).
-    """
-    if not 1 <= hours <= T:
-        raise ValueError(f"hours must be in 1..{T}, got {hours}")
-    model = habit_model(home, habit)
-    n_obj = len(model.classes)
-    width = max(len(c) for c in model.candidates)
-    cand = np.zeros((n_obj, width), dtype=np.int64)
-    n_phase = len(model.phase_dist[0])
-    q = np.zeros((n_phase, n_obj, width))
-    h = np.zeros((n_obj, K, width))
-    for i in range(n_obj):
-        n = len(model.candidates[i])
-        cand[i, :n] = model.candidates[i]
-        q[:, i, :n] = model.phase_dist[i]
-        h[i, :, :n] = model.use_dist[i]
-    next_phase = model.phase[(np.arange(T) + 1) % T]
-    q_cum, h_cum = _cumulative(q), _cumulative(h)
-    a_cum = _cumulative(model.activity_kernels)
-    objects = np.arange(n_obj)
-    R = n_rollouts
-
-    def uniform(n):
-        return 1.0 - rng.random(n)  # in (0, 1]
-
-    # Every hour draws the same numbers whatever the state (activity R, then R x N_obj each for the
-    # episode's usage and use place, the move test and the move's destination), so a block of hours is
-    # drawn at once and the chain is vectorised over it; only the activity chain is stepped hour by hour.
-    first = uniform(R + 3 * R * n_obj)
-    z = _categorical(_cumulative(RHYTHM[0]), first[:R])
-    use0, y0, r0 = first[R:].reshape(3, R, n_obj)
-    use = use0 <= model.usage[:, z].T
-    y = _categorical(h_cum[objects, z[:, None]], y0)
-    r = _categorical(q_cum[model.phase[0]], r0)
-    assignment = np.zeros((n_rollouts, hours, n_obj), dtype=np.int64)
-    activity = np.zeros((n_rollouts, hours), dtype=np.int64)
-    assignment[:, 0] = cand[objects, np.where(use, y, r)]
-    activity[:, 0] = z
-    # hours per block: many at once for few rollouts; one at a time where the rollouts fill the vectors
-    block = max(1, (1 << 16) // (R * n_obj * width))
-    for t0 in range(0, hours - 1, block):
-        t1 = min(hours - 1, t0 + block)  # steps t0..t1-1 give hours t0+1..t1
-        draws = uniform((t1 - t0) * (R + 4 * R * n_obj)).reshape(t1 - t0, R + 4 * R * n_obj)
-        u_use, u_y, u_moved, u_r = draws[:, R:].reshape(t1 - t0, 4, R, n_obj).transpose(1, 0, 2, 3)
-        zs = np.empty((t1 - t0, R), dtype=np.int64)
-        for k, t in enumerate(range(t0, t1)):
-            zs[k] = _categorical(a_cum[t, z if k == 0 else zs[k - 1]], draws[k, :R])
-        # a new activity starts an episode: usage and use place are redrawn where the activity changed
-        changed = zs != np.concatenate([z[None], zs[:-1]])
-        new_use = u_use <= model.usage[:, zs].transpose(1, 2, 0)
-        new_y = _categorical(h_cum[objects, zs[..., None]], u_y)
-        use = _hold(new_use, changed[..., None], use)
-        y = _hold(new_y, changed[..., None], y)
-        r = _hold(_categorical(q_cum[next_phase[t0:t1], None], u_r), u_moved > model.stay[t0:t1, None, None], r)
-        assignment[:, t0 + 1:t1 + 1] = cand[objects, np.where(use, y, r)].transpose(1, 0, 2)
-        activity[:, t0 + 1:t1 + 1] = zs.T
-        z, use, y, r = zs[-1], use[-1], y[-1], r[-1]
-    return assignment, activity
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """One home under one habit over T hours (the data contract), plus the latent activity."""
-
-    habit: int
-    seed: int  # the home's seed (layout, tie-breaks, placement hotspots)
-    assignment: np.ndarray  # [T, N_obj] receptacle index per hour and object
-    boxes: np.ndarray  # [T, N_obj, 6] object boxes (cx, cy, cz, sx, sy, sz), metres
-    receptacle_boxes: np.ndarray  # [N_rec, 6]
-    activity: np.ndarray  # [T] index into ACTIVITIES; latent, never shown to a method
-
-
-def simulate(home: HomeSpec, habit: int, rng: np.random.Generator) -> Trajectory:
-    """Simulate `home` under `habit` for T hours; the same generator state gives the same trajectory."""
-    assignment, activity = sample_assignments(home, habit, rng)
-    return Trajectory(habit, home.seed, assignment[0], trajectory_boxes(home, assignment[0], rng),
-                      home.receptacle_boxes(), activity[0])
-
-
-def activity_posterior(home: HomeSpec, habit: int, scene_at_tau, tau: int) -> np.ndarray:
-    """p(z_tau | scene at tau) [K], from p(z_tau) prod_i L_i(z); see the module docstring."""
-    model = habit_model(home, habit)
-    scene = _scene_locals(model, scene_at_tau)
-    _check_time(tau, tau)
-    post = model.activity_marginals[tau].copy()
-    for i, local in enumerate(scene):
-        post *= _likelihood(model, i, local, tau)
-    total = post.sum()
-    if total <= 0:
-        raise ValueError(f"the scene at tau={tau} is impossible under habit {habit}: no activity explains "
-                         f"where every object is; pass an assignment produced by this habit's simulate")
-    return post / total
-
-
-def posterior(home: HomeSpec, habit: int, object_cls: str, scene_at_tau, tau: int,
-              tau_f: int) -> tuple[np.ndarray, np.ndarray]:
-    """Exact p(receptacle of `object_cls` at tau_f | every object's receptacle at tau).
-
-    `scene_at_tau` is the receptacle index of every object at tau (`Trajectory.assignment[tau]`).
-    Returns (candidate receptacle indices [n], probabilities [n]) summing to 1.
-    """
-    model = habit_model(home, habit)
-    _check_time(tau, tau_f)
-    i = model.object_index(object_cls)
-    x = _scene_locals(model, scene_at_tau)[i]
-    post_z = activity_posterior(home, habit, scene_at_tau, tau)
-    lik = _likelihood(model, i, x, tau)
-    in_use = np.divide(model.usage[i] * model.use_dist[i][:, x], lik, out=np.zeros(K), where=lik > 0)
-    lasts = np.ones(K)
-    reach = np.eye(K)
-    for t in range(tau, tau_f):
-        lasts *= np.diagonal(model.activity_kernels[t])
-        reach = reach @ model.activity_kernels[t]
-    ended = reach - np.diag(lasts)  # B[z, z']: the episode ended and the activity at tau_f is z'
-    seen = np.zeros(len(model.candidates[i]))
-    seen[x] = 1.0
-    free = model.background_from(i, x, tau, tau_f)
-    hidden = model.background_marginal(i, tau_f)
-    p_lasts = post_z * lasts
-    p = p_lasts @ in_use * seen + p_lasts @ (1 - in_use) * free
-    beta = post_z @ ended  # mass of each activity at tau_f after the episode ended
-    gamma = (post_z * in_use) @ ended  # ... of which the object was in use at tau
-    u = model.usage[i]
-    p = p + (beta * u) @ model.use_dist[i]
-    p = p + ((1 - u) * gamma).sum() * hidden + ((1 - u) * (beta - gamma)).sum() * free
-    return model.candidates[i].copy(), p / p.sum()
-
-
-def _likelihood(model: HabitModel, i: int, local: int, tau: int) -> np.ndarray:
-    """L_i(z) [K] = u_i(z) h_i(x | z) + (1 - u_i(z)) m^i_tau(x)."""
-    u = model.usage[i]
-    return u * model.use_dist[i][:, local] + (1 - u) * model.background_marginal(i, tau)[local]
-
-
-def _scene_locals(model: HabitModel, scene_at_tau) -> list[int]:
-    """Receptacle indices of the scene -> each object's candidate position."""
-    scene = np.asarray(scene_at_tau)
-    if scene.shape != (len(model.classes),):
-        raise ValueError(f"scene_at_tau must hold one receptacle index per object ({len(model.classes)}), "
-                         f"got shape {scene.shape}; pass Trajectory.assignment[tau]")
-    out = []
-    for i, rec in enumerate(scene):
-        hits = np.flatnonzero(model.candidates[i] == rec)
-        if len(hits) == 0:
-            raise ValueError(f"{model.classes[i]} is on receptacle {int(rec)}, which cannot hold it "
-                             f"(candidates: {model.candidates[i].tolist()})")
-        out.append(int(hits[0]))
-    return out
-
-
-def _check_time(tau: int, tau_f: int) -> None:
-    if not 0 <= tau <= tau_f < T:
-        raise ValueError(f"need 0 <= tau <= tau_f < {T}, got tau={tau}, tau_f={tau_f}")

@@ -163,8 +163,8 @@ def main(argv=None) -> int:
             home.save(args.json)
             print(f"wrote {args.json}")
         if args.png:
-            from sim.habits import simulate
             from sim.plot import save_home_figure
+            from sim.trajectory import simulate
 
             # Objects where habit 1 puts them at hour 0 (the data set's trajectory draw for this home).
             boxes = simulate(home, 1, np.random.default_rng([1, home.seed])).boxes[0]

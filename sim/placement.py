@@ -378,7 +378,7 @@ def _move(surf: _Surfaces, sizes, assignment_t, rng, boxes, rects, placed, movin
         rec = int(assignment_t[i])
         if (i, rec) not in surf.plan.slots:
             raise PlacementError(f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
-                                 f"admit it to; assignments must come from sim.habits")
+                                 f"admit it to; assignments must come from sim.trajectory")
         occupied = rects[placed & (assignment_t == rec)]
         box = _sample_box(surf, rec, sizes[i], rng, np.concatenate([occupied, surf.reserved(i, rec)]))
         boxes[i], rects[i], placed[i] = box, _rect(box), True

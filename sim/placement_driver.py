@@ -89,7 +89,7 @@ class _Packed:
         for i, rec in self.pairs:
             if (i, rec) not in surf.plan.slots:
                 raise PlacementError(f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
-                                     f"admit it to; assignments must come from sim.habits")
+                                     f"admit it to; assignments must come from sim.trajectory")
         self._pack()
 
     def _pack(self) -> None:

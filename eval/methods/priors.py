@@ -12,9 +12,9 @@ from eval.methods.base import Method, Prediction, ReceptacleMethod, receptacle_g
 from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Query
 from sim import catalog
 from sim.dataset import load_freq_prior
-from sim.habits import posterior
 from sim.homespec import fits_on_surface
 from sim.placement import sample_on_receptacle
+from sim.posterior import posterior
 
 
 class FreqPrior(ReceptacleMethod):

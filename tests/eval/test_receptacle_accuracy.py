@@ -18,7 +18,7 @@ from eval.core.protocol import query_at, query_pairs
 from eval.receptacle_accuracy import (HORIZON_BUCKETS, RECEPTACLE_METHODS, accuracy, main, rank_of,
                                       ranked_receptacles)
 from sim.dataset import home_path, load_home, load_minival
-from sim.habits import posterior
+from sim.posterior import posterior
 
 
 @pytest.fixture(scope="module")

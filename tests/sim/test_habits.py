@@ -1,4 +1,4 @@
-"""Habits: determinism, the exact posterior against Monte Carlo, distinct habits, class-level routines."""
+"""Habits: the chains, the background closed forms, distinct habits, class-level routines, layout ties."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ from sim import habits
 from sim.habit_stats import habit_statistics
 from sim.homes import generate_home
 from sim.homespec import DynamicObject, HomeSpec, Receptacle, Room, validate
+from sim.posterior import posterior
+from sim.trajectory import sample_assignments, simulate
 
 OBJECTS = {"CellPhone": (0.08, 0.15, 0.01), "Laptop": (0.4, 0.3, 0.29), "Book": (0.22, 0.27, 0.03),
            "RemoteControl": (0.06, 0.21, 0.02)}
@@ -47,27 +49,6 @@ def home_b(seed: int = 12) -> HomeSpec:
     ])
 
 
-def test_same_generator_seed_gives_the_same_trajectory():
-    home = home_a()
-    a = habits.simulate(home, 2, np.random.default_rng(5))
-    b = habits.simulate(home, 2, np.random.default_rng(5))
-    c = habits.simulate(home, 2, np.random.default_rng(6))
-    assert a.assignment.shape == (habits.T, len(home.objects)) and a.boxes.shape == (habits.T, len(home.objects), 6)
-    np.testing.assert_array_equal(a.assignment, b.assignment)
-    np.testing.assert_array_equal(a.boxes, b.boxes)
-    np.testing.assert_array_equal(a.activity, b.activity)
-    assert not np.array_equal(a.assignment, c.assignment)
-    np.testing.assert_array_equal(a.receptacle_boxes, home.receptacle_boxes())
-
-
-def test_every_place_visited_is_a_compatible_receptacle():
-    home = home_b()
-    for habit in habits.HABITS:
-        assignment, _ = habits.sample_assignments(home, habit, np.random.default_rng(habit), n_rollouts=4)
-        for i, obj in enumerate(home.objects):
-            assert set(np.unique(assignment[..., i])) <= set(home.compatible_receptacles(obj.cls))
-
-
 def test_transition_matrices_are_stochastic():
     home = home_a()
     for habit in habits.HABITS:
@@ -78,34 +59,6 @@ def test_transition_matrices_are_stochastic():
         a = habits.activity_matrices(habit)
         assert a.shape == (habits.T, habits.K, habits.K) and (a >= 0).all()
         np.testing.assert_allclose(a.sum(-1), 1.0)
-
-
-@pytest.mark.parametrize("habit, tau, horizon, objects", [
-    (1, 2 * 24 + 10, 4, tuple(OBJECTS)), (1, 4 * 24 + 17, 16, ("CellPhone", "Laptop")),
-    (2, 3 * 24 + 21, 9, ("CellPhone", "Laptop")), (2, 24 + 13, 27, tuple(OBJECTS)),
-    (3, 5 * 24 + 9, 30, tuple(OBJECTS)), (3, 2 * 24 + 3, 8, ("CellPhone", "Laptop")),
-])
-def test_posterior_matches_monte_carlo(habit, tau, horizon, objects):
-    """Condition 40 000 rollouts on their scene at tau; the query's place at tau_f must match the posterior."""
-    home = home_a(objects=objects)
-    tau_f = tau + horizon
-    assignment, _ = habits.sample_assignments(home, habit, np.random.default_rng(100 + habit), 40_000, tau_f + 1)
-    scenes, counts = np.unique(assignment[:, tau], axis=0, return_counts=True)
-    checked = 0
-    for scene in scenes[np.argsort(-counts)[:3]]:
-        match = (assignment[:, tau] == scene).all(axis=1)
-        if match.sum() < 500:
-            continue
-        for query in ("CellPhone", "Laptop"):
-            i = [o.cls for o in home.objects].index(query)
-            cand, prob = habits.posterior(home, habit, query, scene, tau, tau_f)
-            assert prob.sum() == pytest.approx(1.0) and (prob >= 0).all()
-            n = match.sum()
-            freq = np.array([(assignment[match, tau_f, i] == c).mean() for c in cand])
-            tolerance = 4.5 * np.sqrt(prob * (1 - prob) / n) + 2e-3
-            assert np.all(np.abs(freq - prob) <= tolerance), (scene, query, freq.round(3), prob.round(3))
-        checked += 1
-    assert checked >= 2
 
 
 @pytest.mark.parametrize("habit", sorted(habits.HABITS))
@@ -141,28 +94,6 @@ def test_the_balanced_hour_tells_where_a_thing_lies():
         assert low < gap <= high, (habit, gap)
 
 
-def test_other_objects_carry_information_about_the_query():
-    """At 20:00 a laptop on the desk means work, on the sofa relaxing: that moves the phone's posterior."""
-    home = home_a()
-    tau = 2 * 24 + 20
-    recs = {r.cls: r.index for r in home.receptacles}
-    work, relax = habits.ACTIVITIES.index("work"), habits.ACTIVITIES.index("relax")
-    posteriors = []
-    for laptop in (recs["Desk"], recs["Sofa"]):
-        scene = np.array([recs["Desk"], laptop, recs["Desk"], recs["CoffeeTable"]])
-        activity = habits.activity_posterior(home, 2, scene, tau)
-        assert activity[work if laptop == recs["Desk"] else relax] > 0.5
-        posteriors.append(habits.posterior(home, 2, "CellPhone", scene, tau, tau + 3)[1])
-    assert 0.5 * np.abs(posteriors[0] - posteriors[1]).sum() > 0.15
-
-
-def test_posterior_at_the_same_hour_is_the_scene():
-    home = home_b()
-    traj = habits.simulate(home, 3, np.random.default_rng(1))
-    cand, prob = habits.posterior(home, 3, "Laptop", traj.assignment[100], 100, 100)
-    assert cand[np.argmax(prob)] == traj.assignment[100, 1] and prob.max() == pytest.approx(1.0)
-
-
 def test_the_three_habits_are_measurably_distinct():
     homes = [generate_home(seed) for seed in range(6)]
     s = {habit: habit_statistics(homes, habit) for habit in habits.HABITS}
@@ -174,7 +105,7 @@ def test_the_three_habits_are_measurably_distinct():
 
 def _share_on(home, habit, cls, hours, receptacle_cls, rollouts=200):
     i = [o.cls for o in home.objects].index(cls)
-    assignment, _ = habits.sample_assignments(home, habit, np.random.default_rng(3), rollouts)
+    assignment, _ = sample_assignments(home, habit, np.random.default_rng(3), rollouts)
     on = np.array([r.cls == receptacle_cls for r in home.receptacles])
     return on[assignment[:, hours, i]].mean()
 
@@ -218,21 +149,10 @@ def test_a_layout_tie_is_broken_by_the_home_seed():
 def test_bad_input_says_what_to_change():
     home = home_a()
     with pytest.raises(ValueError, match="choose one of 1, 2, 3"):
-        habits.simulate(home, 4, np.random.default_rng(0))
+        simulate(home, 4, np.random.default_rng(0))
     with pytest.raises(ValueError, match="has no 'Apple'"):
-        habits.posterior(home, 1, "Apple", np.zeros(4, dtype=int), 0, 1)
+        posterior(home, 1, "Apple", np.zeros(4, dtype=int), 0, 1)
     with pytest.raises(ValueError, match="cannot hold it"):
-        habits.posterior(home, 1, "Laptop", np.array([3, 3, 99, 3]), 0, 1)
+        posterior(home, 1, "Laptop", np.array([3, 3, 99, 3]), 0, 1)
     with pytest.raises(ValueError, match="tau_f"):
-        habits.posterior(home, 1, "Laptop", np.array([3, 3, 3, 3]), 10, 5)
-
-
-@pytest.mark.parametrize("rollouts", [1, 3])
-def test_a_shorter_run_is_a_prefix_of_a_longer_one(rollouts):
-    """Hours are drawn in blocks; where a block ends must not change what is drawn."""
-    home = home_a()
-    full, full_z = habits.sample_assignments(home, 3, np.random.default_rng(9), rollouts)
-    for hours in (1, 2, 17, 600):
-        part, part_z = habits.sample_assignments(home, 3, np.random.default_rng(9), rollouts, hours)
-        np.testing.assert_array_equal(part, full[:, :hours])
-        np.testing.assert_array_equal(part_z, full_z[:, :hours])
+        posterior(home, 1, "Laptop", np.array([3, 3, 3, 3]), 10, 5)

@@ -8,6 +8,7 @@ import pytest
 from sim import habits, placement, placement_driver, surfaces
 from sim.homes import generate_home
 from sim.homespec import boxes_overlap
+from sim.trajectory import sample_assignments, simulate
 
 
 def _check_boxes(home, assignment, boxes):
@@ -34,13 +35,13 @@ def _check_boxes(home, assignment, boxes):
 def test_every_hour_every_object_is_on_its_surface_and_alone(seed):
     home = generate_home(seed)
     for habit in habits.HABITS:
-        traj = habits.simulate(home, habit, np.random.default_rng([seed, habit]))
+        traj = simulate(home, habit, np.random.default_rng([seed, habit]))
         _check_boxes(home, traj.assignment, traj.boxes)
 
 
 def test_objects_stay_put_while_on_the_same_receptacle():
     home = generate_home(3)
-    traj = habits.simulate(home, 3, np.random.default_rng(0))
+    traj = simulate(home, 3, np.random.default_rng(0))
     same = traj.assignment[1:] == traj.assignment[:-1]
     np.testing.assert_array_equal(traj.boxes[1:][same], traj.boxes[:-1][same])
     assert (~same).any() and not np.allclose(traj.boxes[1:][~same][:, :2], traj.boxes[:-1][~same][:, :2])
@@ -160,7 +161,7 @@ def test_the_compiled_trajectory_is_numpys_placement_value_for_value(guard, monk
     for seed, habit in [(0, 3), (4, 1), (7, 2)]:
         home = generate_home(seed)
         rng = np.random.default_rng([habit, seed])
-        assignment, _ = habits.sample_assignments(home, habit, rng)
+        assignment, _ = sample_assignments(home, habit, rng)
         state, before = rng.bit_generator.state, len(fallbacks)
         expected = _numpy_trajectory(home, assignment[0], rng)
         after = rng.random(3)

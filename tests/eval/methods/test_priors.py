@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from eval.methods.priors import EmpiricalMean, FreqPrior, OraclePosterior
-from sim.habits import posterior
+from sim.posterior import posterior
 
 
 def test_samples_lie_on_compatible_surfaces(data_root, minival_query, on_a_surface):
