@@ -25,8 +25,10 @@ from harness import add_habits_option, parser as benchmark_parser, write_result
 from sim import catalog
 from sim.dataset import load_freq_prior, load_minival, trajectory_rng
 from sim.habit_stats import habit_statistics
-from sim.habits import T, posterior, simulate
+from sim.habits import T
 from sim.homes import generate_home
+from sim.posterior import posterior
+from sim.trajectory import simulate
 
 HORIZONS = (1, 6, 24, 72, 168, 336)
 TAUS_PER_HORIZON = 12
