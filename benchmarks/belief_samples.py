@@ -14,14 +14,16 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from sim.dataset import home_path, load_home  # noqa: E402
+
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from harness import add_habit_option, write_result  # noqa: E402
+from harness import parser as benchmark_parser
 
+from eval.core.protocol import Belief, query_at  # noqa: E402
 from eval.env.episodes import episode_specs  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
-from eval.core.protocol import Belief, query_at  # noqa: E402
-from harness import add_habit_option, parser as benchmark_parser, write_result  # noqa: E402
-from sim.dataset import home_path, load_home  # noqa: E402
 
 COUNTS = (25, 50, 100, 200)
 
@@ -50,9 +52,15 @@ def main() -> None:
             a, b = method.belief(query, rng, n), method.belief(query, rng, n)
             noise[n].append(total_variation(a, b))
             error[n].append(total_variation(a, reference))
-    result = {"habit": args.habit, "queries": len(specs), "reference_samples": args.reference,
-              "samples": {str(n): {"tv_between_two_draws": float(np.mean(noise[n])),
-                                   "tv_to_reference": float(np.mean(error[n]))} for n in COUNTS}}
+    result = {
+        "habit": args.habit,
+        "queries": len(specs),
+        "reference_samples": args.reference,
+        "samples": {
+            str(n): {"tv_between_two_draws": float(np.mean(noise[n])), "tv_to_reference": float(np.mean(error[n]))}
+            for n in COUNTS
+        },
+    }
     write_result(args.out, result)
     print(json.dumps(result, indent=1))
 

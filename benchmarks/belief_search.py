@@ -26,9 +26,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+from harness import RESULTS, add_habits_option, write_result
+from harness import parser as benchmark_parser
+
 from eval.core.metrics import per_episode_record
 from eval.env.belief_search import POINT_MISS, SPREAD, EvidenceRule
-from harness import RESULTS, add_habits_option, parser as benchmark_parser, write_result
 
 METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posterior", "random")
 
@@ -43,8 +45,11 @@ def write_run(target: Path, run: Path) -> None:
     """The run's summary.json, one key a line, with its per-episode record (`per_episode_record`: found
     depth and SPL at the find, for paired comparisons), one line a list."""
     rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()]
-    write_result(target, {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
-                 one_line=("per_episode",))
+    write_result(
+        target,
+        {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
+        one_line=("per_episode",),
+    )
 
 
 def measured(target: Path) -> bool:
@@ -57,11 +62,19 @@ def main() -> int:
     parser.add_argument("--planners", nargs="+", default=["lookahead", "greedy"])
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--point-miss", type=float, default=POINT_MISS,
-                        help=f"the share of its mass a point seen empty keeps (default {POINT_MISS:g}, the rule in use)")
-    parser.add_argument("--spread", type=float, default=SPREAD,
-                        help=f"the share of a top's mass a method's own points leave to a grid over the top "
-                             f"(default {SPREAD:g}, the rule in use)")
+    parser.add_argument(
+        "--point-miss",
+        type=float,
+        default=POINT_MISS,
+        help=f"the share of its mass a point seen empty keeps (default {POINT_MISS:g}, the rule in use)",
+    )
+    parser.add_argument(
+        "--spread",
+        type=float,
+        default=SPREAD,
+        help=f"the share of a top's mass a method's own points leave to a grid over the top "
+        f"(default {SPREAD:g}, the rule in use)",
+    )
     parser.add_argument("--episodes", type=int, help="only the first N episodes (a quick look; not written to results)")
     args = parser.parse_args()
     rule = EvidenceRule(point_miss=args.point_miss, spread=args.spread)
@@ -72,9 +85,25 @@ def main() -> int:
                 if measured(target) and args.episodes is None:
                     continue
                 with tempfile.TemporaryDirectory() as out:
-                    command = [sys.executable, "eval/objnav.py", "--habit", str(habit), "--method", method,
-                               "--search", "belief", "--planner", planner, "--no-mcap", "--workers",
-                               str(args.workers), "--data", str(args.data), "--out", out]
+                    command = [
+                        sys.executable,
+                        "eval/objnav.py",
+                        "--habit",
+                        str(habit),
+                        "--method",
+                        method,
+                        "--search",
+                        "belief",
+                        "--planner",
+                        planner,
+                        "--no-mcap",
+                        "--workers",
+                        str(args.workers),
+                        "--data",
+                        str(args.data),
+                        "--out",
+                        out,
+                    ]
                     command += ["--episodes", str(args.episodes)] if args.episodes else []
                     command += rule.options()
                     print(" ".join(command[1:]), flush=True)
@@ -82,13 +111,24 @@ def main() -> int:
                     if run.returncode != 0:
                         print(run.stderr.strip().splitlines()[-1] if run.stderr.strip() else "failed", flush=True)
                         return run.returncode
-                    print("\n".join(line for line in run.stdout.splitlines() if line.startswith(f"| {method}")),
-                          flush=True)
+                    print(
+                        "\n".join(line for line in run.stdout.splitlines() if line.startswith(f"| {method}")),
+                        flush=True,
+                    )
                     if args.episodes is None:
                         write_run(target, Path(out))
                         if planner == "lookahead" and not rule.trial():
-                            subprocess.run([sys.executable, str(Path(__file__).parent / "evidence_misses.py"), out,
-                                            "--data", str(args.data)], check=True, capture_output=True)
+                            subprocess.run(
+                                [
+                                    sys.executable,
+                                    str(Path(__file__).parent / "evidence_misses.py"),
+                                    out,
+                                    "--data",
+                                    str(args.data),
+                                ],
+                                check=True,
+                                capture_output=True,
+                            )
     return 0
 
 

@@ -17,22 +17,48 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import add_habit_option, parser as benchmark_parser, write_result
+from harness import add_habit_option, write_result
+from harness import parser as benchmark_parser
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 
 
 def _objnav(args, backend: str, out: Path) -> float:
     started = time.perf_counter()
-    subprocess.run([sys.executable, "eval/objnav.py", "--habit", str(args.habit), "--method", "freqprior",
-                    "--episodes", str(args.episodes), "--data", str(args.data), "--workers", "2", "--backend", backend,
-                    "--out", str(out)], cwd=REPOSITORY, check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "eval/objnav.py",
+            "--habit",
+            str(args.habit),
+            "--method",
+            "freqprior",
+            "--episodes",
+            str(args.episodes),
+            "--data",
+            str(args.data),
+            "--workers",
+            "2",
+            "--backend",
+            backend,
+            "--out",
+            str(out),
+        ],
+        cwd=REPOSITORY,
+        check=True,
+        capture_output=True,
+    )
     return time.perf_counter() - started
 
 
 def _rows(out: Path) -> list[dict]:
-    return sorted(({k: v for k, v in json.loads(line).items() if k not in ("wall_time_s", "mcap")}
-                   for line in (out / "episodes.jsonl").read_text().splitlines()), key=lambda r: r["index"])
+    return sorted(
+        (
+            {k: v for k, v in json.loads(line).items() if k not in ("wall_time_s", "mcap")}
+            for line in (out / "episodes.jsonl").read_text().splitlines()
+        ),
+        key=lambda r: r["index"],
+    )
 
 
 def _messages(path: Path) -> list:
@@ -52,14 +78,31 @@ def ddp_difference() -> float:
     import torch
 
     with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([sys.executable, "-m", "flowmaps.rank_split", f"{tmp}/one"], cwd=REPOSITORY, check=True,
-                       capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "flowmaps.rank_split", f"{tmp}/one"], cwd=REPOSITORY, check=True, capture_output=True
+        )
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             port = s.getsockname()[1]
-        subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-addr",
-                        "127.0.0.1", "--master-port", str(port), "-m", "flowmaps.rank_split", f"{tmp}/two"], cwd=REPOSITORY,
-                       check=True, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "torch.distributed.run",
+                "--nproc-per-node",
+                "2",
+                "--master-addr",
+                "127.0.0.1",
+                "--master-port",
+                str(port),
+                "-m",
+                "flowmaps.rank_split",
+                f"{tmp}/two",
+            ],
+            cwd=REPOSITORY,
+            check=True,
+            capture_output=True,
+        )
         a, b = torch.load(f"{tmp}/one/params.pt"), torch.load(f"{tmp}/two/params.pt")
         return max(float((a[k] - b[k]).abs().max()) for k in a)
 
@@ -75,10 +118,16 @@ def main() -> None:
         seconds = {"local": _objnav(args, "local", local), "ray": _objnav(args, "ray", ray)}
         logs = sorted(p.name for p in (local / "mcap").glob("*.mcap"))
         same_logs = sum(_messages(local / "mcap" / n) == _messages(ray / "mcap" / n) for n in logs)
-        result = {"habit": args.habit, "episodes": args.episodes, "method": "freqprior", "workers": 2,
-                  "rows_equal": _rows(local) == _rows(ray), "mcap_logs_equal_message_by_message": f"{same_logs}/{len(logs)}",
-                  "wall_s": {k: round(v, 1) for k, v in seconds.items()},
-                  "ddp_max_parameter_difference": ddp_difference()}
+        result = {
+            "habit": args.habit,
+            "episodes": args.episodes,
+            "method": "freqprior",
+            "workers": 2,
+            "rows_equal": _rows(local) == _rows(ray),
+            "mcap_logs_equal_message_by_message": f"{same_logs}/{len(logs)}",
+            "wall_s": {k: round(v, 1) for k, v in seconds.items()},
+            "ddp_max_parameter_difference": ddp_difference(),
+        }
     write_result(args.out, result)
     print(json.dumps(result, indent=1))
 

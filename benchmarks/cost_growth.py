@@ -25,8 +25,8 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-
-from harness import parser as benchmark_parser, write_result  # noqa: E402
+from harness import parser as benchmark_parser  # noqa: E402
+from harness import write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_COUNTS = (25, 50, 100, 200, 400)
@@ -54,30 +54,45 @@ def episodes(run: Path, data: Path) -> dict:
     per_home = []
     for seed, (rooms, receptacles) in sorted(size.items(), key=lambda kv: kv[1]):
         mine = [r for r in rows if r["home_seed"] == seed]
-        per_home.append({"home": seed, "rooms": rooms, "receptacles": receptacles, "episodes": len(mine),
-                         "mean_steps": float(np.mean([r["steps"] for r in mine])),
-                         "mean_s": float(np.mean([r["wall_time_s"] for r in mine]))})
+        per_home.append(
+            {
+                "home": seed,
+                "rooms": rooms,
+                "receptacles": receptacles,
+                "episodes": len(mine),
+                "mean_steps": float(np.mean([r["steps"] for r in mine])),
+                "mean_s": float(np.mean([r["wall_time_s"] for r in mine])),
+            }
+        )
     seconds = np.array([r["wall_time_s"] for r in rows])
     steps = np.array([r["steps"] for r in rows], dtype=float)
     receptacles = np.array([size[r["home_seed"]][1] for r in rows], dtype=float)
-    return {"run": str(run), "method": rows[0]["method"], "habit": habit, "episodes": len(rows),
-            "mean_s": float(seconds.mean()), "per_home": per_home,
-            "fit_s_per_episode": fit({"steps": steps, "receptacles": receptacles}, seconds)}
+    return {
+        "run": str(run),
+        "method": rows[0]["method"],
+        "habit": habit,
+        "episodes": len(rows),
+        "mean_s": float(seconds.mean()),
+        "per_home": per_home,
+        "fit_s_per_episode": fit({"steps": steps, "receptacles": receptacles}, seconds),
+    }
 
 
 def sampling(data: Path) -> dict:
+    from sim.dataset import ensure_minival, home_path, load_home
+
     import torch
 
     from flowmaps.data import scene_from_arrays
     from flowmaps.predict import FlowMapsPredictor
-    from sim.dataset import ensure_minival, home_path, load_home
 
     torch.set_num_threads(1)
     predictor = FlowMapsPredictor.from_checkpoint(ROOT / "checkpoints" / "habit2" / "cpu")
     record = load_home(home_path(data, 2, "val", ensure_minival(data, 2)[0]))
     tau = 100
-    scene = scene_from_arrays(record.receptacle_boxes, record.receptacle_classes, record.boxes[tau],
-                              record.object_classes, tau)
+    scene = scene_from_arrays(
+        record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes, tau
+    )
     query, tau_f = torch.tensor([int(record.object_classes[0])]), torch.tensor([tau + 30])
     out = {}
     for n in SAMPLE_COUNTS:
@@ -100,8 +115,26 @@ def generation(counts: list[int], per_home: int) -> dict:
     for n in counts:
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "sim.dataset", "--habit", "3", "--train", str(n), "--val", "1",
-                            "--workers", "2", "--out", tmp], cwd=ROOT, check=True, capture_output=True)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "sim.dataset",
+                    "--habit",
+                    "3",
+                    "--train",
+                    str(n),
+                    "--val",
+                    "1",
+                    "--workers",
+                    "2",
+                    "--out",
+                    tmp,
+                ],
+                cwd=ROOT,
+                check=True,
+                capture_output=True,
+            )
             totals[str(n)] = time.perf_counter() - start
     homes = []
     home_file(3, VAL_SEED_BASE + 999)  # warm-up: the imports and the compiled placement loop's load stay out
@@ -113,10 +146,18 @@ def generation(counts: list[int], per_home: int) -> dict:
         homes.append((len(home.rooms), len(home.receptacles), len(home.objects), seconds))
     rooms, receptacles, objects, seconds = (np.array(c, dtype=float) for c in zip(*homes))
     by_rooms = {str(int(r)): float(seconds[rooms == r].mean()) for r in sorted(set(rooms))}
-    return {"habit": 3, "workers": 2, "total_s": totals,
-            "fit_total_s": fit({"homes": np.array(counts, dtype=float)}, np.array(list(totals.values()))),
-            "one_process_per_home_s": {"homes": per_home, "mean": float(seconds.mean()), "by_rooms": by_rooms,
-                                       "fit": fit({"receptacles": receptacles, "objects": objects}, seconds)}}
+    return {
+        "habit": 3,
+        "workers": 2,
+        "total_s": totals,
+        "fit_total_s": fit({"homes": np.array(counts, dtype=float)}, np.array(list(totals.values()))),
+        "one_process_per_home_s": {
+            "homes": per_home,
+            "mean": float(seconds.mean()),
+            "by_rooms": by_rooms,
+            "fit": fit({"receptacles": receptacles, "objects": objects}, seconds),
+        },
+    }
 
 
 def main() -> int:

@@ -12,9 +12,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sim.dataset import home_path, load_home
+
 import av
 import cv2
 import numpy as np
+from harness import add_data_option, add_out_option
+from harness import parser as benchmark_parser
 
 from eval.env.episodes import episode_specs
 from eval.env.runner import EpisodeRunner
@@ -23,8 +27,6 @@ from eval.logs.episode_video import episode_video
 from eval.logs.writer import EpisodeLogger
 from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method
 from eval.objnav import VIDEO_CAMERA_WIDTH, VIDEO_IMAGE_EVERY
-from harness import add_data_option, add_out_option, parser as benchmark_parser
-from sim.dataset import home_path, load_home
 
 HABIT, METHOD, SEED = 2, "flowmaps", 0
 
@@ -38,11 +40,17 @@ def video_frames(mp4: Path, picks: list[float]) -> list[np.ndarray]:
 
 def main() -> None:
     parser = benchmark_parser(__doc__)
-    parser.add_argument("--episodes", type=int, nargs="+", default=[165, 546, 255],
-                        help="episode indices of the main job (default: a success, a mode exhaustion, a step budget)")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        nargs="+",
+        default=[165, 546, 255],
+        help="episode indices of the main job (default: a success, a mode exhaustion, a step budget)",
+    )
     add_data_option(parser)
-    add_out_option(parser, Path(__file__).resolve().parents[1] / "docs" / "examples",
-                   "the figures' folder (default docs/examples)")
+    add_out_option(
+        parser, Path(__file__).resolve().parents[1] / "docs" / "examples", "the figures' folder (default docs/examples)"
+    )
     args = parser.parse_args()
 
     specs = {s.index: s for s in episode_specs(args.data, HABIT, SEED)}
@@ -51,8 +59,9 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     for index in args.episodes:
         spec = specs[index]
-        runner = EpisodeRunner(load_home(home_path(args.data, HABIT, "val", spec.home_seed)),
-                               view_width=VIDEO_CAMERA_WIDTH)
+        runner = EpisodeRunner(
+            load_home(home_path(args.data, HABIT, "val", spec.home_seed)), view_width=VIDEO_CAMERA_WIDTH
+        )
         mcap = logs / f"episode_{index:04d}.mcap"
         try:
             with EpisodeLogger(mcap, image_every=VIDEO_IMAGE_EVERY, overwrite=True) as logger:
@@ -64,10 +73,13 @@ def main() -> None:
         episode_video(mcap, mp4)
         middle, card = video_frames(mp4, [0.45, 0.99])
         for name, frame in (("video", middle), ("card", card)):
-            cv2.imwrite(str(args.out / f"episode_{index:04d}_{name}.jpg"), frame[:, :, ::-1],
-                        [cv2.IMWRITE_JPEG_QUALITY, 85])
-        print(f"episode {index}: {result.failure or f'found at goal {result.found_depth}'}, {result.steps} steps "
-              f"-> {args.out}/episode_{index:04d}_*.png|jpg ({mp4})")
+            cv2.imwrite(
+                str(args.out / f"episode_{index:04d}_{name}.jpg"), frame[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 85]
+            )
+        print(
+            f"episode {index}: {result.failure or f'found at goal {result.found_depth}'}, {result.steps} steps "
+            f"-> {args.out}/episode_{index:04d}_*.png|jpg ({mp4})"
+        )
 
 
 if __name__ == "__main__":

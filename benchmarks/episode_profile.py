@@ -19,7 +19,8 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from harness import add_habit_option, parser as benchmark_parser, write_result  # noqa: E402
+from harness import add_habit_option, write_result  # noqa: E402
+from harness import parser as benchmark_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -28,9 +29,12 @@ GROUPS = (
     ("MuJoCo physics (mj_step)", lambda f, n: n == "<built-in method mujoco._functions.mj_step>"),
     ("rendering (MuJoCo and EGL)", lambda f, n: "mujoco._render" in n or f.endswith("sim/render.py")),
     ("FlowMaps sampling (torch)", lambda f, n: "torch" in f or "/flowmaps/" in f or "torch" in n),
-    ("controller and robot (Python)", lambda f, n: f.endswith(("robots/stepping.py", "robots/follower.py",
-                                                             "robots/scan.py", "robots/tiago.py",
-                                                             "robots/navigation.py"))),
+    (
+        "controller and robot (Python)",
+        lambda f, n: f.endswith(
+            ("robots/stepping.py", "robots/follower.py", "robots/scan.py", "robots/tiago.py", "robots/navigation.py")
+        ),
+    ),
     ("planner (paths, viewing poses)", lambda f, n: f.endswith("robots/planner.py") or "skimage" in f),
     ("logging (MCAP)", lambda f, n: "eval/logs/" in f or "/mcap" in f or "foxglove" in f),
     ("visibility and world", lambda f, n: f.endswith(("eval/env/world.py", "eval/env/belief_search.py"))),
@@ -57,9 +61,10 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
+    from sim.dataset import home_path, load_home
+
     from eval import objnav
     from eval.env.episodes import episode_specs
-    from sim.dataset import home_path, load_home
 
     specs = episode_specs(args.data, args.habit, 0)
     homes = sorted({s.home_seed for s in specs})
@@ -69,8 +74,20 @@ def main(argv=None) -> int:
     if args.home not in homes:
         parser.error(f"home {args.home} is not a minival home of habit {args.habit}")
     specs = [s for s in specs if s.home_seed == args.home]
-    worker = objnav._setup_worker(args.method, args.habit, args.data, [ROOT / "checkpoints"], Path(tempfile.mkdtemp()),
-                                  0, not args.no_mcap, False, objnav.DEFAULT_IMAGE_EVERY, "cpu", {}, None)
+    worker = objnav._setup_worker(
+        args.method,
+        args.habit,
+        args.data,
+        [ROOT / "checkpoints"],
+        Path(tempfile.mkdtemp()),
+        0,
+        not args.no_mcap,
+        False,
+        objnav.DEFAULT_IMAGE_EVERY,
+        "cpu",
+        {},
+        None,
+    )
     objnav._run_spec(worker, specs[0])
     profile = cProfile.Profile()
     start = time.perf_counter()
@@ -85,13 +102,23 @@ def main(argv=None) -> int:
     total = sum(own.values())
     steps = sum(r["steps"] for r in rows)
     mj_calls = next((v[1] for k, v in stats.items() if k[2] == "<built-in method mujoco._functions.mj_step>"), 0)
-    result = {"habit": args.habit, "method": args.method, "home": args.home, "mcap": not args.no_mcap,
-              "episodes": len(rows), "seconds": round(seconds, 2), "control_ticks": steps,
-              "mj_step_calls": mj_calls, "ms_per_tick": round(1000 * seconds / max(steps, 1), 3),
-              "share": {g: round(t / total, 4) for g, t in sorted(own.items(), key=lambda i: -i[1])}}
+    result = {
+        "habit": args.habit,
+        "method": args.method,
+        "home": args.home,
+        "mcap": not args.no_mcap,
+        "episodes": len(rows),
+        "seconds": round(seconds, 2),
+        "control_ticks": steps,
+        "mj_step_calls": mj_calls,
+        "ms_per_tick": round(1000 * seconds / max(steps, 1), 3),
+        "share": {g: round(t / total, 4) for g, t in sorted(own.items(), key=lambda i: -i[1])},
+    }
     write_result(args.out, result)
-    print(f"{len(rows)} episodes of home {args.home} (habit {args.habit}, {args.method}): {seconds:.1f} s, "
-          f"{steps} control ticks ({result['ms_per_tick']} ms a tick), {mj_calls} physics steps")
+    print(
+        f"{len(rows)} episodes of home {args.home} (habit {args.habit}, {args.method}): {seconds:.1f} s, "
+        f"{steps} control ticks ({result['ms_per_tick']} ms a tick), {mj_calls} physics steps"
+    )
     print("| part | share of the time |\n|---|---|")
     for group, share in result["share"].items():
         print(f"| {group} | {100 * share:.1f} % |")

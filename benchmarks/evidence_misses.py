@@ -23,9 +23,12 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from eval.env.belief_search import VISIT_MISS, EvidenceRule
-from harness import parser as benchmark_parser, write_result
 from sim.dataset import home_path, load_home
+
+from harness import parser as benchmark_parser
+from harness import write_result
+
+from eval.env.belief_search import VISIT_MISS, EvidenceRule
 
 LOST = 0.01  # the true receptacle's share of the belief below which it counts as given up
 
@@ -42,24 +45,35 @@ def episode_record(row: dict, true_receptacle: int) -> dict:
     removed = sum(e["mass"] for e in search["evidence"] if key in e["points"])
     initial = plans[0]["belief"].get(key, 0.0) if plans else 0.0
     least = min((p["belief"].get(key, 0.0) for p in plans), default=0.0)
-    return {"found": found, "visit_misses": misses, "visit_hits": hits, "true_initial": initial,
-            "true_removed_by_points": removed, "true_least": least,
-            "lost_then_failed": (not found) and least < LOST}
+    return {
+        "found": found,
+        "visit_misses": misses,
+        "visit_hits": hits,
+        "true_initial": initial,
+        "true_removed_by_points": removed,
+        "true_least": least,
+        "lost_then_failed": (not found) and least < LOST,
+    }
 
 
 def summarise(records: list[dict]) -> dict:
     misses = sum(r["visit_misses"] for r in records)
     hits = sum(r["visit_hits"] for r in records)
     touched = [r for r in records if r["true_removed_by_points"] > 0]
-    return {"episodes": len(records), "found": sum(r["found"] for r in records),
-            "visits_to_true_receptacle": misses + hits, "visit_misses": misses,
-            "visit_miss_rate": misses / (misses + hits) if misses + hits else None,
-            "episodes_true_points_seen_empty": len(touched),
-            "mean_share_of_true_mass_removed_by_points": (
-                sum(r["true_removed_by_points"] / r["true_initial"] for r in touched if r["true_initial"] > 0)
-                / max(1, sum(r["true_initial"] > 0 for r in touched))),
-            "failed_after_true_receptacle_lost": sum(r["lost_then_failed"] for r in records),
-            "failed": sum(not r["found"] for r in records)}
+    return {
+        "episodes": len(records),
+        "found": sum(r["found"] for r in records),
+        "visits_to_true_receptacle": misses + hits,
+        "visit_misses": misses,
+        "visit_miss_rate": misses / (misses + hits) if misses + hits else None,
+        "episodes_true_points_seen_empty": len(touched),
+        "mean_share_of_true_mass_removed_by_points": (
+            sum(r["true_removed_by_points"] / r["true_initial"] for r in touched if r["true_initial"] > 0)
+            / max(1, sum(r["true_initial"] > 0 for r in touched))
+        ),
+        "failed_after_true_receptacle_lost": sum(r["lost_then_failed"] for r in records),
+        "failed": sum(not r["found"] for r in records),
+    }
 
 
 def run_info(run: Path) -> dict:
@@ -104,7 +118,9 @@ def main() -> int:
         for row in rows:
             record = homes.get(row["home_seed"])
             if record is None:
-                record = homes[row["home_seed"]] = load_home(home_path(args.data, row["habit"], "val", row["home_seed"]))
+                record = homes[row["home_seed"]] = load_home(
+                    home_path(args.data, row["habit"], "val", row["home_seed"])
+                )
             records.append(episode_record(row, int(record.assignment[row["tau_f"], row["target"]])))
         summary = summarise(records)
         key = f"habit{rows[0]['habit']}_{rows[0]['method']}{run_rule(run).label()}"  # a trial rule's runs apart

@@ -14,8 +14,12 @@ from __future__ import annotations
 import json
 import time
 
+from sim.dataset import stream_samples
+
 import numpy as np
 import torch
+from harness import parser as benchmark_parser
+from harness import write_result
 
 from flowmaps.configs import CONFIGS
 from flowmaps.data import batches, scene_of
@@ -23,8 +27,6 @@ from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.train import flow_matching_loss, make_optimizer
 from flowmaps.vae import VAE, LatentStatistics, vae_loss
-from harness import parser as benchmark_parser, write_result
-from sim.dataset import stream_samples
 
 
 def fastest(step, repeats: int) -> float:
@@ -45,8 +47,12 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     generator = torch.Generator().manual_seed(0)
-    results = {"command": "python benchmarks/flowmaps_speed.py", "date": time.strftime("%Y-%m-%d"),
-               "threads": args.threads, "configs": {}}
+    results = {
+        "command": "python benchmarks/flowmaps_speed.py",
+        "date": time.strftime("%Y-%m-%d"),
+        "threads": args.threads,
+        "configs": {},
+    }
     if args.latency_only:
         if not args.out.is_file():
             parser.error(f"--latency-only keeps the training figures of {args.out}, which does not exist")
@@ -58,18 +64,35 @@ def main() -> None:
     names = [name for name in args.configs.split(",") if name]
     unknown = sorted(set(names) - set(CONFIGS))
     if unknown or not names:
-        parser.error(f"unknown configuration {unknown[0] if unknown else '(none)'!r}; choose from {', '.join(sorted(CONFIGS))}")
+        parser.error(
+            f"unknown configuration {unknown[0] if unknown else '(none)'!r}; choose from {', '.join(sorted(CONFIGS))}"
+        )
     for name in names:
         config = CONFIGS[name]()
         vae = VAE(config.vae, config.latent_dim)
         network = FlowMapsNetwork(config.network, config.latent_dim)
         statistics = LatentStatistics(torch.zeros(config.latent_dim), torch.ones(config.latent_dim))
         entry = results["configs"].get(name, {}) if args.latency_only else {}
-        for label, size, model, loss_of, schedule in () if args.latency_only else (
-                ("vae", config.vae_training.batch_size, vae,
-                 lambda b: vae_loss(vae, b.target_boxes, b.query_class, 0, generator).total, config.vae_training),
-                ("flow", config.flow_training.batch_size, network,
-                 lambda b: flow_matching_loss(network, vae.eval(), statistics, b, generator), config.flow_training)):
+        for label, size, model, loss_of, schedule in (
+            ()
+            if args.latency_only
+            else (
+                (
+                    "vae",
+                    config.vae_training.batch_size,
+                    vae,
+                    lambda b: vae_loss(vae, b.target_boxes, b.query_class, 0, generator).total,
+                    config.vae_training,
+                ),
+                (
+                    "flow",
+                    config.flow_training.batch_size,
+                    network,
+                    lambda b: flow_matching_loss(network, vae.eval(), statistics, b, generator),
+                    config.flow_training,
+                ),
+            )
+        ):
             batch = next(batches(args.data, 1, "train", size, np.random.default_rng(1), schedule.queries_per_scene))
             optimizer = make_optimizer(model, schedule)
             model.train()
@@ -81,15 +104,22 @@ def main() -> None:
                 optimizer.step()
 
             seconds = fastest(step, 3 if name == "paper" else 6)
-            entry[f"{label}_train"] = {"batch": size, "queries_per_scene": schedule.queries_per_scene,
-                                       "s_per_step": round(seconds, 3), "samples_per_s": round(size / seconds)}
+            entry[f"{label}_train"] = {
+                "batch": size,
+                "queries_per_scene": schedule.queries_per_scene,
+                "s_per_step": round(seconds, 3),
+                "samples_per_s": round(size / seconds),
+            }
         predictor = FlowMapsPredictor(network.eval(), vae.eval(), statistics)
         for queries in (1, n_objects):
             classes = torch.tensor(sample.object_classes[:queries].astype(np.int64))
             tau_f = torch.full((queries,), sample.tau_f)
             seconds = fastest(lambda: predictor.sample_boxes(scene, classes, tau_f, 25, generator), 10)
             entry[f"latency_{'one_query' if queries == 1 else 'all_objects'}"] = {
-                "queries": queries, "samples": 25, "ms": round(1000 * seconds, 1)}
+                "queries": queries,
+                "samples": 25,
+                "ms": round(1000 * seconds, 1),
+            }
         entry["parameters_M"] = round(sum(p.numel() for p in network.parameters()) / 1e6, 2)
         results["configs"][name] = entry
         print(name, json.dumps(entry), flush=True)

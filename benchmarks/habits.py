@@ -18,10 +18,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
-
-from harness import add_habits_option, parser as benchmark_parser, write_result
 from sim import catalog
 from sim.dataset import load_freq_prior, load_minival, trajectory_rng
 from sim.habit_stats import habit_statistics
@@ -29,6 +25,11 @@ from sim.habits import T
 from sim.homes import generate_home
 from sim.posterior import posterior
 from sim.trajectory import simulate
+
+import numpy as np
+from harness import add_habits_option, write_result
+from harness import parser as benchmark_parser
+from tqdm import tqdm
 
 HORIZONS = (1, 6, 24, 72, 168, 336)
 TAUS_PER_HORIZON = 12
@@ -60,7 +61,7 @@ def placement_violations(home, trajectory) -> int:
             for a in range(len(idx)):
                 for b in range(a + 1, len(idx)):
                     i, j = idx[a], idx[b]
-                    if ((np.abs(boxes[i, :2] - boxes[j, :2]) < (boxes[i, 3:5] + boxes[j, 3:5]) / 2 - 1e-6).all()):
+                    if (np.abs(boxes[i, :2] - boxes[j, :2]) < (boxes[i, 3:5] + boxes[j, 3:5]) / 2 - 1e-6).all():
                         bad += 1
     return bad
 
@@ -86,10 +87,15 @@ def evaluate_habit(habit: int, data: Path) -> dict:
     stats = habit_statistics(homes, habit)
     return {
         "statistics": {k: round(float(v), 3) for k, v in stats.items()},
-        "top1": {str(h): {"oracle_posterior": round(float(np.mean(v["oracle"])), 3),
-                          "freq_prior": round(float(np.mean(v["freq"])), 3),
-                          "multimodal_share": round(float(np.mean(v["multimodal"])), 3),
-                          "queries": len(v["oracle"])} for h, v in per_horizon.items()},
+        "top1": {
+            str(h): {
+                "oracle_posterior": round(float(np.mean(v["oracle"])), 3),
+                "freq_prior": round(float(np.mean(v["freq"])), 3),
+                "multimodal_share": round(float(np.mean(v["multimodal"])), 3),
+                "queries": len(v["oracle"]),
+            }
+            for h, v in per_horizon.items()
+        },
         "placement_violations": violations,
         "placement_checks": len(homes) * T,
     }
@@ -101,8 +107,11 @@ def main() -> None:
     args = parser.parse_args()
     habits = args.habits
     started = time.perf_counter()
-    result = {"command": "python benchmarks/habits.py", "date": time.strftime("%Y-%m-%d"),
-              "habits": {str(h): evaluate_habit(h, args.data) for h in habits}}
+    result = {
+        "command": "python benchmarks/habits.py",
+        "date": time.strftime("%Y-%m-%d"),
+        "habits": {str(h): evaluate_habit(h, args.data) for h in habits},
+    }
     result["seconds"] = round(time.perf_counter() - started, 1)
     write_result(args.out, result)
     print(json.dumps(result, indent=1))

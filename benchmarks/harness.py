@@ -20,18 +20,30 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from eval.cli import add_data_option
-from eval.core.provenance import cpu_model, machine, write_result
 from sim.dataset import HABIT_IDS
 
-__all__ = ["RESULTS", "HABIT_IDS", "add_data_option", "add_habit_option", "add_habits_option", "add_out_option",
-           "cpu_model", "machine", "parser", "write_result"]
+from eval.cli import add_data_option
+from eval.core.provenance import cpu_model, machine, write_result
+
+__all__ = [
+    "RESULTS",
+    "HABIT_IDS",
+    "add_data_option",
+    "add_habit_option",
+    "add_habits_option",
+    "add_out_option",
+    "cpu_model",
+    "machine",
+    "parser",
+    "write_result",
+]
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def parser(doc: str | None = None, *, out: str | Path | None = None, out_help: str | None = None,
-           data: bool = False) -> argparse.ArgumentParser:
+def parser(
+    doc: str | None = None, *, out: str | Path | None = None, out_help: str | None = None, data: bool = False
+) -> argparse.ArgumentParser:
     """A benchmark's parser, described by its docstring's first paragraph; with `out`, --out (a name
     is under benchmarks/results/); with `data`, --data."""
     script = Path(sys.argv[0])
@@ -56,11 +68,23 @@ def add_out_option(parser: argparse.ArgumentParser, default: str | Path | None, 
 
 def add_habit_option(parser: argparse.ArgumentParser, default: int | None = None) -> None:
     """--habit H, one of HABIT_IDS; required without a default."""
-    parser.add_argument("--habit", type=int, choices=HABIT_IDS, default=default, required=default is None,
-                        help="the habit" + ("" if default is None else f" (default {default})"))
+    parser.add_argument(
+        "--habit",
+        type=int,
+        choices=HABIT_IDS,
+        default=default,
+        required=default is None,
+        help="the habit" + ("" if default is None else f" (default {default})"),
+    )
 
 
 def add_habits_option(parser: argparse.ArgumentParser, default: Sequence[int] = HABIT_IDS) -> None:
     """--habits H [H ...], of HABIT_IDS (default all)."""
-    parser.add_argument("--habits", type=int, nargs="+", choices=HABIT_IDS, default=list(default),
-                        help=f"the habits (default {' '.join(map(str, default))})")
+    parser.add_argument(
+        "--habits",
+        type=int,
+        nargs="+",
+        choices=HABIT_IDS,
+        default=list(default),
+        help=f"the habits (default {' '.join(map(str, default))})",
+    )

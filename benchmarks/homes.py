@@ -13,15 +13,16 @@ from __future__ import annotations
 import json
 import time
 
-import numpy as np
-from tqdm import tqdm
-
 import sim  # noqa: F401
 from sim.freespace import reachable_receptacles
 from sim.homes import generate_home
 from sim.homespec import HomeSpec, validate
 from sim.mjcf import compile_home, home_spec
-from harness import parser as benchmark_parser, write_result
+
+import numpy as np
+from harness import parser as benchmark_parser
+from harness import write_result
+from tqdm import tqdm
 
 
 def main() -> None:
@@ -52,8 +53,9 @@ def main() -> None:
                 problems.append("same seed, different home or model")
         if problems:
             failures.append({"seed": seed, "problems": problems})
-        rows.append((len(home.rooms), home.area, len(home.receptacles), len(home.objects), (t1 - t0) * 1e3,
-                     (t2 - t1) * 1e3))
+        rows.append(
+            (len(home.rooms), home.area, len(home.receptacles), len(home.objects), (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+        )
     a = np.array(rows)
     rooms, counts = np.unique(a[:, 0].astype(int), return_counts=True)
     total = a[:, 4] + a[:, 5]
@@ -63,15 +65,21 @@ def main() -> None:
         "homes": args.seeds,
         "failures": failures,
         "rooms_per_home": {str(r): int(c) for r, c in zip(rooms, counts)},
-        "area_m2": {"median": round(float(np.median(a[:, 1])), 1), "p5": round(float(np.percentile(a[:, 1], 5)), 1),
-                    "p95": round(float(np.percentile(a[:, 1], 95)), 1), "mean": round(float(a[:, 1].mean()), 1)},
+        "area_m2": {
+            "median": round(float(np.median(a[:, 1])), 1),
+            "p5": round(float(np.percentile(a[:, 1], 5)), 1),
+            "p95": round(float(np.percentile(a[:, 1], 95)), 1),
+            "mean": round(float(a[:, 1].mean()), 1),
+        },
         "receptacles_per_home_median": float(np.median(a[:, 2])),
         "objects_per_home_mean": round(float(a[:, 3].mean()), 2),
         "generate_ms_mean": round(float(a[:, 4].mean()), 1),
         "compile_ms_mean": round(float(a[:, 5].mean()), 1),
-        "generate_plus_compile_ms": {"mean": round(float(total.mean()), 1),
-                                     "median": round(float(np.median(total)), 1),
-                                     "p95": round(float(np.percentile(total, 95)), 1)},
+        "generate_plus_compile_ms": {
+            "mean": round(float(total.mean()), 1),
+            "median": round(float(np.median(total)), 1),
+            "p95": round(float(np.percentile(total, 95)), 1),
+        },
     }
     write_result(args.out, result)
     print(json.dumps(result, indent=1))

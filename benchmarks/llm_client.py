@@ -15,9 +15,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from harness import parser as benchmark_parser
+from harness import write_result
+
 from eval.llm.client import LLMClient, LLMSettings
 from eval.llm.standin import running_standin
-from harness import parser as benchmark_parser, write_result
 
 
 def main() -> None:
@@ -42,8 +44,10 @@ def main() -> None:
             client = LLMClient(LLMSettings(url=url, concurrency=concurrency))
             started = time.perf_counter()
             client.ask_many([("s", f"c{concurrency} q{k}") for k in range(32)])
-            result[f"concurrency_{concurrency}"] = {"most_in_flight": server.most_in_flight,
-                                                    "seconds_for_32": round(time.perf_counter() - started, 2)}
+            result[f"concurrency_{concurrency}"] = {
+                "most_in_flight": server.most_in_flight,
+                "seconds_for_32": round(time.perf_counter() - started, 2),
+            }
     write_result(args.out, result)
     print(json.dumps(result, indent=1))
     print(f"wrote {args.out}")

@@ -17,16 +17,18 @@ import time
 from pathlib import Path
 
 import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
+from sim.dataset import home_path, load_home
+
 import numpy as np
 import torch
+from harness import RESULTS, add_data_option, add_habit_option, add_out_option, write_result
+from harness import parser as benchmark_parser
 
+from eval.env.episodes import episode_specs
 from eval.env.runner import EpisodeRunner
 from eval.logs.writer import EpisodeLogger
-from eval.env.episodes import episode_specs
 from eval.methods import CHECKPOINT_ROOTS, build_method
 from eval.objnav import DEFAULT_IMAGE_EVERY
-from harness import RESULTS, add_data_option, add_habit_option, add_out_option, parser as benchmark_parser, write_result
-from sim.dataset import home_path, load_home
 
 
 def main() -> None:
@@ -37,8 +39,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--image-every", type=int, default=DEFAULT_IMAGE_EVERY)
     add_data_option(parser)
-    add_out_option(parser, None, "the result file (default benchmarks/results/"
-                                 "logging_overhead_habit<h>_<method>_every<n>.json)")
+    add_out_option(
+        parser, None, "the result file (default benchmarks/results/logging_overhead_habit<h>_<method>_every<n>.json)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     specs = episode_specs(args.data, args.habit, 0)
@@ -54,8 +57,9 @@ def main() -> None:
             if folder is None:
                 runners[spec.home_seed].run(spec, method, rng)
             else:
-                with EpisodeLogger(folder / f"episode_{spec.index:04d}.mcap", image_every=args.image_every,
-                                   overwrite=True) as logger:
+                with EpisodeLogger(
+                    folder / f"episode_{spec.index:04d}.mcap", image_every=args.image_every, overwrite=True
+                ) as logger:
                     runners[spec.home_seed].run(spec, method, rng, logger=logger)
         return time.perf_counter() - started
 
@@ -67,12 +71,18 @@ def main() -> None:
             times["with"].append(run(Path(tmp)))
         size = sum(f.stat().st_size for f in Path(tmp).glob("*.mcap"))
     best = {k: min(v) for k, v in times.items()}
-    result = {"command": f"python benchmarks/logging_overhead.py --habit {args.habit} --method {args.method} "
-                         f"--homes {args.homes} --repeats {args.repeats} --image-every {args.image_every}",
-              "date": time.strftime("%Y-%m-%d"), "episodes": len(chosen), "image_every": args.image_every,
-              "seconds_without": round(best["without"], 2), "seconds_with": round(best["with"], 2),
-              "overhead": round(best["with"] / best["without"] - 1, 3), "all_times": times,
-              "mcap_bytes_per_episode": size // max(1, len(chosen))}
+    result = {
+        "command": f"python benchmarks/logging_overhead.py --habit {args.habit} --method {args.method} "
+        f"--homes {args.homes} --repeats {args.repeats} --image-every {args.image_every}",
+        "date": time.strftime("%Y-%m-%d"),
+        "episodes": len(chosen),
+        "image_every": args.image_every,
+        "seconds_without": round(best["without"], 2),
+        "seconds_with": round(best["with"], 2),
+        "overhead": round(best["with"] / best["without"] - 1, 3),
+        "all_times": times,
+        "mcap_bytes_per_episode": size // max(1, len(chosen)),
+    }
     name = f"logging_overhead_habit{args.habit}_{args.method}_every{args.image_every}.json"
     write_result(args.out or RESULTS / name, result)
     print(json.dumps(result, indent=1))

@@ -17,21 +17,24 @@ from __future__ import annotations
 import json
 import time
 
+import sim  # noqa: F401
+from sim.homes import generate_home
+from sim.mjcf import home_spec
+
+import mujoco
 import numpy as np
+from harness import parser as benchmark_parser
+from harness import write_result
 from tqdm import tqdm
 
-import sim  # noqa: F401
-import mujoco
 from robots.navigation import navigate
 from robots.planner import OccupancyGrid
 from robots.tiago import attach_robot
-from sim.homes import generate_home
-from sim.mjcf import home_spec
-from harness import parser as benchmark_parser, write_result
 
 
-def draw_task(grid: OccupancyGrid, rng: np.random.Generator,
-              min_distance: float) -> tuple[np.ndarray, np.ndarray, float]:
+def draw_task(
+    grid: OccupancyGrid, rng: np.random.Generator, min_distance: float
+) -> tuple[np.ndarray, np.ndarray, float]:
     """A start pose [x, y, yaw] and a goal (x, y) at least `min_distance` of geodesic apart."""
     cells = np.argwhere(grid.components == grid.main_component)
     while True:
@@ -70,21 +73,35 @@ def main() -> None:
             follow_time += time.perf_counter() - t0
             ticks += nav.follow.ticks
             geodesic_path = grid.simplify(grid.shortest_path(start[:2], goal))
-            rows.append(dict(home=seed, goal=goal_index, start=start.tolist(), target=goal.tolist(),
-                             grid_geodesic=geodesic,
-                             geodesic=float(np.linalg.norm(np.diff(geodesic_path, axis=0), axis=1).sum()),
-                             planned_length=nav.planned_length,
-                             executed_length=nav.follow.path_length, ticks=nav.follow.ticks,
-                             replans=nav.follow.replans, status=nav.follow.status.value,
-                             end_error=nav.end_error, reached=nav.reached(),
-                             max_penetration=nav.follow.max_penetration))
+            rows.append(
+                dict(
+                    home=seed,
+                    goal=goal_index,
+                    start=start.tolist(),
+                    target=goal.tolist(),
+                    grid_geodesic=geodesic,
+                    geodesic=float(np.linalg.norm(np.diff(geodesic_path, axis=0), axis=1).sum()),
+                    planned_length=nav.planned_length,
+                    executed_length=nav.follow.path_length,
+                    ticks=nav.follow.ticks,
+                    replans=nav.follow.replans,
+                    status=nav.follow.status.value,
+                    end_error=nav.end_error,
+                    reached=nav.reached(),
+                    max_penetration=nav.follow.max_penetration,
+                )
+            )
             progress.update()
     progress.close()
     reached = np.array([r["reached"] for r in rows])
     ratios = np.array([r["executed_length"] / r["planned_length"] for r in rows])
     summary = dict(
-        homes=args.homes, goals_per_home=args.goals, seed=args.seed, max_ticks=args.max_ticks,
-        runs=len(rows), reached_percent=100.0 * reached.mean(),
+        homes=args.homes,
+        goals_per_home=args.goals,
+        seed=args.seed,
+        max_ticks=args.max_ticks,
+        runs=len(rows),
+        reached_percent=100.0 * reached.mean(),
         max_penetration_m=max(r["max_penetration"] for r in rows),
         executed_over_planned_mean=float(ratios.mean()),
         executed_over_planned_median=float(np.median(ratios)),
@@ -92,7 +109,9 @@ def main() -> None:
         executed_over_geodesic_mean=float(np.mean([r["executed_length"] / r["geodesic"] for r in rows])),
         planned_over_geodesic_mean=float(np.mean([r["planned_length"] / r["geodesic"] for r in rows])),
         grid_geodesic_over_geodesic_mean=float(np.mean([r["grid_geodesic"] / r["geodesic"] for r in rows])),
-        ticks_total=ticks, ticks_per_second=ticks / follow_time, wall_s=follow_time,
+        ticks_total=ticks,
+        ticks_per_second=ticks / follow_time,
+        wall_s=follow_time,
         replans_total=int(sum(r["replans"] for r in rows)),
         statuses={s: sum(r["status"] == s for r in rows) for s in sorted({r["status"] for r in rows})},
         failures=[r for r in rows if not r["reached"]],

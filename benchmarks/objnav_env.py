@@ -20,22 +20,42 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from harness import add_habit_option, cpu_model, parser, write_result  # noqa: E402
 
 from eval.env.episodes import episode_specs  # noqa: E402
 from eval.env.objnav_env import ObjNavEnvironment  # noqa: E402
 from eval.env.scripted_agent import ScriptedAgent  # noqa: E402
 from eval.methods import CHECKPOINT_ROOTS, build_method  # noqa: E402
-from harness import add_habit_option, cpu_model, parser, write_result  # noqa: E402
 
 FIELDS = ("found_depth", "steps", "path_length", "shortest_path", "failure", "goals_visited", "goals")
 
 
 def equivalence(data: Path, habit: int, episodes: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([sys.executable, "eval/objnav.py", "--habit", str(habit), "--method", "freqprior", "--episodes",
-                        str(episodes), "--data", str(data), "--no-mcap", "--workers", "1", "--out", tmp],
-                       check=True, capture_output=True)
-        reference = {row["index"]: row for row in map(json.loads, (Path(tmp) / "episodes.jsonl").read_text().splitlines())}
+        subprocess.run(
+            [
+                sys.executable,
+                "eval/objnav.py",
+                "--habit",
+                str(habit),
+                "--method",
+                "freqprior",
+                "--episodes",
+                str(episodes),
+                "--data",
+                str(data),
+                "--no-mcap",
+                "--workers",
+                "1",
+                "--out",
+                tmp,
+            ],
+            check=True,
+            capture_output=True,
+        )
+        reference = {
+            row["index"]: row for row in map(json.loads, (Path(tmp) / "episodes.jsonl").read_text().splitlines())
+        }
     env = ObjNavEnvironment(data, habit, episodes=episode_specs(data, habit, 0, episodes), images=False)
     agent = ScriptedAgent(build_method("freqprior", habit, data, list(CHECKPOINT_ROOTS)))
     differing = []
@@ -69,8 +89,10 @@ def main() -> None:
     args = options.parse_args()
     result = {"habit": args.habit, "equivalence": equivalence(args.data, args.habit, args.episodes)}
     if not args.no_speed:
-        result["steps_per_s"] = {"rgb_depth_160x120": round(speed(args.data, args.habit, args.speed_steps, True), 1),
-                                 "no_images": round(speed(args.data, args.habit, args.speed_steps, False), 1)}
+        result["steps_per_s"] = {
+            "rgb_depth_160x120": round(speed(args.data, args.habit, args.speed_steps, True), 1),
+            "no_images": round(speed(args.data, args.habit, args.speed_steps, False), 1),
+        }
         result["machine"] = {"cpu": cpu_model(), "threads": 1}
     write_result(args.out, result)
     print(json.dumps(result, indent=1))

@@ -13,11 +13,11 @@ import tempfile
 from pathlib import Path
 
 import av
+from harness import parser as benchmark_parser
 from mcap.reader import make_reader
 
 from eval.logs.episode_video import DEFAULT_FPS, episode_video
 from eval.logs.reader import read_summary
-from harness import parser as benchmark_parser
 
 TOPICS = {"/tf", "/camera/image", "/scene", "/paths", "/events", "/episode/metadata", "/episode/outcome"}
 
@@ -49,8 +49,12 @@ def main() -> int:
             with av.open(str(out)) as container:
                 frames = sum(1 for _ in container.decode(video=0))
             frames_ok.append(frames == written >= read_summary(path).duration * DEFAULT_FPS)
-    result = {"files": len(files), "problems": problems, "videos_checked": len(frames_ok),
-              "videos_run_to_the_episode_end": all(frames_ok)}
+    result = {
+        "files": len(files),
+        "problems": problems,
+        "videos_checked": len(frames_ok),
+        "videos_run_to_the_episode_end": all(frames_ok),
+    }
     print(json.dumps(result, indent=1))
     return 0 if not problems and all(frames_ok) else 1
 

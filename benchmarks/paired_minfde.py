@@ -13,8 +13,9 @@ import json
 import sys
 from pathlib import Path
 
-from eval.core.metrics import paired_min_fde
 from harness import parser as benchmark_parser
+
+from eval.core.metrics import paired_min_fde
 
 
 def per_object(paths: list[Path], method: str) -> dict[tuple, float]:

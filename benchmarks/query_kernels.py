@@ -25,10 +25,10 @@ import time
 from pathlib import Path
 
 import torch
+from harness import add_habit_option, cpu_model, write_result
+from harness import parser as benchmark_parser
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils._pytree import tree_map
-
-from harness import add_habit_option, cpu_model, parser as benchmark_parser, write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -79,9 +79,11 @@ def other_products(calls: list[tuple]) -> list[dict]:
     result is MKL's (`F.linear`) bit for bit, and the time a call against MKL's."""
     alternatives = {
         "MKL pre-packed (torch.ops.mkl._mkl_linear)": lambda x, w, b, packed: torch.ops.mkl._mkl_linear(
-            x, packed, w, b, x.shape[0]),
+            x, packed, w, b, x.shape[0]
+        ),
         "oneDNN (mkldnn_linear, converting each call)": lambda x, w, b, packed: torch._C._nn.mkldnn_linear(
-            x.to_mkldnn(), w.to_mkldnn(), b.to_mkldnn()).to_dense(),
+            x.to_mkldnn(), w.to_mkldnn(), b.to_mkldnn()
+        ).to_dense(),
         "OpenBLAS (numpy matmul)": lambda x, w, b, packed: _numpy_linear(x, w, b),
     }
     seen, out = set(), []
@@ -94,8 +96,12 @@ def other_products(calls: list[tuple]) -> list[dict]:
             continue
         seen.add(key)
         reference = torch.nn.functional.linear(x, weight, bias)
-        row = {"rows": x.shape[0], "in": weight.shape[1], "out": weight.shape[0],
-               "mkl_us": round(1e6 * per_call(lambda: torch.nn.functional.linear(x, weight, bias), 200), 2)}
+        row = {
+            "rows": x.shape[0],
+            "in": weight.shape[1],
+            "out": weight.shape[0],
+            "mkl_us": round(1e6 * per_call(lambda: torch.nn.functional.linear(x, weight, bias), 200), 2),
+        }
         mkl = torch.backends.mkl.is_available()
         packed = torch.ops.mkl._mkl_reorder_linear_weight(weight, x.shape[0]) if mkl else None
         for name, run in alternatives.items():
@@ -104,8 +110,10 @@ def other_products(calls: list[tuple]) -> list[dict]:
             except (RuntimeError, AttributeError) as error:  # a build without that library
                 row[name] = {"unavailable": str(error).splitlines()[0][:80]}
                 continue
-            row[name] = {"identical": bool(torch.equal(result, reference)),
-                         "us": round(1e6 * per_call(lambda: run(x, weight, bias, packed), 200), 2)}
+            row[name] = {
+                "identical": bool(torch.equal(result, reference)),
+                "us": round(1e6 * per_call(lambda: run(x, weight, bias, packed), 200), 2),
+            }
         out.append(row)
     return out
 
@@ -133,8 +141,12 @@ def compiled_steps(predictor, scene, classes, tau_f, samples: int) -> dict:
         difference = float((solve(compiled) - solve(plan.step)).abs().max())
         compile_s = time.perf_counter() - start
         frozen_s, compiled_s = per_call(lambda: solve(plan.step), 5, 4), per_call(lambda: solve(compiled), 5, 4)
-    return {"frozen_ms": round(1000 * frozen_s, 2), "compiled_ms": round(1000 * compiled_s, 2),
-            "max_abs_difference": difference, "compile_s": round(compile_s, 1)}
+    return {
+        "frozen_ms": round(1000 * frozen_s, 2),
+        "compiled_ms": round(1000 * compiled_s, 2),
+        "max_abs_difference": difference,
+        "compile_s": round(compile_s, 1),
+    }
 
 
 def main() -> int:
@@ -142,22 +154,32 @@ def main() -> int:
     add_habit_option(parser, default=2)
     parser.add_argument("--samples", type=int, default=25)
     parser.add_argument("--repeats", type=int, default=30, help="timed queries (default 30; the fastest counts)")
-    parser.add_argument("--compiled", action="store_true",
-                        help="also time the Euler steps through torch.compile (about 20 s to compile)")
+    parser.add_argument(
+        "--compiled",
+        action="store_true",
+        help="also time the Euler steps through torch.compile (about 20 s to compile)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
+    from sim.dataset import ensure_minival, home_path, load_home
+
     from flowmaps.predict import FlowMapsPredictor
     from flowmaps.tokens import scene_from_arrays
-    from sim.dataset import ensure_minival, home_path, load_home
 
     predictor = FlowMapsPredictor.from_checkpoint(ROOT / "checkpoints" / f"habit{args.habit}" / "cpu")
     record = load_home(home_path(args.data, args.habit, "val", ensure_minival(args.data, args.habit)[0]))
     tau = 100
-    scene = scene_from_arrays(record.receptacle_boxes, record.receptacle_classes, record.boxes[tau],
-                              record.object_classes, tau)
+    scene = scene_from_arrays(
+        record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes, tau
+    )
     classes = torch.tensor([int(record.object_classes[0])])
-    query = lambda: predictor.sample_boxes(scene, classes, torch.full((1,), tau + 30), args.samples,  # noqa: E731
-                                           torch.Generator().manual_seed(0))
+    query = lambda: predictor.sample_boxes(
+        scene,
+        classes,
+        torch.full((1,), tau + 30),
+        args.samples,  # noqa: E731
+        torch.Generator().manual_seed(0),
+    )
     query_s = per_call(query, calls=1, runs=args.repeats)
     with Recorder() as recorder:
         query()
@@ -177,34 +199,59 @@ def main() -> int:
     views_s = sum(seconds for (_, view), (_, seconds) in by_op.items() if view)
     rows = sorted(by_op.items(), key=lambda item: -item[1][1])
     result = {
-        "measured": {"date": time.strftime("%Y-%m-%d"), "commit": subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip(),
-            "cpu": cpu_model(), "capability": torch.backends.cpu.get_cpu_capability(), "threads": 1},
-        "habit": args.habit, "samples": args.samples,
-        "query_ms": round(1000 * query_s, 2), "aten_calls": len(recorder.calls),
-        "call_overhead_us": round(1e6 * overhead_s, 2), "kernels_ms": round(1000 * kernels_s, 2),
+        "measured": {
+            "date": time.strftime("%Y-%m-%d"),
+            "commit": subprocess.run(
+                ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+            ).stdout.strip(),
+            "cpu": cpu_model(),
+            "capability": torch.backends.cpu.get_cpu_capability(),
+            "threads": 1,
+        },
+        "habit": args.habit,
+        "samples": args.samples,
+        "query_ms": round(1000 * query_s, 2),
+        "aten_calls": len(recorder.calls),
+        "call_overhead_us": round(1e6 * overhead_s, 2),
+        "kernels_ms": round(1000 * kernels_s, 2),
         "views_ms": round(1000 * views_s, 2),
         "largest_exact_speedup": round(query_s / kernels_s, 2),
-        "other_products": products, "compiled_steps": compiled,
-        "ops": [{"op": name, "view": view, "calls": calls, "ms": round(1000 * seconds, 3),
-                 "share_of_query": round(seconds / query_s, 3)} for (name, view), (calls, seconds) in rows],
+        "other_products": products,
+        "compiled_steps": compiled,
+        "ops": [
+            {
+                "op": name,
+                "view": view,
+                "calls": calls,
+                "ms": round(1000 * seconds, 3),
+                "share_of_query": round(seconds / query_s, 3),
+            }
+            for (name, view), (calls, seconds) in rows
+        ],
     }
     write_result(args.out, result)
-    print(f"one query x {args.samples} samples: {result['query_ms']} ms; its {len(recorder.calls)} ATen calls "
-          f"replayed alone: {result['kernels_ms']} ms of kernels and {result['views_ms']} ms of views (less "
-          f"{result['call_overhead_us']} us a call), so the same kernels allow at most "
-          f"{result['largest_exact_speedup']}x")
+    print(
+        f"one query x {args.samples} samples: {result['query_ms']} ms; its {len(recorder.calls)} ATen calls "
+        f"replayed alone: {result['kernels_ms']} ms of kernels and {result['views_ms']} ms of views (less "
+        f"{result['call_overhead_us']} us a call), so the same kernels allow at most "
+        f"{result['largest_exact_speedup']}x"
+    )
     print("| op | calls | ms | share of the query |\n|---|---|---|---|")
     for row in [row for row in result["ops"] if not row["view"]][:10]:
         print(f"| {row['op']} | {row['calls']} | {row['ms']:.2f} | {100 * row['share_of_query']:.1f} % |")
     for row in products:
-        others = "; ".join(f"{name}: " + (f"{v['us']} us, {'identical' if v['identical'] else 'other bits'}"
-                                          if "us" in v else "unavailable")
-                           for name, v in row.items() if isinstance(v, dict))
+        others = "; ".join(
+            f"{name}: "
+            + (f"{v['us']} us, {'identical' if v['identical'] else 'other bits'}" if "us" in v else "unavailable")
+            for name, v in row.items()
+            if isinstance(v, dict)
+        )
         print(f"product {row['rows']} x {row['in']} -> {row['out']}: MKL {row['mkl_us']} us; {others}")
     if compiled:
-        print(f"20 Euler steps: frozen graph {compiled['frozen_ms']} ms, torch.compile {compiled['compiled_ms']} ms "
-              f"(largest difference {compiled['max_abs_difference']:.2g})")
+        print(
+            f"20 Euler steps: frozen graph {compiled['frozen_ms']} ms, torch.compile {compiled['compiled_ms']} ms "
+            f"(largest difference {compiled['max_abs_difference']:.2g})"
+        )
     print(f"written {args.out}")
     return 0
 

@@ -21,15 +21,17 @@ import math
 import time
 
 import sim  # noqa: F401  (MUJOCO_GL before mujoco)
-import mujoco
-import numpy as np
-from tqdm import tqdm
-
-from robots.planner import OccupancyGrid
 from sim.dataset import MINIVAL_SIZE, home_path, load_home, split_seeds
 from sim.mjcf import GROUND_GRID_M
+
+import mujoco
+import numpy as np
+from harness import add_habit_option, write_result
+from harness import parser as benchmark_parser
+from tqdm import tqdm
+
 from eval.env.world import World
-from harness import add_habit_option, parser as benchmark_parser, write_result
+from robots.planner import OccupancyGrid
 
 
 def segmentation(renderer: mujoco.Renderer, world: World) -> np.ndarray:
@@ -57,11 +59,19 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     seeds = split_seeds("val", MINIVAL_SIZE)[: args.homes]
-    totals = {"views": 0, "pixels": 0, "differing_pixels": 0, "differing_rgb_pixels": 0,
-              "differing_rgb_pixels_from_culling": 0, "differing_rgb_pixels_from_grid": 0,
-              "differing_rgb_pixels_from_grid_on_the_ground": 0,
-              "differing_pixels_from_culling": 0, "views_with_differing_object_pixels": 0,
-              "visibility_decisions": 0, "differing_visibility_decisions": 0}
+    totals = {
+        "views": 0,
+        "pixels": 0,
+        "differing_pixels": 0,
+        "differing_rgb_pixels": 0,
+        "differing_rgb_pixels_from_culling": 0,
+        "differing_rgb_pixels_from_grid": 0,
+        "differing_rgb_pixels_from_grid_on_the_ground": 0,
+        "differing_pixels_from_culling": 0,
+        "views_with_differing_object_pixels": 0,
+        "visibility_decisions": 0,
+        "differing_visibility_decisions": 0,
+    }
     times = {"segmentation_new": [], "segmentation_old": [], "rgb_new": [], "rgb_old": []}
 
     def timed(name, render):
@@ -69,6 +79,7 @@ def main() -> None:
         image = render()
         times[name].append(time.perf_counter() - started)
         return image
+
     for seed in tqdm(seeds, desc="homes", unit="home"):
         record = load_home(home_path(args.data, args.habit, "val", seed))
         grid = OccupancyGrid.from_home(record.home)
@@ -91,9 +102,14 @@ def main() -> None:
             world.robot.set_base_pose(world.data, x, y, yaw)
             world.robot.set_posture(world.data, rng.uniform(0.0, 0.35), 0.0, rng.uniform(-0.9, 0.0))
             mujoco.mj_forward(model, world.data)
-            ours, theirs = timed("segmentation_new", lambda: world.render("segmentation")), \
-                timed("segmentation_old", lambda: segmentation(old, world))
-            ours_rgb, theirs_rgb = timed("rgb_new", lambda: world.render("rgb")), timed("rgb_old", lambda: rgb(old, world))
+            ours, theirs = (
+                timed("segmentation_new", lambda: world.render("segmentation")),
+                timed("segmentation_old", lambda: segmentation(old, world)),
+            )
+            ours_rgb, theirs_rgb = (
+                timed("rgb_new", lambda: world.render("rgb")),
+                timed("rgb_old", lambda: rgb(old, world)),
+            )
             totals["differing_rgb_pixels"] += int((ours_rgb != theirs_rgb).any(axis=-1).sum())
             plain_rgb = rgb(plain, world)
             totals["differing_rgb_pixels_from_culling"] += int((ours_rgb != plain_rgb).any(axis=-1).sum())
@@ -106,7 +122,8 @@ def main() -> None:
             totals["differing_pixels"] += int((ours != theirs).sum())
             objects = np.concatenate(object_geoms)
             totals["views_with_differing_object_pixels"] += int(
-                not np.array_equal(np.isin(ours, objects), np.isin(theirs, objects)))
+                not np.array_equal(np.isin(ours, objects), np.isin(theirs, objects))
+            )
             for j, geoms in enumerate(object_geoms):
                 if world.horizontal_distance(j) > world.visibility.distance:
                     continue
@@ -116,13 +133,20 @@ def main() -> None:
         old.close()
         plain.close()
         world.close()
-    result = {"command": f"python benchmarks/render_cost.py --habit {args.habit} --homes {args.homes} "
-                         f"--views {args.views} --old-grid {args.old_grid:g}",
-              "date": time.strftime("%Y-%m-%d"), "ground_grid_m": GROUND_GRID_M, "old_grid_m": args.old_grid,
-              "mean_frame_ms": {f"{kind}_grid_{grid:g}": round(1000 * float(np.mean(times[f"{kind}_{age}"])), 3)
-                                for kind in ("rgb", "segmentation")
-                                for age, grid in (("new", GROUND_GRID_M), ("old", args.old_grid))},
-              "note": "new = the world's CameraRenderer (ground grid, culling, lean reads); old = mujoco.Renderer, old grid", **totals}
+    result = {
+        "command": f"python benchmarks/render_cost.py --habit {args.habit} --homes {args.homes} "
+        f"--views {args.views} --old-grid {args.old_grid:g}",
+        "date": time.strftime("%Y-%m-%d"),
+        "ground_grid_m": GROUND_GRID_M,
+        "old_grid_m": args.old_grid,
+        "mean_frame_ms": {
+            f"{kind}_grid_{grid:g}": round(1000 * float(np.mean(times[f"{kind}_{age}"])), 3)
+            for kind in ("rgb", "segmentation")
+            for age, grid in (("new", GROUND_GRID_M), ("old", args.old_grid))
+        },
+        "note": "new = the world's CameraRenderer (ground grid, culling, lean reads); old = mujoco.Renderer, old grid",
+        **totals,
+    }
     write_result(args.out, result)
     print(json.dumps(result, indent=1))
 

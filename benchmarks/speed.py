@@ -28,7 +28,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import cpu_model, parser as benchmark_parser, write_result
+from harness import cpu_model, write_result
+from harness import parser as benchmark_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = ("main", "data", "query", "distributional")
@@ -75,8 +76,11 @@ def run(tree: Path, command: list[str], env: dict | None = None) -> float:
 
 def rows(path: Path) -> list[dict]:
     """An episodes.jsonl's rows by episode index (workers write them in the order their homes finish)."""
-    found = [{k: v for k, v in json.loads(line).items() if k not in VOLATILE}
-             for line in path.read_text().splitlines() if line.strip()]
+    found = [
+        {k: v for k, v in json.loads(line).items() if k not in VOLATILE}
+        for line in path.read_text().splitlines()
+        if line.strip()
+    ]
     return sorted(found, key=lambda row: row["index"])
 
 
@@ -93,9 +97,26 @@ def main_job(trees: dict[str, Path], work: Path, repeats: int, keep: Path | None
     for k in range(repeats):
         for name, tree in trees.items():
             data, out = work / f"main_{name}_{k}" / "data", work / f"main_{name}_{k}" / "out"
-            times[name].append(run(tree, [sys.executable, "eval/objnav.py", "--habit", "2", "--method", "flowmaps",
-                                          "--workers", "2", "--data", str(data), "--out", str(out)],
-                                   {"MUJOCO_GL": "egl"}))
+            times[name].append(
+                run(
+                    tree,
+                    [
+                        sys.executable,
+                        "eval/objnav.py",
+                        "--habit",
+                        "2",
+                        "--method",
+                        "flowmaps",
+                        "--workers",
+                        "2",
+                        "--data",
+                        str(data),
+                        "--out",
+                        str(out),
+                    ],
+                    {"MUJOCO_GL": "egl"},
+                )
+            )
             outputs[name] = rows(out / "episodes.jsonl")
             if keep is not None and name == "after" and k == repeats - 1:
                 keep.mkdir(parents=True, exist_ok=True)
@@ -104,9 +125,13 @@ def main_job(trees: dict[str, Path], work: Path, repeats: int, keep: Path | None
             if k < repeats - 1:
                 shutil.rmtree(work / f"main_{name}_{k}")
     before, after = outputs["before"], outputs["after"]
-    return {"command": "eval/objnav.py --habit 2 --method flowmaps --workers 2 (fresh data folder, MCAP on)",
-            "episodes": len(after), "rows_differing": [r["index"] for r, s in zip(before, after) if r != s]
-            + ([] if len(before) == len(after) else ["count"]), "seconds": times}
+    return {
+        "command": "eval/objnav.py --habit 2 --method flowmaps --workers 2 (fresh data folder, MCAP on)",
+        "episodes": len(after),
+        "rows_differing": [r["index"] for r, s in zip(before, after) if r != s]
+        + ([] if len(before) == len(after) else ["count"]),
+        "seconds": times,
+    }
 
 
 def data_generation(trees: dict[str, Path], work: Path, repeats: int, homes: int) -> dict:
@@ -115,13 +140,21 @@ def data_generation(trees: dict[str, Path], work: Path, repeats: int, homes: int
     for k in range(repeats):
         for name, tree in trees.items():
             out = work / f"data_{name}_{k}"
-            times[name].append(run(tree, [sys.executable, "-m", "sim.dataset", "--habit", "3", "--workers", "2",
-                                          "--out", str(out), *split]))
+            times[name].append(
+                run(
+                    tree,
+                    [sys.executable, "-m", "sim.dataset", "--habit", "3", "--workers", "2", "--out", str(out), *split],
+                )
+            )
             digests[name] = digest(out)
             shutil.rmtree(out)
-    return {"command": f"python -m sim.dataset --habit 3 --workers 2 {' '.join(split)}".strip(),
-            "homes": "all (2706 + 918)" if homes == 0 else f"{homes} train + {homes} validation",
-            "identical": digests["before"] == digests["after"], "digests": digests, "seconds": times}
+    return {
+        "command": f"python -m sim.dataset --habit 3 --workers 2 {' '.join(split)}".strip(),
+        "homes": "all (2706 + 918)" if homes == 0 else f"{homes} train + {homes} validation",
+        "identical": digests["before"] == digests["after"],
+        "digests": digests,
+        "seconds": times,
+    }
 
 
 def query(trees: dict[str, Path], work: Path, repeats: int) -> dict:
@@ -129,14 +162,22 @@ def query(trees: dict[str, Path], work: Path, repeats: int) -> dict:
     found = {name: [] for name in trees}
     for _ in range(QUERY_PROCESSES * repeats):  # one process differs from the next by more than the code may
         for name, tree in trees.items():
-            done = subprocess.run([sys.executable, "-c", QUERY, str(data)], cwd=tree, capture_output=True, text=True,
-                                  check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+            done = subprocess.run(
+                [sys.executable, "-c", QUERY, str(data)],
+                cwd=tree,
+                capture_output=True,
+                text=True,
+                check=True,
+                env={**os.environ, "OMP_NUM_THREADS": "1"},
+            )
             found[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
     out = {}
     for name, runs in found.items():
-        out[name] = {"one_query_25_ms": min(1000 * r["one_query_25_s"] for r in runs),
-                     "ten_objects_100_ms": min(1000 * r["ten_objects_100_s"] for r in runs),
-                     "digests": [runs[0]["one_query_digest"], runs[0]["ten_objects_digest"]]}
+        out[name] = {
+            "one_query_25_ms": min(1000 * r["one_query_25_s"] for r in runs),
+            "ten_objects_100_ms": min(1000 * r["ten_objects_100_s"] for r in runs),
+            "digests": [runs[0]["one_query_digest"], runs[0]["ten_objects_digest"]],
+        }
     out["identical"] = out["before"]["digests"] == out["after"]["digests"]
     out["processes_per_tree"] = len(found["after"])
     return out
@@ -148,23 +189,50 @@ def distributional(trees: dict[str, Path], work: Path, repeats: int) -> dict:
     for k in range(repeats):
         for name, tree in trees.items():
             out = work / f"dist_{name}_{k}"
-            times[name].append(run(tree, [sys.executable, "eval/distributional.py", "--habit", "2", "--methods",
-                                          "flowmaps,freqprior", "--workers", "2", "--data", str(data), "--out", str(out)]))
+            times[name].append(
+                run(
+                    tree,
+                    [
+                        sys.executable,
+                        "eval/distributional.py",
+                        "--habit",
+                        "2",
+                        "--methods",
+                        "flowmaps,freqprior",
+                        "--workers",
+                        "2",
+                        "--data",
+                        str(data),
+                        "--out",
+                        str(out),
+                    ],
+                )
+            )
             outputs[name] = (out / "rows.jsonl").read_text()
             shutil.rmtree(out)
-    return {"command": "eval/distributional.py --habit 2 --methods flowmaps,freqprior --workers 2",
-            "identical": outputs["before"] == outputs["after"], "seconds": times}
+    return {
+        "command": "eval/distributional.py --habit 2 --methods flowmaps,freqprior --workers 2",
+        "identical": outputs["before"] == outputs["after"],
+        "seconds": times,
+    }
 
 
 def main() -> int:
     parser = benchmark_parser(__doc__, out="speed.json")
     parser.add_argument("--before", required=True, help="the commit to compare against")
     parser.add_argument("--repeats", type=int, default=2, help="runs per tree and part (default 2; the fastest counts)")
-    parser.add_argument("--homes", type=int, default=200,
-                        help="data: train and validation homes each (default 200; 0: the whole habit-3 data set)")
+    parser.add_argument(
+        "--homes",
+        type=int,
+        default=200,
+        help="data: train and validation homes each (default 200; 0: the whole habit-3 data set)",
+    )
     parser.add_argument("--skip", default="", help=f"comma-separated parts to leave out ({', '.join(PARTS)})")
-    parser.add_argument("--keep-main", type=Path, help="copy the new code's main-job episodes.jsonl and summary.json here "
-                        "(for benchmarks/cost_growth.py --run)")
+    parser.add_argument(
+        "--keep-main",
+        type=Path,
+        help="copy the new code's main-job episodes.jsonl and summary.json here (for benchmarks/cost_growth.py --run)",
+    )
     args = parser.parse_args()
     skip = {s for s in args.skip.split(",") if s}
     if skip - set(PARTS):
@@ -173,20 +241,29 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         before = work / "before"
-        subprocess.run(["git", "worktree", "add", "--detach", str(before), args.before], cwd=ROOT, check=True,
-                       capture_output=True)
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", str(before), args.before], cwd=ROOT, check=True, capture_output=True
+        )
         try:
             trees = {"before": before, "after": ROOT}
             # what each part was measured on: parts are measured in different runs, so each keeps its own
-            measured = {"date": time.strftime("%Y-%m-%d"), "cpu": cpu_model(), "cores": os.cpu_count(),
-                        "before": subprocess.run(["git", "rev-parse", "--short", args.before], cwd=ROOT,
-                                                 capture_output=True, text=True).stdout.strip(),
-                        "after": subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                                                capture_output=True, text=True).stdout.strip()}
-            parts = {"main": lambda: main_job(trees, work, args.repeats, args.keep_main),
-                     "data": lambda: data_generation(trees, work, args.repeats, args.homes),
-                     "query": lambda: query(trees, work, args.repeats),
-                     "distributional": lambda: distributional(trees, work, args.repeats)}
+            measured = {
+                "date": time.strftime("%Y-%m-%d"),
+                "cpu": cpu_model(),
+                "cores": os.cpu_count(),
+                "before": subprocess.run(
+                    ["git", "rev-parse", "--short", args.before], cwd=ROOT, capture_output=True, text=True
+                ).stdout.strip(),
+                "after": subprocess.run(
+                    ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+                ).stdout.strip(),
+            }
+            parts = {
+                "main": lambda: main_job(trees, work, args.repeats, args.keep_main),
+                "data": lambda: data_generation(trees, work, args.repeats, args.homes),
+                "query": lambda: query(trees, work, args.repeats),
+                "distributional": lambda: distributional(trees, work, args.repeats),
+            }
             for name in PARTS:
                 if name in skip:
                     continue

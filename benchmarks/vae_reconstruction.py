@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from harness import RESULTS, add_data_option, add_habit_option, add_out_option, write_result
+from harness import parser as benchmark_parser
 
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.data import fixed_batches
 from flowmaps.tokens import denormalise_boxes
 from flowmaps.vae import VAE
-from harness import RESULTS, add_data_option, add_habit_option, add_out_option, parser as benchmark_parser, write_result
 
 
 def main() -> None:
@@ -42,7 +43,10 @@ def main() -> None:
         for batch in fixed_batches(args.data, args.habit, "val", 256, args.batches, seed=7):
             truth = denormalise_boxes(batch.target_boxes.double())
             mu, logvar = vae.encode(batch.target_boxes, batch.query_class)
-            for latent, centres, hits in ((mu, centre, "mu"), (vae.sample_latent(mu, logvar, generator), centre_z, "z")):
+            for latent, centres, hits in (
+                (mu, centre, "mu"),
+                (vae.sample_latent(mu, logvar, generator), centre_z, "z"),
+            ):
                 boxes, logits = vae.decode(latent)
                 boxes = denormalise_boxes(boxes.double())
                 centres.extend((boxes[:, :3] - truth[:, :3]).norm(dim=1).tolist())
@@ -53,12 +57,23 @@ def main() -> None:
                 else:
                     correct_z += right
             n += len(truth)
-    result = {"command": f"python benchmarks/vae_reconstruction.py --habit {args.habit}", "date": time.strftime("%Y-%m-%d"),
-              "checkpoint": str(run), "config": config.name, "held_out_boxes": n,
-              "from_mu": {"centre_error_m_mean": round(float(np.mean(centre)), 4),
-                          "centre_error_m_median": round(float(np.median(centre)), 4),
-                          "size_error_m_mean": round(float(np.mean(size)), 4), "class_accuracy": round(correct / n, 4)},
-              "from_sample": {"centre_error_m_mean": round(float(np.mean(centre_z)), 4), "class_accuracy": round(correct_z / n, 4)}}
+    result = {
+        "command": f"python benchmarks/vae_reconstruction.py --habit {args.habit}",
+        "date": time.strftime("%Y-%m-%d"),
+        "checkpoint": str(run),
+        "config": config.name,
+        "held_out_boxes": n,
+        "from_mu": {
+            "centre_error_m_mean": round(float(np.mean(centre)), 4),
+            "centre_error_m_median": round(float(np.median(centre)), 4),
+            "size_error_m_mean": round(float(np.mean(size)), 4),
+            "class_accuracy": round(correct / n, 4),
+        },
+        "from_sample": {
+            "centre_error_m_mean": round(float(np.mean(centre_z)), 4),
+            "class_accuracy": round(correct_z / n, 4),
+        },
+    }
     write_result(args.out or RESULTS / f"vae_habit{args.habit}.json", result)
     print(json.dumps(result, indent=1))
 

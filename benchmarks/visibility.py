@@ -21,18 +21,20 @@ import json
 import math
 import time
 
+import sim  # noqa: F401
+from sim.homes import generate_home
+
 import numpy as np
+from harness import parser as benchmark_parser
+from harness import write_result
 from tqdm import tqdm
 
-import sim  # noqa: F401
+from eval.env.visibility_cases import CUBE, case_home, constructed_cases, observe, place, pose_robot
+from eval.env.world import World
 from robots.follower import PathFollower
 from robots.planner import OccupancyGrid
 from robots.stepping import advance_tick
 from robots.tiago import CAMERA_FOVY_DEG, CAMERA_HFOV_DEG
-from sim.homes import generate_home
-from eval.env.visibility_cases import CUBE, case_home, constructed_cases, observe, place, pose_robot
-from eval.env.world import World
-from harness import parser as benchmark_parser, write_result
 
 
 def in_image(world: World, point: np.ndarray) -> bool:
@@ -40,8 +42,11 @@ def in_image(world: World, point: np.ndarray) -> bool:
     rotation = world.data.cam_xmat[world.robot.camera].reshape(3, 3)
     local = rotation.T @ (point - world.robot.camera_position(world.data))
     depth = -local[2]
-    return bool(depth > 0.05 and abs(local[0]) / depth <= math.tan(math.radians(CAMERA_HFOV_DEG) / 2)
-                and abs(local[1]) / depth <= math.tan(math.radians(CAMERA_FOVY_DEG) / 2))
+    return bool(
+        depth > 0.05
+        and abs(local[0]) / depth <= math.tan(math.radians(CAMERA_HFOV_DEG) / 2)
+        and abs(local[1]) / depth <= math.tan(math.radians(CAMERA_FOVY_DEG) / 2)
+    )
 
 
 def random_pairs(seeds: range, pairs: int, rng: np.random.Generator, min_pixels: int) -> list[dict]:
@@ -73,8 +78,14 @@ def random_pairs(seeds: range, pairs: int, rng: np.random.Generator, min_pixels:
             place(world, k, [*centre, *size])
             if not in_image(world, centre):
                 continue
-            row = dict(home=seed, receptacle=rec.index, receptacle_cls=rec.cls, object=home.objects[k].cls,
-                       pose=[float(x), float(y), float(yaw)], **observe(world, k))
+            row = dict(
+                home=seed,
+                receptacle=rec.index,
+                receptacle_cls=rec.cls,
+                object=home.objects[k].cls,
+                pose=[float(x), float(y), float(yaw)],
+                **observe(world, k),
+            )
             row["render"] = row["pixels"] >= min_pixels
             row["category"] = categorise(row, min_pixels)
             rows.append(row)
@@ -142,8 +153,10 @@ def main() -> None:
         cases = constructed_cases(world, grid)
         min_pixels = world.visibility.min_pixels
     for name, case in cases.items():
-        print(f"{name:55s} pixels {case['pixels']:5d} ray {case['ray']!s:5s} d {case['distance']:.2f} m "
-              f"visible {case['visible']!s:5s} expected {case['expected']}")
+        print(
+            f"{name:55s} pixels {case['pixels']:5d} ray {case['ray']!s:5s} d {case['distance']:.2f} m "
+            f"visible {case['visible']!s:5s} expected {case['expected']}"
+        )
     wrong = [name for name, case in cases.items() if case["visible"] != case["expected"]]
 
     rows = random_pairs(range(args.homes), args.pairs, rng, min_pixels)
@@ -161,10 +174,19 @@ def main() -> None:
     speed["all_runs"] = runs
     speed.update(ngeom=ngeom, resolution=f"{width}x{height}", home=args.case_home, ticks=args.speed_ticks)
 
-    summary = dict(case_home=home.seed, cases=cases, cases_wrong=wrong, pairs=len(rows),
-                   seen_by_render=int(sum(r["render"] for r in rows)), seen_by_ray=int(sum(r["ray"] for r in rows)),
-                   agreement_percent=100.0 * agree, categories=categories, min_pixels=min_pixels,
-                   steps_per_second=speed, date=time.strftime("%Y-%m-%d"))
+    summary = dict(
+        case_home=home.seed,
+        cases=cases,
+        cases_wrong=wrong,
+        pairs=len(rows),
+        seen_by_render=int(sum(r["render"] for r in rows)),
+        seen_by_ray=int(sum(r["ray"] for r in rows)),
+        agreement_percent=100.0 * agree,
+        categories=categories,
+        min_pixels=min_pixels,
+        steps_per_second=speed,
+        date=time.strftime("%Y-%m-%d"),
+    )
     write_result(args.out, dict(summary=summary, pairs=rows))
     print(json.dumps({k: v for k, v in summary.items() if k != "cases"}, indent=1))
     print(f"results written to {args.out}")

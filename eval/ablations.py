@@ -24,17 +24,17 @@ import shutil
 import sys
 from pathlib import Path
 
+from sim.dataset import HABIT_IDS
 
 import numpy as np
 
 from eval import distributional, objnav
-from eval.core import metrics
 from eval.cli import add_data_option, add_workers_option, output_error
+from eval.core import metrics
 from eval.core.metrics import paired_difference
 from eval.core.tables import habit_tables, summary_tables
 from flowmaps.ablations import RECIPE, ROW_NAMES, ablation_of, run_name
 from flowmaps.configs import ABLATIONS
-from sim.dataset import HABIT_IDS
 
 ROWS = {RECIPE: "full model", **{f"{RECIPE}+{a}": a.replace("_", " ") for a in ABLATIONS}}
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "ablations.json"
@@ -48,12 +48,23 @@ def run_row(row: str, habit: int, args, out: Path) -> tuple[list[dict], list[dic
     roots = [arg for root in args.checkpoints or [] for arg in ("--checkpoints", str(root))]
     if not (dist_dir / "summary.json").is_file():
         extra = ["--homes", str(args.homes)] if args.homes else []
-        if distributional.main(["--habit", str(habit), "--methods", "flowmaps", "--out", str(dist_dir)]
-                               + common + roots + extra) != 0:
+        if (
+            distributional.main(
+                ["--habit", str(habit), "--methods", "flowmaps", "--out", str(dist_dir)] + common + roots + extra
+            )
+            != 0
+        ):
             raise RuntimeError(f"the distributional run of {row} on habit {habit} failed (see above)")
     extra = ["--episodes", str(args.episodes)] if args.episodes else []
-    if objnav.main(["--habit", str(habit), "--method", "flowmaps", "--no-mcap", "--out", str(nav_dir), "--resume"]
-                   + common + roots + extra) != 0:
+    if (
+        objnav.main(
+            ["--habit", str(habit), "--method", "flowmaps", "--no-mcap", "--out", str(nav_dir), "--resume"]
+            + common
+            + roots
+            + extra
+        )
+        != 0
+    ):
         raise RuntimeError(f"the ObjNav run of {row} on habit {habit} failed (see above)")
     read = lambda path: [json.loads(line) for line in path.read_text().splitlines() if line.strip()]  # noqa: E731
     return read(dist_dir / "rows.jsonl"), read(nav_dir / "episodes.jsonl")
@@ -64,11 +75,13 @@ def record(dist: list[dict], nav: list[dict], checkpoints: list[dict] | None = N
     minFDE@50 ("<home>/<object>") and per-episode found depth (None: not found) for the paired errors;
     with the checkpoints evaluated (path, sha256, step), so a row retrained in another run can be
     checked against them."""
-    return {**({"checkpoints": checkpoints} if checkpoints else {}),
-            "distributional": distributional.summarise(dist),
-            "objnav": metrics.objnav_summary(objnav.outcomes_of(nav)),
-            "minFDE": {f"{r['home']}/{r['object']}": round(float(r["minFDE"]), 6) for r in dist},
-            "found_depth": {str(r["index"]): r["found_depth"] for r in nav}}
+    return {
+        **({"checkpoints": checkpoints} if checkpoints else {}),
+        "distributional": distributional.summarise(dist),
+        "objnav": metrics.objnav_summary(objnav.outcomes_of(nav)),
+        "minFDE": {f"{r['home']}/{r['object']}": round(float(r["minFDE"]), 6) for r in dist},
+        "found_depth": {str(r["index"]): r["found_depth"] for r in nav},
+    }
 
 
 def checkpoints_of(row: str, habit: int, out: Path) -> list[dict]:
@@ -85,8 +98,11 @@ def min_fde_by_object(habits: dict[str, dict]) -> dict:
 
 def found_by_episode(habits: dict[str, dict], k: int) -> dict:
     """(habit, episode) -> 1.0 when the target was found within the first k goals."""
-    return {(h, key): float(depth is not None and depth <= k)
-            for h, rec in habits.items() for key, depth in rec["found_depth"].items()}
+    return {
+        (h, key): float(depth is not None and depth <= k)
+        for h, rec in habits.items()
+        for key, depth in rec["found_depth"].items()
+    }
 
 
 def compare(records: dict[str, dict[str, dict]]) -> dict:
@@ -97,8 +113,13 @@ def compare(records: dict[str, dict[str, dict]]) -> dict:
     records = {row: {h: rec for h, rec in habits.items() if h in complete} for row, habits in records.items()}
     table = {}
     for row, habits in records.items():
-        entry = {"label": ROWS[row], "per_habit": {
-            h: {"distributional": rec["distributional"], "objnav": rec["objnav"]} for h, rec in sorted(habits.items())}}
+        entry = {
+            "label": ROWS[row],
+            "per_habit": {
+                h: {"distributional": rec["distributional"], "objnav": rec["objnav"]}
+                for h, rec in sorted(habits.items())
+            },
+        }
         for protocol in ("distributional", "objnav"):
             values = [h[protocol] for h in entry["per_habit"].values()]
             entry[protocol] = {c: float(np.mean([v[c] for v in values])) for c in values[0]}
@@ -114,8 +135,11 @@ def compare(records: dict[str, dict[str, dict]]) -> dict:
 def paired(habits: dict[str, dict], base: dict[str, dict]) -> dict:
     """A row's paired differences to the base: minFDE per object, SR@1 and SR@10 per episode."""
     out = {}
-    for name, keyed in (("minFDE", min_fde_by_object), ("SR@1", lambda r: found_by_episode(r, 1)),
-                        ("SR@10", lambda r: found_by_episode(r, 10))):
+    for name, keyed in (
+        ("minFDE", min_fde_by_object),
+        ("SR@1", lambda r: found_by_episode(r, 1)),
+        ("SR@10", lambda r: found_by_episode(r, 10)),
+    ):
         differences, mean, error = paired_difference(keyed(habits), keyed(base))
         out[name] = {"mean": mean, "standard_error": error, "n": len(differences)}
     return out
@@ -146,27 +170,47 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.ablations", description=__doc__.split("\n\n")[0])
     parser.add_argument("--habits", type=int, nargs="+", default=list(HABIT_IDS), choices=HABIT_IDS)
     add_data_option(parser)
-    parser.add_argument("--checkpoints", type=Path, action="append",
-                        help="where the study's runs are read (repeatable; default: runs/, then checkpoints/)")
+    parser.add_argument(
+        "--checkpoints",
+        type=Path,
+        action="append",
+        help="where the study's runs are read (repeatable; default: runs/, then checkpoints/)",
+    )
     add_workers_option(parser)
-    parser.add_argument("--rows", nargs="+", choices=ROW_NAMES, metavar="ROW",
-                        help=f"evaluate only these rows ({', '.join(ROW_NAMES)}; default all); they join the rows "
-                             "already recorded for the habit")
+    parser.add_argument(
+        "--rows",
+        nargs="+",
+        choices=ROW_NAMES,
+        metavar="ROW",
+        help=f"evaluate only these rows ({', '.join(ROW_NAMES)}; default all); they join the rows "
+        "already recorded for the habit",
+    )
     parser.add_argument("--homes", type=int, help="distributional: only the first N minival homes (a quick look)")
     parser.add_argument("--episodes", type=int, help="ObjNav: only the first N episodes (a quick look)")
-    parser.add_argument("--out", type=Path, default=Path("outputs") / "ablations",
-                        help="where the runs and the tables go (default outputs/ablations/)")
-    parser.add_argument("--results", action="store_true",
-                        help=f"also write each habit's records to {PER_HABIT.relative_to(RESULTS.parents[2])}/ and the tables "
-                             f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for docs/results.md")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("outputs") / "ablations",
+        help="where the runs and the tables go (default outputs/ablations/)",
+    )
+    parser.add_argument(
+        "--results",
+        action="store_true",
+        help=f"also write each habit's records to {PER_HABIT.relative_to(RESULTS.parents[2])}/ and the tables "
+        f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for docs/results.md",
+    )
     args = parser.parse_args(argv)
     try:
         rows = [run_name(ablation_of(name)) for name in args.rows] if args.rows else list(ROWS)
-        evaluated = {str(habit): {row: record(*run_row(row, habit, args, args.out), checkpoints_of(row, habit, args.out))
-                                  for row in rows} for habit in args.habits}
+        evaluated = {
+            str(habit): {
+                row: record(*run_row(row, habit, args, args.out), checkpoints_of(row, habit, args.out)) for row in rows
+            }
+            for habit in args.habits
+        }
         args.out.mkdir(parents=True, exist_ok=True)
         folders = [args.out] + ([PER_HABIT] if args.results else [])  # with --results, the habits evaluated now
-        for folder in folders:                                          # join those in benchmarks/results/ablations/
+        for folder in folders:  # join those in benchmarks/results/ablations/
             folder.mkdir(parents=True, exist_ok=True)
             for habit, recorded in evaluated.items():
                 path = folder / f"habit{habit}.json"
@@ -176,8 +220,10 @@ def main(argv=None) -> int:
         records = load_records(PER_HABIT if args.results else args.out)
         for habit in sorted({h for habits in records.values() for h in habits} - set(complete_habits(records))):
             have = [ROWS[row] for row in ROWS if habit in records.get(row, {})]
-            print(f"habit {habit}: {len(have)} of {len(ROWS)} rows recorded ({', '.join(have)}); it joins the tables "
-                  f"when all are")
+            print(
+                f"habit {habit}: {len(have)} of {len(ROWS)} rows recorded ({', '.join(have)}); it joins the tables "
+                f"when all are"
+            )
         if not complete_habits(records):
             print("no habit has all its rows recorded yet: no tables")
             return 0

@@ -6,53 +6,82 @@ import argparse
 import os
 from pathlib import Path
 
-from flowmaps.configs import ABLATIONS, CONFIGS
 from sim.dataset import HABIT_IDS
+
+from flowmaps.configs import ABLATIONS, CONFIGS
 
 
 def add_data_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, default=Path("data"),
-                        help="data set root (python -m sim.dataset; default data/, where the minival homes are "
-                             "generated when missing)")
+    parser.add_argument(
+        "--data",
+        type=Path,
+        default=Path("data"),
+        help="data set root (python -m sim.dataset; default data/, where the minival homes are generated when missing)",
+    )
 
 
 def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoints", type=Path, action="append",
-                        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
-                             "default: runs/, where training writes, then the shipped checkpoints/)")
-    parser.add_argument("--flowmaps-config", default="cpu", type=flowmaps_config_name,
-                        help=f"which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu): "
-                             f"{', '.join(sorted(CONFIGS))}, optionally with ablations (ablation+no_query_class)")
+    parser.add_argument(
+        "--checkpoints",
+        type=Path,
+        action="append",
+        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
+        "default: runs/, where training writes, then the shipped checkpoints/)",
+    )
+    parser.add_argument(
+        "--flowmaps-config",
+        default="cpu",
+        type=flowmaps_config_name,
+        help=f"which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu): "
+        f"{', '.join(sorted(CONFIGS))}, optionally with ablations (ablation+no_query_class)",
+    )
 
 
 def flowmaps_config_name(value: str) -> str:
     """A configuration's name, with the ablations its training turned on: cpu, ablation+no_scene_class."""
     base, *ablations = value.split("+")
     if base not in CONFIGS or not set(ablations) <= set(ABLATIONS):
-        raise argparse.ArgumentTypeError(f"{value!r} is not {' or '.join(sorted(CONFIGS))}, optionally followed by "
-                                         f"+<ablation> ({', '.join(ABLATIONS)})")
+        raise argparse.ArgumentTypeError(
+            f"{value!r} is not {' or '.join(sorted(CONFIGS))}, optionally followed by "
+            f"+<ablation> ({', '.join(ABLATIONS)})"
+        )
     return value
 
 
 def add_workers_option(parser: argparse.ArgumentParser) -> None:
     """--workers, and where they run: --backend local|ray, --ray-address."""
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                        help="worker processes (default: 2, or 1 on a single core); results do not depend on it")
-    parser.add_argument("--backend", choices=("local", "ray"), default="local",
-                        help="local: worker processes on this machine (default); ray: one Ray task per home, on a "
-                             "local Ray cluster of --workers CPUs or the one at --ray-address")
-    parser.add_argument("--ray-address", default=None,
-                        help="with --backend ray: the cluster to join (default $RAY_ADDRESS, else a local one)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="worker processes (default: 2, or 1 on a single core); results do not depend on it",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: worker processes on this machine (default); ray: one Ray task per home, on a "
+        "local Ray cluster of --workers CPUs or the one at --ray-address",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        help="with --backend ray: the cluster to join (default $RAY_ADDRESS, else a local one)",
+    )
 
 
 def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, batch: int, batch_help: str) -> None:
     """The options of the learned baselines' training commands (HOMER, SGM)."""
     parser.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
-    parser.add_argument("--data", type=Path, default=Path("data"),
-                        help="data set root with the habit's train split (default data/)")
-    parser.add_argument("--out", type=Path, default=Path("runs"),
-                        help=f"checkpoint root (default runs/, where evaluation looks first); writes "
-                             f"<out>/habit<h>/{model}/")
+    parser.add_argument(
+        "--data", type=Path, default=Path("data"), help="data set root with the habit's train split (default data/)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs"),
+        help=f"checkpoint root (default runs/, where evaluation looks first); writes <out>/habit<h>/{model}/",
+    )
     parser.add_argument("--steps", type=int, default=steps, help=f"optimiser steps (default {steps})")
     parser.add_argument("--batch", type=int, default=batch, help=f"{batch_help} per step (default {batch})")
     parser.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batches (default 0)")
@@ -61,24 +90,38 @@ def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, b
 def output_error(out: Path, exc: OSError) -> str:
     """The one line for an output folder that cannot be written (read-only, not a folder, disk full)."""
     return f"error: cannot write the results under {out}: {exc.strerror or exc}" + (
-        f" ({exc.filename})" if exc.filename else "")
+        f" ({exc.filename})" if exc.filename else ""
+    )
 
 
 def add_llm_options(parser: argparse.ArgumentParser) -> None:
     """The options every LLM method shares (llm_prior, naive_llm)."""
     from eval.llm.client import DEFAULT_MODEL, DEFAULT_URL
 
-    parser.add_argument("--llm-url", default=DEFAULT_URL,
-                        help=f"the LLM server, Ollama or OpenAI-compatible (default {DEFAULT_URL}, Ollama's)")
-    parser.add_argument("--llm-model", default=DEFAULT_MODEL, help=f"the model the server runs (default {DEFAULT_MODEL})")
+    parser.add_argument(
+        "--llm-url",
+        default=DEFAULT_URL,
+        help=f"the LLM server, Ollama or OpenAI-compatible (default {DEFAULT_URL}, Ollama's)",
+    )
+    parser.add_argument(
+        "--llm-model", default=DEFAULT_MODEL, help=f"the model the server runs (default {DEFAULT_MODEL})"
+    )
     parser.add_argument("--llm-concurrency", type=int, default=4, help="LLM requests in flight (default 4)")
-    parser.add_argument("--llm-cache", type=Path, default=Path("outputs") / "llm_cache.jsonl",
-                        help="every request and reply, for replay without a server and resuming "
-                             "(default outputs/llm_cache.jsonl)")
+    parser.add_argument(
+        "--llm-cache",
+        type=Path,
+        default=Path("outputs") / "llm_cache.jsonl",
+        help="every request and reply, for replay without a server and resuming (default outputs/llm_cache.jsonl)",
+    )
 
 
 def llm_settings(args: argparse.Namespace):
     from eval.llm.client import LLMSettings
 
-    return LLMSettings(url=args.llm_url, model=args.llm_model, concurrency=max(1, args.llm_concurrency),
-                       cache=str(args.llm_cache), seed=getattr(args, "seed", 0))
+    return LLMSettings(
+        url=args.llm_url,
+        model=args.llm_model,
+        concurrency=max(1, args.llm_concurrency),
+        cache=str(args.llm_cache),
+        seed=getattr(args, "seed", 0),
+    )

@@ -18,11 +18,12 @@ import sys
 import time
 from pathlib import Path
 
+from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
+from sim.parallel import parallel_map
 
 import numpy as np
 from tqdm import tqdm
 
-from eval.core import metrics
 from eval.cli import (
     add_checkpoint_options,
     add_data_option,
@@ -31,15 +32,14 @@ from eval.cli import (
     llm_settings,
     output_error,
 )
+from eval.core import metrics
+from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
+from eval.core.provenance import provenance, shipped_inputs
+from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table
+from eval.env.belief_search import floored
 from eval.llm.client import LLMError
 from eval.llm.prompts import merge_repair_summaries, repair_summary
 from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method
-from sim.parallel import parallel_map
-from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
-from eval.core.provenance import provenance, shipped_inputs
-from eval.env.belief_search import floored
-from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table
-from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
 
 BELIEF_K = (1, 5, 10)  # minFDE@K beside the protocol's 50
 
@@ -49,21 +49,35 @@ def plot_query(path: Path, method_name: str, record, query, samples: np.ndarray)
     import matplotlib
 
     matplotlib.use("Agg")
+    from sim.plot import draw_plan
+
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
-    from sim.plot import draw_plan
-
     fig, ax = plt.subplots(figsize=(8, 8))
     draw_plan(ax, record.home, labels=True)
-    ax.scatter(samples[:, 0], samples[:, 1], s=10, color="#1f77b4", alpha=0.7, zorder=6, label=f"{len(samples)} samples")
+    ax.scatter(
+        samples[:, 0], samples[:, 1], s=10, color="#1f77b4", alpha=0.7, zorder=6, label=f"{len(samples)} samples"
+    )
     for tau, style, label in ((query.tau, "--", "truth at tau"), (query.tau_f, "-", "truth at tau_f")):
         cx, cy, _, sx, sy, _ = record.boxes[tau, query.target]
-        ax.add_patch(Rectangle((cx - sx / 2 - 0.1, cy - sy / 2 - 0.1), sx + 0.2, sy + 0.2, fill=False, ls=style,
-                               lw=1.6, color="#d62728", zorder=7, label=label))
+        ax.add_patch(
+            Rectangle(
+                (cx - sx / 2 - 0.1, cy - sy / 2 - 0.1),
+                sx + 0.2,
+                sy + 0.2,
+                fill=False,
+                ls=style,
+                lw=1.6,
+                color="#d62728",
+                zorder=7,
+                label=label,
+            )
+        )
     ax.legend(loc="upper right", fontsize=7)
-    ax.set_title(f"{method_name}: {query.target_class}, home {record.seed}, tau {query.tau} -> tau_f {query.tau_f}",
-                 fontsize=9)
+    ax.set_title(
+        f"{method_name}: {query.target_class}, home {record.seed}, tau {query.tau} -> tau_f {query.tau_f}", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -75,8 +89,11 @@ def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None =
     home = record.home
     T = record.assignment.shape[0]
     pairs = query_pairs(T)
-    queries = [query_at(home, habit, record.assignment, record.boxes, target, tau, tau_f)
-               for target in range(len(home.objects)) for tau, tau_f in pairs]
+    queries = [
+        query_at(home, habit, record.assignment, record.boxes, target, tau, tau_f)
+        for target in range(len(home.objects))
+        for tau, tau_f in pairs
+    ]
     asked = len(getattr(method, "replies", ()))  # an LLM method's exchanges so far, one per query
     samples = method.sample_many(queries, K_SAMPLES, np.random.default_rng([seed, habit, home.seed]))
     exchanges = list(getattr(method, "replies", ()))[asked:]
@@ -86,22 +103,28 @@ def evaluate_home(method, record, habit: int, seed: int, plot_dir: Path | None =
         plot_query(plot_dir / name, method.name, record, query, cloud)
     rows = []
     for target, obj in enumerate(home.objects):
-        mine = samples[target * len(pairs):(target + 1) * len(pairs)]
+        mine = samples[target * len(pairs) : (target + 1) * len(pairs)]
         truths = np.array([record.boxes[tau_f, target, :3] for _, tau_f in pairs], dtype=float)
         fde = [metrics.min_fde(s, g) for s, g in zip(mine, truths)]
         rec = [metrics.recall_at_1(s, g) for s, g in zip(mine, truths)]
-        row = {"habit": habit, "home": home.seed, "object": obj.cls, "pairs": len(pairs),
-               "minFDE": float(np.mean(fde)), "Rec@1": float(np.mean(rec))}
+        row = {
+            "habit": habit,
+            "home": home.seed,
+            "object": obj.cls,
+            "pairs": len(pairs),
+            "minFDE": float(np.mean(fde)),
+            "Rec@1": float(np.mean(rec)),
+        }
         for k in BELIEF_K:
             row[f"minFDE@{k}"] = float(np.mean([metrics.min_fde(s[:k], g) for s, g in zip(mine, truths)]))
-        row.update(belief_scores(method, record, queries[target * len(pairs):(target + 1) * len(pairs)], mine))
+        row.update(belief_scores(method, record, queries[target * len(pairs) : (target + 1) * len(pairs)], mine))
         if not method.is_point:
             pooled = np.concatenate(mine)
             row["Density"], row["Coverage"] = metrics.density_coverage(truths, pooled)
             p, q = metrics.floor_histograms(truths, pooled)
             row["TV"], row["JS"] = metrics.total_variation(p, q), metrics.jensen_shannon(p, q)
         if exchanges:  # the prompts and replies themselves are in the LLM cache
-            row["llm"] = repair_summary(exchanges[target * len(pairs):(target + 1) * len(pairs)])
+            row["llm"] = repair_summary(exchanges[target * len(pairs) : (target + 1) * len(pairs)])
         rows.append(row)
     return rows
 
@@ -122,33 +145,77 @@ def belief_scores(method, record, queries, samples) -> dict:
 
 def summarise(rows: list[dict]) -> dict:
     """Means over (home, object) rows of each column present."""
-    return {c: float(np.mean([r[c] for r in rows])) for c in DISTRIBUTIONAL_COLUMNS + BELIEF_COLUMNS
-            if rows and all(c in r for r in rows)}
+    return {
+        c: float(np.mean([r[c] for r in rows]))
+        for c in DISTRIBUTIONAL_COLUMNS + BELIEF_COLUMNS
+        if rows and all(c in r for r in rows)
+    }
 
 
 def distributional_table(summary: dict[str, dict], title: str) -> str:
     rows = ([name, *distributional_cells(values)] for name, values in summary.items())
     beliefs = ([name, *belief_cells(values)] for name, values in summary.items())
-    return (f"### {title}\n\n" + markdown_table(["method", *DISTRIBUTIONAL_COLUMNS], rows) + "\n\n"
-            + f"### {title}: fewer samples, and the belief on the true receptacle\n\n"
-            + markdown_table(["method", *BELIEF_COLUMNS], beliefs) + "\n")
+    return (
+        f"### {title}\n\n"
+        + markdown_table(["method", *DISTRIBUTIONAL_COLUMNS], rows)
+        + "\n\n"
+        + f"### {title}: fewer samples, and the belief on the true receptacle\n\n"
+        + markdown_table(["method", *BELIEF_COLUMNS], beliefs)
+        + "\n"
+    )
 
 
-def _setup_worker(name: str, habit: int, data: Path, checkpoints, seed: int, plot_dir: Path | None, plots: int,
-                  plot_home: int | None, flowmaps_config: str, llm) -> dict:
-    return dict(method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm),
-                habit=habit, data=data, seed=seed, plot_dir=plot_dir, plots=plots, plot_home=plot_home)
+def _setup_worker(
+    name: str,
+    habit: int,
+    data: Path,
+    checkpoints,
+    seed: int,
+    plot_dir: Path | None,
+    plots: int,
+    plot_home: int | None,
+    flowmaps_config: str,
+    llm,
+) -> dict:
+    return dict(
+        method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm),
+        habit=habit,
+        data=data,
+        seed=seed,
+        plot_dir=plot_dir,
+        plots=plots,
+        plot_home=plot_home,
+    )
 
 
 def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
     plots = w["plots"] if home_seed == w["plot_home"] else 0  # figures of the first minival home's queries
-    return evaluate_home(w["method"], load_home(home_path(w["data"], w["habit"], "val", home_seed)), w["habit"],
-                         w["seed"], w["plot_dir"], plots)
+    return evaluate_home(
+        w["method"],
+        load_home(home_path(w["data"], w["habit"], "val", home_seed)),
+        w["habit"],
+        w["seed"],
+        w["plot_dir"],
+        plots,
+    )
 
 
-def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Path, seed: int,
-        limit_homes: int | None = None, workers: int = 1, plots: int = 0, flowmaps_config: str = "cpu",
-        loaded: list[Path] | None = None, llm=None, backend: str = "local", address: str | None = None) -> dict:
+def run(
+    methods: list[str],
+    habits: list[int],
+    data: Path,
+    checkpoints,
+    out: Path,
+    seed: int,
+    limit_homes: int | None = None,
+    workers: int = 1,
+    plots: int = 0,
+    flowmaps_config: str = "cpu",
+    loaded: list[Path] | None = None,
+    llm=None,
+    backend: str = "local",
+    address: str | None = None,
+) -> dict:
     """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds).
     The checkpoints and tables the methods load are appended to `loaded`."""
     out.mkdir(parents=True, exist_ok=True)
@@ -161,12 +228,22 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
                 seeds = ensure_minival(data, habit, workers)[:limit_homes]
-                inputs = (data, checkpoints) if backend != "ray" else \
-                    shipped_inputs(data, [habit], checkpoints, method.checkpoints)  # with the settings, once
+                inputs = (
+                    (data, checkpoints)
+                    if backend != "ray"
+                    else shipped_inputs(data, [habit], checkpoints, method.checkpoints)
+                )  # with the settings, once
                 setup_args = (name, habit, *inputs, seed, out / "plots", plots, seeds[0], flowmaps_config, llm)
-                per_home = list(tqdm(parallel_map(_evaluate_seed, seeds, workers, _setup_worker, setup_args,
-                                                  backend=backend, address=address),
-                                     total=len(seeds), desc=f"{name} habit {habit}", unit="home"))
+                per_home = list(
+                    tqdm(
+                        parallel_map(
+                            _evaluate_seed, seeds, workers, _setup_worker, setup_args, backend=backend, address=address
+                        ),
+                        total=len(seeds),
+                        desc=f"{name} habit {habit}",
+                        unit="home",
+                    )
+                )
                 rows = [row for home_rows in per_home for row in home_rows]
                 for row in rows:
                     rows_file.write(json.dumps({"method": name, **row}) + "\n")
@@ -182,17 +259,27 @@ def run(methods: list[str], habits: list[int], data: Path, checkpoints, out: Pat
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python eval/distributional.py", description=__doc__.split("\n")[0])
     parser.add_argument("--habit", default="1", help="1, 2, 3 or all (default 1; all averages the three)")
-    parser.add_argument("--methods", default=",".join(DISTRIBUTIONAL_METHODS),
-                        help=f"comma-separated, from {','.join(DISTRIBUTIONAL_CHOICES)} (default: all but the LLM's, "
-                             f"{','.join(DISTRIBUTIONAL_METHODS)})")
+    parser.add_argument(
+        "--methods",
+        default=",".join(DISTRIBUTIONAL_METHODS),
+        help=f"comma-separated, from {','.join(DISTRIBUTIONAL_CHOICES)} (default: all but the LLM's, "
+        f"{','.join(DISTRIBUTIONAL_METHODS)})",
+    )
     add_data_option(parser)
     add_checkpoint_options(parser)
     add_llm_options(parser)
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the methods' sampling (default 0, the shipped results)")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the methods' sampling (default 0, the shipped results)"
+    )
     parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
-    parser.add_argument("--plot", type=int, default=0, metavar="N",
-                        help="top-down figures of the first N queries (of the first minival home) per method")
+    parser.add_argument(
+        "--plot",
+        type=int,
+        default=0,
+        metavar="N",
+        help="top-down figures of the first N queries (of the first minival home) per method",
+    )
     add_workers_option(parser)
     args = parser.parse_args(argv)
     habits = list(HABIT_IDS) if args.habit == "all" else None
@@ -204,25 +291,53 @@ def main(argv=None) -> int:
     methods = [m for m in args.methods.split(",") if m]
     unknown = [m for m in methods if m not in DISTRIBUTIONAL_CHOICES]
     if unknown or not methods:
-        print(f"error: unknown method {unknown[0] if unknown else '(none)'!r}; choose from "
-              f"{', '.join(DISTRIBUTIONAL_CHOICES)}", file=sys.stderr)
+        print(
+            f"error: unknown method {unknown[0] if unknown else '(none)'!r}; choose from "
+            f"{', '.join(DISTRIBUTIONAL_CHOICES)}",
+            file=sys.stderr,
+        )
         return 2
     out = args.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
     args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     started, loaded = time.perf_counter(), []
     try:
-        summary = run(methods, habits, args.data, args.checkpoints, out, args.seed, args.homes, max(1, args.workers),
-                      max(0, args.plot), args.flowmaps_config, loaded, llm_settings(args), args.backend,
-                      args.ray_address)
+        summary = run(
+            methods,
+            habits,
+            args.data,
+            args.checkpoints,
+            out,
+            args.seed,
+            args.homes,
+            max(1, args.workers),
+            max(0, args.plot),
+            args.flowmaps_config,
+            loaded,
+            llm_settings(args),
+            args.backend,
+            args.ray_address,
+        )
         seconds = time.perf_counter() - started
         title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
-        table = distributional_table({m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")}
-                                      for m, s in summary.items()},
-                                     title)
-        (out / "summary.json").write_text(json.dumps({
-            "habits": habits, "seed": args.seed, "seconds": round(seconds, 1), "workers": args.workers,
-            "flowmaps_config": args.flowmaps_config, "homes": args.homes or MINIVAL_HOMES, "methods": summary,
-            "provenance": provenance(args, list(dict.fromkeys(loaded)))}, indent=1) + "\n")
+        table = distributional_table(
+            {m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")} for m, s in summary.items()}, title
+        )
+        (out / "summary.json").write_text(
+            json.dumps(
+                {
+                    "habits": habits,
+                    "seed": args.seed,
+                    "seconds": round(seconds, 1),
+                    "workers": args.workers,
+                    "flowmaps_config": args.flowmaps_config,
+                    "homes": args.homes or MINIVAL_HOMES,
+                    "methods": summary,
+                    "provenance": provenance(args, list(dict.fromkeys(loaded))),
+                },
+                indent=1,
+            )
+            + "\n"
+        )
         (out / "table.md").write_text(table)
     except (FileNotFoundError, ValueError, LLMError) as exc:
         print(f"error: {exc}", file=sys.stderr)

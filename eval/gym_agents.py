@@ -13,18 +13,19 @@ from __future__ import annotations
 import argparse
 import sys
 
+from sim.dataset import HABIT_IDS
+
 import gymnasium
 import numpy as np
 from tqdm import tqdm
 
 import eval.env.gym_env  # noqa: F401  (registers FlowMapsSuite/ObjNav-v0)
-from eval.core import metrics
 from eval.cli import add_data_option
+from eval.core import metrics
+from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
 from eval.env.episodes import episode_specs
 from eval.env.scripted_agent import ScriptedAgent
 from eval.methods import CHECKPOINT_ROOTS, build_method
-from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
-from sim.dataset import HABIT_IDS
 
 
 def random_agent(env: gymnasium.Env, episodes: int, seed: int) -> list[metrics.EpisodeOutcome]:
@@ -37,8 +38,9 @@ def random_agent(env: gymnasium.Env, episodes: int, seed: int) -> list[metrics.E
             observation, _, terminated, truncated, info = env.step(env.action_space.sample())
             poses.append(observation["base_pose"][:2])
         travelled = float(np.linalg.norm(np.diff(np.array(poses), axis=0), axis=1).sum())
-        outcomes.append(metrics.EpisodeOutcome(1 if terminated else None, env.unwrapped.env.shortest_path, travelled,
-                                               info["steps"]))
+        outcomes.append(
+            metrics.EpisodeOutcome(1 if terminated else None, env.unwrapped.env.shortest_path, travelled, info["steps"])
+        )
     return outcomes
 
 
@@ -47,8 +49,9 @@ def scripted_agent(env: gymnasium.Env, method, episodes: int, seed: int) -> list
     outcomes = []
     for spec in tqdm(inner.episodes[:episodes], desc="scripted agent", unit="episode"):
         result = agent.run(inner, spec)
-        outcomes.append(metrics.EpisodeOutcome(result.found_depth, result.shortest_path, result.path_length,
-                                               result.steps))
+        outcomes.append(
+            metrics.EpisodeOutcome(result.found_depth, result.shortest_path, result.path_length, result.steps)
+        )
     return outcomes
 
 
@@ -68,8 +71,11 @@ def main(argv=None) -> int:
     rows = []
     for name, images in (("random", True), ("scripted (freqprior)", False)):
         env = gymnasium.make("FlowMapsSuite/ObjNav-v0", data=args.data, habit=args.habit, episodes=specs, images=images)
-        outcomes = random_agent(env, len(specs), args.seed) if name == "random" else \
-            scripted_agent(env, method, len(specs), args.seed)
+        outcomes = (
+            random_agent(env, len(specs), args.seed)
+            if name == "random"
+            else scripted_agent(env, method, len(specs), args.seed)
+        )
         env.close()
         rows.append([name, str(len(outcomes)), *objnav_cells(metrics.objnav_summary(outcomes))])
     print(f"### Agents through Gymnasium, habit {args.habit}\n")

@@ -15,7 +15,6 @@ import argparse
 import sys
 from pathlib import Path
 
-
 from eval.logs.episode_plot import plot_episode
 from eval.logs.episode_video import episode_video, write_camera_video
 from eval.logs.reader import LogReadError, LogSummary, read_messages, read_summary
@@ -23,10 +22,12 @@ from eval.logs.salvage import salvage
 
 
 def format_summary(summary: LogSummary) -> str:
-    lines = [str(summary.path),
-             f"  {summary.message_count} messages, {summary.duration:.2f} s of sim time "
-             f"({summary.start:.2f} - {summary.end:.2f} s)",
-             f"  {'topic':<24}{'schema':<28}{'messages':>8}"]
+    lines = [
+        str(summary.path),
+        f"  {summary.message_count} messages, {summary.duration:.2f} s of sim time "
+        f"({summary.start:.2f} - {summary.end:.2f} s)",
+        f"  {'topic':<24}{'schema':<28}{'messages':>8}",
+    ]
     lines += [f"  {topic:<24}{schema:<28}{count:>8}" for topic, (schema, count) in summary.topics.items()]
     for title, info in (("metadata", summary.metadata), ("outcome", summary.outcome)):
         lines.append(f"  {title}:" + ("" if info else " (none logged)"))
@@ -52,15 +53,24 @@ def format_llm(path: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("log", type=Path, help="an episode's .mcap file")
-    parser.add_argument("--video", type=Path, metavar="OUT.mp4",
-                        help="write the episode video: camera view beside the top-down map")
+    parser.add_argument(
+        "--video", type=Path, metavar="OUT.mp4", help="write the episode video: camera view beside the top-down map"
+    )
     parser.add_argument("--camera-only", action="store_true", help="with --video: the plain camera topic")
-    parser.add_argument("--fps", type=float, help="frames per second of simulated time, played in real time "
-                                                   "(default 10; with --camera-only: the log's camera rate)")
+    parser.add_argument(
+        "--fps",
+        type=float,
+        help="frames per second of simulated time, played in real time "
+        "(default 10; with --camera-only: the log's camera rate)",
+    )
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="write a top-down plot of the episode")
     parser.add_argument("--llm", action="store_true", help="print the LLM's prompts and replies (LLM methods)")
-    parser.add_argument("--salvage", type=Path, metavar="OUT.mcap",
-                        help="copy the complete messages of a truncated or damaged log into a new, readable file")
+    parser.add_argument(
+        "--salvage",
+        type=Path,
+        metavar="OUT.mcap",
+        help="copy the complete messages of a truncated or damaged log into a new, readable file",
+    )
     args = parser.parse_args(argv)
     if args.fps is not None and not args.fps > 0:
         parser.error(f"--fps must be positive, got {args.fps}")

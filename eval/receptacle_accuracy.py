@@ -38,29 +38,31 @@ import sys
 import time
 from pathlib import Path
 
+from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
+from sim.parallel import parallel_map
 
 import numpy as np
 from tqdm import tqdm
 
-from eval.core import metrics
 from eval.cli import add_data_option, add_workers_option
+from eval.core import metrics
+from eval.core.protocol import Belief, Query, query_at, query_pairs
+from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
+from eval.core.tables import markdown_table
 from eval.env.belief_search import floored
 from eval.methods import CHECKPOINT_ROOTS, build_method
-from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals
-from eval.core.protocol import Belief, Query, query_at, query_pairs
-from eval.core.tables import markdown_table
-from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
-from sim.parallel import parallel_map
 
 RECEPTACLE_METHODS = ("homer", "sgm", "freqprior", "last_seen", "oracle_posterior")
 REFERENCES = ("freqprior", "last_seen", "oracle_posterior")
 TRAINED = ("homer", "sgm")  # the methods with a checkpoint <root>/habit<h>/<method>
 TOP_K = (1, 5)
 HORIZON_BUCKETS = (("<=24h", 1, 24), ("1-7d", 25, 168), (">7d", 169, 672))
-PROTOCOL = ("eval.core.protocol.query_pairs(T) queries: minival homes x every object x (tau, tau_f); top-K when the "
-            "receptacle at tau_f is among the K first of the method's ranking (by probability, ties by receptacle "
-            "index, probability 0 never ranked; methods without probabilities in their goal order)")
+PROTOCOL = (
+    "eval.core.protocol.query_pairs(T) queries: minival homes x every object x (tau, tau_f); top-K when the "
+    "receptacle at tau_f is among the K first of the method's ranking (by probability, ties by receptacle "
+    "index, probability 0 never ranked; methods without probabilities in their goal order)"
+)
 
 
 def receptacle_answers(method: Method, queries: list[Query]) -> list[tuple[np.ndarray, np.ndarray]] | None:
@@ -72,15 +74,18 @@ def receptacle_answers(method: Method, queries: list[Query]) -> list[tuple[np.nd
     return many(queries) if many is not None else [method.receptacle_probabilities(q) for q in queries]
 
 
-def ranked_receptacles(method: Method, queries: list[Query], rng: np.random.Generator,
-                       answers: list | None = None) -> list[list[int]]:
+def ranked_receptacles(
+    method: Method, queries: list[Query], rng: np.random.Generator, answers: list | None = None
+) -> list[list[int]]:
     """Each query's receptacles, best first, as far as top-K needs (the tie rule of the module docstring);
     a ReceptacleMethod ranks its `answers` (`receptacle_answers`, computed here when not given)."""
     depth = max(TOP_K)
     answers = receptacle_answers(method, queries) if answers is None else answers
     if answers is not None:
-        return [[g.receptacle for g in receptacle_goals(q.home, r, p, q.target_size, limit=depth)]
-                for q, (r, p) in zip(queries, answers)]
+        return [
+            [g.receptacle for g in receptacle_goals(q.home, r, p, q.target_size, limit=depth)]
+            for q, (r, p) in zip(queries, answers)
+        ]
     rankings = []
     for q in queries:
         receptacles = [g.receptacle for g in method.goals(q, np.zeros(2), rng).goals]
@@ -101,22 +106,33 @@ def _checkpoint_record(method: str, habit: int, checkpoints) -> dict:
     path = find_method_checkpoint(checkpoints, habit, method)
     metadata = json.loads((path / "checkpoint.json").read_text())
     training = {k: v for k, v in metadata.get("info", {}).items() if k != "rng_state"}
-    return {"checkpoint": str(path), "checkpoint_step": metadata.get("step"), "training": training,
-            "config": metadata.get("config")}
+    return {
+        "checkpoint": str(path),
+        "checkpoint_step": metadata.get("step"),
+        "training": training,
+        "config": metadata.get("config"),
+    }
 
 
 def _setup_worker(names: tuple[str, ...], habit: int, data: Path, checkpoints) -> dict:
-    return dict(methods={name: build_method(name, habit, data, checkpoints, choices=RECEPTACLE_METHODS)
-                         for name in names}, habit=habit, data=data)
+    return dict(
+        methods={name: build_method(name, habit, data, checkpoints, choices=RECEPTACLE_METHODS) for name in names},
+        habit=habit,
+        data=data,
+    )
 
 
-def belief_pairs(method: Method, queries: list[Query], truths: list[int], rng: np.random.Generator,
-                 answers: list | None = None) -> list[tuple[dict[int, float], int]]:
+def belief_pairs(
+    method: Method, queries: list[Query], truths: list[int], rng: np.random.Generator, answers: list | None = None
+) -> list[tuple[dict[int, float], int]]:
     """(the method's belief with the belief search's floor, the true receptacle) of each query whose object
     rests on a receptacle at tau_f: what the log-loss and Brier score are taken over. A ReceptacleMethod's
     belief is its `answers` when given (`ReceptacleMethod.belief` of the same probabilities)."""
-    beliefs = ([Belief.of_probabilities(*a) for a in answers] if answers is not None
-               else [method.belief(q, rng) if t >= 0 else None for q, t in zip(queries, truths)])
+    beliefs = (
+        [Belief.of_probabilities(*a) for a in answers]
+        if answers is not None
+        else [method.belief(q, rng) if t >= 0 else None for q, t in zip(queries, truths)]
+    )
     return [(floored(q.home, b, q.target_size), t) for q, t, b in zip(queries, truths, beliefs) if t >= 0]
 
 
@@ -126,8 +142,11 @@ def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int], dict]:
     habit, data = w["habit"], w["data"]
     home_record = load_home(home_path(data, habit, "val", seed))
     home, assignment = home_record.home, home_record.assignment  # `.home` parses the JSON: once, shared
-    queries = [query_at(home, habit, assignment, home_record.boxes, target, tau, tau_f)
-               for target in range(len(home.objects)) for tau, tau_f in query_pairs(len(assignment))]
+    queries = [
+        query_at(home, habit, assignment, home_record.boxes, target, tau, tau_f)
+        for target in range(len(home.objects))
+        for tau, tau_f in query_pairs(len(assignment))
+    ]
     truths = [int(assignment[q.tau_f, q.target]) for q in queries]
     rng = np.random.default_rng([0, seed])  # the methods ranked here draw nothing; a home's own stream anyway
     ranks, seconds, beliefs = {}, {}, {}
@@ -141,8 +160,17 @@ def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int], dict]:
     return ranks, seconds, [q.tau_f - q.tau for q in queries], beliefs
 
 
-def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None = None,
-             progress: bool = True, workers: int = 1, backend: str = "local", address: str | None = None) -> dict:
+def accuracy(
+    method: str,
+    habit: int,
+    data: Path,
+    checkpoints,
+    homes: int | None = None,
+    progress: bool = True,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+) -> dict:
     """Top-K receptacle accuracy of `method` and of the references on the minival queries (the result
     file's layout: see the module docstring), home by home over `workers` (sim.parallel). Errors:
     FileNotFoundError / ValueError naming what is missing."""
@@ -152,19 +180,28 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
     names = (method,) + tuple(name for name in REFERENCES if name != method)
     methods = _setup_worker(names, habit, data, checkpoints)["methods"]  # here first: a bad checkpoint is one line
     record = _checkpoint_record(method, habit, checkpoints)  # after loading, which names a bad checkpoint
-    record["loaded"] = [checkpoint_record(path) for path in dict.fromkeys(
-        path for built in methods.values() for path in built.checkpoints)]
+    record["loaded"] = [
+        checkpoint_record(path)
+        for path in dict.fromkeys(path for built in methods.values() for path in built.checkpoints)
+    ]
     seeds = ensure_minival(data, habit, workers)[:homes]
     ranks: dict[str, list[float]] = {name: [] for name in names}
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []
     beliefs: dict[str, list] = {name: [] for name in names}
-    inputs = (data, checkpoints) if backend != "ray" else shipped_inputs(
-        data, [habit], checkpoints, [path for built in methods.values() for path in built.checkpoints])
-    per_home = parallel_map(_home_ranks, seeds, workers, _setup_worker, (names, habit, *inputs),
-                            backend=backend, address=address)
+    inputs = (
+        (data, checkpoints)
+        if backend != "ray"
+        else shipped_inputs(
+            data, [habit], checkpoints, [path for built in methods.values() for path in built.checkpoints]
+        )
+    )
+    per_home = parallel_map(
+        _home_ranks, seeds, workers, _setup_worker, (names, habit, *inputs), backend=backend, address=address
+    )
     for home_ranks, home_seconds, home_horizons, home_beliefs in tqdm(
-            per_home, total=len(seeds), desc=f"{method} habit {habit} minival", unit="home", disable=not progress):
+        per_home, total=len(seeds), desc=f"{method} habit {habit} minival", unit="home", disable=not progress
+    ):
         for name in names:
             ranks[name] += home_ranks[name]
             seconds[name] += home_seconds[name]
@@ -176,25 +213,45 @@ def accuracy(method: str, habit: int, data: Path, checkpoints, homes: int | None
         return {name: {f"top{k}": float(np.mean(np.array(ranks[name])[mask] < k)) for k in TOP_K} for name in names}
 
     overall = scores(np.ones(len(horizon), dtype=bool))
-    return {"habit": habit, "method": method, "homes": len(seeds), "queries": len(horizon), **record,
-            "protocol": PROTOCOL,
-            "methods": {name: overall[name] | metrics.belief_scores(beliefs[name]) | {"seconds": round(seconds[name], 1)}
-                        for name in names},
-            "by_horizon": {label: {"queries": int(((horizon >= lo) & (horizon <= hi)).sum()),
-                                   **scores((horizon >= lo) & (horizon <= hi))}
-                           for label, lo, hi in HORIZON_BUCKETS}}
+    return {
+        "habit": habit,
+        "method": method,
+        "homes": len(seeds),
+        "queries": len(horizon),
+        **record,
+        "protocol": PROTOCOL,
+        "methods": {
+            name: overall[name] | metrics.belief_scores(beliefs[name]) | {"seconds": round(seconds[name], 1)}
+            for name in names
+        },
+        "by_horizon": {
+            label: {
+                "queries": int(((horizon >= lo) & (horizon <= hi)).sum()),
+                **scores((horizon >= lo) & (horizon <= hi)),
+            }
+            for label, lo, hi in HORIZON_BUCKETS
+        },
+    }
 
 
 def accuracy_table(result: dict) -> str:
     """The result as a markdown table: top-1 / top-5 in %, top-1 per horizon bucket, seconds spent ranking."""
-    header = (["method", "top-1", "top-5"] + [f"top-1 {label}" for label, _, _ in HORIZON_BUCKETS]
-              + ["log-loss", "Brier", "seconds"])
-    rows = ([name, f"{100 * s['top1']:.1f}", f"{100 * s['top5']:.1f}"]
-            + [f"{100 * result['by_horizon'][label][name]['top1']:.1f}" for label, _, _ in HORIZON_BUCKETS]
-            + [f"{s[c]:.3f}" if c in s else "" for c in ("LogLoss", "Brier")]
-            + [f"{s['seconds']:.1f}"] for name, s in result["methods"].items())
-    return (f"### Receptacle accuracy at tau_f, habit {result['habit']} ({result['queries']} queries, "
-            f"{result['homes']} minival homes)\n\n" + markdown_table(header, rows) + "\n")
+    header = (
+        ["method", "top-1", "top-5"]
+        + [f"top-1 {label}" for label, _, _ in HORIZON_BUCKETS]
+        + ["log-loss", "Brier", "seconds"]
+    )
+    rows = (
+        [name, f"{100 * s['top1']:.1f}", f"{100 * s['top5']:.1f}"]
+        + [f"{100 * result['by_horizon'][label][name]['top1']:.1f}" for label, _, _ in HORIZON_BUCKETS]
+        + [f"{s[c]:.3f}" if c in s else "" for c in ("LogLoss", "Brier")]
+        + [f"{s['seconds']:.1f}"]
+        for name, s in result["methods"].items()
+    )
+    return (
+        f"### Receptacle accuracy at tau_f, habit {result['habit']} ({result['queries']} queries, "
+        f"{result['homes']} minival homes)\n\n" + markdown_table(header, rows) + "\n"
+    )
 
 
 def main(argv=None) -> int:
@@ -202,13 +259,18 @@ def main(argv=None) -> int:
     parser.add_argument("--habit", type=int, required=True, help="1, 2 or 3")
     parser.add_argument("--method", required=True, help=f"one of {', '.join(RECEPTACLE_METHODS)}")
     add_data_option(parser)
-    parser.add_argument("--checkpoints", type=Path, action="append",
-                        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
-                             "default: runs/, where training writes, then the shipped checkpoints/)")
+    parser.add_argument(
+        "--checkpoints",
+        type=Path,
+        action="append",
+        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
+        "default: runs/, where training writes, then the shipped checkpoints/)",
+    )
     parser.add_argument("--homes", type=int, help="only the first N minival homes (a quick look)")
     add_workers_option(parser)
-    parser.add_argument("--out", type=Path,
-                        help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json)")
+    parser.add_argument(
+        "--out", type=Path, help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json)"
+    )
     args = parser.parse_args(argv)
     if args.habit not in HABIT_IDS:
         print(f"error: unknown habit {args.habit}; use 1, 2 or 3", file=sys.stderr)
@@ -223,8 +285,16 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)  # the shipped results were measured on one thread
     try:
-        result = accuracy(args.method, args.habit, args.data, args.checkpoints or list(CHECKPOINT_ROOTS), args.homes,
-                          workers=max(1, args.workers), backend=args.backend, address=args.ray_address)
+        result = accuracy(
+            args.method,
+            args.habit,
+            args.data,
+            args.checkpoints or list(CHECKPOINT_ROOTS),
+            args.homes,
+            workers=max(1, args.workers),
+            backend=args.backend,
+            address=args.ray_address,
+        )
     except (FileNotFoundError, ValueError) as exc:  # CheckpointError and DataError are ValueErrors
         print(f"error: {exc}", file=sys.stderr)
         return 2

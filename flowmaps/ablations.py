@@ -23,8 +23,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flowmaps.configs import ABLATIONS
 from sim.dataset import HABIT_IDS
+
+from flowmaps.configs import ABLATIONS
 
 RECIPE = "ablation"
 OWN_VAE = ("linear_bbox_emb",)  # the ablations that change the VAE and so train their own
@@ -51,8 +52,9 @@ def ablation_of(row: str) -> str | None:
     return None if row == "base" else row
 
 
-def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None,
-         shipped_vae: Path | None = None) -> list[Job]:
+def jobs(
+    habits: list[int], data: Path, out: Path, rows: list[str] | None = None, shipped_vae: Path | None = None
+) -> list[Job]:
     """Every training step of the study (of `rows` only, with the VAEs they need: names from
     ROW_NAMES, default all), with the steps each waits for. With `shipped_vae` (a checkpoints root),
     the rows on the base VAE adopt the shipped `cpu` checkpoint's VAE (`SHIPPED_VAE`: the same VAE
@@ -61,20 +63,45 @@ def jobs(habits: list[int], data: Path, out: Path, rows: list[str] | None = None
     vaes = {a if a in OWN_VAE else None for a in wanted} - ({None} if shipped_vae else set())
     listed = []
     for habit in habits:
+
         def command(module: str, ablation: str | None) -> list[str]:
-            return [sys.executable, "-m", module, "--habit", str(habit), "--config", RECIPE, "--threads", "1",
-                    "--data", str(data), "--out", str(out)] + (["--ablation", ablation] if ablation else [])
+            return [
+                sys.executable,
+                "-m",
+                module,
+                "--habit",
+                str(habit),
+                "--config",
+                RECIPE,
+                "--threads",
+                "1",
+                "--data",
+                str(data),
+                "--out",
+                str(out),
+            ] + (["--ablation", ablation] if ablation else [])
 
         for ablation in (a for a in (None, *OWN_VAE) if a in vaes):
-            listed.append(Job(f"habit{habit}/{run_name(ablation)}/vae", command("flowmaps.train_vae", ablation),
-                              out / f"habit{habit}" / run_name(ablation) / "train_vae.log"))
+            listed.append(
+                Job(
+                    f"habit{habit}/{run_name(ablation)}/vae",
+                    command("flowmaps.train_vae", ablation),
+                    out / f"habit{habit}" / run_name(ablation) / "train_vae.log",
+                )
+            )
         for ablation in (a for a in (None, *ABLATIONS) if a in wanted):
             own = ablation if ablation in OWN_VAE else None
             adopt = shipped_vae is not None and own is None
             vae = f"habit{habit}/{run_name(own)}/vae"
-            listed.append(Job(f"habit{habit}/{run_name(ablation)}/flow", command("flowmaps.train", ablation)
-                              + (["--vae-from", str(shipped_vae / f"habit{habit}" / SHIPPED_VAE)] if adopt else []),
-                              out / f"habit{habit}" / run_name(ablation) / "train.log", after=[] if adopt else [vae]))
+            listed.append(
+                Job(
+                    f"habit{habit}/{run_name(ablation)}/flow",
+                    command("flowmaps.train", ablation)
+                    + (["--vae-from", str(shipped_vae / f"habit{habit}" / SHIPPED_VAE)] if adopt else []),
+                    out / f"habit{habit}" / run_name(ablation) / "train.log",
+                    after=[] if adopt else [vae],
+                )
+            )
     return listed
 
 
@@ -115,19 +142,34 @@ def main(argv=None) -> int:
     parser.add_argument("--parallel", type=int, default=2, help="runs at a time, one thread each (default 2)")
     parser.add_argument("--data", type=Path, default=Path("data"), help="data set root (default data/)")
     parser.add_argument("--out", type=Path, default=Path("runs"), help="runs root (default runs/)")
-    parser.add_argument("--rows", nargs="+", choices=ROW_NAMES, metavar="ROW",
-                        help=f"train only these rows and the VAEs they need ({', '.join(ROW_NAMES)}; default all)")
-    parser.add_argument("--shipped-vae", type=Path, nargs="?", const=Path("checkpoints"), metavar="ROOT",
-                        help=f"the rows on the base VAE adopt the VAE of the shipped `{SHIPPED_VAE}` checkpoint under ROOT "
-                             "(default checkpoints/; the same VAE settings) instead of training one: one VAE for "
-                             "rows trained in separate invocations")
+    parser.add_argument(
+        "--rows",
+        nargs="+",
+        choices=ROW_NAMES,
+        metavar="ROW",
+        help=f"train only these rows and the VAEs they need ({', '.join(ROW_NAMES)}; default all)",
+    )
+    parser.add_argument(
+        "--shipped-vae",
+        type=Path,
+        nargs="?",
+        const=Path("checkpoints"),
+        metavar="ROOT",
+        help=f"the rows on the base VAE adopt the VAE of the shipped `{SHIPPED_VAE}` checkpoint under ROOT "
+        "(default checkpoints/; the same VAE settings) instead of training one: one VAE for "
+        "rows trained in separate invocations",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
     args = parser.parse_args(argv)
     if args.shipped_vae is not None:
-        missing = [h for h in args.habits if not (args.shipped_vae / f"habit{h}" / SHIPPED_VAE / "checkpoint.json").is_file()]
+        missing = [
+            h for h in args.habits if not (args.shipped_vae / f"habit{h}" / SHIPPED_VAE / "checkpoint.json").is_file()
+        ]
         if missing:
-            print(f"error: no shipped {SHIPPED_VAE} checkpoint for habit(s) {missing} under {args.shipped_vae}",
-                  file=sys.stderr)
+            print(
+                f"error: no shipped {SHIPPED_VAE} checkpoint for habit(s) {missing} under {args.shipped_vae}",
+                file=sys.stderr,
+            )
             return 2
     listed = jobs(args.habits, args.data, args.out, args.rows, args.shipped_vae)
     if args.dry_run:

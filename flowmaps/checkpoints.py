@@ -41,11 +41,17 @@ class Checkpoint:
     info: dict = field(default_factory=dict)  # the free-form provenance given to save_checkpoint
 
 
-def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict[str, nn.Module], step: int,
-                    latent_statistics: LatentStatistics | None = None,
-                    optimizer: torch.optim.Optimizer | None = None,
-                    generator: torch.Generator | None = None, dtype: torch.dtype | None = None,
-                    info: dict | None = None) -> Path:
+def save_checkpoint(
+    directory: str | Path,
+    config: FlowMapsConfig,
+    modules: dict[str, nn.Module],
+    step: int,
+    latent_statistics: LatentStatistics | None = None,
+    optimizer: torch.optim.Optimizer | None = None,
+    generator: torch.Generator | None = None,
+    dtype: torch.dtype | None = None,
+    info: dict | None = None,
+) -> Path:
     """Write the checkpoint into `directory` (created if needed); returns the directory.
 
     `dtype` stores the module weights in another precision (float16 halves a shipped checkpoint;
@@ -53,8 +59,11 @@ def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    tensors = {f"{name}.{key}": value.detach().cpu().clone().to(dtype or value.dtype).contiguous()
-               for name, module in modules.items() for key, value in module.state_dict().items()}
+    tensors = {
+        f"{name}.{key}": value.detach().cpu().clone().to(dtype or value.dtype).contiguous()
+        for name, module in modules.items()
+        for key, value in module.state_dict().items()
+    }
     if latent_statistics is not None:
         tensors["latent_statistics.mean"] = latent_statistics.mean.detach().cpu().contiguous()
         tensors["latent_statistics.std"] = latent_statistics.std.detach().cpu().contiguous()
@@ -62,14 +71,25 @@ def save_checkpoint(directory: str | Path, config: FlowMapsConfig, modules: dict
     optimizer_groups = None
     if optimizer is not None:
         state = optimizer.state_dict()
-        training_state.update({f"optimizer.{index}.{key}": value.detach().cpu().clone().contiguous()
-                               for index, moments in state["state"].items() for key, value in moments.items()})
+        training_state.update(
+            {
+                f"optimizer.{index}.{key}": value.detach().cpu().clone().contiguous()
+                for index, moments in state["state"].items()
+                for key, value in moments.items()
+            }
+        )
         optimizer_groups = state["param_groups"]
     if generator is not None:
         training_state["generator"] = generator.get_state()
-    metadata = {"format_version": FORMAT_VERSION, "config": config.to_dict(), "step": step,
-                "modules": sorted(modules), "latent_statistics": latent_statistics is not None,
-                "optimizer_param_groups": optimizer_groups, "info": info or {}}
+    metadata = {
+        "format_version": FORMAT_VERSION,
+        "config": config.to_dict(),
+        "step": step,
+        "modules": sorted(modules),
+        "latent_statistics": latent_statistics is not None,
+        "optimizer_param_groups": optimizer_groups,
+        "info": info or {},
+    }
     # Tensors are cloned because one module may be saved under two names (network and ema).
     # Write the tensors before the metadata, so a checkpoint.json always describes complete files.
     save_file(tensors, directory / MODEL_FILE)
@@ -89,10 +109,14 @@ def checkpoint_tensors(directory: str | Path) -> dict[str, Tensor]:
     return _load_tensors(Path(directory) / MODEL_FILE)
 
 
-def load_checkpoint(directory: str | Path, modules: dict[str, nn.Module],
-                    expected_config=None,
-                    optimizer: torch.optim.Optimizer | None = None,
-                    generator: torch.Generator | None = None, config_cls: type = FlowMapsConfig) -> Checkpoint:
+def load_checkpoint(
+    directory: str | Path,
+    modules: dict[str, nn.Module],
+    expected_config=None,
+    optimizer: torch.optim.Optimizer | None = None,
+    generator: torch.Generator | None = None,
+    config_cls: type = FlowMapsConfig,
+) -> Checkpoint:
     """Load the named modules (and optionally the optimiser and generator) in place; errors name the mismatch."""
     directory = Path(directory)
     metadata = _read_metadata(directory)
@@ -103,8 +127,7 @@ def load_checkpoint(directory: str | Path, modules: dict[str, nn.Module],
     tensors = _load_tensors(directory / MODEL_FILE)
     missing_modules = sorted(set(modules) - set(metadata["modules"]))
     if missing_modules:
-        raise CheckpointError(f"{directory}: no weights for modules {missing_modules}; "
-                              f"it holds {metadata['modules']}")
+        raise CheckpointError(f"{directory}: no weights for modules {missing_modules}; it holds {metadata['modules']}")
     for name, module in modules.items():
         _load_module(directory, name, module, tensors)
     statistics = None
@@ -118,30 +141,35 @@ def load_checkpoint(directory: str | Path, modules: dict[str, nn.Module],
             if "generator" not in training_state:
                 raise CheckpointError(f"{directory}: no generator state saved; cannot resume its random stream")
             generator.set_state(training_state["generator"])
-    return Checkpoint(config=config, step=int(metadata["step"]), latent_statistics=statistics,
-                      info=metadata.get("info") or {})
+    return Checkpoint(
+        config=config, step=int(metadata["step"]), latent_statistics=statistics, info=metadata.get("info") or {}
+    )
 
 
 def _parse_config(directory: Path, metadata: dict, config_cls: type):
     try:
         return config_cls.from_dict(metadata["config"])
     except (KeyError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"{directory / METADATA_FILE}: not a {config_cls.__name__} checkpoint "
-                              f"(bad config: {exc})") from None
+        raise CheckpointError(
+            f"{directory / METADATA_FILE}: not a {config_cls.__name__} checkpoint (bad config: {exc})"
+        ) from None
 
 
 def _read_metadata(directory: Path) -> dict:
     path = directory / METADATA_FILE
     if not path.is_file():
-        raise CheckpointError(f"{directory}: not a checkpoint (no {METADATA_FILE}); "
-                              f"expected {METADATA_FILE}, {MODEL_FILE} and {TRAINING_STATE_FILE}")
+        raise CheckpointError(
+            f"{directory}: not a checkpoint (no {METADATA_FILE}); "
+            f"expected {METADATA_FILE}, {MODEL_FILE} and {TRAINING_STATE_FILE}"
+        )
     try:
         metadata = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CheckpointError(f"{path}: corrupt JSON ({exc})") from None
     if metadata.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path}: format version {metadata.get('format_version')!r}, "
-                              f"this code reads version {FORMAT_VERSION}")
+        raise CheckpointError(
+            f"{path}: format version {metadata.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
+        )
     return metadata
 
 
@@ -156,23 +184,32 @@ def _load_tensors(path: Path) -> dict[str, Tensor]:
 
 def _load_module(directory: Path, name: str, module: nn.Module, tensors: dict[str, Tensor]) -> None:
     prefix = f"{name}."
-    saved = {key[len(prefix):]: value for key, value in tensors.items() if key.startswith(prefix)}
+    saved = {key[len(prefix) :]: value for key, value in tensors.items() if key.startswith(prefix)}
     expected = module.state_dict()
     missing = sorted(set(expected) - set(saved))
     unexpected = sorted(set(saved) - set(expected))
-    shapes = [f"{prefix}{key}: checkpoint {tuple(saved[key].shape)}, model {tuple(value.shape)}"
-              for key, value in expected.items() if key in saved and saved[key].shape != value.shape]
-    problems = ([f"missing tensors {[prefix + key for key in missing]}"] if missing else []) + \
-               ([f"unexpected tensors {[prefix + key for key in unexpected]}"] if unexpected else []) + \
-               ([f"shape mismatch {shapes}"] if shapes else [])
+    shapes = [
+        f"{prefix}{key}: checkpoint {tuple(saved[key].shape)}, model {tuple(value.shape)}"
+        for key, value in expected.items()
+        if key in saved and saved[key].shape != value.shape
+    ]
+    problems = (
+        ([f"missing tensors {[prefix + key for key in missing]}"] if missing else [])
+        + ([f"unexpected tensors {[prefix + key for key in unexpected]}"] if unexpected else [])
+        + ([f"shape mismatch {shapes}"] if shapes else [])
+    )
     if problems:
-        raise CheckpointError(f"{directory}: module {name!r} does not match the checkpoint: " + "; ".join(problems)
-                              + ". Build the module from read_checkpoint_config(directory).")
+        raise CheckpointError(
+            f"{directory}: module {name!r} does not match the checkpoint: "
+            + "; ".join(problems)
+            + ". Build the module from read_checkpoint_config(directory)."
+        )
     module.load_state_dict(saved)
 
 
-def _load_optimizer(directory: Path, optimizer: torch.optim.Optimizer, param_groups: list | None,
-                    training_state: dict[str, Tensor]) -> None:
+def _load_optimizer(
+    directory: Path, optimizer: torch.optim.Optimizer, param_groups: list | None, training_state: dict[str, Tensor]
+) -> None:
     if param_groups is None:
         raise CheckpointError(f"{directory}: no optimiser state saved; cannot resume training from it")
     state: dict[int, dict[str, Tensor]] = {}

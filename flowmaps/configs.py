@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 ABLATIONS = ("no_query_class", "no_scene_class", "no_type_emb", "no_scene_encoder", "linear_bbox_emb")
 COUPLINGS = ("ot", "independent")  # how the flow pairs noise z0 with data z1 in a training batch
@@ -15,8 +15,13 @@ TIME_ENCODINGS = ("tables", "clock")
 
 # Fields added after checkpoints had been saved, with the value those checkpoints were trained with:
 # `from_dict` fills them in when a saved config lacks them (section None: a top-level field).
-ADDED_FIELDS = {("vae_training", "queries_per_scene"): 1, ("flow_training", "queries_per_scene"): 1,
-                (None, "coupling"): "ot", ("network", "time_encoding"): "tables", (None, "rest_on_surfaces"): False}
+ADDED_FIELDS = {
+    ("vae_training", "queries_per_scene"): 1,
+    ("flow_training", "queries_per_scene"): 1,
+    (None, "coupling"): "ot",
+    ("network", "time_encoding"): "tables",
+    (None, "rest_on_surfaces"): False,
+}
 
 
 @dataclass(frozen=True)
@@ -126,18 +131,27 @@ class FlowMapsConfig:
                 data = {name: value, **data}
             elif isinstance(data.get(section), dict):
                 data[section] = {name: value, **data[section]}
-        nested = {"network": NetworkConfig, "vae": VAEConfig, "vae_training": OptimiserConfig,
-                  "flow_training": OptimiserConfig, "ema": EMAConfig}
+        nested = {
+            "network": NetworkConfig,
+            "vae": VAEConfig,
+            "vae_training": OptimiserConfig,
+            "flow_training": OptimiserConfig,
+            "ema": EMAConfig,
+        }
         expected = {f.name for f in dataclasses.fields(FlowMapsConfig)}
         if set(data) != expected:
-            raise ValueError(f"config fields differ from FlowMapsConfig: missing {sorted(expected - set(data))}, "
-                             f"unknown {sorted(set(data) - expected)}")
+            raise ValueError(
+                f"config fields differ from FlowMapsConfig: missing {sorted(expected - set(data))}, "
+                f"unknown {sorted(set(data) - expected)}"
+            )
         values = dict(data)
         for key, cls in nested.items():
             names = {f.name for f in dataclasses.fields(cls)}
             if set(values[key]) != names:
-                raise ValueError(f"config.{key} fields differ from {cls.__name__}: missing "
-                                 f"{sorted(names - set(values[key]))}, unknown {sorted(set(values[key]) - names)}")
+                raise ValueError(
+                    f"config.{key} fields differ from {cls.__name__}: missing "
+                    f"{sorted(names - set(values[key]))}, unknown {sorted(set(values[key]) - names)}"
+                )
             section = dict(values[key])
             if "betas" in section:
                 section["betas"] = tuple(section["betas"])
@@ -166,13 +180,22 @@ def cpu() -> FlowMapsConfig:
     """
     return FlowMapsConfig(
         name="cpu",
-        network=NetworkConfig(width=128, encoder_depth=4, cdit_depth=4, heads=4, mlp_ratio=2, dropout=0.0,
-                              time_encoding="clock"),
+        network=NetworkConfig(
+            width=128, encoder_depth=4, cdit_depth=4, heads=4, mlp_ratio=2, dropout=0.0, time_encoding="clock"
+        ),
         vae=VAEConfig(width=128, kl_warmup_steps=2400, centre_l1_beta=0.01),
-        vae_training=OptimiserConfig(iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200,
-                                     validation_every=500, checkpoint_every=500),
-        flow_training=OptimiserConfig(iterations=18_000, batch_size=512, queries_per_scene=8, lr=5e-4,
-                                      warmup_steps=200, validation_every=500, checkpoint_every=500),
+        vae_training=OptimiserConfig(
+            iterations=8000, batch_size=256, lr=1e-3, warmup_steps=200, validation_every=500, checkpoint_every=500
+        ),
+        flow_training=OptimiserConfig(
+            iterations=18_000,
+            batch_size=512,
+            queries_per_scene=8,
+            lr=5e-4,
+            warmup_steps=200,
+            validation_every=500,
+            checkpoint_every=500,
+        ),
         coupling="independent",
         rest_on_surfaces=True,
     )
@@ -184,8 +207,9 @@ def ablation() -> FlowMapsConfig:
     90 minutes (two runs side by side, one thread each, ~25 min a flow). Every
     ablated row differs from this base by the ablated part alone (`python -m flowmaps.ablations`)."""
     base = cpu()
-    return dataclasses.replace(base, name="ablation",
-                               flow_training=dataclasses.replace(base.flow_training, iterations=4500))
+    return dataclasses.replace(
+        base, name="ablation", flow_training=dataclasses.replace(base.flow_training, iterations=4500)
+    )
 
 
 CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "ablation": ablation}

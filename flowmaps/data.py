@@ -3,21 +3,27 @@ arguments of the training entry points (`python -m flowmaps.train_vae`, `python 
 
 from __future__ import annotations
 
-import dataclasses
-
 import argparse
-from pathlib import Path
+import dataclasses
+from collections.abc import Iterator
 from dataclasses import dataclass, fields
-from typing import Iterator
+from pathlib import Path
+
+from sim.dataset import HABIT_IDS, Sample, stream_samples
 
 import numpy as np
 import torch
-
-from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
 from torch import Tensor
 
-from flowmaps.tokens import NUM_OBJECT_CLASSES, T_MAX, SceneTokens, normalise_boxes, scene_from_arrays, scenes_from_arrays
-from sim.dataset import HABIT_IDS, Sample, stream_samples
+from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
+from flowmaps.tokens import (
+    NUM_OBJECT_CLASSES,
+    T_MAX,
+    SceneTokens,
+    normalise_boxes,
+    scene_from_arrays,
+    scenes_from_arrays,
+)
 
 VALIDATION_BATCHES = 8
 VALIDATION_BATCH_SIZE = 256
@@ -42,17 +48,26 @@ class TrainingBatch:
         for name in ("query_class", "tau_f") + (("scene_index",) if self.scene_index is not None else ()):
             value = getattr(self, name)
             if tuple(value.shape) != (batch,) or value.dtype != torch.long:
-                raise ValueError(f"TrainingBatch.{name} must be a torch.long tensor of shape [B] = [{batch}]; "
-                                 f"got {value.dtype} {tuple(value.shape)}")
+                raise ValueError(
+                    f"TrainingBatch.{name} must be a torch.long tensor of shape [B] = [{batch}]; "
+                    f"got {value.dtype} {tuple(value.shape)}"
+                )
         if self.scene_index is None and self.scene.batch_size != batch:
-            raise ValueError(f"TrainingBatch has {self.scene.batch_size} scenes for {batch} samples; "
-                             f"give scene_index to share scenes")
-        if self.scene_index is not None and batch and (int(self.scene_index.min()) < 0
-                                                       or int(self.scene_index.max()) >= self.scene.batch_size):
+            raise ValueError(
+                f"TrainingBatch has {self.scene.batch_size} scenes for {batch} samples; "
+                f"give scene_index to share scenes"
+            )
+        if (
+            self.scene_index is not None
+            and batch
+            and (int(self.scene_index.min()) < 0 or int(self.scene_index.max()) >= self.scene.batch_size)
+        ):
             raise ValueError(f"TrainingBatch.scene_index must index the {self.scene.batch_size} scenes")
         if tuple(self.target_boxes.shape) != (batch, 6):
-            raise ValueError(f"TrainingBatch.target_boxes must have shape [B, 6] = [{batch}, 6] (normalised, "
-                             f"see flowmaps.tokens.normalise_boxes); got {tuple(self.target_boxes.shape)}")
+            raise ValueError(
+                f"TrainingBatch.target_boxes must have shape [B, 6] = [{batch}, 6] (normalised, "
+                f"see flowmaps.tokens.normalise_boxes); got {tuple(self.target_boxes.shape)}"
+            )
         if batch and (int(self.query_class.min()) < 0 or int(self.query_class.max()) >= NUM_OBJECT_CLASSES):
             raise ValueError(f"TrainingBatch.query_class must be object class ids in [0, {NUM_OBJECT_CLASSES})")
         if batch and (int(self.tau_f.min()) < 0 or int(self.tau_f.max()) >= T_MAX):
@@ -64,13 +79,18 @@ class TrainingBatch:
         return int(self.query_class.shape[0])
 
     def to(self, device: torch.device | str) -> TrainingBatch:
-        return TrainingBatch(**{f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
-                                for f in fields(self)})
+        return TrainingBatch(
+            **{
+                f.name: None if getattr(self, f.name) is None else getattr(self, f.name).to(device)
+                for f in fields(self)
+            }
+        )
 
 
 def scene_of(sample: Sample) -> SceneTokens:
-    return scene_from_arrays(sample.receptacle_boxes, sample.receptacle_classes, sample.object_boxes,
-                             sample.object_classes, sample.tau)
+    return scene_from_arrays(
+        sample.receptacle_boxes, sample.receptacle_classes, sample.object_boxes, sample.object_classes, sample.tau
+    )
 
 
 def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
@@ -89,8 +109,9 @@ def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
             raise ValueError(f"sample {k} does not share the scene of sample {k - k % queries_per_scene}")
     targets = torch.from_numpy(np.stack([s.target_box for s in samples]).astype(np.float64))
     return TrainingBatch(
-        scene=scenes_from_arrays([(s.receptacle_boxes, s.receptacle_classes, s.object_boxes, s.object_classes, s.tau)
-                                  for s in scenes]),
+        scene=scenes_from_arrays(
+            [(s.receptacle_boxes, s.receptacle_classes, s.object_boxes, s.object_classes, s.tau) for s in scenes]
+        ),
         query_class=torch.tensor([int(s.object_classes[s.query]) for s in samples], dtype=torch.long),
         tau_f=torch.tensor([s.tau_f for s in samples], dtype=torch.long),
         target_boxes=normalise_boxes(targets).float(),
@@ -98,8 +119,15 @@ def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
     )
 
 
-def batches(root: Path, habit: int, split: str, batch_size: int, rng: np.random.Generator,
-            queries_per_scene: int = 1, shard: tuple[int, int] = (0, 1)) -> Iterator[TrainingBatch]:
+def batches(
+    root: Path,
+    habit: int,
+    split: str,
+    batch_size: int,
+    rng: np.random.Generator,
+    queries_per_scene: int = 1,
+    shard: tuple[int, int] = (0, 1),
+) -> Iterator[TrainingBatch]:
     """Endless batches of `batch_size` samples; with `queries_per_scene` = Q, batch_size / Q scenes;
     `shard` = (rank, ranks): from that rank's share of the homes."""
     if batch_size % queries_per_scene:
@@ -123,14 +151,19 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=description)
     p.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
     p.add_argument("--config", default="cpu", choices=sorted(CONFIGS))
-    p.add_argument("--ablation", action="append", default=[], choices=ABLATIONS,
-                   help="turn on an ablation switch (repeatable)")
+    p.add_argument(
+        "--ablation", action="append", default=[], choices=ABLATIONS, help="turn on an ablation switch (repeatable)"
+    )
     p.add_argument("--data", type=Path, default=Path("data"), help="data set root (python -m sim.dataset)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="runs root; the run is <out>/habit<h>/<config>")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
-    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
-                   help="auto: CUDA when available (bf16 autocast), else CPU; under torchrun each rank its local GPU")
+    p.add_argument(
+        "--device",
+        default="auto",
+        choices=("auto", "cpu", "cuda"),
+        help="auto: CUDA when available (bf16 autocast), else CPU; under torchrun each rank its local GPU",
+    )
     p.add_argument("--steps", type=int, help="train this many steps instead of the configuration's (a short run)")
     p.add_argument("--no-resume", action="store_true", help="start afresh even if the run folder has a checkpoint")
     return p
@@ -149,11 +182,18 @@ def setup(args) -> tuple[FlowMapsConfig, torch.Generator]:
     torch.manual_seed(seed)  # dropout draws from torch's global generator
     config = CONFIGS[args.config]().with_ablations(*args.ablation)
     if args.steps is not None:  # a short run: logs, checkpoints and validations at least every quarter of it
+
         def short(schedule):
             every = max(1, args.steps // 4)
-            return dataclasses.replace(schedule, iterations=args.steps, checkpoint_every=min(schedule.checkpoint_every, every),
-                                       validation_every=min(schedule.validation_every, every),
-                                       log_every=min(schedule.log_every, every))
-        config = dataclasses.replace(config, vae_training=short(config.vae_training),
-                                     flow_training=short(config.flow_training))
+            return dataclasses.replace(
+                schedule,
+                iterations=args.steps,
+                checkpoint_every=min(schedule.checkpoint_every, every),
+                validation_every=min(schedule.validation_every, every),
+                log_every=min(schedule.log_every, every),
+            )
+
+        config = dataclasses.replace(
+            config, vae_training=short(config.vae_training), flow_training=short(config.flow_training)
+        )
     return config, torch.Generator(device=args.device).manual_seed(seed)

@@ -29,7 +29,7 @@ class Ranks:
     def main(self) -> bool:
         return self.rank == 0
 
-    def rng(self, seed) -> "np.random.Generator":
+    def rng(self, seed) -> np.random.Generator:
         """A data stream's generator: the single-process one (`seed`, an int or a list) on one rank, one of
         each rank's own on several."""
         return np.random.default_rng(seed if self.world == 1 else [*np.atleast_1d(seed).tolist(), self.rank])
@@ -78,7 +78,7 @@ def average_gradients(model: nn.Module, ranks: Ranks) -> None:
     offset = 0
     for p in parameters:
         n = p.numel()
-        p.grad = flat[offset:offset + n].view_as(p).clone()
+        p.grad = flat[offset : offset + n].view_as(p).clone()
         offset += n
 
 

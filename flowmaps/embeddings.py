@@ -56,7 +56,8 @@ class BoxEmbedding(nn.Module):
         centre_norm = centre.norm(dim=-1, keepdim=True)
         size_norm = size.norm(dim=-1, keepdim=True)
         translation = self.translation_magnitude(centre_norm) + self.translation_direction(
-            centre / centre_norm.clamp_min(1e-6))
+            centre / centre_norm.clamp_min(1e-6)
+        )
         extent = self.size_magnitude(size_norm) + self.size_direction(size / size_norm.clamp_min(1e-6))
         return self.output_norm(self.translation_norm(translation) + self.size_norm(extent))
 
@@ -134,7 +135,7 @@ class HorizonEmbedding(nn.Module):
     Negative horizons count as 0.
     """
 
-    SCALES = tuple(2.0 ** k for k in range(10))
+    SCALES = tuple(2.0**k for k in range(10))
 
     def __init__(self, width: int) -> None:
         super().__init__()
@@ -157,8 +158,7 @@ class FlowTimeEmbedding(nn.Module):
     def __init__(self, width: int, num_features: int = 256) -> None:
         super().__init__()
         half = num_features // 2
-        self.register_buffer("frequencies", torch.exp(-math.log(10000.0) * torch.arange(half) / half),
-                             persistent=False)
+        self.register_buffer("frequencies", torch.exp(-math.log(10000.0) * torch.arange(half) / half), persistent=False)
         self.mlp = mlp(num_features, width)
 
     def forward(self, t: Tensor) -> Tensor:

@@ -17,13 +17,14 @@ import sys
 import time
 from pathlib import Path
 
+from sim.dataset import HABIT_IDS, split_files
+
 import torch
 
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config, save_checkpoint
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.train import CHECKPOINT_DIR
 from flowmaps.vae import VAE
-from sim.dataset import HABIT_IDS, split_files
 
 
 def _last_validation(metrics_file: Path) -> dict:
@@ -45,29 +46,61 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path) -> P
     vae_steps = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": VAE(config.vae, config.latent_dim)}).step
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
     info = {
-        "habit": habit, "exported": time.strftime("%Y-%m-%d"), "code_version": commit,
-        "dataset": {"train_homes": len(split_files(data, habit, "train")), "val_homes": len(split_files(data, habit, "val")),
-                    "train_seeds": "0..n-1", "val_seeds": "1000000 + 0..m-1", "trajectory_seed": "(habit, home seed)"},
-        "training_steps": {"vae": vae_steps, "flow": checkpoint.step}, "training_seed": 0,
-        "validation": {**_last_validation(run / "vae" / "metrics.jsonl"), **_last_validation(run / "flow" / "metrics.jsonl")},
+        "habit": habit,
+        "exported": time.strftime("%Y-%m-%d"),
+        "code_version": commit,
+        "dataset": {
+            "train_homes": len(split_files(data, habit, "train")),
+            "val_homes": len(split_files(data, habit, "val")),
+            "train_seeds": "0..n-1",
+            "val_seeds": "1000000 + 0..m-1",
+            "trajectory_seed": "(habit, home seed)",
+        },
+        "training_steps": {"vae": vae_steps, "flow": checkpoint.step},
+        "training_seed": 0,
+        "validation": {
+            **_last_validation(run / "vae" / "metrics.jsonl"),
+            **_last_validation(run / "flow" / "metrics.jsonl"),
+        },
     }
     target = Path(out) / f"habit{habit}" / config_name
-    save_checkpoint(target, config, {"ema": network, "vae": vae}, checkpoint.step, checkpoint.latent_statistics,
-                    dtype=torch.float16, info=info)
+    save_checkpoint(
+        target,
+        config,
+        {"ema": network, "vae": vae},
+        checkpoint.step,
+        checkpoint.latent_statistics,
+        dtype=torch.float16,
+        info=info,
+    )
     shutil.copyfile(Path(data) / f"habit{habit}" / "freq_prior.json", Path(out) / f"habit{habit}" / "freq_prior.json")
     return target
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m flowmaps.export", description=" ".join(__doc__.split("\n\n")[0].split()))
+    parser = argparse.ArgumentParser(
+        prog="python -m flowmaps.export", description=" ".join(__doc__.split("\n\n")[0].split())
+    )
     parser.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
     parser.add_argument("--config", default="cpu", help="the trained configuration (default cpu)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"),
-                        help="training runs root, where <runs>/habit<h>/<config> is read (default runs/)")
-    parser.add_argument("--data", type=Path, default=Path("data"),
-                        help="data set root, for the FreqPrior table and provenance (default data/)")
-    parser.add_argument("--out", type=Path, default=Path("checkpoints"),
-                        help="checkpoint root written as <out>/habit<h>/<config> (default checkpoints/)")
+    parser.add_argument(
+        "--runs",
+        type=Path,
+        default=Path("runs"),
+        help="training runs root, where <runs>/habit<h>/<config> is read (default runs/)",
+    )
+    parser.add_argument(
+        "--data",
+        type=Path,
+        default=Path("data"),
+        help="data set root, for the FreqPrior table and provenance (default data/)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("checkpoints"),
+        help="checkpoint root written as <out>/habit<h>/<config> (default checkpoints/)",
+    )
     args = parser.parse_args(argv)
     try:
         target = export(args.habit, args.config, args.runs, args.data, args.out)

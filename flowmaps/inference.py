@@ -8,8 +8,8 @@ on the CPU in eval mode, the map encoder and each planned step can run as TorchS
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import torch
 from torch import Tensor, nn
@@ -46,8 +46,14 @@ def frozen_graph(network: FlowMapsNetwork, key: str, build: Callable[[], tuple[n
     return graph
 
 
-def plan(network: FlowMapsNetwork, times: Tensor, tau_f: Tensor, query_class: Tensor, context: SceneContext,
-         frozen: bool = False) -> VelocityPlan:
+def plan(
+    network: FlowMapsNetwork,
+    times: Tensor,
+    tau_f: Tensor,
+    query_class: Tensor,
+    context: SceneContext,
+    frozen: bool = False,
+) -> VelocityPlan:
     """Everything of v(z, t) that does not depend on z, for all solver times [n] at once.
 
     For B rows and n times: the conditioning, every block's modulations and context keys/values,
@@ -57,7 +63,9 @@ def plan(network: FlowMapsNetwork, times: Tensor, tau_f: Tensor, query_class: Te
     TorchScript-frozen graph (`frozen_graph`; the same arithmetic without Python's per-call cost).
     """
     n, batch = times.shape[0], context.tokens.shape[0]
-    c = network.conditioning(times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n), context.tau.repeat(n))
+    c = network.conditioning(
+        times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n), context.tau.repeat(n)
+    )
     keep = CrossAttention.attention_mask(context.padding_mask)
     if bool((context.padding_mask == context.padding_mask[:1]).all()):
         # One scene's rows (sampling): its padded tokens are dropped before their keys are projected,
@@ -70,8 +78,9 @@ def plan(network: FlowMapsNetwork, times: Tensor, tau_f: Tensor, query_class: Te
         # different scenes, so more rows repeat their tokens.)
         repeated = context
     else:
-        repeated = SceneContext(context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1),
-                                context.tau.repeat(n))
+        repeated = SceneContext(
+            context.tokens.repeat(n, 1, 1), context.padding_mask.repeat(n, 1), context.tau.repeat(n)
+        )
     blocks = [block.conditioning_terms(c, repeated) for block in network.blocks]
     final = network.final_layer.conditioning_terms(c)
     # Split per time once here, so each solver step only looks its terms up: the blocks' terms in
@@ -82,8 +91,11 @@ def plan(network: FlowMapsNetwork, times: Tensor, tau_f: Tensor, query_class: Te
     step = None
     if frozen and keep is None and not network.training and context.tokens.device.type == "cpu":
         # The one-row modulation is a branch the trace fixes: one graph each way.
-        step = frozen_graph(network, f"velocity_one_row_{batch == 1}", lambda: (
-            _PlannedVelocity(network), (torch.zeros(batch, 1, network.latent_dim), per_time[0])))
+        step = frozen_graph(
+            network,
+            f"velocity_one_row_{batch == 1}",
+            lambda: (_PlannedVelocity(network), (torch.zeros(batch, 1, network.latent_dim), per_time[0])),
+        )
     return VelocityPlan(network, {float(t): k for k, t in enumerate(times)}, per_time, keep, step)
 
 
@@ -94,7 +106,9 @@ class _SceneEncoding(nn.Module):
         super().__init__()
         self.encoder = encoder
 
-    def forward(self, boxes: Tensor, class_ids: Tensor, type_flags: Tensor, padding_mask: Tensor, tau: Tensor) -> Tensor:
+    def forward(
+        self, boxes: Tensor, class_ids: Tensor, type_flags: Tensor, padding_mask: Tensor, tau: Tensor
+    ) -> Tensor:
         return self.encoder(SceneTokens(boxes, class_ids, type_flags, padding_mask, tau)).tokens
 
 
@@ -112,7 +126,7 @@ class _PlannedVelocity(nn.Module):
 def _planned_velocity(network: FlowMapsNetwork, z_t: Tensor, terms: list[Tensor], keep: Tensor | None) -> Tensor:
     x = network.latent_lift(z_t)
     for index, block in enumerate(network.blocks):
-        x = block.forward_with(x, tuple(terms[8 * index:8 * index + 8]), keep)
+        x = block.forward_with(x, tuple(terms[8 * index : 8 * index + 8]), keep)
     return network.final_layer.forward_with(x, terms[-2], terms[-1])
 
 

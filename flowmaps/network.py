@@ -9,16 +9,25 @@ context modulation and cross-attention keys/values: those are computed once per 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from flowmaps.configs import NetworkConfig
-from flowmaps.embeddings import (BoxEmbedding, ClockEmbedding, FlowTimeEmbedding, HorizonEmbedding, HourEmbedding,
-                                 LabelEmbedding, SceneClassEmbedding, init_weights, mlp)
+from flowmaps.embeddings import (
+    BoxEmbedding,
+    ClockEmbedding,
+    FlowTimeEmbedding,
+    HorizonEmbedding,
+    HourEmbedding,
+    LabelEmbedding,
+    SceneClassEmbedding,
+    init_weights,
+    mlp,
+)
 from flowmaps.tokens import NUM_OBJECT_CLASSES, SceneTokens
 
 
@@ -79,8 +88,15 @@ class MapEncoder(nn.Module):
         self.tau_embedding = hour_embedding(config)
         self.transformer = None
         if not config.no_scene_encoder:
-            layer = nn.TransformerEncoderLayer(width, config.heads, config.mlp_ratio * width, config.dropout,
-                                               activation="gelu", batch_first=True, norm_first=True)
+            layer = nn.TransformerEncoderLayer(
+                width,
+                config.heads,
+                config.mlp_ratio * width,
+                config.dropout,
+                activation="gelu",
+                batch_first=True,
+                norm_first=True,
+            )
             self.transformer = nn.TransformerEncoder(layer, config.encoder_depth, enable_nested_tensor=False)
         self.output_norm = nn.LayerNorm(width)
 
@@ -136,12 +152,12 @@ class CrossAttention(nn.Module):
         keep None: every key counts (the keys of padded tokens were left out beforehand).
         """
         batch, length, width = queries.shape
-        attended = F.scaled_dot_product_attention(self._split_heads(self.query(queries)), keys, values,
-                                                  attn_mask=keep)
+        attended = F.scaled_dot_product_attention(self._split_heads(self.query(queries)), keys, values, attn_mask=keep)
         return self.output(attended.transpose(1, 2).reshape(batch, length, width))
 
-    def attend_modulated(self, queries: Tensor, normed: Tensor, scale: Tensor, shift: Tensor,
-                         padding_mask: Tensor) -> Tensor:
+    def attend_modulated(
+        self, queries: Tensor, normed: Tensor, scale: Tensor, shift: Tensor, padding_mask: Tensor
+    ) -> Tensor:
         """`attend(queries, *project_keys_values(normed * scale + shift), keep)` without projecting the context.
 
         queries [B, M, d]; normed = LN(context) [G, S, d] and padding_mask [G, S] for G scenes whose rows
@@ -164,20 +180,24 @@ class CrossAttention(nn.Module):
         w_value = self.value.weight.view(heads, head_width, width)
         q = self.query(queries).view(batch, length, heads, head_width)
         lifted = torch.einsum("bmhe,hed->bmhd", q, w_key)  # W_k,h^T q_h, [B, M, H, d]
-        offset = (torch.einsum("bmhd,bd->bmh", lifted, shift[:, 0])
-                  + torch.einsum("bmhe,he->bmh", q, self.key.bias.view(heads, head_width)))
+        offset = torch.einsum("bmhd,bd->bmh", lifted, shift[:, 0]) + torch.einsum(
+            "bmhe,he->bmh", q, self.key.bias.view(heads, head_width)
+        )
         scores = torch.einsum("gkhd,gsd->gkhs", (lifted * scale[:, :, None]).reshape(*grouped, width), normed)
         scores = scores.reshape(batch, length, heads, tokens) + offset[..., None]
         row_padding = padding_mask.repeat_interleave(batch // scenes, dim=0)
         scores = scores.masked_fill(row_padding[:, None, None, :], float("-inf"))
         extra = torch.einsum("bmhe,he->bmh", q, self.bias_key.view(heads, head_width))[..., None]
-        weights = torch.softmax(torch.cat([scores, extra], dim=-1) / head_width ** 0.5, dim=-1)
+        weights = torch.softmax(torch.cat([scores, extra], dim=-1) / head_width**0.5, dim=-1)
         token_weights, extra_weight = weights[..., :-1], weights[..., -1:]
         mass = token_weights.sum(-1, keepdim=True)  # P_h, [B, M, H, 1]
         averaged = torch.einsum("gkhs,gsd->gkhd", token_weights.reshape(*grouped, tokens), normed)
         averaged = averaged.reshape(batch, length, heads, width) * scale[:, :, None] + mass * shift[:, :, None]
-        attended = (torch.einsum("bmhd,hed->bmhe", averaged, w_value) + mass * self.value.bias.view(heads, head_width)
-                    + extra_weight * self.bias_value.view(heads, head_width))
+        attended = (
+            torch.einsum("bmhd,hed->bmhe", averaged, w_value)
+            + mass * self.value.bias.view(heads, head_width)
+            + extra_weight * self.bias_value.view(heads, head_width)
+        )
         return self.output(attended.reshape(batch, length, width))
 
 
@@ -195,8 +215,9 @@ class CDiTBlock(nn.Module):
     def __init__(self, width: int, heads: int, mlp_ratio: int) -> None:
         super().__init__()
         self.attention = CrossAttention(width, heads)
-        self.ffn = nn.Sequential(nn.Linear(width, mlp_ratio * width), nn.GELU(approximate="tanh"),
-                                 nn.Linear(mlp_ratio * width, width))
+        self.ffn = nn.Sequential(
+            nn.Linear(width, mlp_ratio * width), nn.GELU(approximate="tanh"), nn.Linear(mlp_ratio * width, width)
+        )
         self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 8 * width))
 
     def conditioning_terms(self, c: Tensor, context: SceneContext) -> tuple[Tensor, ...]:
@@ -274,8 +295,7 @@ class FlowMapsNetwork(nn.Module):
         self.tau_f_embedding = hour_embedding(config)
         self.horizon_embedding = HorizonEmbedding(width) if config.time_encoding == "clock" else None
         self.query_class_embedding = None if config.no_query_class else LabelEmbedding(NUM_OBJECT_CLASSES, width)
-        self.blocks = nn.ModuleList(CDiTBlock(width, config.heads, config.mlp_ratio)
-                                    for _ in range(config.cdit_depth))
+        self.blocks = nn.ModuleList(CDiTBlock(width, config.heads, config.mlp_ratio) for _ in range(config.cdit_depth))
         self.final_layer = FinalLayer(width, latent_dim)
         self._frozen_graphs: dict[str, Callable] = {}  # `inference.frozen_graph`'s cache; a plain dict, not a submodule
         self.apply(init_weights)
@@ -312,8 +332,16 @@ class FlowMapsNetwork(nn.Module):
             c = c + self.query_class_embedding(query_class)
         return c
 
-    def velocity(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor,
-                 context: SceneContext, fold: bool | None = None, rows_per_scene: int = 1) -> Tensor:
+    def velocity(
+        self,
+        z_t: Tensor,
+        t: Tensor,
+        tau_f: Tensor,
+        query_class: Tensor,
+        context: SceneContext,
+        fold: bool | None = None,
+        rows_per_scene: int = 1,
+    ) -> Tensor:
         """z_t [B, M, d_z]; t [B] in [0, 1]; tau_f, query_class [B] long; context of B / rows_per_scene
         scenes, row b using scene b // rows_per_scene -> [B, M, d_z].
 
@@ -322,8 +350,10 @@ class FlowMapsNetwork(nn.Module):
         """
         batch = context.tokens.shape[0] * rows_per_scene
         if z_t.dim() != 3 or z_t.shape[0] != batch or z_t.shape[2] != self.latent_dim:
-            raise ValueError(f"z_t must have shape [B, M, d_z] = [{batch}, M, {self.latent_dim}] to match the "
-                             f"context; got {tuple(z_t.shape)} (add a sample axis with z_t[:, None])")
+            raise ValueError(
+                f"z_t must have shape [B, M, d_z] = [{batch}, M, {self.latent_dim}] to match the "
+                f"context; got {tuple(z_t.shape)} (add a sample axis with z_t[:, None])"
+            )
         for name, value in (("t", t), ("tau_f", tau_f), ("query_class", query_class)):
             if tuple(value.shape) != (batch,):
                 raise ValueError(f"{name} must have shape [B] = [{batch}]; got {tuple(value.shape)}")

@@ -8,12 +8,13 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps import inference
+from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.flow import euler_solve, euler_times
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import SceneTokens, denormalise_boxes
 from flowmaps.vae import VAE, LatentStatistics
+
 
 @dataclass
 class FlowMapsPredictor:
@@ -36,13 +37,15 @@ class FlowMapsPredictor:
         vae = VAE(config.vae, config.latent_dim)
         checkpoint = load_checkpoint(directory, {"ema" if use_ema else "network": network, "vae": vae})
         if checkpoint.latent_statistics is None:
-            raise ValueError(f"{directory}: the checkpoint holds no latent statistics; "
-                             "it is not a finished flow checkpoint")
+            raise ValueError(
+                f"{directory}: the checkpoint holds no latent statistics; it is not a finished flow checkpoint"
+            )
         return FlowMapsPredictor(network, vae, checkpoint.latent_statistics)
 
     @torch.inference_mode()
-    def sample_boxes(self, scene: SceneTokens, query_classes: Tensor, tau_f: Tensor, num_samples: int,
-                     generator: torch.Generator) -> Tensor:
+    def sample_boxes(
+        self, scene: SceneTokens, query_classes: Tensor, tau_f: Tensor, num_samples: int, generator: torch.Generator
+    ) -> Tensor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each.
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
@@ -51,19 +54,25 @@ class FlowMapsPredictor:
         (`inference.frozen_graph`).
         """
         if scene.batch_size != 1:
-            raise ValueError(f"sample_boxes takes one scene (B = 1); got B = {scene.batch_size}. "
-                             "Call it once per scene so the map encoder is reused across its queries.")
+            raise ValueError(
+                f"sample_boxes takes one scene (B = 1); got B = {scene.batch_size}. "
+                "Call it once per scene so the map encoder is reused across its queries."
+            )
         if query_classes.dim() != 1 or tuple(tau_f.shape) != tuple(query_classes.shape):
-            raise ValueError(f"query_classes and tau_f must both have shape [Q]; got "
-                             f"{tuple(query_classes.shape)} and {tuple(tau_f.shape)}")
+            raise ValueError(
+                f"query_classes and tau_f must both have shape [Q]; got "
+                f"{tuple(query_classes.shape)} and {tuple(tau_f.shape)}"
+            )
         device = next(self.network.parameters()).device
         queries = query_classes.shape[0]
         context = inference.encode_scene(self.network, scene.to(device), frozen=True).index(
-            torch.zeros(queries, dtype=torch.long, device=device))
+            torch.zeros(queries, dtype=torch.long, device=device)
+        )
         query_classes, tau_f = query_classes.to(device), tau_f.to(device)
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
-        plan = inference.plan(self.network, euler_times(self.step_size, device, z0.dtype), tau_f, query_classes,
-                              context, frozen=True)
+        plan = inference.plan(
+            self.network, euler_times(self.step_size, device, z0.dtype), tau_f, query_classes, context, frozen=True
+        )
         z1 = euler_solve(plan, z0, self.step_size)
         boxes, _ = self.vae.decode(self.statistics.destandardise(z1))
         return denormalise_boxes(boxes)

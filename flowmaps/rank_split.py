@@ -41,8 +41,15 @@ def fit(out: Path, total: int = TOTAL_BATCH, steps: int = STEPS) -> None:
     torch.manual_seed(0)
     model = torch.nn.Sequential(torch.nn.Linear(8, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1))
     config = CONFIGS["cpu"]()
-    schedule = dataclasses.replace(config.vae_training, iterations=steps, batch_size=per_rank, warmup_steps=2,
-                                   log_every=5, checkpoint_every=10, validation_every=100)
+    schedule = dataclasses.replace(
+        config.vae_training,
+        iterations=steps,
+        batch_size=per_rank,
+        warmup_steps=2,
+        log_every=5,
+        checkpoint_every=10,
+        validation_every=100,
+    )
 
     def batches():
         for step in range(10**6):
@@ -55,8 +62,20 @@ def fit(out: Path, total: int = TOTAL_BATCH, steps: int = STEPS) -> None:
     def loss(m, batch, step, noise):
         return {"loss": ((m(batch.x) - batch.y) ** 2).mean()}
 
-    _fit(model, "model", loss, config, schedule, batches(), out, torch.Generator().manual_seed(0), None,
-         resume=False, progress=False, ranks=ranks)
+    _fit(
+        model,
+        "model",
+        loss,
+        config,
+        schedule,
+        batches(),
+        out,
+        torch.Generator().manual_seed(0),
+        None,
+        resume=False,
+        progress=False,
+        ranks=ranks,
+    )
     if ranks.main:
         torch.save(model.state_dict(), out / "params.pt")
 

@@ -50,8 +50,9 @@ def denormalise_boxes(normalised: Tensor) -> Tensor:
 
 def _check_last_dim(boxes: Tensor, name: str) -> None:
     if boxes.shape[-1:] != (6,):
-        raise ValueError(f"{name} must end in a dimension of 6 (cx, cy, cz, sx, sy, sz); "
-                         f"got shape {tuple(boxes.shape)}")
+        raise ValueError(
+            f"{name} must end in a dimension of 6 (cx, cy, cz, sx, sy, sz); got shape {tuple(boxes.shape)}"
+        )
 
 
 @dataclass
@@ -71,16 +72,20 @@ class SceneTokens:
 
     def __post_init__(self) -> None:
         if self.boxes.dim() != 3 or self.boxes.shape[-1] != 6:
-            raise ValueError(f"SceneTokens.boxes must have shape [B, S, 6]; got {tuple(self.boxes.shape)}. "
-                             "Build one scene with scene_from_arrays() and batch with SceneTokens.cat().")
+            raise ValueError(
+                f"SceneTokens.boxes must have shape [B, S, 6]; got {tuple(self.boxes.shape)}. "
+                "Build one scene with scene_from_arrays() and batch with SceneTokens.cat()."
+            )
         batch, tokens = self.boxes.shape[:2]
         if tokens > MAX_TOKENS:
             raise ValueError(f"a scene holds at most {MAX_TOKENS} tokens; got {tokens}")
         for name in ("class_ids", "type_flags", "padding_mask"):
             value = getattr(self, name)
             if tuple(value.shape) != (batch, tokens):
-                raise ValueError(f"SceneTokens.{name} must have shape [B, S] = [{batch}, {tokens}] "
-                                 f"to match boxes; got {tuple(value.shape)}")
+                raise ValueError(
+                    f"SceneTokens.{name} must have shape [B, S] = [{batch}, {tokens}] "
+                    f"to match boxes; got {tuple(value.shape)}"
+                )
         if tuple(self.tau.shape) != (batch,):
             raise ValueError(f"SceneTokens.tau must have shape [B] = [{batch}]; got {tuple(self.tau.shape)}")
         if self.padding_mask.dtype != torch.bool:
@@ -91,8 +96,10 @@ class SceneTokens:
             if getattr(self, name).dtype != torch.long:
                 raise ValueError(f"SceneTokens.{name} must be torch.long; got {getattr(self, name).dtype}")
         if bool(self.padding_mask.all(dim=1).any()):
-            raise ValueError("every scene needs at least one unpadded token; "
-                             f"scenes {self.padding_mask.all(dim=1).nonzero().flatten().tolist()} are empty")
+            raise ValueError(
+                "every scene needs at least one unpadded token; "
+                f"scenes {self.padding_mask.all(dim=1).nonzero().flatten().tolist()} are empty"
+            )
         _check_range(self.tau, T_MAX, "tau (hour)")
         _check_range(self.type_flags, 2, "type flag")
         receptacles = self.type_flags == RECEPTACLE
@@ -115,20 +122,25 @@ class SceneTokens:
         """Concatenate batches along B; all must be padded to the same S."""
         lengths = {scene.boxes.shape[1] for scene in scenes}
         if len(lengths) != 1:
-            raise ValueError(f"scenes padded to different lengths {sorted(lengths)}; "
-                             "build them with the same max_tokens")
+            raise ValueError(
+                f"scenes padded to different lengths {sorted(lengths)}; build them with the same max_tokens"
+            )
         return SceneTokens(**{f.name: torch.cat([getattr(s, f.name) for s in scenes]) for f in fields(SceneTokens)})
 
 
 def _check_range(values: Tensor, upper: int, name: str) -> None:
     if values.numel() and (int(values.min()) < 0 or int(values.max()) >= upper):
-        raise ValueError(f"{name} must lie in [0, {upper}); got values in "
-                         f"[{int(values.min())}, {int(values.max())}]")
+        raise ValueError(f"{name} must lie in [0, {upper}); got values in [{int(values.min())}, {int(values.max())}]")
 
 
-def scene_from_arrays(receptacle_boxes: np.ndarray, receptacle_classes: np.ndarray,
-                      object_boxes: np.ndarray, object_classes: np.ndarray, tau: int,
-                      max_tokens: int = MAX_TOKENS) -> SceneTokens:
+def scene_from_arrays(
+    receptacle_boxes: np.ndarray,
+    receptacle_classes: np.ndarray,
+    object_boxes: np.ndarray,
+    object_classes: np.ndarray,
+    tau: int,
+    max_tokens: int = MAX_TOKENS,
+) -> SceneTokens:
     """One scene (B = 1) from metric boxes [N_rec, 6], [N_obj, 6] and their class ids, padded to max_tokens."""
     return scenes_from_arrays([(receptacle_boxes, receptacle_classes, object_boxes, object_classes, tau)], max_tokens)
 
@@ -139,9 +151,13 @@ def scenes_from_arrays(scenes, max_tokens: int = MAX_TOKENS) -> SceneTokens:
     boxes, class_ids, type_flags, padding_mask = (np.stack(column) for column in zip(*rows))
     normalised = normalise_boxes(torch.from_numpy(boxes)).float()
     normalised[torch.from_numpy(padding_mask)] = 0.0
-    return SceneTokens(boxes=normalised, class_ids=torch.from_numpy(class_ids),
-                       type_flags=torch.from_numpy(type_flags), padding_mask=torch.from_numpy(padding_mask),
-                       tau=torch.tensor([int(scene[4]) for scene in scenes], dtype=torch.long))
+    return SceneTokens(
+        boxes=normalised,
+        class_ids=torch.from_numpy(class_ids),
+        type_flags=torch.from_numpy(type_flags),
+        padding_mask=torch.from_numpy(padding_mask),
+        tau=torch.tensor([int(scene[4]) for scene in scenes], dtype=torch.long),
+    )
 
 
 def _padded_scene(receptacle_boxes, receptacle_classes, object_boxes, object_classes, max_tokens: int):
@@ -151,13 +167,17 @@ def _padded_scene(receptacle_boxes, receptacle_classes, object_boxes, object_cla
     receptacle_classes = np.asarray(receptacle_classes, dtype=np.int64).reshape(-1)
     object_classes = np.asarray(object_classes, dtype=np.int64).reshape(-1)
     if len(receptacle_classes) != len(receptacle_boxes) or len(object_classes) != len(object_boxes):
-        raise ValueError(f"one class id per box: {len(receptacle_boxes)} receptacle boxes with "
-                         f"{len(receptacle_classes)} ids, {len(object_boxes)} object boxes with "
-                         f"{len(object_classes)} ids")
+        raise ValueError(
+            f"one class id per box: {len(receptacle_boxes)} receptacle boxes with "
+            f"{len(receptacle_classes)} ids, {len(object_boxes)} object boxes with "
+            f"{len(object_classes)} ids"
+        )
     n_real = len(receptacle_boxes) + len(object_boxes)
     if n_real > max_tokens:
-        raise ValueError(f"{len(receptacle_boxes)} receptacles + {len(object_boxes)} objects = {n_real} "
-                         f"tokens exceed max_tokens = {max_tokens}; drop receptacles or raise max_tokens")
+        raise ValueError(
+            f"{len(receptacle_boxes)} receptacles + {len(object_boxes)} objects = {n_real} "
+            f"tokens exceed max_tokens = {max_tokens}; drop receptacles or raise max_tokens"
+        )
     if np.any(np.concatenate([receptacle_boxes, object_boxes])[:, 3:] <= 0):
         raise ValueError("box sizes must be positive (columns 3..5 are sx, sy, sz in metres)")
     boxes = np.ones((max_tokens, 6))  # padding: unit boxes, zeroed after normalisation
@@ -165,5 +185,5 @@ def _padded_scene(receptacle_boxes, receptacle_classes, object_boxes, object_cla
     class_ids = np.zeros(max_tokens, dtype=np.int64)
     class_ids[:n_real] = np.concatenate([receptacle_classes, object_classes])
     type_flags = np.full(max_tokens, RECEPTACLE, dtype=np.int64)
-    type_flags[len(receptacle_boxes):n_real] = OBJECT
+    type_flags[len(receptacle_boxes) : n_real] = OBJECT
     return boxes, class_ids, type_flags, np.arange(max_tokens) >= n_real

@@ -20,14 +20,22 @@ import math
 import os
 import shutil
 import time
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Callable, Iterable, Iterator
 
 import torch
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from flowmaps.checkpoints import METADATA_FILE, MODEL_FILE, Checkpoint, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
+from flowmaps.checkpoints import (
+    METADATA_FILE,
+    MODEL_FILE,
+    Checkpoint,
+    CheckpointError,
+    load_checkpoint,
+    read_checkpoint_config,
+    save_checkpoint,
+)
 from flowmaps.configs import COUPLINGS, FlowMapsConfig, OptimiserConfig
 from flowmaps.data import TrainingBatch
 from flowmaps.distributed import SINGLE, Ranks, average_gradients, barrier
@@ -49,12 +57,19 @@ def learning_rate(step: int, config: OptimiserConfig) -> float:
 
 
 def make_optimizer(model: nn.Module, config: OptimiserConfig) -> torch.optim.AdamW:
-    return torch.optim.AdamW(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps,
-                             weight_decay=config.weight_decay)
+    return torch.optim.AdamW(
+        model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps, weight_decay=config.weight_decay
+    )
 
 
-def flow_matching_loss(network: FlowMapsNetwork, vae: VAE, statistics: LatentStatistics, batch: TrainingBatch,
-                       generator: torch.Generator, coupling: str = "ot") -> Tensor:
+def flow_matching_loss(
+    network: FlowMapsNetwork,
+    vae: VAE,
+    statistics: LatentStatistics,
+    batch: TrainingBatch,
+    generator: torch.Generator,
+    coupling: str = "ot",
+) -> Tensor:
     """E ||v(z_t, t) - (z1 - z0)||^2 with z1 the standardised VAE latent, z0 ~ N(0, I), t logit-normal.
 
     `coupling` "ot" pairs z0 with z1 by exact mini-batch OT over the whole batch (the paper);
@@ -77,44 +92,90 @@ def flow_matching_loss(network: FlowMapsNetwork, vae: VAE, statistics: LatentSta
         if runs.shape != batch.scene_index.shape or not torch.equal(batch.scene_index, runs):
             # Not runs of equal length (collate makes those): one context row per sample.
             context, rows_per_scene = context.index(batch.scene_index), 1
-    predicted = network.velocity(path.z_t[:, None], path.t, batch.tau_f, batch.query_class, context,
-                                 rows_per_scene=rows_per_scene)[:, 0]
+    predicted = network.velocity(
+        path.z_t[:, None], path.t, batch.tau_f, batch.query_class, context, rows_per_scene=rows_per_scene
+    )[:, 0]
     return (predicted - path.target_velocity).square().mean()
 
 
-def train_vae(vae: VAE, config: FlowMapsConfig, train_batches: Iterator[TrainingBatch], output_dir: str | Path,
-              generator: torch.Generator, validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
-              statistics_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
-              resume: bool = True, progress: bool = True, ranks: Ranks = SINGLE) -> LatentStatistics:
+def train_vae(
+    vae: VAE,
+    config: FlowMapsConfig,
+    train_batches: Iterator[TrainingBatch],
+    output_dir: str | Path,
+    generator: torch.Generator,
+    validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
+    statistics_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
+    resume: bool = True,
+    progress: bool = True,
+    ranks: Ranks = SINGLE,
+) -> LatentStatistics:
     """Train the VAE, then compute the latent statistics over `statistics_batches` (default: validation).
     `ranks`: data-parallel training (flowmaps.distributed); rank 0 writes."""
     statistics_source = statistics_batches or validation_batches
     if statistics_source is None:
-        raise ValueError("train_vae needs statistics_batches (the train split) or validation_batches "
-                         "to compute the latent statistics")
+        raise ValueError(
+            "train_vae needs statistics_batches (the train split) or validation_batches "
+            "to compute the latent statistics"
+        )
 
     def loss(model: nn.Module, batch: TrainingBatch, step: int, noise: torch.Generator) -> dict[str, Tensor]:
         terms = vae_loss(model, batch.target_boxes, batch.query_class, step, noise)
-        return {"loss": terms.total, "ciou": terms.ciou, "centre_l1": terms.centre_l1, "size_l1": terms.size_l1,
-                "class_ce": terms.class_ce, "kl": terms.kl}
+        return {
+            "loss": terms.total,
+            "ciou": terms.ciou,
+            "centre_l1": terms.centre_l1,
+            "size_l1": terms.size_l1,
+            "class_ce": terms.class_ce,
+            "kl": terms.kl,
+        }
 
-    checkpoint = _fit(vae, "vae", loss, config, config.vae_training, train_batches, Path(output_dir), generator,
-                      validation_batches, resume, progress, ranks=ranks)
+    checkpoint = _fit(
+        vae,
+        "vae",
+        loss,
+        config,
+        config.vae_training,
+        train_batches,
+        Path(output_dir),
+        generator,
+        validation_batches,
+        resume,
+        progress,
+        ranks=ranks,
+    )
     if checkpoint is not None and checkpoint.latent_statistics is not None:
         return checkpoint.latent_statistics
     statistics = compute_latent_statistics(
-        vae, ((batch.target_boxes, batch.query_class) for batch in statistics_source()), generator)
+        vae, ((batch.target_boxes, batch.query_class) for batch in statistics_source()), generator
+    )
     if ranks.main:
-        save_checkpoint(Path(output_dir) / CHECKPOINT_DIR, config, {"vae": vae}, config.vae_training.iterations,
-                        statistics, generator=generator, info=_batch_info(config.vae_training, ranks))
+        save_checkpoint(
+            Path(output_dir) / CHECKPOINT_DIR,
+            config,
+            {"vae": vae},
+            config.vae_training.iterations,
+            statistics,
+            generator=generator,
+            info=_batch_info(config.vae_training, ranks),
+        )
     barrier(ranks)
     return statistics
 
 
-def train_flow(network: FlowMapsNetwork, vae: VAE, statistics: LatentStatistics, config: FlowMapsConfig,
-               train_batches: Iterator[TrainingBatch], output_dir: str | Path, generator: torch.Generator,
-               validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
-               resume: bool = True, progress: bool = True, ranks: Ranks = SINGLE) -> FlowMapsNetwork:
+def train_flow(
+    network: FlowMapsNetwork,
+    vae: VAE,
+    statistics: LatentStatistics,
+    config: FlowMapsConfig,
+    train_batches: Iterator[TrainingBatch],
+    output_dir: str | Path,
+    generator: torch.Generator,
+    validation_batches: Callable[[], Iterable[TrainingBatch]] | None = None,
+    resume: bool = True,
+    progress: bool = True,
+    ranks: Ranks = SINGLE,
+) -> FlowMapsNetwork:
     """Train the flow on a frozen VAE; returns the EMA network (the one to sample from)."""
     vae.eval().requires_grad_(False)
 
@@ -124,18 +185,43 @@ def train_flow(network: FlowMapsNetwork, vae: VAE, statistics: LatentStatistics,
     ema_network = FlowMapsNetwork(config.network, config.latent_dim).to(_device(network))
     ema_network.load_state_dict(network.state_dict())
     ema_network.eval().requires_grad_(False)
-    _fit(network, "network", loss, config, config.flow_training, train_batches, Path(output_dir), generator,
-         validation_batches, resume, progress, ema_model=ema_network, frozen={"vae": vae}, statistics=statistics,
-         ranks=ranks)
+    _fit(
+        network,
+        "network",
+        loss,
+        config,
+        config.flow_training,
+        train_batches,
+        Path(output_dir),
+        generator,
+        validation_batches,
+        resume,
+        progress,
+        ema_model=ema_network,
+        frozen={"vae": vae},
+        statistics=statistics,
+        ranks=ranks,
+    )
     return ema_network
 
 
-def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]], config: FlowMapsConfig,
-         schedule: OptimiserConfig, train_batches: Iterator[TrainingBatch], output_dir: Path,
-         generator: torch.Generator, validation_batches: Callable[[], Iterable[TrainingBatch]] | None,
-         resume: bool, progress: bool, ema_model: nn.Module | None = None,
-         frozen: dict[str, nn.Module] | None = None,
-         statistics: LatentStatistics | None = None, ranks: Ranks = SINGLE) -> Checkpoint | None:
+def _fit(
+    model: nn.Module,
+    name: str,
+    loss_fn: Callable[..., dict[str, Tensor]],
+    config: FlowMapsConfig,
+    schedule: OptimiserConfig,
+    train_batches: Iterator[TrainingBatch],
+    output_dir: Path,
+    generator: torch.Generator,
+    validation_batches: Callable[[], Iterable[TrainingBatch]] | None,
+    resume: bool,
+    progress: bool,
+    ema_model: nn.Module | None = None,
+    frozen: dict[str, nn.Module] | None = None,
+    statistics: LatentStatistics | None = None,
+    ranks: Ranks = SINGLE,
+) -> Checkpoint | None:
     """The loop both trainings share: AdamW + cosine, optional EMA, validation, checkpoints, metrics log.
     With several `ranks`, the gradients are averaged over them before every step (each rank feeds its own
     batches) and rank 0 alone logs, validates and saves; the checkpoint records the effective batch.
@@ -150,17 +236,25 @@ def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]],
         # A finished run (the VAE's last save adds the latent statistics and drops the optimiser) loads its
         # weights only: there is nothing left to train, so calling again returns at once.
         finished = load_checkpoint(checkpoint_dir, {}).step >= schedule.iterations
-        checkpoint = load_checkpoint(checkpoint_dir, modules, expected_config=config,
-                                     optimizer=None if finished else optimizer, generator=generator)
+        checkpoint = load_checkpoint(
+            checkpoint_dir,
+            modules,
+            expected_config=config,
+            optimizer=None if finished else optimizer,
+            generator=generator,
+        )
         if ranks.rank:  # rank 0's saved stream, folded with the rank: each rank keeps a stream of its own
             generator.manual_seed(int(torch.randint(2**62, (1,), generator=generator)) + ranks.rank)
     step = checkpoint.step if checkpoint is not None else 0
     output_dir.mkdir(parents=True, exist_ok=True)
     device = _device(model)
     evaluated = ema_model if ema_model is not None else model
-    with (open(output_dir / METRICS_FILE, "a") if ranks.main else open(os.devnull, "w")) as log, \
-            tqdm(total=schedule.iterations, initial=step, desc=f"train {name}",
-                 disable=not progress or not ranks.main) as bar:
+    with (
+        open(output_dir / METRICS_FILE, "a") if ranks.main else open(os.devnull, "w") as log,
+        tqdm(
+            total=schedule.iterations, initial=step, desc=f"train {name}", disable=not progress or not ranks.main
+        ) as bar,
+    ):
         started, samples = time.perf_counter(), 0
         while step < schedule.iterations:
             batch = next(train_batches).to(device)
@@ -180,32 +274,56 @@ def _fit(model: nn.Module, name: str, loss_fn: Callable[..., dict[str, Tensor]],
             bar.update(1)
             if step % schedule.log_every == 0 or step == schedule.iterations:
                 elapsed = time.perf_counter() - started
-                record = {"model": name, "step": step, "lr": optimizer.param_groups[0]["lr"],
-                          "samples_per_s": samples / max(elapsed, 1e-9),
-                          **{key: float(value.detach()) for key, value in terms.items()}}
+                record = {
+                    "model": name,
+                    "step": step,
+                    "lr": optimizer.param_groups[0]["lr"],
+                    "samples_per_s": samples / max(elapsed, 1e-9),
+                    **{key: float(value.detach()) for key, value in terms.items()},
+                }
                 log.write(json.dumps(record) + "\n")
                 log.flush()
                 bar.set_postfix(loss=f"{record['loss']:.4f}")
                 started, samples = time.perf_counter(), 0
-            if ranks.main and validation_batches is not None and (step % schedule.validation_every == 0
-                                                                  or step == schedule.iterations):
+            if (
+                ranks.main
+                and validation_batches is not None
+                and (step % schedule.validation_every == 0 or step == schedule.iterations)
+            ):
                 value = _validation_loss(evaluated, loss_fn, validation_batches(), step, device)
                 log.write(json.dumps({"model": name, "step": step, "validation_loss": value}) + "\n")
                 log.flush()
             if (step % schedule.checkpoint_every == 0 or step == schedule.iterations) and ranks.main:
-                save_checkpoint(checkpoint_dir, config, modules, step, statistics, optimizer, generator,
-                                info=_batch_info(schedule, ranks))
+                save_checkpoint(
+                    checkpoint_dir,
+                    config,
+                    modules,
+                    step,
+                    statistics,
+                    optimizer,
+                    generator,
+                    info=_batch_info(schedule, ranks),
+                )
     barrier(ranks)
     return checkpoint
 
 
 def _batch_info(schedule: OptimiserConfig, ranks: Ranks) -> dict:
-    return {"ranks": ranks.world, "batch_per_rank": schedule.batch_size, "effective_batch": schedule.batch_size * ranks.world}
+    return {
+        "ranks": ranks.world,
+        "batch_per_rank": schedule.batch_size,
+        "effective_batch": schedule.batch_size * ranks.world,
+    }
 
 
 @torch.no_grad()
-def _validation_loss(model: nn.Module, loss_fn: Callable[..., dict[str, Tensor]], batches: Iterable[TrainingBatch],
-                     step: int, device: torch.device) -> float:
+def _validation_loss(
+    model: nn.Module,
+    loss_fn: Callable[..., dict[str, Tensor]],
+    batches: Iterable[TrainingBatch],
+    step: int,
+    device: torch.device,
+) -> float:
     """Sample-weighted mean loss in eval mode, with a fixed noise seed so values compare across steps."""
     was_training = model.training
     model.eval()
@@ -254,10 +372,17 @@ def adopt_vae(source: Path, run: Path, config: FlowMapsConfig) -> Path:
     loaded = load_checkpoint(source, {"vae": vae}, expected_config=_usable_vae_config(config, stored))
     if loaded.latent_statistics is None:
         raise CheckpointError(f"{source}: holds no latent statistics")
-    return save_checkpoint(run / "vae" / CHECKPOINT_DIR, stored, {"vae": vae}, stored.vae_training.iterations,
-                           loaded.latent_statistics,
-                           info={"adopted_from": str(source),
-                                 "adopted_model_sha256": hashlib.sha256((source / MODEL_FILE).read_bytes()).hexdigest()})
+    return save_checkpoint(
+        run / "vae" / CHECKPOINT_DIR,
+        stored,
+        {"vae": vae},
+        stored.vae_training.iterations,
+        loaded.latent_statistics,
+        info={
+            "adopted_from": str(source),
+            "adopted_model_sha256": hashlib.sha256((source / MODEL_FILE).read_bytes()).hexdigest(),
+        },
+    )
 
 
 def _device(model: nn.Module) -> torch.device:
@@ -271,9 +396,13 @@ def main(argv=None) -> int:
     from flowmaps.data import VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
 
     cli = parser("python -m flowmaps.train", "Train the FlowMaps flow (map encoder + CDiT) of one habit.")
-    cli.add_argument("--vae-from", type=Path, metavar="CHECKPOINT",
-                     help="when the run has no VAE yet, adopt this checkpoint's (e.g. the shipped checkpoints/habit1/cpu; "
-                          "it must have the configuration's VAE settings) instead of one trained by train_vae")
+    cli.add_argument(
+        "--vae-from",
+        type=Path,
+        metavar="CHECKPOINT",
+        help="when the run has no VAE yet, adopt this checkpoint's (e.g. the shipped checkpoints/habit1/cpu; "
+        "it must have the configuration's VAE settings) instead of one trained by train_vae",
+    )
     args = cli.parse_args(argv)
     config, generator = setup(args)
     run = run_dir(args.out, args.habit, config)
@@ -295,18 +424,38 @@ def main(argv=None) -> int:
         size = config.flow_training.batch_size
         # One scene per sample and a fixed size, so validation losses compare across configurations.
         validation = fixed_batches(args.data, args.habit, "val", VALIDATION_BATCH_SIZE, VALIDATION_BATCHES, seed=1)
-        train = batches(args.data, args.habit, "train", size, args.ranks.rng(args.seed + 1),
-                        config.flow_training.queries_per_scene, shard=args.ranks.shard)
+        train = batches(
+            args.data,
+            args.habit,
+            "train",
+            size,
+            args.ranks.rng(args.seed + 1),
+            config.flow_training.queries_per_scene,
+            shard=args.ranks.shard,
+        )
     except (CheckpointError, FileNotFoundError) as exc:
-        print(f"error: {exc}; train the VAE first: python -m flowmaps.train_vae --habit {args.habit} "
-              f"--config {args.config}", file=sys.stderr)
+        print(
+            f"error: {exc}; train the VAE first: python -m flowmaps.train_vae --habit {args.habit} "
+            f"--config {args.config}",
+            file=sys.stderr,
+        )
         return 2
     if statistics is None:
         print(f"error: {run / 'vae'} holds no latent statistics; rerun python -m flowmaps.train_vae", file=sys.stderr)
         return 2
     network = FlowMapsNetwork(config.network, config.latent_dim).to(args.device)
-    train_flow(network, vae, statistics, config, train, run / "flow", generator,
-               validation_batches=lambda: validation, resume=not args.no_resume, ranks=args.ranks)
+    train_flow(
+        network,
+        vae,
+        statistics,
+        config,
+        train,
+        run / "flow",
+        generator,
+        validation_batches=lambda: validation,
+        resume=not args.no_resume,
+        ranks=args.ranks,
+    )
     if args.ranks.main:
         print(f"flow checkpoint: {run / 'flow' / CHECKPOINT_DIR}")
     return 0

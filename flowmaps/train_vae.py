@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import sys
 
-
 from flowmaps.data import VALIDATION_BATCHES, batches, fixed_batches, parser, run_dir, setup
 from flowmaps.train import train_vae
 from flowmaps.vae import VAE
@@ -21,16 +20,24 @@ def main(argv=None) -> int:
     size = config.vae_training.batch_size
     try:
         validation = fixed_batches(args.data, args.habit, "val", size, VALIDATION_BATCHES, seed=1)
-        train = batches(args.data, args.habit, "train", size, args.ranks.rng(args.seed),
-                        shard=args.ranks.shard)
+        train = batches(args.data, args.habit, "train", size, args.ranks.rng(args.seed), shard=args.ranks.shard)
     except FileNotFoundError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     out = run_dir(args.out, args.habit, config) / "vae"
     vae = VAE(config.vae, config.latent_dim).to(args.device)
     statistics_source = fixed_batches(args.data, args.habit, "train", size, 16, seed=2)
-    train_vae(vae, config, train, out, generator, validation_batches=lambda: validation,
-              statistics_batches=lambda: statistics_source, resume=not args.no_resume, ranks=args.ranks)
+    train_vae(
+        vae,
+        config,
+        train,
+        out,
+        generator,
+        validation_batches=lambda: validation,
+        statistics_batches=lambda: statistics_source,
+        resume=not args.no_resume,
+        ranks=args.ranks,
+    )
     if args.ranks.main:
         print(f"VAE checkpoint: {out / 'last'}")
     return 0

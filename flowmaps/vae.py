@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 import torch
 import torch.nn.functional as F
@@ -22,8 +22,15 @@ class ResidualBlock(nn.Module):
         super().__init__()
         hidden = expansion * width
         self.layers = nn.Sequential(
-            nn.Linear(width, hidden), nn.LayerNorm(hidden), nn.SiLU(), nn.Dropout(dropout),
-            nn.Linear(hidden, width), nn.LayerNorm(width), nn.SiLU(), nn.Dropout(dropout))
+            nn.Linear(width, hidden),
+            nn.LayerNorm(hidden),
+            nn.SiLU(),
+            nn.Dropout(dropout),
+            nn.Linear(hidden, width),
+            nn.LayerNorm(width),
+            nn.SiLU(),
+            nn.Dropout(dropout),
+        )
 
     def forward(self, x: Tensor) -> Tensor:
         return x + self.layers(x)
@@ -33,7 +40,8 @@ def residual_trunk(in_features: int, config: VAEConfig) -> nn.Sequential:
     """Linear(in, width) followed by `depth` residual blocks."""
     return nn.Sequential(
         nn.Linear(in_features, config.width),
-        *(ResidualBlock(config.width, config.expansion, config.dropout) for _ in range(config.depth)))
+        *(ResidualBlock(config.width, config.expansion, config.dropout) for _ in range(config.depth)),
+    )
 
 
 class VAE(nn.Module):
@@ -105,8 +113,13 @@ def vae_loss(vae: VAE, boxes: Tensor, class_ids: Tensor, step: int, generator: t
     class_ce = F.cross_entropy(class_logits, class_ids)
     kl = (-0.5 * (1 + logvar - mu.square() - logvar.exp()).sum(dim=-1)).mean()
     beta = kl_beta(step, config)
-    total = (config.ciou_weight * ciou + config.centre_l1_weight * centre_l1 + config.size_l1_weight * size_l1
-             + config.class_weight * class_ce + beta * kl)
+    total = (
+        config.ciou_weight * ciou
+        + config.centre_l1_weight * centre_l1
+        + config.size_l1_weight * size_l1
+        + config.class_weight * class_ce
+        + beta * kl
+    )
     return VAELosses(total, ciou, centre_l1, size_l1, class_ce, kl, beta)
 
 
@@ -129,9 +142,12 @@ def ciou_loss(predicted: Tensor, target: Tensor, eps: float = 1e-9) -> Tensor:
     enclosing_diagonal = (torch.maximum(high_p, high_t) - torch.minimum(low_p, low_t)).square().sum(dim=-1)
     centre_distance = (centre_p - centre_t).square().sum(dim=-1)
     faces = ((0, 1), (0, 2), (1, 2))
-    v = (4 / math.pi ** 2) * torch.stack([
-        (torch.atan(size_t[..., a] / size_t[..., b]) - torch.atan(size_p[..., a] / size_p[..., b])).square()
-        for a, b in faces]).mean(dim=0)
+    v = (4 / math.pi**2) * torch.stack(
+        [
+            (torch.atan(size_t[..., a] / size_t[..., b]) - torch.atan(size_p[..., a] / size_p[..., b])).square()
+            for a, b in faces
+        ]
+    ).mean(dim=0)
     with torch.no_grad():
         alpha = v / (1 - iou + v).clamp_min(eps)
     return 1 - iou + centre_distance / enclosing_diagonal.clamp_min(eps) + alpha * v
@@ -152,8 +168,9 @@ class LatentStatistics:
 
 
 @torch.no_grad()
-def compute_latent_statistics(vae: VAE, batches: Iterable[tuple[Tensor, Tensor]],
-                              generator: torch.Generator) -> LatentStatistics:
+def compute_latent_statistics(
+    vae: VAE, batches: Iterable[tuple[Tensor, Tensor]], generator: torch.Generator
+) -> LatentStatistics:
     """Mean/std per dimension of reparameterised latents z over (normalised boxes, class ids) batches.
 
     Sampled z rather than mu, because the flow is trained on sampled z (as the public code does).

@@ -36,10 +36,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+
 import mujoco
+import numpy as np
 
 SPEED_SLACK = 0.25  # m/s over the bound speed of the base
 MARGIN = 0.02  # m of clearance kept on top of the bound
@@ -79,8 +79,16 @@ class ContactGuard:
     _last: list = field(default_factory=lambda: [0.0, 0.0, -math.inf], repr=False)  # x, y, room of the last box test
 
     @staticmethod
-    def build(model: mujoco.MjModel, robot_geoms: np.ndarray, reach: np.ndarray, low: np.ndarray,
-              high: np.ndarray, base_qpos: np.ndarray, base_dof: np.ndarray, drive: int) -> ContactGuard | None:
+    def build(
+        model: mujoco.MjModel,
+        robot_geoms: np.ndarray,
+        reach: np.ndarray,
+        low: np.ndarray,
+        high: np.ndarray,
+        base_qpos: np.ndarray,
+        base_dof: np.ndarray,
+        drive: int,
+    ) -> ContactGuard | None:
         """The guard of one robot in a compiled model: its collision geoms `robot_geoms` with their
         posture bounds (`reach`, `low`, `high`, one each), the base's x and y joints' qpos and dof
         addresses and its drive actuator. None when something the robot could touch can move."""
@@ -88,7 +96,9 @@ class ContactGuard:
         own[robot_geoms] = True
         touches = np.zeros(model.ngeom, dtype=bool)
         for g in robot_geoms:
-            touches |= (((model.geom_contype & model.geom_conaffinity[g]) | (model.geom_contype[g] & model.geom_conaffinity)) > 0)
+            touches |= (
+                (model.geom_contype & model.geom_conaffinity[g]) | (model.geom_contype[g] & model.geom_conaffinity)
+            ) > 0
         others = np.flatnonzero(touches & ~own)
         body = model.geom_bodyid[others]
         if ((model.body_weldid[body] != 0) | (model.body_mocapid[body] >= 0)).any():
@@ -106,9 +116,16 @@ class ContactGuard:
         need = np.where(meets, reach[None, :], -np.inf).max(axis=1)
         keep = need > -np.inf
         v_lo, v_hi = model.actuator_ctrlrange[drive] if model.actuator_ctrllimited[drive] else (-np.inf, np.inf)
-        return ContactGuard((box_low[keep, :2] + box_high[keep, :2]) / 2, (box_high[keep, :2] - box_low[keep, :2]) / 2, need[keep],
-                            int(base_qpos[0]), int(base_qpos[1]), int(base_dof[0]), int(base_dof[1]),
-                            float(max(abs(v_lo), abs(v_hi))))
+        return ContactGuard(
+            (box_low[keep, :2] + box_high[keep, :2]) / 2,
+            (box_high[keep, :2] - box_low[keep, :2]) / 2,
+            need[keep],
+            int(base_qpos[0]),
+            int(base_qpos[1]),
+            int(base_dof[0]),
+            int(base_dof[1]),
+            float(max(abs(v_lo), abs(v_hi))),
+        )
 
     def free_substeps(self, data: mujoco.MjData, dt: float, n: int, setpoint: float | None = None) -> int:
         """How many of the next `n` substeps of `dt` seconds can find no contact (0 to n); `setpoint`:

@@ -25,12 +25,11 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from robots.stepping import TICK_S, BaseCommand, Tick, limit_command, ticker
 from robots.tiago import PMB2_LIMITS, BaseLimits, Robot
-import mujoco
-
 
 # ---------------------------------------------------------------------------------------------
 # Pure maths
@@ -62,8 +61,15 @@ class PathSegments:
     @classmethod
     def of(cls, path: np.ndarray, arcs: np.ndarray) -> PathSegments:
         seg_len = np.diff(arcs)
-        return cls(arcs, path[:-1], path[1:] - path[:-1], seg_len, np.maximum(seg_len**2, 1e-12),
-                   np.ascontiguousarray(path[:, 0]), np.ascontiguousarray(path[:, 1]))
+        return cls(
+            arcs,
+            path[:-1],
+            path[1:] - path[:-1],
+            seg_len,
+            np.maximum(seg_len**2, 1e-12),
+            np.ascontiguousarray(path[:, 0]),
+            np.ascontiguousarray(path[:, 1]),
+        )
 
     def project(self, point: np.ndarray, s_low: float, s_high: float) -> float:
         """Arc length of the point of the path nearest to `point`, searched within [s_low, s_high]."""
@@ -144,8 +150,10 @@ class FollowerConfig:
 def _check_path(path: np.ndarray) -> np.ndarray:
     path = np.asarray(path, dtype=float)
     if path.ndim != 2 or path.shape[1] != 2 or len(path) < 2 or not np.isfinite(path).all():
-        raise ValueError(f"path must be a finite (N, 2) array of world points with N >= 2, got shape "
-                         f"{path.shape}; for a straight move pass [start, goal]")
+        raise ValueError(
+            f"path must be a finite (N, 2) array of world points with N >= 2, got shape "
+            f"{path.shape}; for a straight move pass [start, goal]"
+        )
     keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9])
     path = path[keep]
     return path if len(path) >= 2 else np.vstack([path, path])
@@ -154,8 +162,13 @@ def _check_path(path: np.ndarray) -> np.ndarray:
 class PathFollower:
     """Regulated pure pursuit on one path; call `tick(pose)` once per control tick."""
 
-    def __init__(self, path: np.ndarray, limits: BaseLimits = PMB2_LIMITS,
-                 config: FollowerConfig = FollowerConfig(), command: BaseCommand = BaseCommand()):
+    def __init__(
+        self,
+        path: np.ndarray,
+        limits: BaseLimits = PMB2_LIMITS,
+        config: FollowerConfig = FollowerConfig(),
+        command: BaseCommand = BaseCommand(),
+    ):
         self.limits = limits
         self.config = config
         self.command = command  # the last command: the rate limiter starts from it
@@ -270,11 +283,20 @@ class FollowResult:
         return float(np.linalg.norm(np.diff(self.poses[:, :2], axis=0), axis=1).sum())
 
 
-def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: np.ndarray, *,
-                max_ticks: int, replan: Callable[[np.ndarray], np.ndarray | None] | None = None,
-                max_replans: int = 3, limits: BaseLimits = PMB2_LIMITS,
-                config: FollowerConfig = FollowerConfig(),
-                until: Callable[[], bool] | None = None, tick: Tick | None = None) -> FollowResult:
+def follow_path(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    robot: Robot,
+    path: np.ndarray,
+    *,
+    max_ticks: int,
+    replan: Callable[[np.ndarray], np.ndarray | None] | None = None,
+    max_replans: int = 3,
+    limits: BaseLimits = PMB2_LIMITS,
+    config: FollowerConfig = FollowerConfig(),
+    until: Callable[[], bool] | None = None,
+    tick: Tick | None = None,
+) -> FollowResult:
     """Drive along `path` until arrival, a failed replan, `max_ticks` ticks, or `until()` is true
     after a tick (the episode's "target seen"). `tick` advances one control tick (default `ticker`).
 
@@ -307,5 +329,4 @@ def follow_path(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, path: 
     status = follower.status
     if status not in (FollowStatus.ARRIVED, FollowStatus.NEEDS_REPLAN):
         status = FollowStatus.OUT_OF_BUDGET
-    return FollowResult(status, replans, np.array(poses), np.array(commands).reshape(-1, 2), statuses,
-                        penetration)
+    return FollowResult(status, replans, np.array(poses), np.array(commands).reshape(-1, 2), statuses, penetration)

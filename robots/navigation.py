@@ -13,9 +13,9 @@ import mujoco
 import numpy as np
 
 from robots.follower import FollowerConfig, FollowResult, follow_path, rotation_speed, wrap_angle
+from robots.planner import OccupancyGrid
 from robots.scan import Scan, ScanConfig
 from robots.stepping import TICK_S, BaseCommand, Tick, limit_command, ticker
-from robots.planner import OccupancyGrid
 from robots.tiago import PMB2_LIMITS, Robot
 
 ARRIVAL_TOLERANCE = 0.25  # m, robot axis to the planner's end point
@@ -43,20 +43,49 @@ class Navigation:
         return self.end_error <= tolerance
 
 
-def navigate(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, grid: OccupancyGrid, goal_xy, *,
-             max_ticks: int = 1000, max_replans: int = 5, config: FollowerConfig = FollowerConfig(),
-             until=None, tick: Tick | None = None) -> Navigation:
+def navigate(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    robot: Robot,
+    grid: OccupancyGrid,
+    goal_xy,
+    *,
+    max_ticks: int = 1000,
+    max_replans: int = 5,
+    config: FollowerConfig = FollowerConfig(),
+    until=None,
+    tick: Tick | None = None,
+) -> Navigation:
     """Plan from the robot's pose to `goal_xy` and follow, replanning from the current pose when stuck;
     `until()` (checked after every tick) ends the drive early; `tick` advances one control tick."""
     goal = np.asarray(goal_xy, dtype=float)[:2]
     path = grid.plan(robot.base_pose(data)[:2], goal)
-    result = follow_path(model, data, robot, path, max_ticks=max_ticks, max_replans=max_replans, config=config,
-                         replan=lambda pose: grid.plan(pose[:2], path[-1]), until=until, tick=tick)
+    result = follow_path(
+        model,
+        data,
+        robot,
+        path,
+        max_ticks=max_ticks,
+        max_replans=max_replans,
+        config=config,
+        replan=lambda pose: grid.plan(pose[:2], path[-1]),
+        until=until,
+        tick=tick,
+    )
     return Navigation(goal, path, result)
 
 
-def turn_to(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, yaw: float, *, max_ticks: int = 50,
-            tolerance: float = 0.05, until=None, tick: Tick | None = None) -> int:
+def turn_to(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    robot: Robot,
+    yaw: float,
+    *,
+    max_ticks: int = 50,
+    tolerance: float = 0.05,
+    until=None,
+    tick: Tick | None = None,
+) -> int:
     """Turn in place to `yaw` under the base limits and stop; returns the ticks used (<= max_ticks).
     `until()` (checked after every tick) ends the turn early; `tick` advances one control tick."""
     tick = tick or ticker(model, data, robot)
@@ -73,8 +102,15 @@ def turn_to(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, yaw: float
     return max_ticks
 
 
-def scan(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, config: ScanConfig = ScanConfig(),
-         max_ticks: int = 100, until=None, tick: Tick | None = None) -> list[np.ndarray]:
+def scan(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    robot: Robot,
+    config: ScanConfig = ScanConfig(),
+    max_ticks: int = 100,
+    until=None,
+    tick: Tick | None = None,
+) -> list[np.ndarray]:
     """Run the scan behaviour at the current pose; returns the base pose after every tick.
     `until()` (checked after every tick) ends the scan early; `tick` advances one control tick."""
     tick = tick or ticker(model, data, robot)

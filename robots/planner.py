@@ -14,10 +14,10 @@ longer).
 
 from __future__ import annotations
 
+from sim.freespace import FreeSpace
+
 import numpy as np
 from skimage.graph import MCP_Geometric
-
-from sim.freespace import FreeSpace
 
 COMFORT = 0.15  # m of clearance beyond the inflation that driving paths keep where there is room
 COMFORT_WEIGHT = 2.0
@@ -77,7 +77,9 @@ class OccupancyGrid(FreeSpace):
 
     def segments_clear(self, a_xy, b_xy, mask: np.ndarray | None = None) -> np.ndarray:
         """`segment_clear` of each segment a_k -> b_k ([K, 2], or one point broadcast), [K] bool."""
-        a, b = np.broadcast_arrays(np.asarray(a_xy, dtype=float).reshape(-1, 2), np.asarray(b_xy, dtype=float).reshape(-1, 2))
+        a, b = np.broadcast_arrays(
+            np.asarray(a_xy, dtype=float).reshape(-1, 2), np.asarray(b_xy, dtype=float).reshape(-1, 2)
+        )
         if not len(a):
             return np.zeros(0, dtype=bool)
         if mask is None:
@@ -107,7 +109,10 @@ class OccupancyGrid(FreeSpace):
             first = anchor + 2
             while first < len(path):
                 ends = np.arange(first, min(first + batch, len(path)))
-                short = self._segments_clearance(np.broadcast_to(path[anchor], (len(ends), 2)), path[ends]) < needed[ends - anchor] - 1e-9
+                short = (
+                    self._segments_clearance(np.broadcast_to(path[anchor], (len(ends), 2)), path[ends])
+                    < needed[ends - anchor] - 1e-9
+                )
                 if short.any():
                     reach = int(ends[np.argmax(short)]) - 1
                     break
@@ -151,8 +156,10 @@ class OccupancyGrid(FreeSpace):
         if not self.raster.contains(cell) or (self.interior is not None and not self.interior[cell]):
             (x0, y0), (nx, ny), r = self.raster.origin, self.raster.shape, self.raster.resolution
             x1, y1 = x0 + nx * r, y0 + ny * r
-            raise ValueError(f"goal ({goal_xy[0]:.2f}, {goal_xy[1]:.2f}) is outside the home (raster extent "
-                             f"x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}); give a point inside a room")
+            raise ValueError(
+                f"goal ({goal_xy[0]:.2f}, {goal_xy[1]:.2f}) is outside the home (raster extent "
+                f"x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f}); give a point inside a room"
+            )
         if self._main_tree is None:
             raise ValueError("the occupancy grid has no free cell; check the home and the inflation radius")
         near = self._main_tree.query_ball_point(goal_xy, distance)

@@ -34,9 +34,11 @@ def pan_stops(overlap: float) -> np.ndarray:
 def head_sweep(config: ScanConfig) -> list[HeadTarget]:
     """Head setpoints, one per tick: each tilt row pans across, alternating direction."""
     stops = pan_stops(config.overlap)
-    return [HeadTarget(float(pan), tilt)
-            for row, tilt in enumerate(config.tilts)
-            for pan in (stops if row % 2 == 0 else stops[::-1])]
+    return [
+        HeadTarget(float(pan), tilt)
+        for row, tilt in enumerate(config.tilts)
+        for pan in (stops if row % 2 == 0 else stops[::-1])
+    ]
 
 
 class Scan:
@@ -44,8 +46,13 @@ class Scan:
     setpoint for the next tick, or None when done. A head sweep, then (with turn_around) a turn in
     place by pi and the sweep backwards, then the head back to level and forward."""
 
-    def __init__(self, start_yaw: float, limits: BaseLimits = PMB2_LIMITS, config: ScanConfig = ScanConfig(),
-                 command: BaseCommand = BaseCommand()):
+    def __init__(
+        self,
+        start_yaw: float,
+        limits: BaseLimits = PMB2_LIMITS,
+        config: ScanConfig = ScanConfig(),
+        command: BaseCommand = BaseCommand(),
+    ):
         self.limits = limits
         self.config = config
         self.command = command

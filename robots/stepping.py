@@ -11,8 +11,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from robots.tiago import PMB2_LIMITS, TORSO_SPEED, BaseLimits, Robot, check_posture
 import mujoco
+
+from robots.tiago import PMB2_LIMITS, TORSO_SPEED, BaseLimits, Robot, check_posture
 
 TICK_S = 0.2
 
@@ -49,8 +50,7 @@ def limit_command(desired: BaseCommand, previous: BaseCommand, limits: BaseLimit
     """Clip to the speed ranges, then rate-limit both speeds against the previous command."""
     v = min(max(desired.v, limits.v_min), limits.v_max)
     omega = min(max(desired.omega, -limits.omega_max), limits.omega_max)
-    return BaseCommand(rate_limit(v, previous.v, limits.accel, dt),
-                       rate_limit(omega, previous.omega, limits.alpha, dt))
+    return BaseCommand(rate_limit(v, previous.v, limits.accel, dt), rate_limit(omega, previous.omega, limits.alpha, dt))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -61,14 +61,24 @@ def substeps(model: mujoco.MjModel, tick_s: float = TICK_S) -> int:
     """Number of mj_step calls in one control tick."""
     n = round(tick_s / model.opt.timestep)
     if n < 1 or abs(n * model.opt.timestep - tick_s) > 1e-9:
-        raise ValueError(f"tick_s={tick_s} is not a multiple of the model timestep {model.opt.timestep}; "
-                         "choose a timestep that divides the tick (e.g. 0.002 or 0.005 s)")
+        raise ValueError(
+            f"tick_s={tick_s} is not a multiple of the model timestep {model.opt.timestep}; "
+            "choose a timestep that divides the tick (e.g. 0.002 or 0.005 s)"
+        )
     return n
 
 
-def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base: BaseCommand,
-                 head: HeadTarget | None = None, torso: float | None = None, *,
-                 limits: BaseLimits = PMB2_LIMITS, tick_s: float = TICK_S) -> None:
+def advance_tick(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    robot: Robot,
+    base: BaseCommand,
+    head: HeadTarget | None = None,
+    torso: float | None = None,
+    *,
+    limits: BaseLimits = PMB2_LIMITS,
+    tick_s: float = TICK_S,
+) -> None:
     """Simulate one control tick: base setpoints ramp towards `base` at the acceleration limits,
     the torso setpoint slews at TORSO_SPEED towards `torso`, the head servos get `head`
     (None keeps the current setpoint)."""
@@ -88,7 +98,9 @@ def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base:
     lift = robot.torso_ctrl(data)
     # The first `free` substeps cannot touch anything: they skip collision detection (same values).
     # The drive's setpoint ramps from v to base.v: no larger than either over the tick.
-    free = 0 if robot.contact_guard is None else robot.contact_guard.free_substeps(data, dt, n, max(abs(v), abs(base.v)))
+    free = (
+        0 if robot.contact_guard is None else robot.contact_guard.free_substeps(data, dt, n, max(abs(v), abs(base.v)))
+    )
     option = model.opt
     flags = option.disableflags
     if free:
@@ -117,8 +129,9 @@ def advance_tick(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, base:
 Tick = Callable[[BaseCommand, HeadTarget | None], None]  # one control tick under a base command and head setpoint
 
 
-def ticker(model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, limits: BaseLimits = PMB2_LIMITS,
-           tick_s: float = TICK_S) -> Tick:
+def ticker(
+    model: mujoco.MjModel, data: mujoco.MjData, robot: Robot, limits: BaseLimits = PMB2_LIMITS, tick_s: float = TICK_S
+) -> Tick:
     """The default `tick` of the behaviours: `advance_tick` on this model and data. An environment
     passes its own step instead, so that a scripted agent acts only through it."""
     return lambda base, head=None: advance_tick(model, data, robot, base, head, limits=limits, tick_s=tick_s)

@@ -31,10 +31,10 @@ import functools
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+
 import mujoco
+import numpy as np
 
 from robots.contact_guard import ContactGuard, box_corners
 
@@ -54,9 +54,7 @@ HEAD_PAN_RANGE = (-1.309, 1.309)  # +-75 deg, positive = left
 HEAD_TILT_RANGE = (-1.047, 0.785)  # -60..+45 deg, positive = up
 CAMERA_HFOV_DEG = 63.0
 CAMERA_ASPECT = 4.0 / 3.0  # width / height of the Astra's 640x480 images; render at this aspect
-CAMERA_FOVY_DEG = math.degrees(
-    2.0 * math.atan(math.tan(math.radians(CAMERA_HFOV_DEG) / 2.0) / CAMERA_ASPECT)
-)
+CAMERA_FOVY_DEG = math.degrees(2.0 * math.atan(math.tan(math.radians(CAMERA_HFOV_DEG) / 2.0) / CAMERA_ASPECT))
 CAMERA_HEIGHT = 1.07  # m above the floor with the torso down and the head level
 
 DRIVE_FORCE = 200.0  # N, forward force limit of the drive servo
@@ -90,7 +88,10 @@ _CYLINDER = mujoco.mjtGeom.mjGEOM_CYLINDER
 
 def _collision_geom(body: mujoco.MjsBody, name: str, **kwargs) -> mujoco.MjsGeom:
     return body.add_geom(
-        name=name, contype=ROBOT_CONTYPE, conaffinity=ROBOT_CONAFFINITY, friction=[0.5, 0.005, 1e-4],
+        name=name,
+        contype=ROBOT_CONTYPE,
+        conaffinity=ROBOT_CONAFFINITY,
+        friction=[0.5, 0.005, 1e-4],
         **kwargs,
     )
 
@@ -112,44 +113,85 @@ def robot_spec() -> mujoco.MjSpec:
     base.add_joint(name="base_y", type=_SLIDE, axis=[0, 1, 0])
     base.add_joint(name="base_yaw", type=_HINGE, axis=[0, 0, 1])
     bottom, top = BASE_HEIGHT
-    _collision_geom(base, "base_shell", type=_CYLINDER, size=[BASE_RADIUS, (top - bottom) / 2, 0],
-                    pos=[0, 0, (top + bottom) / 2], mass=BASE_MASS, rgba=white)
+    _collision_geom(
+        base,
+        "base_shell",
+        type=_CYLINDER,
+        size=[BASE_RADIUS, (top - bottom) / 2, 0],
+        pos=[0, 0, (top + bottom) / 2],
+        mass=BASE_MASS,
+        rgba=white,
+    )
     for side in (1, -1):
-        _visual_geom(base, type=_CYLINDER, size=[WHEEL_RADIUS, 0.02, 0], rgba=dark,
-                     pos=[0, side * WHEEL_SEPARATION / 2, WHEEL_RADIUS], quat=[0.7071068, 0.7071068, 0, 0])
+        _visual_geom(
+            base,
+            type=_CYLINDER,
+            size=[WHEEL_RADIUS, 0.02, 0],
+            rgba=dark,
+            pos=[0, side * WHEEL_SEPARATION / 2, WHEEL_RADIUS],
+            quat=[0.7071068, 0.7071068, 0, 0],
+        )
     # Fixed lift column; the torso slides over it, so there is no gap with the torso up.
-    _collision_geom(base, "column", type=_CYLINDER, size=[0.08, 0.31, 0], pos=[-0.05, 0, 0.61],
-                    mass=COLUMN_MASS, rgba=grey)
+    _collision_geom(
+        base, "column", type=_CYLINDER, size=[0.08, 0.31, 0], pos=[-0.05, 0, 0.61], mass=COLUMN_MASS, rgba=grey
+    )
     base.add_site(name="base_centre", pos=[0, 0, 0])
 
     torso = base.add_body(name="torso", pos=[-0.05, 0, 0], gravcomp=1.0)
-    torso.add_joint(name="torso_lift", type=_SLIDE, axis=[0, 0, 1], range=list(TORSO_RANGE),
-                    limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=1.0, damping=50.0)
-    _collision_geom(torso, "torso_shell", type=_BOX, size=[0.11, 0.13, 0.2], pos=[0, 0, 0.75],
-                    mass=TORSO_MASS, rgba=white)
+    torso.add_joint(
+        name="torso_lift",
+        type=_SLIDE,
+        axis=[0, 0, 1],
+        range=list(TORSO_RANGE),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=1.0,
+        damping=50.0,
+    )
+    _collision_geom(
+        torso, "torso_shell", type=_BOX, size=[0.11, 0.13, 0.2], pos=[0, 0, 0.75], mass=TORSO_MASS, rgba=white
+    )
 
     pan_height, tilt_offset = 0.97, 0.05  # pan axis above the floor (torso down), tilt axis above it
     head_pan = torso.add_body(name="head_pan", pos=[0.05, 0, pan_height], gravcomp=1.0)
-    head_pan.add_joint(name="head_pan", type=_HINGE, axis=[0, 0, 1], range=list(HEAD_PAN_RANGE),
-                       limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=0.02, damping=0.1)
+    head_pan.add_joint(
+        name="head_pan",
+        type=_HINGE,
+        axis=[0, 0, 1],
+        range=list(HEAD_PAN_RANGE),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=0.02,
+        damping=0.1,
+    )
     head_pan.explicitinertial = True  # the neck is a visual geom only; give the pan link its inertia
     head_pan.mass, head_pan.inertia = HEAD_PAN_MASS, [2e-4, 2e-4, 2e-4]
     _visual_geom(head_pan, type=_CYLINDER, size=[0.04, 0.025, 0], rgba=dark)
 
     head_tilt = head_pan.add_body(name="head_tilt", pos=[0, 0, tilt_offset], gravcomp=1.0)
-    head_tilt.add_joint(name="head_tilt", type=_HINGE, axis=[0, -1, 0], range=list(HEAD_TILT_RANGE),
-                        limited=mujoco.mjtLimited.mjLIMITED_TRUE, armature=0.02, damping=0.1)
-    _collision_geom(head_tilt, "head_shell", type=_BOX, size=[0.08, 0.11, 0.065], pos=[0.02, 0, 0.03],
-                    mass=HEAD_MASS, rgba=white)
+    head_tilt.add_joint(
+        name="head_tilt",
+        type=_HINGE,
+        axis=[0, -1, 0],
+        range=list(HEAD_TILT_RANGE),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=0.02,
+        damping=0.1,
+    )
+    _collision_geom(
+        head_tilt, "head_shell", type=_BOX, size=[0.08, 0.11, 0.065], pos=[0.02, 0, 0.03], mass=HEAD_MASS, rgba=white
+    )
     _visual_geom(head_tilt, type=_BOX, size=[0.01, 0.08, 0.015], pos=[0.1, 0, 0.05], rgba=dark)
     camera_z = CAMERA_HEIGHT - pan_height - tilt_offset
     # MuJoCo cameras look along their -z with +y up: -z = body +x (forward), x = body -y (right).
-    head_tilt.add_camera(name="head_camera", pos=[0.11, 0, camera_z], xyaxes=[0, -1, 0, 0, 0, 1],
-                         fovy=CAMERA_FOVY_DEG)
+    head_tilt.add_camera(name="head_camera", pos=[0.11, 0, camera_z], xyaxes=[0, -1, 0, 0, 0, 1], fovy=CAMERA_FOVY_DEG)
 
     def site_actuator(name: str, gear: list[float]) -> mujoco.MjsActuator:
-        return spec.add_actuator(name=name, target="base_centre", trntype=mujoco.mjtTrn.mjTRN_SITE,
-                                 gear=gear, forcelimited=mujoco.mjtLimited.mjLIMITED_TRUE)
+        return spec.add_actuator(
+            name=name,
+            target="base_centre",
+            trntype=mujoco.mjtTrn.mjTRN_SITE,
+            gear=gear,
+            forcelimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        )
 
     # Servo gain = inertia / time constant; the yaw inertia (base disc and torso box) need not be exact.
     yaw_inertia = 0.5 * BASE_MASS * BASE_RADIUS**2 + TORSO_MASS * (0.22**2 + 0.26**2) / 12
@@ -170,8 +212,7 @@ def robot_spec() -> mujoco.MjSpec:
     grip.biasprm[:3] = [0.0, 0.0, -ROBOT_MASS / GRIP_TIME]
     grip.forcerange = [-GRIP_FORCE, GRIP_FORCE]
 
-    torso_servo = spec.add_actuator(name="torso_lift", target="torso_lift",
-                                    trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    torso_servo = spec.add_actuator(name="torso_lift", target="torso_lift", trntype=mujoco.mjtTrn.mjTRN_JOINT)
     torso_servo.set_to_position(kp=4000.0, dampratio=1.0, inheritrange=True)
     for joint in ("head_pan", "head_tilt"):
         servo = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -208,8 +249,10 @@ class RobotNames:
             camera = model.camera(self.camera).id
             base = model.body(self.base_body).id
         except KeyError as error:
-            raise KeyError(f"no robot with prefix {self.prefix!r} in this model ({error}); bind the model "
-                           f"compiled from the spec given to attach_robot(..., prefix={self.prefix!r})") from None
+            raise KeyError(
+                f"no robot with prefix {self.prefix!r} in this model ({error}); bind the model "
+                f"compiled from the spec given to attach_robot(..., prefix={self.prefix!r})"
+            ) from None
         subtree = np.flatnonzero(model.body_rootid == model.body_rootid[base])
         geoms = np.flatnonzero(np.isin(model.geom_bodyid, subtree))
         bounds = posture_bounds()
@@ -225,8 +268,16 @@ class RobotNames:
             bodies=subtree,
             geoms=geoms,
             own_geom=np.isin(np.arange(model.ngeom), geoms),
-            contact_guard=ContactGuard.build(model, colliding, reach, low, high, np.array([j.qposadr[0] for j in joints[:2]]),
-                                             np.array([j.dofadr[0] for j in joints[:2]]), actuators[0]),
+            contact_guard=ContactGuard.build(
+                model,
+                colliding,
+                reach,
+                low,
+                high,
+                np.array([j.qposadr[0] for j in joints[:2]]),
+                np.array([j.dofadr[0] for j in joints[:2]]),
+                actuators[0],
+            ),
         )
 
 
@@ -349,8 +400,12 @@ def posture_bounds() -> dict[str, tuple[float, float, float]]:
         low, high = model.jnt_range[joint.id]
         return np.linspace(low, high, int(math.ceil((high - low) / POSTURE_STEP)) + 1)
 
-    postures = [(q_lift, q_pan, q_tilt) for q_lift in model.jnt_range[lift.id] for q_pan in samples(pan)
-                for q_tilt in samples(tilt)]
+    postures = [
+        (q_lift, q_pan, q_tilt)
+        for q_lift in model.jnt_range[lift.id]
+        for q_pan in samples(pan)
+        for q_tilt in samples(tilt)
+    ]
     xpos, xmat, anchors = [], [], []
     for posture in postures:
         data.qpos[[lift.qposadr[0], pan.qposadr[0], tilt.qposadr[0]]] = posture
@@ -367,7 +422,9 @@ def posture_bounds() -> dict[str, tuple[float, float, float]]:
     to_axes = np.linalg.norm(points[:, :, :, None, :] - anchors[:, None, None], axis=4).max(axis=2)  # [p, g, hinges]
     slack = (to_axes * under[model.geom_bodyid[geoms]]).sum(axis=2).max(axis=0) * POSTURE_STEP / 2
     reach, low, high = horizontal.max(axis=0), points[..., 2].min(axis=(0, 2)), points[..., 2].max(axis=(0, 2))
-    return {name: (float(r + s), float(lo - s), float(hi + s)) for name, r, lo, hi, s in zip(names, reach, low, high, slack)}
+    return {
+        name: (float(r + s), float(lo - s), float(hi + s)) for name, r, lo, hi, s in zip(names, reach, low, high, slack)
+    }
 
 
 def _subtree(model: mujoco.MjModel, roots: np.ndarray) -> np.ndarray:
@@ -381,14 +438,16 @@ def _subtree(model: mujoco.MjModel, roots: np.ndarray) -> np.ndarray:
 
 def check_posture(*, torso: float | None = None, pan: float | None = None, tilt: float | None = None) -> None:
     """Raise a ValueError naming the joint range when a torso/head target is out of reach."""
-    for name, value, (low, high) in (("torso lift", torso, TORSO_RANGE), ("head pan", pan, HEAD_PAN_RANGE),
-                                     ("head tilt", tilt, HEAD_TILT_RANGE)):
+    for name, value, (low, high) in (
+        ("torso lift", torso, TORSO_RANGE),
+        ("head pan", pan, HEAD_PAN_RANGE),
+        ("head tilt", tilt, HEAD_TILT_RANGE),
+    ):
         if value is not None and not low - 1e-9 <= value <= high + 1e-9:
             raise ValueError(f"{name} target {value:.4f} is outside its range [{low}, {high}]; clip it")
 
 
-def attach_robot(home_spec: mujoco.MjSpec, x: float, y: float, yaw: float,
-                 prefix: str = "robot/") -> RobotNames:
+def attach_robot(home_spec: mujoco.MjSpec, x: float, y: float, yaw: float, prefix: str = "robot/") -> RobotNames:
     """Attach a robot standing at world pose (x, y, yaw) on the floor (z = 0) of `home_spec`.
 
     The robot goes in through a frame at the start pose; its base joints get that pose as reference,
@@ -396,16 +455,21 @@ def attach_robot(home_spec: mujoco.MjSpec, x: float, y: float, yaw: float,
     grip is a stiff damper). Returns the names to `bind` once the spec is compiled.
     """
     if any(body.name.startswith(prefix) for body in home_spec.bodies):
-        raise ValueError(f"home_spec already holds elements with prefix {prefix!r}; "
-                         "attach a second robot with another prefix")
-    frame = home_spec.worldbody.add_frame(name=prefix + "start", pos=[x, y, 0.0],
-                                          quat=[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+        raise ValueError(
+            f"home_spec already holds elements with prefix {prefix!r}; attach a second robot with another prefix"
+        )
+    frame = home_spec.worldbody.add_frame(
+        name=prefix + "start", pos=[x, y, 0.0], quat=[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+    )
     home_spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # before attach: options agree
     home_spec.attach(robot_spec(), prefix=prefix, frame=frame)
     c, s = math.cos(yaw), math.sin(yaw)
     # Slide axes are expressed in the (rotated) frame: counter-rotate them onto world x and y.
-    for joint, axis, ref in (("base_x", [c, -s, 0.0], x), ("base_y", [s, c, 0.0], y),
-                             ("base_yaw", [0.0, 0.0, 1.0], yaw)):
+    for joint, axis, ref in (
+        ("base_x", [c, -s, 0.0], x),
+        ("base_y", [s, c, 0.0], y),
+        ("base_yaw", [0.0, 0.0, 1.0], yaw),
+    ):
         element = home_spec.joint(prefix + joint)
         element.axis = axis
         element.ref = ref

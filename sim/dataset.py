@@ -23,14 +23,14 @@ import json
 import os
 import sys
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+
+from sim import catalog
 
 import numpy as np
 from tqdm import tqdm
-
-from sim import catalog
 
 VAL_SEED_BASE = 1_000_000
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed member timestamps: same data -> byte-identical files
@@ -38,6 +38,8 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed member timestamps: same data -> byte-
 
 class DataError(ValueError):
     """A data file that cannot be read; the message names the file and the remedy."""
+
+
 MINIVAL_SIZE = 25
 HABIT_IDS = (1, 2, 3)
 
@@ -64,17 +66,20 @@ def home_file(habit: int, seed: int) -> bytes:
     home = generate_home(seed)
     trajectory = simulate(home, habit, trajectory_rng(habit, seed))
     buffer = io.BytesIO()
-    save_npz(buffer, {
-        "home_json": np.array(home.to_json()),
-        "assignment": trajectory.assignment.astype(np.int16),
-        "boxes": trajectory.boxes.astype(np.float32),
-        "receptacle_boxes": trajectory.receptacle_boxes.astype(np.float32),
-        "receptacle_classes": np.array([catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles], dtype=np.int16),
-        "object_classes": np.array([catalog.OBJECT_ID[o.cls] for o in home.objects], dtype=np.int16),
-        "activity": trajectory.activity.astype(np.int8),
-        "habit": np.int16(habit),
-        "seed": np.int64(seed),
-    })
+    save_npz(
+        buffer,
+        {
+            "home_json": np.array(home.to_json()),
+            "assignment": trajectory.assignment.astype(np.int16),
+            "boxes": trajectory.boxes.astype(np.float32),
+            "receptacle_boxes": trajectory.receptacle_boxes.astype(np.float32),
+            "receptacle_classes": np.array([catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles], dtype=np.int16),
+            "object_classes": np.array([catalog.OBJECT_ID[o.cls] for o in home.objects], dtype=np.int16),
+            "activity": trajectory.activity.astype(np.int8),
+            "habit": np.int16(habit),
+            "seed": np.int64(seed),
+        },
+    )
     return buffer.getvalue()
 
 
@@ -143,11 +148,20 @@ def load_home(path: Path) -> HomeRecord:
         raise FileNotFoundError(f"{path}: no such data file; generate it with `python -m sim.dataset`")
     try:
         with np.load(path, allow_pickle=False) as f:
-            return HomeRecord(int(f["seed"]), str(f["home_json"]), f["assignment"], f["boxes"],
-                              f["receptacle_boxes"], f["receptacle_classes"], f["object_classes"])
+            return HomeRecord(
+                int(f["seed"]),
+                str(f["home_json"]),
+                f["assignment"],
+                f["boxes"],
+                f["receptacle_boxes"],
+                f["receptacle_classes"],
+                f["object_classes"],
+            )
     except (zipfile.BadZipFile, KeyError, ValueError, EOFError, OSError) as exc:
-        raise DataError(f"{path}: corrupt or truncated data file ({type(exc).__name__}: {exc}); delete it "
-                        "and rerun `python -m sim.dataset` to regenerate it") from None
+        raise DataError(
+            f"{path}: corrupt or truncated data file ({type(exc).__name__}: {exc}); delete it "
+            "and rerun `python -m sim.dataset` to regenerate it"
+        ) from None
 
 
 def split_files(root: Path, habit: int, split: str) -> list[Path]:
@@ -155,8 +169,9 @@ def split_files(root: Path, habit: int, split: str) -> list[Path]:
     files = sorted(folder.glob("*.npz")) if folder.is_dir() else []
     files = [f for f in files if ".tmp" not in f.name]
     if not files:
-        raise FileNotFoundError(f"no {split} data for habit {habit} under {root}; run "
-                                f"`python -m sim.dataset --habit {habit}` first")
+        raise FileNotFoundError(
+            f"no {split} data for habit {habit} under {root}; run `python -m sim.dataset --habit {habit}` first"
+        )
     return files
 
 
@@ -197,8 +212,9 @@ def ensure_minival(root: Path, habit: int, workers: int = 1) -> list[int]:
     if not minival_ready(root, habit):
         seeds = split_seeds("val", MINIVAL_SIZE)
         jobs = [(root, habit, "val", seed) for seed in seeds if not home_path(root, habit, "val", seed).exists()]
-        with tqdm(total=len(seeds), initial=len(seeds) - len(jobs), desc=f"habit {habit} minival homes",
-                  unit="home") as bar:
+        with tqdm(
+            total=len(seeds), initial=len(seeds) - len(jobs), desc=f"habit {habit} minival homes", unit="home"
+        ) as bar:
             _write_homes(jobs, workers, bar)
         (Path(root) / f"habit{habit}" / "minival.json").write_text(json.dumps({"habit": habit, "seeds": seeds}) + "\n")
     return load_minival(root, habit)
@@ -218,19 +234,31 @@ def _write_homes(jobs: list[tuple], workers: int, bar) -> None:
             bar.update()
 
 
-def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1, backend: str = "local",
-          address: str | None = None) -> None:
+def build(
+    root: Path,
+    habit: int,
+    n_train: int,
+    n_val: int,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+) -> None:
     """Generate (or complete) a habit's data set, then its minival list and FreqPrior table. With
     `backend="ray"` the homes are made by Ray tasks and written here (sim.parallel)."""
-    jobs = [(root, habit, split, seed) for split, n in (("train", n_train), ("val", n_val))
-            for seed in split_seeds(split, n) if not home_path(root, habit, split, seed).exists()]
+    jobs = [
+        (root, habit, split, seed)
+        for split, n in (("train", n_train), ("val", n_val))
+        for seed in split_seeds(split, n)
+        if not home_path(root, habit, split, seed).exists()
+    ]
     done = n_train + n_val - len(jobs)
     with tqdm(total=n_train + n_val, initial=done, desc=f"habit {habit} homes", unit="home") as bar:
         if backend == "ray":
             from sim.parallel import parallel_map
 
-            for (_, _, split, seed), data in parallel_map(_file_job, jobs, workers, _no_state, backend="ray",
-                                                          address=address, ordered=False):
+            for (_, _, split, seed), data in parallel_map(
+                _file_job, jobs, workers, _no_state, backend="ray", address=address, ordered=False
+            ):
                 _write_atomic(home_path(root, habit, split, seed), data)
                 bar.update()
         else:
@@ -239,10 +267,18 @@ def build(root: Path, habit: int, n_train: int, n_val: int, workers: int = 1, ba
     minival = split_seeds("val", min(MINIVAL_SIZE, n_val))
     (folder / "minival.json").write_text(json.dumps({"habit": habit, "seeds": minival}) + "\n")
     table = freq_prior(root, habit)
-    (folder / "freq_prior.json").write_text(json.dumps({
-        "habit": habit, "rows": "object classes (catalog.OBJECT_CLASSES order)",
-        "columns": "receptacle classes (catalog.RECEPTACLE_CLASSES order)",
-        "train_homes": n_train, "table": np.round(table, 6).tolist()}) + "\n")
+    (folder / "freq_prior.json").write_text(
+        json.dumps(
+            {
+                "habit": habit,
+                "rows": "object classes (catalog.OBJECT_CLASSES order)",
+                "columns": "receptacle classes (catalog.RECEPTACLE_CLASSES order)",
+                "train_homes": n_train,
+                "table": np.round(table, 6).tolist(),
+            }
+        )
+        + "\n"
+    )
 
 
 @dataclass(frozen=True)
@@ -270,14 +306,31 @@ def samples_at_one_tau(record: HomeRecord, rng: np.random.Generator, n: int) -> 
     for _ in range(n):
         tau_f = int(rng.integers(tau + 1, T))
         query = int(rng.integers(record.assignment.shape[1]))
-        samples.append(Sample(record.receptacle_boxes, record.receptacle_classes, scene_boxes,
-                              record.object_classes, tau, query, tau_f, record.boxes[tau_f, query]))
+        samples.append(
+            Sample(
+                record.receptacle_boxes,
+                record.receptacle_classes,
+                scene_boxes,
+                record.object_classes,
+                tau,
+                query,
+                tau_f,
+                record.boxes[tau_f, query],
+            )
+        )
     return samples
 
 
-def stream_samples(root: Path, habit: int, split: str, rng: np.random.Generator, pool_size: int = 128,
-                   refresh_every: int = 16, queries_per_scene: int = 1,
-                   shard: tuple[int, int] = (0, 1)) -> Iterator[Sample]:
+def stream_samples(
+    root: Path,
+    habit: int,
+    split: str,
+    rng: np.random.Generator,
+    pool_size: int = 128,
+    refresh_every: int = 16,
+    queries_per_scene: int = 1,
+    shard: tuple[int, int] = (0, 1),
+) -> Iterator[Sample]:
     """Endless training samples from a pool of `pool_size` loaded homes; every `refresh_every`
     scenes one home of the pool is swapped for another random file, so memory stays bounded
     (about 250 kB a home) whatever the split's size, and a batch mixes many homes.
@@ -287,7 +340,7 @@ def stream_samples(root: Path, habit: int, split: str, rng: np.random.Generator,
     only every n-th home file from the k-th (one rank of a data-parallel training)."""
     if queries_per_scene < 1:
         raise ValueError(f"queries_per_scene must be >= 1; got {queries_per_scene}")
-    files = split_files(root, habit, split)[shard[0]::shard[1]]
+    files = split_files(root, habit, split)[shard[0] :: shard[1]]
     if not files:
         raise FileNotFoundError(f"shard {shard[0]} of {shard[1]} of {root} habit {habit} {split} holds no home")
     pool = [load_home(files[int(k)]) for k in rng.integers(len(files), size=min(pool_size, len(files)))]
@@ -304,10 +357,16 @@ def main(argv=None) -> int:
     parser.add_argument("--val", type=int, default=918, help="validation homes (default 918)")
     parser.add_argument("--out", type=Path, default=Path("data"), help="output folder (default data/)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    parser.add_argument("--backend", choices=("local", "ray"), default="local",
-                        help="local: worker processes here (default); ray: Ray tasks that return the files")
-    parser.add_argument("--ray-address", help="with --backend ray: the cluster to join (default $RAY_ADDRESS, "
-                                              "else a local one of --workers CPUs)")
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: worker processes here (default); ray: Ray tasks that return the files",
+    )
+    parser.add_argument(
+        "--ray-address",
+        help="with --backend ray: the cluster to join (default $RAY_ADDRESS, else a local one of --workers CPUs)",
+    )
     args = parser.parse_args(argv)
     habits = HABIT_IDS if args.habit == "all" else None
     if habits is None:

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from sim.homespec import Door, Room, Wall
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import minimum_spanning_tree
-
-from sim.homespec import Door, Room, Wall
 
 OUTSIDE = -1
 WALL_THICKNESS = 0.1
@@ -37,12 +37,43 @@ ROOM_SPECS: tuple[tuple[str, float, tuple[str, ...]], ...] = (
     ("5-room", 1, ("Kitchen", "LivingRoom", "LivingRoom", "Bedroom", "Bathroom")),
     ("2-bed-2-bath", 1, ("Kitchen", "LivingRoom", "Bedroom", "Bedroom", "Bathroom", "Bathroom")),
     ("7-room-3-bed", 1, ("Kitchen", "LivingRoom", "Bedroom", "Bedroom", "Bedroom", "Bathroom", "Bathroom")),
-    ("8-room-3-bed", 1, ("Kitchen", "LivingRoom", "LivingRoom", "Bedroom", "Bedroom", "Bedroom",
-                         "Bathroom", "Bathroom")),
-    ("12-room", 1, ("Kitchen", "LivingRoom", "LivingRoom", "Bedroom", "Bedroom", "Bedroom", "Bedroom",
-                    "Bathroom", "Bathroom", "Bathroom")),
-    ("12-room-3-bed", 1, ("Kitchen", "Kitchen", "LivingRoom", "LivingRoom", "Bedroom", "Bedroom",
-                          "Bedroom", "Bathroom", "Bathroom", "Bathroom")),
+    (
+        "8-room-3-bed",
+        1,
+        ("Kitchen", "LivingRoom", "LivingRoom", "Bedroom", "Bedroom", "Bedroom", "Bathroom", "Bathroom"),
+    ),
+    (
+        "12-room",
+        1,
+        (
+            "Kitchen",
+            "LivingRoom",
+            "LivingRoom",
+            "Bedroom",
+            "Bedroom",
+            "Bedroom",
+            "Bedroom",
+            "Bathroom",
+            "Bathroom",
+            "Bathroom",
+        ),
+    ),
+    (
+        "12-room-3-bed",
+        1,
+        (
+            "Kitchen",
+            "Kitchen",
+            "LivingRoom",
+            "LivingRoom",
+            "Bedroom",
+            "Bedroom",
+            "Bedroom",
+            "Bathroom",
+            "Bathroom",
+            "Bathroom",
+        ),
+    ),
 )
 
 # Target share of the floor area, and the fewest grid cells a room of each type may have.
@@ -50,9 +81,15 @@ AREA_RATIO = {"Kitchen": 1.0, "LivingRoom": 1.4, "Bedroom": 1.0, "Bathroom": 0.5
 MIN_CELLS = {"Kitchen": 2, "LivingRoom": 3, "Bedroom": 2, "Bathroom": 1}
 # Cost of a door between two room types when choosing the door tree (lower = preferred).
 _DOOR_COST = {
-    ("Kitchen", "LivingRoom"): 1.0, ("Bedroom", "LivingRoom"): 2.0, ("Bathroom", "Bedroom"): 2.0,
-    ("LivingRoom", "LivingRoom"): 2.0, ("Bathroom", "LivingRoom"): 3.0, ("Bedroom", "Bedroom"): 4.0,
-    ("Kitchen", "Kitchen"): 2.0, ("Bedroom", "Kitchen"): 5.0, ("Bathroom", "Kitchen"): 6.0,
+    ("Kitchen", "LivingRoom"): 1.0,
+    ("Bedroom", "LivingRoom"): 2.0,
+    ("Bathroom", "Bedroom"): 2.0,
+    ("LivingRoom", "LivingRoom"): 2.0,
+    ("Bathroom", "LivingRoom"): 3.0,
+    ("Bedroom", "Bedroom"): 4.0,
+    ("Kitchen", "Kitchen"): 2.0,
+    ("Bedroom", "Kitchen"): 5.0,
+    ("Bathroom", "Kitchen"): 6.0,
     ("Bathroom", "Bathroom"): 8.0,
 }
 OPEN_KITCHEN_PROBABILITY = 0.75
@@ -302,9 +339,9 @@ def _walls_and_doors(rng, grid, room_types, cell, ceiling):
         tree = minimum_spanning_tree(csr_matrix(np.triu(cost))).tocoo()
         connected = {tuple(sorted((int(a), int(b)))) for a, b in zip(tree.row, tree.col)}
     open_pairs = {
-        pair for pair in connected
-        if sorted(room_types[k] for k in pair) == ["Kitchen", "LivingRoom"]
-        and rng.random() < OPEN_KITCHEN_PROBABILITY
+        pair
+        for pair in connected
+        if sorted(room_types[k] for k in pair) == ["Kitchen", "LivingRoom"] and rng.random() < OPEN_KITCHEN_PROBABILITY
     }
     # One door per connected pair, on the longest shared line.
     door_line: dict[tuple[int, int], _Boundary] = {}
@@ -360,8 +397,14 @@ def _wall_pieces(line: _Boundary, gaps, ceiling: float) -> list[Wall]:
         b += WALL_THICKNESS / 2 if b == line.hi else 0.0
         p0 = (a, line.pos) if line.axis == "x" else (line.pos, a)
         p1 = (b, line.pos) if line.axis == "x" else (line.pos, b)
-        walls.append(Wall(
-            (round(p0[0], 4), round(p0[1], 4)), (round(p1[0], 4), round(p1[1], 4)),
-            WALL_THICKNESS, round(z1 - z0, 4), line.rooms, round(z0, 4),
-        ))
+        walls.append(
+            Wall(
+                (round(p0[0], 4), round(p0[1], 4)),
+                (round(p1[0], 4), round(p1[1], 4)),
+                WALL_THICKNESS,
+                round(z1 - z0, 4),
+                line.rooms,
+                round(z0, 4),
+            )
+        )
     return walls

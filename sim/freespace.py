@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from sim.raster import Raster, obstacle_mask, room_index_raster, wall_rect
+
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
-
-from sim.raster import Raster, obstacle_mask, room_index_raster, wall_rect
 
 ROBOT_RADIUS = 0.275  # PMB2 navigation radius (m), the robot the homes are built for (docs/reference/tiago.md)
 SAFETY_MARGIN = 0.05
@@ -49,7 +49,7 @@ class FreeSpace:
         self._main_tree = cKDTree(self.raster.centres(self._main_cells)) if count else None
 
     @classmethod
-    def from_home(cls, home, resolution: float = 0.05, inflation: float = ROBOT_RADIUS + SAFETY_MARGIN) -> "FreeSpace":
+    def from_home(cls, home, resolution: float = 0.05, inflation: float = ROBOT_RADIUS + SAFETY_MARGIN) -> FreeSpace:
         raster, obstacles = obstacle_mask(home, resolution)
         interior = room_index_raster(home, raster) >= 0
         blockers = ~interior

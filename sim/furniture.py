@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from sim import catalog
 from sim.homespec import Receptacle
 from sim.raster import Raster, wall_rect
+
+import numpy as np
 
 WALL_GAP = 0.05  # from the wall face to the back of a piece
 ACCESS_DEPTH = 0.8  # free depth kept in front of a piece for the robot (diameter 0.55 m + margin)
@@ -99,23 +99,42 @@ def _shift(surface, dy: float):
 
 def _ring(rect, depth: float = ACCESS_DEPTH):
     x0, y0, x1, y1 = rect
-    return [(x0 - depth, y0 - depth, x1 + depth, y0), (x0 - depth, y1, x1 + depth, y1 + depth),
-            (x0 - depth, y0, x0, y1), (x1, y0, x1 + depth, y1)]
+    return [
+        (x0 - depth, y0 - depth, x1 + depth, y0),
+        (x0 - depth, y1, x1 + depth, y1 + depth),
+        (x0 - depth, y0, x0, y1),
+        (x1, y0, x1 + depth, y1),
+    ]
 
 
 def bed_group(rng) -> Template:
     w, d, h = piece_size(rng, "Bed")
-    pieces = [Piece("Bed", (-w / 2, WALL_GAP, w / 2, WALL_GAP + d), h, 90, _shift(surface_of("Bed", w, d, h), WALL_GAP))]
+    pieces = [
+        Piece("Bed", (-w / 2, WALL_GAP, w / 2, WALL_GAP + d), h, 90, _shift(surface_of("Bed", w, d, h), WALL_GAP))
+    ]
     zones = [(-w / 2, WALL_GAP + d, w / 2, WALL_GAP + d + ACCESS_DEPTH)]
     for side in (-1, 1):
-        zones.append((w / 2 if side > 0 else -w / 2 - ACCESS_DEPTH, WALL_GAP + 0.45,
-                      w / 2 + ACCESS_DEPTH if side > 0 else -w / 2, WALL_GAP + d))
+        zones.append(
+            (
+                w / 2 if side > 0 else -w / 2 - ACCESS_DEPTH,
+                WALL_GAP + 0.45,
+                w / 2 + ACCESS_DEPTH if side > 0 else -w / 2,
+                WALL_GAP + d,
+            )
+        )
         if rng.random() < 0.8:
             sw, sd, sh = piece_size(rng, "SideTable")
             cx = side * (w / 2 + 0.1 + sw / 2)
             surface = _shift(surface_of("SideTable", sw, sd, sh), WALL_GAP)
-            pieces.append(Piece("SideTable", (cx - sw / 2, WALL_GAP, cx + sw / 2, WALL_GAP + sd), sh, 90,
-                                (surface[0] + cx, surface[1], surface[2] + cx, surface[3], surface[4])))
+            pieces.append(
+                Piece(
+                    "SideTable",
+                    (cx - sw / 2, WALL_GAP, cx + sw / 2, WALL_GAP + sd),
+                    sh,
+                    90,
+                    (surface[0] + cx, surface[1], surface[2] + cx, surface[3], surface[4]),
+                )
+            )
             zones.append((cx - sw / 2, WALL_GAP + sd, cx + sw / 2, WALL_GAP + sd + ACCESS_DEPTH))
     return Template(tuple(pieces), tuple(zones), True)
 
@@ -128,8 +147,13 @@ def desk_group(rng) -> Template:
     y0 = WALL_GAP + d + 0.05
     # The chair faces the desk; its seat surface is written in its own frame turned by 180 degrees.
     seat = surface_of("Chair", cw, cd, ch)
-    chair = Piece("Chair", (cx - cw / 2, y0, cx + cw / 2, y0 + cd), ch, 270,
-                  (cx - seat[2], y0 + cd - seat[3], cx - seat[0], y0 + cd - seat[1], seat[4]))
+    chair = Piece(
+        "Chair",
+        (cx - cw / 2, y0, cx + cw / 2, y0 + cd),
+        ch,
+        270,
+        (cx - seat[2], y0 + cd - seat[3], cx - seat[0], y0 + cd - seat[1], seat[4]),
+    )
     zones = [(-w / 2, WALL_GAP + d, w / 2, y0 + cd + ACCESS_DEPTH)]
     return Template((desk, chair), tuple(zones), True)
 
@@ -138,8 +162,13 @@ def dining_group(rng) -> Template:
     """A table with chairs on its long sides, free-standing; its front is one (chair-free) end."""
     w, d, h = piece_size(rng, "DiningTable")
     d = min(d, 1.0)
-    table = Piece("DiningTable", (-w / 2, -d / 2, w / 2, d / 2), h, 0,
-                  (-w / 2 + 0.03, -d / 2 + 0.03, w / 2 - 0.03, d / 2 - 0.03, h))
+    table = Piece(
+        "DiningTable",
+        (-w / 2, -d / 2, w / 2, d / 2),
+        h,
+        0,
+        (-w / 2 + 0.03, -d / 2 + 0.03, w / 2 - 0.03, d / 2 - 0.03, h),
+    )
     pieces = [table]
     per_side = 1 if w < 1.3 else 2
     cw, cd, ch = piece_size(rng, "Chair")
@@ -164,19 +193,34 @@ def living_group(rng) -> Template:
     kw, kd, kh = piece_size(rng, "CoffeeTable")
     sw, sd, sh = piece_size(rng, "Sofa")
     gap = 0.8
-    tv = Piece("TVStand", (-tw / 2, WALL_GAP, tw / 2, WALL_GAP + td), th, 90,
-               _shift(surface_of("TVStand", tw, td, th), WALL_GAP))
+    tv = Piece(
+        "TVStand",
+        (-tw / 2, WALL_GAP, tw / 2, WALL_GAP + td),
+        th,
+        90,
+        _shift(surface_of("TVStand", tw, td, th), WALL_GAP),
+    )
     k0 = WALL_GAP + td + gap
-    coffee = Piece("CoffeeTable", (-kw / 2, k0, kw / 2, k0 + kd), kh, 90,
-                   _shift(surface_of("CoffeeTable", kw, kd, kh), k0))
+    coffee = Piece(
+        "CoffeeTable", (-kw / 2, k0, kw / 2, k0 + kd), kh, 90, _shift(surface_of("CoffeeTable", kw, kd, kh), k0)
+    )
     s0 = k0 + kd + gap
     seat = surface_of("Sofa", sw, sd, sh)
-    sofa = Piece("Sofa", (-sw / 2, s0, sw / 2, s0 + sd), sh, 270,
-                 (-seat[2], s0 + sd - seat[3], -seat[0], s0 + sd - seat[1], seat[4]))
+    sofa = Piece(
+        "Sofa",
+        (-sw / 2, s0, sw / 2, s0 + sd),
+        sh,
+        270,
+        (-seat[2], s0 + sd - seat[3], -seat[0], s0 + sd - seat[1], seat[4]),
+    )
     width = max(tw, kw, sw) / 2
-    zones = ((-width, WALL_GAP + td, width, k0), (-width, k0 + kd, width, s0),
-             (-kw / 2 - ACCESS_DEPTH, k0, -kw / 2, k0 + kd), (kw / 2, k0, kw / 2 + ACCESS_DEPTH, k0 + kd),
-             (-width, s0 + sd, width, s0 + sd + ACCESS_DEPTH))
+    zones = (
+        (-width, WALL_GAP + td, width, k0),
+        (-width, k0 + kd, width, s0),
+        (-kw / 2 - ACCESS_DEPTH, k0, -kw / 2, k0 + kd),
+        (kw / 2, k0, kw / 2 + ACCESS_DEPTH, k0 + kd),
+        (-width, s0 + sd, width, s0 + sd + ACCESS_DEPTH),
+    )
     return Template((tv, coffee, sofa), zones, True)
 
 
@@ -189,8 +233,11 @@ def counter_run(rng, with_sink: bool) -> Template:
     x, total, pieces = 0.0, sum(widths), []
     for cls, w in zip(classes, widths):
         x0 = x - total / 2
-        surface = (x0 + 0.1, WALL_GAP + 0.1, x0 + w - 0.1, WALL_GAP + depth - 0.1, height - 0.15) if cls == "Sink" \
+        surface = (
+            (x0 + 0.1, WALL_GAP + 0.1, x0 + w - 0.1, WALL_GAP + depth - 0.1, height - 0.15)
+            if cls == "Sink"
             else (x0 + 0.03, WALL_GAP + 0.03, x0 + w - 0.03, WALL_GAP + depth - 0.03, height)
+        )
         pieces.append(Piece(cls, (x0, WALL_GAP, x0 + w, WALL_GAP + depth), height, 90, surface))
         x += w
     zones = ((-total / 2, WALL_GAP + depth, total / 2, WALL_GAP + depth + ACCESS_DEPTH),)
@@ -199,8 +246,13 @@ def counter_run(rng, with_sink: bool) -> Template:
 
 def island(rng) -> Template:
     w, d, h = round(rng.uniform(1.2, 2.0), 3), round(rng.uniform(0.7, 1.0), 3), 0.94
-    piece = Piece("CounterTop", (-w / 2, -d / 2, w / 2, d / 2), h, 90,
-                  (-w / 2 + 0.03, -d / 2 + 0.03, w / 2 - 0.03, d / 2 - 0.03, h))
+    piece = Piece(
+        "CounterTop",
+        (-w / 2, -d / 2, w / 2, d / 2),
+        h,
+        90,
+        (-w / 2 + 0.03, -d / 2 + 0.03, w / 2 - 0.03, d / 2 - 0.03, h),
+    )
     return Template((piece,), tuple(_ring(piece.rect)), False)
 
 
@@ -226,13 +278,24 @@ def priority_templates(rng, room_type: str) -> list[list]:
     return [[single(rng, "Sink")]]
 
 
-OPTIONAL_CLASSES = ("ShelvingUnit", "Chair", "Dresser", "ArmChair", "Sofa", "GarbageCan", "SideTable",
-                    "Desk", "CoffeeTable", "TVStand")
+OPTIONAL_CLASSES = (
+    "ShelvingUnit",
+    "Chair",
+    "Dresser",
+    "ArmChair",
+    "Sofa",
+    "GarbageCan",
+    "SideTable",
+    "Desk",
+    "CoffeeTable",
+    "TVStand",
+)
 
 
 def optional_template(rng, room_type: str) -> Template | None:
-    weights = np.array([catalog.room_weight(catalog.RECEPTACLE_ROOM_WEIGHTS, c, room_type) for c in OPTIONAL_CLASSES],
-                       dtype=float)
+    weights = np.array(
+        [catalog.room_weight(catalog.RECEPTACLE_ROOM_WEIGHTS, c, room_type) for c in OPTIONAL_CLASSES], dtype=float
+    )
     if weights.sum() == 0:
         return None
     cls = OPTIONAL_CLASSES[rng.choice(len(OPTIONAL_CLASSES), p=weights / weights.sum())]
@@ -291,8 +354,12 @@ def try_place(state: FloorState, template: Template, room_index: int, x: float, 
         # Grown by more than a cell so that no overlap can slip between cell centres.
         grow = state.raster.resolution + 0.001
         grown = state.raster.slices((rect[0] - grow, rect[1] - grow, rect[2] + grow, rect[3] + grow))
-        if (state.rooms[sl] != room_index).any() or state.walls[grown].any() or state.furniture[grown].any() \
-                or state.kept_free[sl].any():
+        if (
+            (state.rooms[sl] != room_index).any()
+            or state.walls[grown].any()
+            or state.furniture[grown].any()
+            or state.kept_free[sl].any()
+        ):
             return None
         surface = (*_rect_to_world(piece.surface[:4], x, y, yaw), piece.surface[4])
         placed.append((piece.cls, rect, piece.height, (piece.facing + yaw - 90) % 360, surface))
@@ -372,13 +439,20 @@ def door_zones(door) -> list[tuple[float, float, float, float]]:
     return [(x - DOOR_CLEARANCE, y - half, x + DOOR_CLEARANCE, y + half)]
 
 
-def to_receptacle(index: int, room: int, cls: str, rect, height: float, facing: int, surface, parent: int = -1,
-                  base: float = 0.0) -> Receptacle:
+def to_receptacle(
+    index: int, room: int, cls: str, rect, height: float, facing: int, surface, parent: int = -1, base: float = 0.0
+) -> Receptacle:
     x0, y0, x1, y1 = rect
     box = ((x0 + x1) / 2, (y0 + y1) / 2, base + height / 2, x1 - x0, y1 - y0, height)
-    return Receptacle(index, cls, room, tuple(round(float(v), 4) for v in box),
-                      tuple(round(float(v), 4) for v in surface),
-                      int(facing), parent)
+    return Receptacle(
+        index,
+        cls,
+        room,
+        tuple(round(float(v), 4) for v in box),
+        tuple(round(float(v), 4) for v in surface),
+        int(facing),
+        parent,
+    )
 
 
 # Small receptacles stand only on furniture whose surface is its top (not on seats or shelves).
@@ -396,8 +470,11 @@ def place_small_receptacles(rng, home_rooms, receptacles: list[Receptacle], limi
         taken: list[tuple[float, float, float, float]] = []
         for cls in catalog.SMALL_RECEPTACLES:
             p = catalog.SMALL_RECEPTACLE_SUPPORT[cls].get(parent.cls, 0.0)
-            if catalog.room_weight(catalog.RECEPTACLE_ROOM_WEIGHTS, cls, room_type) == 0 or rng.random() >= p \
-                    or len(out) >= limit:
+            if (
+                catalog.room_weight(catalog.RECEPTACLE_ROOM_WEIGHTS, cls, room_type) == 0
+                or rng.random() >= p
+                or len(out) >= limit
+            ):
                 continue
             w, d, h = piece_size(rng, cls)
             sx0, sy0, sx1, sy1, z = parent.surface
@@ -407,12 +484,15 @@ def place_small_receptacles(rng, home_rooms, receptacles: list[Receptacle], limi
                 x = rng.uniform(sx0 + w / 2 + 0.01, sx1 - w / 2 - 0.01)
                 y = rng.uniform(sy0 + d / 2 + 0.01, sy1 - d / 2 - 0.01)
                 rect = (x - w / 2, y - d / 2, x + w / 2, y + d / 2)
-                if all(rect[2] + 0.03 <= t[0] or t[2] + 0.03 <= rect[0] or rect[3] + 0.03 <= t[1]
-                       or t[3] + 0.03 <= rect[1] for t in taken):
+                if all(
+                    rect[2] + 0.03 <= t[0] or t[2] + 0.03 <= rect[0] or rect[3] + 0.03 <= t[1] or t[3] + 0.03 <= rect[1]
+                    for t in taken
+                ):
                     taken.append(rect)
                     inset = 0.02
                     surface = (rect[0] + inset, rect[1] + inset, rect[2] - inset, rect[3] - inset, z + 0.02)
-                    out.append(to_receptacle(len(out), parent.room, cls, rect, h, parent.facing, surface,
-                                             parent.index, base=z))
+                    out.append(
+                        to_receptacle(len(out), parent.room, cls, rect, h, parent.facing, surface, parent.index, base=z)
+                    )
                     break
     return out

@@ -22,12 +22,12 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
-
 from sim import habits
 from sim.posterior import posterior
 from sim.trajectory import sample_assignments
+
+import numpy as np
+from tqdm import tqdm
 
 STATS = ("dwell_h", "moves_per_day", "entropy_bits", "moved_24h")
 MODE_HORIZONS = (1, 6, 24, 168)  # hours: 1 h, 6 h, a day, a week
@@ -52,7 +52,7 @@ def assignment_statistics(assignment: np.ndarray) -> dict[str, np.ndarray]:
         entropy[i] = -(p * np.log2(p)).sum()
     # Moves in (tau, tau + 24] for every tau with a full window, from cumulative move counts.
     cum = np.concatenate([np.zeros((1, n_obj)), np.cumsum(moves, axis=0)])
-    window = cum[habits.HOURS_PER_DAY:] - cum[:-habits.HOURS_PER_DAY]
+    window = cum[habits.HOURS_PER_DAY :] - cum[: -habits.HOURS_PER_DAY]
     return {
         "stays": moves.sum(axis=0) + 1.0,
         "moves_per_day": moves.sum(axis=0) * habits.HOURS_PER_DAY / (hours - 1),
@@ -116,8 +116,10 @@ def plot_trajectories(home, object_cls: str, path: Path, days: int = 14, seed: i
         row = {r: k for k, r in enumerate(visited)}
         ax.step(np.arange(hours) / habits.HOURS_PER_DAY, [row[r] for r in where], where="post", lw=1.2)
         ax.set_yticks(range(len(visited)))
-        ax.set_yticklabels([f"{home.receptacles[r].cls} {r} ({home.rooms[home.receptacles[r].room].type})"
-                            for r in visited], fontsize=7)
+        ax.set_yticklabels(
+            [f"{home.receptacles[r].cls} {r} ({home.rooms[home.receptacles[r].room].type})" for r in visited],
+            fontsize=7,
+        )
         ax.set_ylim(len(visited) - 0.5, -0.5)
         for day in range(days + 1):
             ax.axvline(day, color="#dddddd", lw=0.6, zorder=0)
@@ -135,13 +137,16 @@ def plot_trajectories(home, object_cls: str, path: Path, days: int = 14, seed: i
 
 def format_table(rows: dict[int, dict[str, float]]) -> str:
     modes = [h for h in MODE_HORIZONS if all(f"modes_{h}h" in s for s in rows.values())]
-    header = (f"{'habit':<14}{'dwell (h)':>11}{'moves/day':>11}{'entropy (bit)':>15}{'moved <24 h':>13}"
-              + "".join(f"{f'modes {h} h':>12}" for h in modes))
+    header = f"{'habit':<14}{'dwell (h)':>11}{'moves/day':>11}{'entropy (bit)':>15}{'moved <24 h':>13}" + "".join(
+        f"{f'modes {h} h':>12}" for h in modes
+    )
     lines = [header, "-" * len(header)]
     for habit, s in rows.items():
         name = f"{habit} {habits.HABITS[habit].name}"
-        lines.append(f"{name:<14}{s['dwell_h']:>11.1f}{s['moves_per_day']:>11.2f}{s['entropy_bits']:>15.2f}"
-                     f"{s['moved_24h']:>13.2f}" + "".join(f"{s[f'modes_{h}h']:>12.2f}" for h in modes))
+        lines.append(
+            f"{name:<14}{s['dwell_h']:>11.1f}{s['moves_per_day']:>11.2f}{s['entropy_bits']:>15.2f}"
+            f"{s['moved_24h']:>13.2f}" + "".join(f"{s[f'modes_{h}h']:>12.2f}" for h in modes)
+        )
     return "\n".join(lines)
 
 
@@ -153,8 +158,9 @@ def main(argv=None) -> int:
     parser.add_argument("--json", type=Path, help="also write the table as JSON to this path")
     parser.add_argument("--no-modes", action="store_true", help="skip the posterior mode counts (the slow part)")
     parser.add_argument("--plot", type=Path, metavar="PNG", help="also draw one object's trajectory under each habit")
-    parser.add_argument("--object", default="CellPhone",
-                        help="object class for --plot (default CellPhone; the first home that has it)")
+    parser.add_argument(
+        "--object", default="CellPhone", help="object class for --plot (default CellPhone; the first home that has it)"
+    )
     args = parser.parse_args(argv)
     if args.homes < 1:
         parser.error("--homes must be at least 1")
@@ -165,11 +171,18 @@ def main(argv=None) -> int:
     if args.plot is not None and plotted is None:
         parser.error(f"none of the {args.homes} homes has a {args.object!r}; pick another --object or more --homes")
     chosen = [args.habit] if args.habit is not None else sorted(habits.HABITS)
-    rows = {habit: habit_statistics(homes, habit, args.seed, modes=not args.no_modes)
-            for habit in tqdm(chosen, desc="habits", unit="habit", leave=False)}
-    print(f"{args.homes} homes (seeds 0..{args.homes - 1}), T = {habits.T} h, rollout seed {args.seed}"
-          + ("" if args.no_modes else f"; modes: receptacles with >= {MODE_MASS} of the posterior, "
-                                      f"{MODE_TAUS} hours tau a home"))
+    rows = {
+        habit: habit_statistics(homes, habit, args.seed, modes=not args.no_modes)
+        for habit in tqdm(chosen, desc="habits", unit="habit", leave=False)
+    }
+    print(
+        f"{args.homes} homes (seeds 0..{args.homes - 1}), T = {habits.T} h, rollout seed {args.seed}"
+        + (
+            ""
+            if args.no_modes
+            else f"; modes: receptacles with >= {MODE_MASS} of the posterior, {MODE_TAUS} hours tau a home"
+        )
+    )
     print(format_table(rows))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

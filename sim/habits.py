@@ -47,11 +47,11 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
-import numpy as np
-
 from sim import catalog
 from sim.homespec import HomeSpec
 from sim.surfaces import surface_plan
+
+import numpy as np
 
 T = 672
 HOURS_PER_DAY = 24
@@ -86,10 +86,32 @@ class Habit:
 
 
 HABITS: dict[int, Habit] = {
-    1: Habit(1, "preference", move_rate=0.02, persistence=0.9, usage=0.6, sharpness=3.0, floor=0.0, decay=0.15,
-             phase_starts=(7, 19), phase_share=0.6, phase_move=0.1),
-    2: Habit(2, "balanced", move_rate=0.05, persistence=0.75, usage=0.8, sharpness=0.0, floor=0.15, decay=1.0,
-             phase_starts=(7, 15, 23), phase_share=0.8, phase_move=0.5),
+    1: Habit(
+        1,
+        "preference",
+        move_rate=0.02,
+        persistence=0.9,
+        usage=0.6,
+        sharpness=3.0,
+        floor=0.0,
+        decay=0.15,
+        phase_starts=(7, 19),
+        phase_share=0.6,
+        phase_move=0.1,
+    ),
+    2: Habit(
+        2,
+        "balanced",
+        move_rate=0.05,
+        persistence=0.75,
+        usage=0.8,
+        sharpness=0.0,
+        floor=0.15,
+        decay=1.0,
+        phase_starts=(7, 15, 23),
+        phase_share=0.8,
+        phase_move=0.5,
+    ),
     3: Habit(3, "dynamic", move_rate=0.5, persistence=0.4, usage=1.0, sharpness=1.5, floor=0.0, decay=0.5),
 }
 
@@ -99,50 +121,95 @@ STAGES: dict[str, tuple[dict[str, float], dict[str, float]]] = {
     "wash": ({"Sink": 3, "CounterTop": 2, "SideTable": 1, "Dresser": 1, "GarbageCan": 1}, {"Bathroom": 1}),
     "meal": ({"DiningTable": 3, "CounterTop": 2, "Plate": 2, "Sink": 1, "Pot": 1}, {"Kitchen": 2, "LivingRoom": 1}),
     "work": ({"Desk": 4, "DiningTable": 1}, {"Bedroom": 2, "LivingRoom": 1, "Kitchen": 1}),
-    "relax": ({"Sofa": 3, "CoffeeTable": 2, "ArmChair": 1, "TVStand": 1, "SideTable": 1, "Bed": 1},
-              {"LivingRoom": 2, "Bedroom": 1}),
+    "relax": (
+        {"Sofa": 3, "CoffeeTable": 2, "ArmChair": 1, "TVStand": 1, "SideTable": 1, "Bed": 1},
+        {"LivingRoom": 2, "Bedroom": 1},
+    ),
     "away": ({}, {}),
 }
 
 # Per class: the chance of being taken into use during an episode of an activity. Classes left out
 # (or whose stage has no candidate in a home) only follow their background chain.
 ROUTINES: dict[str, dict[str, float]] = {
-    "Apple": {"meal": 0.3}, "Egg": {"meal": 0.4}, "Fork": {"meal": 0.8}, "Kettle": {"meal": 0.5},
-    "Ladle": {"meal": 0.3}, "Lettuce": {"meal": 0.3}, "Pencil": {"work": 0.6}, "Potato": {"meal": 0.3},
-    "SaltShaker": {"meal": 0.6}, "SoapBottle": {"wash": 0.5, "meal": 0.3},
-    "SprayBottle": {"wash": 0.3, "meal": 0.2}, "Tomato": {"meal": 0.3}, "WineBottle": {"meal": 0.3},
-    "Book": {"relax": 0.5, "sleep": 0.4, "work": 0.3}, "Bottle": {"meal": 0.4}, "Knife": {"meal": 0.7},
-    "Spatula": {"meal": 0.5}, "Bread": {"meal": 0.5}, "ButterKnife": {"meal": 0.5},
-    "Candle": {"wash": 0.3, "relax": 0.4}, "CellPhone": {"sleep": 0.9, "work": 0.8, "relax": 0.7, "meal": 0.3},
-    "Newspaper": {"meal": 0.5, "relax": 0.6}, "AlarmClock": {"sleep": 0.3}, "KeyChain": {"relax": 0.3},
-    "Laptop": {"work": 0.9, "relax": 0.4}, "Pen": {"work": 0.6}, "RemoteControl": {"relax": 0.9},
-    "Spoon": {"meal": 0.7}, "Watch": {"sleep": 0.6, "relax": 0.2}, "BasketBall": {"relax": 0.1},
-    "DishSponge": {"meal": 0.6}, "ToiletPaper": {"wash": 0.3}, "TissueBox": {"relax": 0.3, "sleep": 0.2},
-    "TeddyBear": {"sleep": 0.7}, "SoapBar": {"wash": 0.7}, "PaperTowelRoll": {"meal": 0.4},
-    "DeskLamp": {"work": 0.3, "sleep": 0.2}, "Cloth": {"wash": 0.4, "meal": 0.3},
+    "Apple": {"meal": 0.3},
+    "Egg": {"meal": 0.4},
+    "Fork": {"meal": 0.8},
+    "Kettle": {"meal": 0.5},
+    "Ladle": {"meal": 0.3},
+    "Lettuce": {"meal": 0.3},
+    "Pencil": {"work": 0.6},
+    "Potato": {"meal": 0.3},
+    "SaltShaker": {"meal": 0.6},
+    "SoapBottle": {"wash": 0.5, "meal": 0.3},
+    "SprayBottle": {"wash": 0.3, "meal": 0.2},
+    "Tomato": {"meal": 0.3},
+    "WineBottle": {"meal": 0.3},
+    "Book": {"relax": 0.5, "sleep": 0.4, "work": 0.3},
+    "Bottle": {"meal": 0.4},
+    "Knife": {"meal": 0.7},
+    "Spatula": {"meal": 0.5},
+    "Bread": {"meal": 0.5},
+    "ButterKnife": {"meal": 0.5},
+    "Candle": {"wash": 0.3, "relax": 0.4},
+    "CellPhone": {"sleep": 0.9, "work": 0.8, "relax": 0.7, "meal": 0.3},
+    "Newspaper": {"meal": 0.5, "relax": 0.6},
+    "AlarmClock": {"sleep": 0.3},
+    "KeyChain": {"relax": 0.3},
+    "Laptop": {"work": 0.9, "relax": 0.4},
+    "Pen": {"work": 0.6},
+    "RemoteControl": {"relax": 0.9},
+    "Spoon": {"meal": 0.7},
+    "Watch": {"sleep": 0.6, "relax": 0.2},
+    "BasketBall": {"relax": 0.1},
+    "DishSponge": {"meal": 0.6},
+    "ToiletPaper": {"wash": 0.3},
+    "TissueBox": {"relax": 0.3, "sleep": 0.2},
+    "TeddyBear": {"sleep": 0.7},
+    "SoapBar": {"wash": 0.7},
+    "PaperTowelRoll": {"meal": 0.4},
+    "DeskLamp": {"work": 0.3, "sleep": 0.2},
+    "Cloth": {"wash": 0.4, "meal": 0.3},
 }
 
 # The person's day: (first hour, end hour, activity weights); weekdays, then Saturday and Sunday.
 _WEEKDAY = (
-    (0, 6, {"sleep": 1}), (6, 7, {"sleep": 0.5, "wash": 0.5}), (7, 8, {"wash": 0.6, "meal": 0.4}),
-    (8, 9, {"meal": 0.6, "away": 0.3, "work": 0.1}), (9, 12, {"work": 0.55, "away": 0.45}),
-    (12, 13, {"meal": 0.6, "work": 0.2, "away": 0.2}), (13, 17, {"work": 0.55, "away": 0.45}),
-    (17, 19, {"relax": 0.4, "away": 0.3, "meal": 0.3}), (19, 20, {"meal": 0.7, "relax": 0.3}),
-    (20, 22, {"relax": 0.8, "work": 0.1, "wash": 0.1}), (22, 23, {"wash": 0.5, "relax": 0.3, "sleep": 0.2}),
+    (0, 6, {"sleep": 1}),
+    (6, 7, {"sleep": 0.5, "wash": 0.5}),
+    (7, 8, {"wash": 0.6, "meal": 0.4}),
+    (8, 9, {"meal": 0.6, "away": 0.3, "work": 0.1}),
+    (9, 12, {"work": 0.55, "away": 0.45}),
+    (12, 13, {"meal": 0.6, "work": 0.2, "away": 0.2}),
+    (13, 17, {"work": 0.55, "away": 0.45}),
+    (17, 19, {"relax": 0.4, "away": 0.3, "meal": 0.3}),
+    (19, 20, {"meal": 0.7, "relax": 0.3}),
+    (20, 22, {"relax": 0.8, "work": 0.1, "wash": 0.1}),
+    (22, 23, {"wash": 0.5, "relax": 0.3, "sleep": 0.2}),
     (23, 24, {"sleep": 0.8, "relax": 0.2}),
 )
 _WEEKEND = (
-    (0, 1, {"sleep": 0.7, "relax": 0.3}), (1, 8, {"sleep": 1}), (8, 9, {"sleep": 0.4, "wash": 0.6}),
-    (9, 11, {"meal": 0.6, "relax": 0.4}), (11, 13, {"relax": 0.4, "away": 0.4, "wash": 0.2}),
-    (13, 14, {"meal": 0.7, "relax": 0.3}), (14, 18, {"away": 0.5, "relax": 0.4, "work": 0.1}),
-    (18, 20, {"meal": 0.7, "relax": 0.3}), (20, 23, {"relax": 0.9, "wash": 0.1}),
+    (0, 1, {"sleep": 0.7, "relax": 0.3}),
+    (1, 8, {"sleep": 1}),
+    (8, 9, {"sleep": 0.4, "wash": 0.6}),
+    (9, 11, {"meal": 0.6, "relax": 0.4}),
+    (11, 13, {"relax": 0.4, "away": 0.4, "wash": 0.2}),
+    (13, 14, {"meal": 0.7, "relax": 0.3}),
+    (14, 18, {"away": 0.5, "relax": 0.4, "work": 0.1}),
+    (18, 20, {"meal": 0.7, "relax": 0.3}),
+    (20, 23, {"relax": 0.9, "wash": 0.1}),
     (23, 24, {"sleep": 0.6, "relax": 0.3, "wash": 0.1}),
 )
 
 # Layout rule for the favoured instance of a type: nearest an instance of the anchor type.
 FAVOUR_ANCHOR: dict[str, str] = {
-    "SideTable": "Bed", "Desk": "Bed", "Dresser": "Bed", "CounterTop": "Sink", "Chair": "DiningTable",
-    "CoffeeTable": "Sofa", "Sofa": "TVStand", "ArmChair": "TVStand", "TVStand": "Sofa",
+    "SideTable": "Bed",
+    "Desk": "Bed",
+    "Dresser": "Bed",
+    "CounterTop": "Sink",
+    "Chair": "DiningTable",
+    "CoffeeTable": "Sofa",
+    "Sofa": "TVStand",
+    "ArmChair": "TVStand",
+    "TVStand": "Sofa",
 }
 FAVOUR_TOLERANCE = 0.05  # metres (anchor gaps) or square metres (surface areas) that count as a tie
 _TIE_STREAM = 0x7AB1E  # keeps the tie-break draws apart from any other use of the home seed
@@ -154,7 +221,7 @@ def _rhythm_table() -> np.ndarray:
     for tau in range(T):
         day = (tau // HOURS_PER_DAY) % 7
         hour = tau % HOURS_PER_DAY
-        for start, end, weights in (_WEEKEND if day >= 5 else _WEEKDAY):
+        for start, end, weights in _WEEKEND if day >= 5 else _WEEKDAY:
             if start <= hour < end:
                 for name, w in weights.items():
                     table[tau, ACTIVITIES.index(name)] = w
@@ -230,8 +297,9 @@ def favour_order(home: HomeSpec) -> np.ndarray:
     return order
 
 
-def place_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, stage: str | None,
-                  order: np.ndarray) -> np.ndarray:
+def place_weights(
+    home: HomeSpec, habit: Habit, object_cls: str, candidates, stage: str | None, order: np.ndarray
+) -> np.ndarray:
     """The habit-shaped distribution q (stage None) or h(. | stage) over `candidates`; zeros if none.
 
     `order` is `favour_order(home)`.
@@ -244,15 +312,18 @@ def place_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, sta
     return w / w.sum()
 
 
-def _base_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, stage: str | None,
-                  order: np.ndarray) -> np.ndarray:
+def _base_weights(
+    home: HomeSpec, habit: Habit, object_cls: str, candidates, stage: str | None, order: np.ndarray
+) -> np.ndarray:
     """w(c) = compat * roomweight * stage affinity * decay^rank over `candidates` (module docstring)."""
     type_affinity, room_affinity = STAGES[stage] if stage is not None else (None, None)
     base = np.zeros(len(candidates))
     for k, index in enumerate(candidates):
         rec = home.receptacles[index]
         room_type = home.rooms[rec.room].type
-        w = catalog.compatibility(object_cls, rec.cls) * catalog.room_weight(catalog.OBJECT_ROOM_WEIGHTS, object_cls, room_type)
+        w = catalog.compatibility(object_cls, rec.cls) * catalog.room_weight(
+            catalog.OBJECT_ROOM_WEIGHTS, object_cls, room_type
+        )
         if stage is not None:
             w *= type_affinity.get(rec.cls, 0.0) * room_affinity.get(room_type, 0.0)
         base[k] = w
@@ -260,14 +331,18 @@ def _base_weights(home: HomeSpec, habit: Habit, object_cls: str, candidates, sta
     for k, index in enumerate(candidates):
         if base[k] > 0:
             cls = home.receptacles[index].cls
-            rank = sum(1 for j, other in enumerate(candidates) if base[j] > 0
-                       and home.receptacles[other].cls == cls and order[other] < order[index])
-            base[k] *= habit.decay ** rank
+            rank = sum(
+                1
+                for j, other in enumerate(candidates)
+                if base[j] > 0 and home.receptacles[other].cls == cls and order[other] < order[index]
+            )
+            base[k] *= habit.decay**rank
     return base
 
 
-def phase_places(home: HomeSpec, habit: Habit, object_cls: str, candidates, q: np.ndarray,
-                 order: np.ndarray) -> np.ndarray:
+def phase_places(
+    home: HomeSpec, habit: Habit, object_cls: str, candidates, q: np.ndarray, order: np.ndarray
+) -> np.ndarray:
     """q_j [P, n]: the background's redraw distribution in each phase of the day.
 
     Phase j puts `phase_share` on the relevant place (q > 0) of rank j, cycling when there are fewer
@@ -323,8 +398,9 @@ class HabitModel:
             out = (1 - survive) * self.home_dist[i]
         else:
             after = np.append(np.cumprod(stay[::-1])[::-1][1:], 1.0)  # prod_{s > t} sigma_s
-            weight = np.bincount(self.phase[(np.arange(tau, tau_f) + 1) % T], (1 - stay) * after,
-                                 minlength=len(self.phase_dist[i]))
+            weight = np.bincount(
+                self.phase[(np.arange(tau, tau_f) + 1) % T], (1 - stay) * after, minlength=len(self.phase_dist[i])
+            )
             out = weight @ self.phase_dist[i]
         out[local] += survive
         return out
@@ -341,8 +417,10 @@ def habit_model(home: HomeSpec, habit: int) -> HabitModel:
     for i, cls in enumerate(classes):
         cand = np.array(home.compatible_receptacles(cls), dtype=np.int64)
         if len(cand) == 0:
-            raise ValueError(f"{cls} has no compatible receptacle in home {home.seed}; validate the home "
-                             f"(sim.homespec.validate) before simulating it")
+            raise ValueError(
+                f"{cls} has no compatible receptacle in home {home.seed}; validate the home "
+                f"(sim.homespec.validate) before simulating it"
+            )
         candidates.append(cand)
         home_dist.append(place_weights(home, h, cls, cand, None, order))
         rows = np.zeros((K, len(cand)))
@@ -358,8 +436,10 @@ def habit_model(home: HomeSpec, habit: int) -> HabitModel:
     usage *= np.array([rows.any(axis=1) for rows in use_dist])
     for cls, q in zip(classes, home_dist):
         if not q.any():
-            raise ValueError(f"{cls} has no place left under habit {habit} in home {home.seed}: its "
-                             f"relevant receptacles are reserved by other objects (sim.surfaces.surface_plan)")
+            raise ValueError(
+                f"{cls} has no place left under habit {habit} in home {home.seed}: its "
+                f"relevant receptacles are reserved by other objects (sim.surfaces.surface_plan)"
+            )
     kernels = activity_matrices(habit)
     marginals = np.zeros((T, K))
     marginals[0] = RHYTHM[0]
@@ -375,15 +455,27 @@ def habit_model(home: HomeSpec, habit: int) -> HabitModel:
         # rows are zero-padded to the widest, and each element is the same two products and one sum
         q_all = np.zeros((len(multi), len(phase_dist[multi[0]]), max(len(home_dist[i]) for i in multi)))
         for row, i in enumerate(multi):
-            q_all[row, :, :len(home_dist[i])] = phase_dist[i]
+            q_all[row, :, : len(home_dist[i])] = phase_dist[i]
         m = np.zeros((T,) + q_all[:, 0].shape)
         m[0] = q_all[:, phase[0]]
         for t in range(1, T):
             m[t] = stay[t - 1] * m[t - 1] + (1 - stay[t - 1]) * q_all[:, phase[t]]
         for row, i in enumerate(multi):
-            background[i] = np.ascontiguousarray(m[:, row, :len(home_dist[i])])
-    return HabitModel(h, classes, tuple(candidates), kernels, marginals, stay, tuple(home_dist), usage,
-                      tuple(use_dist), phase, tuple(phase_dist), tuple(background))
+            background[i] = np.ascontiguousarray(m[:, row, : len(home_dist[i])])
+    return HabitModel(
+        h,
+        classes,
+        tuple(candidates),
+        kernels,
+        marginals,
+        stay,
+        tuple(home_dist),
+        usage,
+        tuple(use_dist),
+        phase,
+        tuple(phase_dist),
+        tuple(background),
+    )
 
 
 def _restrict(p: np.ndarray, ok: np.ndarray) -> np.ndarray:

@@ -1,9 +1,9 @@
 """Procedural homes: `generate_home(seed) -> HomeSpec`, and a command to look at them.
 
-    python -m sim.homes --seed 7 --png home.png        # labelled plan beside a MuJoCo top-down render
-    python -m sim.homes --seed 7 --json home.json      # the HomeSpec itself
-    python -m sim.homes --check home.json              # validate a HomeSpec file
-    python -m sim.homes --stats 200                    # room counts, areas, sizes, timings
+python -m sim.homes --seed 7 --png home.png        # labelled plan beside a MuJoCo top-down render
+python -m sim.homes --seed 7 --json home.json      # the HomeSpec itself
+python -m sim.homes --check home.json              # validate a HomeSpec file
+python -m sim.homes --stats 200                    # room counts, areas, sizes, timings
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from sim import catalog
 from sim.floorplan import make_floorplan
 from sim.freespace import reachable_receptacles
 from sim.furniture import FloorState, door_zones, furnish_rooms, place_small_receptacles, to_receptacle
 from sim.homespec import MAX_OBJECTS, MAX_TOKENS, DynamicObject, HomeSpec, HomeSpecError, is_compatible
 from sim.raster import Raster, room_index_raster, wall_rect
+
+import numpy as np
 
 RESOLUTION = 0.05
 MIN_OBJECTS = 3
@@ -36,8 +36,9 @@ def generate_home(seed: int) -> HomeSpec:
     rng = np.random.default_rng(seed)
     while True:
         plan = make_floorplan(rng)
-        home = HomeSpec(seed, plan.spec_name, plan.cell_size, plan.ceiling_height, plan.rooms, plan.walls,
-                        plan.doors, (), ())
+        home = HomeSpec(
+            seed, plan.spec_name, plan.cell_size, plan.ceiling_height, plan.rooms, plan.walls, plan.doors, (), ()
+        )
         home = _with_furniture(rng, home)
         home = dataclasses.replace(home, objects=_choose_objects(rng, home))
         if len(home.objects) >= MIN_OBJECTS:
@@ -72,7 +73,9 @@ def _with_furniture(rng: np.random.Generator, home: HomeSpec) -> HomeSpec:
         ok = reachable_receptacles(candidate)
         if ok.all():
             break
-        receptacles = [dataclasses.replace(r, index=k) for k, r in enumerate(r for r, keep in zip(receptacles, ok) if keep)]
+        receptacles = [
+            dataclasses.replace(r, index=k) for k, r in enumerate(r for r, keep in zip(receptacles, ok) if keep)
+        ]
     receptacles = place_small_receptacles(rng, home.rooms, receptacles, MAX_TOKENS - MIN_TOKEN_OBJECTS)
     return dataclasses.replace(home, receptacles=tuple(receptacles))
 
@@ -107,16 +110,25 @@ def home_stats(seeds) -> dict:
         t1 = time.perf_counter()
         compile_home(home)
         t2 = time.perf_counter()
-        rows.append((len(home.rooms), home.area, len(home.receptacles), len(home.objects),
-                     (t1 - t0) * 1e3, (t2 - t1) * 1e3))
+        rows.append(
+            (len(home.rooms), home.area, len(home.receptacles), len(home.objects), (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+        )
     a = np.array(rows, dtype=float)
     rooms, counts = np.unique(a[:, 0].astype(int), return_counts=True)
     return {
         "homes": len(rows),
         "rooms": {int(r): int(c) for r, c in zip(rooms, counts)},
-        "area_m2": {"median": float(np.median(a[:, 1])), "p5": float(np.percentile(a[:, 1], 5)),
-                    "p95": float(np.percentile(a[:, 1], 95)), "mean": float(a[:, 1].mean())},
-        "receptacles_per_home": {"median": float(np.median(a[:, 2])), "min": int(a[:, 2].min()), "max": int(a[:, 2].max())},
+        "area_m2": {
+            "median": float(np.median(a[:, 1])),
+            "p5": float(np.percentile(a[:, 1], 5)),
+            "p95": float(np.percentile(a[:, 1], 95)),
+            "mean": float(a[:, 1].mean()),
+        },
+        "receptacles_per_home": {
+            "median": float(np.median(a[:, 2])),
+            "min": int(a[:, 2].min()),
+            "max": int(a[:, 2].max()),
+        },
         "objects_per_home": {"median": float(np.median(a[:, 3])), "min": int(a[:, 3].min()), "max": int(a[:, 3].max())},
         "generate_ms": {"mean": float(a[:, 4].mean()), "p95": float(np.percentile(a[:, 4], 95))},
         "compile_ms": {"mean": float(a[:, 5].mean()), "p95": float(np.percentile(a[:, 5], 95))},
@@ -132,7 +144,9 @@ def _print_stats(stats: dict) -> None:
     print(f"receptacles per home: median {r['median']:.0f} (min {r['min']}, max {r['max']})")
     print(f"objects per home: median {o['median']:.0f} (min {o['min']}, max {o['max']})")
     g, c = stats["generate_ms"], stats["compile_ms"]
-    print(f"generate ms: mean {g['mean']:.1f}  p95 {g['p95']:.1f};  compile ms: mean {c['mean']:.1f}  p95 {c['p95']:.1f}")
+    print(
+        f"generate ms: mean {g['mean']:.1f}  p95 {g['p95']:.1f};  compile ms: mean {c['mean']:.1f}  p95 {c['p95']:.1f}"
+    )
 
 
 def main(argv=None) -> int:
@@ -147,8 +161,10 @@ def main(argv=None) -> int:
     try:
         if args.check:
             home = HomeSpec.load(args.check)
-            print(f"{args.check}: valid HomeSpec (seed {home.seed}, {len(home.rooms)} rooms, "
-                  f"{len(home.receptacles)} receptacles, {len(home.objects)} objects)")
+            print(
+                f"{args.check}: valid HomeSpec (seed {home.seed}, {len(home.rooms)} rooms, "
+                f"{len(home.receptacles)} receptacles, {len(home.objects)} objects)"
+            )
             return 0
         if args.stats:
             if args.stats < 1:
@@ -156,8 +172,10 @@ def main(argv=None) -> int:
             _print_stats(home_stats(range(args.stats)))
             return 0
         home = generate_home(args.seed)
-        print(f"home {args.seed}: {home.room_spec}, {len(home.rooms)} rooms, {home.area:.1f} m2, "
-              f"{len(home.receptacles)} receptacles, {len(home.objects)} objects")
+        print(
+            f"home {args.seed}: {home.room_spec}, {len(home.rooms)} rooms, {home.area:.1f} m2, "
+            f"{len(home.receptacles)} receptacles, {len(home.objects)} objects"
+        )
         if args.json:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             home.save(args.json)

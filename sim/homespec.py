@@ -112,7 +112,7 @@ class HomeSpec:
         return json.dumps(dataclasses.asdict(self), indent=1, sort_keys=True) + "\n"
 
     @staticmethod
-    def from_json(text: str) -> "HomeSpec":
+    def from_json(text: str) -> HomeSpec:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -122,7 +122,7 @@ class HomeSpec:
         return home
 
     @staticmethod
-    def load(path: str | Path) -> "HomeSpec":
+    def load(path: str | Path) -> HomeSpec:
         path = Path(path)
         if not path.is_file():
             raise HomeSpecError(f"{path}: no such file")
@@ -217,7 +217,9 @@ def validate(home: HomeSpec) -> None:
     for i, room in enumerate(home.rooms):
         where = f"home.rooms[{i}]"
         if room.type not in catalog.ROOM_TYPES:
-            raise HomeSpecError(f"{where}.type: unknown room type {room.type!r} (known: {', '.join(catalog.ROOM_TYPES)})")
+            raise HomeSpecError(
+                f"{where}.type: unknown room type {room.type!r} (known: {', '.join(catalog.ROOM_TYPES)})"
+            )
         if room.index != i:
             raise HomeSpecError(f"{where}.index: is {room.index}, expected {i}")
         for k, rect in enumerate(room.rects):
@@ -230,7 +232,9 @@ def validate(home: HomeSpec) -> None:
         _check_rooms(wall.rooms, n_rooms, f"home.walls[{i}].rooms")
     for i, door in enumerate(home.doors):
         if door.kind not in DOOR_KINDS:
-            raise HomeSpecError(f"home.doors[{i}].kind: unknown door kind {door.kind!r} (known: {', '.join(DOOR_KINDS)})")
+            raise HomeSpecError(
+                f"home.doors[{i}].kind: unknown door kind {door.kind!r} (known: {', '.join(DOOR_KINDS)})"
+            )
         if door.axis not in ("x", "y"):
             raise HomeSpecError(f"home.doors[{i}].axis: expected 'x' or 'y', got {door.axis!r}")
         _check_rooms(door.rooms, n_rooms, f"home.doors[{i}].rooms")
@@ -261,12 +265,13 @@ def validate(home: HomeSpec) -> None:
         for j in range(i + 1, len(recs)):
             if boxes_overlap(recs[i].box, recs[j].box):
                 raise HomeSpecError(
-                    f"home.receptacles[{j}].box: overlaps receptacles[{i}] "
-                    f"({recs[j].cls} and {recs[i].cls})"
+                    f"home.receptacles[{j}].box: overlaps receptacles[{i}] ({recs[j].cls} and {recs[i].cls})"
                 )
     if len(recs) + len(home.objects) > MAX_TOKENS:
-        raise HomeSpecError(f"home.receptacles: {len(recs)} receptacles + {len(home.objects)} objects exceed "
-                            f"the scene's {MAX_TOKENS} tokens")
+        raise HomeSpecError(
+            f"home.receptacles: {len(recs)} receptacles + {len(home.objects)} objects exceed "
+            f"the scene's {MAX_TOKENS} tokens"
+        )
     if len(home.objects) > MAX_OBJECTS:
         raise HomeSpecError(f"home.objects: {len(home.objects)} objects, at most {MAX_OBJECTS}")
     seen = set()

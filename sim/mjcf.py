@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 
 import sim  # noqa: F401  (MUJOCO_GL before mujoco)
+from sim.homespec import HomeSpec, Receptacle
+
 import mujoco
 import numpy as np
-
-from sim.homespec import HomeSpec, Receptacle
 
 PARKED_Z = -5.0  # mocap objects wait below the floor until teleported
 # The ground plane's rendering grid (m; MuJoCo's third plane size). Each grid cell is drawn, and at
@@ -22,19 +22,45 @@ PARKED_Z = -5.0  # mocap objects wait below the floor until teleported
 # pixel for pixel and RGB differs only in the ground's shading (benchmarks/render_cost.py).
 GROUND_GRID_M = 1.0
 
-ROOM_COLOURS = {"Kitchen": (0.86, 0.80, 0.66), "LivingRoom": (0.78, 0.72, 0.62), "Bedroom": (0.70, 0.74, 0.80),
-                "Bathroom": (0.80, 0.86, 0.86)}
+ROOM_COLOURS = {
+    "Kitchen": (0.86, 0.80, 0.66),
+    "LivingRoom": (0.78, 0.72, 0.62),
+    "Bedroom": (0.70, 0.74, 0.80),
+    "Bathroom": (0.80, 0.86, 0.86),
+}
 RECEPTACLE_COLOURS = {
-    "CounterTop": (0.55, 0.55, 0.58), "Plate": (0.95, 0.95, 0.92), "Pot": (0.35, 0.35, 0.38),
-    "ShelvingUnit": (0.55, 0.40, 0.25), "Chair": (0.50, 0.33, 0.20), "DiningTable": (0.60, 0.42, 0.26),
-    "Dresser": (0.45, 0.30, 0.20), "ArmChair": (0.35, 0.45, 0.60), "Bed": (0.85, 0.85, 0.92),
-    "Sink": (0.90, 0.92, 0.95), "Sofa": (0.30, 0.40, 0.55), "TVStand": (0.25, 0.25, 0.28),
-    "GarbageCan": (0.30, 0.50, 0.30), "SideTable": (0.62, 0.47, 0.30), "Desk": (0.52, 0.40, 0.28),
-    "CoffeeTable": (0.58, 0.44, 0.30), "Box": (0.75, 0.60, 0.40),
+    "CounterTop": (0.55, 0.55, 0.58),
+    "Plate": (0.95, 0.95, 0.92),
+    "Pot": (0.35, 0.35, 0.38),
+    "ShelvingUnit": (0.55, 0.40, 0.25),
+    "Chair": (0.50, 0.33, 0.20),
+    "DiningTable": (0.60, 0.42, 0.26),
+    "Dresser": (0.45, 0.30, 0.20),
+    "ArmChair": (0.35, 0.45, 0.60),
+    "Bed": (0.85, 0.85, 0.92),
+    "Sink": (0.90, 0.92, 0.95),
+    "Sofa": (0.30, 0.40, 0.55),
+    "TVStand": (0.25, 0.25, 0.28),
+    "GarbageCan": (0.30, 0.50, 0.30),
+    "SideTable": (0.62, 0.47, 0.30),
+    "Desk": (0.52, 0.40, 0.28),
+    "CoffeeTable": (0.58, 0.44, 0.30),
+    "Box": (0.75, 0.60, 0.40),
 }
 ROUND_OBJECTS = ("Apple", "Egg", "Potato", "Tomato", "BasketBall", "Lettuce")
-UPRIGHT_OBJECTS = ("Bottle", "WineBottle", "SoapBottle", "SprayBottle", "Candle", "Vase", "SaltShaker",
-                   "PaperTowelRoll", "ToiletPaper", "Kettle", "BaseballBat")
+UPRIGHT_OBJECTS = (
+    "Bottle",
+    "WineBottle",
+    "SoapBottle",
+    "SprayBottle",
+    "Candle",
+    "Vase",
+    "SaltShaker",
+    "PaperTowelRoll",
+    "ToiletPaper",
+    "Kettle",
+    "BaseballBat",
+)
 
 
 def _rgba(rgb, alpha: float = 1.0):
@@ -146,16 +172,32 @@ def home_spec(home: HomeSpec, object_boxes: np.ndarray | None = None) -> mujoco.
     ys = [v for room in home.rooms for r in room.rects for v in (r[1], r[3])]
     cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
     extent = max(max(xs) - min(xs), max(ys) - min(ys))
-    world.add_light(name="sun", pos=[cx, cy, home.ceiling_height + extent], dir=[0.2, 0.1, -1],
-                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, castshadow=False, diffuse=[0.4, 0.4, 0.4],
-                    specular=[0.05, 0.05, 0.05])
-    world.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[extent + 5, extent + 5, GROUND_GRID_M],
-                   pos=[cx, cy, -0.002], rgba=[0.35, 0.38, 0.35, 1])
+    world.add_light(
+        name="sun",
+        pos=[cx, cy, home.ceiling_height + extent],
+        dir=[0.2, 0.1, -1],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        castshadow=False,
+        diffuse=[0.4, 0.4, 0.4],
+        specular=[0.05, 0.05, 0.05],
+    )
+    world.add_geom(
+        name="ground",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[extent + 5, extent + 5, GROUND_GRID_M],
+        pos=[cx, cy, -0.002],
+        rgba=[0.35, 0.38, 0.35, 1],
+    )
     floors = world.add_body(name="floors")
     for room in home.rooms:
         for k, (x0, y0, x1, y1) in enumerate(room.rects):
-            _box(floors, f"floor/{room.index}_{room.type}/{k}", (x0, y0, -0.01), (x1, y1, 0.0),
-                 _rgba(ROOM_COLOURS[room.type]))
+            _box(
+                floors,
+                f"floor/{room.index}_{room.type}/{k}",
+                (x0, y0, -0.01),
+                (x1, y1, 0.0),
+                _rgba(ROOM_COLOURS[room.type]),
+            )
     walls = world.add_body(name="walls")
     from sim.raster import wall_rect
 
@@ -165,8 +207,11 @@ def home_spec(home: HomeSpec, object_boxes: np.ndarray | None = None) -> mujoco.
     for rec in home.receptacles:
         cx, cy, cz, _, _, sz = rec.box
         yaw = math.radians(rec.facing - 90)
-        body = world.add_body(name=f"rec/{rec.index}_{rec.cls}", pos=[cx, cy, cz - sz / 2],
-                              quat=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
+        body = world.add_body(
+            name=f"rec/{rec.index}_{rec.cls}",
+            pos=[cx, cy, cz - sz / 2],
+            quat=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)],
+        )
         _furniture_geoms(body, rec, home.rooms[rec.room].type)
     for k, obj in enumerate(home.objects):
         if object_boxes is None:

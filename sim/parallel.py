@@ -127,8 +127,15 @@ def _ray(workers: int, address: str | None):
     return ray
 
 
-def _ray_tasks(groups: list[list], workers: int, setup: Callable, setup_args: tuple, work: Callable,
-               address: str | None, ordered: bool) -> Iterator[list]:
+def _ray_tasks(
+    groups: list[list],
+    workers: int,
+    setup: Callable,
+    setup_args: tuple,
+    work: Callable,
+    address: str | None,
+    ordered: bool,
+) -> Iterator[list]:
     """One Ray task per group; yields each group's results (in `groups` order, or as tasks finish)."""
     ray = _ray(workers, address)
     remote = ray.remote(num_cpus=1, max_retries=TASK_RETRIES, retry_exceptions=False)(_run_group)
@@ -143,8 +150,16 @@ def _ray_tasks(groups: list[list], workers: int, setup: Callable, setup_args: tu
         yield ray.get(done[0])
 
 
-def parallel_map(work: Callable, items: Iterable, workers: int, setup: Callable, setup_args: tuple = (),
-                 ordered: bool = True, backend: str = "local", address: str | None = None) -> Iterator:
+def parallel_map(
+    work: Callable,
+    items: Iterable,
+    workers: int,
+    setup: Callable,
+    setup_args: tuple = (),
+    ordered: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+) -> Iterator:
     """Yield `work(state, item)` for every item, where `state = setup(*setup_args)` once per worker
     (local worker processes, `worker_context`; `workers` == 1 runs in this process; with `backend="ray"`, once per item's task).
     `ordered=False` yields results as they finish. `work` and `setup` must be module-level functions
@@ -163,8 +178,15 @@ def parallel_map(work: Callable, items: Iterable, workers: int, setup: Callable,
             yield _do(item)
 
 
-def parallel_map_grouped(work: Callable, groups: Iterable[Iterable], workers: int, setup: Callable,
-                         setup_args: tuple = (), backend: str = "local", address: str | None = None) -> Iterator:
+def parallel_map_grouped(
+    work: Callable,
+    groups: Iterable[Iterable],
+    workers: int,
+    setup: Callable,
+    setup_args: tuple = (),
+    backend: str = "local",
+    address: str | None = None,
+) -> Iterator:
     """Yield `work(state, item)` for every item of every group as each finishes. A group's items run in
     one worker, one at a time and in order, so the worker can keep what they share (a home's world);
     a free worker takes the next group. Locally each result reaches the caller as soon as it exists, so
@@ -182,8 +204,10 @@ def parallel_map_grouped(work: Callable, groups: Iterable[Iterable], workers: in
                 yield _do(item)
         return
     context = worker_context()
-    executors = [ProcessPoolExecutor(1, mp_context=context, initializer=_start, initargs=(setup, setup_args, work))
-                 for _ in range(min(workers, len(groups)))]
+    executors = [
+        ProcessPoolExecutor(1, mp_context=context, initializer=_start, initargs=(setup, setup_args, work))
+        for _ in range(min(workers, len(groups)))
+    ]
     waiting = iter(groups)
     running: dict = {}  # future -> (executor index, the rest of its group)
 

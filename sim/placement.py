@@ -23,11 +23,11 @@ import functools
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-from scipy.special import ndtr, ndtri
-
 from sim.homespec import HomeSpec
 from sim.surfaces import PlacementError, SurfacePlan, _rect, footprint_on, surface_plan
+
+import numpy as np
+from scipy.special import ndtr, ndtri
 
 SPREAD = 0.2  # weight of the uniform part of every field
 MAX_HOTSPOTS = 3
@@ -69,10 +69,9 @@ class PlacementField:
         rect = self.feasible(footprint)
         xy = np.asarray(xy, dtype=np.float64)
         z = (xy[..., None, :] - self.centres) / self.sigmas
-        gauss = np.exp(-0.5 * (z ** 2).sum(-1)) / (2 * np.pi * np.prod(self.sigmas, axis=1))
+        gauss = np.exp(-0.5 * (z**2).sum(-1)) / (2 * np.pi * np.prod(self.sigmas, axis=1))
         g = SPREAD / ((x1 - x0) * (y1 - y0)) + (1 - SPREAD) * gauss @ self.weights
-        inside = ((xy[..., 0] >= rect[0]) & (xy[..., 0] <= rect[2]) & (xy[..., 1] >= rect[1])
-                  & (xy[..., 1] <= rect[3]))
+        inside = (xy[..., 0] >= rect[0]) & (xy[..., 0] <= rect[2]) & (xy[..., 1] >= rect[1]) & (xy[..., 1] <= rect[3])
         total = self.component_masses(rect).sum()
         return np.where(inside & (total > 0), g / max(total, 1e-300), 0.0)
 
@@ -80,7 +79,7 @@ class PlacementField:
         """n independent centres [n, 2] from f (ignoring other objects)."""
         return self.sampler(footprint).sample(rng, n)
 
-    def sampler(self, footprint: tuple[float, float]) -> "FootprintSampler":
+    def sampler(self, footprint: tuple[float, float]) -> FootprintSampler:
         """The constants of f for one footprint, computed once per footprint (generation draws ~10^5 times)."""
         sampler = self._samplers.get(footprint)
         if sampler is None:
@@ -124,7 +123,7 @@ class FootprintSampler:
         return _gauss(self.grid_y, self.mu[:, 1], self.s[:, 1])
 
     @staticmethod
-    def build(fld: PlacementField, footprint: tuple[float, float]) -> "FootprintSampler":
+    def build(fld: PlacementField, footprint: tuple[float, float]) -> FootprintSampler:
         rect = np.array(fld.feasible(footprint))
         lo, hi = rect[:2], rect[2:]
         masses = fld.component_masses(tuple(rect))
@@ -144,8 +143,21 @@ class FootprintSampler:
         grid_x = np.linspace(fx0, fx1, max(2, int(math.ceil((fx1 - fx0) / GRID_STEP)) + 1))
         grid_y = np.linspace(fy0, fy1, max(2, int(math.ceil((fy1 - fy0) / GRID_STEP)) + 1))
         coef = (1 - SPREAD) * fld.weights / (2 * np.pi * np.prod(s, axis=1))
-        return FootprintSampler(lo, hi, hi - lo, cdf, table, mu, s, tuple(float(v) for v in rect),
-                                SPREAD / ((x1 - x0) * (y1 - y0)), coef, float(masses.sum()), grid_x, grid_y)
+        return FootprintSampler(
+            lo,
+            hi,
+            hi - lo,
+            cdf,
+            table,
+            mu,
+            s,
+            tuple(float(v) for v in rect),
+            SPREAD / ((x1 - x0) * (y1 - y0)),
+            coef,
+            float(masses.sum()),
+            grid_x,
+            grid_y,
+        )
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.cdf is None:  # the footprint exactly fills the surface: one centre left
@@ -156,9 +168,9 @@ class FootprintSampler:
         # table row k is hotspot k's (row 0 repeats hotspot 1 for the uniform draws, whose normal is unused)
         a, b, ca, dc, mu, s, sign = self.table[comp].transpose(1, 0, 2)
         # min(max(.)) is np.clip without its Python wrapper, value for value
-        x = np.minimum(np.maximum(ndtri(ca + dc * u[n:3 * n].reshape(n, 2)), a), b)
+        x = np.minimum(np.maximum(ndtri(ca + dc * u[n : 3 * n].reshape(n, 2)), a), b)
         normal = mu + s * (sign * x)  # sign * x is exactly where(flip, -x, x)
-        uniform = self.lo + self.span * u[3 * n:].reshape(n, 2)
+        uniform = self.lo + self.span * u[3 * n :].reshape(n, 2)
         return np.minimum(np.maximum(np.where((comp == 0)[:, None], uniform, normal), self.lo), self.hi)
 
     def grid_density(self, extra_x: np.ndarray, extra_y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -230,8 +242,9 @@ def placement_density(home: HomeSpec, rec_index: int, size, xy) -> np.ndarray:
     return field.density(footprint_on(size, field.surface), xy)
 
 
-def sample_on_receptacle(home: HomeSpec, rec_index: int, size, rng: np.random.Generator, occupied=(),
-                         keep_clear=()) -> tuple[float, float, float, float, float, float]:
+def sample_on_receptacle(
+    home: HomeSpec, rec_index: int, size, rng: np.random.Generator, occupied=(), keep_clear=()
+) -> tuple[float, float, float, float, float, float]:
     """A box for an object of `size` (sx, sy, sz) on receptacle `rec_index`, drawn from its field.
 
     `occupied` are the boxes of the objects already there and `keep_clear` floor rectangles reserved
@@ -252,7 +265,7 @@ class _Surfaces:
     receptacle_classes: tuple[str, ...]
     fields: tuple[PlacementField, ...]
     children: tuple[tuple[tuple[float, float, float, float], ...], ...]  # small receptacles on each
-    plan: "SurfacePlan"
+    plan: SurfacePlan
     _reserved: dict = field(default_factory=dict, repr=False, compare=False)
     _footprints: dict = field(default_factory=dict, repr=False, compare=False)
 
@@ -274,16 +287,25 @@ class _Surfaces:
         out = self._reserved.get((i, rec_index))
         if out is None:
             rects = [self.plan.slots[j, rec_index] for j in self.plan._admitted[rec_index] if j != i]
-            out = self._reserved[i, rec_index] = np.asarray(rects + list(self.children[rec_index]),
-                                                            dtype=float).reshape(-1, 4)
+            out = self._reserved[i, rec_index] = np.asarray(
+                rects + list(self.children[rec_index]), dtype=float
+            ).reshape(-1, 4)
         return out
 
 
 @functools.lru_cache(maxsize=64)
 def _surfaces(home: HomeSpec) -> _Surfaces:
-    children = tuple(tuple(_rect(r.box) for r in home.receptacles if r.parent == j) for j in range(len(home.receptacles)))
-    return _Surfaces(home.seed, tuple(o.cls for o in home.objects), tuple(r.cls for r in home.receptacles),
-                     placement_fields(home), children, surface_plan(home))
+    children = tuple(
+        tuple(_rect(r.box) for r in home.receptacles if r.parent == j) for j in range(len(home.receptacles))
+    )
+    return _Surfaces(
+        home.seed,
+        tuple(o.cls for o in home.objects),
+        tuple(r.cls for r in home.receptacles),
+        placement_fields(home),
+        children,
+        surface_plan(home),
+    )
 
 
 def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator, blocked: np.ndarray):
@@ -302,8 +324,15 @@ def _sample_box(surf: _Surfaces, rec_index: int, size, rng: np.random.Generator,
     return (float(cx), float(cy), z, w, d, float(size[2]))
 
 
-def _grid_centre(surf: _Surfaces, rec_index: int, sampler: FootprintSampler, footprint: tuple[float, float],
-                 blocked: np.ndarray, grown: np.ndarray, rng: np.random.Generator) -> tuple[float, float]:
+def _grid_centre(
+    surf: _Surfaces,
+    rec_index: int,
+    sampler: FootprintSampler,
+    footprint: tuple[float, float],
+    blocked: np.ndarray,
+    grown: np.ndarray,
+    rng: np.random.Generator,
+) -> tuple[float, float]:
     """The fallback: a centre drawn from the field restricted to a GRID_STEP grid of centres clear of
     `blocked` [R, 4] (`grown`: the same rectangles grown by the half footprint), plus the centres
     pushed against something."""
@@ -324,9 +353,11 @@ def _grid_centre(surf: _Surfaces, rec_index: int, sampler: FootprintSampler, foo
     hits = across(xs, 0).astype(np.float32) @ across(ys, 1).T.astype(np.float32)
     weights = np.where(hits > 0, 0.0, density).ravel()
     if weights.sum() <= 0:
-        raise PlacementError(f"no free spot for a {w:.2f} x {d:.2f} m object on receptacle {rec_index} "
-                             f"({surf.receptacle_classes[rec_index]}) of home {surf.seed}: {len(blocked)} "
-                             f"things block it; send only objects that surface_plan admitted there")
+        raise PlacementError(
+            f"no free spot for a {w:.2f} x {d:.2f} m object on receptacle {rec_index} "
+            f"({surf.receptacle_classes[rec_index]}) of home {surf.seed}: {len(blocked)} "
+            f"things block it; send only objects that surface_plan admitted there"
+        )
     k = int(choice_index(rng, weights / weights.sum()))
     return float(xs[k // len(ys)]), float(ys[k % len(ys)])
 
@@ -338,8 +369,9 @@ def choice_index(rng: np.random.Generator, p: np.ndarray, n: int | None = None):
     return cdf.searchsorted(rng.random(n), side="right")
 
 
-def place_objects(home: HomeSpec, assignment_t, rng: np.random.Generator, previous_assignment=None,
-                  previous_boxes=None) -> np.ndarray:
+def place_objects(
+    home: HomeSpec, assignment_t, rng: np.random.Generator, previous_assignment=None, previous_boxes=None
+) -> np.ndarray:
     """Boxes [N_obj, 6] of every object given its receptacle at one hour.
 
     Objects on the same receptacle as in `previous_assignment` keep their `previous_boxes`; the others
@@ -348,9 +380,12 @@ def place_objects(home: HomeSpec, assignment_t, rng: np.random.Generator, previo
     assignment_t = np.asarray(assignment_t)
     n = len(home.objects)
     if assignment_t.shape != (n,):
-        raise ValueError(f"assignment_t must hold one receptacle index per object ({n}), "
-                         f"got shape {assignment_t.shape}")
-    return _place(_surfaces(home), [o.size for o in home.objects], assignment_t, rng, previous_assignment, previous_boxes)
+        raise ValueError(
+            f"assignment_t must hold one receptacle index per object ({n}), got shape {assignment_t.shape}"
+        )
+    return _place(
+        _surfaces(home), [o.size for o in home.objects], assignment_t, rng, previous_assignment, previous_boxes
+    )
 
 
 def _place(surf: _Surfaces, sizes, assignment_t, rng, previous_assignment, previous_boxes) -> np.ndarray:
@@ -365,8 +400,15 @@ def _place(surf: _Surfaces, sizes, assignment_t, rng, previous_assignment, previ
 
 def _rects(boxes: np.ndarray) -> np.ndarray:
     """Floor rectangles [N, 4] of boxes [N, 6], row by row equal to `_rect`."""
-    return np.stack([boxes[:, 0] - boxes[:, 3] / 2, boxes[:, 1] - boxes[:, 4] / 2,
-                     boxes[:, 0] + boxes[:, 3] / 2, boxes[:, 1] + boxes[:, 4] / 2], axis=1)
+    return np.stack(
+        [
+            boxes[:, 0] - boxes[:, 3] / 2,
+            boxes[:, 1] - boxes[:, 4] / 2,
+            boxes[:, 0] + boxes[:, 3] / 2,
+            boxes[:, 1] + boxes[:, 4] / 2,
+        ],
+        axis=1,
+    )
 
 
 def _move(surf: _Surfaces, sizes, assignment_t, rng, boxes, rects, placed, moving) -> None:
@@ -377,8 +419,10 @@ def _move(surf: _Surfaces, sizes, assignment_t, rng, boxes, rects, placed, movin
     for i in moving:
         rec = int(assignment_t[i])
         if (i, rec) not in surf.plan.slots:
-            raise PlacementError(f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
-                                 f"admit it to; assignments must come from sim.trajectory")
+            raise PlacementError(
+                f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
+                f"admit it to; assignments must come from sim.trajectory"
+            )
         occupied = rects[placed & (assignment_t == rec)]
         box = _sample_box(surf, rec, sizes[i], rng, np.concatenate([occupied, surf.reserved(i, rec)]))
         boxes[i], rects[i], placed[i] = box, _rect(box), True

@@ -4,14 +4,16 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from sim import placement
 from sim.homespec import HomeSpec
 from sim.surfaces import PlacementError, _rect
 
+import numpy as np
 
-def trajectory_boxes(home: HomeSpec, assignment: np.ndarray, rng: np.random.Generator, *, guard: float | None = None) -> np.ndarray:
+
+def trajectory_boxes(
+    home: HomeSpec, assignment: np.ndarray, rng: np.random.Generator, *, guard: float | None = None
+) -> np.ndarray:
     """Boxes [T, N_obj, 6] along an assignment [T, N_obj]; a box changes only when its object moves.
 
     The values and the generator's final state are those of `placement.place_objects` at hour 0 followed by
@@ -25,8 +27,9 @@ def trajectory_boxes(home: HomeSpec, assignment: np.ndarray, rng: np.random.Gene
     surf, sizes = placement._surfaces(home), [o.size for o in home.objects]
     n = len(sizes)
     if assignment.ndim != 2 or assignment.shape[1] != n:
-        raise ValueError(f"assignment must hold one receptacle index per hour and object ([T, {n}]), "
-                         f"got shape {assignment.shape}")
+        raise ValueError(
+            f"assignment must hold one receptacle index per hour and object ([T, {n}]), got shape {assignment.shape}"
+        )
     moves = assignment[1:] != assignment[:-1]
     hours = np.concatenate([[0], np.flatnonzero(moves.any(axis=1)) + 1])  # hour 0 and every hour with a move
     keep = np.zeros((len(hours), n), dtype=bool)  # who keeps its box at the start of each such hour
@@ -43,9 +46,22 @@ def trajectory_boxes(home: HomeSpec, assignment: np.ndarray, rng: np.random.Gene
     drawn = _Drawn(buf)
     call = 0
     while True:
-        call, drawn.pos, status = kernel.place_calls(call, drawn.pos, calls, keep, rows, packed.size_z, boxes, rects,
-                                                     placed, out, *packed.arrays, buf, placement.REJECTION_TRIES,
-                                                     kernel.GUARD if guard is None else guard)
+        call, drawn.pos, status = kernel.place_calls(
+            call,
+            drawn.pos,
+            calls,
+            keep,
+            rows,
+            packed.size_z,
+            boxes,
+            rects,
+            placed,
+            out,
+            *packed.arrays,
+            buf,
+            placement.REJECTION_TRIES,
+            kernel.GUARD if guard is None else guard,
+        )
         if status == kernel.DONE:
             break
         # a fallback the compiled loop could not vouch for (or no room): numpy draws it, from the same number
@@ -81,15 +97,17 @@ class _Packed:
     """A home's samplers and reserved rectangles as the arrays `placement_kernel.place_calls` reads,
     one entry per (object, receptacle) pair that the placements use."""
 
-    def __init__(self, surf: "placement._Surfaces", sizes, objects: np.ndarray, recs: np.ndarray):
+    def __init__(self, surf: placement._Surfaces, sizes, objects: np.ndarray, recs: np.ndarray):
         self.surf, self.sizes = surf, sizes
         self.size_z = np.array([float(size[2]) for size in sizes])
         pairs, self.ids = np.unique(objects * len(surf.fields) + recs, return_inverse=True)
         self.pairs = [(int(p) // len(surf.fields), int(p) % len(surf.fields)) for p in pairs]
         for i, rec in self.pairs:
             if (i, rec) not in surf.plan.slots:
-                raise PlacementError(f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
-                                     f"admit it to; assignments must come from sim.trajectory")
+                raise PlacementError(
+                    f"{surf.classes[i]} is on receptacle {rec}, which surface_plan did not "
+                    f"admit it to; assignments must come from sim.trajectory"
+                )
         self._pack()
 
     def _pack(self) -> None:
@@ -107,15 +125,35 @@ class _Packed:
             h = len(sampler.mu)
             lo[k], hi[k], span[k] = sampler.lo, sampler.hi, sampler.span
             if sampler.cdf is not None:
-                cdf[k, :h + 1], n_cdf[k] = sampler.cdf, h + 1
-            table[k, :h + 1] = sampler.table
+                cdf[k, : h + 1], n_cdf[k] = sampler.cdf, h + 1
+            table[k, : h + 1] = sampler.table
             footprint[k], rect[k], ud[k], total[k] = (w, d, z), sampler.rect, sampler.uniform_density, sampler.total
             coef[k, :h], mu[k, :h], sd[k, :h], n_hot[k] = sampler.coef, sampler.mu, sampler.s, h
             (ox, oy), (nx, ny) = grid_off[k], grid_n[k]
-            gx[ox:ox + nx], gy[oy:oy + ny] = sampler.grid_x, sampler.grid_y
+            gx[ox : ox + nx], gy[oy : oy + ny] = sampler.grid_x, sampler.grid_y
         rects = [self.surf.reserved(i, rec) for i, rec in self.pairs]
         offsets = np.zeros(len(rects) + 1, dtype=np.int64)
         offsets[1:] = np.cumsum([len(r) for r in rects])
         reserved = np.concatenate(rects) if rects else np.zeros((0, 4))
-        self.arrays = (lo, hi, span, cdf, n_cdf, table, footprint, rect, ud, total, coef, mu, sd, n_hot,
-                       grid_off, grid_n, gx, gy, reserved, offsets)
+        self.arrays = (
+            lo,
+            hi,
+            span,
+            cdf,
+            n_cdf,
+            table,
+            footprint,
+            rect,
+            ud,
+            total,
+            coef,
+            mu,
+            sd,
+            n_hot,
+            grid_off,
+            grid_n,
+            gx,
+            gy,
+            reserved,
+            offsets,
+        )

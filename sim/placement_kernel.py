@@ -72,15 +72,35 @@ def _rejection(s, lo, hi, span, cdf, n_cdf, table, buf, pos, tries, grown, n_blo
 
 
 @numba.njit(cache=True, nogil=True)
-def _fallback(s, w, d, rect, ud, total, coef, mu, sd, n_hot, grid_off, grid_n, gx, gy,
-              blocked, grown, n_blocked, u, scratch, guard):
+def _fallback(
+    s,
+    w,
+    d,
+    rect,
+    ud,
+    total,
+    coef,
+    mu,
+    sd,
+    n_hot,
+    grid_off,
+    grid_n,
+    gx,
+    gy,
+    blocked,
+    grown,
+    n_blocked,
+    u,
+    scratch,
+    guard,
+):
     """The grid fallback's cell for random number u: (status, x, y), status DONE or HAND_BACK."""
     fx0, fy0, fx1, fy1 = rect[s, 0], rect[s, 1], rect[s, 2], rect[s, 3]
     ox, nx, oy, ny = grid_off[s, 0], grid_n[s, 0], grid_off[s, 1], grid_n[s, 1]
     H = n_hot[s]
     xs = np.empty(nx + n_blocked)
     ys = np.empty(ny + n_blocked)
-    xs[:nx], ys[:ny] = gx[ox:ox + nx], gy[oy:oy + ny]
+    xs[:nx], ys[:ny] = gx[ox : ox + nx], gy[oy : oy + ny]
     mx, my = nx, ny
     for r in range(n_blocked):  # the centres pushed against each blocked rectangle
         c = blocked[r, 2] + w / 2
@@ -98,7 +118,7 @@ def _fallback(s, w, d, rect, ud, total, coef, mu, sd, n_hot, grid_off, grid_n, g
             ex[i, h] = np.exp(-0.5 * ((xs[i] - mu[s, h, 0]) / sd[s, h, 0]) ** 2) * coef[s, h]
         for j in range(my):
             ey[j, h] = np.exp(-0.5 * ((ys[j] - mu[s, h, 1]) / sd[s, h, 1]) ** 2)
-    weights = scratch[:mx * my]
+    weights = scratch[: mx * my]
     norm = max(total[s], 1e-300)
     summed = 0.0
     for i in range(mx):
@@ -133,16 +153,78 @@ def _fallback(s, w, d, rect, ud, total, coef, mu, sd, n_hot, grid_off, grid_n, g
 
 _i8, _f8, _b1 = types.int64, types.float64, types.boolean
 _SIGNATURE = types.UniTuple(_i8, 3)(
-    _i8, _i8, _i8[:, ::1], _b1[:, ::1], _i8[:, ::1], _f8[::1], _f8[:, ::1], _f8[:, ::1], _b1[::1], _f8[:, :, ::1],
-    _f8[:, ::1], _f8[:, ::1], _f8[:, ::1], _f8[:, ::1], _i8[::1], _f8[:, :, :, ::1], _f8[:, ::1], _f8[:, ::1],
-    _f8[::1], _f8[::1], _f8[:, ::1], _f8[:, :, ::1], _f8[:, :, ::1], _i8[::1], _i8[:, ::1], _i8[:, ::1],
-    _f8[::1], _f8[::1], _f8[:, ::1], _i8[::1], _f8[::1], _i8, _f8)
+    _i8,
+    _i8,
+    _i8[:, ::1],
+    _b1[:, ::1],
+    _i8[:, ::1],
+    _f8[::1],
+    _f8[:, ::1],
+    _f8[:, ::1],
+    _b1[::1],
+    _f8[:, :, ::1],
+    _f8[:, ::1],
+    _f8[:, ::1],
+    _f8[:, ::1],
+    _f8[:, ::1],
+    _i8[::1],
+    _f8[:, :, :, ::1],
+    _f8[:, ::1],
+    _f8[:, ::1],
+    _f8[::1],
+    _f8[::1],
+    _f8[:, ::1],
+    _f8[:, :, ::1],
+    _f8[:, :, ::1],
+    _i8[::1],
+    _i8[:, ::1],
+    _i8[:, ::1],
+    _f8[::1],
+    _f8[::1],
+    _f8[:, ::1],
+    _i8[::1],
+    _f8[::1],
+    _i8,
+    _f8,
+)
 
 
 @numba.njit(_SIGNATURE, cache=True, nogil=True)  # compiled (or loaded from the cache) on import
-def place_calls(start, pos, calls, keep, rows, sizes_z, boxes, rects, placed, out,
-                lo, hi, span, cdf, n_cdf, table, footprint, rect, ud, total, coef, mu, sd, n_hot,
-                grid_off, grid_n, gx, gy, reserved, reserved_off, buf, tries, guard):
+def place_calls(
+    start,
+    pos,
+    calls,
+    keep,
+    rows,
+    sizes_z,
+    boxes,
+    rects,
+    placed,
+    out,
+    lo,
+    hi,
+    span,
+    cdf,
+    n_cdf,
+    table,
+    footprint,
+    rect,
+    ud,
+    total,
+    coef,
+    mu,
+    sd,
+    n_hot,
+    grid_off,
+    grid_n,
+    gx,
+    gy,
+    reserved,
+    reserved_off,
+    buf,
+    tries,
+    guard,
+):
     """Run calls[start:] ([C, 4]: hour, object, receptacle, the pair's id in the packed arrays).
 
     Hour h's placed mask starts as keep[h] and rows[h] is its assignment; out[h] gets the boxes when
@@ -182,8 +264,28 @@ def place_calls(start, pos, calls, keep, rows, sizes_z, boxes, rects, placed, ou
             cells = (grid_n[s, 0] + n_blocked) * (grid_n[s, 1] + n_blocked)
             if scratch.shape[0] < cells:
                 scratch = np.empty(2 * cells)
-            status, cx, cy = _fallback(s, w, d, rect, ud, total, coef, mu, sd, n_hot, grid_off, grid_n, gx, gy,
-                                       blocked, grown, n_blocked, buf[pos], scratch, guard)
+            status, cx, cy = _fallback(
+                s,
+                w,
+                d,
+                rect,
+                ud,
+                total,
+                coef,
+                mu,
+                sd,
+                n_hot,
+                grid_off,
+                grid_n,
+                gx,
+                gy,
+                blocked,
+                grown,
+                n_blocked,
+                buf[pos],
+                scratch,
+                guard,
+            )
             if status != DONE:
                 return c, pos, status
             pos += 1

@@ -7,12 +7,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+from sim.mjcf import RECEPTACLE_COLOURS, ROOM_COLOURS  # noqa: E402
+from sim.raster import footprint, wall_rect  # noqa: E402
+
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
-
-from sim.mjcf import RECEPTACLE_COLOURS, ROOM_COLOURS  # noqa: E402
-from sim.raster import footprint, wall_rect  # noqa: E402
 
 _DOOR_STYLE = {"door": ("#b5651d", "-"), "open": ("#888888", ":"), "exterior": ("#2ca02c", "-")}
 _FRONT = {0: (1, 0), 90: (0, 1), 180: (-1, 0), 270: (0, -1)}
@@ -24,8 +24,16 @@ def draw_plan(ax, home, object_boxes: np.ndarray | None = None, labels: bool = T
         for x0, y0, x1, y1 in room.rects:
             ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=ROOM_COLOURS[room.type], lw=0))
         x0, y0, x1, y1 = max(room.rects, key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))
-        ax.text((x0 + x1) / 2, y1 - 0.25, f"{room.index} {room.type} ({room.area:.0f} m²)", ha="center",
-                va="top", fontsize=7, color="#333333", style="italic")
+        ax.text(
+            (x0 + x1) / 2,
+            y1 - 0.25,
+            f"{room.index} {room.type} ({room.area:.0f} m²)",
+            ha="center",
+            va="top",
+            fontsize=7,
+            color="#333333",
+            style="italic",
+        )
     for wall in home.walls:
         if wall.bottom == 0:
             x0, y0, x1, y1 = wall_rect(wall)
@@ -38,16 +46,34 @@ def draw_plan(ax, home, object_boxes: np.ndarray | None = None, labels: bool = T
     for rec in home.receptacles:
         x0, y0, x1, y1 = footprint(rec.box)
         small = rec.parent != -1
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, facecolor=RECEPTACLE_COLOURS[rec.cls],
-                               edgecolor="black", lw=0.4, alpha=0.9, zorder=3 if small else 2))
+        ax.add_patch(
+            Rectangle(
+                (x0, y0),
+                x1 - x0,
+                y1 - y0,
+                facecolor=RECEPTACLE_COLOURS[rec.cls],
+                edgecolor="black",
+                lw=0.4,
+                alpha=0.9,
+                zorder=3 if small else 2,
+            )
+        )
         if not small:
             dx, dy = _FRONT[rec.facing]
             cx, cy = (x0 + x1) / 2 + dx * (x1 - x0) / 2, (y0 + y1) / 2 + dy * (y1 - y0) / 2
             hx, hy = (0, (y1 - y0) / 2) if dx else ((x1 - x0) / 2, 0)
             ax.plot([cx - hx, cx + hx], [cy - hy, cy + hy], color="white", lw=1.2, zorder=3)
         if labels:
-            ax.text(rec.box[0], rec.box[1], f"{rec.index} {rec.cls}", fontsize=4.5, ha="center", va="center",
-                    zorder=4, color="black")
+            ax.text(
+                rec.box[0],
+                rec.box[1],
+                f"{rec.index} {rec.cls}",
+                fontsize=4.5,
+                ha="center",
+                va="center",
+                zorder=4,
+                color="black",
+            )
     if object_boxes is not None:
         for obj, box in zip(home.objects, object_boxes):
             ax.plot(box[0], box[1], "o", ms=3.5, color="#d62728", mec="white", mew=0.5, zorder=5)
@@ -62,13 +88,16 @@ def save_home_figure(home, path: Path, object_boxes: np.ndarray | None = None, r
     panels = 2 if render else 1
     fig, axes = plt.subplots(1, panels, figsize=(8 * panels, 8), squeeze=False)
     draw_plan(axes[0, 0], home, object_boxes)
-    axes[0, 0].set_title(f"home {home.seed}: {home.room_spec}, {home.area:.0f} m², "
-                         f"{len(home.receptacles)} receptacles, {len(home.objects)} objects", fontsize=9)
+    axes[0, 0].set_title(
+        f"home {home.seed}: {home.room_spec}, {home.area:.0f} m², "
+        f"{len(home.receptacles)} receptacles, {len(home.objects)} objects",
+        fontsize=9,
+    )
     if render:
-        import mujoco
-
         from sim.mjcf import compile_home
         from sim.render import render_top_down
+
+        import mujoco
 
         model = compile_home(home, object_boxes)
         data = mujoco.MjData(model)

@@ -17,10 +17,10 @@ to answer every query of an evaluation.
 
 from __future__ import annotations
 
-import numpy as np
-
 from sim.habits import HabitModel, K, T, habit_model
 from sim.homespec import HomeSpec
+
+import numpy as np
 
 
 def activity_posterior(home: HomeSpec, habit: int, scene_at_tau, tau: int) -> np.ndarray:
@@ -33,13 +33,16 @@ def activity_posterior(home: HomeSpec, habit: int, scene_at_tau, tau: int) -> np
         post *= _likelihood(model, i, local, tau)
     total = post.sum()
     if total <= 0:
-        raise ValueError(f"the scene at tau={tau} is impossible under habit {habit}: no activity explains "
-                         f"where every object is; pass an assignment produced by this habit's simulate")
+        raise ValueError(
+            f"the scene at tau={tau} is impossible under habit {habit}: no activity explains "
+            f"where every object is; pass an assignment produced by this habit's simulate"
+        )
     return post / total
 
 
-def posterior(home: HomeSpec, habit: int, object_cls: str, scene_at_tau, tau: int,
-              tau_f: int) -> tuple[np.ndarray, np.ndarray]:
+def posterior(
+    home: HomeSpec, habit: int, object_cls: str, scene_at_tau, tau: int, tau_f: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact p(receptacle of `object_cls` at tau_f | every object's receptacle at tau).
 
     `scene_at_tau` is the receptacle index of every object at tau (`Trajectory.assignment[tau]`).
@@ -82,14 +85,18 @@ def _scene_locals(model: HabitModel, scene_at_tau) -> list[int]:
     """Receptacle indices of the scene -> each object's candidate position."""
     scene = np.asarray(scene_at_tau)
     if scene.shape != (len(model.classes),):
-        raise ValueError(f"scene_at_tau must hold one receptacle index per object ({len(model.classes)}), "
-                         f"got shape {scene.shape}; pass Trajectory.assignment[tau]")
+        raise ValueError(
+            f"scene_at_tau must hold one receptacle index per object ({len(model.classes)}), "
+            f"got shape {scene.shape}; pass Trajectory.assignment[tau]"
+        )
     out = []
     for i, rec in enumerate(scene):
         hits = np.flatnonzero(model.candidates[i] == rec)
         if len(hits) == 0:
-            raise ValueError(f"{model.classes[i]} is on receptacle {int(rec)}, which cannot hold it "
-                             f"(candidates: {model.candidates[i].tolist()})")
+            raise ValueError(
+                f"{model.classes[i]} is on receptacle {int(rec)}, which cannot hold it "
+                f"(candidates: {model.candidates[i].tolist()})"
+            )
         out.append(int(hits[0]))
     return out
 

@@ -19,7 +19,7 @@ class Raster:
     shape: tuple[int, int]
 
     @staticmethod
-    def covering(x0: float, y0: float, x1: float, y1: float, resolution: float, pad: float = 0.5) -> "Raster":
+    def covering(x0: float, y0: float, x1: float, y1: float, resolution: float, pad: float = 0.5) -> Raster:
         ox, oy = x0 - pad, y0 - pad
         nx = int(math.ceil((x1 + pad - ox) / resolution))
         ny = int(math.ceil((y1 + pad - oy) / resolution))

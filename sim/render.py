@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import sim  # noqa: F401  (MUJOCO_GL before mujoco)
+
 import mujoco
 import numpy as np
 
@@ -55,8 +56,9 @@ class FrustumCuller:
         rbound = self.model.geom_rbound[geoms]
         radius = rbound + self.margin
         (sin_x, cos_x), (sin_y, cos_y) = self._sin_cos
-        return ((z > radius) | (np.abs(x) * cos_x + z * sin_x > radius)
-                | (np.abs(y) * cos_y + z * sin_y > radius)) & (rbound > 0)
+        return ((z > radius) | (np.abs(x) * cos_x + z * sin_x > radius) | (np.abs(y) * cos_y + z * sin_y > radius)) & (
+            rbound > 0
+        )
 
     def cull(self, scene: mujoco.MjvScene, data: mujoco.MjData) -> int:
         """Hide the geoms outside the view in `scene` (just updated from `data`); returns how many."""
@@ -96,8 +98,9 @@ class CameraRenderer(mujoco.Renderer):
         if self._gl_context:
             self._gl_context.make_current()
         scene = self._scene
-        mujoco.mjv_updateScene(self._model, data, self._scene_option, self._perturb, self._view,
-                               mujoco.mjtCatBit.mjCAT_ALL, scene)
+        mujoco.mjv_updateScene(
+            self._model, data, self._scene_option, self._perturb, self._view, mujoco.mjtCatBit.mjCAT_ALL, scene
+        )
         if self.culler is not None:
             self.culler.cull(scene, data)
         flags = scene.flags
@@ -134,8 +137,9 @@ def home_extent(home) -> tuple[float, float, float, float]:
     return min(xs), min(ys), max(xs), max(ys)
 
 
-def render_top_down(model: mujoco.MjModel, data: mujoco.MjData, home, pixels_per_metre: float = 40.0,
-                    margin: float = 0.5) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+def render_top_down(
+    model: mujoco.MjModel, data: mujoco.MjData, home, pixels_per_metre: float = 40.0, margin: float = 0.5
+) -> tuple[np.ndarray, tuple[float, float, float, float]]:
     """Orthographic RGB image of the home seen from above, and its (x0, x1, y0, y1) world extent."""
     x0, y0, x1, y1 = home_extent(home)
     x0, y0, x1, y1 = x0 - margin, y0 - margin, x1 + margin, y1 + margin

@@ -26,14 +26,18 @@ def footprint_on(size, surface) -> tuple[float, float]:
         return float(size[0]), float(size[1])
     if size[1] <= w and size[0] <= d:
         return float(size[1]), float(size[0])
-    raise PlacementError(f"an object of footprint {size[0]:.2f} x {size[1]:.2f} m does not fit on a "
-                         f"{w:.2f} x {d:.2f} m surface either way round; it is not compatible with it")
+    raise PlacementError(
+        f"an object of footprint {size[0]:.2f} x {size[1]:.2f} m does not fit on a "
+        f"{w:.2f} x {d:.2f} m surface either way round; it is not compatible with it"
+    )
 
 
 def _overlaps(rect, others) -> bool:
     """Interior overlap of a floor rectangle with any of `others` (touching is allowed)."""
-    return any(rect[0] < o[2] - 1e-9 and o[0] < rect[2] - 1e-9 and rect[1] < o[3] - 1e-9 and o[1] < rect[3] - 1e-9
-               for o in others)
+    return any(
+        rect[0] < o[2] - 1e-9 and o[0] < rect[2] - 1e-9 and rect[1] < o[3] - 1e-9 and o[1] < rect[3] - 1e-9
+        for o in others
+    )
 
 
 def _rect(box) -> tuple[float, float, float, float]:
@@ -75,9 +79,15 @@ def pack(home: HomeSpec, rec_index: int, sizes) -> list[tuple[float, float, floa
         w, d = prints[i]
         xs = sorted({x0, *(o[2] for o in placed)})
         ys = sorted({y0, *(o[3] for o in placed)})
-        spot = next(((x, y) for y in ys for x in xs
-                     if x + w <= x1 + 1e-9 and y + d <= y1 + 1e-9 and not _overlaps((x, y, x + w, y + d), placed)),
-                    None)
+        spot = next(
+            (
+                (x, y)
+                for y in ys
+                for x in xs
+                if x + w <= x1 + 1e-9 and y + d <= y1 + 1e-9 and not _overlaps((x, y, x + w, y + d), placed)
+            ),
+            None,
+        )
         if spot is None:
             return None
         out[i] = (spot[0], spot[1], spot[0] + w, spot[1] + d)
@@ -100,7 +110,9 @@ def surface_plan(home: HomeSpec) -> SurfacePlan:
     def preference(i: int, rec: int) -> float:
         cls = home.objects[i].cls
         room_type = home.rooms[recs[rec].room].type
-        return catalog.compatibility(cls, recs[rec].cls) * catalog.room_weight(catalog.OBJECT_ROOM_WEIGHTS, cls, room_type)
+        return catalog.compatibility(cls, recs[rec].cls) * catalog.room_weight(
+            catalog.OBJECT_ROOM_WEIGHTS, cls, room_type
+        )
 
     def area(rec: int) -> float:
         x0, y0, x1, y1, _ = recs[rec].surface
@@ -125,8 +137,10 @@ def surface_plan(home: HomeSpec) -> SurfacePlan:
 
     for i in sorted(range(len(sizes)), key=lambda i: (len(candidates[i]), i)):
         if not any(admit(i, rec) for rec in ranked(i)):
-            raise PlacementError(f"{home.objects[i].cls} fits on none of its receptacles in home {home.seed} "
-                                 f"next to the objects admitted before it; the home needs more surfaces")
+            raise PlacementError(
+                f"{home.objects[i].cls} fits on none of its receptacles in home {home.seed} "
+                f"next to the objects admitted before it; the home needs more surfaces"
+            )
     pairs = sorted((-preference(i, rec), i, rec) for i in range(len(sizes)) for rec in candidates[i])
     for _, i, rec in pairs:
         admit(i, rec)

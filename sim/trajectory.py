@@ -6,11 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from sim.habits import RHYTHM, K, T, habit_model
 from sim.homespec import HomeSpec
 from sim.placement_driver import trajectory_boxes
+
+import numpy as np
 
 
 def _categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -40,8 +40,9 @@ def _cumulative(p: np.ndarray) -> np.ndarray:
     return cum
 
 
-def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_rollouts: int = 1,
-                       hours: int = T) -> tuple[np.ndarray, np.ndarray]:
+def sample_assignments(
+    home: HomeSpec, habit: int, rng: np.random.Generator, n_rollouts: int = 1, hours: int = T
+) -> tuple[np.ndarray, np.ndarray]:
     """Draw `n_rollouts` independent runs of the model over the first `hours` hours.
 
     Returns (assignment [n_rollouts, hours, N_obj] receptacle indices, activity [n_rollouts, hours]).
@@ -98,8 +99,8 @@ def sample_assignments(home: HomeSpec, habit: int, rng: np.random.Generator, n_r
         use = _hold(new_use, changed[..., None], use)
         y = _hold(new_y, changed[..., None], y)
         r = _hold(_categorical(q_cum[next_phase[t0:t1], None], u_r), u_moved > model.stay[t0:t1, None, None], r)
-        assignment[:, t0 + 1:t1 + 1] = cand[objects, np.where(use, y, r)].transpose(1, 0, 2)
-        activity[:, t0 + 1:t1 + 1] = zs.T
+        assignment[:, t0 + 1 : t1 + 1] = cand[objects, np.where(use, y, r)].transpose(1, 0, 2)
+        activity[:, t0 + 1 : t1 + 1] = zs.T
         z, use, y, r = zs[-1], use[-1], y[-1], r[-1]
     return assignment, activity
 
@@ -119,5 +120,11 @@ class Trajectory:
 def simulate(home: HomeSpec, habit: int, rng: np.random.Generator) -> Trajectory:
     """Simulate `home` under `habit` for T hours; the same generator state gives the same trajectory."""
     assignment, activity = sample_assignments(home, habit, rng)
-    return Trajectory(habit, home.seed, assignment[0], trajectory_boxes(home, assignment[0], rng),
-                      home.receptacle_boxes(), activity[0])
+    return Trajectory(
+        habit,
+        home.seed,
+        assignment[0],
+        trajectory_boxes(home, assignment[0], rng),
+        home.receptacle_boxes(),
+        activity[0],
+    )

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import sim as _egl  # noqa: F401  (offscreen EGL for every test module, whichever imports mujoco first)
+
 import pytest
 
 
@@ -29,9 +31,9 @@ def data_root(tmp_path_factory, tiny_data):
 def corridor():
     """corridor() -> (raster, obstacles): a 6 x 3 m room whose wall across the middle (x = 2.95..3.05 m)
     leaves a 1 m gap at the top; a fresh obstacle mask on each call, so a test may wall it up."""
-    import numpy as np
-
     from sim.raster import Raster
+
+    import numpy as np
 
     def make():
         raster = Raster((0.0, 0.0), 0.05, (120, 60))
@@ -49,10 +51,10 @@ def plain_frame():
     """plain_frame(renderer, data, camera, kind) -> a plain `mujoco.Renderer`'s frame of `camera`: "rgb"
     [H, W, 3] uint8, or "segmentation" [H, W] model geom id per pixel (-1: none), as the lean renderers
     give it; the reference their frames must equal."""
-    import numpy as np
-
     import sim  # noqa: F401  (MUJOCO_GL before mujoco)
+
     import mujoco
+    import numpy as np
 
     def frame(renderer, data, camera: int, kind: str) -> np.ndarray:
         renderer.update_scene(data, camera=camera)

@@ -15,8 +15,14 @@ LINT_IMPORTS = Path(sys.executable).parent / "lint-imports"
 
 
 def lint_imports(root: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([str(LINT_IMPORTS), "--config", str(root / "pyproject.toml"), "--no-cache"], cwd=root,
-                          capture_output=True, text=True, timeout=300, env={"PYTHONPATH": str(root), "PATH": ""})
+    return subprocess.run(
+        [str(LINT_IMPORTS), "--config", str(root / "pyproject.toml"), "--no-cache"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"PYTHONPATH": str(root), "PATH": ""},
+    )
 
 
 def test_the_tree_keeps_every_contract():
@@ -32,13 +38,20 @@ def copy_of_the_packages(tmp_path: Path) -> Path:
     return tmp_path
 
 
-@pytest.mark.parametrize("module, line, broken", [
-    ("sim/homes.py", "from robots.planner import OccupancyGrid", "sim <- robots <- eval"),
-    ("robots/planner.py", "import eval.env.world", "sim <- robots <- eval"),
-    ("flowmaps/predict.py", "from eval.core.protocol import Goal", "flowmaps depends on sim only"),
-    ("eval/logs/writer.py", "import eval.env.world", "inside eval: the commands <- methods, env <- cli <- logs, llm <- core"),
-    ("sim/habits.py", "from sim import habit_stats", "no import cycles between sibling modules"),
-])
+@pytest.mark.parametrize(
+    "module, line, broken",
+    [
+        ("sim/homes.py", "from robots.planner import OccupancyGrid", "sim <- robots <- eval"),
+        ("robots/planner.py", "import eval.env.world", "sim <- robots <- eval"),
+        ("flowmaps/predict.py", "from eval.core.protocol import Goal", "flowmaps depends on sim only"),
+        (
+            "eval/logs/writer.py",
+            "import eval.env.world",
+            "inside eval: the commands <- methods, env <- cli <- logs, llm <- core",
+        ),
+        ("sim/habits.py", "from sim import habit_stats", "no import cycles between sibling modules"),
+    ],
+)
 def test_a_forbidden_import_breaks_a_contract(tmp_path, module, line, broken):
     root = copy_of_the_packages(tmp_path)
     path = root / module

@@ -31,13 +31,21 @@ def layout_entries() -> dict[str, str]:
 
 def test_every_module_has_a_line_and_every_line_a_module():
     entries = layout_entries()
-    modules = {p.relative_to(REPO).with_suffix("").as_posix() for package in PACKAGES
-               for p in (REPO / package).rglob("*.py") if p.stem not in ("__init__", "__main__")}
+    modules = {
+        p.relative_to(REPO).with_suffix("").as_posix()
+        for package in PACKAGES
+        for p in (REPO / package).rglob("*.py")
+        if p.stem not in ("__init__", "__main__")
+    }
     listed = {name for name in entries if name.split("/")[0] in PACKAGES and not name.endswith("__init__")}
     packages = {name for name in listed if (REPO / name).is_dir()}
     # A subpackage listed on one line names its modules in that line (eval/methods/homer/: config, graph, ...).
-    covered = {m for m in modules for package in packages - set(PACKAGES)
-               if m.startswith(package + "/") and re.search(rf"\b{m.rsplit('/', 1)[1]}\b", entries[package])}
+    covered = {
+        m
+        for m in modules
+        for package in packages - set(PACKAGES)
+        if m.startswith(package + "/") and re.search(rf"\b{m.rsplit('/', 1)[1]}\b", entries[package])
+    }
     missing = modules - listed - covered
     assert not missing, f"modules without a line in README.md's layout: {sorted(missing)}"
     stale = {name for name in listed - packages if not (REPO / f"{name}.py").is_file()}

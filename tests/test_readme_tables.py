@@ -15,11 +15,15 @@ def test_every_generated_block_of_the_readme_equals_its_rendering(capsys):
 
 def test_a_block_is_rewritten_between_its_markers_and_one_without_results_is_kept():
     module = readme_tables
-    text = ("intro\n<!-- begin generated: a (note) -->\nold a\n<!-- end generated: a -->\nmiddle\n"
-            "<!-- begin generated: b -->\nold b\n<!-- end generated: b -->\n")
+    text = (
+        "intro\n<!-- begin generated: a (note) -->\nold a\n<!-- end generated: a -->\nmiddle\n"
+        "<!-- begin generated: b -->\nold b\n<!-- end generated: b -->\n"
+    )
     new, missing = module.rewrite(text, {"a": "| new |"})
-    assert new == ("intro\n<!-- begin generated: a (note) -->\n\n| new |\n\n<!-- end generated: a -->\nmiddle\n"
-                   "<!-- begin generated: b -->\nold b\n<!-- end generated: b -->\n")
+    assert new == (
+        "intro\n<!-- begin generated: a (note) -->\n\n| new |\n\n<!-- end generated: a -->\nmiddle\n"
+        "<!-- begin generated: b -->\nold b\n<!-- end generated: b -->\n"
+    )
     assert missing == ["b"]
     assert module.rewrite(new, {"a": "| new |"})[0] == new  # rendering twice changes nothing
 
@@ -30,7 +34,7 @@ def test_check_fails_on_a_changed_number_and_names_the_block(tmp_path, capsys):
     start = text.index("<!-- begin generated: habit1 ")
     row = text.index("| flowmaps |", start)
     cell = text.index("|", row + 12)
-    readme.write_text(text[:cell + 2] + "9" + text[cell + 3:])  # the first digit of flowmaps' first number
+    readme.write_text(text[: cell + 2] + "9" + text[cell + 3 :])  # the first digit of flowmaps' first number
     module = readme_tables
     assert module.main(["--readme", str(readme), "--check"]) == 1
     assert "block habit1 differs" in capsys.readouterr().err

@@ -31,9 +31,7 @@ def _point(name: str, values, min_width: int, max_width: int) -> np.ndarray:
     """`values` as a finite float vector [d] with min_width <= d <= max_width."""
     point = np.asarray(values, dtype=float)
     if point.ndim != 1 or not min_width <= point.shape[0] <= max_width:
-        raise ValueError(
-            f"{name} must have shape [d] with d in [{min_width}, {max_width}], got {point.shape}"
-        )
+        raise ValueError(f"{name} must have shape [d] with d in [{min_width}, {max_width}], got {point.shape}")
     if not np.all(np.isfinite(point)):
         raise ValueError(f"{name} contains NaN or inf")
     return point
@@ -60,8 +58,10 @@ def belief_scores(beliefs: Iterable[tuple[Mapping[int, float], int]]) -> dict[st
     pairs = list(beliefs)
     if not pairs:
         return {}
-    return {"LogLoss": float(np.mean([receptacle_log_loss(m, t) for m, t in pairs])),
-            "Brier": float(np.mean([receptacle_brier(m, t) for m, t in pairs]))}
+    return {
+        "LogLoss": float(np.mean([receptacle_log_loss(m, t) for m, t in pairs])),
+        "Brier": float(np.mean([receptacle_brier(m, t) for m, t in pairs])),
+    }
 
 
 def min_fde(samples, truth) -> float:
@@ -102,8 +102,12 @@ def paired_min_fde(a: Mapping[Hashable, float], b: Mapping[Hashable, float]) -> 
     "a_better_share": fraction of d_i < 0}, rounded to 4, 4 and 3 decimals.
     """
     diff, mean, error = paired_difference(a, b)
-    return {"objects": len(diff), "a_minus_b_mean": round(mean, 4), "standard_error": round(error, 4),
-            "a_better_share": round(float((diff < 0).mean()), 3)}
+    return {
+        "objects": len(diff),
+        "a_minus_b_mean": round(mean, 4),
+        "standard_error": round(error, 4),
+        "a_better_share": round(float((diff < 0).mean()), 3),
+    }
 
 
 # ----------------------------------------------------------------------------------------------
@@ -178,10 +182,7 @@ def floor_histograms(
     else:
         bounds = np.asarray(bounds, dtype=float)
         if bounds.shape != (2, 2) or np.any(bounds[:, 1] < bounds[:, 0]):
-            raise ValueError(
-                "bounds must be ((x_min, x_max), (y_min, y_max)) with min <= max, "
-                f"got {bounds.tolist()}"
-            )
+            raise ValueError(f"bounds must be ((x_min, x_max), (y_min, y_max)) with min <= max, got {bounds.tolist()}")
         for name, points in (("a", a), ("b", b)):
             if np.any(points < bounds[:, 0]) or np.any(points > bounds[:, 1]):
                 raise ValueError(f"{name} has points outside bounds {bounds.tolist()}; widen them")
@@ -210,9 +211,7 @@ def _distributions(p, q) -> tuple[np.ndarray, np.ndarray]:
         if np.any(mass < 0) or not np.all(np.isfinite(mass)):
             raise ValueError(f"{name} must be finite and non-negative")
         if abs(mass.sum() - 1.0) > _MASS_TOLERANCE:
-            raise ValueError(
-                f"{name} sums to {mass.sum():.6g}, not 1; normalise it (floor_histograms does)"
-            )
+            raise ValueError(f"{name} sums to {mass.sum():.6g}, not 1; normalise it (floor_histograms does)")
     return p, q
 
 
@@ -274,8 +273,7 @@ class EpisodeOutcome:
             raise ValueError(f"found_depth is 1-based or None, got {self.found_depth}")
         if self.shortest_path < 0 or self.path_length < 0:
             raise ValueError(
-                f"path lengths must be >= 0, got shortest_path={self.shortest_path}, "
-                f"path_length={self.path_length}"
+                f"path lengths must be >= 0, got shortest_path={self.shortest_path}, path_length={self.path_length}"
             )
         if self.steps < 0:
             raise ValueError(f"steps must be >= 0, got {self.steps}")
@@ -310,9 +308,7 @@ def spl_at_k(episodes: Sequence[EpisodeOutcome], k: int) -> float:
     """
     _check_depth(k)
     _check_nonempty("episodes", episodes)
-    return float(
-        np.mean([spl(e.succeeded_within(k), e.shortest_path, e.path_length) for e in episodes])
-    )
+    return float(np.mean([spl(e.succeeded_within(k), e.shortest_path, e.path_length) for e in episodes]))
 
 
 def msr(found_depths: Sequence[int | None], max_depth: int = 10) -> float:
@@ -346,17 +342,24 @@ def per_episode_record(rows: Iterable[Mapping]) -> dict[str, list]:
     """A run's episodes (episodes.jsonl rows, any order) as what pairs them with another run's: index,
     found depth (None: not found) and SPL at the find (rounded to 4 decimals), in episode order."""
     rows = sorted(rows, key=lambda r: r["index"])
-    return {"index": [r["index"] for r in rows], "found_depth": [r["found_depth"] for r in rows],
-            "spl_found": [round(spl(True, r["shortest_path"], r["path_length"]), 4) for r in rows]}
+    return {
+        "index": [r["index"] for r in rows],
+        "found_depth": [r["found_depth"] for r in rows],
+        "spl_found": [round(spl(True, r["shortest_path"], r["path_length"]), 4) for r in rows],
+    }
 
 
-def paired_episodes(a: Mapping[str, Sequence], b: Mapping[str, Sequence],
-                    column: str) -> tuple[np.ndarray, float, float]:
+def paired_episodes(
+    a: Mapping[str, Sequence], b: Mapping[str, Sequence], column: str
+) -> tuple[np.ndarray, float, float]:
     """Two runs' `per_episode_record`s paired by episode index on one of `episode_scores`' columns
     (SR@1, mSR, mSPL): `paired_difference` of their per-episode scores, a minus b."""
+
     def scores(record: Mapping[str, Sequence]) -> dict:
-        return {i: episode_scores(d, s)[column]
-                for i, d, s in zip(record["index"], record["found_depth"], record["spl_found"])}
+        return {
+            i: episode_scores(d, s)[column]
+            for i, d, s in zip(record["index"], record["found_depth"], record["spl_found"])
+        }
 
     return paired_difference(scores(a), scores(b))
 

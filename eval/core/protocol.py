@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from sim.homespec import HomeSpec
+
+import numpy as np
 
 # Both protocols run on the 25 minival homes of a habit.
 MINIVAL_HOMES = 25
@@ -35,9 +35,15 @@ MAX_PAIRS = 30
 
 def protocol_values() -> dict:
     """The protocol's numbers, as results files record them."""
-    return {"homes": MINIVAL_HOMES, "targets_per_home": TARGETS_PER_HOME, "pairs_per_target": PAIRS_PER_TARGET,
-            "max_goals": MAX_GOALS, "goal_samples": NUM_GOAL_SAMPLES, "step_budget": STEP_BUDGET,
-            "success_distance_m": SUCCESS_DISTANCE}
+    return {
+        "homes": MINIVAL_HOMES,
+        "targets_per_home": TARGETS_PER_HOME,
+        "pairs_per_target": PAIRS_PER_TARGET,
+        "max_goals": MAX_GOALS,
+        "goal_samples": NUM_GOAL_SAMPLES,
+        "step_budget": STEP_BUDGET,
+        "success_distance_m": SUCCESS_DISTANCE,
+    }
 
 
 def query_pairs(T: int) -> list[tuple[int, int]]:
@@ -69,13 +75,22 @@ class Query:
         return self.home.objects[self.target].size
 
 
-def query_at(home: HomeSpec, habit: int, assignment: np.ndarray, boxes: np.ndarray, target: int, tau: int,
-             tau_f: int) -> Query:
+def query_at(
+    home: HomeSpec, habit: int, assignment: np.ndarray, boxes: np.ndarray, target: int, tau: int, tau_f: int
+) -> Query:
     """The query for object `target` from a trajectory's assignment [T, N_obj] and boxes [T, N_obj, 6]."""
     if not 0 <= tau < tau_f < len(assignment):
         raise ValueError(f"need 0 <= tau < tau_f < {len(assignment)}; got tau={tau}, tau_f={tau_f}")
-    return Query(home, habit, target, tau, tau_f, np.asarray(boxes[tau], dtype=np.float64),
-                 np.asarray(assignment[tau]), np.asarray(assignment[: tau + 1]))
+    return Query(
+        home,
+        habit,
+        target,
+        tau,
+        tau_f,
+        np.asarray(boxes[tau], dtype=np.float64),
+        np.asarray(assignment[tau]),
+        np.asarray(assignment[: tau + 1]),
+    )
 
 
 @dataclass
@@ -97,12 +112,12 @@ class Belief:
     points: dict = field(default_factory=dict)  # receptacle index -> [m, 3] points on its top
 
     @classmethod
-    def of_probabilities(cls, receptacles, p) -> "Belief":
+    def of_probabilities(cls, receptacles, p) -> Belief:
         """A receptacle-level method's belief: its (receptacle indices, probabilities summing to 1)."""
         return cls(np.asarray(receptacles), np.asarray(p, dtype=float))
 
     @classmethod
-    def of_points(cls, home: HomeSpec, points: np.ndarray) -> "Belief":
+    def of_points(cls, home: HomeSpec, points: np.ndarray) -> Belief:
         """Each point assigned to the receptacle top nearest it; masses are the shares of the points."""
         owners = np.array([nearest_receptacle(home, p) for p in points])
         receptacles, counts = np.unique(owners, return_counts=True)

@@ -41,13 +41,17 @@ def checkpoint_record(path: Path) -> dict:
 
 def describe(record: dict) -> str:
     """One line for the console: path, configuration, step and the hash's first 12 digits."""
-    parts = [f"config {record['config']}" if record.get("config") else None,
-             f"step {record['step']}" if record.get("step") is not None else None, f"sha256 {record['sha256'][:12]}"]
+    parts = [
+        f"config {record['config']}" if record.get("config") else None,
+        f"step {record['step']}" if record.get("step") is not None else None,
+        f"sha256 {record['sha256'][:12]}",
+    ]
     return f"{record['path']} ({', '.join(p for p in parts if p)})"
 
 
 def code_version() -> dict:
     """The git commit of the code and whether the working tree had changes; None fields outside git."""
+
     def git(*args: str) -> str | None:
         try:
             run = subprocess.run(["git", *args], cwd=REPOSITORY, capture_output=True, text=True, timeout=10)
@@ -63,8 +67,11 @@ def code_version() -> dict:
 def cpu_model() -> str:
     """The CPU's model name (Linux: /proc/cpuinfo; else the platform's name for it)."""
     try:
-        return next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                    if line.startswith("model name"))
+        return next(
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        )
     except (OSError, StopIteration):
         return platform.processor() or platform.machine()
 
@@ -104,6 +111,7 @@ def write_result(path: Path, result: dict, *, one_line: tuple[str, ...] = ()) ->
 
 def options(args: argparse.Namespace) -> dict:
     """Every command-line option, paths as strings."""
+
     def plain(value):
         if isinstance(value, Path):
             return str(value)
@@ -115,8 +123,12 @@ def options(args: argparse.Namespace) -> dict:
 
 
 def provenance(args: argparse.Namespace, checkpoints: list[Path]) -> dict:
-    return {"checkpoints": [checkpoint_record(p) for p in checkpoints], "code": code_version(), "options": options(args),
-            "machine": machine()}
+    return {
+        "checkpoints": [checkpoint_record(p) for p in checkpoints],
+        "code": code_version(),
+        "options": options(args),
+        "machine": machine(),
+    }
 
 
 def shipped_inputs(data: Path, habits, checkpoints, loaded) -> tuple:

@@ -31,11 +31,22 @@ import re
 import sys
 from pathlib import Path
 
+from sim.dataset import HABIT_IDS
+
 from eval.core.metrics import paired_episodes
 from eval.core.provenance import REPOSITORY
-from eval.core.tables import (BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, belief_cells, distributional_cells,
-                              habit_tables, markdown_table, objnav_cells, seed_noise_table, summary_tables)
-from sim.dataset import HABIT_IDS
+from eval.core.tables import (
+    BELIEF_COLUMNS,
+    DISTRIBUTIONAL_COLUMNS,
+    OBJNAV_COLUMNS,
+    belief_cells,
+    distributional_cells,
+    habit_tables,
+    markdown_table,
+    objnav_cells,
+    seed_noise_table,
+    summary_tables,
+)
 
 RESULTS = REPOSITORY / "benchmarks" / "results"
 README = REPOSITORY / "README.md"
@@ -55,8 +66,11 @@ def distributional(habit: int) -> dict[str, dict]:
     if not path.is_file():
         return {}
     methods = json.loads(path.read_text())["methods"]
-    rows = {name: values["per_habit"][str(habit)] for name, values in methods.items()
-            if str(habit) in values.get("per_habit", {})}
+    rows = {
+        name: values["per_habit"][str(habit)]
+        for name, values in methods.items()
+        if str(habit) in values.get("per_habit", {})
+    }
     for variant, path in flowmaps_variants("distributional", habit):
         rows[variant] = json.loads(path.read_text())["methods"]["flowmaps"]["per_habit"][str(habit)]
     return dict(sorted(rows.items(), key=lambda item: not item[0].startswith("flowmaps")))
@@ -65,7 +79,7 @@ def distributional(habit: int) -> dict[str, dict]:
 def flowmaps_variants(kind: str, habit: int) -> list[tuple[str, Path]]:
     """(flowmaps_<config>, results file) of FlowMaps under configurations other than the default."""
     prefix = f"{kind}_habit{habit}_"
-    return [(path.stem[len(prefix):], path) for path in sorted(RESULTS.glob(f"{prefix}flowmaps_*.json"))]
+    return [(path.stem[len(prefix) :], path) for path in sorted(RESULTS.glob(f"{prefix}flowmaps_*.json"))]
 
 
 def objnav(habit: int) -> dict[str, dict]:
@@ -85,9 +99,11 @@ def _waiting(names, rows: dict, columns) -> list[list[str]]:
 
 
 def dist_table(rows: dict[str, dict], habit: int) -> str:
-    return markdown_table([f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
-                          [[name, *distributional_cells(values)] for name, values in rows.items()]
-                          + _waiting(LLM_DISTRIBUTIONAL, rows, DISTRIBUTIONAL_COLUMNS))
+    return markdown_table(
+        [f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
+        [[name, *distributional_cells(values)] for name, values in rows.items()]
+        + _waiting(LLM_DISTRIBUTIONAL, rows, DISTRIBUTIONAL_COLUMNS),
+    )
 
 
 def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
@@ -95,13 +111,17 @@ def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
     measured = {name: values for name, values in rows.items() if any(c in values for c in BELIEF_COLUMNS)}
     if not measured:
         return ""
-    return markdown_table([f"habit {habit}", *BELIEF_COLUMNS], [[name, *belief_cells(v)] for name, v in measured.items()])
+    return markdown_table(
+        [f"habit {habit}", *BELIEF_COLUMNS], [[name, *belief_cells(v)] for name, v in measured.items()]
+    )
 
 
 def nav_table(rows: dict[str, dict], habit: int) -> str:
     header = [f"habit {habit}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
-    return markdown_table(header, [[name, *objnav_cells(values)] for name, values in rows.items()]
-                          + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS))
+    return markdown_table(
+        header,
+        [[name, *objnav_cells(values)] for name, values in rows.items()] + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS),
+    )
 
 
 BELIEF_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "random", "oracle_posterior")
@@ -120,20 +140,32 @@ def belief_search(habit: int, planner: str) -> dict[str, dict]:
 
 def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
     """Every method under the belief search beside its paper-protocol row, with the ticks to find."""
-    header = [f"habit {habit}", "search", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS),
-              "ticks to find (found)", "mode exh."]
+    header = [
+        f"habit {habit}",
+        "search",
+        *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS),
+        "ticks to find (found)",
+        "mode exh.",
+    ]
     rows = []
     for name, result in belief.items():
         if name in nav:
             rows.append([name, "paper", *objnav_cells(nav[name]), "", ""])
         ticks = result.get("ticks_to_find", {}).get("found_mean")
-        rows.append([name if name not in nav else "", f"belief ({planner})", *objnav_cells(result["summary"]),
-                     "" if ticks is None else f"{ticks:.0f}", str(result["failures"]["mode_exhaustion"])])
+        rows.append(
+            [
+                name if name not in nav else "",
+                f"belief ({planner})",
+                *objnav_cells(result["summary"]),
+                "" if ticks is None else f"{ticks:.0f}",
+                str(result["failures"]["mode_exhaustion"]),
+            ]
+        )
     return markdown_table(header, rows)
 
 
 def paired_note(a: dict, b: dict, column: str) -> str:
-    """", difference <d> ± <SE> pts paired over <n> episodes" where both runs hold per-episode records."""
+    """ ", difference <d> ± <SE> pts paired over <n> episodes" where both runs hold per-episode records."""
     if "per_episode" not in a or "per_episode" not in b:
         return ""
     differences, mean, error = paired_episodes(a["per_episode"], b["per_episode"], column)
@@ -153,15 +185,19 @@ def belief_verdict(belief: dict[str, dict]) -> list[str]:
             best = max(others, key=lambda k: others[k][column])
             fm, bv = 100 * summary["flowmaps"][column], 100 * others[best][column]
             rank = 1 + sum(v[column] > summary["flowmaps"][column] for v in others.values())
-            lines.append(f"- belief search, {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> "
-                         f"FlowMaps ranks {rank} of {len(others) + 1} non-oracle methods"
-                         + paired_note(belief["flowmaps"], belief[best], column))
+            lines.append(
+                f"- belief search, {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> "
+                f"FlowMaps ranks {rank} of {len(others) + 1} non-oracle methods"
+                + paired_note(belief["flowmaps"], belief[best], column)
+            )
     if {"freqprior", "oracle_posterior"} <= set(summary):
         for column in ("mSR", "mSPL"):
             f, p, o = (summary[k][column] for k in ("flowmaps", "freqprior", "oracle_posterior"))
             if o != p:
-                lines.append(f"- belief search, {column}: FlowMaps closes {100 * (f - p) / (o - p):.0f} % of the "
-                             f"FreqPrior -> OraclePosterior gap")
+                lines.append(
+                    f"- belief search, {column}: FlowMaps closes {100 * (f - p) / (o - p):.0f} % of the "
+                    f"FreqPrior -> OraclePosterior gap"
+                )
     return lines
 
 
@@ -172,8 +208,10 @@ def planner_table(habit: int) -> str:
     if not names:
         return ""
     header = [f"habit {habit}", *(f"{c} {p}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
-    rows = [[name, *(f"{100 * both[p][name]['summary'][c]:.1f}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
-            for name in names]
+    rows = [
+        [name, *(f"{100 * both[p][name]['summary'][c]:.1f}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
+        for name in names
+    ]
     return markdown_table(header, rows)
 
 
@@ -189,10 +227,18 @@ def receptacle_accuracy(habit: int) -> str:
     if not merged:
         return ""
     scored = any("LogLoss" in v for v in merged.values())  # the belief's scores, in files written since they exist
-    return markdown_table([f"habit {habit}", "top-1 receptacle", "top-5 receptacle", *(["log-loss", "Brier"] * scored)],
-                          ([name, f"{100 * v['top1']:.1f}", f"{100 * v['top5']:.1f}",
-                            *([f"{v[c]:.3f}" if c in v else "" for c in ("LogLoss", "Brier")] * scored)]
-                           for name, v in merged.items()))
+    return markdown_table(
+        [f"habit {habit}", "top-1 receptacle", "top-5 receptacle", *(["log-loss", "Brier"] * scored)],
+        (
+            [
+                name,
+                f"{100 * v['top1']:.1f}",
+                f"{100 * v['top5']:.1f}",
+                *([f"{v[c]:.3f}" if c in v else "" for c in ("LogLoss", "Brier")] * scored),
+            ]
+            for name, v in merged.items()
+        ),
+    )
 
 
 def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
@@ -210,8 +256,10 @@ def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
         if {"freqprior", "oracle_posterior"} <= set(dist):
             f, p, o = (dist[k]["minFDE"] for k in (fm_name, "freqprior", "oracle_posterior"))
             share = (p - f) / (p - o) if p != o else float("nan")
-            lines.append(f"- minFDE@50: freqprior {p:.3f}, {fm_name} {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
-                         f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap")
+            lines.append(
+                f"- minFDE@50: freqprior {p:.3f}, {fm_name} {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
+                f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap"
+            )
     return lines
 
 
@@ -219,8 +267,13 @@ def habit_block(habit: int) -> str:
     """A habit's paper-protocol results: the distributional and ObjNav tables, receptacle accuracy,
     and FlowMaps against the best non-oracle method."""
     dist, nav = distributional(habit), objnav(habit)
-    parts = [dist_table(dist, habit) if dist else "", belief_dist_table(dist, habit), nav_table(nav, habit) if nav else "",
-             receptacle_accuracy(habit), "\n".join(verdict(nav, dist))]
+    parts = [
+        dist_table(dist, habit) if dist else "",
+        belief_dist_table(dist, habit),
+        nav_table(nav, habit) if nav else "",
+        receptacle_accuracy(habit),
+        "\n".join(verdict(nav, dist)),
+    ]
     return "\n\n".join(part for part in parts if part)
 
 
@@ -234,8 +287,9 @@ def blocks() -> dict[str, str]:
         for planner in PLANNERS:
             belief = belief_search(habit, planner)
             if belief:
-                rendered[f"belief-{planner}-habit{habit}"] = (belief_table(nav, belief, habit, planner) + "\n\n"
-                                                              + "\n".join(belief_verdict(belief)))
+                rendered[f"belief-{planner}-habit{habit}"] = (
+                    belief_table(nav, belief, habit, planner) + "\n\n" + "\n".join(belief_verdict(belief))
+                )
     ablation_results = RESULTS / "ablations.json"  # python -m eval.ablations --results
     if ablation_results.is_file():
         result = json.loads(ablation_results.read_text())
@@ -246,8 +300,11 @@ def blocks() -> dict[str, str]:
     return {name: text.strip() for name, text in rendered.items() if text.strip()}
 
 
-BLOCK = re.compile(r"(?P<begin><!-- begin generated: (?P<name>[\w-]+)[^>]*-->\n)(?P<body>.*?)"
-                   r"(?P<end><!-- end generated: (?P=name) -->)", re.S)
+BLOCK = re.compile(
+    r"(?P<begin><!-- begin generated: (?P<name>[\w-]+)[^>]*-->\n)(?P<body>.*?)"
+    r"(?P<end><!-- end generated: (?P=name) -->)",
+    re.S,
+)
 
 
 def rewrite(text: str, rendered: dict[str, str]) -> tuple[str, list[str]]:
@@ -286,8 +343,10 @@ def update(path: Path, rendered: dict[str, str], check: bool) -> int:
     if check:
         stale = [m["name"] for m, n in zip(BLOCK.finditer(text), BLOCK.finditer(new)) if m[0] != n[0]]
         for name in stale:
-            print(f"{path}: block {name} differs from the result files (python benchmarks/tables.py --readme)",
-                  file=sys.stderr)
+            print(
+                f"{path}: block {name} differs from the result files (python benchmarks/tables.py --readme)",
+                file=sys.stderr,
+            )
         return 1 if stale or missing else 0
     if new != text:
         path.write_text(new)
@@ -297,11 +356,20 @@ def update(path: Path, rendered: dict[str, str], check: bool) -> int:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python benchmarks/tables.py", description=__doc__.split("\n")[0])
-    parser.add_argument("--readme", type=Path, nargs="?", const=README, metavar="PATH",
-                        help="write the tables into the generated blocks of the README (default README.md) "
-                             f"and of the pages beside it ({', '.join(PAGES)})")
-    parser.add_argument("--check", action="store_true",
-                        help="with --readme: change nothing, exit 1 if a block differs from its rendering")
+    parser.add_argument(
+        "--readme",
+        type=Path,
+        nargs="?",
+        const=README,
+        metavar="PATH",
+        help="write the tables into the generated blocks of the README (default README.md) "
+        f"and of the pages beside it ({', '.join(PAGES)})",
+    )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="with --readme: change nothing, exit 1 if a block differs from its rendering",
+    )
     args = parser.parse_args(argv)
     rendered = blocks()
     if args.readme is None:

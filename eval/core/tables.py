@@ -61,12 +61,16 @@ def claims(result: dict) -> list[str]:
 
     def numbers(e: dict) -> str:
         m, s = e["minus_base"]["minFDE"], e["minus_base"]["SR@1"]
-        return (f"minFDE {m['mean']:+.3f} ± {m['standard_error']:.3f} m ({100 * rise(e):+.0f} %), "
-                f"SR@1 {100 * s['mean']:+.1f} ± {100 * s['standard_error']:.1f} pts")
+        return (
+            f"minFDE {m['mean']:+.3f} ± {m['standard_error']:.3f} m ({100 * rise(e):+.0f} %), "
+            f"SR@1 {100 * s['mean']:+.1f} ± {100 * s['standard_error']:.1f} pts"
+        )
 
     def per_habit_worse(e: dict) -> bool:
-        return all(h["minus_base"]["minFDE"]["mean"] > 0 and h["minus_base"]["SR@1"]["mean"] <= 0
-                   for h in e["per_habit"].values())
+        return all(
+            h["minus_base"]["minFDE"]["mean"] > 0 and h["minus_base"]["SR@1"]["mean"] <= 0
+            for h in e["per_habit"].values()
+        )
 
     def verdict(ok: bool) -> str:
         return "confirmed" if ok else "not confirmed"
@@ -77,24 +81,36 @@ def claims(result: dict) -> list[str]:
     if query is not None:
         others = [e for e in rows.values() if e is not query]
         most = all(rise(query) > rise(e) and drop(query) > drop(e) for e in others)
-        lines.append(f"- Removing the query class hurts most, especially ObjNav (the largest harm on both protocols, "
-                     f"SR@1 falling by a larger share than minFDE rises): {verdict(most and drop(query) > rise(query))} "
-                     f"({numbers(query)}; the largest harm on both: {'yes' if most else 'no'}; SR@1 falls by "
-                     f"{100 * drop(query):.0f} % of the base against a {100 * rise(query):.0f} % rise of minFDE).")
+        lines.append(
+            f"- Removing the query class hurts most, especially ObjNav (the largest harm on both protocols, "
+            f"SR@1 falling by a larger share than minFDE rises): {verdict(most and drop(query) > rise(query))} "
+            f"({numbers(query)}; the largest harm on both: {'yes' if most else 'no'}; SR@1 falls by "
+            f"{100 * drop(query):.0f} % of the base against a {100 * rise(query):.0f} % rise of minFDE)."
+        )
     if scene is not None:
-        lines.append(f"- Removing the scene classes hurts substantially: "
-                     f"{verdict(worse(scene, 'minFDE') and worse(scene, 'SR@1'))} ({numbers(scene)}).")
+        lines.append(
+            f"- Removing the scene classes hurts substantially: "
+            f"{verdict(worse(scene, 'minFDE') and worse(scene, 'SR@1'))} ({numbers(scene)})."
+        )
     if types is not None and scene is not None:
-        mild = (types["minus_base"]["minFDE"]["mean"] > 0 and types["minus_base"]["SR@1"]["mean"] <= 0
-                and rise(types) < rise(scene) and drop(types) < drop(scene))
-        lines.append(f"- Removing the type embedding hurts mildly (less than the scene classes): {verdict(mild)} "
-                     f"({numbers(types)}).")
+        mild = (
+            types["minus_base"]["minFDE"]["mean"] > 0
+            and types["minus_base"]["SR@1"]["mean"] <= 0
+            and rise(types) < rise(scene)
+            and drop(types) < drop(scene)
+        )
+        lines.append(
+            f"- Removing the type embedding hurts mildly (less than the scene classes): {verdict(mild)} "
+            f"({numbers(types)})."
+        )
     for e in minor:
         bound = types if types is not None else scene
         less = bound is None or (rise(e) <= rise(bound) and drop(e) <= drop(bound))
-        lines.append(f"- {e['label'].capitalize()} hurts less but consistently (worse on every habit, less than "
-                     f"the type embedding): {verdict(less and per_habit_worse(e))} ({numbers(e)}; worse on every "
-                     f"habit: {'yes' if per_habit_worse(e) else 'no'}).")
+        lines.append(
+            f"- {e['label'].capitalize()} hurts less but consistently (worse on every habit, less than "
+            f"the type embedding): {verdict(less and per_habit_worse(e))} ({numbers(e)}; worse on every "
+            f"habit: {'yes' if per_habit_worse(e) else 'no'})."
+        )
     return lines
 
 
@@ -107,14 +123,21 @@ def summary_tables(result: dict, heading: str = "###") -> str:
     """The two tables in the paper's layout (averaged over the habits), with the paired differences,
     and the paper's claims checked against them."""
     habits = ", ".join(sorted({h for entry in result.values() for h in entry["per_habit"]}))
-    dist = markdown_table(["ablation", *DISTRIBUTIONAL_COLUMNS, "minFDE - base (SE)"],
-                          ([e["label"], *distributional_cells(e["distributional"]), delta(e, "minFDE")]
-                           for e in result.values()))
-    nav = markdown_table(["ablation", *OBJNAV_COLUMNS, "SR@1 - base (SE, pts)", "SR@10 - base (SE, pts)"],
-                         ([e["label"], *objnav_cells(e["objnav"]), delta(e, "SR@1", 100, 1), delta(e, "SR@10", 100, 1)]
-                          for e in result.values()))
-    return (f"{heading} Ablations, distributional (mean over habits {habits})\n\n{dist}\n\n"
-            f"{heading} Ablations, ObjNav (mean over habits {habits})\n\n{nav}\n\n" + "\n".join(claims(result)) + "\n")
+    dist = markdown_table(
+        ["ablation", *DISTRIBUTIONAL_COLUMNS, "minFDE - base (SE)"],
+        ([e["label"], *distributional_cells(e["distributional"]), delta(e, "minFDE")] for e in result.values()),
+    )
+    nav = markdown_table(
+        ["ablation", *OBJNAV_COLUMNS, "SR@1 - base (SE, pts)", "SR@10 - base (SE, pts)"],
+        (
+            [e["label"], *objnav_cells(e["objnav"]), delta(e, "SR@1", 100, 1), delta(e, "SR@10", 100, 1)]
+            for e in result.values()
+        ),
+    )
+    return (
+        f"{heading} Ablations, distributional (mean over habits {habits})\n\n{dist}\n\n"
+        f"{heading} Ablations, ObjNav (mean over habits {habits})\n\n{nav}\n\n" + "\n".join(claims(result)) + "\n"
+    )
 
 
 def habit_tables(result: dict) -> str:
@@ -125,11 +148,32 @@ def habit_tables(result: dict) -> str:
         for e in result.values():
             own = e["per_habit"][habit]
             d, n = own["distributional"], own["objnav"]
-            rows.append([e["label"], f"{d['minFDE']:.3f}", f"{d['TV']:.3f}", f"{d['JS']:.3f}",
-                         *(f"{100 * n[c]:.1f}" for c in ("SR@1", "SR@10", "mSR", "mSPL")),
-                         delta(own, "minFDE"), delta(own, "SR@1", 100, 1)])
-        table = markdown_table(["ablation", "minFDE", "TV", "JS", "SR@1", "SR@10", "mSR", "mSPL",
-                                "minFDE - base (SE)", "SR@1 - base (SE, pts)"], rows)
+            rows.append(
+                [
+                    e["label"],
+                    f"{d['minFDE']:.3f}",
+                    f"{d['TV']:.3f}",
+                    f"{d['JS']:.3f}",
+                    *(f"{100 * n[c]:.1f}" for c in ("SR@1", "SR@10", "mSR", "mSPL")),
+                    delta(own, "minFDE"),
+                    delta(own, "SR@1", 100, 1),
+                ]
+            )
+        table = markdown_table(
+            [
+                "ablation",
+                "minFDE",
+                "TV",
+                "JS",
+                "SR@1",
+                "SR@10",
+                "mSR",
+                "mSPL",
+                "minFDE - base (SE)",
+                "SR@1 - base (SE, pts)",
+            ],
+            rows,
+        )
         parts.append(f"Habit {habit}:\n\n{table}\n")
     return "\n".join(parts)
 
@@ -139,11 +183,15 @@ def seed_noise_table(noise: dict) -> str:
     habit (`benchmarks/ablation_seed_noise.py`'s result): how far retraining alone moves a row."""
     rows = [[f"full model, seed {noise['seed']} (retrained)", *_differences(noise["seed_minus_base"])]]
     rows += [[label, *_differences(d)] for label, d in noise["ablation_minus_base"].items()]
-    table = markdown_table(["habit " + str(noise["habit"]), "minFDE - base (SE)", "SR@1 - base (SE, pts)",
-                            "SR@10 - base (SE, pts)"], rows)
+    table = markdown_table(
+        ["habit " + str(noise["habit"]), "minFDE - base (SE)", "SR@1 - base (SE, pts)", "SR@10 - base (SE, pts)"], rows
+    )
     return f"{table}\n"
 
 
 def _differences(d: dict) -> list[str]:
-    return [delta({"minus_base": d}, "minFDE"), delta({"minus_base": d}, "SR@1", 100, 1),
-            delta({"minus_base": d}, "SR@10", 100, 1)]
+    return [
+        delta({"minus_base": d}, "minFDE"),
+        delta({"minus_base": d}, "SR@1", 100, 1),
+        delta({"minus_base": d}, "SR@10", 100, 1),
+    ]

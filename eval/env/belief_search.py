@@ -28,11 +28,12 @@ import itertools
 import math
 from dataclasses import asdict, dataclass, fields
 
+from sim.homespec import HomeSpec, fits_on_surface
+
 import numpy as np
 
 from eval.core.protocol import SUCCESS_DISTANCE, Belief
 from robots.stepping import TICK_S
-from sim.homespec import HomeSpec, fits_on_surface
 
 FLOOR = 0.02
 GRID = 4
@@ -100,8 +101,7 @@ class EvidenceRule:
 class SearchBelief:
     """The belief of one search: per receptacle, points on its top and their masses."""
 
-    def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR,
-                 rule: EvidenceRule = EvidenceRule()):
+    def __init__(self, home: HomeSpec, belief: Belief, size, floor: float = FLOOR, rule: EvidenceRule = EvidenceRule()):
         self.home, self.rule = home, rule
         masses = floored(home, belief, size, floor)
         self.points: dict[int, np.ndarray] = {}
@@ -113,7 +113,9 @@ class SearchBelief:
             points = np.asarray(belief.points[r] if own else grid, dtype=float).reshape(-1, 3)
             weights = np.full(len(points), mass / len(points))
             if own and rule.spread > 0:  # a share of the mass on the grid, beside the method's points
-                weights = np.concatenate([weights * (1.0 - rule.spread), np.full(len(grid), mass * rule.spread / len(grid))])
+                weights = np.concatenate(
+                    [weights * (1.0 - rule.spread), np.full(len(grid), mass * rule.spread / len(grid))]
+                )
                 points = np.concatenate([points, grid])
             points = points.copy()
             points[:, 2] = surface[4]  # on the top itself: what the camera must see to call it empty
@@ -165,8 +167,9 @@ class SearchBelief:
         self.weights[r] *= VISIT_MISS
 
 
-def visible_points(world, points: dict[int, np.ndarray], segmentation=None,
-                   untested: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
+def visible_points(
+    world, points: dict[int, np.ndarray], segmentation=None, untested: dict[int, np.ndarray] | None = None
+) -> dict[int, np.ndarray]:
     """For each receptacle, which of its top's points the head camera shows now, unoccluded and within the
     success distance of the robot (horizontal): the pixel a point projects to belongs to that receptacle.
     `segmentation`: the head camera's segmentation image (rendered here when needed and not given);
@@ -257,8 +260,12 @@ def best_order(start_costs: np.ndarray, pair_costs: np.ndarray, masses: np.ndarr
 
 def brute_force_order(start_costs, pair_costs, masses, rest: float = 0.0) -> list[int]:
     """The same minimum by trying every order (for tests on small cases)."""
-    return list(min(itertools.permutations(range(len(masses))),
-                    key=lambda order: expected_time(order, start_costs, pair_costs, masses, rest)))
+    return list(
+        min(
+            itertools.permutations(range(len(masses))),
+            key=lambda order: expected_time(order, start_costs, pair_costs, masses, rest),
+        )
+    )
 
 
 def choose(planner: str, start_costs: np.ndarray, pair_costs, masses: np.ndarray, rest: float) -> int:

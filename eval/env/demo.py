@@ -18,19 +18,19 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import sim  # noqa: E402, F401
+from sim.freespace import reachable_receptacles  # noqa: E402
+from sim.homes import generate_home  # noqa: E402
+from sim.plot import draw_plan  # noqa: E402
+
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-import sim  # noqa: E402, F401
-
-from robots.stepping import BaseCommand, HeadTarget, advance_tick  # noqa: E402
+from eval.env.world import VisibilityConfig, World  # noqa: E402
 from robots.navigation import navigate, scan, turn_to  # noqa: E402
 from robots.planner import OccupancyGrid  # noqa: E402
-from sim.freespace import reachable_receptacles  # noqa: E402
+from robots.stepping import BaseCommand, HeadTarget, advance_tick  # noqa: E402
 from robots.tiago import HEAD_TILT_RANGE  # noqa: E402
-from sim.homes import generate_home  # noqa: E402
-from sim.plot import draw_plan  # noqa: E402
-from eval.env.world import VisibilityConfig, World  # noqa: E402
 
 HEAD_SETTLE_TICKS = 5
 
@@ -50,8 +50,10 @@ def run(seed: int, out: Path) -> list[Path]:
     rng = np.random.default_rng(seed)
     floor = [r for r, ok in zip(home.receptacles, reachable_receptacles(home, grid)) if ok and r.parent == -1]
     if len(floor) < 3 or len(home.objects) < 3:
-        raise ValueError(f"home {seed} has {len(floor)} reachable floor receptacles and {len(home.objects)} "
-                         "objects; the demo needs 3 of each, pick another --seed")
+        raise ValueError(
+            f"home {seed} has {len(floor)} reachable floor receptacles and {len(home.objects)} "
+            "objects; the demo needs 3 of each, pick another --seed"
+        )
     targets = [floor[i] for i in rng.choice(len(floor), 3, replace=False)]
     boxes = np.zeros((len(home.objects), 6))
     boxes[:, 2], boxes[:, 3:] = -5.0, 0.1
@@ -71,9 +73,11 @@ def run(seed: int, out: Path) -> list[Path]:
         frame, seen = world.render("rgb"), world.visible(k)
         scanned = np.array(scan(world.model, world.data, world.robot))
         legs.append(dict(rec=rec, obj=home.objects[k].cls, nav=nav, frame=frame, seen=seen, scan=scanned))
-        print(f"goal {k}: {rec.cls} #{rec.index}, planned {nav.planned_length:.2f} m, driven "
-              f"{nav.follow.path_length:.2f} m in {nav.follow.ticks} ticks ({nav.follow.status.value}), "
-              f"end error {nav.end_error:.2f} m, {home.objects[k].cls} seen: {seen}")
+        print(
+            f"goal {k}: {rec.cls} #{rec.index}, planned {nav.planned_length:.2f} m, driven "
+            f"{nav.follow.path_length:.2f} m in {nav.follow.ticks} ticks ({nav.follow.status.value}), "
+            f"end error {nav.end_error:.2f} m, {home.objects[k].cls} seen: {seen}"
+        )
     world.close()
     return save_figures(home, boxes, legs, out)
 
@@ -89,8 +93,7 @@ def save_figures(home, boxes: np.ndarray, legs: list[dict], out: Path) -> list[P
         plan_ax.plot(*boxes[i, :2], "o", ms=5, color="#d62728", mec="white", zorder=7)
         plan_ax.text(boxes[i, 0] + 0.1, boxes[i, 1] - 0.25, leg["obj"], fontsize=7, color="#d62728", zorder=7)
         plan_ax.plot(*nav.planned.T, "--", color=colour, lw=1.2, zorder=6, label=f"planned {i}")
-        plan_ax.plot(*nav.follow.poses[:, :2].T, "-", color=colour, lw=2.0, alpha=0.7, zorder=6,
-                     label=f"executed {i}")
+        plan_ax.plot(*nav.follow.poses[:, :2].T, "-", color=colour, lw=2.0, alpha=0.7, zorder=6, label=f"executed {i}")
         plan_ax.plot(*nav.follow.poses[-1, :2], "*", color=colour, ms=12, mec="black", zorder=7)
         plan_ax.text(*nav.follow.poses[-1, :2] + 0.15, str(i), color=colour, fontsize=11, weight="bold", zorder=7)
     plan_ax.plot(*legs[0]["nav"].follow.poses[0, :2], "s", color="black", ms=8, zorder=7, label="start")

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sim.dataset import ensure_minival, home_path, load_home
+
 import mujoco
 import numpy as np
 
@@ -12,7 +14,6 @@ from eval.core.protocol import PAIRS_PER_TARGET, TARGETS_PER_HOME
 from eval.core.records import EpisodeSpec
 from eval.env.world import World
 from robots.planner import OccupancyGrid
-from sim.dataset import ensure_minival, home_path, load_home
 
 DRIVE_POSTURE = (0.35, 0.0, -0.45)  # torso up (camera at ~1.42 m), head tilted down: sees over table tops
 
@@ -27,7 +28,9 @@ def shortest_to_target(grid: OccupancyGrid, start_xy, target_centre) -> float:
     return _path_length(grid.plan(start_xy, pose[:2]))
 
 
-def episode_specs(data: Path, habit: int, seed: int, episodes: int | None = None, workers: int = 1) -> list[EpisodeSpec]:
+def episode_specs(
+    data: Path, habit: int, seed: int, episodes: int | None = None, workers: int = 1
+) -> list[EpisodeSpec]:
     """The ObjNav protocol's episodes, a pure function of (habit, seed): per minival home, 5 targets x 5
     (tau, tau_f) pairs and a random free start pose each; the first `episodes` of them when given.
     Missing minival homes are generated first, on `workers` processes."""

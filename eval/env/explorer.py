@@ -63,8 +63,15 @@ class Explorer:
         for view in range(SCAN_VIEWS):
             if view:
                 yaw = start[2] + view * 2 * math.pi / SCAN_VIEWS
-                turn_to(model, data, robot, math.atan2(math.sin(yaw), math.cos(yaw)),
-                        max_ticks=min(VIEW_TURN_TICKS, self.track.left()), until=self.track.tick, tick=self._tick)
+                turn_to(
+                    model,
+                    data,
+                    robot,
+                    math.atan2(math.sin(yaw), math.cos(yaw)),
+                    max_ticks=min(VIEW_TURN_TICKS, self.track.left()),
+                    until=self.track.tick,
+                    tick=self._tick,
+                )
             seen_objects, seen_receptacles = self.world.in_view()
             objects.update(seen_objects)
             receptacles.update(seen_receptacles)
@@ -81,9 +88,11 @@ class Explorer:
         for r in receptacles:
             x0, y0, x1, y1, z = self.world.home.receptacles[r].surface
             surfaces[r] = np.array([(x0 + x1) / 2, (y0 + y1) / 2, z])
-        return Sighting(tuple(float(v) for v in start),
-                        by_distance({k: self.world.object_boxes[k, :3].copy() for k in objects}),
-                        by_distance(surfaces))
+        return Sighting(
+            tuple(float(v) for v in start),
+            by_distance({k: self.world.object_boxes[k, :3].copy() for k in objects}),
+            by_distance(surfaces),
+        )
 
     def advance(self, point, metres: float) -> None:
         """Drive up to `metres` along the planned path toward the pose that views `point`; where that pose
@@ -100,8 +109,16 @@ class Explorer:
             waypoint = path[k - 1] + share * (path[k] - path[k - 1])
             model, data, robot = self.world.model, self.world.data, self.world.robot
             self.track.logger.event(self.track.time, "info", f"step {len(self.goals)}: advance {metres:g} m")
-            navigate(model, data, robot, self.grid, waypoint, max_ticks=self.track.left(), until=self.track.tick,
-                     tick=self._tick)
+            navigate(
+                model,
+                data,
+                robot,
+                self.grid,
+                waypoint,
+                max_ticks=self.track.left(),
+                until=self.track.tick,
+                tick=self._tick,
+            )
         self._settle()
 
     def go_to(self, point) -> None:

@@ -58,7 +58,9 @@ class ObjNavGymEnv(gymnasium.Env):
         if spec is None:
             index = options.get("index")
             episodes = self.env.episodes
-            spec = episodes[int(self.np_random.integers(len(episodes))) if index is None else int(index) % len(episodes)]
+            spec = episodes[
+                int(self.np_random.integers(len(episodes))) if index is None else int(index) % len(episodes)
+            ]
         timestep = self.env.reset(spec)
         return self._observation(timestep), self._info()
 

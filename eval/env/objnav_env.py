@@ -24,21 +24,21 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from sim.catalog import OBJECT_CLASSES, RECEPTACLE_CLASSES
+from sim.dataset import home_path, load_home
+from sim.homespec import MAX_OBJECTS, MAX_TOKENS
+
 import dm_env
 import numpy as np
 from dm_env import specs
 
+from eval.core.protocol import MAX_GOALS, STEP_BUDGET, Goal, Query, query_at
 from eval.core.records import EpisodeSpec
-
 from eval.env.episodes import episode_specs, random_start, shortest_to_target, start_episode
 from eval.env.world import World
-from eval.core.protocol import MAX_GOALS, STEP_BUDGET, Goal, Query, query_at
-from robots.stepping import BaseCommand, HeadTarget, advance_tick
 from robots.planner import OccupancyGrid
+from robots.stepping import BaseCommand, HeadTarget, advance_tick
 from robots.tiago import HEAD_PAN_RANGE, HEAD_TILT_RANGE, PMB2_LIMITS, TORSO_RANGE
-from sim.catalog import OBJECT_CLASSES, RECEPTACLE_CLASSES
-from sim.dataset import home_path, load_home
-from sim.homespec import MAX_OBJECTS, MAX_TOKENS
 
 MAX_RECEPTACLES = MAX_TOKENS  # receptacles + objects fit the scene's 32 tokens
 ACTION_BOUNDS = {
@@ -49,9 +49,17 @@ ACTION_BOUNDS = {
 
 
 class ObjNavEnvironment(dm_env.Environment):
-    def __init__(self, data, habit: int, seed: int = 0, episodes: list[EpisodeSpec] | None = None,
-                 images: bool = True, shaped: bool = False, goals: Callable[[Query, np.ndarray], list[Goal]] | None = None,
-                 budget: int = STEP_BUDGET):
+    def __init__(
+        self,
+        data,
+        habit: int,
+        seed: int = 0,
+        episodes: list[EpisodeSpec] | None = None,
+        images: bool = True,
+        shaped: bool = False,
+        goals: Callable[[Query, np.ndarray], list[Goal]] | None = None,
+        budget: int = STEP_BUDGET,
+    ):
         """`episodes`: what `reset()` walks through (default the protocol's for `habit` and `seed`);
         `goals(query, start_xy)`: a method's ranked goals for goal-conditioned agents."""
         self.data_root, self.habit = data, habit
@@ -84,13 +92,16 @@ class ObjNavEnvironment(dm_env.Environment):
         world = self.world
         start_episode(world, self.record, spec)
         self.spec, self.steps, self._done = spec, 0, False
-        self.query = query_at(self.record.home, spec.habit, self.record.assignment, self.record.boxes, spec.target,
-                              spec.tau, spec.tau_f)
+        self.query = query_at(
+            self.record.home, spec.habit, self.record.assignment, self.record.boxes, spec.target, spec.tau, spec.tau_f
+        )
         self.shortest_path = shortest_to_target(self.grid, spec.start[:2], self.target_centre)
         self.seen = world.visible(spec.target)
         self._goals = self._goal_array(self.goals_of(self.query, np.array(spec.start[:2]))) if self.goals_of else None
         if self.shaped:  # geodesic distances to the target's viewing pose, one field for the episode
-            self._field = self.grid.distance_field(self.grid.viewing_pose(self.target_centre, from_xy=spec.start[:2])[:2])
+            self._field = self.grid.distance_field(
+                self.grid.viewing_pose(self.target_centre, from_xy=spec.start[:2])[:2]
+            )
         self._distance = self._geodesic() if self.shaped else 0.0
         self._scene = self._scene_arrays()  # what the agent is told of tau: fixed for the episode
         return dm_env.restart(self._observation())
@@ -100,16 +111,19 @@ class ObjNavEnvironment(dm_env.Environment):
         pose drawn from (seed, home, target, tau, tau_f). Pass it to `reset`."""
         if start is None:
             record = load_home(home_path(self.data_root, self.habit, "val", home_seed))
-            start = random_start(OccupancyGrid.from_home(record.home),
-                                 np.random.default_rng([seed, self.habit, home_seed, target, tau, tau_f]))
+            start = random_start(
+                OccupancyGrid.from_home(record.home),
+                np.random.default_rng([seed, self.habit, home_seed, target, tau, tau_f]),
+            )
         return EpisodeSpec(-1, self.habit, home_seed, target, tau, tau_f, tuple(float(v) for v in start))
 
     def step(self, action: dict) -> dm_env.TimeStep:
         if self._done:
             return self.reset()
         base, head, torso = self._check(action)
-        advance_tick(self.world.model, self.world.data, self.world.robot, BaseCommand(*base), HeadTarget(*head),
-                     float(torso[0]))
+        advance_tick(
+            self.world.model, self.world.data, self.world.robot, BaseCommand(*base), HeadTarget(*head), float(torso[0])
+        )
         return self._after_tick()
 
     def tick(self, base: BaseCommand, head: HeadTarget | None) -> dm_env.TimeStep:
@@ -134,8 +148,10 @@ class ObjNavEnvironment(dm_env.Environment):
         return self._observation_spec
 
     def action_spec(self) -> dict:
-        return {name: specs.BoundedArray((len(low),), np.float64, np.array(low), np.array(high), name=name)
-                for name, (low, high) in ACTION_BOUNDS.items()}
+        return {
+            name: specs.BoundedArray((len(low),), np.float64, np.array(low), np.array(high), name=name)
+            for name, (low, high) in ACTION_BOUNDS.items()
+        }
 
     def reward_spec(self) -> specs.Array:
         return specs.Array((), np.float64, name="reward")
@@ -155,13 +171,16 @@ class ObjNavEnvironment(dm_env.Environment):
             "tau_f": specs.Array((), np.int32, name="tau_f"),
             "steps": specs.Array((), np.int32, name="steps"),
             "receptacle_boxes": specs.Array((MAX_RECEPTACLES, 6), np.float32, name="receptacle_boxes"),
-            "receptacle_classes": specs.BoundedArray((MAX_RECEPTACLES,), np.int32, -1, len(RECEPTACLE_CLASSES) - 1,
-                                                     name="receptacle_classes"),
+            "receptacle_classes": specs.BoundedArray(
+                (MAX_RECEPTACLES,), np.int32, -1, len(RECEPTACLE_CLASSES) - 1, name="receptacle_classes"
+            ),
             "object_boxes": specs.Array((MAX_OBJECTS, 6), np.float32, name="object_boxes"),
-            "object_classes": specs.BoundedArray((MAX_OBJECTS,), np.int32, -1, len(OBJECT_CLASSES) - 1,
-                                                 name="object_classes"),
-            "object_receptacles": specs.BoundedArray((MAX_OBJECTS,), np.int32, -1, MAX_RECEPTACLES - 1,
-                                                     name="object_receptacles"),
+            "object_classes": specs.BoundedArray(
+                (MAX_OBJECTS,), np.int32, -1, len(OBJECT_CLASSES) - 1, name="object_classes"
+            ),
+            "object_receptacles": specs.BoundedArray(
+                (MAX_OBJECTS,), np.int32, -1, MAX_RECEPTACLES - 1, name="object_receptacles"
+            ),
         }
         if self.images:
             spec["rgb"] = specs.Array((config.height, config.width, 3), np.uint8, name="rgb")
@@ -175,8 +194,10 @@ class ObjNavEnvironment(dm_env.Environment):
 
     def _check(self, action: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if not isinstance(action, dict) or set(action) != set(ACTION_BOUNDS):
-            raise ValueError(f"an action is a dict with keys {sorted(ACTION_BOUNDS)}, got "
-                             f"{sorted(action) if isinstance(action, dict) else type(action).__name__}")
+            raise ValueError(
+                f"an action is a dict with keys {sorted(ACTION_BOUNDS)}, got "
+                f"{sorted(action) if isinstance(action, dict) else type(action).__name__}"
+            )
         values = []
         for name, (low, high) in ACTION_BOUNDS.items():
             value = np.asarray(action[name], dtype=np.float64)
@@ -228,11 +249,16 @@ class ObjNavEnvironment(dm_env.Environment):
         object_boxes[:n] = query.object_boxes
         object_classes[:n] = [OBJECT_CLASSES.index(o.cls) for o in home.objects]
         object_receptacles[:n] = query.assignment
-        scene = {"target_class": np.array(OBJECT_CLASSES.index(query.target_class), np.int32),
-                 "tau": np.array(query.tau, np.int32), "tau_f": np.array(query.tau_f, np.int32),
-                 "receptacle_boxes": receptacle_boxes, "receptacle_classes": receptacle_classes,
-                 "object_boxes": object_boxes, "object_classes": object_classes,
-                 "object_receptacles": object_receptacles}
+        scene = {
+            "target_class": np.array(OBJECT_CLASSES.index(query.target_class), np.int32),
+            "tau": np.array(query.tau, np.int32),
+            "tau_f": np.array(query.tau_f, np.int32),
+            "receptacle_boxes": receptacle_boxes,
+            "receptacle_classes": receptacle_classes,
+            "object_boxes": object_boxes,
+            "object_classes": object_classes,
+            "object_receptacles": object_receptacles,
+        }
         return scene
 
     def _observation(self) -> dict:

@@ -17,9 +17,9 @@ from eval.env.episodes import DRIVE_POSTURE, shortest_to_target, start_episode
 from eval.env.search import Search, search_for
 from eval.env.world import World
 from eval.logs.interface import EpisodeLog, NullLogger
-from robots.stepping import TICK_S
 from robots.navigation import navigate, scan, turn_to
 from robots.planner import OccupancyGrid
+from robots.stepping import TICK_S
 
 TURN_TICKS = 40
 SCAN_TICKS = 60
@@ -52,7 +52,9 @@ class Track:
 
     def log_pose(self, t: float) -> None:
         data, robot = self.world.data, self.world.robot
-        self.logger.pose(t, *robot.base_pose(data), camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera]))
+        self.logger.pose(
+            t, *robot.base_pose(data), camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera])
+        )
         self.logger.image(t, self.world.render_view)
 
     def tick(self) -> bool:
@@ -71,8 +73,15 @@ class Track:
 class EpisodeRunner:
     """Runs episodes of one home (the world and occupancy grid are built once per home)."""
 
-    def __init__(self, record, world_start=(0.0, 0.0, 0.0), view_width: int | None = None, world: World | None = None,
-                 grid: OccupancyGrid | None = None, tick=None):
+    def __init__(
+        self,
+        record,
+        world_start=(0.0, 0.0, 0.0),
+        view_width: int | None = None,
+        world: World | None = None,
+        grid: OccupancyGrid | None = None,
+        tick=None,
+    ):
         """`view_width`: the width of the logged camera images (default: the visibility render's).
         `world`, `grid`, `tick`: run in a world and grid built elsewhere and advance each control tick
         with `tick(base, head)` (an environment's step) instead of `robots.stepping.advance_tick`."""
@@ -87,8 +96,16 @@ class EpisodeRunner:
     def close(self) -> None:
         self.world.close()
 
-    def run(self, spec: EpisodeSpec, method, rng: np.random.Generator, logger: EpisodeLog | None = None,
-            budget: int = STEP_BUDGET, metadata: dict | None = None, search: Search | None = None) -> EpisodeResult:
+    def run(
+        self,
+        spec: EpisodeSpec,
+        method,
+        rng: np.random.Generator,
+        logger: EpisodeLog | None = None,
+        budget: int = STEP_BUDGET,
+        metadata: dict | None = None,
+        search: Search | None = None,
+    ) -> EpisodeResult:
         """One episode of `method` under `search` (`eval.env.search`; default the paper's search for this
         method, `search_for(method)`); `metadata` is added to the logged episode metadata (the run's
         provenance)."""
@@ -98,22 +115,44 @@ class EpisodeRunner:
         query = query_at(self.home, spec.habit, record.assignment, record.boxes, spec.target, spec.tau, spec.tau_f)
         shortest = self._reset(spec)
         track = Track(self.world, spec.target, budget, logger, executed=[np.array(spec.start[:2])])
-        logger.metadata({"method": method.name, **asdict(spec), "target_class": query.target_class,
-                         "shortest_path_m": shortest, "budget": budget,
-                         "target_box_tau": record.boxes[spec.tau, spec.target].tolist(),
-                         "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist(), **(metadata or {})})
+        logger.metadata(
+            {
+                "method": method.name,
+                **asdict(spec),
+                "target_class": query.target_class,
+                "shortest_path_m": shortest,
+                "budget": budget,
+                "target_box_tau": record.boxes[spec.tau, spec.target].tolist(),
+                "target_box_tau_f": record.boxes[spec.tau_f, spec.target].tolist(),
+                **(metadata or {}),
+            }
+        )
         logger.scene(self.home, record.boxes[spec.tau_f], spec.target, 0.0)
         track.log_pose(0.0)
         found_depth, goals_visited, goals = search.run(self, query, method, rng, track)
         if track.seen and found_depth is None:
             found_depth = max(goals_visited, 1)  # seen from the start pose or on the way to the first goal
         failure = None if found_depth is not None else ("step_budget" if track.steps >= budget else "mode_exhaustion")
-        result = EpisodeResult(spec, method.name, query.target_class, found_depth, track.steps, track.travelled,
-                               shortest, failure, goals_visited, time.perf_counter() - started,
-                               goals=self._goal_rows(goals, goals_visited), notes=track.notes)
+        result = EpisodeResult(
+            spec,
+            method.name,
+            query.target_class,
+            found_depth,
+            track.steps,
+            track.travelled,
+            shortest,
+            failure,
+            goals_visited,
+            time.perf_counter() - started,
+            goals=self._goal_rows(goals, goals_visited),
+            notes=track.notes,
+        )
         logger.path(track.time, "executed", np.array(track.executed))
-        logger.event(track.time, "info" if failure is None else "warning",
-                     f"target seen at depth {found_depth}" if failure is None else f"failure: {failure}")
+        logger.event(
+            track.time,
+            "info" if failure is None else "warning",
+            f"target seen at depth {found_depth}" if failure is None else f"failure: {failure}",
+        )
         logger.outcome(result.to_row())
         return result
 
@@ -132,9 +171,16 @@ class EpisodeRunner:
         return float(field_[self.grid.raster.cell_of(view[:2])])
 
     def _goal_rows(self, ranked: list[Goal], goals_visited: int) -> list[dict]:
-        return [{"rank": rank, "point": [float(v) for v in goal.point],
-                 "mass": None if goal.mass is None else float(goal.mass), "receptacle": goal.receptacle,
-                 "visited": rank <= goals_visited} for rank, goal in enumerate(self.located(ranked), start=1)]
+        return [
+            {
+                "rank": rank,
+                "point": [float(v) for v in goal.point],
+                "mass": None if goal.mass is None else float(goal.mass),
+                "receptacle": goal.receptacle,
+                "visited": rank <= goals_visited,
+            }
+            for rank, goal in enumerate(self.located(ranked), start=1)
+        ]
 
     @staticmethod
     def add_notes(track: Track, notes: dict | None) -> None:
@@ -150,8 +196,12 @@ class EpisodeRunner:
 
     def located(self, goals: list) -> list[Goal]:
         """The goals with a receptacle each: the method's, else the one whose top is nearest the point."""
-        return [goal if goal.receptacle is not None else
-                Goal(goal.point, goal.mass, nearest_receptacle(self.home, goal.point)) for goal in goals]
+        return [
+            goal
+            if goal.receptacle is not None
+            else Goal(goal.point, goal.mass, nearest_receptacle(self.home, goal.point))
+            for goal in goals
+        ]
 
     def next_online_goal(self, query, method, visited: list[int]):
         field_ = self.grid.distance_field(self.world.robot.base_pose(self.world.data)[:2])
@@ -165,19 +215,32 @@ class EpisodeRunner:
         robot.set_head_ctrl(data, *DRIVE_POSTURE[1:])
         logger.event(track.time, "info", f"goal {depth} started")
         until = track.tick if abandon is None else (lambda: track.tick() or abandon())
-        navigation = navigate(model, data, robot, self.grid, pose[:2], max_ticks=track.left(), until=until,
-                              tick=self.tick)
+        navigation = navigate(
+            model, data, robot, self.grid, pose[:2], max_ticks=track.left(), until=until, tick=self.tick
+        )
         if abandon is not None and not track.over() and abandon():
             logger.event(track.time, "info", f"goal {depth} abandoned: seen empty on the way")
             return
         logger.path(track.time, f"planned_{depth}", navigation.planned)
-        logger.event(track.time, "info", f"goal {depth} reached" if navigation.reached()
-                     else f"goal {depth}: stopped {navigation.end_error:.2f} m short")
+        logger.event(
+            track.time,
+            "info",
+            f"goal {depth} reached"
+            if navigation.reached()
+            else f"goal {depth}: stopped {navigation.end_error:.2f} m short",
+        )
         if track.over():
             return
         x, y, _ = robot.base_pose(data)
-        turn_to(model, data, robot, math.atan2(point[1] - y, point[0] - x), max_ticks=min(TURN_TICKS, track.left()),
-                until=track.tick, tick=self.tick)
+        turn_to(
+            model,
+            data,
+            robot,
+            math.atan2(point[1] - y, point[0] - x),
+            max_ticks=min(TURN_TICKS, track.left()),
+            until=track.tick,
+            tick=self.tick,
+        )
         if not track.over():
             scan(model, data, robot, max_ticks=min(SCAN_TICKS, track.left()), until=track.tick, tick=self.tick)
 

@@ -9,7 +9,6 @@ import dm_env
 import numpy as np
 
 from eval.core.records import EpisodeResult, EpisodeSpec
-
 from eval.env.runner import EpisodeRunner
 
 
@@ -24,7 +23,9 @@ class ScriptedAgent:
         """One episode of `env` (the next one, or `spec`): the row `eval/objnav.py` writes for it."""
         self.last = env.reset(spec)
         if self._runner is None or self._runner.world is not env.world:
-            self._runner = EpisodeRunner(env.record, world=env.world, grid=env.grid, tick=lambda base, head: self._step(env, base, head))
+            self._runner = EpisodeRunner(
+                env.record, world=env.world, grid=env.grid, tick=lambda base, head: self._step(env, base, head)
+            )
         rng = np.random.default_rng([self.seed, env.spec.habit, env.spec.index])
         return self._runner.run(env.spec, self.method, rng, logger=logger, budget=env.budget)
 

@@ -86,7 +86,12 @@ class ExploringSearch(Search):
 
     def run(self, runner, query, method, rng, track):
         explorer = Explorer(
-            runner.world, runner.grid, track, lambda point, depth: runner.visit(point, depth, track), runner.view, runner.tick
+            runner.world,
+            runner.grid,
+            track,
+            lambda point, depth: runner.visit(point, depth, track),
+            runner.view,
+            runner.tick,
         )
         track.seen = runner.world.visible(query.target)
         if not track.over():
@@ -112,8 +117,13 @@ class BeliefSearch(Search):
             if mass > 0:
                 removed.append((round(track.time, 3), {int(r): int(m.sum()) for r, m in seen.items()}, mass))
                 if mass >= 0.01:
-                    track.logger.event(track.time, "info", "seen empty: " + ", ".join(
-                        f"receptacle {r} ({int(m.sum())} points)" for r, m in seen.items()) + f", mass {mass:.3f}")
+                    track.logger.event(
+                        track.time,
+                        "info",
+                        "seen empty: "
+                        + ", ".join(f"receptacle {r} ({int(m.sum())} points)" for r, m in seen.items())
+                        + f", mass {mass:.3f}",
+                    )
 
         track.evidence = evidence
         track.seen = runner.world.visible(query.target)
@@ -127,22 +137,35 @@ class BeliefSearch(Search):
             point = belief.point(chosen)
             total = sum(masses.values())
             goals.append(Goal(point, masses[chosen] / total, chosen))
-            plans.append({"time": round(track.time, 3), "goal": chosen,
-                          "belief": {int(r): round(m / total, 5) for r, m in sorted(masses.items(), key=lambda i: -i[1])
-                                     if m / total >= 1e-4}})
+            plans.append(
+                {
+                    "time": round(track.time, 3),
+                    "goal": chosen,
+                    "belief": {
+                        int(r): round(m / total, 5)
+                        for r, m in sorted(masses.items(), key=lambda i: -i[1])
+                        if m / total >= 1e-4
+                    },
+                }
+            )
             track.logger.belief(track.time, runner.home, {r: m / total for r, m in masses.items()})
             track.logger.predictions(track.time, np.zeros((0, 3)), goals)  # the visit order so far
             before = masses[chosen]
             # a goal whose top the frames have emptied (most of its mass, or every point) is given up
-            runner.visit(point, len(goals), track,
-                         abandon=lambda: belief.mass(chosen) < 0.1 * before or belief.all_seen(chosen))
+            runner.visit(
+                point, len(goals), track, abandon=lambda: belief.mass(chosen) < 0.1 * before or belief.all_seen(chosen)
+            )
             if track.over():
                 found_depth = len(goals) if track.seen else None
                 break
             belief.visited(chosen)
         track.evidence = None
-        track.notes["belief_search"] = {"planner": self.planner, **self.rule.trial(), "plans": plans,
-                                        "evidence": [{"time": t, "points": p, "mass": round(m, 5)} for t, p, m in removed]}
+        track.notes["belief_search"] = {
+            "planner": self.planner,
+            **self.rule.trial(),
+            "plans": plans,
+            "evidence": [{"time": t, "points": p, "mass": round(m, 5)} for t, p, m in removed],
+        }
         return found_depth, len(goals), goals
 
     def _plan(self, runner, belief: SearchBelief, candidates: list[int]) -> int:
@@ -153,8 +176,10 @@ class BeliefSearch(Search):
         views = [runner.view(belief.point(r)) for r in top]
         field_ = runner.grid.distance_field(here)
         start = np.array([runner.field_at(field_, v) for v in views]) * TICKS_PER_M + SERVICE_TICKS
-        pair = np.array([[runner.field_at(runner.view_field(a), b) for b in views] for a in views]) * TICKS_PER_M \
+        pair = (
+            np.array([[runner.field_at(runner.view_field(a), b) for b in views] for a in views]) * TICKS_PER_M
             + SERVICE_TICKS
+        )
         reachable = np.isfinite(start)
         if not reachable.any():
             return top[0]
@@ -164,8 +189,14 @@ class BeliefSearch(Search):
         return top[keep[choose(self.planner, start[keep], pair[np.ix_(keep, keep)], weights, rest)]]
 
 
-def search_for(method, search: str = "paper", *, max_goals: int = MAX_GOALS, planner: str = "lookahead",
-               rule: EvidenceRule = EvidenceRule()) -> Search:
+def search_for(
+    method,
+    search: str = "paper",
+    *,
+    max_goals: int = MAX_GOALS,
+    planner: str = "lookahead",
+    rule: EvidenceRule = EvidenceRule(),
+) -> Search:
     """The search a run of `method` uses, chosen once: `search` "paper" (the method's goal list, or its own
     exploration) or "belief" (its belief over receptacles, searched by `planner` under `rule`)."""
     exploring = callable(getattr(method, "explore", None))

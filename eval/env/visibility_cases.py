@@ -15,14 +15,15 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 import sim  # noqa: F401
-import mujoco
-from robots.planner import OccupancyGrid
 from sim.freespace import approach_points
 from sim.homes import generate_home
+
+import mujoco
+import numpy as np
+
 from eval.env.world import World
+from robots.planner import OccupancyGrid
 
 HIDDEN_Z = -5.0  # where objects that take no part in a case are parked, under the floor
 CUBE = (0.1, 0.1, 0.1)
@@ -44,8 +45,12 @@ def pose_robot(world: World, x: float, y: float, yaw: float, torso: float = 0.0,
 
 def observe(world: World, k: int) -> dict:
     """Object k's pixel count, ray answer, horizontal distance and visibility answer."""
-    return dict(pixels=world.target_pixels(k), ray=world.ray_reaches(k),
-                distance=world.horizontal_distance(k), visible=world.visible(k))
+    return dict(
+        pixels=world.target_pixels(k),
+        ray=world.ray_reaches(k),
+        distance=world.horizontal_distance(k),
+        visible=world.visible(k),
+    )
 
 
 def wall_view(grid: OccupancyGrid, home) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -96,8 +101,7 @@ def constructed_cases(world: World, grid: OccupancyGrid) -> dict[str, dict]:
         place(world, k, box)
         cases[name] = dict(expected=expected, **observe(world, k))
 
-    case("plain view (on the table, robot facing it)", True, [*on_table, top + 0.05, *CUBE],
-         (*stand, yaw, 0.15, -0.5))
+    case("plain view (on the table, robot facing it)", True, [*on_table, top + 0.05, *CUBE], (*stand, yaw, 0.15, -0.5))
     case("under the table top", False, [*on_table, top - 0.1, *CUBE], (*stand, yaw, 0.15, -0.5))
     far = stand + towards * 1.6
     case("beyond the distance (1.6 m, in view)", False, [*far, top + 0.05, *CUBE], (*stand, yaw, 0.15, -0.3))
@@ -105,8 +109,13 @@ def constructed_cases(world: World, grid: OccupancyGrid) -> dict[str, dict]:
     case("out of the field of view (40 deg off axis, 0.8 m)", False, [*beside, 1.0, *CUBE], (*stand, yaw, 0.0, 0.0))
     wall_stand, middle, normal, half = wall_view(grid, home)
     wall_yaw = math.atan2(-normal[1], -normal[0])
-    case("behind a wall (0.2 m past it)", False, [*(middle - normal * (half + 0.2)), 1.0, *CUBE],
-         (*wall_stand, wall_yaw))
-    case("control: 0.2 m in front of the same wall", True, [*(middle + normal * (half + 0.2)), 1.0, *CUBE],
-         (*wall_stand, wall_yaw))
+    case(
+        "behind a wall (0.2 m past it)", False, [*(middle - normal * (half + 0.2)), 1.0, *CUBE], (*wall_stand, wall_yaw)
+    )
+    case(
+        "control: 0.2 m in front of the same wall",
+        True,
+        [*(middle + normal * (half + 0.2)), 1.0, *CUBE],
+        (*wall_stand, wall_yaw),
+    )
     return cases

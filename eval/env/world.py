@@ -15,14 +15,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import sim  # noqa: F401  (MUJOCO_GL before mujoco)
+from sim.homespec import HomeSpec
+from sim.mjcf import home_spec
+from sim.render import CameraRenderer
+
 import mujoco
 import numpy as np
 
 from eval.core.protocol import SUCCESS_DISTANCE
 from robots.tiago import CAMERA_ASPECT, Robot, attach_robot
-from sim.homespec import HomeSpec
-from sim.mjcf import home_spec
-from sim.render import CameraRenderer
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,13 @@ class VisibilityConfig:
 class World:
     """One home, one robot, one reusable offscreen renderer (context creation is costly)."""
 
-    def __init__(self, home: HomeSpec, start: tuple[float, float, float], visibility: VisibilityConfig = VisibilityConfig(),
-                 view_width: int | None = None):
+    def __init__(
+        self,
+        home: HomeSpec,
+        start: tuple[float, float, float],
+        visibility: VisibilityConfig = VisibilityConfig(),
+        view_width: int | None = None,
+    ):
         """`view_width`: also keep a renderer of that width for the camera images of logs and videos
         (`render_view`); visibility is still decided at the visibility resolution."""
         spec = home_spec(home)
@@ -52,8 +58,9 @@ class World:
         self.visibility = visibility
         self.object_bodies = np.array([self.model.body(f"obj/{o.cls}").id for o in home.objects], dtype=int)
         self._object_geoms = [np.flatnonzero(self.model.geom_bodyid == body) for body in self.object_bodies]
-        self.receptacle_bodies = np.array([self.model.body(f"rec/{r.index}_{r.cls}").id for r in home.receptacles],
-                                          dtype=int)
+        self.receptacle_bodies = np.array(
+            [self.model.body(f"rec/{r.index}_{r.cls}").id for r in home.receptacles], dtype=int
+        )
         self.mocap = self.model.body_mocapid[self.object_bodies]
         self.object_boxes = np.zeros((len(home.objects), 6))
         # No multisampling: on llvmpipe 4x MSAA triples the cost of an RGB frame (the logged camera images),
@@ -62,8 +69,11 @@ class World:
         # Geoms outside the head camera's view are not drawn (same pixels, cheaper frames).
         self._renderer = CameraRenderer(self.model, self.robot.camera, visibility.height, visibility.width)
         self._segmentation: tuple | None = None  # (state, image) of the last segmentation render
-        self._viewer = None if view_width is None else CameraRenderer(
-            self.model, self.robot.camera, round(view_width / CAMERA_ASPECT), view_width)
+        self._viewer = (
+            None
+            if view_width is None
+            else CameraRenderer(self.model, self.robot.camera, round(view_width / CAMERA_ASPECT), view_width)
+        )
         mujoco.mj_forward(self.model, self.data)
 
     def close(self) -> None:
@@ -75,7 +85,7 @@ class World:
         """The head camera's RGB image for logs and videos: at `view_width` when set, else as `render`."""
         return self.render("rgb") if self._viewer is None else self._viewer.rgb(self.data)
 
-    def __enter__(self) -> "World":
+    def __enter__(self) -> World:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -85,8 +95,9 @@ class World:
         for k, obj in enumerate(self.home.objects):
             if obj.cls == cls:
                 return k
-        raise KeyError(f"no {cls!r} in home {self.home.seed}; its objects are "
-                       f"{', '.join(o.cls for o in self.home.objects)}")
+        raise KeyError(
+            f"no {cls!r} in home {self.home.seed}; its objects are {', '.join(o.cls for o in self.home.objects)}"
+        )
 
     def teleport_objects(self, boxes: np.ndarray) -> None:
         """Move every dynamic object (mocap body) to its box [N_obj, 6]."""
@@ -165,8 +176,10 @@ class World:
         geoms, counts = np.unique(segmentation[segmentation >= 0], return_counts=True)
         pixels = np.bincount(self.model.geom_bodyid[geoms], weights=counts, minlength=self.model.nbody)
         seen = pixels >= self.visibility.min_pixels
-        return ([int(k) for k in np.flatnonzero(seen[self.object_bodies])],
-                [int(r) for r in np.flatnonzero(seen[self.receptacle_bodies])])
+        return (
+            [int(k) for k in np.flatnonzero(seen[self.object_bodies])],
+            [int(r) for r in np.flatnonzero(seen[self.receptacle_bodies])],
+        )
 
     def visible(self, k: int) -> bool:
         """Is object k seen now: close enough and enough of its pixels in the head camera's image.

@@ -43,8 +43,12 @@ class LLMClient:
             import openai
 
             base = self.settings.url.rstrip("/")
-            self._client = openai.OpenAI(base_url=base if base.endswith("/v1") else base + "/v1", api_key="unused",
-                                         max_retries=1, timeout=self.settings.timeout_s)
+            self._client = openai.OpenAI(
+                base_url=base if base.endswith("/v1") else base + "/v1",
+                api_key="unused",
+                max_retries=1,
+                timeout=self.settings.timeout_s,
+            )
         return self._client
 
     def ask(self, system: str, user: str, json_schema: dict | None = None) -> str:
@@ -70,17 +74,29 @@ class LLMClient:
         import openai
 
         url, model = self.settings.url, self.settings.model
-        extra = {} if json_schema is None else {"response_format": {
-            "type": "json_schema", "json_schema": {"name": "choice", "schema": json_schema, "strict": True}}}
+        extra = (
+            {}
+            if json_schema is None
+            else {
+                "response_format": {
+                    "type": "json_schema",
+                    "json_schema": {"name": "choice", "schema": json_schema, "strict": True},
+                }
+            }
+        )
         try:
-            response = self._server().chat.completions.create(model=model, messages=messages, temperature=0.0,
-                                                              seed=self.settings.seed, **extra)
+            response = self._server().chat.completions.create(
+                model=model, messages=messages, temperature=0.0, seed=self.settings.seed, **extra
+            )
         except openai.APIConnectionError:
-            raise LLMError(f"no LLM server answers at {url}; start one (`ollama serve`, then "
-                           f"`ollama pull {model}`) or pass --llm-url") from None
+            raise LLMError(
+                f"no LLM server answers at {url}; start one (`ollama serve`, then "
+                f"`ollama pull {model}`) or pass --llm-url"
+            ) from None
         except openai.NotFoundError:
-            raise LLMError(f"the LLM server at {url} has no model {model!r}; `ollama pull {model}` "
-                           f"or pass --llm-model") from None
+            raise LLMError(
+                f"the LLM server at {url} has no model {model!r}; `ollama pull {model}` or pass --llm-model"
+            ) from None
         except openai.APIError as exc:
             raise LLMError(f"the LLM server at {url} failed the request: {exc}") from None
         with self._count:

@@ -13,7 +13,8 @@ _WEEKDAYS = ("Monday", "Tuesday", "Wednesday", "Thursday", "Friday", "Saturday",
 RANKING_SYSTEM = (
     "You are an agent that has to find an object that may have moved from its previous location. You will "
     "be given the layout of receptacles in a scene and the object's previous location. Reason about where "
-    "the object is most likely to be now.")
+    "the object is most likely to be now."
+)
 
 RANKING_USER = (
     "You are an agent that has to find an object that could have moved from its previous location. You "
@@ -21,7 +22,8 @@ RANKING_USER = (
     "{where}. {elapsed} later, it is now {tau_f}. From the list of receptacles above, enumerate the top {top} "
     "most likely receptacles where the {target} can be found on {tau_f}, ordered from most to least likely. "
     "Reply with one receptacle id per line, exactly as written in the list above. No commentary, no "
-    "numbering, no extra text.")
+    "numbering, no extra text."
+)
 
 
 def timestamp(hour: int) -> str:
@@ -44,18 +46,29 @@ def layout(query: Query) -> str:
     on: dict[int, list[str]] = {}
     for k, receptacle in enumerate(query.assignment):
         on.setdefault(int(receptacle), []).append(query.home.objects[k].cls)
-    return "\n".join(f"- {receptacle_id(query, r.index)}: {', '.join(on.get(r.index, [])) or 'empty'}"
-                     for r in query.home.receptacles)
+    return "\n".join(
+        f"- {receptacle_id(query, r.index)}: {', '.join(on.get(r.index, [])) or 'empty'}"
+        for r in query.home.receptacles
+    )
 
 
 def ranking_prompt(query: Query, top: int) -> tuple[str, str]:
     """(system, user) of LLMPrior (top = 5) and Naive LLM (top = 10)."""
     current = int(query.assignment[query.target])
-    where = (f"is on {receptacle_id(query, current)}" if 0 <= current < len(query.home.receptacles)
-             else "is not on any of the listed receptacles")
-    return RANKING_SYSTEM, RANKING_USER.format(tau=timestamp(query.tau), tau_f=timestamp(query.tau_f),
-                                               layout=layout(query), target=query.target_class, where=where,
-                                               elapsed=elapsed(query.tau_f - query.tau), top=top)
+    where = (
+        f"is on {receptacle_id(query, current)}"
+        if 0 <= current < len(query.home.receptacles)
+        else "is not on any of the listed receptacles"
+    )
+    return RANKING_SYSTEM, RANKING_USER.format(
+        tau=timestamp(query.tau),
+        tau_f=timestamp(query.tau_f),
+        layout=layout(query),
+        target=query.target_class,
+        where=where,
+        elapsed=elapsed(query.tau_f - query.tau),
+        top=top,
+    )
 
 
 def parse_ranking(reply: str, ids: list[str], fallback: list[str], top: int) -> tuple[list[str], dict[str, int]]:
@@ -90,7 +103,8 @@ PROBABILITY_SYSTEM = (
     "You are an expert assistant that estimates where household objects are likely to be found. Given a "
     "scene's receptacle list and the object's previous location, you must output a probability for every "
     "receptacle, indicating how likely the object currently rests on it. Probabilities may be unnormalized "
-    "but must be non-negative.")
+    "but must be non-negative."
+)
 
 PROBABILITY_USER = (
     "Behavioral context: {hint}.\n"
@@ -99,7 +113,8 @@ PROBABILITY_USER = (
     "later, it is now {tau_f}. Estimate the probability that the {target} is on each of the receptacles listed "
     "above on {tau_f}. Probabilities may be unnormalized but must be non-negative. Reply with one line per "
     "receptacle in the exact form: `<receptacle_id>\\t<probability>`. Use every receptacle id from the list, "
-    "no extra commentary or numbering.")
+    "no extra commentary or numbering."
+)
 
 
 def habit_hint(query: Query) -> str:
@@ -107,27 +122,39 @@ def habit_hint(query: Query) -> str:
     history = [int(r) for r in query.history_assignment[:, query.target] if r >= 0]
     target = query.target_class
     if query.habit == 2:
-        return (f"This {target} doesn't have a favorite spot. It is equally likely to be on any receptacle it "
-                f"can sit on")
+        return f"This {target} doesn't have a favorite spot. It is equally likely to be on any receptacle it can sit on"
     if query.habit == 3:
         recent = list(dict.fromkeys(reversed(history)))[:3]  # the last three distinct places, newest first
-        return (f"This {target} moves between receptacles quickly without dwelling. Past placements aren't strong "
-                f"predictors of where it is now. Recently seen at {', '.join(receptacle_id(query, r) for r in recent)}")
+        return (
+            f"This {target} moves between receptacles quickly without dwelling. Past placements aren't strong "
+            f"predictors of where it is now. Recently seen at {', '.join(receptacle_id(query, r) for r in recent)}"
+        )
     counts = sorted(((history.count(r), r) for r in set(history)), key=lambda c: (-c[0], c[1]))[:3]
     shares = [(receptacle_id(query, r), round(100 * n / len(history))) for n, r in counts]
     shares += [shares[-1]] * (3 - len(shares))  # fewer than three places: the last one repeats
-    return (f"This {target} has a few favorite places. Most often on {shares[0][0]} ({shares[0][1]}%), sometimes "
-            f"{shares[1][0]} ({shares[1][1]}%), and occasionally {shares[2][0]} ({shares[2][1]}%)")
+    return (
+        f"This {target} has a few favorite places. Most often on {shares[0][0]} ({shares[0][1]}%), sometimes "
+        f"{shares[1][0]} ({shares[1][1]}%), and occasionally {shares[2][0]} ({shares[2][1]}%)"
+    )
 
 
 def probability_prompt(query: Query) -> tuple[str, str]:
     """(system, user) of OSG+LLM and CEG+LLM: a probability for every receptacle."""
     current = int(query.assignment[query.target])
-    where = (f"is on {receptacle_id(query, current)}" if 0 <= current < len(query.home.receptacles)
-             else "is not on any of the listed receptacles")
+    where = (
+        f"is on {receptacle_id(query, current)}"
+        if 0 <= current < len(query.home.receptacles)
+        else "is not on any of the listed receptacles"
+    )
     return PROBABILITY_SYSTEM, PROBABILITY_USER.format(
-        hint=habit_hint(query), tau=timestamp(query.tau), tau_f=timestamp(query.tau_f), layout=layout(query),
-        target=query.target_class, where=where, elapsed=elapsed(query.tau_f - query.tau))
+        hint=habit_hint(query),
+        tau=timestamp(query.tau),
+        tau_f=timestamp(query.tau_f),
+        layout=layout(query),
+        target=query.target_class,
+        where=where,
+        elapsed=elapsed(query.tau_f - query.tau),
+    )
 
 
 def parse_probabilities(reply: str, ids: list[str]) -> tuple[dict[str, float], dict[str, int]]:
@@ -161,18 +188,22 @@ def parse_probabilities(reply: str, ids: list[str]) -> tuple[dict[str, float], d
 LGX_SYSTEM = (
     "I am a smart robot trying to find a {target} in my house. The target sometimes moves between receptacles "
     "over time; the lines below record where I have seen it or the scene before, and what I observed as I "
-    "walked around. Use this to reason about where it likely is now.\nMemory:\n{memory}")
+    "walked around. Use this to reason about where it likely is now.\nMemory:\n{memory}"
+)
 
-LGX_USER = ("I want to find a {target} in my house. Which object from [{visible}] should I go towards? "
-            "Reply in ONE word.")
+LGX_USER = (
+    "I want to find a {target} in my house. Which object from [{visible}] should I go towards? Reply in ONE word."
+)
 
 
 def lgx_prior_memory(query: Query) -> list[str]:
     """TAP-LGX's memory seed: where the target was at every hour up to tau, oldest first."""
     n_receptacles = len(query.home.receptacles)
-    return [f"[prior {timestamp(t)}] target on "
-            f"{receptacle_id(query, int(r)) if 0 <= int(r) < n_receptacles else 'no listed receptacle'}"
-            for t, r in enumerate(query.history_assignment[:, query.target])]
+    return [
+        f"[prior {timestamp(t)}] target on "
+        f"{receptacle_id(query, int(r)) if 0 <= int(r) < n_receptacles else 'no listed receptacle'}"
+        for t, r in enumerate(query.history_assignment[:, query.target])
+    ]
 
 
 def lgx_step_memory(step: int, pose, visible: list[str], outcome: str) -> str:
@@ -184,14 +215,20 @@ def lgx_step_memory(step: int, pose, visible: list[str], outcome: str) -> str:
 
 def lgx_prompt(query: Query, memory: list[str], visible: list[str]) -> tuple[str, str]:
     """(system, user) of one TAP-LGX step: the rolling memory and the scan's visible objects."""
-    return (LGX_SYSTEM.format(target=query.target_class, memory="\n".join(memory)),
-            LGX_USER.format(target=query.target_class, visible=", ".join(visible)))
+    return (
+        LGX_SYSTEM.format(target=query.target_class, memory="\n".join(memory)),
+        LGX_USER.format(target=query.target_class, visible=", ".join(visible)),
+    )
 
 
 def choice_schema(choices: list[str]) -> dict:
     """The JSON schema that constrains a reply to one of `choices`."""
-    return {"type": "object", "properties": {"object": {"type": "string", "enum": list(choices)}},
-            "required": ["object"], "additionalProperties": False}
+    return {
+        "type": "object",
+        "properties": {"object": {"type": "string", "enum": list(choices)}},
+        "required": ["object"],
+        "additionalProperties": False,
+    }
 
 
 def parse_choice(reply: str, choices: list[str], fallback: str) -> tuple[str, dict[str, int]]:
@@ -218,8 +255,11 @@ def repair_summary(exchanges: list[dict]) -> dict:
     for exchange in exchanges:
         for kind, count in exchange["repairs"].items():
             total[kind] = total.get(kind, 0) + count
-    return {"llm_replies": len(exchanges), "llm_repairs": total,
-            "llm_replies_repaired": sum(1 for e in exchanges if any(e["repairs"].values()))}
+    return {
+        "llm_replies": len(exchanges),
+        "llm_repairs": total,
+        "llm_replies_repaired": sum(1 for e in exchanges if any(e["repairs"].values())),
+    }
 
 
 def merge_repair_summaries(summaries: list[dict]) -> dict:
@@ -228,5 +268,8 @@ def merge_repair_summaries(summaries: list[dict]) -> dict:
     for summary in summaries:
         for kind, count in summary["llm_repairs"].items():
             total[kind] = total.get(kind, 0) + count
-    return {"llm_replies": sum(s["llm_replies"] for s in summaries), "llm_repairs": total,
-            "llm_replies_repaired": sum(s["llm_replies_repaired"] for s in summaries)}
+    return {
+        "llm_replies": sum(s["llm_replies"] for s in summaries),
+        "llm_repairs": total,
+        "llm_replies_repaired": sum(s["llm_replies_repaired"] for s in summaries),
+    }

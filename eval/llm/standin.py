@@ -39,8 +39,9 @@ def _handler(state: StandIn):
             if self.path != "/v1/chat/completions":
                 return self._send(404, {"error": {"message": f"no route {self.path}"}})
             if body["model"] not in state.models:
-                return self._send(404, {"error": {"message": f"model '{body['model']}' not found",
-                                                  "type": "not_found_error"}})
+                return self._send(
+                    404, {"error": {"message": f"model '{body['model']}' not found", "type": "not_found_error"}}
+                )
             with state.lock:
                 state.requests.append(body)
                 state.in_flight += 1
@@ -49,9 +50,19 @@ def _handler(state: StandIn):
             text = state.reply(body["messages"])
             with state.lock:
                 state.in_flight -= 1
-            self._send(200, {"id": "standin", "object": "chat.completion", "created": 0, "model": body["model"],
-                             "choices": [{"index": 0, "finish_reason": "stop",
-                                          "message": {"role": "assistant", "content": text}}]})
+            self._send(
+                200,
+                {
+                    "id": "standin",
+                    "object": "chat.completion",
+                    "created": 0,
+                    "model": body["model"],
+                    "choices": [
+                        {"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": text}}
+                    ],
+                },
+            )
+
     return Handler
 
 

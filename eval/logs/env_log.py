@@ -37,10 +37,17 @@ class LoggedEnvironment(dm_env.Environment):
         spec, world = self.env.spec, self.env.world
         path = self.out / f"episode_{spec.index:04d}.mcap"
         self._logger = EpisodeLogger(path, image_every=self.image_every, overwrite=True)
-        self._logger.metadata({"method": "agent", **asdict(spec), "target_class": self.env.query.target_class,
-                               "shortest_path_m": self.env.shortest_path, "budget": self.env.budget,
-                               "target_box_tau": self.env.record.boxes[spec.tau, spec.target].tolist(),
-                               "target_box_tau_f": self.env.record.boxes[spec.tau_f, spec.target].tolist()})
+        self._logger.metadata(
+            {
+                "method": "agent",
+                **asdict(spec),
+                "target_class": self.env.query.target_class,
+                "shortest_path_m": self.env.shortest_path,
+                "budget": self.env.budget,
+                "target_box_tau": self.env.record.boxes[spec.tau, spec.target].tolist(),
+                "target_box_tau_f": self.env.record.boxes[spec.tau_f, spec.target].tolist(),
+            }
+        )
         self._logger.scene(self.env.record.home, self.env.record.boxes[spec.tau_f], spec.target, 0.0)
         self._path = [world.robot.base_pose(world.data)[:2].copy()]
         self._log_pose(0.0)
@@ -63,7 +70,9 @@ class LoggedEnvironment(dm_env.Environment):
 
     def _log_pose(self, t: float) -> None:
         data, robot = self.env.world.data, self.env.world.robot
-        self._logger.pose(t, *robot.base_pose(data), camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera]))
+        self._logger.pose(
+            t, *robot.base_pose(data), camera_pose=(data.cam_xpos[robot.camera], data.cam_xmat[robot.camera])
+        )
         self._logger.image(t, self.env.world.render_view)
 
     def _finish(self, timestep) -> None:
@@ -73,12 +82,25 @@ class LoggedEnvironment(dm_env.Environment):
         executed = np.array(self._path)
         length = float(np.linalg.norm(np.diff(executed, axis=0), axis=1).sum()) if len(executed) > 1 else 0.0
         self._logger.path(t, "executed", executed)
-        self._logger.event(t, "info" if seen else "warning", "target seen" if seen else
-                           ("failure: step_budget" if timestep is not None else "episode left unfinished"))
-        self._logger.outcome({"method": "agent", **asdict(self.env.spec), "target_class": self.env.query.target_class,
-                              "found_depth": 1 if seen else None, "steps": self.env.steps, "path_length": length,
-                              "shortest_path": self.env.shortest_path,
-                              "failure": None if seen else "step_budget", "goals_visited": 0, "goals": []})
+        self._logger.event(
+            t,
+            "info" if seen else "warning",
+            "target seen" if seen else ("failure: step_budget" if timestep is not None else "episode left unfinished"),
+        )
+        self._logger.outcome(
+            {
+                "method": "agent",
+                **asdict(self.env.spec),
+                "target_class": self.env.query.target_class,
+                "found_depth": 1 if seen else None,
+                "steps": self.env.steps,
+                "path_length": length,
+                "shortest_path": self.env.shortest_path,
+                "failure": None if seen else "step_budget",
+                "goals_visited": 0,
+                "goals": [],
+            }
+        )
         self._logger.close()
         self._logger = None
 

@@ -42,8 +42,8 @@ from eval.logs.episode_plot import (  # noqa: E402
 )
 from eval.logs.reader import LogReadError, read_messages  # noqa: E402
 from eval.logs.schemas import BASE, WORLD  # noqa: E402
-from robots.stepping import TICK_S  # noqa: E402
 from eval.logs.video import write_mp4  # noqa: E402
+from robots.stepping import TICK_S  # noqa: E402
 
 CAMERA_TOPIC = "/camera/image"
 HEIGHT = 480  # both panels, pixels
@@ -64,8 +64,9 @@ def camera_rate(times: list[float]) -> float:
 
 
 def no_camera_error(path: Path) -> LogReadError:
-    return LogReadError(f"{path}: no {CAMERA_TOPIC} messages to make a video from "
-                        "(the episode was logged without camera images)")
+    return LogReadError(
+        f"{path}: no {CAMERA_TOPIC} messages to make a video from (the episode was logged without camera images)"
+    )
 
 
 def decode_camera_frame(path: Path, index: int, data: bytes) -> np.ndarray:
@@ -110,17 +111,29 @@ class EpisodeTrack:
         samples: dict[str, dict] = {}
         goals: dict[str, dict] = {}
         belief: dict[str, dict] = {}
-        for topic, t, message in read_messages(track.path, ["/scene", "/predictions/samples", "/predictions/goals", "/belief",
-                                                            "/tf", "/events", CAMERA_TOPIC, "/episode/metadata",
-                                                            "/episode/outcome"]):
+        for topic, t, message in read_messages(
+            track.path,
+            [
+                "/scene",
+                "/predictions/samples",
+                "/predictions/goals",
+                "/belief",
+                "/tf",
+                "/events",
+                CAMERA_TOPIC,
+                "/episode/metadata",
+                "/episode/outcome",
+            ],
+        ):
             if topic == CAMERA_TOPIC:
                 track.images.append((t, message["data"]))
             elif topic == "/tf":
                 for tf in message["transforms"]:
                     if tf["parent_frame_id"] == WORLD and tf["child_frame_id"] == BASE:
                         q = tf["rotation"]
-                        track.poses.append((t, tf["translation"]["x"], tf["translation"]["y"],
-                                            2 * math.atan2(q["z"], q["w"])))
+                        track.poses.append(
+                            (t, tf["translation"]["x"], tf["translation"]["y"], 2 * math.atan2(q["z"], q["w"]))
+                        )
             elif topic == "/events":
                 started = _GOAL_STARTED.fullmatch(message["message"])
                 if started:
@@ -132,8 +145,9 @@ class EpisodeTrack:
             elif topic == "/scene":
                 apply_scene_update(track.scene, message)
             else:
-                apply_scene_update({"/predictions/samples": samples, "/predictions/goals": goals}.get(topic, belief),
-                                   message)
+                apply_scene_update(
+                    {"/predictions/samples": samples, "/predictions/goals": goals}.get(topic, belief), message
+                )
                 state = (t, dict(samples), dict(goals), dict(belief))
                 if track.predictions and track.predictions[-1][0] == t:
                     track.predictions[-1] = state  # samples and goals logged together: one state
@@ -142,8 +156,9 @@ class EpisodeTrack:
         if not track.images:
             raise no_camera_error(track.path)
         if not track.scene:
-            raise LogReadError(f"{track.path}: no /scene message to draw the map from "
-                               "(log the scene with EpisodeLogger.scene)")
+            raise LogReadError(
+                f"{track.path}: no /scene message to draw the map from (log the scene with EpisodeLogger.scene)"
+            )
         return track
 
     def attempt_at(self, t: float) -> int:
@@ -172,11 +187,21 @@ class MapCanvas:
         self.fig.text(0.5, 1 - 4 / height, _title(track), ha="center", va="top", fontsize=8)
         has_samples = any(e["spheres"] for _, samples, *_ in track.predictions for e in samples.values())
         has_belief = any(e["cubes"] for *_, belief in track.predictions for e in belief.values())
-        key = [Line2D([], [], marker="o", linestyle="none", color=SAMPLE_COLOR, alpha=0.5, label="samples")] * \
-            has_samples + [Patch(label="belief", color=BELIEF_COLOR, alpha=0.6)] * has_belief + \
-            [Patch(label="goals (rank)", **GOAL_STYLE), *target_handles]
-        self.fig.legend(handles=key, loc="upper center", bbox_to_anchor=(0.5, 1 - 18 / height), ncol=len(key),
-                        fontsize=7, frameon=False, handlelength=1.5, columnspacing=1.0)
+        key = (
+            [Line2D([], [], marker="o", linestyle="none", color=SAMPLE_COLOR, alpha=0.5, label="samples")] * has_samples
+            + [Patch(label="belief", color=BELIEF_COLOR, alpha=0.6)] * has_belief
+            + [Patch(label="goals (rank)", **GOAL_STYLE), *target_handles]
+        )
+        self.fig.legend(
+            handles=key,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 1 - 18 / height),
+            ncol=len(key),
+            fontsize=7,
+            frameon=False,
+            handlelength=1.5,
+            columnspacing=1.0,
+        )
         self.fig.canvas.draw()
         # x_px = a x + b, y_px = c y + d in image rows (down), from matplotlib's display (up) coordinates.
         (px0, py0), (px1, py1) = self.ax.transData.transform([(0.0, 0.0), (1.0, 1.0)])
@@ -191,8 +216,11 @@ class MapCanvas:
 
     def render(self, samples: dict, goals: dict, belief: dict | None = None) -> np.ndarray:
         """The map with these samples, goals and belief, HxWx3 uint8 RGB."""
-        artists = draw_belief(self.ax, belief or {}) + draw_samples(self.ax, samples, size=3) + \
-            draw_goals(self.ax, goals, fontsize=6)
+        artists = (
+            draw_belief(self.ax, belief or {})
+            + draw_samples(self.ax, samples, size=3)
+            + draw_goals(self.ax, goals, fontsize=6)
+        )
         self.fig.canvas.draw()
         image = np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3].copy()
         for artist in artists:
@@ -211,8 +239,9 @@ def _extent(scene: dict[str, dict]) -> tuple[tuple[float, float], tuple[float, f
             p, s = cube["pose"]["position"], cube["size"]
             corners += [(p["x"] - s["x"] / 2, p["y"] - s["y"] / 2), (p["x"] + s["x"] / 2, p["y"] + s["y"] / 2)]
     if not corners:
-        raise LogReadError("the /scene message has no floor or walls to size the map by; "
-                           "log the scene with EpisodeLogger.scene")
+        raise LogReadError(
+            "the /scene message has no floor or walls to size the map by; log the scene with EpisodeLogger.scene"
+        )
     corners = np.array(corners)
     return tuple(corners.min(axis=0)), tuple(corners.max(axis=0))
 
@@ -220,8 +249,11 @@ def _extent(scene: dict[str, dict]) -> tuple[tuple[float, float], tuple[float, f
 def _title(track: EpisodeTrack) -> str:
     meta = track.metadata or {}
     parts = [str(meta.get(key)) for key in ("method",) if key in meta]
-    parts += [f"{name} {meta[key]}" for key, name in (("habit", "habit"), ("home_seed", "home"),
-                                                      ("target_class", "target")) if key in meta]
+    parts += [
+        f"{name} {meta[key]}"
+        for key, name in (("habit", "habit"), ("home_seed", "home"), ("target_class", "target"))
+        if key in meta
+    ]
     if "tau" in meta and "tau_f" in meta:
         parts.append(rf"$\tau$ {meta['tau']} $\to$ $\tau_f$ {meta['tau_f']}")
     return "  ·  ".join(parts) or track.path.name
@@ -235,8 +267,10 @@ def _goal_pixels(canvas: MapCanvas, goals: dict) -> dict[int, tuple[np.ndarray, 
         for sphere in entity["spheres"]:
             if rank.isdigit():
                 p = sphere["pose"]["position"]
-                out[int(rank)] = (canvas.pixels([(p["x"], p["y"])])[0],
-                                  max(int(sphere["size"]["x"] / 2 * canvas.metres_to_px), 3))
+                out[int(rank)] = (
+                    canvas.pixels([(p["x"], p["y"])])[0],
+                    max(int(sphere["size"]["x"] / 2 * canvas.metres_to_px), 3),
+                )
     return out
 
 
@@ -244,8 +278,12 @@ def _label(image: np.ndarray, text: str, origin: tuple[int, int], color, scale: 
     """Text on a dark translucent band, readable on the camera image and on the map."""
     (width, height), baseline = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
     x, y = origin
-    x0, y0, x1, y1 = max(x - 5, 0), max(y - height - 5, 0), min(x + width + 5, image.shape[1]), min(y + baseline + 3,
-                                                                                                      image.shape[0])
+    x0, y0, x1, y1 = (
+        max(x - 5, 0),
+        max(y - height - 5, 0),
+        min(x + width + 5, image.shape[1]),
+        min(y + baseline + 3, image.shape[0]),
+    )
     image[y0:y1, x0:x1] = (image[y0:y1, x0:x1] * 0.35).astype(np.uint8)
     cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
 
@@ -255,12 +293,16 @@ def outcome_lines(outcome: dict | None) -> list[str]:
     if not outcome:
         return ["episode not finished", "(the log has no outcome)"]
     steps = outcome.get("steps", 0)
-    travelled = (f"{steps} steps ({steps * TICK_S:.1f} s), {outcome.get('path_length', 0):.1f} m driven "
-                 f"(shortest {outcome.get('shortest_path', 0):.1f} m)")
+    travelled = (
+        f"{steps} steps ({steps * TICK_S:.1f} s), {outcome.get('path_length', 0):.1f} m driven "
+        f"(shortest {outcome.get('shortest_path', 0):.1f} m)"
+    )
     if outcome.get("failure") is None:
         return [f"FOUND the {outcome.get('target_class', 'target')} at goal {outcome.get('found_depth')}", travelled]
-    why = {"mode_exhaustion": f"the {outcome.get('goals_visited')} goals ran out",
-           "step_budget": "the step budget ran out"}.get(outcome["failure"], outcome["failure"])
+    why = {
+        "mode_exhaustion": f"the {outcome.get('goals_visited')} goals ran out",
+        "step_budget": "the step budget ran out",
+    }.get(outcome["failure"], outcome["failure"])
     return [f"NOT FOUND: {why}", travelled]
 
 
@@ -272,8 +314,16 @@ def _card(image: np.ndarray, lines: list[str], found: bool) -> np.ndarray:
         scale = 1.0 if k == 0 else 0.6
         (width, _), _ = cv2.getTextSize(line, cv2.FONT_HERSHEY_SIMPLEX, scale, 2 if k == 0 else 1)
         origin = ((card.shape[1] - width) // 2, card.shape[0] // 2 - 10 + 40 * k)
-        cv2.putText(card, line, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, color if k == 0 else (235, 235, 235),
-                    2 if k == 0 else 1, cv2.LINE_AA)
+        cv2.putText(
+            card,
+            line,
+            origin,
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale,
+            color if k == 0 else (235, 235, 235),
+            2 if k == 0 else 1,
+            cv2.LINE_AA,
+        )
     return card
 
 
@@ -290,8 +340,13 @@ def pose_at(poses: list[tuple[float, float, float, float]], times: list[float], 
     return x0 + w * (x1 - x0), y0 + w * (y1 - y0), a0 + w * turn
 
 
-def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None = None,
-                  height: int = HEIGHT, card_seconds: float = 2.5) -> int:
+def episode_video(
+    mcap_path: str | Path,
+    mp4_path: str | Path,
+    fps: float | None = None,
+    height: int = HEIGHT,
+    card_seconds: float = 2.5,
+) -> int:
     """Write the episode video of `mcap_path` to `mp4_path` (H.264, both panels `height` px high) and
     return its frame count. Frames are `fps` per second of simulated time (default 10), played in
     real time from the start to the episode's end: the map's robot moves between the logged ticks,
@@ -321,9 +376,11 @@ def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None
             if index not in decoded:
                 decoded.clear()
                 camera = decode_camera_frame(track.path, index, track.images[index][1])
-                decoded[index] = cv2.resize(camera, (round(camera.shape[1] * height / camera.shape[0]) // 2 * 2,
-                                                     height), interpolation=cv2.INTER_AREA
-                                            if camera.shape[0] > height else cv2.INTER_CUBIC)
+                decoded[index] = cv2.resize(
+                    camera,
+                    (round(camera.shape[1] * height / camera.shape[0]) // 2 * 2, height),
+                    interpolation=cv2.INTER_AREA if camera.shape[0] > height else cv2.INTER_CUBIC,
+                )
             return decoded[index].copy()
 
         def frame(t: float) -> np.ndarray:
@@ -336,8 +393,14 @@ def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None
             n = bisect.bisect_right(pose_times, t + 1e-9)  # poses logged up to this frame
             for first, stop, run_attempt in runs:  # joined to the previous attempt's last point
                 if first < n:
-                    cv2.polylines(image, [pose_px[max(first - 1, 0):min(stop, n)]], False,
-                                  attempt_color(run_attempt), 2, cv2.LINE_AA)
+                    cv2.polylines(
+                        image,
+                        [pose_px[max(first - 1, 0) : min(stop, n)]],
+                        False,
+                        attempt_color(run_attempt),
+                        2,
+                        cv2.LINE_AA,
+                    )
             attempt = track.attempt_at(t)
             if attempt in goal_px:  # ring the goal being visited
                 centre, radius = goal_px[attempt]
@@ -360,7 +423,9 @@ def episode_video(mcap_path: str | Path, mp4_path: str | Path, fps: float | None
             for t in times:
                 last = frame(float(t))
                 yield last
-            card = _card(last, outcome_lines(track.outcome), bool(track.outcome) and track.outcome.get("failure") is None)
+            card = _card(
+                last, outcome_lines(track.outcome), bool(track.outcome) and track.outcome.get("failure") is None
+            )
             for _ in range(max(1, round(card_seconds * fps))):
                 yield card
 

@@ -27,8 +27,9 @@ def failure_figure(rows, path: Path, title: str) -> None:
     # Flows are shares of the episodes, so a branch's width is its share (scale 1).
     sankey = Sankey(ax=ax, unit=None, scale=1.0, gap=0.5, shoulder=0.03)
     flows = [1.0] + [-v / n for v in shown.values()]
-    labels = [f"{n} episodes"] + [f"{k if k.startswith('found') else k.replace(' ', chr(10))}\n{v} ({100 * v / n:.0f}%)"
-                                    for k, v in shown.items()]
+    labels = [f"{n} episodes"] + [
+        f"{k if k.startswith('found') else k.replace(' ', chr(10))}\n{v} ({100 * v / n:.0f}%)" for k, v in shown.items()
+    ]
     orientations = [0] + [1 if k.startswith("found") else -1 for k in shown]
     sankey.add(flows=flows, labels=labels, orientations=orientations, facecolor="#8fbcd4")
     sankey.finish()

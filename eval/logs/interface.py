@@ -6,9 +6,9 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Protocol, runtime_checkable
 
-import numpy as np
-
 from sim.homespec import HomeSpec
+
+import numpy as np
 
 
 @runtime_checkable

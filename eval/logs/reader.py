@@ -73,8 +73,7 @@ class LogSummary:
 
 _MAGIC = b"\x89MCAP0\r\n"
 # What the mcap reader (and protobuf) raise on a file that is not an MCAP file, ends early or holds bad messages.
-READ_ERRORS = (McapError, DecodeError, struct.error, ValueError, KeyError, IndexError, EOFError, RuntimeError,
-                OSError)
+READ_ERRORS = (McapError, DecodeError, struct.error, ValueError, KeyError, IndexError, EOFError, RuntimeError, OSError)
 
 
 def _open_reader(path: Path, handle):
@@ -84,8 +83,10 @@ def _open_reader(path: Path, handle):
     except READ_ERRORS as exc:
         raise LogReadError(_unreadable(path, handle, exc)) from None
     if summary is None or summary.statistics is None:
-        raise LogReadError(f"{path}: the MCAP file has no summary section with statistics; "
-                           "write episode logs with eval.logs.writer.EpisodeLogger")
+        raise LogReadError(
+            f"{path}: the MCAP file has no summary section with statistics; "
+            "write episode logs with eval.logs.writer.EpisodeLogger"
+        )
     return reader, summary
 
 
@@ -97,8 +98,10 @@ def _unreadable(path: Path, handle: BinaryIO, exc: Exception) -> str:
     size = handle.tell()
     handle.seek(max(size - len(_MAGIC), 0))
     if size < 2 * len(_MAGIC) or handle.read(len(_MAGIC)) != _MAGIC:
-        return (f"{path}: truncated MCAP file (no end magic: its writer was killed before closing it); "
-                f"rerun the episode, or salvage its messages: python -m eval.inspect_log {path} --salvage OUT.mcap")
+        return (
+            f"{path}: truncated MCAP file (no end magic: its writer was killed before closing it); "
+            f"rerun the episode, or salvage its messages: python -m eval.inspect_log {path} --salvage OUT.mcap"
+        )
     return f"{path}: damaged MCAP file ({type(exc).__name__}: {exc}); rerun the episode"
 
 
@@ -121,7 +124,8 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iter
         reader, _ = _open_reader(path, handle)
         try:
             for _, channel, message, decoded in reader.iter_decoded_messages(
-                    topics=None if topics is None else list(topics)):
+                topics=None if topics is None else list(topics)
+            ):
                 yield channel.topic, message.log_time / 1e9, decoded
         except READ_ERRORS as exc:
             raise LogReadError(_unreadable(path, handle, exc)) from None
@@ -141,5 +145,11 @@ def read_summary(path: str | Path) -> LogSummary:
     for topic, _, message in read_messages(path, [t for t in info if t in topics]):
         info[topic] = message
     span = (stats.message_start_time / 1e9, stats.message_end_time / 1e9) if stats.message_count else (0.0, 0.0)
-    return LogSummary(path=path, topics=topics, start=span[0], end=span[1],
-                      metadata=info["/episode/metadata"], outcome=info["/episode/outcome"])
+    return LogSummary(
+        path=path,
+        topics=topics,
+        start=span[0],
+        end=span[1],
+        metadata=info["/episode/metadata"],
+        outcome=info["/episode/outcome"],
+    )

@@ -29,7 +29,13 @@ TOPICS = {
 _NUMBER, _INT, _STRING = {"type": "number"}, {"type": "integer"}, {"type": "string"}
 _NULLABLE_INT = {"type": ["integer", "null"]}
 _VECTOR = {"type": "array", "items": _NUMBER}
-_BOX = {"type": "array", "items": _NUMBER, "minItems": 6, "maxItems": 6, "description": "(cx, cy, cz, sx, sy, sz) in metres"}
+_BOX = {
+    "type": "array",
+    "items": _NUMBER,
+    "minItems": 6,
+    "maxItems": 6,
+    "description": "(cx, cy, cz, sx, sy, sz) in metres",
+}
 _SCALARS = {bool: "boolean", int: "integer", float: "number", str: "string", dict: "object", list: "array"}
 
 
@@ -50,7 +56,11 @@ def json_type(hint) -> dict:
 
 def _properties(cls, details: dict[str, dict], skip: tuple[str, ...] = ()) -> dict[str, dict]:
     hints = typing.get_type_hints(cls)
-    return {f.name: {**json_type(hints[f.name]), **details.get(f.name, {})} for f in dataclasses.fields(cls) if f.name not in skip}
+    return {
+        f.name: {**json_type(hints[f.name]), **details.get(f.name, {})}
+        for f in dataclasses.fields(cls)
+        if f.name not in skip
+    }
 
 
 _SPEC_DETAILS = {"start": {"description": "(x, y, yaw) of the start pose"}}
@@ -70,7 +80,9 @@ _OUTCOME_DETAILS = {
             },
         },
     },
-    "notes": {"description": "the method's notes on the episode (an LLM's prompt, reply, repairs; the belief search's plans)"},
+    "notes": {
+        "description": "the method's notes on the episode (an LLM's prompt, reply, repairs; the belief search's plans)"
+    },
 }
 # JSON schemas of the two episode records: every field the runner writes, so Foxglove and readers know them.
 METADATA_SCHEMA = {
@@ -92,7 +104,10 @@ OUTCOME_SCHEMA = {
     "title": TOPICS["/episode/outcome"],
     "type": "object",
     "description": "episode result and metrics",
-    "properties": {**_properties(EpisodeResult, _OUTCOME_DETAILS, skip=("spec",)), **_properties(EpisodeSpec, _SPEC_DETAILS)},
+    "properties": {
+        **_properties(EpisodeResult, _OUTCOME_DETAILS, skip=("spec",)),
+        **_properties(EpisodeSpec, _SPEC_DETAILS),
+    },
 }
 LLM_SCHEMA = {
     "title": TOPICS["/llm"],
@@ -104,6 +119,10 @@ LLM_SCHEMA = {
         "prompt": {**_STRING, "description": "the user prompt"},
         "reply": _STRING,
         "choices": {"type": "array", "items": _STRING, "description": "the set the reply must pick from, if any"},
-        "repairs": {"type": "object", "description": "repairs made to the reply, by kind", "additionalProperties": _INT},
+        "repairs": {
+            "type": "object",
+            "description": "repairs made to the reply, by kind",
+            "additionalProperties": _INT,
+        },
     },
 }

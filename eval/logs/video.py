@@ -26,8 +26,10 @@ def _checked(frame, index: int, size: tuple[int, int] | None) -> np.ndarray:
     if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
         raise ValueError(f"frame {index}: expected an HxWx3 uint8 RGB array, got {frame.dtype} {frame.shape}")
     if size is not None and frame.shape[:2] != size:
-        raise ValueError(f"frame {index} is {frame.shape[1]}x{frame.shape[0]}, the first was {size[1]}x{size[0]}: "
-                         "resize the frames to one size")
+        raise ValueError(
+            f"frame {index} is {frame.shape[1]}x{frame.shape[0]}, the first was {size[1]}x{size[0]}: "
+            "resize the frames to one size"
+        )
     return frame
 
 

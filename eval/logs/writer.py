@@ -39,6 +39,9 @@ import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from sim.homespec import HomeSpec
+from sim.raster import wall_rect
+
 import cv2
 import foxglove
 import mujoco
@@ -71,23 +74,35 @@ from foxglove.messages import (
 
 from eval.logs.interface import EpisodeLog
 from eval.logs.schemas import BASE, CAMERA, LLM_SCHEMA, METADATA_SCHEMA, OUTCOME_SCHEMA, WORLD
-from sim.homespec import HomeSpec
-from sim.raster import wall_rect
 
-
-LOG_LEVELS = {"debug": LogLevel.Debug, "info": LogLevel.Info, "warning": LogLevel.Warning,
-              "error": LogLevel.Error, "fatal": LogLevel.Fatal}
+LOG_LEVELS = {
+    "debug": LogLevel.Debug,
+    "info": LogLevel.Info,
+    "warning": LogLevel.Warning,
+    "error": LogLevel.Error,
+    "fatal": LogLevel.Fatal,
+}
 
 # MuJoCo cameras look along -z with +y up; Foxglove's camera frames look along +z with +y down: the
 # optical frame is MuJoCo's camera frame times diag(1, -1, -1) (`EpisodeLogger.pose`).
 _PATH_Z = 0.02  # 2-D paths are drawn just above the floor
 _COLORS = {
-    "floor": (0.85, 0.85, 0.85, 0.4), "wall": (0.45, 0.45, 0.5, 1.0), "receptacle": (0.72, 0.55, 0.38, 0.7),
-    "object": (0.2, 0.45, 0.85, 1.0), "target": (0.95, 0.1, 0.1, 1.0), "sample": (0.6, 0.2, 0.8, 0.6),
+    "floor": (0.85, 0.85, 0.85, 0.4),
+    "wall": (0.45, 0.45, 0.5, 1.0),
+    "receptacle": (0.72, 0.55, 0.38, 0.7),
+    "object": (0.2, 0.45, 0.85, 1.0),
+    "target": (0.95, 0.1, 0.1, 1.0),
+    "sample": (0.6, 0.2, 0.8, 0.6),
     "label": (1.0, 1.0, 1.0, 1.0),
 }
-_PATH_COLORS = ((0.1, 0.5, 1.0, 1.0), (1.0, 0.55, 0.0, 1.0), (0.2, 0.75, 0.3, 1.0), (0.9, 0.2, 0.6, 1.0),
-                (0.5, 0.3, 0.1, 1.0), (0.0, 0.7, 0.7, 1.0))
+_PATH_COLORS = (
+    (0.1, 0.5, 1.0, 1.0),
+    (1.0, 0.55, 0.0, 1.0),
+    (0.2, 0.75, 0.3, 1.0),
+    (0.9, 0.2, 0.6, 1.0),
+    (0.5, 0.3, 0.1, 1.0),
+    (0.0, 0.7, 0.7, 1.0),
+)
 
 
 def _nanoseconds(t: float) -> int:
@@ -105,18 +120,27 @@ def _color(rgba) -> Color:
 
 def _pose(position, quaternion_wxyz=(1.0, 0.0, 0.0, 0.0)) -> Pose:
     w, x, y, z = (float(v) for v in quaternion_wxyz)
-    return Pose(position=Vector3(x=float(position[0]), y=float(position[1]), z=float(position[2])),
-                orientation=Quaternion(x=x, y=y, z=z, w=w))
+    return Pose(
+        position=Vector3(x=float(position[0]), y=float(position[1]), z=float(position[2])),
+        orientation=Quaternion(x=x, y=y, z=z, w=w),
+    )
 
 
 def _cube(box, rgba) -> CubePrimitive:
-    return CubePrimitive(pose=_pose(box[:3]), size=Vector3(x=float(box[3]), y=float(box[4]), z=float(box[5])),
-                         color=_color(rgba))
+    return CubePrimitive(
+        pose=_pose(box[:3]), size=Vector3(x=float(box[3]), y=float(box[4]), z=float(box[5])), color=_color(rgba)
+    )
 
 
 def _label(position, text: str) -> TextPrimitive:
-    return TextPrimitive(pose=_pose(position), billboard=True, font_size=14.0, scale_invariant=True,
-                         color=_color(_COLORS["label"]), text=text)
+    return TextPrimitive(
+        pose=_pose(position),
+        billboard=True,
+        font_size=14.0,
+        scale_invariant=True,
+        color=_color(_COLORS["label"]),
+        text=text,
+    )
 
 
 def _metadata(info: dict) -> list[KeyValuePair]:
@@ -145,8 +169,14 @@ def _goal_fields(goal) -> tuple[np.ndarray, float | None, int | None]:
 class EpisodeLogger(EpisodeLog):
     """Writes one episode to one MCAP file; a context manager that closes the file even on exceptions."""
 
-    def __init__(self, path: str | Path, image_every: int = 5, jpeg_quality: int = 85, overwrite: bool = False,
-                 destination: str | Path | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        image_every: int = 5,
+        jpeg_quality: int = 85,
+        overwrite: bool = False,
+        destination: str | Path | None = None,
+    ):
         """`destination`: where the file will end up when it is written elsewhere first (a cluster worker
         returns it as bytes): what the outcome names under "mcap" (default `path`)."""
         if image_every < 1:
@@ -165,8 +195,11 @@ class EpisodeLogger(EpisodeLog):
         # A context of our own: several loggers (or other SDK users) in one process never share channels.
         context = self._context = foxglove.Context()  # its channels close when it is dropped
         self._writer = foxglove.open_mcap(
-            self.file, allow_overwrite=overwrite, context=context,
-            writer_options=MCAPWriteOptions(compression=MCAPCompression.Lz4, profile="foxglove"))
+            self.file,
+            allow_overwrite=overwrite,
+            context=context,
+            writer_options=MCAPWriteOptions(compression=MCAPCompression.Lz4, profile="foxglove"),
+        )
         self._tf = FrameTransformsChannel("/tf", context=context)
         self._camera = CompressedImageChannel("/camera/image", context=context)
         self._scene = SceneUpdateChannel("/scene", context=context)
@@ -199,8 +232,10 @@ class EpisodeLogger(EpisodeLog):
         if self._writer is None:
             raise RuntimeError(f"the episode log {self.file} is closed; open a new EpisodeLogger")
         if not math.isfinite(t) or t < self.last_time:
-            raise ValueError(f"log time {t} s is before the previous message ({self.last_time} s); "
-                             "pass the simulated time, which never goes back")
+            raise ValueError(
+                f"log time {t} s is before the previous message ({self.last_time} s); "
+                "pass the simulated time, which never goes back"
+            )
         self.last_time = float(t)
         return _nanoseconds(t)
 
@@ -222,9 +257,15 @@ class EpisodeLogger(EpisodeLog):
         the world frame with MuJoCo's camera axes (e.g. `data.cam_xpos[i], data.cam_xmat[i]`), or None."""
         log_time = self._log_time(t)
         stamp = _timestamp(t)
-        transforms = [FrameTransform(timestamp=stamp, parent_frame_id=WORLD, child_frame_id=BASE,
-                                     translation=Vector3(x=float(x), y=float(y), z=0.0),
-                                     rotation=Quaternion(w=math.cos(yaw / 2), z=math.sin(yaw / 2)))]
+        transforms = [
+            FrameTransform(
+                timestamp=stamp,
+                parent_frame_id=WORLD,
+                child_frame_id=BASE,
+                translation=Vector3(x=float(x), y=float(y), z=0.0),
+                rotation=Quaternion(w=math.cos(yaw / 2), z=math.sin(yaw / 2)),
+            )
+        ]
         if camera_pose is not None:
             # base -> camera = Rz(-yaw) (camera - base) and Rz(-yaw) R_cam diag(1, -1, -1), in scalars:
             # this runs every control tick, where numpy's per-call cost on 3-vectors was 60 % of the message.
@@ -238,10 +279,15 @@ class EpisodeLogger(EpisodeLog):
             rows[6:9] = (r[6], -r[7], -r[8])
             mujoco.mju_mat2Quat(self._quat, rows)
             w, qx, qy, qz = self._quat.tolist()
-            transforms.append(FrameTransform(
-                timestamp=stamp, parent_frame_id=BASE, child_frame_id=CAMERA,
-                translation=Vector3(x=c * dx + s * dy, y=c * dy - s * dx, z=pz),
-                rotation=Quaternion(x=qx, y=qy, z=qz, w=w)))
+            transforms.append(
+                FrameTransform(
+                    timestamp=stamp,
+                    parent_frame_id=BASE,
+                    child_frame_id=CAMERA,
+                    translation=Vector3(x=c * dx + s * dy, y=c * dy - s * dx, z=pz),
+                    rotation=Quaternion(x=qx, y=qy, z=qz, w=w),
+                )
+            )
         self._tf.log(FrameTransforms(transforms=transforms), log_time=log_time)
 
     def image(self, t: float, rgb: np.ndarray | Callable[[], np.ndarray]) -> bool:
@@ -267,37 +313,62 @@ class EpisodeLogger(EpisodeLog):
         target object `target_index` is the red one."""
         boxes = np.asarray(object_boxes, dtype=float)
         if boxes.shape != (len(home.objects), 6):
-            raise ValueError(f"object_boxes must have shape [{len(home.objects)}, 6] (one box per home object), "
-                             f"got {boxes.shape}")
+            raise ValueError(
+                f"object_boxes must have shape [{len(home.objects)}, 6] (one box per home object), got {boxes.shape}"
+            )
         if not 0 <= target_index < len(home.objects):
             raise ValueError(f"target_index {target_index} is not an object index (0..{len(home.objects) - 1})")
         stamp = _timestamp(t)
 
         def entity(name: str, cubes, texts=(), info=None) -> SceneEntity:
-            return SceneEntity(timestamp=stamp, frame_id=WORLD, id=name, cubes=list(cubes), texts=list(texts),
-                               metadata=_metadata(info or {}))
+            return SceneEntity(
+                timestamp=stamp,
+                frame_id=WORLD,
+                id=name,
+                cubes=list(cubes),
+                texts=list(texts),
+                metadata=_metadata(info or {}),
+            )
 
-        floor = [_cube(((x0 + x1) / 2, (y0 + y1) / 2, -0.005, x1 - x0, y1 - y0, 0.01), _COLORS["floor"])
-                 for room in home.rooms for x0, y0, x1, y1 in room.rects]
+        floor = [
+            _cube(((x0 + x1) / 2, (y0 + y1) / 2, -0.005, x1 - x0, y1 - y0, 0.01), _COLORS["floor"])
+            for room in home.rooms
+            for x0, y0, x1, y1 in room.rects
+        ]
         walls = []
         for wall in home.walls:
             x0, y0, x1, y1 = wall_rect(wall)
-            walls.append(_cube(((x0 + x1) / 2, (y0 + y1) / 2, wall.bottom + wall.height / 2,
-                                x1 - x0, y1 - y0, wall.height), _COLORS["wall"]))
+            walls.append(
+                _cube(
+                    ((x0 + x1) / 2, (y0 + y1) / 2, wall.bottom + wall.height / 2, x1 - x0, y1 - y0, wall.height),
+                    _COLORS["wall"],
+                )
+            )
         recs = [r.box for r in home.receptacles]
         rec_labels = [_label((b[0], b[1], b[2] + b[5] / 2 + 0.1), r.cls) for r, b in zip(home.receptacles, recs)]
         others = [k for k in range(len(boxes)) if k != target_index]
         target = boxes[target_index]
-        self._scene.log(SceneUpdate(entities=[
-            entity("floor", floor),
-            entity("walls", walls),
-            entity("receptacles", [_cube(b, _COLORS["receptacle"]) for b in recs], rec_labels),
-            entity("objects", [_cube(boxes[k], _COLORS["object"]) for k in others],
-                   [_label((*boxes[k][:2], boxes[k][2] + 0.15), home.objects[k].cls) for k in others]),
-            entity("target", [_cube(target, _COLORS["target"])],
-                   [_label((*target[:2], target[2] + 0.25), f"target: {home.objects[target_index].cls}")],
-                   {"index": target_index, "class": home.objects[target_index].cls}),
-        ]), log_time=self._log_time(t))
+        self._scene.log(
+            SceneUpdate(
+                entities=[
+                    entity("floor", floor),
+                    entity("walls", walls),
+                    entity("receptacles", [_cube(b, _COLORS["receptacle"]) for b in recs], rec_labels),
+                    entity(
+                        "objects",
+                        [_cube(boxes[k], _COLORS["object"]) for k in others],
+                        [_label((*boxes[k][:2], boxes[k][2] + 0.15), home.objects[k].cls) for k in others],
+                    ),
+                    entity(
+                        "target",
+                        [_cube(target, _COLORS["target"])],
+                        [_label((*target[:2], target[2] + 0.25), f"target: {home.objects[target_index].cls}")],
+                        {"index": target_index, "class": home.objects[target_index].cls},
+                    ),
+                ]
+            ),
+            log_time=self._log_time(t),
+        )
 
     def predictions(self, t: float, samples, goals: Sequence) -> None:
         """The method's samples (points [N, 3], or boxes [N, 6] whose centres are used; N may be 0) and its
@@ -310,24 +381,41 @@ class EpisodeLogger(EpisodeLog):
             raise ValueError(f"samples must be points [N, 3] or boxes [N, 6] (N may be 0), got {points.shape}")
         log_time = self._log_time(t)
         stamp = _timestamp(t)
-        spheres = [SpherePrimitive(pose=_pose(p[:3]), size=Vector3(x=0.08, y=0.08, z=0.08),
-                                   color=_color(_COLORS["sample"])) for p in points]
-        self._samples.log(SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=WORLD, id="samples",
-                                                            spheres=spheres)]), log_time=log_time)
+        spheres = [
+            SpherePrimitive(pose=_pose(p[:3]), size=Vector3(x=0.08, y=0.08, z=0.08), color=_color(_COLORS["sample"]))
+            for p in points
+        ]
+        self._samples.log(
+            SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=WORLD, id="samples", spheres=spheres)]),
+            log_time=log_time,
+        )
         entities = []
         for rank, goal in enumerate(goals, start=1):
             point, mass, receptacle = _goal_fields(goal)
             diameter = 0.25 if mass is None else 0.15 + 0.6 * math.sqrt(max(float(mass), 0.0))
             shade = min((rank - 1) / 9, 1.0)  # rank 1 bright yellow, rank 10 and beyond dark orange
-            info = {"rank": rank, "mass": "" if mass is None else f"{float(mass):.4f}",
-                    "receptacle": "" if receptacle is None else receptacle}
+            info = {
+                "rank": rank,
+                "mass": "" if mass is None else f"{float(mass):.4f}",
+                "receptacle": "" if receptacle is None else receptacle,
+            }
             label = str(rank) if mass is None else f"{rank} ({float(mass):.2f})"
-            entities.append(SceneEntity(
-                timestamp=stamp, frame_id=WORLD, id=f"goal_{rank}",
-                spheres=[SpherePrimitive(pose=_pose(point), size=Vector3(x=diameter, y=diameter, z=diameter),
-                                         color=_color((1.0, 0.9 - 0.5 * shade, 0.1, 0.8)))],
-                texts=[_label((point[0], point[1], point[2] + diameter / 2 + 0.15), label)],
-                metadata=_metadata(info)))
+            entities.append(
+                SceneEntity(
+                    timestamp=stamp,
+                    frame_id=WORLD,
+                    id=f"goal_{rank}",
+                    spheres=[
+                        SpherePrimitive(
+                            pose=_pose(point),
+                            size=Vector3(x=diameter, y=diameter, z=diameter),
+                            color=_color((1.0, 0.9 - 0.5 * shade, 0.1, 0.8)),
+                        )
+                    ],
+                    texts=[_label((point[0], point[1], point[2] + diameter / 2 + 0.15), label)],
+                    metadata=_metadata(info),
+                )
+            )
         deletion = SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)
         self._goals.log(SceneUpdate(deletions=[deletion], entities=entities), log_time=log_time)
 
@@ -341,12 +429,24 @@ class EpisodeLogger(EpisodeLog):
                 continue
             x0, y0, x1, y1, z = home.receptacles[r].surface
             alpha = 0.15 + 0.8 * mass / heaviest
-            cubes.append(CubePrimitive(pose=_pose(((x0 + x1) / 2, (y0 + y1) / 2, z + 0.01)),
-                                       size=Vector3(x=x1 - x0, y=y1 - y0, z=0.02), color=_color((0.1, 0.45, 0.95, alpha))))
+            cubes.append(
+                CubePrimitive(
+                    pose=_pose(((x0 + x1) / 2, (y0 + y1) / 2, z + 0.01)),
+                    size=Vector3(x=x1 - x0, y=y1 - y0, z=0.02),
+                    color=_color((0.1, 0.45, 0.95, alpha)),
+                )
+            )
             info[str(r)] = f"{mass:.4f}"
-        self._belief.log(SceneUpdate(entities=[SceneEntity(timestamp=_timestamp(t), frame_id=WORLD, id="belief",
-                                                           cubes=cubes, metadata=_metadata(info))]),
-                         log_time=self._log_time(t))
+        self._belief.log(
+            SceneUpdate(
+                entities=[
+                    SceneEntity(
+                        timestamp=_timestamp(t), frame_id=WORLD, id="belief", cubes=cubes, metadata=_metadata(info)
+                    )
+                ]
+            ),
+            log_time=self._log_time(t),
+        )
 
     def path(self, t: float, name: str, points) -> None:
         """A path (points [N, 2] on the floor or [N, 3]) as a line strip named `name` ("planned",
@@ -359,10 +459,17 @@ class EpisodeLogger(EpisodeLog):
         if xyz.shape[1] == 2:
             xyz = np.column_stack([xyz, np.full(len(xyz), _PATH_Z)])
         rgba = self._path_colors.setdefault(name, _PATH_COLORS[len(self._path_colors) % len(_PATH_COLORS)])
-        line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=_pose((0, 0, 0)), thickness=0.05,
-                             points=[Point3(x=p[0], y=p[1], z=p[2]) for p in xyz], color=_color(rgba))
-        self._paths.log(SceneUpdate(entities=[SceneEntity(timestamp=_timestamp(t), frame_id=WORLD, id=name,
-                                                          lines=[line])]), log_time=self._log_time(t))
+        line = LinePrimitive(
+            type=LinePrimitiveLineType.LineStrip,
+            pose=_pose((0, 0, 0)),
+            thickness=0.05,
+            points=[Point3(x=p[0], y=p[1], z=p[2]) for p in xyz],
+            color=_color(rgba),
+        )
+        self._paths.log(
+            SceneUpdate(entities=[SceneEntity(timestamp=_timestamp(t), frame_id=WORLD, id=name, lines=[line])]),
+            log_time=self._log_time(t),
+        )
 
     def llm(self, t: float, exchange: dict) -> None:
         """One LLM request and its reply (prompt, reply, repairs ...) at time t."""
@@ -374,6 +481,8 @@ class EpisodeLogger(EpisodeLog):
         the file is flushed so that everything up to the event survives a hard crash."""
         if level not in LOG_LEVELS:
             raise ValueError(f"unknown log level {level!r}; use one of {', '.join(LOG_LEVELS)}")
-        self._events.log(Log(timestamp=_timestamp(t), level=LOG_LEVELS[level], message=text, name="episode"),
-                         log_time=self._log_time(t))
+        self._events.log(
+            Log(timestamp=_timestamp(t), level=LOG_LEVELS[level], message=text, name="episode"),
+            log_time=self._log_time(t),
+        )
         self._writer.flush()

@@ -13,15 +13,34 @@ from pathlib import Path
 from eval.methods.base import ExploringMethod, Method, OnlineMethod
 
 DISTRIBUTIONAL_METHODS = ("flowmaps", "freqprior", "empirical_mean", "mean_flowmaps", "oracle_posterior")
-LLM_METHODS = ("llm_prior", "naive_llm", "osg_llm", "ceg_llm", "tap_lgx")  # need an LLM server (or a cache with every reply)
+LLM_METHODS = (
+    "llm_prior",
+    "naive_llm",
+    "osg_llm",
+    "ceg_llm",
+    "tap_lgx",
+)  # need an LLM server (or a cache with every reply)
 EXPLORING_METHODS = ("tap_lgx",)  # drive the robot themselves: no belief over receptacles, no --search belief
 DISTRIBUTIONAL_CHOICES = DISTRIBUTIONAL_METHODS + ("llm_prior",)  # the default run needs no server
 # Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
 # evaluation looks first; then the shipped checkpoints/. What you trained is what you evaluate.
 TRAINING_ROOT = Path("runs")
 CHECKPOINT_ROOTS = (TRAINING_ROOT, Path("checkpoints"))
-OBJNAV_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "osg_sp", "ceg_sp", "last_seen", "oracle_posterior", "random",
-                  "naive_llm", "osg_llm", "ceg_llm", "tap_lgx")
+OBJNAV_METHODS = (
+    "flowmaps",
+    "homer",
+    "sgm",
+    "freqprior",
+    "osg_sp",
+    "ceg_sp",
+    "last_seen",
+    "oracle_posterior",
+    "random",
+    "naive_llm",
+    "osg_llm",
+    "ceg_llm",
+    "tap_lgx",
+)
 
 
 def _flowmaps(habit, data, checkpoints, config):
@@ -59,6 +78,7 @@ def _scored_search(kind: str):
         from eval.methods.baselines import ScoredSearch
 
         return ScoredSearch(_freqprior(habit, data, checkpoints, config), kind)
+
     return build
 
 
@@ -115,15 +135,22 @@ def _llm_method(name: str):
         if name in ("osg_llm", "ceg_llm"):
             return ScoredSearch(LLMProbabilities(client, prior), name[:3], "llm")
         return (NaiveLLM if name == "naive_llm" else LLMRanking)(client, prior)
+
     return build
 
 
 LLM_BUILDERS: dict[str, Callable] = {name: _llm_method(name) for name in LLM_METHODS}
 
 
-def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] | Path, flowmaps_config: str = "cpu",
-                 choices: Sequence[str] = tuple(BUILDERS) + LLM_METHODS,
-                 llm=None) -> Method | OnlineMethod | ExploringMethod:
+def build_method(
+    name: str,
+    habit: int,
+    data: Path,
+    checkpoints: Sequence[Path] | Path,
+    flowmaps_config: str = "cpu",
+    choices: Sequence[str] = tuple(BUILDERS) + LLM_METHODS,
+    llm=None,
+) -> Method | OnlineMethod | ExploringMethod:
     """A method by name (one of `choices`); trained ones load their checkpoint of the habit from the
     first root in `checkpoints` that holds one (FlowMaps: the `flowmaps_config` configuration); the
     LLM methods ask the server of `llm` (an `eval.llm.client.LLMSettings`; default: local Ollama)."""
@@ -137,5 +164,16 @@ def build_method(name: str, habit: int, data: Path, checkpoints: Sequence[Path] 
     return BUILDERS[name](habit, data, roots, flowmaps_config)
 
 
-__all__ = ["BUILDERS", "CHECKPOINT_ROOTS", "DISTRIBUTIONAL_CHOICES", "DISTRIBUTIONAL_METHODS", "EXPLORING_METHODS", "LLM_METHODS",
-           "OBJNAV_METHODS", "TRAINING_ROOT", "Method", "OnlineMethod", "build_method"]
+__all__ = [
+    "BUILDERS",
+    "CHECKPOINT_ROOTS",
+    "DISTRIBUTIONAL_CHOICES",
+    "DISTRIBUTIONAL_METHODS",
+    "EXPLORING_METHODS",
+    "LLM_METHODS",
+    "OBJNAV_METHODS",
+    "TRAINING_ROOT",
+    "Method",
+    "OnlineMethod",
+    "build_method",
+]

@@ -8,10 +8,11 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 
+from sim.homespec import HomeSpec
+
 import numpy as np
 
 from eval.core.protocol import BELIEF_SAMPLES, NUM_GOAL_SAMPLES, Belief, Goal, Query, rank_goals
-from sim.homespec import HomeSpec
 
 
 class Method(ABC):
@@ -33,7 +34,9 @@ class Method(ABC):
         """K samples for each of several queries (FlowMaps batches those that share a scene)."""
         return [self.sample(query, k, rng) for query in queries]
 
-    def goals(self, query: Query, agent_xy: np.ndarray, rng: np.random.Generator, n: int = NUM_GOAL_SAMPLES) -> Prediction:
+    def goals(
+        self, query: Query, agent_xy: np.ndarray, rng: np.random.Generator, n: int = NUM_GOAL_SAMPLES
+    ) -> Prediction:
         """Ranked goals from DBSCAN clusters of n samples (the paper's ObjNav protocol)."""
         centres = self.sample(query, n, rng)
         boxes = np.concatenate([centres, np.tile(np.asarray(query.target_size), (len(centres), 1))], axis=1)
@@ -87,8 +90,9 @@ class ReceptacleMethod(Method):
 
     def draw(self, query: Query, receptacles, p, k: int, rng: np.random.Generator) -> np.ndarray:
         picks = rng.choice(receptacles, size=k, p=p)
-        return np.array([uniform_on_surface(query.home.receptacles[int(r)].surface, query.target_size, rng)
-                         for r in picks])
+        return np.array(
+            [uniform_on_surface(query.home.receptacles[int(r)].surface, query.target_size, rng) for r in picks]
+        )
 
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         return self.draw(query, *self.receptacle_probabilities(query), k, rng)
@@ -109,9 +113,11 @@ def find_method_checkpoint(roots, habit: int, model: str, marker: str = "checkpo
     for path in candidates:
         if (path / marker).is_file():
             return path
-    raise FileNotFoundError(f"no {model.upper()} checkpoint for habit {habit} (looked in "
-                            f"{', '.join(map(str, candidates))}); train one with "
-                            f"`python -m eval.methods.{model} train --habit {habit}`")
+    raise FileNotFoundError(
+        f"no {model.upper()} checkpoint for habit {habit} (looked in "
+        f"{', '.join(map(str, candidates))}); train one with "
+        f"`python -m eval.methods.{model} train --habit {habit}`"
+    )
 
 
 def uniform_on_surface(surface, size, rng: np.random.Generator) -> np.ndarray:
@@ -120,8 +126,13 @@ def uniform_on_surface(surface, size, rng: np.random.Generator) -> np.ndarray:
 
     w, d = footprint_on(size, surface)
     x0, y0, x1, y1, z = surface
-    return np.array([rng.uniform(x0 + w / 2, max(x0 + w / 2, x1 - w / 2)),
-                     rng.uniform(y0 + d / 2, max(y0 + d / 2, y1 - d / 2)), z + size[2] / 2])
+    return np.array(
+        [
+            rng.uniform(x0 + w / 2, max(x0 + w / 2, x1 - w / 2)),
+            rng.uniform(y0 + d / 2, max(y0 + d / 2, y1 - d / 2)),
+            z + size[2] / 2,
+        ]
+    )
 
 
 def receptacle_point(home: HomeSpec, index: int, size) -> np.ndarray:
@@ -133,5 +144,8 @@ def receptacle_point(home: HomeSpec, index: int, size) -> np.ndarray:
 def receptacle_goals(home: HomeSpec, receptacles, probabilities, size, limit: int = 10) -> list[Goal]:
     """Goals at receptacles ranked by probability (ties by index), at most `limit`."""
     order = sorted(range(len(receptacles)), key=lambda k: (-probabilities[k], receptacles[k]))
-    return [Goal(receptacle_point(home, int(receptacles[k]), size), float(probabilities[k]), int(receptacles[k]))
-            for k in order[:limit] if probabilities[k] > 0]
+    return [
+        Goal(receptacle_point(home, int(receptacles[k]), size), float(probabilities[k]), int(receptacles[k]))
+        for k in order[:limit]
+        if probabilities[k] > 0
+    ]

@@ -3,12 +3,13 @@ with the class co-occurrence prior (SP), as the FlowMaps appendix defines them."
 
 from __future__ import annotations
 
+from sim.homespec import fits_on_surface
+
 import numpy as np
 
+from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Goal, Query
 from eval.methods.base import Method, OnlineMethod, Prediction, receptacle_goals, receptacle_point
 from eval.methods.priors import FreqPrior
-from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Goal, Query
-from sim.homespec import fits_on_surface
 
 MAX_RECEPTACLES = 10
 MIN_DISTANCE = 0.25  # m, the CEG guard against dividing by a vanishing distance
@@ -69,7 +70,9 @@ class LastSeen(Method):
         last sighting."""
         goals = self.goals(query, query.object_boxes[query.target, :2], rng).goals
         mass = np.exp(-np.arange(len(goals)))
-        return Belief(np.array([g.receptacle for g in goals]), mass / mass.sum(), {goals[0].receptacle: goals[0].point[None]})
+        return Belief(
+            np.array([g.receptacle for g in goals]), mass / mass.sum(), {goals[0].receptacle: goals[0].point[None]}
+        )
 
 
 class ScoredSearch(OnlineMethod):
@@ -109,7 +112,11 @@ class ScoredSearch(OnlineMethod):
             d = distance_to(point)
             if not np.isfinite(d):
                 continue
-            score = p[r] / max(d, MIN_DISTANCE) if self.kind == "ceg" else OSG_ALPHA / max(d, MIN_DISTANCE) + (1 - OSG_ALPHA) * p[r]
+            score = (
+                p[r] / max(d, MIN_DISTANCE)
+                if self.kind == "ceg"
+                else OSG_ALPHA / max(d, MIN_DISTANCE) + (1 - OSG_ALPHA) * p[r]
+            )
             if score > best_score:
                 best, best_score = int(r), score
         if best is None:

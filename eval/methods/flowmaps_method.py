@@ -4,33 +4,39 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sim import catalog
+from sim.placement import rest_on_nearest_surface
+
 import numpy as np
 import torch
 
-from eval.methods.base import Method
 from eval.core.protocol import Query
+from eval.methods.base import Method
 from flowmaps.checkpoints import read_checkpoint_config
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays
-from sim import catalog
-from sim.placement import rest_on_nearest_surface
 
 
 def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
     """The flow checkpoint of a habit under the first root that has one: shipped
     (`<root>/habit<h>/<config>`) or a training run (`<root>/habit<h>/<config>/flow/last`)."""
     roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
-    candidates = [p for root in roots for p in (Path(root) / f"habit{habit}" / config,
-                                                Path(root) / f"habit{habit}" / config / "flow" / "last")]
+    candidates = [
+        p
+        for root in roots
+        for p in (Path(root) / f"habit{habit}" / config, Path(root) / f"habit{habit}" / config / "flow" / "last")
+    ]
     for path in candidates:
         if (path / "checkpoint.json").is_file():
             return path
     base, *ablations = config.split("+")
     option = ("" if base == "cpu" else f" --config {base}") + "".join(f" --ablation {a}" for a in ablations)
-    raise FileNotFoundError(f"no FlowMaps checkpoint for habit {habit} (looked in "
-                            f"{', '.join(map(str, candidates))}); train one with `python -m sim.dataset --habit {habit} "
-                            f"--workers 2`, `python -m flowmaps.train_vae --habit {habit}{option}` then "
-                            f"`python -m flowmaps.train --habit {habit}{option}`")
+    raise FileNotFoundError(
+        f"no FlowMaps checkpoint for habit {habit} (looked in "
+        f"{', '.join(map(str, candidates))}); train one with `python -m sim.dataset --habit {habit} "
+        f"--workers 2`, `python -m flowmaps.train_vae --habit {habit}{option}` then "
+        f"`python -m flowmaps.train --habit {habit}{option}`"
+    )
 
 
 class FlowMaps(Method):
@@ -49,8 +55,12 @@ class FlowMaps(Method):
         if key != self._scene_key:
             home = query.home
             self._scene = scene_from_arrays(
-                home.receptacle_boxes(), [catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles],
-                query.object_boxes, [catalog.OBJECT_ID[o.cls] for o in home.objects], query.tau)
+                home.receptacle_boxes(),
+                [catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles],
+                query.object_boxes,
+                [catalog.OBJECT_ID[o.cls] for o in home.objects],
+                query.tau,
+            )
             self._scene_key = key
         return self._scene
 
@@ -73,8 +83,9 @@ class FlowMaps(Method):
                 out[i] = boxes[row, :, :3].double().numpy()
                 if self.rest_on_surfaces:
                     query = queries[i]
-                    out[i] = rest_on_nearest_surface(out[i], query.target_size,
-                                                     [r.surface for r in query.home.receptacles])
+                    out[i] = rest_on_nearest_surface(
+                        out[i], query.target_size, [r.surface for r in query.home.receptacles]
+                    )
         return out
 
 

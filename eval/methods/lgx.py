@@ -18,11 +18,11 @@ from collections import Counter, deque
 
 import numpy as np
 
+from eval.core.protocol import Query
 from eval.llm.client import LLMClient
 from eval.llm.prompts import choice_schema, lgx_prior_memory, lgx_prompt, lgx_step_memory, parse_choice
 from eval.methods.base import ExploringMethod, receptacle_point
 from eval.methods.priors import FreqPrior
-from eval.core.protocol import Query
 
 LGX_STEPS = 30
 MEMORY_ENTRIES = 30
@@ -32,8 +32,14 @@ ADVANCE_M = 2.0
 class TapLGX(ExploringMethod):
     name = "tap_lgx"
 
-    def __init__(self, client: LLMClient, prior: FreqPrior, steps: int = LGX_STEPS, memory: int = MEMORY_ENTRIES,
-                 advance_m: float = ADVANCE_M):
+    def __init__(
+        self,
+        client: LLMClient,
+        prior: FreqPrior,
+        steps: int = LGX_STEPS,
+        memory: int = MEMORY_ENTRIES,
+        advance_m: float = ADVANCE_M,
+    ):
         self.client, self.prior = client, prior
         self.checkpoints = prior.checkpoints
         self.steps, self.memory_entries, self.advance_m = steps, memory, advance_m
@@ -63,41 +69,63 @@ class TapLGX(ExploringMethod):
             if not names:
                 search["nothing_visible"] += 1
                 self.repairs["nothing_visible"] += 1
-                left = [r.index for r in home.receptacles if r.index not in headed] or [r.index for r in home.receptacles]
-                nearest = min(left, key=lambda r: (float(np.hypot(*(receptacle_point(home, r, query.target_size)[:2] - sighting.pose[:2]))), r))
+                left = [r.index for r in home.receptacles if r.index not in headed] or [
+                    r.index for r in home.receptacles
+                ]
+                nearest = min(
+                    left,
+                    key=lambda r: (
+                        float(np.hypot(*(receptacle_point(home, r, query.target_size)[:2] - sighting.pose[:2]))),
+                        r,
+                    ),
+                )
                 headed.add(nearest)
                 explorer.advance(receptacle_point(home, nearest, query.target_size), self.advance_m)
                 memory.append(lgx_step_memory(step, sighting.pose, [], f"went toward {home.receptacles[nearest].cls}"))
                 continue
-            fallback = max(names, key=lambda n: (prior.get(visible[n][1], 0.0) if visible[n][0] == "receptacle"
-                                                 else -1.0, -names.index(n)))
+            fallback = max(
+                names,
+                key=lambda n: (
+                    prior.get(visible[n][1], 0.0) if visible[n][0] == "receptacle" else -1.0,
+                    -names.index(n),
+                ),
+            )
             system, user = lgx_prompt(query, list(memory), names)
             reply = self.client.ask(system, user, json_schema=choice_schema(names))
             choice, repairs = parse_choice(reply, names, fallback)
             self.repairs.update(repairs)
-            explorer.note("llm", {"step": step, "system": system, "prompt": user, "reply": reply, "choices": names,
-                                  "repairs": repairs})
+            explorer.note(
+                "llm",
+                {"step": step, "system": system, "prompt": user, "reply": reply, "choices": names, "repairs": repairs},
+            )
             kind, index = visible[choice]
             if kind == "receptacle":
                 headed.add(index)
             before = explorer.pose()[:2]
-            explorer.advance(sighting.receptacles[index] if kind == "receptacle" else sighting.objects[index],
-                             self.advance_m)
+            explorer.advance(
+                sighting.receptacles[index] if kind == "receptacle" else sighting.objects[index], self.advance_m
+            )
             stuck = float(np.linalg.norm(explorer.pose()[:2] - before)) < 0.25
-            memory.append(lgx_step_memory(step, sighting.pose, names,
-                                          f"went toward {choice}" + (" but could not move" if stuck else "")))
+            memory.append(
+                lgx_step_memory(
+                    step, sighting.pose, names, f"went toward {choice}" + (" but could not move" if stuck else "")
+                )
+            )
         explorer.set_note("search", search)
 
     @staticmethod
     def _names(query: Query, sighting) -> dict[str, tuple[str, int]]:
         """The scan's vocabulary, nearest first, one name per class (its nearest instance): name -> (kind, index)."""
         here = np.asarray(sighting.pose[:2])
-        entries = [(float(np.linalg.norm(c[:2] - here)), query.home.objects[k].cls, "object", k)
-                   for k, c in sighting.objects.items()]
-        entries += [(float(np.linalg.norm(c[:2] - here)), query.home.receptacles[r].cls, "receptacle", r)
-                    for r, c in sighting.receptacles.items()]
+        entries = [
+            (float(np.linalg.norm(c[:2] - here)), query.home.objects[k].cls, "object", k)
+            for k, c in sighting.objects.items()
+        ]
+        entries += [
+            (float(np.linalg.norm(c[:2] - here)), query.home.receptacles[r].cls, "receptacle", r)
+            for r, c in sighting.receptacles.items()
+        ]
         named: dict[str, tuple[str, int]] = {}
         for _, name, kind, index in sorted(entries):
             named.setdefault(name, (kind, index))
         return named
-

@@ -11,11 +11,11 @@ from collections import Counter
 
 import numpy as np
 
+from eval.core.protocol import NUM_GOAL_SAMPLES, Query
 from eval.llm.client import LLMClient
 from eval.llm.prompts import parse_probabilities, parse_ranking, probability_prompt, ranking_prompt, receptacle_id
 from eval.methods.base import Prediction, ReceptacleMethod, receptacle_goals
 from eval.methods.priors import FreqPrior
-from eval.core.protocol import NUM_GOAL_SAMPLES, Query
 
 
 def rank_softmax(n: int, temperature: float = 1.0) -> np.ndarray:
@@ -39,8 +39,9 @@ class LLMRanking(ReceptacleMethod):
         """Receptacle indices, most likely first."""
         ids = [receptacle_id(query, r.index) for r in query.home.receptacles]
         receptacles, p = self.prior.receptacle_probabilities(query)
-        fallback = [ids[int(receptacles[k])] for k in sorted(range(len(p)), key=lambda k: (-p[k], receptacles[k]))
-                    if p[k] > 0]
+        fallback = [
+            ids[int(receptacles[k])] for k in sorted(range(len(p)), key=lambda k: (-p[k], receptacles[k])) if p[k] > 0
+        ]
         system, user = ranking_prompt(query, self.top)
         reply = self.client.ask(system, user)
         ranked, repairs = parse_ranking(reply, ids, fallback, self.top)
@@ -68,7 +69,9 @@ class NaiveLLM(LLMRanking):
         receptacles, p = self.receptacle_probabilities(query)
         order = {int(r): k for k, r in enumerate(receptacles)}  # the LLM's order, even on equal masses
         goals = receptacle_goals(query.home, receptacles, p, query.target_size)
-        return Prediction(None, sorted(goals, key=lambda goal: order[goal.receptacle]), notes={"llm": [self.replies[-1]]})
+        return Prediction(
+            None, sorted(goals, key=lambda goal: order[goal.receptacle]), notes={"llm": [self.replies[-1]]}
+        )
 
 
 class LLMProbabilities(ReceptacleMethod):
@@ -92,8 +95,9 @@ class LLMProbabilities(ReceptacleMethod):
             p = np.array([weights[i] for i in ids])
             repairs["all_zero"] = int(p.sum() <= 0)
             self.repairs.update(repairs)
-            receptacles, p = self.prior.receptacle_probabilities(query) if p.sum() <= 0 else (np.arange(len(ids)),
-                                                                                            p / p.sum())
+            receptacles, p = (
+                self.prior.receptacle_probabilities(query) if p.sum() <= 0 else (np.arange(len(ids)), p / p.sum())
+            )
             self._parsed[user] = receptacles, p, {"prompt": user, "reply": reply, "repairs": repairs}
             if len(self._parsed) > 256:
                 self._parsed.pop(next(iter(self._parsed)))

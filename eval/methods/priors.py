@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
-import numpy as np
-
-from eval.methods.base import Method, Prediction, ReceptacleMethod, receptacle_goals
-from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Query
 from sim import catalog
 from sim.dataset import load_freq_prior
 from sim.homespec import fits_on_surface
 from sim.placement import sample_on_receptacle
 from sim.posterior import posterior
+
+import numpy as np
+
+from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Query
+from eval.methods.base import Method, Prediction, ReceptacleMethod, receptacle_goals
 
 
 class FreqPrior(ReceptacleMethod):
@@ -55,12 +56,16 @@ class OraclePosterior(Method):
     exact_belief = True
 
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
-        receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
+        receptacles, p = posterior(
+            query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f
+        )
         picks = rng.choice(receptacles, size=k, p=p)
         return np.array([sample_on_receptacle(query.home, int(r), query.target_size, rng)[:3] for r in picks])
 
     def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
-        receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
+        receptacles, p = posterior(
+            query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f
+        )
         return Prediction(None, receptacle_goals(query.home, receptacles, p, query.target_size))
 
     def belief(self, query: Query, rng: np.random.Generator, n: int = 0) -> Belief:
@@ -84,11 +89,15 @@ class EmpiricalMean(Method):
         key = (query.home.seed, receptacle, query.target_class)
         if key not in self._field_means:
             rng = np.random.default_rng([query.home.seed, receptacle])
-            draws = [sample_on_receptacle(query.home, receptacle, query.target_size, rng)[:3] for _ in range(self.n_field)]
+            draws = [
+                sample_on_receptacle(query.home, receptacle, query.target_size, rng)[:3] for _ in range(self.n_field)
+            ]
             self._field_means[key] = np.mean(draws, axis=0)
         return self._field_means[key]
 
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
-        receptacles, p = posterior(query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f)
+        receptacles, p = posterior(
+            query.home, query.habit, query.target_class, query.assignment, query.tau, query.tau_f
+        )
         mean = sum(w * self.field_mean(query, int(r)) for r, w in zip(receptacles, p) if w > 0)
         return np.tile(mean, (k, 1))

@@ -7,12 +7,13 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from sim.homes import generate_home
+
 import numpy as np
 import pytest
 
 from eval.llm.standin import running_standin
 from eval.logs.writer import EpisodeLogger
-from sim.homes import generate_home
 
 # The head camera's MuJoCo axes in the base frame (robots/tiago.py): x = -y_base, y = z_base, -z = forward.
 CAMERA_AXES = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -78,8 +79,15 @@ def episode(tmp_path_factory, home, object_boxes, camera_pose) -> SyntheticEpiso
         return np.full((48, 64, 3), 10 * len(renders), np.uint8)
 
     with EpisodeLogger(path, image_every=spec.image_every) as log:
-        log.metadata({"home": home.seed, "method": "flowmaps", "target": home.objects[spec.target].cls,
-                      "tau": np.int64(5), "goal_points": np.zeros((2, 3))})
+        log.metadata(
+            {
+                "home": home.seed,
+                "method": "flowmaps",
+                "target": home.objects[spec.target].cls,
+                "tau": np.int64(5),
+                "goal_points": np.zeros((2, 3)),
+            }
+        )
         log.scene(home, object_boxes, spec.target, t=0.0)
         goals = [(np.array([3.0, 4.0, 0.8]), 0.6), (np.array([6.0, 2.0, 0.5]), 0.3), (np.array([1.0, 1.0, 0.4]), None)]
         log.predictions(0.0, np.random.default_rng(0).uniform(0, 8, (25, 3)), goals)
@@ -92,8 +100,16 @@ def episode(tmp_path_factory, home, object_boxes, camera_pose) -> SyntheticEpiso
             if k == 10:
                 log.event(k * spec.tick, "info", "goal 1 reached")
         log.path(spec.duration, "executed", [spec.base_pose(k)[:2] for k in range(spec.ticks)])
-        log.llm(spec.duration, {"step": None, "system": "s", "prompt": "where is it?", "reply": "CounterTop_3",
-                                "repairs": {"unknown_id": 0}})
+        log.llm(
+            spec.duration,
+            {
+                "step": None,
+                "system": "s",
+                "prompt": "where is it?",
+                "reply": "CounterTop_3",
+                "repairs": {"unknown_id": 0},
+            },
+        )
         log.event(spec.duration, "info", "target seen")
         log.outcome({"success": True, "found_depth": 1, "steps": spec.ticks})
     return SyntheticEpisode(path, renders=len(renders))

@@ -10,16 +10,41 @@ from eval.core.tables import claims, seed_noise_table
 
 
 def fake_rows(rng, shift: float, found_rate: float):
-    dist = [{"home": home, "object": obj, "minFDE": 0.2 + shift + 0.01 * rng.normal(), "Rec@1": 0.9, "Density": 1.0, "Coverage": 1.0, "TV": 0.5, "JS": 0.2}
-            for home in range(3) for obj in ("Apple", "Book", "Mug")]
-    nav = [{"index": i, "found_depth": 1 if rng.random() < found_rate else None, "shortest_path": 5.0,
-            "path_length": 6.0, "steps": 100} for i in range(40)]
+    dist = [
+        {
+            "home": home,
+            "object": obj,
+            "minFDE": 0.2 + shift + 0.01 * rng.normal(),
+            "Rec@1": 0.9,
+            "Density": 1.0,
+            "Coverage": 1.0,
+            "TV": 0.5,
+            "JS": 0.2,
+        }
+        for home in range(3)
+        for obj in ("Apple", "Book", "Mug")
+    ]
+    nav = [
+        {
+            "index": i,
+            "found_depth": 1 if rng.random() < found_rate else None,
+            "shortest_path": 5.0,
+            "path_length": 6.0,
+            "steps": 100,
+        }
+        for i in range(40)
+    ]
     return dist, nav
 
 
 def fake_records(rng):
-    return {row: {habit: ablations.record(*fake_rows(rng, 0.05 * (row != "ablation"), 0.8 if row == "ablation" else 0.5))
-                  for habit in ("1", "2")} for row in ablations.ROWS}
+    return {
+        row: {
+            habit: ablations.record(*fake_rows(rng, 0.05 * (row != "ablation"), 0.8 if row == "ablation" else 0.5))
+            for habit in ("1", "2")
+        }
+        for row in ablations.ROWS
+    }
 
 
 def test_rows_are_compared_with_the_base_on_the_same_objects_and_episodes():
@@ -33,7 +58,8 @@ def test_rows_are_compared_with_the_base_on_the_same_objects_and_episodes():
     expected = np.mean([worse["per_habit"][h]["objnav"]["SR@1"] for h in "12"])
     assert worse["objnav"]["SR@1"] == pytest.approx(expected)
     assert worse["minus_base"]["SR@1"]["mean"] == pytest.approx(
-        worse["objnav"]["SR@1"] - result["ablation"]["objnav"]["SR@1"])
+        worse["objnav"]["SR@1"] - result["ablation"]["objnav"]["SR@1"]
+    )
     text = ablations.tables(result)
     assert "### Ablations, distributional (mean over habits 1, 2)" in text and "| full model |" in text
     assert "| no query class |" in text and "+0.05" in text and " ± " in text
@@ -54,8 +80,23 @@ def test_habits_written_apart_combine_into_one_table(tmp_path):
 
 
 def test_missing_runs_are_one_line(tmp_path, data_root, capsys):
-    assert ablations.main(["--habits", "1", "--data", str(data_root), "--checkpoints", str(tmp_path / "none"),
-                           "--out", str(tmp_path / "out"), "--workers", "1"]) == 2
+    assert (
+        ablations.main(
+            [
+                "--habits",
+                "1",
+                "--data",
+                str(data_root),
+                "--checkpoints",
+                str(tmp_path / "none"),
+                "--out",
+                str(tmp_path / "out"),
+                "--workers",
+                "1",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: the distributional run of ablation on habit 1 failed")
     assert any("--config ablation" in line for line in err)
@@ -63,9 +104,14 @@ def test_missing_runs_are_one_line(tmp_path, data_root, capsys):
 
 def test_the_papers_claims_are_checked_one_at_a_time():
     rng = np.random.default_rng(2)
-    harm = {"ablation": (0.0, 0.9), "ablation+no_query_class": (0.10, 0.2), "ablation+no_scene_class": (0.06, 0.6),
-            "ablation+no_type_emb": (0.03, 0.8), "ablation+no_scene_encoder": (0.01, 0.85),
-            "ablation+linear_bbox_emb": (0.01, 0.85)}
+    harm = {
+        "ablation": (0.0, 0.9),
+        "ablation+no_query_class": (0.10, 0.2),
+        "ablation+no_scene_class": (0.06, 0.6),
+        "ablation+no_type_emb": (0.03, 0.8),
+        "ablation+no_scene_encoder": (0.01, 0.85),
+        "ablation+linear_bbox_emb": (0.01, 0.85),
+    }
 
     def records(harm):
         out = {}
@@ -120,10 +166,15 @@ def test_rows_evaluated_in_separate_runs_join_the_habits_file(tmp_path, monkeypa
 
 def test_the_retrained_base_is_shown_beside_the_ablations_paired_against_the_base():
     rng = np.random.default_rng(3)
-    base, seeded, ablated = (ablations.record(*fake_rows(rng, shift, rate)) for shift, rate in
-                             ((0.0, 0.8), (0.001, 0.8), (0.05, 0.5)))
-    noise = {"habit": 3, "seed": 1, "seed_minus_base": ablations.paired({"3": seeded}, {"3": base}),
-             "ablation_minus_base": {"no query class": ablations.paired({"3": ablated}, {"3": base})}}
+    base, seeded, ablated = (
+        ablations.record(*fake_rows(rng, shift, rate)) for shift, rate in ((0.0, 0.8), (0.001, 0.8), (0.05, 0.5))
+    )
+    noise = {
+        "habit": 3,
+        "seed": 1,
+        "seed_minus_base": ablations.paired({"3": seeded}, {"3": base}),
+        "ablation_minus_base": {"no query class": ablations.paired({"3": ablated}, {"3": base})},
+    }
     assert noise["seed_minus_base"]["minFDE"]["mean"] == pytest.approx(0.001, abs=0.01)
     lines = seed_noise_table(noise).splitlines()
     assert lines[0] == "| habit 3 | minFDE - base (SE) | SR@1 - base (SE, pts) | SR@10 - base (SE, pts) |"

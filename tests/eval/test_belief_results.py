@@ -15,15 +15,20 @@ from eval.core.readme_tables import paired_note
 def write_belief_result(target: Path, run: Path) -> None:
     """As benchmarks/belief_search.py writes a run's result file: its summary.json with the per-episode record."""
     rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()]
-    write_result(target, {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
-                 one_line=("per_episode",))
+    write_result(
+        target,
+        {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
+        one_line=("per_episode",),
+    )
 
 
 def fake_run(folder: Path, depths: list, paths: list) -> Path:
     folder.mkdir()
     (folder / "summary.json").write_text(json.dumps({"method": folder.name, "summary": {"episodes": len(depths)}}))
-    rows = [{"index": i, "found_depth": d, "shortest_path": 2.0, "path_length": p} for i, (d, p) in
-            enumerate(zip(depths, paths))]
+    rows = [
+        {"index": i, "found_depth": d, "shortest_path": 2.0, "path_length": p}
+        for i, (d, p) in enumerate(zip(depths, paths))
+    ]
     (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in reversed(rows)))  # any order
     return folder
 
@@ -35,8 +40,11 @@ def test_result_file_holds_the_summary_and_every_episode(tmp_path):
     text = target.read_text()
     result = json.loads(text)
     assert result["summary"] == {"episodes": 4}
-    assert result["per_episode"] == {"index": [0, 1, 2, 3], "found_depth": [1, None, 3, 12],
-                                     "spl_found": [1.0, 0.2222, 0.5, 0.6667]}
+    assert result["per_episode"] == {
+        "index": [0, 1, 2, 3],
+        "found_depth": [1, None, 3, 12],
+        "spl_found": [1.0, 0.2222, 0.5, 0.6667],
+    }
     assert '\n  "found_depth": [1, null, 3, 12],\n' in text  # one line a list
     assert set(result["stamp"]) == {"code", "machine"} and result["stamp"]["machine"]["cpu"]
 
@@ -48,8 +56,10 @@ def test_paired_note_is_the_per_episode_difference(tmp_path):
         runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
     difference = np.array([1, 0, -1, 0, 1], dtype=float)  # SR@1 of a minus b, episode by episode
     note = paired_note(runs["a"], runs["b"], "SR@1")
-    assert note == (f" (difference {100 * difference.mean():+.1f} ± "
-                    f"{100 * difference.std(ddof=1) / np.sqrt(5):.1f} pts, paired over 5 episodes)")
+    assert note == (
+        f" (difference {100 * difference.mean():+.1f} ± "
+        f"{100 * difference.std(ddof=1) / np.sqrt(5):.1f} pts, paired over 5 episodes)"
+    )
     msr = np.array([1.0 - 0.9, 0.0, 0.9 - 1.0, 0.0 - 0.7, 1.0 - 0.0])
     assert f"{100 * msr.mean():+.1f}" in paired_note(runs["a"], runs["b"], "mSR")
     assert paired_note({"summary": {}}, runs["b"], "SR@1") == ""

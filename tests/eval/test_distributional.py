@@ -4,14 +4,28 @@ import pytest
 
 from eval import distributional
 
-
 METHODS = ("freqprior", "oracle_posterior", "empirical_mean")
 
 
 def _run(data_root, out, workers: int, methods=METHODS) -> tuple[dict, list[dict]]:
     """(summary.json's methods, rows.jsonl) of a run of `methods` on the tiny data set's two minival homes."""
-    assert distributional.main(["--habit", "1", "--methods", ",".join(methods), "--data", str(data_root),
-                                "--out", str(out), "--workers", str(workers)]) == 0
+    assert (
+        distributional.main(
+            [
+                "--habit",
+                "1",
+                "--methods",
+                ",".join(methods),
+                "--data",
+                str(data_root),
+                "--out",
+                str(out),
+                "--workers",
+                str(workers),
+            ]
+        )
+        == 0
+    )
     rows = [json.loads(r) for r in (out / "rows.jsonl").read_text().splitlines()]
     return json.loads((out / "summary.json").read_text())["methods"], rows
 
@@ -47,11 +61,14 @@ def test_every_method_gives_the_same_results_on_two_workers(one_worker, data_roo
     assert _run(data_root, tmp_path, 2) == (summary, rows)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--habit", "5"], "unknown habit '5'"),
-    (["--methods", "homer"], "unknown method 'homer'"),
-    (["--methods", "flowmaps"], "no FlowMaps checkpoint"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--habit", "5"], "unknown habit '5'"),
+        (["--methods", "homer"], "unknown method 'homer'"),
+        (["--methods", "flowmaps"], "no FlowMaps checkpoint"),
+    ],
+)
 def test_bad_input(data_root, tmp_path, capsys, args, message):
     base = ["--data", str(data_root), "--checkpoints", str(tmp_path), "--out", str(tmp_path / "o")]
     assert distributional.main(base + args) == 2
@@ -59,8 +76,25 @@ def test_bad_input(data_root, tmp_path, capsys, args, message):
 
 
 def test_plot_figures(data_root, tmp_path):
-    assert distributional.main(["--habit", "1", "--methods", "oracle_posterior", "--data", str(data_root),
-                                "--plot", "2", "--workers", "1", "--out", str(tmp_path)]) == 0
+    assert (
+        distributional.main(
+            [
+                "--habit",
+                "1",
+                "--methods",
+                "oracle_posterior",
+                "--data",
+                str(data_root),
+                "--plot",
+                "2",
+                "--workers",
+                "1",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     figures = sorted((tmp_path / "plots").glob("oracle_posterior_habit1_home1000000_*.png"))
     assert len(figures) == 2 and all(f.stat().st_size > 20_000 for f in figures)
 
@@ -74,23 +108,63 @@ def test_the_summary_names_what_it_loaded(one_worker, data_root):
 
 def test_an_output_path_that_is_a_file_is_one_line(data_root, tmp_path, capsys):
     (tmp_path / "file").write_text("")
-    assert distributional.main(["--habit", "1", "--methods", "oracle_posterior", "--data", str(data_root),
-                                "--workers", "1", "--out", str(tmp_path / "file" / "out")]) == 2
+    assert (
+        distributional.main(
+            [
+                "--habit",
+                "1",
+                "--methods",
+                "oracle_posterior",
+                "--data",
+                str(data_root),
+                "--workers",
+                "1",
+                "--out",
+                str(tmp_path / "file" / "out"),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.startswith("error: cannot write the results under") and err.count("\n") == 1
 
 
 def test_llm_prior_runs_against_a_server_with_its_requests_in_flight_together(data_root, tmp_path, llm_server):
     url, server = llm_server
-    server.reply = lambda messages: "\n".join(line.split(":")[0].lstrip("- ")
-                                              for line in messages[-1]["content"].splitlines() if line.startswith("- "))
+    server.reply = lambda messages: "\n".join(
+        line.split(":")[0].lstrip("- ") for line in messages[-1]["content"].splitlines() if line.startswith("- ")
+    )
     server.delay_s = 0.01
-    assert distributional.main(["--habit", "1", "--methods", "llm_prior", "--data", str(data_root), "--homes", "1",
-                                "--workers", "1", "--llm-url", url, "--llm-concurrency", "4",
-                                "--llm-cache", str(tmp_path / "cache.jsonl"), "--out", str(tmp_path / "out")]) == 0
+    assert (
+        distributional.main(
+            [
+                "--habit",
+                "1",
+                "--methods",
+                "llm_prior",
+                "--data",
+                str(data_root),
+                "--homes",
+                "1",
+                "--workers",
+                "1",
+                "--llm-url",
+                url,
+                "--llm-concurrency",
+                "4",
+                "--llm-cache",
+                str(tmp_path / "cache.jsonl"),
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())["methods"]["llm_prior"]
     assert summary["minFDE"] > 0 and 0 <= summary["Rec@1"] <= 1
-    assert server.most_in_flight == 4 and len(server.requests) == len((tmp_path / "cache.jsonl").read_text().splitlines())
+    assert server.most_in_flight == 4 and len(server.requests) == len(
+        (tmp_path / "cache.jsonl").read_text().splitlines()
+    )
     repairs = summary["llm"]  # every reply lists all the receptacles: each one is cut to the top 5
     assert repairs["llm_replies"] == len(server.requests) == repairs["llm_replies_repaired"]
     assert repairs["llm_repairs"]["truncated"] > 0 and repairs["llm_repairs"]["unknown_id"] == 0

@@ -19,11 +19,22 @@ def test_inspector_prints_summary_and_writes_video_and_plot(episode, tmp_path):
     path = episode.path
     frames_expected = len(np.arange(0.0, episode.duration, 0.1)) + 1 + 25  # 10 per sim second, then the card
     video, plot = tmp_path / "camera.mp4", tmp_path / "top.png"
-    run = subprocess.run([sys.executable, "eval/inspect_log.py", str(path), "--video", str(video), "--plot", str(plot)],
-                         cwd=REPO, capture_output=True, text=True, timeout=60)
+    run = subprocess.run(
+        [sys.executable, "eval/inspect_log.py", str(path), "--video", str(video), "--plot", str(plot)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert run.returncode == 0, run.stderr
-    for line in ("/camera/image", "foxglove.CompressedImage", f"{episode.duration:.2f} s of sim time",
-                 "method: flowmaps", "success: True", f"video: {video} ({frames_expected} frames)"):
+    for line in (
+        "/camera/image",
+        "foxglove.CompressedImage",
+        f"{episode.duration:.2f} s of sim time",
+        "method: flowmaps",
+        "success: True",
+        f"video: {video} ({frames_expected} frames)",
+    ):
         assert line in run.stdout
     with av.open(str(video)) as container:
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
@@ -56,8 +67,9 @@ def test_inspector_rejects_bad_input_with_one_line(content, episode, tmp_path, c
 def test_inspector_script_exits_2_without_traceback(episode, tmp_path):
     path = tmp_path / "killed.mcap"
     path.write_bytes(episode.path.read_bytes()[:-100])  # a writer killed before it finished the file
-    run = subprocess.run([sys.executable, "eval/inspect_log.py", str(path)], cwd=REPO, capture_output=True, text=True,
-                         timeout=60)
+    run = subprocess.run(
+        [sys.executable, "eval/inspect_log.py", str(path)], cwd=REPO, capture_output=True, text=True, timeout=60
+    )
     assert run.returncode == 2
     assert run.stderr.strip().count("\n") == 0 and "truncated" in run.stderr and "Traceback" not in run.stderr
 

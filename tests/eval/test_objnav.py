@@ -34,13 +34,16 @@ def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
     assert len((out / "episodes.jsonl").read_text().splitlines()) == 4
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--method", "homerr"], "unknown method 'homerr'"),
-    (["--habit", "4"], "unknown habit 4"),
-    (["--method", "flowmaps"], "no FlowMaps checkpoint for habit 1"),
-    (["--method", "flowmaps", "--flowmaps-config", "paper"], "python -m flowmaps.train --habit 1 --config paper"),
-    (["--resume"], "--resume needs the --out folder"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--method", "homerr"], "unknown method 'homerr'"),
+        (["--habit", "4"], "unknown habit 4"),
+        (["--method", "flowmaps"], "no FlowMaps checkpoint for habit 1"),
+        (["--method", "flowmaps", "--flowmaps-config", "paper"], "python -m flowmaps.train --habit 1 --config paper"),
+        (["--resume"], "--resume needs the --out folder"),
+    ],
+)
 def test_bad_input_is_one_line(data_root, tmp_path, capsys, args, message):
     base = ["--habit", "1", "--data", str(data_root), "--checkpoints", str(tmp_path)]
     assert objnav.main(base + args) == 2
@@ -50,16 +53,37 @@ def test_bad_input_is_one_line(data_root, tmp_path, capsys, args, message):
 
 def test_missing_data_is_one_line(tmp_path, capsys):
     """No data set and no shipped FreqPrior table under the checkpoint roots: say what to run."""
-    assert objnav.main(["--habit", "2", "--method", "freqprior", "--data", str(tmp_path),
-                        "--checkpoints", str(tmp_path / "none")]) == 2
+    assert (
+        objnav.main(
+            ["--habit", "2", "--method", "freqprior", "--data", str(tmp_path), "--checkpoints", str(tmp_path / "none")]
+        )
+        == 2
+    )
     assert "python -m sim.dataset --habit 2" in capsys.readouterr().err
 
 
 def _rows_on(workers: int, out, data_root, episodes: int | None = None) -> list[dict]:
     """The rows of a freqprior run without logs, wall times left out, by episode index."""
     extra = [] if episodes is None else ["--episodes", str(episodes)]
-    assert objnav.main(["--habit", "1", "--method", "freqprior", "--no-mcap", "--workers", str(workers),
-                        "--data", str(data_root), "--out", str(out), *extra]) == 0
+    assert (
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "freqprior",
+                "--no-mcap",
+                "--workers",
+                str(workers),
+                "--data",
+                str(data_root),
+                "--out",
+                str(out),
+                *extra,
+            ]
+        )
+        == 0
+    )
     lines = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     return sorted(({k: v for k, v in r.items() if k != "wall_time_s"} for r in lines), key=lambda r: r["index"])
 
@@ -84,8 +108,8 @@ def test_results_of_28_episodes_do_not_depend_on_workers(data_root, tmp_path):
 def test_a_model_trained_into_the_default_place_is_the_one_evaluated(data_root, tmp_path, monkeypatch, capsys):
     """HOMER trained with the defaults lands in runs/, which evaluation reads before the shipped
     checkpoints/; run.json names the checkpoint and its content hash."""
-    from eval.methods.homer.__main__ import main as homer_main
     from eval.core.provenance import REPOSITORY, content_hash
+    from eval.methods.homer.__main__ import main as homer_main
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "checkpoints").symlink_to(REPOSITORY / "checkpoints")  # the shipped models, as in a clone
@@ -93,19 +117,47 @@ def test_a_model_trained_into_the_default_place_is_the_one_evaluated(data_root, 
     trained = tmp_path / "runs" / "habit1" / "homer"
     assert (trained / "checkpoint.json").is_file()
     capsys.readouterr()
-    assert objnav.main(["--habit", "1", "--method", "homer", "--episodes", "1", "--data", str(data_root),
-                        "--no-mcap", "--out", "out"]) == 0
+    assert (
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "homer",
+                "--episodes",
+                "1",
+                "--data",
+                str(data_root),
+                "--no-mcap",
+                "--out",
+                "out",
+            ]
+        )
+        == 0
+    )
     assert "homer loads runs/habit1/homer (step 3, sha256 " in capsys.readouterr().out
     record = json.loads((tmp_path / "out" / "run.json").read_text())["provenance"]["checkpoints"]
-    assert record == [{"path": "runs/habit1/homer", "sha256": content_hash(trained),
-                       "config": record[0]["config"], "step": 3}]
+    assert record == [
+        {"path": "runs/habit1/homer", "sha256": content_hash(trained), "config": record[0]["config"], "step": 3}
+    ]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["provenance"]["checkpoints"] == record
 
 
 def test_resume_after_a_torn_last_row_gives_the_clean_run(data_root, tmp_path, capsys):
-    args = ["--habit", "1", "--method", "freqprior", "--episodes", "4", "--data", str(data_root), "--no-mcap",
-            "--workers", "1"]
+    args = [
+        "--habit",
+        "1",
+        "--method",
+        "freqprior",
+        "--episodes",
+        "4",
+        "--data",
+        str(data_root),
+        "--no-mcap",
+        "--workers",
+        "1",
+    ]
     assert objnav.main(args + ["--out", str(tmp_path / "clean")]) == 0
     clean = (tmp_path / "clean" / "episodes.jsonl").read_text().splitlines()
     torn = tmp_path / "torn"
@@ -137,8 +189,23 @@ def test_rows_are_written_as_episodes_finish(data_root, tmp_path, monkeypatch):
 
     monkeypatch.setattr(objnav, "_run_spec", run_then_die)
     with pytest.raises(KeyboardInterrupt):
-        objnav.main(["--habit", "1", "--method", "freqprior", "--episodes", "4", "--data", str(data_root), "--no-mcap",
-                     "--workers", "1", "--out", str(out)])
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "freqprior",
+                "--episodes",
+                "4",
+                "--data",
+                str(data_root),
+                "--no-mcap",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
     assert [json.loads(line)["index"] for line in written] == [0, 1]
 
 
@@ -151,6 +218,7 @@ def test_an_unwritable_output_folder_is_one_line(data_root, tmp_path, capsys, mo
         (tmp_path / "file").write_text("")
         target = tmp_path / "file" / "out"
     elif problem == "read-only":  # what a read-only filesystem answers (root ignores chmod, so it is simulated)
+
         def refuse(self, *args, **kwargs):
             raise PermissionError(13, "Read-only file system", str(self))
 
@@ -166,8 +234,26 @@ def test_an_unwritable_output_folder_is_one_line(data_root, tmp_path, capsys, mo
             return real_open(path, mode, *args, **kwargs)
 
         monkeypatch.setattr(builtins, "open", full_disk)
-    assert objnav.main(["--habit", "1", "--method", "freqprior", "--episodes", "1", "--data", str(data_root),
-                        "--no-mcap", "--workers", "1", "--out", str(target)]) == 2
+    assert (
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "freqprior",
+                "--episodes",
+                "1",
+                "--data",
+                str(data_root),
+                "--no-mcap",
+                "--workers",
+                "1",
+                "--out",
+                str(target),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.startswith("error: cannot write the results under") and err.count("\n") == 1
 
@@ -186,8 +272,13 @@ def test_a_killed_two_worker_run_keeps_its_finished_rows_and_resumes_to_the_clea
     args = ["--habit", "1", "--method", "freqprior", "--episodes", "10", "--data", str(data_root), "--no-mcap"]
     assert objnav.main(args + ["--workers", "1", "--out", str(tmp_path / "clean")]) == 0
     out = tmp_path / "killed"
-    run = subprocess.Popen([sys.executable, "eval/objnav.py", *args, "--workers", "2", "--out", str(out)],
-                           cwd=REPOSITORY, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    run = subprocess.Popen(
+        [sys.executable, "eval/objnav.py", *args, "--workers", "2", "--out", str(out)],
+        cwd=REPOSITORY,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     rows_file = out / "episodes.jsonl"
     deadline = time.time() + 120
     while time.time() < deadline and run.poll() is None:
@@ -201,8 +292,13 @@ def test_a_killed_two_worker_run_keeps_its_finished_rows_and_resumes_to_the_clea
     assert objnav.main(args + ["--workers", "2", "--out", str(out), "--resume"]) == 0
 
     def rows(path):
-        return sorted(({k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
-                       for line in path.read_text().splitlines()), key=lambda r: r["index"])
+        return sorted(
+            (
+                {k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
+                for line in path.read_text().splitlines()
+            ),
+            key=lambda r: r["index"],
+        )
 
     assert rows(rows_file) == rows(tmp_path / "clean" / "episodes.jsonl")
 
@@ -211,12 +307,25 @@ def test_an_llm_method_runs_replays_from_its_cache_and_fails_in_one_line(data_ro
     """naive_llm against the stand-in server; the same run replayed from the cache with no server; no
     server and no cached reply: one line that says how to start one."""
     url, server = llm_server
-    server.reply = lambda messages: "\n".join(line.split(":")[0].lstrip("- ")
-                                              for line in messages[-1]["content"].splitlines()
-                                              if line.startswith("- "))[::-1]  # reversed ids: half are unknown
+    server.reply = lambda messages: "\n".join(
+        line.split(":")[0].lstrip("- ") for line in messages[-1]["content"].splitlines() if line.startswith("- ")
+    )[::-1]  # reversed ids: half are unknown
     cache = tmp_path / "cache.jsonl"
-    args = ["--habit", "1", "--method", "naive_llm", "--episodes", "2", "--data", str(data_root), "--no-mcap",
-            "--workers", "1", "--llm-cache", str(cache)]
+    args = [
+        "--habit",
+        "1",
+        "--method",
+        "naive_llm",
+        "--episodes",
+        "2",
+        "--data",
+        str(data_root),
+        "--no-mcap",
+        "--workers",
+        "1",
+        "--llm-cache",
+        str(cache),
+    ]
     assert objnav.main(args + ["--llm-url", url, "--out", str(tmp_path / "live")]) == 0
     asked = len(server.requests)
     assert asked == 2 and len(cache.read_text().splitlines()) == 2
@@ -224,29 +333,62 @@ def test_an_llm_method_runs_replays_from_its_cache_and_fails_in_one_line(data_ro
     assert objnav.main(args + ["--llm-url", stopped, "--out", str(tmp_path / "replay")]) == 0
 
     def rows(name):
-        return [{k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
-                for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()]
+        return [
+            {k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
+            for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()
+        ]
 
     assert rows("replay") == rows("live") and len(server.requests) == asked
     [note] = rows("live")[0]["notes"]["llm"]
     assert note["prompt"].startswith("You are an agent") and note["reply"] and note["repairs"]["unknown_id"] > 0
     summary = json.loads((tmp_path / "live" / "summary.json").read_text())
-    assert summary["llm_repairs"]["unknown_id"] >= note["repairs"]["unknown_id"] and summary["llm_replies_repaired"] == 2
+    assert (
+        summary["llm_repairs"]["unknown_id"] >= note["repairs"]["unknown_id"] and summary["llm_replies_repaired"] == 2
+    )
     assert summary["llm_replies"] == 2
     capsys.readouterr()
-    assert objnav.main(args[:-2] + ["--llm-cache", str(tmp_path / "empty.jsonl"), "--llm-url", stopped,
-                                    "--out", str(tmp_path / "none")]) == 2
+    assert (
+        objnav.main(
+            args[:-2]
+            + ["--llm-cache", str(tmp_path / "empty.jsonl"), "--llm-url", stopped, "--out", str(tmp_path / "none")]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar: one line, no traceback
     assert err.startswith("error: no LLM server answers at http://127.0.0.1:9") and "ollama serve" in err
 
 
 def test_ceg_llm_drives_an_episode(data_root, tmp_path, llm_server):
     url, server = llm_server
-    server.reply = lambda messages: "\n".join(f"{line.split(':')[0].lstrip('- ')}\t1"
-                                              for line in messages[-1]["content"].splitlines() if line.startswith("- "))
-    assert objnav.main(["--habit", "1", "--method", "ceg_llm", "--episodes", "1", "--data", str(data_root),
-                        "--no-mcap", "--workers", "1", "--llm-url", url, "--llm-cache", str(tmp_path / "c.jsonl"),
-                        "--out", str(tmp_path / "out")]) == 0
+    server.reply = lambda messages: "\n".join(
+        f"{line.split(':')[0].lstrip('- ')}\t1"
+        for line in messages[-1]["content"].splitlines()
+        if line.startswith("- ")
+    )
+    assert (
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "ceg_llm",
+                "--episodes",
+                "1",
+                "--data",
+                str(data_root),
+                "--no-mcap",
+                "--workers",
+                "1",
+                "--llm-url",
+                url,
+                "--llm-cache",
+                str(tmp_path / "c.jsonl"),
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 0
+    )
     row = json.loads((tmp_path / "out" / "episodes.jsonl").read_text())
     assert row["method"] == "ceg_llm" and row["goals_visited"] >= 1 and len(server.requests) == 1
     [exchange] = row["notes"]["llm"]  # asked once; the re-plans reuse the reply
@@ -258,9 +400,29 @@ def test_tap_lgx_runs_with_its_exchanges_in_the_row_the_summary_and_the_log(data
 
     url, server = llm_server
     server.reply = lambda messages: json.dumps({"object": messages[-1]["content"].split("[", 1)[1].split(",")[0]})
-    assert objnav.main(["--habit", "1", "--method", "tap_lgx", "--episodes", "1", "--data", str(data_root),
-                        "--workers", "1", "--llm-url", url, "--llm-cache", str(tmp_path / "c.jsonl"),
-                        "--out", str(tmp_path / "out")]) == 0
+    assert (
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "tap_lgx",
+                "--episodes",
+                "1",
+                "--data",
+                str(data_root),
+                "--workers",
+                "1",
+                "--llm-url",
+                url,
+                "--llm-cache",
+                str(tmp_path / "c.jsonl"),
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 0
+    )
     row = json.loads((tmp_path / "out" / "episodes.jsonl").read_text())
     exchanges = row["notes"]["llm"]
     assert row["method"] == "tap_lgx" and len(exchanges) == len(server.requests) >= 1
@@ -276,14 +438,30 @@ def test_tap_lgx_runs_with_its_exchanges_in_the_row_the_summary_and_the_log(data
 
 
 def test_the_belief_search_gives_the_same_rows_on_any_worker_count_and_resumes(data_root, tmp_path):
-    args = ["--habit", "1", "--method", "freqprior", "--episodes", "4", "--data", str(data_root), "--no-mcap",
-            "--search", "belief"]
+    args = [
+        "--habit",
+        "1",
+        "--method",
+        "freqprior",
+        "--episodes",
+        "4",
+        "--data",
+        str(data_root),
+        "--no-mcap",
+        "--search",
+        "belief",
+    ]
     assert objnav.main(args + ["--workers", "1", "--out", str(tmp_path / "one")]) == 0
     assert objnav.main(args + ["--workers", "2", "--out", str(tmp_path / "two")]) == 0
 
     def rows(name):
-        return sorted(({k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
-                       for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()), key=lambda r: r["index"])
+        return sorted(
+            (
+                {k: v for k, v in json.loads(line).items() if k != "wall_time_s"}
+                for line in (tmp_path / name / "episodes.jsonl").read_text().splitlines()
+            ),
+            key=lambda r: r["index"],
+        )
 
     assert rows("one") == rows("two") and all("belief_search" in r["notes"] for r in rows("one"))
     lines = (tmp_path / "one" / "episodes.jsonl").read_text().splitlines()
@@ -295,8 +473,23 @@ def test_the_belief_search_gives_the_same_rows_on_any_worker_count_and_resumes(d
 
 
 def test_a_point_miss_share_is_recorded_and_a_resume_must_ask_the_same(data_root, tmp_path, capsys):
-    args = ["--habit", "1", "--method", "oracle_posterior", "--episodes", "2", "--data", str(data_root), "--no-mcap",
-            "--search", "belief", "--workers", "1", "--out", str(tmp_path / "soft")]
+    args = [
+        "--habit",
+        "1",
+        "--method",
+        "oracle_posterior",
+        "--episodes",
+        "2",
+        "--data",
+        str(data_root),
+        "--no-mcap",
+        "--search",
+        "belief",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path / "soft"),
+    ]
     assert objnav.main(args + ["--point-miss", "0.3"]) == 0
     summary = json.loads((tmp_path / "soft" / "summary.json").read_text())
     assert summary["point_miss"] == 0.3
@@ -308,8 +501,23 @@ def test_a_point_miss_share_is_recorded_and_a_resume_must_ask_the_same(data_root
 
 
 def test_a_spread_run_is_named_recorded_and_another_run_than_the_rule_in_use(data_root, tmp_path, capsys):
-    args = ["--habit", "1", "--method", "flowmaps", "--episodes", "1", "--data", str(data_root), "--no-mcap",
-            "--search", "belief", "--workers", "1", "--out", str(tmp_path / "spread")]
+    args = [
+        "--habit",
+        "1",
+        "--method",
+        "flowmaps",
+        "--episodes",
+        "1",
+        "--data",
+        str(data_root),
+        "--no-mcap",
+        "--search",
+        "belief",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path / "spread"),
+    ]
     assert objnav.main(args + ["--spread", "0.25"]) == 0
     summary = json.loads((tmp_path / "spread" / "summary.json").read_text())
     assert summary["spread"] == 0.25 and "point_miss" not in summary
@@ -320,12 +528,15 @@ def test_a_spread_run_is_named_recorded_and_another_run_than_the_rule_in_use(dat
     assert "spread 0.25 (asked 0.2)" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--search", "belief", "--point-miss", "1"], "--point-miss must be in [0, 1), got 1.0"),
-    (["--point-miss", "0.2"], "--point-miss applies to the belief search; add --search belief"),
-    (["--search", "belief", "--spread", "1.5"], "--spread must be in [0, 1), got 1.5"),
-    (["--spread", "0"], "--spread applies to the belief search; add --search belief"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--search", "belief", "--point-miss", "1"], "--point-miss must be in [0, 1), got 1.0"),
+        (["--point-miss", "0.2"], "--point-miss applies to the belief search; add --search belief"),
+        (["--search", "belief", "--spread", "1.5"], "--spread must be in [0, 1), got 1.5"),
+        (["--spread", "0"], "--spread applies to the belief search; add --search belief"),
+    ],
+)
 def test_a_bad_trial_rule_is_one_line(data_root, capsys, extra, message):
     assert objnav.main(["--habit", "1", "--method", "freqprior", "--data", str(data_root)] + extra) == 2
     assert capsys.readouterr().err.strip() == f"error: {message}"
@@ -333,15 +544,39 @@ def test_a_bad_trial_rule_is_one_line(data_root, capsys, extra, message):
 
 def test_an_exploring_method_under_the_belief_search_is_one_line(data_root, capsys):
     assert objnav.main(["--habit", "1", "--method", "tap_lgx", "--search", "belief", "--data", str(data_root)]) == 2
-    assert capsys.readouterr().err.strip() == ("error: tap_lgx explores by itself and has no belief over receptacles; "
-                                               "use --search paper")
+    assert capsys.readouterr().err.strip() == (
+        "error: tap_lgx explores by itself and has no belief over receptacles; use --search paper"
+    )
 
 
 def test_a_missing_model_is_one_line_and_exit_2(data_root, tmp_path, llm_server, capsys):
     url, _ = llm_server
-    assert objnav.main(["--habit", "1", "--method", "naive_llm", "--episodes", "1", "--data", str(data_root),
-                        "--no-mcap", "--workers", "1", "--llm-url", url, "--llm-model", "nope:1b",
-                        "--llm-cache", str(tmp_path / "c.jsonl"), "--out", str(tmp_path / "out")]) == 2
+    assert (
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "naive_llm",
+                "--episodes",
+                "1",
+                "--data",
+                str(data_root),
+                "--no-mcap",
+                "--workers",
+                "1",
+                "--llm-url",
+                url,
+                "--llm-model",
+                "nope:1b",
+                "--llm-cache",
+                str(tmp_path / "c.jsonl"),
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith(f"error: the LLM server at {url} has no model 'nope:1b'") and "ollama pull nope:1b" in err
 

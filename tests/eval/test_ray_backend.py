@@ -10,11 +10,10 @@ import time
 from pathlib import Path
 
 import pytest
+import ray  # noqa: E402  (the cluster extra, which the test command installs: a missing Ray fails here)
 
 from eval import distributional, objnav
 from eval.logs.reader import read_messages
-
-import ray  # noqa: E402  (the cluster extra, which the test command installs: a missing Ray fails here)
 
 
 @pytest.fixture(scope="module")
@@ -25,8 +24,13 @@ def cluster():
 
 
 def _rows(path):
-    return sorted(({k: v for k, v in json.loads(line).items() if k not in ("wall_time_s", "mcap")}
-                   for line in path.read_text().splitlines()), key=lambda r: r["index"])
+    return sorted(
+        (
+            {k: v for k, v in json.loads(line).items() if k not in ("wall_time_s", "mcap")}
+            for line in path.read_text().splitlines()
+        ),
+        key=lambda r: r["index"],
+    )
 
 
 def _messages(path):
@@ -77,8 +81,23 @@ def _task_processes() -> list[int]:
 
 def test_a_killed_worker_costs_no_episode_and_duplicates_none(cluster, data_root, tmp_path):
     out = tmp_path / "killed"
-    args = ["--habit", "1", "--method", "freqprior", "--episodes", "10", "--data", str(data_root), "--workers", "2",
-            "--no-mcap", "--backend", "ray", "--out", str(out)]
+    args = [
+        "--habit",
+        "1",
+        "--method",
+        "freqprior",
+        "--episodes",
+        "10",
+        "--data",
+        str(data_root),
+        "--workers",
+        "2",
+        "--no-mcap",
+        "--backend",
+        "ray",
+        "--out",
+        str(out),
+    ]
     result = {}
     run = threading.Thread(target=lambda: result.update(code=objnav.main(args)))
     run.start()
@@ -115,7 +134,9 @@ def test_receptacle_accuracy_on_ray_equals_one_worker(cluster, data_root):
 
     one = accuracy("freqprior", 1, data_root, [data_root], progress=False, workers=1)
     on_ray = accuracy("freqprior", 1, data_root, [data_root], progress=False, workers=2, backend="ray")
-    strip = lambda result: {name: {k: v for k, v in m.items() if k != "seconds"} for name, m in result["methods"].items()}
+    strip = lambda result: {
+        name: {k: v for k, v in m.items() if k != "seconds"} for name, m in result["methods"].items()
+    }
     assert strip(one) == strip(on_ray) and one["by_horizon"] == on_ray["by_horizon"] and one["queries"] > 0
 
 
@@ -128,11 +149,20 @@ def test_shipped_inputs_unpack_to_a_local_copy_of_exactly_those_files(tmp_path):
     (root / "habit1" / "val" / "b.npz").write_bytes(b"home b")
     (root / "habit1" / "minival.json").write_text("{}")
     (tmp_path / "elsewhere.txt").write_text("outside the root")
-    shipped = ship(root, [root / "habit1" / "val" / "a.npz", root / "habit1" / "minival.json",
-                          tmp_path / "elsewhere.txt", root / "missing.json"])
+    shipped = ship(
+        root,
+        [
+            root / "habit1" / "val" / "a.npz",
+            root / "habit1" / "minival.json",
+            tmp_path / "elsewhere.txt",
+            root / "missing.json",
+        ],
+    )
     local = _unpacked(shipped)
-    assert local != root and sorted(str(p.relative_to(local)) for p in local.rglob("*") if p.is_file()) == \
-        ["habit1/minival.json", "habit1/val/a.npz"]
+    assert local != root and sorted(str(p.relative_to(local)) for p in local.rglob("*") if p.is_file()) == [
+        "habit1/minival.json",
+        "habit1/val/a.npz",
+    ]
     assert (local / "habit1" / "val" / "a.npz").read_bytes() == b"home a"
     assert _unpacked([shipped, 3]) == [local, 3]  # once per process, inside lists too
     folder = ship(root, [root / "habit1"])

@@ -4,21 +4,21 @@ import dataclasses
 import json
 import math
 
+from sim.dataset import home_path, load_home, load_minival
+from sim.posterior import posterior
+
 import numpy as np
 import pytest
 import torch
 
+from eval.core.protocol import query_at, query_pairs
 from eval.env.belief_search import floored
 from eval.methods.base import ReceptacleMethod
 from eval.methods.homer import train as train_homer
 from eval.methods.priors import FreqPrior
 from eval.methods.sgm import SGMConfig
 from eval.methods.sgm import train as train_sgm
-from eval.core.protocol import query_at, query_pairs
-from eval.receptacle_accuracy import (HORIZON_BUCKETS, RECEPTACLE_METHODS, accuracy, main, rank_of,
-                                      ranked_receptacles)
-from sim.dataset import home_path, load_home, load_minival
-from sim.posterior import posterior
+from eval.receptacle_accuracy import HORIZON_BUCKETS, RECEPTACLE_METHODS, accuracy, main, rank_of, ranked_receptacles
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +36,11 @@ def setup(tmp_path_factory, tiny_data):
 
 def _queries(record, habit=1):
     pairs = query_pairs(len(record.assignment))
-    return [query_at(record.home, habit, record.assignment, record.boxes, target, tau, tau_f)
-            for target in range(len(record.home.objects)) for tau, tau_f in pairs]
+    return [
+        query_at(record.home, habit, record.assignment, record.boxes, target, tau, tau_f)
+        for target in range(len(record.home.objects))
+        for tau, tau_f in pairs
+    ]
 
 
 class Fixed(ReceptacleMethod):
@@ -67,8 +70,25 @@ def test_ties_go_to_the_lower_index_and_zero_probability_is_never_ranked(setup):
 def test_homer_beside_the_references(setup, tmp_path, capsys):
     root, checkpoints, record = setup
     out = tmp_path / "homer.json"
-    assert main(["--habit", "1", "--method", "homer", "--data", str(root), "--checkpoints", str(checkpoints),
-                 "--homes", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "homer",
+                "--data",
+                str(root),
+                "--checkpoints",
+                str(checkpoints),
+                "--homes",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     result = json.loads(out.read_text())
     queries = _queries(record)
     assert list(result["methods"]) == ["homer", "freqprior", "last_seen", "oracle_posterior"]
@@ -96,8 +116,9 @@ def test_homer_beside_the_references(setup, tmp_path, capsys):
     # The beliefs' scores: FreqPrior's floored probabilities on the true receptacle, where the object rests on one.
     on_top = [(q, int(t)) for q, t in zip(queries, truth) if t >= 0]
     masses = [floored(q.home, prior.belief(q, None), q.target_size) for q, _ in on_top]
-    assert result["methods"]["freqprior"]["LogLoss"] == pytest.approx(np.mean([-np.log(m[t]) for m, (_, t) in
-                                                                               zip(masses, on_top)]))
+    assert result["methods"]["freqprior"]["LogLoss"] == pytest.approx(
+        np.mean([-np.log(m[t]) for m, (_, t) in zip(masses, on_top)])
+    )
     brier = [sum(v * v for r, v in m.items() if r != t) + (1 - m[t]) ** 2 for m, (_, t) in zip(masses, on_top)]
     assert result["methods"]["freqprior"]["Brier"] == pytest.approx(np.mean(brier))
     for name, scores in result["methods"].items():
@@ -166,7 +187,22 @@ def test_errors_are_one_line(setup, tmp_path, capsys):
     broken = tmp_path / "broken" / "habit1" / "homer"
     broken.mkdir(parents=True)
     (broken / "checkpoint.json").write_text("{not json")
-    assert main(["--habit", "1", "--method", "homer", "--data", str(root), "--checkpoints", str(tmp_path / "broken"),
-                 "--out", str(tmp_path / "r.json")]) == 2
+    assert (
+        main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "homer",
+                "--data",
+                str(root),
+                "--checkpoints",
+                str(tmp_path / "broken"),
+                "--out",
+                str(tmp_path / "r.json"),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.startswith("error: ") and str(broken) in err and len(err.strip().splitlines()) == 1, err

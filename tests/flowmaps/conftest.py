@@ -16,26 +16,49 @@ from flowmaps.tokens import SceneTokens, scene_from_arrays
 
 def _tiny_config(**network_overrides) -> FlowMapsConfig:
     """A model small enough to train in seconds on one core; keyword arguments override NetworkConfig fields."""
-    schedule = OptimiserConfig(iterations=20, batch_size=16, lr=1e-3, warmup_steps=5, validation_every=10,
-                               checkpoint_every=10, log_every=5)
+    schedule = OptimiserConfig(
+        iterations=20, batch_size=16, lr=1e-3, warmup_steps=5, validation_every=10, checkpoint_every=10, log_every=5
+    )
     return FlowMapsConfig(
-        name="tiny", latent_dim=4,
-        network=dataclasses.replace(NetworkConfig(width=32, encoder_depth=1, cdit_depth=2, heads=4),
-                                    **network_overrides),
+        name="tiny",
+        latent_dim=4,
+        network=dataclasses.replace(
+            NetworkConfig(width=32, encoder_depth=1, cdit_depth=2, heads=4), **network_overrides
+        ),
         vae=VAEConfig(width=32, depth=1, kl_warmup_steps=10),
-        vae_training=schedule, flow_training=schedule)
+        vae_training=schedule,
+        flow_training=schedule,
+    )
 
 
-def _random_scene(rng: np.random.Generator, n_receptacles: int = 6, n_objects: int = 4, tau: int | None = None,
-                  max_tokens: int = 12) -> SceneTokens:
+def _random_scene(
+    rng: np.random.Generator, n_receptacles: int = 6, n_objects: int = 4, tau: int | None = None, max_tokens: int = 12
+) -> SceneTokens:
     """A synthetic scene: furniture-sized receptacles and small objects scattered over a 10 m square."""
-    receptacles = np.concatenate([rng.uniform(0, 10, (n_receptacles, 2)), rng.uniform(0.2, 1.0, (n_receptacles, 1)),
-                                  rng.uniform(0.3, 2.0, (n_receptacles, 3))], axis=1)
-    objects = np.concatenate([rng.uniform(0, 10, (n_objects, 2)), rng.uniform(0.4, 1.2, (n_objects, 1)),
-                              rng.uniform(0.02, 0.4, (n_objects, 3))], axis=1)
-    return scene_from_arrays(receptacles, rng.integers(0, 17, n_receptacles), objects,
-                             rng.integers(0, 41, n_objects),
-                             int(rng.integers(0, 672)) if tau is None else tau, max_tokens=max_tokens)
+    receptacles = np.concatenate(
+        [
+            rng.uniform(0, 10, (n_receptacles, 2)),
+            rng.uniform(0.2, 1.0, (n_receptacles, 1)),
+            rng.uniform(0.3, 2.0, (n_receptacles, 3)),
+        ],
+        axis=1,
+    )
+    objects = np.concatenate(
+        [
+            rng.uniform(0, 10, (n_objects, 2)),
+            rng.uniform(0.4, 1.2, (n_objects, 1)),
+            rng.uniform(0.02, 0.4, (n_objects, 3)),
+        ],
+        axis=1,
+    )
+    return scene_from_arrays(
+        receptacles,
+        rng.integers(0, 17, n_receptacles),
+        objects,
+        rng.integers(0, 41, n_objects),
+        int(rng.integers(0, 672)) if tau is None else tau,
+        max_tokens=max_tokens,
+    )
 
 
 def _network_with_random_gates(config: FlowMapsConfig) -> FlowMapsNetwork:

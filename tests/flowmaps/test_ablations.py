@@ -32,24 +32,46 @@ def test_jobs_run_in_order_and_a_failure_stops_what_waits_for_it(tmp_path):
     order = tmp_path / "order.txt"
 
     def job(name, code, after=()):
-        return Job(name, [sys.executable, "-c", f"open({str(order)!r}, 'a').write({name!r} + '\\n'); {code}"],
-                   tmp_path / f"{name}.log", list(after))
+        return Job(
+            name,
+            [sys.executable, "-c", f"open({str(order)!r}, 'a').write({name!r} + '\\n'); {code}"],
+            tmp_path / f"{name}.log",
+            list(after),
+        )
 
-    listed = [job("b", "", ["a"]), job("a", "import time; time.sleep(0.2)"), job("bad", "raise SystemExit(3)"),
-              job("never", "", ["bad"])]
+    listed = [
+        job("b", "", ["a"]),
+        job("a", "import time; time.sleep(0.2)"),
+        job("bad", "raise SystemExit(3)"),
+        job("never", "", ["bad"]),
+    ]
     assert run(listed, parallel=2) == 1
     ran = order.read_text().split()
     assert ran.index("a") < ran.index("b") and "bad" in ran and "never" not in ran
 
 
 def test_with_the_shipped_vae_the_base_vae_rows_adopt_it_and_wait_for_nothing(tmp_path):
-    listed = {job.name: job for job in jobs([3], tmp_path / "data", tmp_path / "runs",
-                                            ["base", "no_type_emb", "linear_bbox_emb"], shipped_vae=tmp_path / "ck")}
-    assert sorted(listed) == ["habit3/ablation+linear_bbox_emb/flow", "habit3/ablation+linear_bbox_emb/vae",
-                              "habit3/ablation+no_type_emb/flow", "habit3/ablation/flow"]
+    listed = {
+        job.name: job
+        for job in jobs(
+            [3],
+            tmp_path / "data",
+            tmp_path / "runs",
+            ["base", "no_type_emb", "linear_bbox_emb"],
+            shipped_vae=tmp_path / "ck",
+        )
+    }
+    assert sorted(listed) == [
+        "habit3/ablation+linear_bbox_emb/flow",
+        "habit3/ablation+linear_bbox_emb/vae",
+        "habit3/ablation+no_type_emb/flow",
+        "habit3/ablation/flow",
+    ]
     for name in ("habit3/ablation/flow", "habit3/ablation+no_type_emb/flow"):
         command = listed[name].command
-        assert listed[name].after == [] and command[command.index("--vae-from") + 1] == str(tmp_path / "ck" / "habit3" / "cpu")
+        assert listed[name].after == [] and command[command.index("--vae-from") + 1] == str(
+            tmp_path / "ck" / "habit3" / "cpu"
+        )
     assert "--vae-from" not in listed["habit3/ablation+linear_bbox_emb/flow"].command
     assert listed["habit3/ablation+linear_bbox_emb/flow"].after == ["habit3/ablation+linear_bbox_emb/vae"]
 

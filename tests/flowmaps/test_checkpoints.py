@@ -4,6 +4,9 @@ under checkpoints/ matching the code's configuration of its name and sampling.""
 import dataclasses
 from pathlib import Path
 
+from sim import catalog
+from sim.homes import generate_home
+
 import numpy as np
 import pytest
 import torch
@@ -15,8 +18,6 @@ from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays
 from flowmaps.vae import VAE, LatentStatistics
-from sim import catalog
-from sim.homes import generate_home
 
 
 @pytest.fixture
@@ -25,8 +26,9 @@ def saved(tmp_path, config, network_with_random_gates):
     network = network_with_random_gates(config)
     vae = VAE(config.vae, config.latent_dim).eval()
     statistics = LatentStatistics(mean=torch.linspace(-1, 1, 4), std=torch.linspace(0.5, 2, 4))
-    save_checkpoint(tmp_path, config, {"network": network, "ema": network, "vae": vae}, step=7,
-                    latent_statistics=statistics)
+    save_checkpoint(
+        tmp_path, config, {"network": network, "ema": network, "vae": vae}, step=7, latent_statistics=statistics
+    )
     return tmp_path, FlowMapsPredictor(network, vae, statistics)
 
 
@@ -66,8 +68,11 @@ def test_shape_mismatch_names_the_tensor_and_both_shapes(saved, tiny_config):
     directory, _ = saved
     wider = tiny_config()
     wider = dataclasses.replace(wider, network=dataclasses.replace(wider.network, width=64))
-    with pytest.raises(CheckpointError, match=r"module 'ema'.*shape mismatch.*ema\.latent_lift\.0\.weight: "
-                                              r"checkpoint \(32, 4\), model \(64, 4\)"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"module 'ema'.*shape mismatch.*ema\.latent_lift\.0\.weight: "
+        r"checkpoint \(32, 4\), model \(64, 4\)",
+    ):
         load_checkpoint(directory, {"ema": FlowMapsNetwork(wider.network, wider.latent_dim)})
 
 
@@ -109,8 +114,11 @@ def test_corrupt_or_absent_files_give_clear_errors(saved, tmp_path_factory):
 
 # --- the shipped checkpoints ----------------------------------------------------------------
 
-SHIPPED = sorted(p for p in (Path(__file__).resolve().parents[2] / "checkpoints").glob("habit*/*/checkpoint.json")
-                 if p.parent.name in CONFIGS)  # FlowMaps configurations (habit<h>/homer etc. are other models)
+SHIPPED = sorted(
+    p
+    for p in (Path(__file__).resolve().parents[2] / "checkpoints").glob("habit*/*/checkpoint.json")
+    if p.parent.name in CONFIGS
+)  # FlowMaps configurations (habit<h>/homer etc. are other models)
 
 
 def test_checkpoints_are_shipped():
@@ -121,16 +129,24 @@ def test_checkpoints_are_shipped():
 def test_shipped_checkpoint_matches_its_config_and_samples(metadata):
     directory = metadata.parent
     config = read_checkpoint_config(directory)
-    assert config == CONFIGS[directory.name](), f"{directory}: retrain or re-export; the {directory.name} config changed"
+    assert config == CONFIGS[directory.name](), (
+        f"{directory}: retrain or re-export; the {directory.name} config changed"
+    )
     assert (directory.parent / "freq_prior.json").is_file()
     assert sum(f.stat().st_size for f in directory.iterdir()) <= 10_000_000
     predictor = FlowMapsPredictor.from_checkpoint(directory)
     home = generate_home(1_000_000)
-    boxes = np.array([[r.box[0], r.box[1], r.surface[4] + o.size[2] / 2, *o.size]
-                      for r, o in zip(home.receptacles, home.objects)])
-    scene = scene_from_arrays(home.receptacle_boxes(), [catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles],
-                              boxes, [catalog.OBJECT_ID[o.cls] for o in home.objects[:len(boxes)]], 10)
-    classes = torch.tensor([catalog.OBJECT_ID[o.cls] for o in home.objects[:len(boxes)]])
+    boxes = np.array(
+        [[r.box[0], r.box[1], r.surface[4] + o.size[2] / 2, *o.size] for r, o in zip(home.receptacles, home.objects)]
+    )
+    scene = scene_from_arrays(
+        home.receptacle_boxes(),
+        [catalog.RECEPTACLE_ID[r.cls] for r in home.receptacles],
+        boxes,
+        [catalog.OBJECT_ID[o.cls] for o in home.objects[: len(boxes)]],
+        10,
+    )
+    classes = torch.tensor([catalog.OBJECT_ID[o.cls] for o in home.objects[: len(boxes)]])
     samples = predictor.sample_boxes(scene, classes, torch.full_like(classes, 200), 8, torch.Generator().manual_seed(0))
     assert samples.shape == (len(classes), 8, 6) and torch.isfinite(samples).all()
     assert (samples[..., 3:] > 0).all()

@@ -15,8 +15,15 @@ def test_paper_config_holds_the_appendix_values():
     assert (vae.ciou_weight, vae.centre_l1_weight, vae.size_l1_weight, vae.class_weight) == (1.0, 5.0, 5.0, 1.0)
     assert (vae.kl_beta_max, vae.kl_warmup_steps) == (1e-2, 10_000)
     for schedule, batch in ((config.flow_training, 1024), (config.vae_training, 256)):
-        assert (schedule.iterations, schedule.batch_size, schedule.lr, schedule.betas, schedule.eps,
-                schedule.weight_decay, schedule.warmup_steps) == (30_000, batch, 1e-4, (0.95, 0.999), 1e-8, 1e-6, 500)
+        assert (
+            schedule.iterations,
+            schedule.batch_size,
+            schedule.lr,
+            schedule.betas,
+            schedule.eps,
+            schedule.weight_decay,
+            schedule.warmup_steps,
+        ) == (30_000, batch, 1e-4, (0.95, 0.999), 1e-8, 1e-6, 500)
     assert config.flow_training.validation_every == 2500
     assert (config.ema.max_decay, config.ema.inv_gamma, config.ema.power) == (0.9999, 1.0, 0.75)
 

@@ -1,3 +1,5 @@
+from sim.dataset import stream_samples
+
 import numpy as np
 import pytest
 import torch
@@ -5,15 +7,17 @@ import torch
 import flowmaps.data
 from flowmaps.data import TrainingBatch, collate
 from flowmaps.tokens import denormalise_boxes
-from sim.dataset import stream_samples
 
 
 def test_collate_keeps_the_sample(data_root):
     samples = [s for s, _ in zip(stream_samples(data_root, 1, "train", np.random.default_rng(0)), range(5))]
     batch = collate(samples)
     assert batch.scene.batch_size == 5
-    assert torch.allclose(denormalise_boxes(batch.target_boxes.double()),
-                          torch.tensor(np.stack([s.target_box for s in samples]), dtype=torch.float64), atol=1e-4)
+    assert torch.allclose(
+        denormalise_boxes(batch.target_boxes.double()),
+        torch.tensor(np.stack([s.target_box for s in samples]), dtype=torch.float64),
+        atol=1e-4,
+    )
     assert batch.tau_f.tolist() == [s.tau_f for s in samples]
     n_rec = len(samples[0].receptacle_classes)
     assert (batch.scene.type_flags[0, :n_rec] == 0).all() and (batch.scene.type_flags[0, n_rec] == 1)

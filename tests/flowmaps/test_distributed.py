@@ -15,6 +15,7 @@ import torch
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -22,12 +23,23 @@ def _free_port() -> int:
 
 
 def _torchrun(ranks: int, *args, **kwargs) -> subprocess.CompletedProcess | subprocess.Popen:
-    command = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", str(ranks), "--master-addr",
-               "127.0.0.1", "--master-port", str(_free_port()), *args]
+    command = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc-per-node",
+        str(ranks),
+        "--master-addr",
+        "127.0.0.1",
+        "--master-port",
+        str(_free_port()),
+        *args,
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     if kwargs.pop("background", False):
-        return subprocess.Popen(command, cwd=REPOSITORY, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                start_new_session=True)
+        return subprocess.Popen(
+            command, cwd=REPOSITORY, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        )
     return subprocess.run(command, cwd=REPOSITORY, env=env, capture_output=True, text=True, timeout=600)
 
 
@@ -45,9 +57,13 @@ def _kill_all(marker: str) -> None:
 def test_two_ranks_of_batch_b_train_as_one_rank_of_batch_2b(tmp_path):
     """flowmaps.rank_split: the training loop on a deterministic regression, one process against two ranks."""
     one, two = tmp_path / "one", tmp_path / "two"
-    single = subprocess.run([sys.executable, "-m", "flowmaps.rank_split", str(one)], cwd=REPOSITORY,
-                            capture_output=True, text=True,
-                            timeout=300)
+    single = subprocess.run(
+        [sys.executable, "-m", "flowmaps.rank_split", str(one)],
+        cwd=REPOSITORY,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert single.returncode == 0, single.stderr[-2000:]
     double = _torchrun(2, "-m", "flowmaps.rank_split", str(two))
     assert double.returncode == 0, double.stderr[-2000:]
@@ -61,7 +77,18 @@ def test_two_ranks_of_batch_b_train_as_one_rank_of_batch_2b(tmp_path):
 
 
 def test_flowmaps_train_on_two_ranks_records_its_batch_and_resumes_after_a_kill(data_root, tmp_path):
-    common = ["--habit", "1", "--config", "ablation", "--threads", "1", "--data", str(data_root), "--out", str(tmp_path)]
+    common = [
+        "--habit",
+        "1",
+        "--config",
+        "ablation",
+        "--threads",
+        "1",
+        "--data",
+        str(data_root),
+        "--out",
+        str(tmp_path),
+    ]
     vae = _torchrun(2, "-m", "flowmaps.train_vae", *common, "--steps", "40")  # the flow checks the VAE's schedule
     assert vae.returncode == 0, vae.stderr[-2000:]
     run = tmp_path / "habit1" / "ablation"

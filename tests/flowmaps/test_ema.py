@@ -9,8 +9,8 @@ from flowmaps.ema import ema_decay, update_ema
 def test_decay_starts_at_zero_follows_the_power_law_and_is_capped():
     config = EMAConfig(max_decay=0.9999, inv_gamma=1.0, power=0.75)
     assert ema_decay(0, config) == 0.0
-    assert ema_decay(15, config) == pytest.approx(1 - 16 ** -0.75)
-    assert ema_decay(10 ** 8, config) == 0.9999
+    assert ema_decay(15, config) == pytest.approx(1 - 16**-0.75)
+    assert ema_decay(10**8, config) == 0.9999
 
 
 def test_update_moves_each_parameter_towards_the_model_by_one_minus_decay():

@@ -4,16 +4,16 @@ entry points that make the run."""
 import dataclasses
 import json
 
+from sim.dataset import stream_samples
+
 import numpy as np
 import torch
 
 import flowmaps.data
-from flowmaps import export
+from flowmaps import export, train_vae
 from flowmaps import train as train_module
-from flowmaps import train_vae
 from flowmaps.checkpoints import read_checkpoint_config
 from flowmaps.predict import FlowMapsPredictor
-from sim.dataset import stream_samples
 
 
 def test_train_vae_train_and_export_end_to_end(data_root, tmp_path, monkeypatch, capsys, tiny_config):
@@ -27,24 +27,48 @@ def test_train_vae_train_and_export_end_to_end(data_root, tmp_path, monkeypatch,
     assert train_vae.main(common) == 0
     assert train_module.main(common) == 0
     # A retuned flow schedule (shared scenes) trains afresh on the same VAE.
-    retuned = lambda: dataclasses.replace(tiny_config(), flow_training=dataclasses.replace(
-        tiny_config().flow_training, iterations=6, queries_per_scene=4))
+    retuned = lambda: dataclasses.replace(
+        tiny_config(), flow_training=dataclasses.replace(tiny_config().flow_training, iterations=6, queries_per_scene=4)
+    )
     monkeypatch.setitem(flowmaps.data.CONFIGS, "tiny", retuned)
     assert train_module.main(common[:2] + ["--config", "tiny", "--no-resume"] + common[2:]) == 0
     assert read_checkpoint_config(tmp_path / "habit1" / "tiny" / "flow" / "last").flow_training.queries_per_scene == 4
     monkeypatch.setitem(flowmaps.data.CONFIGS, "tiny", tiny_config)
     assert train_module.main(common[:2] + ["--config", "tiny", "--no-resume"] + common[2:]) == 0
-    assert export.main(["--habit", "1", "--config", "tiny", "--runs", str(tmp_path), "--data", str(data_root),
-                        "--out", str(tmp_path / "shipped")]) == 0
+    assert (
+        export.main(
+            [
+                "--habit",
+                "1",
+                "--config",
+                "tiny",
+                "--runs",
+                str(tmp_path),
+                "--data",
+                str(data_root),
+                "--out",
+                str(tmp_path / "shipped"),
+            ]
+        )
+        == 0
+    )
     shipped = tmp_path / "shipped" / "habit1" / "tiny"
     info = json.loads((shipped / "checkpoint.json").read_text())["info"]
     assert info["training_steps"] == {"vae": 20, "flow": 20} and info["dataset"]["train_homes"] == 2
-    assert set(info["validation"]) == {"vae", "network"} and (tmp_path / "shipped" / "habit1" / "freq_prior.json").is_file()
+    assert (
+        set(info["validation"]) == {"vae", "network"}
+        and (tmp_path / "shipped" / "habit1" / "freq_prior.json").is_file()
+    )
     trained = FlowMapsPredictor.from_checkpoint(tmp_path / "habit1" / "tiny" / "flow" / "last")
     predictor = FlowMapsPredictor.from_checkpoint(shipped)
     for a, b in zip(trained.network.parameters(), predictor.network.parameters()):
         assert torch.allclose(a.detach(), b.detach(), atol=1e-3 * (1 + float(a.detach().abs().max())))
     sample = next(stream_samples(data_root, 1, "val", np.random.default_rng(3)))
-    boxes = predictor.sample_boxes(flowmaps.data.scene_of(sample), torch.tensor([int(sample.object_classes[0])]),
-                                   torch.tensor([sample.tau_f]), 8, torch.Generator().manual_seed(0))
+    boxes = predictor.sample_boxes(
+        flowmaps.data.scene_of(sample),
+        torch.tensor([int(sample.object_classes[0])]),
+        torch.tensor([sample.tau_f]),
+        8,
+        torch.Generator().manual_seed(0),
+    )
     assert boxes.shape == (1, 8, 6) and torch.isfinite(boxes).all()

@@ -5,14 +5,14 @@ import torch
 
 from flowmaps import inference
 from flowmaps.configs import TIME_ENCODINGS
-
 from tests.flowmaps.test_network import velocity_inputs
 
 
 @pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
 @pytest.mark.parametrize("rows", [[0], [0, 0, 0], [0, 1, 0]], ids=["one query", "one scene", "two scenes"])
-def test_planned_velocity_equals_the_step_by_step_velocity(scenes, rows, time_encoding, tiny_config,
-                                                           network_with_random_gates):
+def test_planned_velocity_equals_the_step_by_step_velocity(
+    scenes, rows, time_encoding, tiny_config, network_with_random_gates
+):
     """The plan batches every solver time's conditioning and keys/values; each step must match `velocity`.
 
     One query runs the fused LayerNorm modulation; rows of one scene drop the padded tokens' keys and
@@ -29,8 +29,9 @@ def test_planned_velocity_equals_the_step_by_step_velocity(scenes, rows, time_en
         plan = inference.plan(network, times, tau_f, query, context)
         assert (plan.keep is None) == (len(set(rows)) == 1)
         for t in times[[0, 7, 19]]:
-            torch.testing.assert_close(plan(z, t), network.velocity(z, t.expand(queries), tau_f, query, context),
-                                       atol=1e-5, rtol=1e-5)
+            torch.testing.assert_close(
+                plan(z, t), network.velocity(z, t.expand(queries), tau_f, query, context), atol=1e-5, rtol=1e-5
+            )
         planned = euler_solve(plan, z, 0.05)
         stepwise = euler_solve(lambda x, t: network.velocity(x, t.expand(queries), tau_f, query, context), z, 0.05)
     torch.testing.assert_close(planned, stepwise, atol=1e-5, rtol=1e-5)
@@ -68,8 +69,10 @@ def test_frozen_plan_runs_the_same_arithmetic(scenes, time_encoding, tiny_config
     network.load_state_dict(state, assign=True)
     with torch.inference_mode():
         assert torch.equal(inference.encode_scene(network, one, frozen=True).tokens, network.encode_scene(one).tokens)
-        assert torch.equal(inference.plan(network, times, tau_f, query, context, frozen=True)(z, times[5]),
-                           inference.plan(network, times, tau_f, query, context)(z, times[5]))
+        assert torch.equal(
+            inference.plan(network, times, tau_f, query, context, frozen=True)(z, times[5]),
+            inference.plan(network, times, tau_f, query, context)(z, times[5]),
+        )
         two_scenes = encoded.index(torch.tensor([0, 1, 0]))
         assert inference.plan(network, times, tau_f, query, two_scenes, frozen=True).step is None  # masked: eager
         assert inference.plan(network.train(), times, tau_f, query, context, frozen=True).step is None

@@ -13,8 +13,12 @@ LATENT = 4
 
 def velocity_inputs(batch: int, samples: int = 1, seed: int = 0):
     generator = torch.Generator().manual_seed(seed)
-    return (torch.randn(batch, samples, LATENT, generator=generator), torch.rand(batch, generator=generator),
-            torch.randint(0, 672, (batch,), generator=generator), torch.randint(0, 41, (batch,), generator=generator))
+    return (
+        torch.randn(batch, samples, LATENT, generator=generator),
+        torch.rand(batch, generator=generator),
+        torch.randint(0, 672, (batch,), generator=generator),
+        torch.randint(0, 41, (batch,), generator=generator),
+    )
 
 
 def replace(scene: SceneTokens, **changes) -> SceneTokens:
@@ -34,17 +38,24 @@ def test_untrained_network_still_learns_through_the_head(config, scenes):
 
 
 @pytest.mark.parametrize("time_encoding", TIME_ENCODINGS)
-def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(scenes, time_encoding, tiny_config,
-                                                                          network_with_random_gates):
+def test_map_encoder_is_permutation_equivariant_and_the_velocity_invariant(
+    scenes, time_encoding, tiny_config, network_with_random_gates
+):
     network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
     permutation = torch.randperm(scenes.boxes.shape[1], generator=torch.Generator().manual_seed(1))
-    shuffled = replace(scenes, boxes=scenes.boxes[:, permutation], class_ids=scenes.class_ids[:, permutation],
-                       type_flags=scenes.type_flags[:, permutation], padding_mask=scenes.padding_mask[:, permutation])
+    shuffled = replace(
+        scenes,
+        boxes=scenes.boxes[:, permutation],
+        class_ids=scenes.class_ids[:, permutation],
+        type_flags=scenes.type_flags[:, permutation],
+        padding_mask=scenes.padding_mask[:, permutation],
+    )
     with torch.no_grad():
         context, shuffled_context = network.encode_scene(scenes), network.encode_scene(shuffled)
         real = ~scenes.padding_mask
-        torch.testing.assert_close(shuffled_context.tokens[:, torch.argsort(permutation)][real],
-                                   context.tokens[real], atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(
+            shuffled_context.tokens[:, torch.argsort(permutation)][real], context.tokens[real], atol=1e-5, rtol=1e-5
+        )
         inputs = velocity_inputs(scenes.batch_size, samples=2)
         velocity = network(*inputs, scenes)
         torch.testing.assert_close(network(*inputs, shuffled), velocity, atol=1e-5, rtol=1e-5)
@@ -69,12 +80,15 @@ def test_shared_keys_values_path_equals_per_sample_path(config, scenes, network_
     hook = network.blocks[0].attention.key.register_forward_hook(lambda m, args, out: key_inputs.append(args[0].shape))
     with torch.no_grad():
         context = network.encode_scene(scenes.index(torch.tensor([1])))
-        shared = network.velocity(z, t, tau_f, query, context.index(torch.zeros(queries, dtype=torch.long)),
-                                  fold=False)
+        shared = network.velocity(z, t, tau_f, query, context.index(torch.zeros(queries, dtype=torch.long)), fold=False)
         per_sample = network.velocity(
-            z.reshape(queries * samples, 1, LATENT), t.repeat_interleave(samples), tau_f.repeat_interleave(samples),
-            query.repeat_interleave(samples), context.index(torch.zeros(queries * samples, dtype=torch.long)),
-            fold=False)
+            z.reshape(queries * samples, 1, LATENT),
+            t.repeat_interleave(samples),
+            tau_f.repeat_interleave(samples),
+            query.repeat_interleave(samples),
+            context.index(torch.zeros(queries * samples, dtype=torch.long)),
+            fold=False,
+        )
     hook.remove()
     torch.testing.assert_close(shared, per_sample.reshape(queries, samples, LATENT), atol=1e-5, rtol=1e-5)
     # The shared path projected keys once per query, the per-sample path once per sample.
@@ -94,8 +108,11 @@ def test_folded_attention_equals_projected_keys_and_values(config, scenes, sampl
     for fold, grouped in ((False, False), (True, False), (True, True), (False, True)):
         network.zero_grad()
         context = network.encode_scene(scenes)
-        velocity = (network.velocity(*inputs, context, fold=fold, rows_per_scene=2) if grouped
-                    else network.velocity(*inputs, context.index(rows), fold=fold))
+        velocity = (
+            network.velocity(*inputs, context, fold=fold, rows_per_scene=2)
+            if grouped
+            else network.velocity(*inputs, context.index(rows), fold=fold)
+        )
         (velocity * torch.linspace(-1, 1, velocity.numel()).view_as(velocity)).sum().backward()
         results.append((velocity.detach(), {name: p.grad.clone() for name, p in network.named_parameters()}))
     projected, projected_grads = results[0]
@@ -121,8 +138,9 @@ def test_modulated_norm_is_layer_norm_then_adaln(rows):
 
     generator = torch.Generator().manual_seed(4)
     x, shift, gain = (torch.randn(shape, generator=generator) for shape in ((rows, 5, 8), (rows, 1, 8), (rows, 1, 8)))
-    torch.testing.assert_close(modulated_norm(x, shift, 1 + gain), normalise(x) * (1 + gain) + shift,
-                               atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(
+        modulated_norm(x, shift, 1 + gain), normalise(x) * (1 + gain) + shift, atol=1e-6, rtol=1e-6
+    )
 
 
 def test_velocity_rejects_a_missing_sample_axis_with_a_hint(config, scenes):
@@ -144,8 +162,9 @@ def test_query_class_conditions_the_velocity_unless_ablated(scenes, tiny_config,
 
 
 def test_scene_classes_matter_unless_ablated(scenes, tiny_config, network_with_random_gates):
-    other_classes = torch.where(scenes.type_flags == RECEPTACLE, (scenes.class_ids + 1) % 17,
-                                (scenes.class_ids + 1) % 41)
+    other_classes = torch.where(
+        scenes.type_flags == RECEPTACLE, (scenes.class_ids + 1) % 17, (scenes.class_ids + 1) % 41
+    )
     for ablated in (False, True):
         network = network_with_random_gates(tiny_config(no_scene_class=ablated))
         inputs = velocity_inputs(scenes.batch_size)

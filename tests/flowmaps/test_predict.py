@@ -36,8 +36,10 @@ def test_batched_queries_equal_one_query_at_a_time(predictor, scenes):
     with torch.no_grad():
         context = network.encode_scene(scene)
         for index, (query, tau_f) in enumerate([(3, 10), (9, 300)]):
-            z1 = euler_solve(lambda z, t: network.velocity(z, t.expand(1), torch.tensor([tau_f]), torch.tensor([query]),
-                                                           context), noise[index:index + 1])
+            z1 = euler_solve(
+                lambda z, t: network.velocity(z, t.expand(1), torch.tensor([tau_f]), torch.tensor([query]), context),
+                noise[index : index + 1],
+            )
             single = denormalise_boxes(predictor.vae.decode(predictor.statistics.destandardise(z1))[0])
             torch.testing.assert_close(batched[index], single[0], atol=1e-5, rtol=1e-5)
 

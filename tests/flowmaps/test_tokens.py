@@ -4,8 +4,18 @@ import numpy as np
 import pytest
 import torch
 
-from flowmaps.tokens import (CENTRE_MAX, CENTRE_MIN, LOG_SIZE_RANGE, MAX_SIZE, OBJECT, RECEPTACLE, SceneTokens,
-                             denormalise_boxes, normalise_boxes, scene_from_arrays)
+from flowmaps.tokens import (
+    CENTRE_MAX,
+    CENTRE_MIN,
+    LOG_SIZE_RANGE,
+    MAX_SIZE,
+    OBJECT,
+    RECEPTACLE,
+    SceneTokens,
+    denormalise_boxes,
+    normalise_boxes,
+    scene_from_arrays,
+)
 
 
 def test_normalisation_round_trip_is_exact_to_float64_precision():
@@ -33,8 +43,12 @@ def test_scene_from_arrays_puts_receptacles_first_and_pads():
     assert scene.type_flags.tolist() == [[RECEPTACLE, RECEPTACLE, OBJECT, RECEPTACLE, RECEPTACLE]]
     assert scene.padding_mask.tolist() == [[False, False, False, True, True]]
     assert scene.tau.tolist() == [100]
-    torch.testing.assert_close(denormalise_boxes(scene.boxes[0, :3].double()),
-                               torch.tensor(np.concatenate([receptacles, objects])), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(
+        denormalise_boxes(scene.boxes[0, :3].double()),
+        torch.tensor(np.concatenate([receptacles, objects])),
+        rtol=1e-5,
+        atol=1e-5,
+    )
 
 
 def test_scene_from_arrays_rejects_too_many_tokens_with_the_counts():
@@ -52,8 +66,13 @@ def test_scene_from_arrays_rejects_mismatched_ids_and_non_positive_sizes():
 
 
 def test_scene_tokens_shape_errors_name_the_field_and_expected_shape(scenes):
-    fields = dict(boxes=scenes.boxes, class_ids=scenes.class_ids, type_flags=scenes.type_flags,
-                  padding_mask=scenes.padding_mask, tau=scenes.tau)
+    fields = dict(
+        boxes=scenes.boxes,
+        class_ids=scenes.class_ids,
+        type_flags=scenes.type_flags,
+        padding_mask=scenes.padding_mask,
+        tau=scenes.tau,
+    )
     with pytest.raises(ValueError, match=r"boxes must have shape \[B, S, 6\]; got \(4, 12\)"):
         SceneTokens(**{**fields, "boxes": scenes.boxes[..., 0]})
     with pytest.raises(ValueError, match=r"class_ids must have shape \[B, S\] = \[4, 12\]"):
@@ -65,8 +84,13 @@ def test_scene_tokens_shape_errors_name_the_field_and_expected_shape(scenes):
 
 
 def test_scene_tokens_reject_out_of_range_values(scenes):
-    fields = dict(boxes=scenes.boxes, class_ids=scenes.class_ids, type_flags=scenes.type_flags,
-                  padding_mask=scenes.padding_mask, tau=scenes.tau)
+    fields = dict(
+        boxes=scenes.boxes,
+        class_ids=scenes.class_ids,
+        type_flags=scenes.type_flags,
+        padding_mask=scenes.padding_mask,
+        tau=scenes.tau,
+    )
     receptacle_ids = torch.where(scenes.type_flags == RECEPTACLE, 17, scenes.class_ids)
     with pytest.raises(ValueError, match=r"receptacle class id must lie in \[0, 17\)"):
         SceneTokens(**{**fields, "class_ids": receptacle_ids})

@@ -11,10 +11,10 @@ import flowmaps.train
 import flowmaps.train_vae
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.configs import OptimiserConfig
+from flowmaps.data import TrainingBatch
 from flowmaps.flow import condot_path, euler_solve, ot_coupling, sample_logit_normal
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import OBJECT, SceneTokens
-from flowmaps.data import TrainingBatch
 from flowmaps.train import flow_matching_loss, learning_rate, train_flow, train_vae
 from flowmaps.vae import VAE, compute_latent_statistics
 
@@ -32,9 +32,12 @@ def synthetic_batches(random_scene):
             picks = [int(rng.choice(np.flatnonzero(s.type_flags[0].numpy() == OBJECT))) for s in scenes]
             scene = SceneTokens.cat(scenes)
             rows = torch.arange(batch_size)
-            yield TrainingBatch(scene=scene, query_class=scene.class_ids[rows, picks],
-                                tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
-                                target_boxes=scene.boxes[rows, picks])
+            yield TrainingBatch(
+                scene=scene,
+                query_class=scene.class_ids[rows, picks],
+                tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
+                target_boxes=scene.boxes[rows, picks],
+            )
             produced += 1
 
     return batches
@@ -62,7 +65,8 @@ def test_cdit_learns_a_two_mode_target_per_query_class(rng, tiny_config, random_
     for _ in range(300):
         query = torch.randint(0, 2, (batch,), generator=generator)
         z1 = modes[query, torch.randint(0, 2, (batch,), generator=generator)] + 0.1 * torch.randn(
-            batch, 2, generator=generator)
+            batch, 2, generator=generator
+        )
         z0 = torch.randn(batch, 2, generator=generator)
         path = condot_path(z0[ot_coupling(z0, z1)], z1, sample_logit_normal(batch, generator))
         loss = (network(path.z_t[:, None], path.t, tau_f, query, scene)[:, 0] - path.target_velocity).square().mean()
@@ -88,8 +92,15 @@ def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path, tiny
     config = tiny_config()
     vae = VAE(config.vae, config.latent_dim)
     validation = lambda: synthetic_batches(seed=99, limit=2)
-    statistics = train_vae(vae, config, synthetic_batches(seed=1), tmp_path / "vae", torch.Generator().manual_seed(0),
-                           validation_batches=validation, progress=False)
+    statistics = train_vae(
+        vae,
+        config,
+        synthetic_batches(seed=1),
+        tmp_path / "vae",
+        torch.Generator().manual_seed(0),
+        validation_batches=validation,
+        progress=False,
+    )
     assert statistics.mean.shape == (4,) and bool((statistics.std > 0).all())
     vae_log = [json.loads(line) for line in (tmp_path / "vae" / "metrics.jsonl").read_text().splitlines()]
     assert [r["step"] for r in vae_log if "loss" in r] == [5, 10, 15, 20]
@@ -98,8 +109,15 @@ def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path, tiny
     saved = load_checkpoint(tmp_path / "vae" / "last", {"vae": VAE(config.vae, config.latent_dim)})
     assert saved.step == 20
     torch.testing.assert_close(saved.latent_statistics.mean, statistics.mean)
-    again = train_vae(VAE(config.vae, config.latent_dim), config, iter(()), tmp_path / "vae",
-                      torch.Generator().manual_seed(0), validation_batches=validation, progress=False)
+    again = train_vae(
+        VAE(config.vae, config.latent_dim),
+        config,
+        iter(()),
+        tmp_path / "vae",
+        torch.Generator().manual_seed(0),
+        validation_batches=validation,
+        progress=False,
+    )
     torch.testing.assert_close(again.mean, statistics.mean)  # a finished VAE returns at once, no batch drawn
 
     class Interrupted(Exception):
@@ -113,12 +131,30 @@ def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path, tiny
 
     network = FlowMapsNetwork(config.network, config.latent_dim)
     with pytest.raises(Interrupted):
-        train_flow(network, vae, statistics, config, interrupted_after(synthetic_batches(seed=2), 13),
-                   tmp_path / "flow", torch.Generator().manual_seed(0), validation_batches=validation, progress=False)
+        train_flow(
+            network,
+            vae,
+            statistics,
+            config,
+            interrupted_after(synthetic_batches(seed=2), 13),
+            tmp_path / "flow",
+            torch.Generator().manual_seed(0),
+            validation_batches=validation,
+            progress=False,
+        )
     assert load_checkpoint(tmp_path / "flow" / "last", {}).step == 10
     resumed = FlowMapsNetwork(config.network, config.latent_dim)
-    ema = train_flow(resumed, vae, statistics, config, synthetic_batches(seed=3), tmp_path / "flow",
-                     torch.Generator().manual_seed(0), validation_batches=validation, progress=False)
+    ema = train_flow(
+        resumed,
+        vae,
+        statistics,
+        config,
+        synthetic_batches(seed=3),
+        tmp_path / "flow",
+        torch.Generator().manual_seed(0),
+        validation_batches=validation,
+        progress=False,
+    )
     log = [json.loads(line) for line in (tmp_path / "flow" / "metrics.jsonl").read_text().splitlines()]
     # Steps 5, 10 from the first run; the resumed run starts after the checkpoint at 10 (no repeat of 15).
     assert [r["step"] for r in log if "loss" in r] == [5, 10, 15, 20]
@@ -134,13 +170,26 @@ def test_resuming_with_a_different_config_names_the_field(tmp_path, tiny_config,
     torch.manual_seed(0)
     config = tiny_config()
     vae = VAE(config.vae, config.latent_dim)
-    train_vae(vae, config, synthetic_batches(seed=1), tmp_path, torch.Generator().manual_seed(0),
-              statistics_batches=lambda: synthetic_batches(seed=5, limit=1), progress=False)
+    train_vae(
+        vae,
+        config,
+        synthetic_batches(seed=1),
+        tmp_path,
+        torch.Generator().manual_seed(0),
+        statistics_batches=lambda: synthetic_batches(seed=5, limit=1),
+        progress=False,
+    )
     changed = dataclasses.replace(config, vae_training=dataclasses.replace(config.vae_training, lr=5e-4))
     with pytest.raises(ValueError, match=r"vae_training.lr: checkpoint 0.001, expected 0.0005"):
-        train_vae(VAE(config.vae, config.latent_dim), changed, synthetic_batches(seed=1), tmp_path,
-                  torch.Generator().manual_seed(0), statistics_batches=lambda: synthetic_batches(seed=5, limit=1),
-                  progress=False)
+        train_vae(
+            VAE(config.vae, config.latent_dim),
+            changed,
+            synthetic_batches(seed=1),
+            tmp_path,
+            torch.Generator().manual_seed(0),
+            statistics_batches=lambda: synthetic_batches(seed=5, limit=1),
+            progress=False,
+        )
 
 
 @pytest.mark.parametrize("order", [[0, 0, 1, 1, 2, 2], [2, 0, 1, 1, 0, 2]], ids=["runs", "shuffled"])
@@ -154,12 +203,16 @@ def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order, tiny_config,
         torch.nn.init.normal_(block.modulation[-1].weight, std=0.1)
     torch.nn.init.normal_(network.final_layer.linear.weight, std=0.1)
     vae = VAE(config.vae, config.latent_dim).eval()
-    statistics = compute_latent_statistics(vae, [(torch.rand(8, 6), torch.zeros(8, dtype=torch.long))],
-                                           torch.Generator().manual_seed(0))
+    statistics = compute_latent_statistics(
+        vae, [(torch.rand(8, 6), torch.zeros(8, dtype=torch.long))], torch.Generator().manual_seed(0)
+    )
     scenes = SceneTokens.cat([random_scene(rng) for _ in range(3)])
     index = torch.tensor(order)
-    common = dict(query_class=torch.tensor([1, 2, 3, 4, 5, 6]), tau_f=torch.tensor([600, 610, 620, 630, 640, 650]),
-                  target_boxes=torch.rand(6, 6))
+    common = dict(
+        query_class=torch.tensor([1, 2, 3, 4, 5, 6]),
+        tau_f=torch.tensor([600, 610, 620, 630, 640, 650]),
+        target_boxes=torch.rand(6, 6),
+    )
     shared = TrainingBatch(scene=scenes, scene_index=index, **common)
     repeated = TrainingBatch(scene=scenes.index(index), **common)
     losses, gradients = [], []
@@ -179,7 +232,7 @@ def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order, tiny_config,
 
 
 def test_coupling_switch_pairs_the_noise_by_ot_or_leaves_it_unpaired(monkeypatch, rng, tiny_config, random_scene):
-    """"ot" permutes z0 by the batch's OT plan; "independent" keeps the draw: with the same generator,
+    """ "ot" permutes z0 by the batch's OT plan; "independent" keeps the draw: with the same generator,
     the independent loss equals the OT loss computed under an identity plan."""
     import flowmaps.train as train_module
 
@@ -187,11 +240,16 @@ def test_coupling_switch_pairs_the_noise_by_ot_or_leaves_it_unpaired(monkeypatch
     network = FlowMapsNetwork(config.network, config.latent_dim).eval()
     torch.nn.init.normal_(network.final_layer.linear.weight, std=0.1)
     vae = VAE(config.vae, config.latent_dim).eval()
-    statistics = compute_latent_statistics(vae, [(torch.rand(8, 6), torch.zeros(8, dtype=torch.long))],
-                                           torch.Generator().manual_seed(0))
+    statistics = compute_latent_statistics(
+        vae, [(torch.rand(8, 6), torch.zeros(8, dtype=torch.long))], torch.Generator().manual_seed(0)
+    )
     scene = SceneTokens.cat([random_scene(rng) for _ in range(6)])
-    batch = TrainingBatch(scene=scene, query_class=torch.tensor([1, 2, 3, 4, 5, 6]),
-                          tau_f=torch.tensor([600, 610, 620, 630, 640, 650]), target_boxes=torch.rand(6, 6))
+    batch = TrainingBatch(
+        scene=scene,
+        query_class=torch.tensor([1, 2, 3, 4, 5, 6]),
+        tau_f=torch.tensor([600, 610, 620, 630, 640, 650]),
+        target_boxes=torch.rand(6, 6),
+    )
 
     def loss(coupling):
         return float(flow_matching_loss(network, vae, statistics, batch, torch.Generator().manual_seed(3), coupling))
@@ -204,15 +262,19 @@ def test_coupling_switch_pairs_the_noise_by_ot_or_leaves_it_unpaired(monkeypatch
         loss("sinkhorn")
 
 
-def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(data_root, tmp_path, monkeypatch, capsys,
-                                                                          tiny_config):
+def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(
+    data_root, tmp_path, monkeypatch, capsys, tiny_config
+):
     """A longer flow schedule with another time encoding and an ablation after `cpu`: the flow trains on
     the VAE already there, without retraining it."""
-    longer = lambda: dataclasses.replace(tiny_config(time_encoding="clock").with_ablations("no_query_class"),
-                                         name="tiny_long", flow_training=dataclasses.replace(
-        tiny_config().flow_training, iterations=30))
-    other_vae = lambda: dataclasses.replace(tiny_config(), name="tiny_wide",
-                                            vae=dataclasses.replace(tiny_config().vae, width=48))
+    longer = lambda: dataclasses.replace(
+        tiny_config(time_encoding="clock").with_ablations("no_query_class"),
+        name="tiny_long",
+        flow_training=dataclasses.replace(tiny_config().flow_training, iterations=30),
+    )
+    other_vae = lambda: dataclasses.replace(
+        tiny_config(), name="tiny_wide", vae=dataclasses.replace(tiny_config().vae, width=48)
+    )
     for name, factory in (("tiny", tiny_config), ("tiny_long", longer), ("tiny_wide", other_vae)):
         monkeypatch.setitem(flowmaps.data.CONFIGS, name, factory)
     common = ["--habit", "1", "--data", str(data_root), "--out", str(tmp_path), "--threads", "1"]
@@ -229,13 +291,15 @@ def test_a_configuration_with_the_same_vae_settings_reuses_the_trained_vae(data_
     assert vae_a == (tmp_path / "habit1" / "tiny_long" / "vae" / "last" / "model.safetensors").read_bytes()
 
 
-def test_a_flow_adopts_the_vae_of_a_given_checkpoint_with_the_same_vae_settings(data_root, tmp_path, monkeypatch,
-                                                                               capsys, tiny_config):
+def test_a_flow_adopts_the_vae_of_a_given_checkpoint_with_the_same_vae_settings(
+    data_root, tmp_path, monkeypatch, capsys, tiny_config
+):
     """`--vae-from`: the flow of another configuration trains on the VAE of a checkpoint elsewhere (the
     shipped one, here a tiny stand-in), with its weights and statistics; other VAE settings are refused."""
     longer = lambda: dataclasses.replace(tiny_config().with_ablations("no_query_class"), name="tiny_long")
-    other_vae = lambda: dataclasses.replace(tiny_config(), name="tiny_wide",
-                                            vae=dataclasses.replace(tiny_config().vae, width=48))
+    other_vae = lambda: dataclasses.replace(
+        tiny_config(), name="tiny_wide", vae=dataclasses.replace(tiny_config().vae, width=48)
+    )
     for name, factory in (("tiny", tiny_config), ("tiny_long", longer), ("tiny_wide", other_vae)):
         monkeypatch.setitem(flowmaps.data.CONFIGS, name, factory)
     common = ["--habit", "1", "--data", str(data_root), "--threads", "1"]
@@ -250,9 +314,13 @@ def test_a_flow_adopts_the_vae_of_a_given_checkpoint_with_the_same_vae_settings(
     stored = json.loads((copy / "checkpoint.json").read_text())
     assert stored["info"]["adopted_from"] == str(source) and len(stored["info"]["adopted_model_sha256"]) == 64
     a, b = VAE(tiny_config().vae, 4), VAE(tiny_config().vae, 4)
-    stats_a, stats_b = load_checkpoint(source, {"vae": a}).latent_statistics, load_checkpoint(copy, {"vae": b}).latent_statistics
+    stats_a, stats_b = (
+        load_checkpoint(source, {"vae": a}).latent_statistics,
+        load_checkpoint(copy, {"vae": b}).latent_statistics,
+    )
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
     assert torch.equal(stats_a.mean, stats_b.mean) and torch.equal(stats_a.std, stats_b.std)
     flow = load_checkpoint(tmp_path / "runs" / "habit1" / "tiny_long" / "flow" / "last", {"vae": b})
     assert flow.config.name == "tiny_long" and all(
-        torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))  # trained on it, frozen
+        torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values())
+    )  # trained on it, frozen

@@ -34,7 +34,7 @@ def test_ciou_of_disjoint_boxes_exceeds_one():
 def test_ciou_aspect_term_for_concentric_boxes_of_different_shape():
     # Same centre, 2 x 1 x 1 around 1 x 1 x 1: IoU = 0.5, distance term 0; the xy and xz faces
     # change aspect ratio from 1 to 2, the yz face keeps it.
-    v = 4 / math.pi ** 2 * 2 * (math.atan(2) - math.atan(1)) ** 2 / 3
+    v = 4 / math.pi**2 * 2 * (math.atan(2) - math.atan(1)) ** 2 / 3
     expected = 0.5 + v / (0.5 + v) * v
     loss = ciou_loss(box(0, 0, 0, 2, 1, 1), box(0, 0, 0, 1, 1, 1))
     assert math.isclose(float(loss), expected, rel_tol=1e-9)
@@ -91,8 +91,9 @@ def test_vae_overfits_a_handful_of_boxes():
 def test_latent_statistics_standardise_the_stream_and_invert_exactly():
     vae = VAE(VAEConfig(width=32, depth=1), latent_dim=4).eval()
     generator = torch.Generator().manual_seed(0)
-    batches = [(torch.rand(64, 6, generator=generator), torch.randint(0, 41, (64,), generator=generator))
-               for _ in range(4)]
+    batches = [
+        (torch.rand(64, 6, generator=generator), torch.randint(0, 41, (64,), generator=generator)) for _ in range(4)
+    ]
     statistics = compute_latent_statistics(vae, batches, torch.Generator().manual_seed(1))
     # Redraw the same latents and check the statistics standardise them to mean 0, std 1.
     redraw = torch.Generator().manual_seed(1)
@@ -107,8 +108,9 @@ def test_latent_statistics_standardise_the_stream_and_invert_exactly():
 def test_latent_statistics_need_two_samples():
     vae = VAE(VAEConfig(width=32, depth=1), latent_dim=4)
     with pytest.raises(ValueError, match="at least 2 samples"):
-        compute_latent_statistics(vae, [(torch.rand(1, 6), torch.zeros(1, dtype=torch.long))],
-                                  torch.Generator().manual_seed(0))
+        compute_latent_statistics(
+            vae, [(torch.rand(1, 6), torch.zeros(1, dtype=torch.long))], torch.Generator().manual_seed(0)
+        )
 
 
 def test_standardise_uses_per_dimension_statistics():

@@ -3,13 +3,12 @@
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
-from robots.stepping import TICK_S, BaseCommand, HeadTarget, advance_tick, limit_command
 from robots import tiago
-import mujoco
-
+from robots.stepping import TICK_S, BaseCommand, HeadTarget, advance_tick, limit_command
 from tests.robots.test_stepping import room
 
 STATE = ("qpos", "qvel", "act", "qacc", "qacc_warmstart", "ctrl", "time")
@@ -23,7 +22,9 @@ def test_posture_bounds_hold_in_random_postures():
     rng = np.random.default_rng(0)
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
     joints = [model.joint(j) for j in ("torso_lift", "head_pan", "head_tilt")]
-    assert bounds["base_shell"] == pytest.approx((0.27, 0.02, 0.3), abs=1e-12)  # an upright cylinder: its radius and its two faces
+    assert bounds["base_shell"] == pytest.approx(
+        (0.27, 0.02, 0.3), abs=1e-12
+    )  # an upright cylinder: its radius and its two faces
     for _ in range(300):
         for joint in joints:
             data.qpos[joint.qposadr[0]] = rng.uniform(*model.jnt_range[joint.id])
@@ -94,7 +95,8 @@ def test_no_guard_when_something_collidable_moves():
     spec = mujoco.MjSpec()
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1])
     spec.worldbody.add_body(name="cart", pos=[3, 0, 0.3], mocap=True).add_geom(
-        type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.2, 0.2, 0.2])
+        type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.2, 0.2, 0.2]
+    )
     names = tiago.attach_robot(spec, 0.0, 0.0, 0.0)
     model = spec.compile()
     assert names.bind(model).contact_guard is None

@@ -2,17 +2,24 @@
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
+from robots import tiago
 from robots.follower import (
-    FollowerConfig, FollowStatus, PathFollower, PathSegments, arc_lengths, follow_path, pursuit_curvature,
-    rotation_speed, stopping_speed, to_robot_frame,
+    FollowerConfig,
+    FollowStatus,
+    PathFollower,
+    PathSegments,
+    arc_lengths,
+    follow_path,
+    pursuit_curvature,
+    rotation_speed,
+    stopping_speed,
+    to_robot_frame,
 )
 from robots.stepping import TICK_S
-from robots import tiago
-import mujoco
-
 from tests.robots.test_stepping import room
 
 LIMITS = tiago.PMB2_LIMITS
@@ -37,6 +44,7 @@ def assert_within_limits(commands: np.ndarray, tick_s: float = TICK_S):
 
 
 # --- pure maths ------------------------------------------------------------------------------
+
 
 def test_path_geometry():
     path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0]])
@@ -81,6 +89,7 @@ def test_bad_paths_are_refused():
 
 # --- path following --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("timestep", [0.002, 0.005])
 def test_follows_an_l_shaped_path_around_the_obstacle(timestep):
     model, data, robot = room(*L_PATH[0], 0.0, timestep)
@@ -124,7 +133,7 @@ def test_goal_behind_turns_in_place_then_drives():
     rotating = [s is FollowStatus.ROTATING for s in result.statuses]
     turn_ticks = rotating.index(False)
     assert turn_ticks > 5
-    assert np.abs(result.poses[:turn_ticks + 1, :2] - path[0]).max() < 0.01
+    assert np.abs(result.poses[: turn_ticks + 1, :2] - path[0]).max() < 0.01
     assert_within_limits(result.commands)
 
 
@@ -155,8 +164,7 @@ def test_replan_callback_gets_the_robot_home():
         asked_from.append(pose)
         return np.array([pose[:2], [4.0, 3.0]])
 
-    result = follow_path(model, data, robot, np.array([[1.0, 3.0], [8.0, 3.0]]), max_ticks=300,
-                         replan=replan)
+    result = follow_path(model, data, robot, np.array([[1.0, 3.0], [8.0, 3.0]]), max_ticks=300, replan=replan)
     assert result.status is FollowStatus.ARRIVED and result.replans == 1
     assert asked_from[0][0] < 6.0 - tiago.BASE_RADIUS - 0.1
     assert np.linalg.norm(result.poses[-1, :2] - [4.0, 3.0]) < 0.1

@@ -1,17 +1,17 @@
 """Plan + follow in a generated home: arrival at a receptacle's viewing pose, bad goals, the budget."""
 
+import sim  # noqa: F401
+from sim.homes import generate_home
+from sim.mjcf import home_spec
+
+import mujoco
 import numpy as np
 import pytest
-
-import sim  # noqa: F401
-import mujoco
 
 from robots.follower import FollowStatus
 from robots.navigation import navigate, turn_to
 from robots.planner import OccupancyGrid
 from robots.tiago import attach_robot
-from sim.homes import generate_home
-from sim.mjcf import home_spec
 
 
 @pytest.fixture(scope="module")

@@ -3,12 +3,13 @@
 
 import math
 
+from sim.freespace import reachable_receptacles
+from sim.homes import generate_home
+
 import numpy as np
 import pytest
 
 from robots.planner import VIEWING_DISTANCE, OccupancyGrid
-from sim.freespace import reachable_receptacles
-from sim.homes import generate_home
 
 
 def test_geodesic_distance_goes_around_the_wall(corridor):

@@ -5,11 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from robots import tiago
 from robots.follower import wrap_angle
 from robots.scan import Scan, ScanConfig, pan_stops
 from robots.stepping import HeadTarget, advance_tick
-from robots import tiago
-
 from tests.robots.test_stepping import room
 
 
@@ -39,8 +38,7 @@ def test_scan_sweeps_the_head_and_turns_around():
     # The camera looked all around: every bearing is within half a field of view of some view.
     bearings = np.array([math.atan2(f[1], f[0]) for *_, f in views])
     half_fov = math.radians(tiago.CAMERA_HFOV_DEG) / 2
-    gaps = [np.abs([wrap_angle(b - a) for b in bearings]).min()
-            for a in np.linspace(-math.pi, math.pi, 361)]
+    gaps = [np.abs([wrap_angle(b - a) for b in bearings]).min() for a in np.linspace(-math.pi, math.pi, 361)]
     assert max(gaps) < half_fov
     assert views[-1][0] == HeadTarget() and len(views) < 45
 
@@ -51,4 +49,3 @@ def test_scan_without_turning_keeps_the_base_still():
     assert max(abs(pose[2] - 0.4) for _, _, pose, _ in views) < 1e-3  # the head's reaction only
     with pytest.raises(ValueError, match="head tilt"):
         Scan(0.0, config=ScanConfig(tilts=(-2.0,)))
-

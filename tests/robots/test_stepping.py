@@ -1,16 +1,20 @@
 """Control ticks: command limits, ticks under the PMB2 limits."""
 
+import mujoco
 import numpy as np
 import pytest
 
-from robots.stepping import BaseCommand, advance_tick, limit_command, rate_limit
 from robots import tiago
-import mujoco
+from robots.stepping import BaseCommand, advance_tick, limit_command, rate_limit
 
 LIMITS = tiago.PMB2_LIMITS
 # A 6 m x 4 m room (inner faces x = 0..6, y = 0..4) with a 1.2 m x 0.8 m box in the way.
-WALLS = [([3.0, -0.05], [3.1, 0.05]), ([3.0, 4.05], [3.1, 0.05]),
-         ([-0.05, 2.0], [0.05, 2.0]), ([6.05, 2.0], [0.05, 2.0])]
+WALLS = [
+    ([3.0, -0.05], [3.1, 0.05]),
+    ([3.0, 4.05], [3.1, 0.05]),
+    ([-0.05, 2.0], [0.05, 2.0]),
+    ([6.05, 2.0], [0.05, 2.0]),
+]
 OBSTACLE = ([2.5, 1.6], [0.6, 0.4])
 
 
@@ -30,6 +34,7 @@ def room(x: float, y: float, yaw: float, timestep: float = 0.002, boxes=(*WALLS,
 
 # --- pure maths ------------------------------------------------------------------------------
 
+
 def test_rate_limit_and_command_limits():
     assert rate_limit(1.0, 0.0, 0.5, 0.2) == pytest.approx(0.1)
     assert rate_limit(-1.0, 0.0, 0.5, 0.2) == pytest.approx(-0.1)
@@ -40,6 +45,7 @@ def test_rate_limit_and_command_limits():
 
 
 # --- ticks -----------------------------------------------------------------------------------
+
 
 def test_tick_ramps_base_and_torso_at_their_limits():
     model, data, robot = room(1.0, 2.0, 0.0)

@@ -2,11 +2,11 @@
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
 from robots import tiago
-import mujoco
 
 WALL_X = 2.0  # inner face of the test wall
 
@@ -17,8 +17,9 @@ def wall_world(timestep: float = 0.002) -> mujoco.MjSpec:
     spec.option.timestep = timestep
     spec.worldbody.add_light(pos=[0, 0, 3], castshadow=False)
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1])
-    spec.worldbody.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 3.0, 1.0],
-                            pos=[WALL_X + 0.05, 0, 1.0])
+    spec.worldbody.add_geom(
+        name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 3.0, 1.0], pos=[WALL_X + 0.05, 0, 1.0]
+    )
     return spec
 
 
@@ -45,8 +46,7 @@ def test_model_matches_the_tiago_facts():
     mujoco.mj_step(model, data, nstep=2500)
     assert np.isfinite(data.qpos).all() and not data.warning.number.any()
     yaw = data.qpos[2]
-    forward, lateral = (np.array([[math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]])
-                        @ data.qvel[:2])
+    forward, lateral = np.array([[math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]]) @ data.qvel[:2]
     assert [forward, lateral, data.qvel[2]] == pytest.approx([1.0, 0.0, 1.0], abs=0.01)
 
 

@@ -1,10 +1,19 @@
 import json
 
+from sim.dataset import (
+    DataError,
+    build,
+    freq_prior,
+    load_freq_prior,
+    load_home,
+    load_minival,
+    main,
+    split_files,
+    stream_samples,
+)
+
 import numpy as np
 import pytest
-
-from sim.dataset import (DataError, build, freq_prior, load_freq_prior, load_home, load_minival, main, split_files,
-                         stream_samples)
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +38,9 @@ def test_worker_count_does_not_change_the_bytes(data_root, tmp_path):
     for split in ("train", "val"):
         for a, b in zip(split_files(data_root, 2, split), split_files(tmp_path, 2, split)):
             assert a.read_bytes() == b.read_bytes()
-    assert (data_root / "habit2" / "freq_prior.json").read_bytes() == (tmp_path / "habit2" / "freq_prior.json").read_bytes()
+    assert (data_root / "habit2" / "freq_prior.json").read_bytes() == (
+        tmp_path / "habit2" / "freq_prior.json"
+    ).read_bytes()
 
 
 def test_rerun_resumes(data_root):
@@ -100,7 +111,7 @@ def test_stream_samples_in_runs_that_share_a_scene(data_root):
     records = {load_home(f).receptacle_boxes.tobytes(): load_home(f) for f in split_files(data_root, 2, "train")}
     samples = [next(stream) for _ in range(40)]
     for start in range(0, 40, 4):
-        run = samples[start:start + 4]
+        run = samples[start : start + 4]
         assert len({s.tau for s in run}) == 1 and all(s.receptacle_boxes is run[0].receptacle_boxes for s in run)
         for s in run:
             record = records[s.receptacle_boxes.tobytes()]

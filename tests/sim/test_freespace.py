@@ -1,11 +1,11 @@
 """Free space for the robot's centre: inflation, components, the nearest free cell, approach points and
 which receptacles the robot can reach."""
 
-import numpy as np
-import pytest
-
 from sim.freespace import APPROACH_DISTANCE, ROBOT_RADIUS, FreeSpace, approach_points, reachable_receptacles
 from sim.homes import generate_home
+
+import numpy as np
+import pytest
 
 
 def test_inflation_keeps_the_robot_radius_clear(corridor):

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
 from sim import habits
 from sim.habit_stats import habit_statistics
 from sim.homes import generate_home
@@ -12,8 +9,15 @@ from sim.homespec import DynamicObject, HomeSpec, Receptacle, Room, validate
 from sim.posterior import posterior
 from sim.trajectory import sample_assignments, simulate
 
-OBJECTS = {"CellPhone": (0.08, 0.15, 0.01), "Laptop": (0.4, 0.3, 0.29), "Book": (0.22, 0.27, 0.03),
-           "RemoteControl": (0.06, 0.21, 0.02)}
+import numpy as np
+import pytest
+
+OBJECTS = {
+    "CellPhone": (0.08, 0.15, 0.01),
+    "Laptop": (0.4, 0.3, 0.29),
+    "Book": (0.22, 0.27, 0.03),
+    "RemoteControl": (0.06, 0.21, 0.02),
+}
 
 
 def hand_built_home(seed: int, rooms, pieces, objects=tuple(OBJECTS)) -> HomeSpec:
@@ -22,31 +26,58 @@ def hand_built_home(seed: int, rooms, pieces, objects=tuple(OBJECTS)) -> HomeSpe
     for k, (cls, room, cx, cy, w, d, h) in enumerate(pieces):
         surface = (cx - w / 2 + 0.03, cy - d / 2 + 0.03, cx + w / 2 - 0.03, cy + d / 2 - 0.03, h)
         recs.append(Receptacle(k, cls, room, (cx, cy, h / 2, w, d, h), surface, 90))
-    home = HomeSpec(seed, "hand-built", 2.0, 2.7, tuple(Room(i, t, (r,)) for i, (t, r) in enumerate(rooms)), (), (),
-                    tuple(recs), tuple(DynamicObject(c, OBJECTS[c]) for c in objects))
+    home = HomeSpec(
+        seed,
+        "hand-built",
+        2.0,
+        2.7,
+        tuple(Room(i, t, (r,)) for i, (t, r) in enumerate(rooms)),
+        (),
+        (),
+        tuple(recs),
+        tuple(DynamicObject(c, OBJECTS[c]) for c in objects),
+    )
     validate(home)
     return home
 
 
 def home_a(seed: int = 11, objects=tuple(OBJECTS)) -> HomeSpec:
     """Bedroom on the left, living room on the right; side table 1 stands by the bed."""
-    return hand_built_home(seed, [("Bedroom", (0, 0, 5, 4)), ("LivingRoom", (5, 0, 10, 4))], [
-        ("Bed", 0, 1.2, 2.0, 1.4, 2.2, 0.55), ("SideTable", 0, 2.25, 3.6, 0.5, 0.4, 0.6),
-        ("SideTable", 0, 4.5, 0.5, 0.5, 0.4, 0.6), ("Desk", 0, 3.8, 3.6, 1.4, 0.6, 0.78),
-        ("Dresser", 0, 3.5, 0.4, 1.2, 0.5, 0.95), ("Sofa", 1, 7.5, 3.5, 2.2, 0.9, 0.45),
-        ("CoffeeTable", 1, 7.5, 2.2, 1.1, 0.6, 0.44), ("TVStand", 1, 7.5, 0.4, 1.2, 0.5, 0.7),
-    ], objects)
+    return hand_built_home(
+        seed,
+        [("Bedroom", (0, 0, 5, 4)), ("LivingRoom", (5, 0, 10, 4))],
+        [
+            ("Bed", 0, 1.2, 2.0, 1.4, 2.2, 0.55),
+            ("SideTable", 0, 2.25, 3.6, 0.5, 0.4, 0.6),
+            ("SideTable", 0, 4.5, 0.5, 0.5, 0.4, 0.6),
+            ("Desk", 0, 3.8, 3.6, 1.4, 0.6, 0.78),
+            ("Dresser", 0, 3.5, 0.4, 1.2, 0.5, 0.95),
+            ("Sofa", 1, 7.5, 3.5, 2.2, 0.9, 0.45),
+            ("CoffeeTable", 1, 7.5, 2.2, 1.1, 0.6, 0.44),
+            ("TVStand", 1, 7.5, 0.4, 1.2, 0.5, 0.7),
+        ],
+        objects,
+    )
 
 
 def home_b(seed: int = 12) -> HomeSpec:
     """A different layout: living room first, a second desk, an armchair; side table 2 is by the bed."""
-    return hand_built_home(seed, [("LivingRoom", (0, 0, 6, 5)), ("Bedroom", (6, 0, 11, 5))], [
-        ("Sofa", 0, 3.0, 1.0, 2.4, 0.9, 0.45), ("CoffeeTable", 0, 3.0, 2.3, 1.2, 0.7, 0.42),
-        ("SideTable", 1, 10.25, 3.95, 0.45, 0.38, 0.62), ("Desk", 0, 1.0, 4.6, 1.2, 0.6, 0.76),
-        ("TVStand", 0, 3.0, 4.6, 1.2, 0.6, 0.7), ("Bed", 1, 9.0, 2.5, 1.6, 2.2, 0.55),
-        ("SideTable", 1, 6.5, 0.4, 0.5, 0.4, 0.66), ("Desk", 1, 7.0, 4.6, 1.2, 0.6, 0.8),
-        ("Dresser", 1, 10.3, 0.5, 1.2, 0.5, 1.0), ("ArmChair", 0, 5.0, 2.5, 0.9, 0.9, 0.45),
-    ])
+    return hand_built_home(
+        seed,
+        [("LivingRoom", (0, 0, 6, 5)), ("Bedroom", (6, 0, 11, 5))],
+        [
+            ("Sofa", 0, 3.0, 1.0, 2.4, 0.9, 0.45),
+            ("CoffeeTable", 0, 3.0, 2.3, 1.2, 0.7, 0.42),
+            ("SideTable", 1, 10.25, 3.95, 0.45, 0.38, 0.62),
+            ("Desk", 0, 1.0, 4.6, 1.2, 0.6, 0.76),
+            ("TVStand", 0, 3.0, 4.6, 1.2, 0.6, 0.7),
+            ("Bed", 1, 9.0, 2.5, 1.6, 2.2, 0.55),
+            ("SideTable", 1, 6.5, 0.4, 0.5, 0.4, 0.66),
+            ("Desk", 1, 7.0, 4.6, 1.2, 0.6, 0.8),
+            ("Dresser", 1, 10.3, 0.5, 1.2, 0.5, 1.0),
+            ("ArmChair", 0, 5.0, 2.5, 0.9, 0.9, 0.45),
+        ],
+    )
 
 
 def test_transition_matrices_are_stochastic():
@@ -128,19 +159,31 @@ def test_routines_are_per_class_and_the_layout_picks_the_instance(habit):
         assert night[list(model.candidates[phone]).index(bedside)] > 0
         favourite_types.append(home.receptacles[model.candidates[phone][np.argmax(model.home_dist[phone])]].cls)
         nights, mornings = [d * 24 + 3 for d in range(5)], [d * 24 + 10 for d in range(5)]
-        assert _share_on(home, habit, "CellPhone", nights, "SideTable") > _share_on(home, habit, "CellPhone", mornings, "SideTable") + 0.1
+        assert (
+            _share_on(home, habit, "CellPhone", nights, "SideTable")
+            > _share_on(home, habit, "CellPhone", mornings, "SideTable") + 0.1
+        )
     if habit != 2:
         assert favourite_types[0] == favourite_types[1] == "Desk"
 
 
 def test_a_layout_tie_is_broken_by_the_home_seed():
     """Two side tables flanking a bed: which one is favoured differs between homes, not within one."""
+
     def flanked(seed):
-        return hand_built_home(seed, [("Bedroom", (0, 0, 6, 4)), ("LivingRoom", (6, 0, 10, 4))], [
-            ("Bed", 0, 3.0, 2.0, 1.4, 2.2, 0.55), ("SideTable", 0, 1.95, 2.9, 0.5, 0.4, 0.6),
-            ("SideTable", 0, 4.05, 2.9, 0.5, 0.4, 0.6), ("Desk", 0, 3.0, 0.4, 1.4, 0.6, 0.78),
-            ("Sofa", 1, 8.0, 3.4, 2.2, 0.9, 0.45), ("CoffeeTable", 1, 8.0, 2.0, 1.1, 0.6, 0.44),
-        ])
+        return hand_built_home(
+            seed,
+            [("Bedroom", (0, 0, 6, 4)), ("LivingRoom", (6, 0, 10, 4))],
+            [
+                ("Bed", 0, 3.0, 2.0, 1.4, 2.2, 0.55),
+                ("SideTable", 0, 1.95, 2.9, 0.5, 0.4, 0.6),
+                ("SideTable", 0, 4.05, 2.9, 0.5, 0.4, 0.6),
+                ("Desk", 0, 3.0, 0.4, 1.4, 0.6, 0.78),
+                ("Sofa", 1, 8.0, 3.4, 2.2, 0.9, 0.45),
+                ("CoffeeTable", 1, 8.0, 2.0, 1.1, 0.6, 0.44),
+            ],
+        )
+
     favourites = {int(np.argmin(habits.favour_order(flanked(seed))[[1, 2]])) for seed in range(12)}
     assert favourites == {0, 1}
     np.testing.assert_array_equal(habits.favour_order(flanked(3)), habits.favour_order(flanked(3)))

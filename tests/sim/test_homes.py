@@ -1,14 +1,14 @@
+from sim import catalog
+from sim.floorplan import ROOM_SPECS
+from sim.freespace import approach_points, reachable_receptacles
+from sim.homes import generate_home, main
+from sim.homespec import BOUND_MAX, BOUND_MIN, MAX_OBJECTS, MAX_TOKENS, HomeSpec, boxes_overlap, is_compatible, validate
+from sim.raster import footprint
+
 import numpy as np
 import pytest
 
 from robots.planner import OccupancyGrid
-from sim.freespace import approach_points, reachable_receptacles
-from sim import catalog
-from sim.homes import generate_home, main
-from sim.floorplan import ROOM_SPECS
-from sim.homespec import (BOUND_MAX, BOUND_MIN, MAX_OBJECTS, MAX_TOKENS, HomeSpec, boxes_overlap, is_compatible,
-                          validate)
-from sim.raster import footprint
 
 SEEDS = range(40)
 
@@ -78,8 +78,14 @@ def test_every_object_has_two_compatible_receptacles(homes):
         cap = min(MAX_OBJECTS, MAX_TOKENS - len(home.receptacles))
 
         def fitting(scale):
-            return sum(sum(is_compatible(home, cls, tuple(scale * v for v in catalog.OBJECT_SIZES[cls]), r)
-                           for r in home.receptacles) >= 2 for cls in catalog.OBJECT_CLASSES)
+            return sum(
+                sum(
+                    is_compatible(home, cls, tuple(scale * v for v in catalog.OBJECT_SIZES[cls]), r)
+                    for r in home.receptacles
+                )
+                >= 2
+                for cls in catalog.OBJECT_CLASSES
+            )
 
         assert min(cap, fitting(1.1)) <= len(home.objects) <= min(cap, fitting(0.9)), home.seed
         assert len(home.objects) >= 1, home.seed
@@ -118,8 +124,9 @@ def test_doors_connect_all_rooms(homes):
 
 
 def test_cli_writes_json_and_plan(tmp_path, capsys):
-    assert main(["--seed", "5", "--json", str(tmp_path / "h.json"), "--png", str(tmp_path / "h.png"),
-                 "--no-render"]) == 0
+    assert (
+        main(["--seed", "5", "--json", str(tmp_path / "h.json"), "--png", str(tmp_path / "h.png"), "--no-render"]) == 0
+    )
     assert HomeSpec.load(tmp_path / "h.json") == generate_home(5)
     assert (tmp_path / "h.png").stat().st_size > 10_000
     assert main(["--check", str(tmp_path / "h.json")]) == 0

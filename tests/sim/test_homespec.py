@@ -1,9 +1,9 @@
 import json
 
-import pytest
-
 from sim.homes import generate_home
 from sim.homespec import HomeSpec, HomeSpecError
+
+import pytest
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
 import sim  # noqa: F401
-import mujoco
-import numpy as np
-
 from sim.homes import generate_home
 from sim.mjcf import PARKED_Z, compile_home, home_spec
+
+import mujoco
+import numpy as np
 
 
 def test_same_seed_same_compiled_model():

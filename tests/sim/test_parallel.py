@@ -6,11 +6,11 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
-
 from sim.parallel import worker_context
 
-PROBE = textwrap.dedent('''
+import pytest
+
+PROBE = textwrap.dedent("""
     import sys
 
     def setup(name):
@@ -25,7 +25,7 @@ PROBE = textwrap.dedent('''
         if sys.argv[1] == "preload":
             preload(["tabnanny"])
         print(list(parallel_map(work, [0, 1], 2, setup, ("tabnanny",))))
-''')
+""")
 
 
 @pytest.mark.skipif(worker_context().get_start_method() != "forkserver", reason="no fork server on this platform")
@@ -34,8 +34,14 @@ def test_workers_start_with_the_preloaded_modules_imported(tmp_path):
 
     def run(mode):
         env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
-        done = subprocess.run([sys.executable, str(tmp_path / "probe.py"), mode], capture_output=True, text=True,
-                              timeout=120, env=env, cwd=tmp_path)
+        done = subprocess.run(
+            [sys.executable, str(tmp_path / "probe.py"), mode],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+            cwd=tmp_path,
+        )
         assert done.returncode == 0, done.stderr
         return done.stdout.strip()
 

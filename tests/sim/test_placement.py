@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
 from sim import habits, placement, placement_driver, surfaces
 from sim.homes import generate_home
 from sim.homespec import boxes_overlap
 from sim.trajectory import sample_assignments, simulate
+
+import numpy as np
+import pytest
 
 
 def _check_boxes(home, assignment, boxes):
@@ -120,18 +120,25 @@ def test_the_fast_paths_equal_the_reference_computations():
 
 
 def test_rest_on_nearest_surface_moves_points_onto_the_tops_the_object_fits():
-    surfaces = np.array([[0.0, 0.0, 1.0, 0.5, 0.75],   # a table top
-                         [3.0, 0.0, 3.2, 0.2, 0.40]])  # a stool, too small for the object
+    surfaces = np.array(
+        [
+            [0.0, 0.0, 1.0, 0.5, 0.75],  # a table top
+            [3.0, 0.0, 3.2, 0.2, 0.40],
+        ]
+    )  # a stool, too small for the object
     size = (0.3, 0.2, 0.1)
-    points = np.array([[0.5, 0.25, 0.9],    # above the table: dropped onto it
-                       [1.4, 0.25, 0.8],    # beside it: pulled in until the footprint is on the top
-                       [3.1, 0.1, 0.45]])   # over the stool, where it does not fit: to the table
+    points = np.array(
+        [
+            [0.5, 0.25, 0.9],  # above the table: dropped onto it
+            [1.4, 0.25, 0.8],  # beside it: pulled in until the footprint is on the top
+            [3.1, 0.1, 0.45],
+        ]
+    )  # over the stool, where it does not fit: to the table
     rested = placement.rest_on_nearest_surface(points, size, surfaces)
     np.testing.assert_allclose(rested, [[0.5, 0.25, 0.8], [0.85, 0.25, 0.8], [0.85, 0.1, 0.8]])
     # the object turned by 90 degrees where only that way round fits
     narrow = np.array([[0.0, 0.0, 0.25, 1.0, 0.5]])
-    np.testing.assert_allclose(placement.rest_on_nearest_surface([[0.0, 0.0, 0.0]], size, narrow),
-                               [[0.1, 0.15, 0.55]])
+    np.testing.assert_allclose(placement.rest_on_nearest_surface([[0.0, 0.0, 0.0]], size, narrow), [[0.1, 0.15, 0.55]])
     # nowhere to rest: the points come back as they were
     np.testing.assert_array_equal(placement.rest_on_nearest_surface(points, (5.0, 5.0, 0.1), surfaces), points)
 
@@ -168,7 +175,10 @@ def test_the_compiled_trajectory_is_numpys_placement_value_for_value(guard, monk
         rng.bit_generator.state = state
         drawn = len(fallbacks) - before
         got = placement_driver.trajectory_boxes(home, assignment[0], rng, guard=guard)
-        assert got.dtype == expected.dtype and np.array_equal(got.view(np.int64), expected.view(np.int64)), (seed, habit)
+        assert got.dtype == expected.dtype and np.array_equal(got.view(np.int64), expected.view(np.int64)), (
+            seed,
+            habit,
+        )
         np.testing.assert_array_equal(rng.random(3), after)
         if guard == 1.0:
             assert len(fallbacks) - before == 2 * drawn > 0  # numpy drew every fallback again, and there were some

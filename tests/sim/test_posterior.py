@@ -2,20 +2,27 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
 from sim import habits
 from sim.posterior import activity_posterior, posterior
 from sim.trajectory import sample_assignments, simulate
+
+import numpy as np
+import pytest
+
 from tests.sim.test_habits import OBJECTS, home_a, home_b
 
 
-@pytest.mark.parametrize("habit, tau, horizon, objects", [
-    (1, 2 * 24 + 10, 4, tuple(OBJECTS)), (1, 4 * 24 + 17, 16, ("CellPhone", "Laptop")),
-    (2, 3 * 24 + 21, 9, ("CellPhone", "Laptop")), (2, 24 + 13, 27, tuple(OBJECTS)),
-    (3, 5 * 24 + 9, 30, tuple(OBJECTS)), (3, 2 * 24 + 3, 8, ("CellPhone", "Laptop")),
-])
+@pytest.mark.parametrize(
+    "habit, tau, horizon, objects",
+    [
+        (1, 2 * 24 + 10, 4, tuple(OBJECTS)),
+        (1, 4 * 24 + 17, 16, ("CellPhone", "Laptop")),
+        (2, 3 * 24 + 21, 9, ("CellPhone", "Laptop")),
+        (2, 24 + 13, 27, tuple(OBJECTS)),
+        (3, 5 * 24 + 9, 30, tuple(OBJECTS)),
+        (3, 2 * 24 + 3, 8, ("CellPhone", "Laptop")),
+    ],
+)
 def test_posterior_matches_monte_carlo(habit, tau, horizon, objects):
     """Condition 40 000 rollouts on their scene at tau; the query's place at tau_f must match the posterior."""
     home = home_a(objects=objects)

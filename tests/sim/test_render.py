@@ -3,13 +3,13 @@
 import math
 
 import sim  # noqa: F401
-import mujoco
-import numpy as np
-import pytest
-
 from sim.homes import generate_home
 from sim.mjcf import compile_home, home_spec
 from sim.render import CameraRenderer, render_top_down
+
+import mujoco
+import numpy as np
+import pytest
 
 
 def _objects_on_receptacles(home) -> np.ndarray:

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from sim import habits
+from sim.trajectory import sample_assignments, simulate
+
 import numpy as np
 import pytest
 
-from sim import habits
-from sim.trajectory import sample_assignments, simulate
 from tests.sim.test_habits import home_a, home_b
 
 

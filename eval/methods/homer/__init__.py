@@ -54,16 +54,58 @@ Training resumes from that directory when its configuration matches (the optimis
 numpy generator state are saved with it); `--fresh` starts over.
 """
 
-from eval.methods.homer.config import (DEFAULT_BATCH, DEFAULT_STEPS, HORIZON_HOURS, N_OBJ_CLASSES, N_REC_CLASSES,
-                                       N_ROOM_TYPES, PERIODS_MINUTES, WEEK_MINUTES, HomerConfig)
+from eval.methods.homer.config import (
+    DEFAULT_BATCH,
+    DEFAULT_STEPS,
+    HORIZON_HOURS,
+    N_OBJ_CLASSES,
+    N_REC_CLASSES,
+    N_ROOM_TYPES,
+    PERIODS_MINUTES,
+    WEEK_MINUTES,
+    HomerConfig,
+)
 from eval.methods.homer.graph import GraphBatch, HomeGraph, HomeTable, clock_features, home_graph, time_context
 from eval.methods.homer.method import Homer
 from eval.methods.homer.model import GraphTranslator, build_model, location_loss, parent_probabilities
-from eval.methods.homer.train import (checkpoint_dir, draw_batch, find_homer_checkpoint, load_homer, load_table,
-                                      save_homer, train, train_step)
+from eval.methods.homer.train import (
+    checkpoint_dir,
+    draw_batch,
+    find_homer_checkpoint,
+    load_homer,
+    load_table,
+    save_homer,
+    train,
+    train_step,
+)
 
-__all__ = ["DEFAULT_BATCH", "DEFAULT_STEPS", "HORIZON_HOURS", "N_OBJ_CLASSES", "N_REC_CLASSES", "N_ROOM_TYPES",
-           "PERIODS_MINUTES", "WEEK_MINUTES", "GraphBatch", "GraphTranslator", "Homer", "HomeGraph", "HomeTable",
-           "HomerConfig", "build_model", "checkpoint_dir", "clock_features", "draw_batch", "find_homer_checkpoint",
-           "home_graph", "load_homer", "load_table", "location_loss", "parent_probabilities", "save_homer",
-           "time_context", "train", "train_step"]
+__all__ = [
+    "DEFAULT_BATCH",
+    "DEFAULT_STEPS",
+    "HORIZON_HOURS",
+    "N_OBJ_CLASSES",
+    "N_REC_CLASSES",
+    "N_ROOM_TYPES",
+    "PERIODS_MINUTES",
+    "WEEK_MINUTES",
+    "GraphBatch",
+    "GraphTranslator",
+    "Homer",
+    "HomeGraph",
+    "HomeTable",
+    "HomerConfig",
+    "build_model",
+    "checkpoint_dir",
+    "clock_features",
+    "draw_batch",
+    "find_homer_checkpoint",
+    "home_graph",
+    "load_homer",
+    "load_table",
+    "location_loss",
+    "parent_probabilities",
+    "save_homer",
+    "time_context",
+    "train",
+    "train_step",
+]

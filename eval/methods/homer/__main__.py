@@ -34,8 +34,9 @@ def main(argv=None) -> int:
 
     try:
         began = time.perf_counter()
-        directory = train(args.data, args.habit, args.out, args.steps, args.batch, args.seed, args.fresh,
-                          args.save_every, args.homes)
+        directory = train(
+            args.data, args.habit, args.out, args.steps, args.batch, args.seed, args.fresh, args.save_every, args.homes
+        )
     except (FileNotFoundError, CheckpointError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -50,14 +50,16 @@ class HomerConfig:
         return dataclasses.asdict(self)
 
     @staticmethod
-    def from_dict(data: dict) -> "HomerConfig":
+    def from_dict(data: dict) -> HomerConfig:
         """Inverse of `to_dict`; a foreign config (FlowMaps, say) or a changed field list raises ValueError."""
         if not isinstance(data, dict) or data.get("kind") != "homer":
             raise ValueError("not a HOMER configuration (no kind = 'homer')")
         expected = {f.name for f in dataclasses.fields(HomerConfig)}
         if set(data) != expected:
-            raise ValueError(f"config fields differ from HomerConfig: missing {sorted(expected - set(data))}, "
-                             f"unknown {sorted(set(data) - expected)}")
+            raise ValueError(
+                f"config fields differ from HomerConfig: missing {sorted(expected - set(data))}, "
+                f"unknown {sorted(set(data) - expected)}"
+            )
         config = HomerConfig(**data)
         if config.horizon != "conditioned":
             raise ValueError(f"unknown horizon handling {config.horizon!r}")

@@ -5,14 +5,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sim import catalog
+from sim.homespec import MAX_OBJECTS, HomeSpec, is_compatible
+
 import numpy as np
 import torch
 from torch import Tensor
 
-from eval.methods.homer.config import (HORIZON_HOURS, N_OBJ_CLASSES, N_REC_CLASSES, PERIODS_MINUTES, WEEK_MINUTES,
-                                       HomerConfig)
-from sim import catalog
-from sim.homespec import MAX_OBJECTS, HomeSpec, is_compatible
+from eval.methods.homer.config import (
+    HORIZON_HOURS,
+    N_OBJ_CLASSES,
+    N_REC_CLASSES,
+    PERIODS_MINUTES,
+    WEEK_MINUTES,
+    HomerConfig,
+)
 
 
 @dataclass(frozen=True)
@@ -66,7 +73,9 @@ def time_context(tau, tau_f, config: HomerConfig) -> np.ndarray:
     if (horizon < 1).any():
         raise ValueError("need tau_f > tau")
     extra = np.stack([np.log(horizon) / np.log(HORIZON_HOURS), horizon / HORIZON_HOURS], axis=1)
-    return np.concatenate([clock_features(tau, config), clock_features(tau_f, config), extra], axis=1).astype(np.float32)
+    return np.concatenate([clock_features(tau, config), clock_features(tau_f, config), extra], axis=1).astype(
+        np.float32
+    )
 
 
 @dataclass
@@ -99,8 +108,14 @@ class HomeTable:
     def __len__(self) -> int:
         return len(self.n_rec)
 
-    def batch(self, homes: np.ndarray, tau: np.ndarray, tau_f: np.ndarray, config: HomerConfig,
-              scenes: np.ndarray | None = None) -> GraphBatch:
+    def batch(
+        self,
+        homes: np.ndarray,
+        tau: np.ndarray,
+        tau_f: np.ndarray,
+        config: HomerConfig,
+        scenes: np.ndarray | None = None,
+    ) -> GraphBatch:
         """Scenes of `homes` at `tau` for the horizon tau_f; with `scenes` [B, MAX_OBJECTS] given (inference)
         those are the scenes and there are no targets, else the stored trajectory gives both."""
         b = len(homes)
@@ -118,5 +133,11 @@ class HomeTable:
             t[bi[has], rows[has]] = self.assignment[homes, tau_f][has]
             targets = torch.from_numpy(t)
         context = time_context(tau, tau_f, config)
-        return GraphBatch(torch.from_numpy(self.nodes[homes]), torch.from_numpy(edges), torch.from_numpy(context),
-                          torch.from_numpy(self.movable[homes]), torch.from_numpy(self.valid[homes]), targets)
+        return GraphBatch(
+            torch.from_numpy(self.nodes[homes]),
+            torch.from_numpy(edges),
+            torch.from_numpy(context),
+            torch.from_numpy(self.movable[homes]),
+            torch.from_numpy(self.valid[homes]),
+            targets,
+        )

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sim.homespec import MAX_OBJECTS, HomeSpec
+
 import numpy as np
 import torch
 
+from eval.core.protocol import Query
 from eval.methods.base import ReceptacleMethod
 from eval.methods.homer.config import HomerConfig
 from eval.methods.homer.graph import HomeTable, home_graph
 from eval.methods.homer.model import GraphTranslator, parent_probabilities
 from eval.methods.homer.train import find_homer_checkpoint, load_homer
-from eval.core.protocol import Query
-from sim.homespec import MAX_OBJECTS, HomeSpec
 
 
 class Homer(ReceptacleMethod):
@@ -27,14 +28,14 @@ class Homer(ReceptacleMethod):
         self._scenes: dict[tuple, np.ndarray] = {}  # (home, tau, tau_f, scene) -> [n_obj, n_rec]
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path) -> "Homer":
+    def from_checkpoint(cls, path: str | Path) -> Homer:
         model, checkpoint = load_homer(path)
         homer = cls(model, checkpoint.config)
         homer.checkpoints = (Path(path),)
         return homer
 
     @classmethod
-    def for_habit(cls, roots, habit: int) -> "Homer":
+    def for_habit(cls, roots, habit: int) -> Homer:
         return cls.from_checkpoint(find_homer_checkpoint(roots, habit))
 
     def _table(self, home: HomeSpec) -> HomeTable:
@@ -59,7 +60,7 @@ class Homer(ReceptacleMethod):
             n_rec = table.n_rec[0]
             if len(self._scenes) >= 256:  # the distributional protocol asks 30 (tau, tau_f) pairs per object
                 self._scenes.clear()
-            self._scenes[key] = probs[n_rec:n_rec + len(home.objects), :n_rec]
+            self._scenes[key] = probs[n_rec : n_rec + len(home.objects), :n_rec]
         return self._scenes[key]
 
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:

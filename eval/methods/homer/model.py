@@ -16,7 +16,7 @@ def _linear_of_parts(layer: nn.Linear, parts: list[Tensor]) -> Tensor:
     out, start = layer.bias, 0
     for part in parts:
         width = part.shape[-1]
-        out = out + part @ layer.weight[:, start:start + width].T
+        out = out + part @ layer.weight[:, start : start + width].T
         start += width
     if start != layer.in_features:
         raise ValueError(f"parts give {start} inputs, the layer takes {layer.in_features}")
@@ -34,7 +34,9 @@ class GraphTranslator(nn.Module):
         super().__init__()
         self.node_features, self.context_len, self.hidden = node_features, context_len, hidden
         update_in = 5 * hidden + context_len
-        self.mlp_influence = nn.Sequential(nn.Linear(2 * node_features + 1, hidden), nn.ReLU(), nn.Linear(hidden, hidden))
+        self.mlp_influence = nn.Sequential(
+            nn.Linear(2 * node_features + 1, hidden), nn.ReLU(), nn.Linear(hidden, hidden)
+        )
         self.mlp_update_importance = nn.Sequential(nn.Linear(update_in, hidden), nn.ReLU(), nn.Linear(hidden, 1))
         self.mlp_update_edges = nn.Sequential(nn.Linear(update_in, hidden), nn.ReLU(), nn.Linear(hidden, 1))
 
@@ -43,8 +45,14 @@ class GraphTranslator(nn.Module):
         masked = influence * weights.unsqueeze(-1)
         outgoing = masked.sum(dim=2)  # [B, N, H]: sum_k w_ik x_ik
         incoming = masked.sum(dim=1)  # [B, N, H]: sum_k w_ki x_ki
-        return [outgoing.unsqueeze(2), incoming.unsqueeze(2), incoming.unsqueeze(1), outgoing.unsqueeze(1),
-                influence, context[:, None, None, :]]
+        return [
+            outgoing.unsqueeze(2),
+            incoming.unsqueeze(2),
+            incoming.unsqueeze(1),
+            outgoing.unsqueeze(1),
+            influence,
+            context[:, None, None, :],
+        ]
 
     def forward(self, nodes: Tensor, edges: Tensor, context: Tensor, movable: Tensor, valid: Tensor) -> Tensor:
         """Edge logits [B, N, N], -inf on every immovable edge."""

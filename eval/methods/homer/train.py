@@ -13,12 +13,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from flowmaps.distributed import SINGLE, Ranks, average_gradients, barrier, init_ranks
-
 from eval.methods.base import find_method_checkpoint
 from eval.methods.homer.config import DEFAULT_BATCH, DEFAULT_STEPS, HomerConfig
 from eval.methods.homer.graph import GraphBatch, HomeTable, home_graph
 from eval.methods.homer.model import GraphTranslator, build_model, location_loss
+from flowmaps.distributed import SINGLE, Ranks, average_gradients, barrier, init_ranks
 
 
 def checkpoint_dir(root: Path, habit: int) -> Path:
@@ -30,8 +29,14 @@ def find_homer_checkpoint(roots, habit: int) -> Path:
     return find_method_checkpoint(roots, habit, "homer")
 
 
-def save_homer(directory: Path, model: GraphTranslator, config: HomerConfig, step: int,
-               optimizer: torch.optim.Optimizer | None = None, info: dict | None = None) -> Path:
+def save_homer(
+    directory: Path,
+    model: GraphTranslator,
+    config: HomerConfig,
+    step: int,
+    optimizer: torch.optim.Optimizer | None = None,
+    info: dict | None = None,
+) -> Path:
     from flowmaps.checkpoints import save_checkpoint
 
     return save_checkpoint(directory, config, {"network": model}, step, optimizer=optimizer, info=info)
@@ -44,22 +49,32 @@ def load_homer(directory: str | Path, optimizer: torch.optim.Optimizer | None = 
 
     directory = Path(directory)
     if not (directory / METADATA_FILE).is_file():
-        raise FileNotFoundError(f"{directory}: no HOMER checkpoint there (no {METADATA_FILE}); train one with "
-                                f"`python -m eval.methods.homer train --habit <h>`")
+        raise FileNotFoundError(
+            f"{directory}: no HOMER checkpoint there (no {METADATA_FILE}); train one with "
+            f"`python -m eval.methods.homer train --habit <h>`"
+        )
     model = build_model(read_checkpoint_config(directory, HomerConfig))
     checkpoint = load_checkpoint(directory, {"network": model}, config_cls=HomerConfig, optimizer=optimizer)
     return model.eval(), checkpoint
 
 
-def load_table(data: Path, habit: int, split: str, config: HomerConfig, limit: int | None = None,
-               seeds: list[int] | None = None, progress: bool = True, shard: tuple[int, int] = (0, 1)) -> HomeTable:
+def load_table(
+    data: Path,
+    habit: int,
+    split: str,
+    config: HomerConfig,
+    limit: int | None = None,
+    seeds: list[int] | None = None,
+    progress: bool = True,
+    shard: tuple[int, int] = (0, 1),
+) -> HomeTable:
     """The split's homes (the first `limit`; with `shard` = (k, n), every n-th of them from the k-th)."""
-    from tqdm import tqdm
-
     from sim.dataset import home_path, load_home, split_files
 
+    from tqdm import tqdm
+
     files = [home_path(data, habit, split, s) for s in seeds] if seeds is not None else split_files(data, habit, split)
-    files = (files[:limit] if limit else files)[shard[0]::shard[1]]
+    files = (files[:limit] if limit else files)[shard[0] :: shard[1]]
     graphs, assignments = [], []
     for path in tqdm(files, desc=f"habit {habit} {split} homes", unit="home", disable=not progress):
         record = load_home(path)
@@ -79,8 +94,9 @@ def draw_batch(table: HomeTable, rng: np.random.Generator, size: int, config: Ho
     return table.batch(homes, tau, tau_f, config)
 
 
-def train_step(model: GraphTranslator, optimizer: torch.optim.Optimizer, batch: GraphBatch,
-               ranks: Ranks = SINGLE) -> float:
+def train_step(
+    model: GraphTranslator, optimizer: torch.optim.Optimizer, batch: GraphBatch, ranks: Ranks = SINGLE
+) -> float:
     model.train()
     loss = location_loss(model.run(batch), batch.targets)
     optimizer.zero_grad(set_to_none=True)
@@ -90,9 +106,18 @@ def train_step(model: GraphTranslator, optimizer: torch.optim.Optimizer, batch: 
     return float(loss.detach())
 
 
-def train(data: Path, habit: int, out: Path, steps: int = DEFAULT_STEPS, batch_homes: int = DEFAULT_BATCH,
-          seed: int = 0, fresh: bool = False, save_every: int = 500, limit_homes: int | None = None,
-          progress: bool = True) -> Path:
+def train(
+    data: Path,
+    habit: int,
+    out: Path,
+    steps: int = DEFAULT_STEPS,
+    batch_homes: int = DEFAULT_BATCH,
+    seed: int = 0,
+    fresh: bool = False,
+    save_every: int = 500,
+    limit_homes: int | None = None,
+    progress: bool = True,
+) -> Path:
     """Train one cross-home model on a habit's train split; deterministic given `seed`; resumes from `out`.
     Under torchrun, data-parallel (flowmaps.distributed): each rank its shard of the homes, gradients
     averaged, rank 0 saves."""
@@ -113,19 +138,28 @@ def train(data: Path, habit: int, out: Path, steps: int = DEFAULT_STEPS, batch_h
         if start >= steps:
             print(f"{directory}: already trained for {start} steps; pass --fresh to retrain")
             return directory
-    table = load_table(data, habit, "train", config, limit=limit_homes, progress=progress and ranks.main,
-                       shard=ranks.shard)
+    table = load_table(
+        data, habit, "train", config, limit=limit_homes, progress=progress and ranks.main, shard=ranks.shard
+    )
     began, began_cpu = time.perf_counter(), time.process_time()
     running = None
 
     def info(loss: float) -> dict:
-        return {"rng_state": rng.bit_generator.state, "train_homes": len(table) * ranks.world, "loss": loss,
-                "ranks": ranks.world, "batch_per_rank": batch_homes, "effective_batch": batch_homes * ranks.world,
-                "train_seconds": round(seconds + time.perf_counter() - began, 1),
-                "train_cpu_seconds": round(cpu_seconds + time.process_time() - began_cpu, 1), "data": str(data)}
+        return {
+            "rng_state": rng.bit_generator.state,
+            "train_homes": len(table) * ranks.world,
+            "loss": loss,
+            "ranks": ranks.world,
+            "batch_per_rank": batch_homes,
+            "effective_batch": batch_homes * ranks.world,
+            "train_seconds": round(seconds + time.perf_counter() - began, 1),
+            "train_cpu_seconds": round(cpu_seconds + time.process_time() - began_cpu, 1),
+            "data": str(data),
+        }
 
-    with tqdm(total=steps, initial=start, desc=f"homer habit {habit}", unit="step",
-              disable=not progress or not ranks.main) as bar:
+    with tqdm(
+        total=steps, initial=start, desc=f"homer habit {habit}", unit="step", disable=not progress or not ranks.main
+    ) as bar:
         for step in range(start, steps):
             loss = train_step(model, optimizer, draw_batch(table, rng, batch_homes, config), ranks)
             running = loss if running is None else 0.98 * running + 0.02 * loss
@@ -141,11 +175,14 @@ def _resume(directory: Path, config: HomerConfig, model, optimizer, rng) -> tupl
     from flowmaps.checkpoints import CheckpointError, read_checkpoint_config
 
     saved_config = read_checkpoint_config(directory, HomerConfig)
-    same = {k: v for k, v in saved_config.to_dict().items() if k != "steps"} == \
-        {k: v for k, v in config.to_dict().items() if k != "steps"}
+    same = {k: v for k, v in saved_config.to_dict().items() if k != "steps"} == {
+        k: v for k, v in config.to_dict().items() if k != "steps"
+    }
     if not same:
-        raise CheckpointError(f"{directory}: holds a HOMER run with another configuration "
-                              f"({saved_config.to_dict()}); pass --fresh to overwrite it or choose another --out")
+        raise CheckpointError(
+            f"{directory}: holds a HOMER run with another configuration "
+            f"({saved_config.to_dict()}); pass --fresh to overwrite it or choose another --out"
+        )
     saved, checkpoint = load_homer(directory, optimizer)
     model.load_state_dict(saved.state_dict())
     info = checkpoint.info

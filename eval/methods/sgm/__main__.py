@@ -27,16 +27,19 @@ def main(argv=None) -> int:
         return 2
     from eval.methods.sgm.train import checkpoint_dir, train
 
-    config = dataclasses.replace(SGMConfig(), habit=args.habit, steps=args.steps, graphs_per_batch=args.batch,
-                                 seed=args.seed)
+    config = dataclasses.replace(
+        SGMConfig(), habit=args.habit, steps=args.steps, graphs_per_batch=args.batch, seed=args.seed
+    )
     out = checkpoint_dir(args.out, args.habit)
     try:
         _, stats = train(args.data, args.habit, config, out)
     except (FileNotFoundError, CheckpointError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"SGM habit {args.habit}: {stats['steps']} steps in {stats['seconds']:.0f} s, final loss "
-          f"{stats['final_loss']:.4f}; checkpoint in {out}")
+    print(
+        f"SGM habit {args.habit}: {stats['steps']} steps in {stats['seconds']:.0f} s, final loss "
+        f"{stats['final_loss']:.4f}; checkpoint in {out}"
+    )
     return 0
 
 

@@ -44,11 +44,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from sim import catalog
 from sim.habits import HOURS_PER_DAY, T
 from sim.homespec import HomeSpec, fits_on_surface
+
+import numpy as np
 
 HOUSE, FLOOR, ROOM, FURNITURE, OBJECT = range(5)
 NODE_TYPES = ("house", "floor", "room", "furniture", "object")
@@ -56,13 +56,37 @@ ON_TOP, IN, CONTAINS, UNDER, CONNECTED = range(5)
 EDGE_TYPES = ("onTop", "in", "contains", "under", "connected")
 RECIPROCAL = {ON_TOP: UNDER, IN: CONTAINS}
 
-NODE_FEATURES = ("time_since_observed", "times_observed", "time_since_state_change", "times_state_changed",
-                 "state_change_freq")
-EDGE_FEATURES = ("class_prior", "time_since_observed", "time_since_state_change", "times_observed",
-                 "times_state_true", "freq_true", "times_state_changed", "state_change_freq",
-                 "last_observed_state", "prior_prob")
-QUERY_FEATURES = ("horizon", "log_horizon", "sin_hour_f", "cos_hour_f", "sin_day_f", "cos_day_f",
-                  "sin_hour", "cos_hour", "sin_day", "cos_day")
+NODE_FEATURES = (
+    "time_since_observed",
+    "times_observed",
+    "time_since_state_change",
+    "times_state_changed",
+    "state_change_freq",
+)
+EDGE_FEATURES = (
+    "class_prior",
+    "time_since_observed",
+    "time_since_state_change",
+    "times_observed",
+    "times_state_true",
+    "freq_true",
+    "times_state_changed",
+    "state_change_freq",
+    "last_observed_state",
+    "prior_prob",
+)
+QUERY_FEATURES = (
+    "horizon",
+    "log_horizon",
+    "sin_hour_f",
+    "cos_hour_f",
+    "sin_day_f",
+    "cos_day_f",
+    "sin_hour",
+    "cos_hour",
+    "sin_day",
+    "cos_day",
+)
 EDGE_DIM = len(EDGE_FEATURES) + len(QUERY_FEATURES)
 TIME_SCALE = float(T)
 
@@ -140,8 +164,12 @@ class HomeLayout:
 
 def home_layout(home: HomeSpec, prior_table: np.ndarray) -> HomeLayout:
     n_rooms, n_rec, n_obj = len(home.rooms), len(home.receptacles), len(home.objects)
-    tokens = [class_token(HOUSE), class_token(FLOOR)] + [class_token(ROOM, r.type) for r in home.rooms] \
-        + [class_token(FURNITURE, r.cls) for r in home.receptacles] + [class_token(OBJECT, o.cls) for o in home.objects]
+    tokens = (
+        [class_token(HOUSE), class_token(FLOOR)]
+        + [class_token(ROOM, r.type) for r in home.rooms]
+        + [class_token(FURNITURE, r.cls) for r in home.receptacles]
+        + [class_token(OBJECT, o.cls) for o in home.objects]
+    )
     types = [HOUSE, FLOOR] + [ROOM] * n_rooms + [FURNITURE] * n_rec + [OBJECT] * n_obj
     room0, rec0 = 2, 2 + n_rooms
     relations = [(1, 0, IN)] + [(room0 + k, 1, IN) for k in range(n_rooms)]
@@ -153,12 +181,20 @@ def home_layout(home: HomeSpec, prior_table: np.ndarray) -> HomeLayout:
     pair_receptacles = np.concatenate(candidates).astype(np.int64)
     instance = np.stack([freq_prior_probabilities(prior_table, home, i) for i in range(n_obj)])
     class_prior = prior_table[[catalog.OBJECT_ID[o.cls] for o in home.objects]][:, rec_classes]
-    return HomeLayout(home, n_rooms, np.array([r.room for r in home.receptacles], dtype=np.int64), candidates,
-                      np.array(tokens, dtype=np.int64), np.array(types, dtype=np.int64),
-                      np.array(relations, dtype=np.int64).reshape(-1, 3), pair_objects, pair_receptacles,
-                      class_prior[pair_objects, pair_receptacles].astype(np.float32),
-                      instance[pair_objects, pair_receptacles].astype(np.float32),
-                      np.concatenate([[0], np.cumsum([len(c) for c in candidates])]).astype(np.int64))
+    return HomeLayout(
+        home,
+        n_rooms,
+        np.array([r.room for r in home.receptacles], dtype=np.int64),
+        candidates,
+        np.array(tokens, dtype=np.int64),
+        np.array(types, dtype=np.int64),
+        np.array(relations, dtype=np.int64).reshape(-1, 3),
+        pair_objects,
+        pair_receptacles,
+        class_prior[pair_objects, pair_receptacles].astype(np.float32),
+        instance[pair_objects, pair_receptacles].astype(np.float32),
+        np.concatenate([[0], np.cumsum([len(c) for c in candidates])]).astype(np.int64),
+    )
 
 
 @dataclass(frozen=True)
@@ -193,10 +229,17 @@ def change_statistics(changed: np.ndarray, tau: int) -> tuple[np.ndarray, np.nda
 
 def query_features(tau: int, tau_f: int) -> np.ndarray:
     horizon = tau_f - tau
-    angles = [2 * np.pi * (tau_f % HOURS_PER_DAY) / HOURS_PER_DAY, 2 * np.pi * ((tau_f // HOURS_PER_DAY) % 7) / 7,
-              2 * np.pi * (tau % HOURS_PER_DAY) / HOURS_PER_DAY, 2 * np.pi * ((tau // HOURS_PER_DAY) % 7) / 7]
-    return np.array([horizon / TIME_SCALE, np.log1p(horizon) / np.log1p(TIME_SCALE)]
-                    + [f(a) for a in angles for f in (np.sin, np.cos)], dtype=np.float32)
+    angles = [
+        2 * np.pi * (tau_f % HOURS_PER_DAY) / HOURS_PER_DAY,
+        2 * np.pi * ((tau_f // HOURS_PER_DAY) % 7) / 7,
+        2 * np.pi * (tau % HOURS_PER_DAY) / HOURS_PER_DAY,
+        2 * np.pi * ((tau // HOURS_PER_DAY) % 7) / 7,
+    ]
+    return np.array(
+        [horizon / TIME_SCALE, np.log1p(horizon) / np.log1p(TIME_SCALE)]
+        + [f(a) for a in angles for f in (np.sin, np.cos)],
+        dtype=np.float32,
+    )
 
 
 def build_graph(layout: HomeLayout, history: np.ndarray, tau_f: int) -> SceneGraph:
@@ -219,8 +262,16 @@ def build_graph(layout: HomeLayout, history: np.ndarray, tau_f: int) -> SceneGra
     room_changes, room_since = change_statistics((in_room[1:] != in_room[:-1]).any(axis=1), tau)
     changes = np.concatenate([[0, 0], room_changes, rec_changes, obj_changes]).astype(np.float64)
     since = np.concatenate([[n_obs, n_obs], room_since, rec_since, obj_since]).astype(np.float64)
-    node_features = np.stack([np.zeros(layout.n_nodes), np.full(layout.n_nodes, n_obs / TIME_SCALE),
-                              since / TIME_SCALE, changes / TIME_SCALE, changes / n_obs], axis=1)
+    node_features = np.stack(
+        [
+            np.zeros(layout.n_nodes),
+            np.full(layout.n_nodes, n_obs / TIME_SCALE),
+            since / TIME_SCALE,
+            changes / TIME_SCALE,
+            changes / n_obs,
+        ],
+        axis=1,
+    )
 
     # Edge counters: structural relations always hold; (object, receptacle) pairs from the history.
     po, pr = layout.pair_objects, layout.pair_receptacles
@@ -228,15 +279,29 @@ def build_graph(layout: HomeLayout, history: np.ndarray, tau_f: int) -> SceneGra
     pair_changes, pair_since = change_statistics(flips[:, po, pr], tau)
     true = pair_on.sum(axis=0)
     n_struct = len(layout.relations)
-    struct = np.tile(np.array([1.0, 0.0, n_obs / TIME_SCALE, n_obs / TIME_SCALE, n_obs / TIME_SCALE, 1.0, 0.0, 0.0,
-                               1.0, 1.0]), (n_struct, 1))
-    pairs = np.stack([layout.pair_class_prior, np.zeros(len(po)), pair_since / TIME_SCALE,
-                      np.full(len(po), n_obs / TIME_SCALE), true / TIME_SCALE, true / n_obs,
-                      pair_changes / TIME_SCALE, pair_changes / n_obs, pair_on[-1].astype(np.float64),
-                      layout.pair_instance_prior], axis=1)
+    struct = np.tile(
+        np.array([1.0, 0.0, n_obs / TIME_SCALE, n_obs / TIME_SCALE, n_obs / TIME_SCALE, 1.0, 0.0, 0.0, 1.0, 1.0]),
+        (n_struct, 1),
+    )
+    pairs = np.stack(
+        [
+            layout.pair_class_prior,
+            np.zeros(len(po)),
+            pair_since / TIME_SCALE,
+            np.full(len(po), n_obs / TIME_SCALE),
+            true / TIME_SCALE,
+            true / n_obs,
+            pair_changes / TIME_SCALE,
+            pair_changes / n_obs,
+            pair_on[-1].astype(np.float64),
+            layout.pair_instance_prior,
+        ],
+        axis=1,
+    )
     relation_features = np.concatenate([struct, pairs]).astype(np.float32)
     relation_features = np.concatenate(
-        [relation_features, np.tile(query_features(tau, tau_f), (len(relation_features), 1))], axis=1)
+        [relation_features, np.tile(query_features(tau, tau_f), (len(relation_features), 1))], axis=1
+    )
 
     # Relation "child R parent" -> edges parent -> child (type R) and child -> parent (reciprocal).
     child = np.concatenate([layout.relations[:, 0], np.array([layout.object_node(o) for o in po], dtype=np.int64)])
@@ -244,6 +309,13 @@ def build_graph(layout: HomeLayout, history: np.ndarray, tau_f: int) -> SceneGra
     kind = np.concatenate([layout.relations[:, 2], np.full(len(po), ON_TOP)])
     reciprocal = np.where(kind == ON_TOP, UNDER, CONTAINS)
     edge_index = np.stack([np.concatenate([parent, child]), np.concatenate([child, parent])])
-    return SceneGraph(layout, tau, tau_f, node_features.astype(np.float32), edge_index,
-                      np.concatenate([kind, reciprocal]), np.concatenate([relation_features, relation_features]),
-                      n_struct + np.arange(len(po)))
+    return SceneGraph(
+        layout,
+        tau,
+        tau_f,
+        node_features.astype(np.float32),
+        edge_index,
+        np.concatenate([kind, reciprocal]),
+        np.concatenate([relation_features, relation_features]),
+        n_struct + np.arange(len(po)),
+    )

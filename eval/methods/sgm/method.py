@@ -4,15 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sim.homespec import HomeSpec
+
 import numpy as np
 import torch
 
-from eval.methods.base import ReceptacleMethod
 from eval.core.protocol import Query
+from eval.methods.base import ReceptacleMethod
 from eval.methods.sgm.graph import HomeLayout, SceneGraph, build_graph, home_layout
 from eval.methods.sgm.model import SGMNetwork, collate
 from eval.methods.sgm.train import load_network
-from sim.homespec import HomeSpec
 
 GRAPHS_PER_FORWARD = 64
 _LAYOUT_CACHE = 128
@@ -30,7 +31,7 @@ class SGM(ReceptacleMethod):
         self._layouts: dict[int, tuple[HomeSpec, HomeLayout]] = {}
 
     @staticmethod
-    def from_checkpoint(path: str | Path) -> "SGM":
+    def from_checkpoint(path: str | Path) -> SGM:
         """Load checkpoints/habit<h>/sgm/ (or any SGM checkpoint directory); a bad one raises
         flowmaps.checkpoints.CheckpointError naming the path."""
         network, _ = load_network(path)

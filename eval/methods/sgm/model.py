@@ -52,14 +52,16 @@ class SGMConfig:
         return {"method": "sgm", **dataclasses.asdict(self)}
 
     @staticmethod
-    def from_dict(data: dict) -> "SGMConfig":
+    def from_dict(data: dict) -> SGMConfig:
         data = dict(data)
         if data.pop("method", None) != "sgm":
-            raise ValueError("not an SGM config (no \"method\": \"sgm\")")
+            raise ValueError('not an SGM config (no "method": "sgm")')
         names = {f.name for f in dataclasses.fields(SGMConfig)}
         if set(data) != names:
-            raise ValueError(f"config fields differ from SGMConfig: missing {sorted(names - set(data))}, "
-                             f"unknown {sorted(set(data) - names)}")
+            raise ValueError(
+                f"config fields differ from SGMConfig: missing {sorted(names - set(data))}, "
+                f"unknown {sorted(set(data) - names)}"
+            )
         for key in ("node_hidden", "edge_hidden", "output_hidden"):
             data[key] = tuple(data[key])
         return SGMConfig(**data)
@@ -91,9 +93,19 @@ class HEATConv(nn.Module):
     """Heterogeneous edge-enhanced graph attention (see the module docstring); messages flow
     edge_index[0] -> edge_index[1], attention is normalised over each target's incoming edges."""
 
-    def __init__(self, in_channels: int, out_channels: int, num_node_types: int, num_edge_types: int,
-                 edge_type_emb_dim: int, edge_dim: int, edge_attr_emb_dim: int, heads: int = 1,
-                 negative_slope: float = 0.2, dropout: float = 0.0):
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        num_node_types: int,
+        num_edge_types: int,
+        edge_type_emb_dim: int,
+        edge_dim: int,
+        edge_attr_emb_dim: int,
+        heads: int = 1,
+        negative_slope: float = 0.2,
+        dropout: float = 0.0,
+    ):
         super().__init__()
         self.out_channels, self.heads = out_channels, heads
         self.negative_slope, self.dropout = negative_slope, dropout
@@ -108,7 +120,9 @@ class HEATConv(nn.Module):
         source, target = edge_index[0], edge_index[1]
         type_emb = F.leaky_relu(self.edge_type_emb(edge_type), self.negative_slope)
         attr_emb = F.leaky_relu(self.edge_attr_emb(edge_attr), self.negative_slope)
-        score = F.leaky_relu(self.att(torch.cat([x[target], x[source], type_emb, attr_emb], dim=-1)), self.negative_slope)
+        score = F.leaky_relu(
+            self.att(torch.cat([x[target], x[source], type_emb, attr_emb], dim=-1)), self.negative_slope
+        )
         alpha = segment_softmax(score, target, len(x))
         alpha = F.dropout(alpha, p=self.dropout, training=self.training)
         message = self.lin(torch.cat([x[source], attr_emb], dim=-1)).unsqueeze(-2) * alpha.unsqueeze(-1)  # [E, H, C]
@@ -175,14 +189,20 @@ def collate(graphs: list[SceneGraph], queries: list[tuple[int, int]], targets: l
                 raise ValueError(f"receptacle {targets[q]} is not a candidate of object {o} ({recs.tolist()})")
             labels[q, :n] = hits
     cat = np.concatenate
-    return Batch(torch.from_numpy(cat([g.layout.class_tokens for g in graphs])),
-                 torch.from_numpy(cat([g.layout.node_types for g in graphs])),
-                 torch.from_numpy(cat([g.node_features for g in graphs])),
-                 torch.from_numpy(cat([g.edge_index + node_offsets[k] for k, g in enumerate(graphs)], axis=1)),
-                 torch.from_numpy(cat([g.edge_types for g in graphs])),
-                 torch.from_numpy(cat([g.edge_features for g in graphs])),
-                 torch.from_numpy(object_node), torch.from_numpy(cand_nodes), torch.from_numpy(cand_edges),
-                 torch.from_numpy(mask), candidates, torch.from_numpy(labels) if targets is not None else None)
+    return Batch(
+        torch.from_numpy(cat([g.layout.class_tokens for g in graphs])),
+        torch.from_numpy(cat([g.layout.node_types for g in graphs])),
+        torch.from_numpy(cat([g.node_features for g in graphs])),
+        torch.from_numpy(cat([g.edge_index + node_offsets[k] for k, g in enumerate(graphs)], axis=1)),
+        torch.from_numpy(cat([g.edge_types for g in graphs])),
+        torch.from_numpy(cat([g.edge_features for g in graphs])),
+        torch.from_numpy(object_node),
+        torch.from_numpy(cand_nodes),
+        torch.from_numpy(cand_edges),
+        torch.from_numpy(mask),
+        candidates,
+        torch.from_numpy(labels) if targets is not None else None,
+    )
 
 
 class SGMNetwork(nn.Module):
@@ -199,14 +219,27 @@ class SGMNetwork(nn.Module):
         self.class_embedding = nn.Embedding(N_CLASS_TOKENS, c.class_embedding_dim)
         self.node_mlp = _mlp([c.class_embedding_dim + len(NODE_FEATURES), *c.node_hidden, c.node_embedding_dim])
         self.edge_mlp = _mlp([EDGE_DIM, *c.edge_hidden, c.edge_embedding_dim])
-        self.conv = HEATConv(c.node_embedding_dim, c.node_embedding_dim, len(NODE_TYPES), len(EDGE_TYPES),
-                             c.edge_type_embedding_dim, c.edge_embedding_dim, c.edge_embedding_dim,
-                             heads=c.heat_heads, dropout=c.heat_dropout)
+        self.conv = HEATConv(
+            c.node_embedding_dim,
+            c.node_embedding_dim,
+            len(NODE_TYPES),
+            len(EDGE_TYPES),
+            c.edge_type_embedding_dim,
+            c.edge_embedding_dim,
+            c.edge_embedding_dim,
+            heads=c.heat_heads,
+            dropout=c.heat_dropout,
+        )
         width = c.node_embedding_dim * c.heat_heads  # heads are concatenated, as in PyG
         self.node_out = nn.Identity() if c.heat_heads == 1 else nn.Linear(width, c.node_embedding_dim)
         d_model = c.node_embedding_dim + c.edge_embedding_dim
-        layer = nn.TransformerEncoderLayer(d_model=d_model, nhead=c.transformer_heads, dim_feedforward=d_model,
-                                           dropout=c.transformer_dropout, batch_first=True)
+        layer = nn.TransformerEncoderLayer(
+            d_model=d_model,
+            nhead=c.transformer_heads,
+            dim_feedforward=d_model,
+            dropout=c.transformer_dropout,
+            batch_first=True,
+        )
         self.transformer = nn.TransformerEncoder(layer, num_layers=c.transformer_layers, enable_nested_tensor=False)
         self.output_mlp = _mlp([d_model, *c.output_hidden])
         self.output_layer = nn.Linear(c.output_hidden[-1], 1)

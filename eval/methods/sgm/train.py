@@ -20,17 +20,23 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from sim.dataset import load_freq_prior, load_home, split_files
+
 import numpy as np
 import torch
-
-from flowmaps.distributed import average_gradients, barrier, init_ranks
 from tqdm import tqdm
 
 from eval.methods.sgm.graph import HomeLayout, SceneGraph, build_graph, home_layout
 from eval.methods.sgm.model import SGMConfig, SGMNetwork, collate, weighted_bce
-from flowmaps.checkpoints import (METADATA_FILE, CheckpointError, checkpoint_tensors, load_checkpoint,
-                                  read_checkpoint_config, save_checkpoint)
-from sim.dataset import load_freq_prior, load_home, split_files
+from flowmaps.checkpoints import (
+    METADATA_FILE,
+    CheckpointError,
+    checkpoint_tensors,
+    load_checkpoint,
+    read_checkpoint_config,
+    save_checkpoint,
+)
+from flowmaps.distributed import average_gradients, barrier, init_ranks
 
 POOL_SIZE = 256
 
@@ -59,7 +65,9 @@ class HomePool:
         return home_layout(record.home, self.table), record.assignment.astype(np.int64)
 
     def refresh(self) -> None:
-        self.entries[int(self.rng.integers(len(self.entries)))] = self._load(self.files[int(self.rng.integers(len(self.files)))])
+        self.entries[int(self.rng.integers(len(self.entries)))] = self._load(
+            self.files[int(self.rng.integers(len(self.files)))]
+        )
 
     def draw(self) -> tuple[HomeLayout, np.ndarray]:
         return self.entries[int(self.rng.integers(len(self.entries)))]
@@ -80,15 +88,21 @@ def sample_batch(pool: HomePool, rng: np.random.Generator, n_graphs: int):
     return graphs, queries, targets
 
 
-def train(data: Path, habit: int, config: SGMConfig, out: Path | None = None, progress: bool = True,
-          pool_size: int = POOL_SIZE) -> tuple[SGMNetwork, dict]:
+def train(
+    data: Path,
+    habit: int,
+    config: SGMConfig,
+    out: Path | None = None,
+    progress: bool = True,
+    pool_size: int = POOL_SIZE,
+) -> tuple[SGMNetwork, dict]:
     """Train on the habit's train split; with `out`, write the checkpoint there. Returns (network, stats).
     Under torchrun, data-parallel (flowmaps.distributed): each rank its shard of the homes, gradients
     averaged, rank 0 saves."""
     torch.set_num_threads(1)
     ranks = init_ranks(torch.device("cpu"))
     table = load_freq_prior(data, habit)
-    files = split_files(data, habit, "train")[ranks.rank::ranks.world]
+    files = split_files(data, habit, "train")[ranks.rank :: ranks.world]
     rng = ranks.rng([config.seed, habit])
     started, cpu_started = time.perf_counter(), time.process_time()
     losses = []
@@ -112,14 +126,31 @@ def train(data: Path, habit: int, config: SGMConfig, out: Path | None = None, pr
             if step % 50 == 0:
                 bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}")
     network.eval()
-    stats = {"steps": config.steps, "seconds": round(time.perf_counter() - started, 1),
-             "cpu_seconds": round(time.process_time() - cpu_started, 1),
-             "final_loss": float(np.mean(losses[-100:])) if losses else None, "train_homes": len(files) * ranks.world,
-             **({"ranks": ranks.world, "batch_per_rank": config.graphs_per_batch,
-                 "effective_batch": config.graphs_per_batch * ranks.world} if ranks.world > 1 else {})}
+    stats = {
+        "steps": config.steps,
+        "seconds": round(time.perf_counter() - started, 1),
+        "cpu_seconds": round(time.process_time() - cpu_started, 1),
+        "final_loss": float(np.mean(losses[-100:])) if losses else None,
+        "train_homes": len(files) * ranks.world,
+        **(
+            {
+                "ranks": ranks.world,
+                "batch_per_rank": config.graphs_per_batch,
+                "effective_batch": config.graphs_per_batch * ranks.world,
+            }
+            if ranks.world > 1
+            else {}
+        ),
+    }
     if out is not None and ranks.main:
-        save_checkpoint(out, config, {"network": network}, config.steps, optimizer=optimizer,
-                        info={"method": "sgm", "habit": habit, "data": str(data), **stats})
+        save_checkpoint(
+            out,
+            config,
+            {"network": network},
+            config.steps,
+            optimizer=optimizer,
+            info={"method": "sgm", "habit": habit, "data": str(data), **stats},
+        )
     barrier(ranks)
     return network, stats
 
@@ -128,8 +159,10 @@ def load_network(directory: str | Path) -> tuple[SGMNetwork, dict]:
     """The network of an SGM checkpoint and its checkpoint.json; errors name the path."""
     directory = Path(directory)
     if not directory.is_dir():
-        raise CheckpointError(f"{directory}: no such SGM checkpoint directory; train one with "
-                              f"`python -m eval.methods.sgm train --habit <h>`")
+        raise CheckpointError(
+            f"{directory}: no such SGM checkpoint directory; train one with "
+            f"`python -m eval.methods.sgm train --habit <h>`"
+        )
     network = SGMNetwork(read_checkpoint_config(directory, SGMConfig), np.zeros((0, 0)))
     tensors = checkpoint_tensors(directory)
     if "network.prior_table" in tensors:  # the table's shape comes from the checkpoint

@@ -14,8 +14,8 @@ from eval.core.metrics import (
     floor_histograms,
     jensen_shannon,
     min_fde,
-    msr,
     mspl,
+    msr,
     objnav_summary,
     paired_min_fde,
     recall_at_1,
@@ -81,7 +81,7 @@ def test_paired_min_fde_difference_its_error_and_share():
     result = paired_min_fde(a, b)
     assert result["objects"] == 3 and result["a_better_share"] == pytest.approx(2 / 3, abs=1e-3)
     assert result["a_minus_b_mean"] == pytest.approx(-0.2 / 3, abs=1e-4)
-    assert result["standard_error"] == pytest.approx(0.15275 / 3 ** 0.5, abs=1e-4)  # sd of (-0.1, -0.2, 0.1)
+    assert result["standard_error"] == pytest.approx(0.15275 / 3**0.5, abs=1e-4)  # sd of (-0.1, -0.2, 0.1)
 
 
 def test_paired_min_fde_needs_two_common_objects():
@@ -267,8 +267,11 @@ def test_objnav_summary_has_the_paper_columns():
 
 
 def test_episode_scores_average_to_the_run_rates():
-    episodes = [*four_episodes(), EpisodeOutcome(found_depth=12, shortest_path=3.0, path_length=30.0, steps=900),
-                EpisodeOutcome(found_depth=10, shortest_path=2.0, path_length=8.0, steps=400)]
+    episodes = [
+        *four_episodes(),
+        EpisodeOutcome(found_depth=12, shortest_path=3.0, path_length=30.0, steps=900),
+        EpisodeOutcome(found_depth=10, shortest_path=2.0, path_length=8.0, steps=400),
+    ]
     scores = [episode_scores(e.found_depth, spl(True, e.shortest_path, e.path_length)) for e in episodes]
     summary = objnav_summary(episodes)
     for column in ("SR@1", "mSR", "mSPL"):

@@ -8,8 +8,17 @@ from pathlib import Path
 import mujoco
 import numpy
 
-from eval.core.provenance import (REPOSITORY, checkpoint_record, code_version, content_hash, cpu_model, describe,
-                                  machine, provenance, write_result)
+from eval.core.provenance import (
+    REPOSITORY,
+    checkpoint_record,
+    code_version,
+    content_hash,
+    cpu_model,
+    describe,
+    machine,
+    provenance,
+    write_result,
+)
 
 SHIPPED = Path(__file__).resolve().parents[3] / "checkpoints" / "habit2" / "cpu"
 
@@ -49,8 +58,11 @@ def test_a_run_records_its_options_and_code(tmp_path):
 
 
 def test_a_result_file_is_stamped_with_the_commit_and_the_machine(tmp_path):
-    path = write_result(tmp_path / "sub" / "result.json", {"a": 1, "per_episode": {"index": [0, 1], "x": [None, 2.5]}},
-                        one_line=("per_episode",))
+    path = write_result(
+        tmp_path / "sub" / "result.json",
+        {"a": 1, "per_episode": {"index": [0, 1], "x": [None, 2.5]}},
+        one_line=("per_episode",),
+    )
     text = path.read_text()
     assert text.endswith("}\n") and '\n  "index": [0, 1],\n  "x": [null, 2.5]\n' in text  # a list a line
     result = json.loads(text)

@@ -1,22 +1,32 @@
 """The belief search: the exact order against brute force, the belief's floor and evidence, what the
 camera shows of a top, and episodes under the shared planner."""
 
+from sim.dataset import home_path, load_home
+from sim.homespec import fits_on_surface
+
 import numpy as np
 import pytest
 
+from eval.core.protocol import Belief
+from eval.core.records import EpisodeSpec
 from eval.env.belief_search import (
-    FLOOR, GRID, MAX_VISITS_PER_RECEPTACLE, EvidenceRule, SearchBelief, best_order, brute_force_order, choose, expected_time, grid_points,
+    FLOOR,
+    GRID,
+    MAX_VISITS_PER_RECEPTACLE,
+    EvidenceRule,
+    SearchBelief,
+    best_order,
+    brute_force_order,
+    choose,
+    expected_time,
+    grid_points,
     visible_points,
 )
-from eval.core.records import EpisodeSpec
 from eval.env.runner import EpisodeRunner
 from eval.env.search import BeliefSearch
 from eval.env.world import World
 from eval.methods.priors import OraclePosterior
-from eval.core.protocol import Belief
 from robots.planner import OccupancyGrid
-from sim.dataset import home_path, load_home
-from sim.homespec import fits_on_surface
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -29,7 +39,9 @@ def test_the_exact_order_equals_brute_force(seed):
     rest = 1.0 - masses.sum()
     start, pair = distance[0, 1:], distance[1:, 1:]
     exact, brute = best_order(start, pair, masses, rest), brute_force_order(start, pair, masses, rest)
-    assert expected_time(exact, start, pair, masses, rest) == pytest.approx(expected_time(brute, start, pair, masses, rest))
+    assert expected_time(exact, start, pair, masses, rest) == pytest.approx(
+        expected_time(brute, start, pair, masses, rest)
+    )
     assert sorted(exact) == list(range(n))
     assert choose("lookahead", start, pair, masses, rest) == exact[0]
 
@@ -62,7 +74,9 @@ def test_the_belief_has_a_floor_on_every_compatible_receptacle_and_loses_what_is
     assert masses[compatible[0]] == pytest.approx(1 - FLOOR)
     seen = {compatible[0]: np.ones(len(belief.points[compatible[0]]), bool)}
     assert belief.observe(seen) == pytest.approx(1 - FLOOR)
-    assert belief.masses()[compatible[0]] == 0.0 and belief.normalised()[compatible[1]] == pytest.approx(1 / (len(compatible) - 1))
+    assert belief.masses()[compatible[0]] == 0.0 and belief.normalised()[compatible[1]] == pytest.approx(
+        1 / (len(compatible) - 1)
+    )
     # The belief never runs out before the compatible receptacles do: each keeps mass until visited.
     for r in compatible:
         for _ in range(MAX_VISITS_PER_RECEPTACLE):
@@ -81,7 +95,9 @@ def test_a_point_seen_empty_keeps_its_miss_share_once_and_is_not_tested_again(re
     size = home.objects[0].size
     compatible = [r.index for r in home.receptacles if fits_on_surface(size, r.surface)]
     hard = SearchBelief(home, Belief(np.array([compatible[0]]), np.array([1.0])), size)
-    soft = SearchBelief(home, Belief(np.array([compatible[0]]), np.array([1.0])), size, rule=EvidenceRule(point_miss=0.2))
+    soft = SearchBelief(
+        home, Belief(np.array([compatible[0]]), np.array([1.0])), size, rule=EvidenceRule(point_miss=0.2)
+    )
     r, n = compatible[0], len(hard.points[compatible[0]])
     half = np.arange(n) < n // 2
     assert hard.observe({r: half}) == pytest.approx((1 - FLOOR) / 2)
@@ -137,8 +153,9 @@ def test_a_top_in_view_is_seen_and_one_behind_the_robot_is_not(record):
     grid = OccupancyGrid.from_home(home)
     size = home.objects[0].size
     target = next(r for r in home.receptacles if r.surface[4] < 1.0 and fits_on_surface(size, r.surface))
-    centre = np.array([(target.surface[0] + target.surface[2]) / 2, (target.surface[1] + target.surface[3]) / 2,
-                       target.surface[4]])
+    centre = np.array(
+        [(target.surface[0] + target.surface[2]) / 2, (target.surface[1] + target.surface[3]) / 2, target.surface[4]]
+    )
     pose = grid.viewing_pose(centre)
     with World(home, (0.0, 0.0, 0.0)) as world:
         world.teleport_objects(np.tile([[-50.0, -50.0, -5.0, 0.1, 0.1, 0.1]], (len(home.objects), 1)))  # tops bare
@@ -167,4 +184,6 @@ def test_the_oracle_under_the_belief_search_finds_its_target_and_logs_its_plans(
     plans = first["notes"]["belief_search"]["plans"]
     assert len(plans) == first["goals_visited"] and plans[0]["goal"] == first["goals"][0]["receptacle"]
     assert sum(plans[0]["belief"].values()) == pytest.approx(1.0, abs=1e-3)
-    assert {k: v for k, v in first.items() if k != "wall_time_s"} == {k: v for k, v in again.items() if k != "wall_time_s"}
+    assert {k: v for k, v in first.items() if k != "wall_time_s"} == {
+        k: v for k, v in again.items() if k != "wall_time_s"
+    }

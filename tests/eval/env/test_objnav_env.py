@@ -2,18 +2,18 @@
 end-of-episode contract, the shaped reward, and the scripted agent through the environment equal to
 the episode runner row for row."""
 
+from sim.dataset import home_path, load_home
+
 import numpy as np
 import pytest
 from absl.testing import absltest
 from dm_env import test_utils
 
 from eval.env.episodes import episode_specs
-
-from eval.env.runner import EpisodeRunner
 from eval.env.objnav_env import ObjNavEnvironment
+from eval.env.runner import EpisodeRunner
 from eval.env.scripted_agent import ScriptedAgent
 from eval.methods import build_method
-from sim.dataset import home_path, load_home
 
 
 @pytest.fixture(scope="module")
@@ -61,20 +61,25 @@ def test_gymnasium_env_checker_passes(data_root, specs):
     env.close()
 
 
-@pytest.mark.parametrize("action, message", [
-    ({"base": [0.1, 0.0], "head": [0.0, 0.0]}, "keys"),
-    ({"base": [0.1, 0.0, 0.0], "head": [0.0, 0.0], "torso": [0.2]}, r"shape \(2,\)"),
-    ({"base": [np.nan, 0.0], "head": [0.0, 0.0], "torso": [0.2]}, "not finite"),
-    ({"base": [0.1, 0.0], "head": [np.inf, 0.0], "torso": [0.2]}, "not finite"),
-    ([0.1, 0.0], "dict"),
-])
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        ({"base": [0.1, 0.0], "head": [0.0, 0.0]}, "keys"),
+        ({"base": [0.1, 0.0, 0.0], "head": [0.0, 0.0], "torso": [0.2]}, r"shape \(2,\)"),
+        ({"base": [np.nan, 0.0], "head": [0.0, 0.0], "torso": [0.2]}, "not finite"),
+        ({"base": [0.1, 0.0], "head": [np.inf, 0.0], "torso": [0.2]}, "not finite"),
+        ([0.1, 0.0], "dict"),
+    ],
+)
 def test_a_bad_action_is_refused_and_leaves_the_physics_alone(env, action, message):
     env.reset()
     env.step(STILL)
     before = env.world.data.qpos.copy(), env.world.data.time, env.steps
     with pytest.raises(ValueError, match=message):
         env.step(action)
-    assert np.array_equal(env.world.data.qpos, before[0]) and env.world.data.time == before[1] and env.steps == before[2]
+    assert (
+        np.array_equal(env.world.data.qpos, before[0]) and env.world.data.time == before[1] and env.steps == before[2]
+    )
 
 
 def test_out_of_bound_actions_are_clipped_to_the_spec(env):
@@ -84,8 +89,9 @@ def test_out_of_bound_actions_are_clipped_to_the_spec(env):
     spec = env.action_spec()
     v, omega = env.world.robot.base_ctrl(env.world.data)
     assert v == pytest.approx(spec["base"].maximum[0]) and omega == 0.0  # reached the v_max setpoint
-    assert env.world.robot.head_ctrl(env.world.data) == pytest.approx(tuple(spec["head"].maximum * [1, 0]
-                                                                           + spec["head"].minimum * [0, 1]))
+    assert env.world.robot.head_ctrl(env.world.data) == pytest.approx(
+        tuple(spec["head"].maximum * [1, 0] + spec["head"].minimum * [0, 1])
+    )
 
 
 def test_the_budget_truncates_with_discount_one_and_the_next_step_starts_a_new_episode(env, specs):
@@ -164,8 +170,13 @@ def test_a_logged_agent_episode_reads_like_an_objnav_log(data_root, specs, tmp_p
 
 def test_a_methods_ranked_goals_are_in_the_observation(data_root, specs):
     method = build_method("freqprior", 1, data_root, [data_root])
-    env = ObjNavEnvironment(data_root, 1, episodes=specs, images=False,
-                            goals=lambda query, start: method.goals(query, start, np.random.default_rng(0)).goals)
+    env = ObjNavEnvironment(
+        data_root,
+        1,
+        episodes=specs,
+        images=False,
+        goals=lambda query, start: method.goals(query, start, np.random.default_rng(0)).goals,
+    )
     timestep = env.reset(specs[0])
     expected = method.goals(env.query, np.array(specs[0].start[:2]), np.random.default_rng(0)).goals
     observation = timestep.observation

@@ -1,14 +1,13 @@
 """Episodes: the protocol's episode list, the runner's search and viewing poses."""
 
+from sim.dataset import home_path, load_home
+
 import numpy as np
 
 from eval.core.records import EpisodeSpec
-
 from eval.env.episodes import episode_specs
-
 from eval.env.runner import EpisodeRunner
 from eval.methods.priors import OraclePosterior
-from sim.dataset import home_path, load_home
 
 
 def test_protocol_episodes_are_deterministic(data_root):

@@ -1,16 +1,16 @@
 import math
 
+import sim  # noqa: F401
+from sim.freespace import approach_points
+from sim.homes import generate_home
+
+import mujoco
 import numpy as np
 import pytest
 
-import sim  # noqa: F401
-import mujoco
-
-from robots.planner import OccupancyGrid
-from sim.freespace import approach_points
-from sim.homes import generate_home
 from eval.env.visibility_cases import case_home, constructed_cases
 from eval.env.world import World
+from robots.planner import OccupancyGrid
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +113,8 @@ def test_object_outside_the_field_of_view_is_not_seen(cases):
 
 def test_every_constructed_case_gets_its_expected_answer(cases):
     assert len(cases) == 6 and {name: c["visible"] for name, c in cases.items()} == {
-        name: c["expected"] for name, c in cases.items()}
+        name: c["expected"] for name, c in cases.items()
+    }
 
 
 def _views(world, yaw, boxes, poses):

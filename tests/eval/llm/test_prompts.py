@@ -4,12 +4,21 @@ import dataclasses
 import math
 from pathlib import Path
 
+from sim.dataset import home_path, load_home, load_minival
+
 import numpy as np
 import pytest
 
-from eval.llm.prompts import elapsed, habit_hint, parse_probabilities, parse_ranking, probability_prompt, ranking_prompt, timestamp
 from eval.core.protocol import query_at
-from sim.dataset import home_path, load_home, load_minival
+from eval.llm.prompts import (
+    elapsed,
+    habit_hint,
+    parse_probabilities,
+    parse_ranking,
+    probability_prompt,
+    ranking_prompt,
+    timestamp,
+)
 
 GOLDEN = Path(__file__).with_name("golden_llm_prior_prompt.txt")
 
@@ -28,24 +37,28 @@ def test_the_prompt_is_the_papers_template_filled_in(query):
 
 
 def test_an_object_on_no_receptacle_is_said_so(query):
-    away = dataclasses.replace(query, assignment=np.where(np.arange(len(query.assignment)) == 0, -1,
-                                                          query.assignment))
+    away = dataclasses.replace(query, assignment=np.where(np.arange(len(query.assignment)) == 0, -1, query.assignment))
     assert "the Apple is not on any of the listed receptacles." in ranking_prompt(away, 10)[1]
 
 
 def test_timestamps_and_elapsed_time():
     assert timestamp(0) == "Week 1, Monday 00:00"
     assert timestamp(24 * 7 + 24 * 5 + 13) == "Week 2, Saturday 13:00"
-    assert elapsed(1) == "0 days and 1 hour" and elapsed(49) == "2 days and 1 hour" and elapsed(48) == "2 days and 0 hours"
+    assert (
+        elapsed(1) == "0 days and 1 hour" and elapsed(49) == "2 days and 1 hour" and elapsed(48) == "2 days and 0 hours"
+    )
 
 
-@pytest.mark.parametrize("reply, ranked, repairs", [
-    ("Sofa_1\nBed_2\nDesk_3", ["Sofa_1", "Bed_2", "Desk_3"], {}),
-    ("- Sofa_1\n2. Bed_2\n`Desk_3`", ["Sofa_1", "Desk_3", "Bed_2"], {"unknown_id": 1, "completed": 1}),
-    ("Sofa_1\nSofa_1\nBed_2\nDesk_3", ["Sofa_1", "Bed_2", "Desk_3"], {"duplicate": 1}),
-    ("", ["Desk_3", "Bed_2", "Sofa_1"], {"completed": 3}),
-    ("Sofa_1\nBed_2\nDesk_3\nTable_4", ["Sofa_1", "Bed_2", "Desk_3"], {"truncated": 1}),
-])
+@pytest.mark.parametrize(
+    "reply, ranked, repairs",
+    [
+        ("Sofa_1\nBed_2\nDesk_3", ["Sofa_1", "Bed_2", "Desk_3"], {}),
+        ("- Sofa_1\n2. Bed_2\n`Desk_3`", ["Sofa_1", "Desk_3", "Bed_2"], {"unknown_id": 1, "completed": 1}),
+        ("Sofa_1\nSofa_1\nBed_2\nDesk_3", ["Sofa_1", "Bed_2", "Desk_3"], {"duplicate": 1}),
+        ("", ["Desk_3", "Bed_2", "Sofa_1"], {"completed": 3}),
+        ("Sofa_1\nBed_2\nDesk_3\nTable_4", ["Sofa_1", "Bed_2", "Desk_3"], {"truncated": 1}),
+    ],
+)
 def test_replies_are_repaired_and_every_repair_counted(reply, ranked, repairs):
     ids, fallback = ["Sofa_1", "Bed_2", "Desk_3", "Table_4"], ["Desk_3", "Bed_2", "Sofa_1", "Table_4"]
     got, counted = parse_ranking(reply, ids, fallback, top=3)
@@ -57,7 +70,9 @@ def test_the_probability_prompt_carries_the_habit_hint_and_the_papers_wording(qu
     system, user = probability_prompt(query)
     assert system.startswith("You are an expert assistant that estimates where household objects")
     assert user.startswith("Behavioral context: This Apple has a few favorite places. Most often on ")
-    assert user.split("\n")[0].endswith("%).") and ". Also, on Week 1, Monday 10:00, the Apple is on" in user.replace("\n", " ")
+    assert user.split("\n")[0].endswith("%).") and ". Also, on Week 1, Monday 10:00, the Apple is on" in user.replace(
+        "\n", " "
+    )
     assert user.endswith("Use every receptacle id from the list, no extra commentary or numbering.")
     assert "`<receptacle_id>\\t<probability>`" in user
 
@@ -67,8 +82,9 @@ def test_the_habit_hints_follow_the_history(query):
     favourite = np.bincount(history[history >= 0]).argmax()
     assert f"Most often on {query.home.receptacles[favourite].cls}_{favourite} (" in habit_hint(query)
     balanced = dataclasses.replace(query, habit=2)
-    assert habit_hint(balanced) == ("This Apple doesn't have a favorite spot. It is equally likely to be on any "
-                                    "receptacle it can sit on")
+    assert habit_hint(balanced) == (
+        "This Apple doesn't have a favorite spot. It is equally likely to be on any receptacle it can sit on"
+    )
     moved = dataclasses.replace(query, habit=3, history_assignment=np.array([[4], [2], [2], [7], [2]]), target=0)
     names = [f"{query.home.receptacles[r].cls}_{r}" for r in (2, 7, 4)]
     assert habit_hint(moved).endswith(f"Recently seen at {', '.join(names)}")
@@ -80,7 +96,11 @@ def test_probability_replies_are_repaired_and_counted():
     assert weights == {"Sofa_1": 0.5, "Bed_2": 30.0, "Desk_3": 0.0}
     assert repairs == {"unknown_id": 1, "duplicate": 1, "bad_number": 1, "missing": 0}
     weights, repairs = parse_probabilities("Bed_2 lots", ids)
-    assert weights == {"Sofa_1": 0.0, "Bed_2": 0.0, "Desk_3": 0.0} and repairs["missing"] == 2 and repairs["bad_number"] == 1
+    assert (
+        weights == {"Sofa_1": 0.0, "Bed_2": 0.0, "Desk_3": 0.0}
+        and repairs["missing"] == 2
+        and repairs["bad_number"] == 1
+    )
 
 
 LGX_GOLDEN = Path(__file__).with_name("golden_tap_lgx_prompt.txt")
@@ -91,8 +111,9 @@ def test_the_lgx_prompt_is_the_papers_template_filled_in(query):
     seed (the last 3 hours up to tau) and one step entry."""
     from eval.llm.prompts import lgx_prior_memory, lgx_prompt, lgx_step_memory
 
-    memory = lgx_prior_memory(query)[-3:] + [lgx_step_memory(1, (1.04, 2.51, -math.pi / 2), ["Sink", "Mug"],
-                                                             "went toward Sink")]
+    memory = lgx_prior_memory(query)[-3:] + [
+        lgx_step_memory(1, (1.04, 2.51, -math.pi / 2), ["Sink", "Mug"], "went toward Sink")
+    ]
     system, user = lgx_prompt(query, memory, ["CounterTop", "Chair"])
     assert f"{system}\n---\n{user}\n" == LGX_GOLDEN.read_text()
     assert len(lgx_prior_memory(query)) == query.tau + 1

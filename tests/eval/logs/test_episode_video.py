@@ -24,10 +24,20 @@ def pose(k: int):
 
 def write_episode(path, home, boxes, camera_pose, camera: bool = True) -> None:
     with EpisodeLogger(path, image_every=IMAGE_EVERY) as log:
-        log.metadata({"method": "flowmaps", "habit": 1, "home_seed": home.seed, "target": 1, "tau": 3, "tau_f": 9,
-                      "target_class": home.objects[1].cls, "budget": 1000,
-                      "target_box_tau": (boxes[1] + [1.5, 0.5, 0, 0, 0, 0]).tolist(),
-                      "target_box_tau_f": boxes[1].tolist()})
+        log.metadata(
+            {
+                "method": "flowmaps",
+                "habit": 1,
+                "home_seed": home.seed,
+                "target": 1,
+                "tau": 3,
+                "tau_f": 9,
+                "target_class": home.objects[1].cls,
+                "budget": 1000,
+                "target_box_tau": (boxes[1] + [1.5, 0.5, 0, 0, 0, 0]).tolist(),
+                "target_box_tau_f": boxes[1].tolist(),
+            }
+        )
         log.scene(home, boxes, 1, t=0.0)
         goals = [(np.array([3.0, 4.0, 0.8]), 0.6), (np.array([4.0, 2.5, 0.5]), 0.3), (np.array([2.0, 3.0, 0.4]), None)]
         log.predictions(0.0, np.random.default_rng(0).uniform(1, 6, (40, 3)), goals)
@@ -89,7 +99,7 @@ def test_robot_is_drawn_at_its_pose_between_the_ticks(synthetic, tmp_path):
     for k in range(3, 80, 7):  # frame k is at t = k / 10 s, mid-tick for odd k
         x, y, _ = pose_at(track.poses, times, k / 10)
         column, row = canvas.pixels([(x, y)])[0]
-        assert frames[k][row - 1:row + 2, camera_width + column - 1:camera_width + column + 2].max() < 80, k
+        assert frames[k][row - 1 : row + 2, camera_width + column - 1 : camera_width + column + 2].max() < 80, k
 
 
 def test_poses_are_interpolated_along_the_shorter_turn():
@@ -101,13 +111,25 @@ def test_poses_are_interpolated_along_the_shorter_turn():
 
 
 def test_the_card_says_how_the_episode_ended():
-    found = outcome_lines({"failure": None, "found_depth": 2, "steps": 171, "target_class": "Book",
-                           "path_length": 12.3, "shortest_path": 9.8})
+    found = outcome_lines(
+        {
+            "failure": None,
+            "found_depth": 2,
+            "steps": 171,
+            "target_class": "Book",
+            "path_length": 12.3,
+            "shortest_path": 9.8,
+        }
+    )
     assert found[0] == "FOUND the Book at goal 2" and "171 steps (34.2 s)" in found[1] and "12.3 m" in found[1]
-    assert outcome_lines({"failure": "mode_exhaustion", "goals_visited": 3, "steps": 300})[0] == \
-        "NOT FOUND: the 3 goals ran out"
-    assert outcome_lines({"failure": "step_budget", "goals_visited": 5, "steps": 1000})[0] == \
-        "NOT FOUND: the step budget ran out"
+    assert (
+        outcome_lines({"failure": "mode_exhaustion", "goals_visited": 3, "steps": 300})[0]
+        == "NOT FOUND: the 3 goals ran out"
+    )
+    assert (
+        outcome_lines({"failure": "step_budget", "goals_visited": 5, "steps": 1000})[0]
+        == "NOT FOUND: the step budget ran out"
+    )
 
 
 def test_attempts_follow_the_goal_started_events(synthetic):
@@ -129,8 +151,26 @@ def test_a_log_without_camera_images_names_the_cause(tmp_path, home, object_boxe
 
 def test_objnav_video_of_a_real_episode(tmp_path, data_root):
     out = tmp_path / "run"
-    assert objnav.main(["--habit", "1", "--method", "random", "--episodes", "1", "--workers", "1",
-                        "--data", str(data_root), "--out", str(out), "--video"]) == 0
+    assert (
+        objnav.main(
+            [
+                "--habit",
+                "1",
+                "--method",
+                "random",
+                "--episodes",
+                "1",
+                "--workers",
+                "1",
+                "--data",
+                str(data_root),
+                "--out",
+                str(out),
+                "--video",
+            ]
+        )
+        == 0
+    )
     row = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
     summary = read_summary(row["mcap"])
     frames = decoded(out / "videos" / "episode_0000.mp4")

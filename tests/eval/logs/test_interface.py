@@ -8,16 +8,26 @@ import inspect
 import pytest
 
 from eval.core.records import EpisodeResult, EpisodeSpec
-from eval.logs.schemas import OUTCOME_SCHEMA, json_type
 from eval.logs.interface import EpisodeLog, NullLogger
+from eval.logs.schemas import OUTCOME_SCHEMA, json_type
 from eval.logs.writer import EpisodeLogger
 
 RECORDS = [name for name, value in vars(EpisodeLog).items() if callable(value) and not name.startswith("_")]
 
 
 def test_the_interface_names_every_record_the_runner_writes():
-    assert set(RECORDS) == {"metadata", "scene", "pose", "image", "predictions", "belief", "path", "event", "llm",
-                            "outcome"}
+    assert set(RECORDS) == {
+        "metadata",
+        "scene",
+        "pose",
+        "image",
+        "predictions",
+        "belief",
+        "path",
+        "event",
+        "llm",
+        "outcome",
+    }
 
 
 @pytest.mark.parametrize("logger", [NullLogger, EpisodeLogger])

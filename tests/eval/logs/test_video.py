@@ -39,12 +39,15 @@ def test_odd_sizes_are_padded_to_even(tmp_path):
     assert rate == 2.5 and len(frames) == 5 and frames[0].shape == (62, 82, 3)
 
 
-@pytest.mark.parametrize("frames, message", [
-    ([], "no frames"),
-    ([np.zeros((8, 8, 3), np.uint8), np.zeros((8, 10, 3), np.uint8)], "frame 1 is 10x8"),
-    ([np.zeros((8, 8), np.uint8)], "HxWx3 uint8"),
-    ([np.zeros((8, 8, 3), np.float32)], "HxWx3 uint8"),
-])
+@pytest.mark.parametrize(
+    "frames, message",
+    [
+        ([], "no frames"),
+        ([np.zeros((8, 8, 3), np.uint8), np.zeros((8, 10, 3), np.uint8)], "frame 1 is 10x8"),
+        ([np.zeros((8, 8), np.uint8)], "HxWx3 uint8"),
+        ([np.zeros((8, 8, 3), np.float32)], "HxWx3 uint8"),
+    ],
+)
 def test_bad_frames_are_refused_and_leave_no_file(tmp_path, frames, message):
     path = tmp_path / "bad.mp4"
     with pytest.raises(ValueError, match=message):

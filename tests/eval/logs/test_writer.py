@@ -9,9 +9,7 @@ from foxglove.messages import LinePrimitive, LinePrimitiveLineType, Log, LogLeve
 from mcap.reader import make_reader
 
 from eval.logs.reader import FoxgloveDecoder, read_messages, read_summary
-
 from eval.logs.schemas import TOPICS
-
 from eval.logs.writer import EpisodeLogger
 
 
@@ -30,9 +28,19 @@ def test_topics_schemas_counts_and_sim_log_times(episode):
         counts = {t: summary.statistics.channel_message_counts[c.id] for t, c in channels.items()}
         images = math.ceil(ticks / episode.image_every)
         assert renders == images  # frames that are not logged are never rendered
-        assert counts == {"/tf": ticks, "/camera/image": images, "/scene": 1, "/predictions/samples": 1,
-                          "/predictions/goals": 1, "/paths": 2, "/events": 2, "/episode/metadata": 1,
-                          "/episode/outcome": 1, "/llm": 1, "/belief": 1}
+        assert counts == {
+            "/tf": ticks,
+            "/camera/image": images,
+            "/scene": 1,
+            "/predictions/samples": 1,
+            "/predictions/goals": 1,
+            "/paths": 2,
+            "/events": 2,
+            "/episode/metadata": 1,
+            "/episode/outcome": 1,
+            "/llm": 1,
+            "/belief": 1,
+        }
         times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=False)]
         assert times == sorted(times)  # written in sim-time order
         tf_times = [m.log_time for _, _, m in reader.iter_messages(topics=["/tf"])]
@@ -55,7 +63,11 @@ def test_decoded_scene_goals_and_transforms(episode, home, object_boxes):
 
     goals = messages["/predictions/goals"][0][1]
     assert [{p["key"]: p["value"] for p in e["metadata"]}["rank"] for e in goals["entities"]] == ["1", "2", "3"]
-    assert [{p["key"]: p["value"] for p in e["metadata"]}["mass"] for e in goals["entities"]] == ["0.6000", "0.3000", ""]
+    assert [{p["key"]: p["value"] for p in e["metadata"]}["mass"] for e in goals["entities"]] == [
+        "0.6000",
+        "0.3000",
+        "",
+    ]
     assert len(messages["/predictions/samples"][0][1]["entities"][0]["spheres"]) == 25
 
     k = 7
@@ -84,8 +96,13 @@ def test_decoded_scene_goals_and_transforms(episode, home, object_boxes):
 
 def test_summary_has_metadata_outcome_and_duration(episode, home):
     summary = read_summary(episode.path)
-    assert summary.metadata == {"home": 0, "method": "flowmaps", "target": home.objects[episode.target].cls,
-                                "tau": 5, "goal_points": [[0.0] * 3] * 2}
+    assert summary.metadata == {
+        "home": 0,
+        "method": "flowmaps",
+        "target": home.objects[episode.target].cls,
+        "tau": 5,
+        "goal_points": [[0.0] * 3] * 2,
+    }
     assert summary.outcome == {"success": True, "found_depth": 1, "steps": episode.ticks, "mcap": str(episode.path)}
     assert summary.duration == pytest.approx(episode.duration)
     assert summary.topics["/tf"] == ("foxglove.FrameTransforms", episode.ticks)
@@ -93,8 +110,9 @@ def test_summary_has_metadata_outcome_and_duration(episode, home):
 
 def test_decoder_reads_what_the_sdk_encodes():
     """Packed repeated fields, enums and nested messages decode as the SDK wrote them."""
-    line = LinePrimitive(type=LinePrimitiveLineType.LineList, thickness=0.5, points=[Point3(x=1.5, y=-2.0, z=0.0)],
-                         indices=[0, 7, 3])
+    line = LinePrimitive(
+        type=LinePrimitiveLineType.LineList, thickness=0.5, points=[Point3(x=1.5, y=-2.0, z=0.0)], indices=[0, 7, 3]
+    )
     decoded = FoxgloveDecoder().decoder_for("protobuf", _record(line))(line.encode())
     assert decoded["type"] == 2 and decoded["thickness"] == 0.5 and decoded["indices"] == [0, 7, 3]
     assert decoded["points"] == [{"x": 1.5, "y": -2.0, "z": 0.0}] and decoded["color"] is None
@@ -143,7 +161,7 @@ def test_crash_inside_the_episode_still_leaves_a_readable_file(tmp_path, home, o
     with open(path, "rb") as handle:
         reader = make_reader(handle, decoder_factories=[FoxgloveDecoder()])
         assert reader.get_summary().statistics.message_count == 4
-        (_, _, message, event), = reader.iter_decoded_messages(topics=["/events"])
+        ((_, _, message, event),) = reader.iter_decoded_messages(topics=["/events"])
     assert message.log_time == round(0.4e9)
     assert event["level"] == LogLevel.Fatal.value
     assert event["message"] == "episode crashed: RuntimeError: controller diverged"

@@ -2,11 +2,12 @@
 
 from pathlib import Path
 
+from sim.placement import rest_on_nearest_surface
+
 import numpy as np
 import pytest
 
 from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
-from sim.placement import rest_on_nearest_surface
 
 REPO = Path(__file__).resolve().parents[3]
 

@@ -4,16 +4,29 @@ Receptacle accuracy: tests/eval/test_receptacle_accuracy.py."""
 
 import json
 
+from sim.dataset import home_path, load_home
+from sim.homespec import is_compatible
+
 import numpy as np
 import pytest
 import torch
 
 from eval.core.protocol import query_at
-from eval.methods.homer import (Homer, HomerConfig, build_model, draw_batch, home_graph, load_homer, load_table,
-                                location_loss, parent_probabilities, save_homer, time_context, train)
+from eval.methods.homer import (
+    Homer,
+    HomerConfig,
+    build_model,
+    draw_batch,
+    home_graph,
+    load_homer,
+    load_table,
+    location_loss,
+    parent_probabilities,
+    save_homer,
+    time_context,
+    train,
+)
 from eval.methods.homer.__main__ import main
-from sim.dataset import home_path, load_home
-from sim.homespec import is_compatible
 
 torch.set_num_threads(1)
 
@@ -33,10 +46,12 @@ def test_graph_and_time_context(setup):
     graph = home_graph(home, config)
     n_rec, n_obj = len(home.receptacles), len(home.objects)
     assert graph.nodes.shape == (32, config.node_features) and graph.movable.shape == (32, 32)
-    assert (graph.nodes[: n_rec + n_obj].sum(1) >= 1).all() and not graph.nodes[n_rec + n_obj:].any()
+    assert (graph.nodes[: n_rec + n_obj].sum(1) >= 1).all() and not graph.nodes[n_rec + n_obj :].any()
     assert not graph.movable[:n_rec].any() and not graph.movable[:, n_rec:].any()  # only object -> receptacle
     for k, o in enumerate(home.objects):
-        assert graph.movable[n_rec + k, :n_rec].tolist() == [is_compatible(home, o.cls, o.size, r) for r in home.receptacles]
+        assert graph.movable[n_rec + k, :n_rec].tolist() == [
+            is_compatible(home, o.cls, o.size, r) for r in home.receptacles
+        ]
     context = time_context(np.array([0, 5]), np.array([1, 600]), config)
     assert context.shape == (2, config.context_len) == (2, 34)
     with pytest.raises(ValueError):
@@ -103,8 +118,15 @@ def test_checkpoint_round_trip_and_errors(setup, tmp_path):
     (directory / "checkpoint.json").write_text("{not json")
     with pytest.raises(ValueError, match=str(directory)):
         Homer.from_checkpoint(directory)
-    metadata = {"format_version": 1, "config": {"network": {}}, "step": 0, "modules": ["network"],
-                "latent_statistics": False, "optimizer_param_groups": None, "info": {}}
+    metadata = {
+        "format_version": 1,
+        "config": {"network": {}},
+        "step": 0,
+        "modules": ["network"],
+        "latent_statistics": False,
+        "optimizer_param_groups": None,
+        "info": {},
+    }
     (directory / "checkpoint.json").write_text(json.dumps(metadata))
     with pytest.raises(ValueError, match="not a HomerConfig checkpoint"):
         Homer.from_checkpoint(directory)
@@ -123,8 +145,21 @@ def test_training_is_deterministic_and_resumes(setup, tmp_path):
 
 def test_train_cli(setup, tmp_path, capsys):
     root, _, _, _ = setup
-    args = ["train", "--habit", "1", "--data", str(root), "--out", str(tmp_path / "ck"), "--steps", "2", "--batch", "2",
-            "--seed", "3"]
+    args = [
+        "train",
+        "--habit",
+        "1",
+        "--data",
+        str(root),
+        "--out",
+        str(tmp_path / "ck"),
+        "--steps",
+        "2",
+        "--batch",
+        "2",
+        "--seed",
+        "3",
+    ]
     assert main(args) == 0
     model, checkpoint = load_homer(tmp_path / "ck" / "habit1" / "homer")
     assert checkpoint.step == 2 and checkpoint.config == HomerConfig(steps=2, batch_homes=2, seed=3)

@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from eval.core.records import EpisodeSpec
-
-from eval.env.runner import EpisodeRunner
 from eval.env.explorer import SCAN_VIEWS, Sighting
+from eval.env.runner import EpisodeRunner
 from eval.llm.client import LLMClient, LLMSettings
 from eval.llm.prompts import lgx_prior_memory
 from eval.methods.base import ExploringMethod
@@ -53,8 +52,11 @@ class ScriptedBody:
 
 def _sighting(query, objects=(), receptacles=(0, 1)):
     home = query.home
-    return Sighting((1.0, 2.0, 0.0), {k: np.array(home.objects[k].size) * 0 + k for k in objects},
-                    {r: np.array([*home.receptacles[r].surface[:2], home.receptacles[r].surface[4]]) for r in receptacles})
+    return Sighting(
+        (1.0, 2.0, 0.0),
+        {k: np.array(home.objects[k].size) * 0 + k for k in objects},
+        {r: np.array([*home.receptacles[r].surface[:2], home.receptacles[r].surface[4]]) for r in receptacles},
+    )
 
 
 @pytest.fixture
@@ -85,8 +87,9 @@ def test_each_step_asks_with_the_memory_and_the_visible_set_and_advances_2_m(lgx
     assert memory == lgx_prior_memory(query)[-MEMORY_ENTRIES:] and len(memory) == MEMORY_ENTRIES  # tau = 100 h
     later = second[0]["content"].split("Memory:\n", 1)[1].splitlines()
     assert len(later) == MEMORY_ENTRIES and later[:-1] == memory[1:]  # rolling: the oldest entry drops out
-    assert later[-1].startswith("[step 1] near (1.0, 2.0) heading 0 deg observed [") and \
-        later[-1].endswith(f"-> went toward {query.home.receptacles[1].cls}")
+    assert later[-1].startswith("[step 1] near (1.0, 2.0) heading 0 deg observed [") and later[-1].endswith(
+        f"-> went toward {query.home.receptacles[1].cls}"
+    )
     point, metres = body.advances[0]
     assert metres == ADVANCE_M == 2.0 and np.allclose(point, _sighting(query).receptacles[1])
     assert [n["step"] for n in body.notes] == [1, 2] and body.values["search"]["lock_on"] is False
@@ -112,9 +115,14 @@ def test_seeing_the_target_locks_on_without_asking(lgx, minival_query):
     assert body.values["search"] == {"steps": 3, "lock_on": True, "nothing_visible": 0}
 
 
-@pytest.mark.parametrize("reply, repairs", [("Spaceship", {"not_json": 1, "unknown_object": 1}),
-                                             ('{"object": "Spaceship"}', {"not_json": 0, "unknown_object": 1}),
-                                             ("", {"not_json": 1, "unknown_object": 1})])
+@pytest.mark.parametrize(
+    "reply, repairs",
+    [
+        ("Spaceship", {"not_json": 1, "unknown_object": 1}),
+        ('{"object": "Spaceship"}', {"not_json": 0, "unknown_object": 1}),
+        ("", {"not_json": 1, "unknown_object": 1}),
+    ],
+)
 def test_a_reply_outside_the_set_takes_the_fallback_and_is_counted(lgx, minival_query, reply, repairs):
     method, server = lgx
     _, query = minival_query

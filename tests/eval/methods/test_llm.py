@@ -1,14 +1,15 @@
 """LLMPrior and Naive LLM on the stand-in server: rank-softmax masses, FreqPrior completion, goal order."""
 
+from sim.dataset import home_path, load_home, load_minival
+
 import numpy as np
 import pytest
 
-from eval.llm.client import LLMClient, LLMSettings
-from eval.methods.llm import LLMRanking, NaiveLLM, rank_softmax
-from eval.llm.prompts import receptacle_id
-from eval.methods.priors import FreqPrior
 from eval.core.protocol import query_at
-from sim.dataset import home_path, load_home, load_minival
+from eval.llm.client import LLMClient, LLMSettings
+from eval.llm.prompts import receptacle_id
+from eval.methods.llm import LLMRanking, NaiveLLM, rank_softmax
+from eval.methods.priors import FreqPrior
 
 
 @pytest.fixture(scope="module")
@@ -53,8 +54,8 @@ def test_naive_llm_visits_the_receptacles_in_the_llms_order(llm_server, data_roo
 
 def test_ceg_llm_searches_with_the_llms_probabilities(llm_server, data_root, query):
     """The CEG planner with the LLM's p_i: the first goal maximises p / d; a visited receptacle is skipped."""
-    from eval.methods import build_method
     from eval.llm.client import LLMSettings as Settings
+    from eval.methods import build_method
 
     url, server = llm_server
     server.reply = lambda messages: f"{receptacle_id(query, 2)}\t0.7\n{receptacle_id(query, 5)}\t0.3"

@@ -1,10 +1,11 @@
 """FreqPrior, OraclePosterior and EmpiricalMean."""
 
+from sim.posterior import posterior
+
 import numpy as np
 import pytest
 
 from eval.methods.priors import EmpiricalMean, FreqPrior, OraclePosterior
-from sim.posterior import posterior
 
 
 def test_samples_lie_on_compatible_surfaces(data_root, minival_query, on_a_surface):

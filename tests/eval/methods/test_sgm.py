@@ -1,6 +1,9 @@
 import dataclasses
 import json
 
+from sim import catalog
+from sim.dataset import home_path, load_freq_prior, load_home
+
 import numpy as np
 import pytest
 import torch
@@ -9,12 +12,21 @@ from eval.core.protocol import query_at
 from eval.methods.priors import FreqPrior
 from eval.methods.sgm import SGM, SGMConfig, SGMNetwork, load_network, train
 from eval.methods.sgm.__main__ import main as sgm_main
-from eval.methods.sgm.graph import (EDGE_DIM, FURNITURE, NODE_FEATURES, OBJECT, ON_TOP, TIME_SCALE, UNDER,
-                                    build_graph, change_statistics, freq_prior_probabilities, home_layout)
+from eval.methods.sgm.graph import (
+    EDGE_DIM,
+    FURNITURE,
+    NODE_FEATURES,
+    OBJECT,
+    ON_TOP,
+    TIME_SCALE,
+    UNDER,
+    build_graph,
+    change_statistics,
+    freq_prior_probabilities,
+    home_layout,
+)
 from eval.methods.sgm.model import HEATConv, collate, segment_softmax, weighted_bce
 from flowmaps.checkpoints import CheckpointError
-from sim import catalog
-from sim.dataset import home_path, load_freq_prior, load_home
 
 TINY = dataclasses.replace(SGMConfig(), steps=3, graphs_per_batch=2)
 
@@ -60,8 +72,13 @@ def test_graph_shapes_and_candidate_masking(setup):
         assert (nodes == [layout.furniture_node(r) for r in compatible]).all()
         edges = batch.candidate_edges[q, :n].numpy()
         assert (graph.edge_types[edges] == ON_TOP).all()
-        assert (graph.edge_index[0, edges] == nodes).all() and (graph.edge_index[1, edges] == layout.object_node(o)).all()
-        assert batch.labels[q].sum() == 1 and batch.candidates[q][batch.labels[q, :n].argmax()] == record.assignment[300, o]
+        assert (graph.edge_index[0, edges] == nodes).all() and (
+            graph.edge_index[1, edges] == layout.object_node(o)
+        ).all()
+        assert (
+            batch.labels[q].sum() == 1
+            and batch.candidates[q][batch.labels[q, :n].argmax()] == record.assignment[300, o]
+        )
     assert (layout.node_types[batch.object_node.numpy()] == OBJECT).all()
     scores = SGMNetwork(SGMConfig(), table).eval()(batch)
     assert scores.shape == batch.mask.shape and (scores[~batch.mask] == 0).all() and (scores[batch.mask] > 0).all()
@@ -97,16 +114,21 @@ def test_counters_on_a_hand_made_history(setup):
         # times_state_changed, state_change_freq, last_observed_state, prior_prob
         true, flips, since, last = {a: (4, 2, 1, 1), b: (2, 2, 1, 0)}.get(r, (0, 0, 6, 0))
         cls_prior = table[catalog.OBJECT_ID[home.objects[0].cls], catalog.RECEPTACLE_ID[home.receptacles[r].cls]]
-        np.testing.assert_allclose(ef[k], [cls_prior, 0, since, 6, true, true / 6, flips, flips / 6, last, prior[r]],
-                                   atol=1e-4, err_msg=f"receptacle {r}")
+        np.testing.assert_allclose(
+            ef[k],
+            [cls_prior, 0, since, 6, true, true / 6, flips, flips / 6, last, prior[r]],
+            atol=1e-4,
+            err_msg=f"receptacle {r}",
+        )
     # The same features on the reciprocal edge (object -> furniture, type under).
     n_rel = graph.edge_index.shape[1] // 2
     assert (graph.edge_types[edges + n_rel] == UNDER).all()
     np.testing.assert_array_equal(graph.edge_features[edges + n_rel], graph.edge_features[edges])
     # Query features: horizon 4 h, tau_f = 9 (09:00 Monday).
     q = graph.edge_features[0, 10:]
-    np.testing.assert_allclose(q[:4], [4 / 672, np.log1p(4) / np.log1p(672), np.sin(2 * np.pi * 9 / 24),
-                                       np.cos(2 * np.pi * 9 / 24)], atol=1e-6)
+    np.testing.assert_allclose(
+        q[:4], [4 / 672, np.log1p(4) / np.log1p(672), np.sin(2 * np.pi * 9 / 24), np.cos(2 * np.pi * 9 / 24)], atol=1e-6
+    )
     # A one-hour history: nothing can have changed yet.
     count, since = change_statistics(np.zeros((0, 3), dtype=bool), 0)
     assert count.tolist() == [0, 0, 0] and since.tolist() == [1, 1, 1]
@@ -119,14 +141,16 @@ def test_freq_prior_feature_is_freqprior(setup):
     prior = FreqPrior(root, 1)
     for target in range(len(record.home.objects)):
         query = query_at(record.home, 1, record.assignment, record.boxes, target, 10, 20)
-        np.testing.assert_allclose(freq_prior_probabilities(table, record.home, target),
-                                   prior.receptacle_probabilities(query)[1])
+        np.testing.assert_allclose(
+            freq_prior_probabilities(table, record.home, target), prior.receptacle_probabilities(query)[1]
+        )
 
 
 def _heat_by_hand(conv: HEATConv, x, edge_index, node_type, edge_type, edge_attr):
     lrelu = torch.nn.functional.leaky_relu
-    xt = torch.stack([x[v] @ conv.hetero_lin.weight[node_type[v]] + conv.hetero_lin.bias[node_type[v]]
-                      for v in range(len(x))])
+    xt = torch.stack(
+        [x[v] @ conv.hetero_lin.weight[node_type[v]] + conv.hetero_lin.bias[node_type[v]] for v in range(len(x))]
+    )
     out = []
     for i in range(len(x)):
         incoming = [e for e in range(edge_index.shape[1]) if edge_index[1, e] == i]
@@ -160,8 +184,12 @@ def test_heatconv_follows_its_equations():
     torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
     # Attention is a softmax over each target's incoming edges.
     alpha = segment_softmax(torch.tensor([[1.0], [2.0], [3.0]]), torch.tensor([0, 0, 1]), 3)
-    torch.testing.assert_close(alpha[:, 0], torch.tensor([np.exp(1) / (np.exp(1) + np.exp(2)),
-                                                          np.exp(2) / (np.exp(1) + np.exp(2)), 1.0], dtype=torch.float32))
+    torch.testing.assert_close(
+        alpha[:, 0],
+        torch.tensor(
+            [np.exp(1) / (np.exp(1) + np.exp(2)), np.exp(2) / (np.exp(1) + np.exp(2)), 1.0], dtype=torch.float32
+        ),
+    )
 
 
 def test_heatconv_matches_pyg_when_installed():
@@ -174,8 +202,12 @@ def test_heatconv_matches_pyg_when_installed():
     edge_index = torch.randint(0, 7, (2, 12))
     node_type, edge_type = torch.randint(0, 5, (7,)), torch.randint(0, 5, (12,))
     with torch.no_grad():
-        torch.testing.assert_close(ours(x, edge_index, node_type, edge_type, attr),
-                                   theirs(x, edge_index, node_type, edge_type, attr), atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(
+            ours(x, edge_index, node_type, edge_type, attr),
+            theirs(x, edge_index, node_type, edge_type, attr),
+            atol=1e-5,
+            rtol=1e-5,
+        )
 
 
 def test_tiny_overfit(setup):
@@ -244,8 +276,11 @@ def test_sgm_method_answers(setup, trained):
     _, record, _ = setup
     sgm = SGM(trained[0])
     home = record.home
-    queries = [query_at(home, 1, record.assignment, record.boxes, t, tau, tau_f)
-               for t in range(len(home.objects)) for tau, tau_f in ((0, 5), (200, 600))]
+    queries = [
+        query_at(home, 1, record.assignment, record.boxes, t, tau, tau_f)
+        for t in range(len(home.objects))
+        for tau, tau_f in ((0, 5), (200, 600))
+    ]
     batched = sgm.probabilities_many(queries)
     for query, (recs, p) in zip(queries, batched):
         assert recs.tolist() == home.compatible_receptacles(query.target_class)
@@ -264,8 +299,21 @@ def test_sgm_method_answers(setup, trained):
 
 def test_cli_train(setup, tmp_path, capsys):
     root, _, _ = setup
-    args = ["train", "--habit", "1", "--data", str(root), "--out", str(tmp_path / "ck"), "--steps", "2", "--batch", "3",
-            "--seed", "4"]
+    args = [
+        "train",
+        "--habit",
+        "1",
+        "--data",
+        str(root),
+        "--out",
+        str(tmp_path / "ck"),
+        "--steps",
+        "2",
+        "--batch",
+        "3",
+        "--seed",
+        "4",
+    ]
     assert sgm_main(args) == 0
     network, metadata = load_network(tmp_path / "ck" / "habit1" / "sgm")
     assert network.config == dataclasses.replace(SGMConfig(), steps=2, graphs_per_batch=3, seed=4)
