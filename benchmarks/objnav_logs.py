@@ -33,7 +33,7 @@ def main() -> int:
         with open(path, "rb") as f:
             reader = make_reader(f)
             last, seen = -1, set()
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
+            for _schema, channel, message in reader.iter_messages(log_time_order=False):
                 seen.add(channel.topic)
                 if message.log_time < last:
                     problems.append(f"{path.name}: log time goes back on {channel.topic}")

@@ -1,4 +1,5 @@
-"""The results tables of README.md and docs/results.md, rendered from benchmarks/results/*.json (no numbers typed by hand):
+"""The results tables of README.md and docs/results.md, rendered from benchmarks/results/*.json (no numbers
+typed by hand):
 `eval.core.readme_tables`, where the generated blocks and what each holds are described.
 
     python benchmarks/tables.py                 # print every table

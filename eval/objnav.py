@@ -487,7 +487,8 @@ def main(argv=None) -> int:
         print(f"episode videos in {out / 'videos'} (episode_<index>.mp4)")
     if not args.no_mcap:
         print(
-            f"MCAP episode logs in {out / 'mcap'} (inspect: python -m eval.inspect_log {out / 'mcap'}/episode_0000.mcap)"
+            f"MCAP episode logs in {out / 'mcap'} "
+            f"(inspect: python -m eval.inspect_log {out / 'mcap'}/episode_0000.mcap)"
         )
     return 0
 

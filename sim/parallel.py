@@ -1,5 +1,6 @@
 """Per-home work over worker processes: each worker is set up once (a method, a world, nothing), then
-maps items (the evaluations, the data set's homes). Results do not depend on the worker count: every item draws from its own seeded generator.
+maps items (the evaluations, the data set's homes). Results do not depend on the worker count: every item
+draws from its own seeded generator.
 
 Two backends: `local` (processes on this machine, `workers` of them, forked from a server process where
 the platform has one, else spawned: `worker_context`, `preload`) and `ray` (one Ray task
@@ -161,7 +162,8 @@ def parallel_map(
     address: str | None = None,
 ) -> Iterator:
     """Yield `work(state, item)` for every item, where `state = setup(*setup_args)` once per worker
-    (local worker processes, `worker_context`; `workers` == 1 runs in this process; with `backend="ray"`, once per item's task).
+    (local worker processes, `worker_context`; `workers` == 1 runs in this process; with `backend="ray"`, once
+    per item's task).
     `ordered=False` yields results as they finish. `work` and `setup` must be module-level functions
     (they are sent to the workers)."""
     items = list(items)

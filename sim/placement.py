@@ -10,7 +10,8 @@ with N_k(F) a product of two normal CDF differences. Sampling picks a component 
 proportional to its mass on F, then draws inside F (uniform, or a truncated normal per axis). Objects on
 one surface never overlap each other nor the small receptacles (Plate, Pot, Box) standing on it: a draw
 that would is rejected, and after REJECTION_TRIES the field is drawn from on a grid of free centres
-(GRID_STEP apart, plus the centres pushed against an obstacle, so no free region is missed). The box rests on the surface: cz = z + sz / 2. An object keeps its box while it stays on the
+(GRID_STEP apart, plus the centres pushed against an obstacle, so no free region is missed). The box rests on
+the surface: cz = z + sz / 2. An object keeps its box while it stays on the
 same receptacle.
 
 Room comes from the per-home `sim.surfaces.surface_plan`: an object keeps out of the slots it gives

@@ -123,7 +123,8 @@ def density_coverage(real, fake, k: int = 5, min_radius: float = 0.5) -> tuple[f
         coverage = 1/N   sum_i 1[min_j ||x_i - y_j|| < r_i]
     Inequalities are strict, as in the reference `prdc` package (which has no floor:
     min_radius = 0 reproduces it). Density is not bounded by 1 (its expectation is 1 when fake and
-    real share a distribution and no radius is floored); coverage is in [0, 1]. Needs N > k, since r_i needs k other real points; raises otherwise.
+    real share a distribution and no radius is floored); coverage is in [0, 1]. Needs N > k, since r_i needs k
+    other real points; raises otherwise.
     """
     real = _points("real", real, 1)
     fake = _points("fake", fake, real.shape[1], real.shape[1])

@@ -210,7 +210,8 @@ def lgx_step_memory(step: int, pose, visible: list[str], outcome: str) -> str:
     """One LGX step's memory entry: where the robot stood, what its scan saw and what it did."""
     x, y, yaw = pose
     seen = ", ".join(visible) if visible else "nothing"
-    return f"[step {step}] near ({x:.1f}, {y:.1f}) heading {round(math.degrees(yaw)) % 360} deg observed [{seen}] -> {outcome}"
+    heading = round(math.degrees(yaw)) % 360
+    return f"[step {step}] near ({x:.1f}, {y:.1f}) heading {heading} deg observed [{seen}] -> {outcome}"
 
 
 def lgx_prompt(query: Query, memory: list[str], visible: list[str]) -> tuple[str, str]:

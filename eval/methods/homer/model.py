@@ -41,7 +41,7 @@ class GraphTranslator(nn.Module):
         self.mlp_update_edges = nn.Sequential(nn.Linear(update_in, hidden), nn.ReLU(), nn.Linear(hidden, 1))
 
     def _messages(self, influence: Tensor, weights: Tensor, context: Tensor) -> list[Tensor]:
-        """[from-from, from-to, to-to, to-from, own influence, context] for every edge (i, j), as broadcastable parts."""
+        """[from-from, from-to, to-to, to-from, own influence, context] for every edge (i, j), broadcastable."""
         masked = influence * weights.unsqueeze(-1)
         outgoing = masked.sum(dim=2)  # [B, N, H]: sum_k w_ik x_ik
         incoming = masked.sum(dim=1)  # [B, N, H]: sum_k w_ki x_ki
