@@ -44,7 +44,8 @@ benchmarks: $(VENV)/.installed
 
 HABITS ?= 1 2 3
 WORKERS ?= 2
-OBJNAV_METHODS ?= flowmaps homer sgm freqprior osg_sp ceg_sp last_seen oracle_posterior random
+# The ObjNav table's methods that need no LLM server, from the method registry (python -m eval.methods).
+OBJNAV_METHODS ?= $(shell $(PY) -m eval.methods --tag objnav --exclude llm)
 
 # The paper-scale data sets (about 4 min a habit on 2 idle cores).
 data: $(VENV)/.installed

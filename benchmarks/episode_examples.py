@@ -25,7 +25,7 @@ from eval.env.runner import EpisodeRunner
 from eval.logs.episode_plot import plot_episode
 from eval.logs.episode_video import episode_video
 from eval.logs.writer import EpisodeLogger
-from eval.methods import CHECKPOINT_ROOTS, OBJNAV_METHODS, build_method
+from eval.methods import CHECKPOINT_ROOTS, build_method
 from eval.objnav import VIDEO_CAMERA_WIDTH, VIDEO_IMAGE_EVERY
 
 HABIT, METHOD, SEED = 2, "flowmaps", 0
@@ -54,7 +54,7 @@ def main() -> None:
     args = parser.parse_args()
 
     specs = {s.index: s for s in episode_specs(args.data, HABIT, SEED)}
-    method = build_method(METHOD, HABIT, args.data, list(CHECKPOINT_ROOTS), "cpu", OBJNAV_METHODS)
+    method = build_method(METHOD, HABIT, args.data, list(CHECKPOINT_ROOTS), protocol="objnav")
     logs = Path("outputs") / "examples"
     args.out.mkdir(parents=True, exist_ok=True)
     for index in args.episodes:

@@ -1,6 +1,6 @@
 """The results tables of README.md and docs/results.md, rendered from benchmarks/results/*.json (no numbers
 typed by hand):
-`eval.core.readme_tables`, where the generated blocks and what each holds are described.
+`eval.results.readme_tables`, where the generated blocks and what each holds are described.
 
     python benchmarks/tables.py                 # print every table
     python benchmarks/tables.py --readme        # write them into the generated blocks of README.md and docs/results.md
@@ -9,7 +9,7 @@ typed by hand):
 
 import sys
 
-from eval.core.readme_tables import main
+from eval.results.readme_tables import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -39,9 +39,12 @@ from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cell
 from eval.env.belief_search import floored
 from eval.llm.client import LLMError
 from eval.llm.prompts import merge_repair_summaries, repair_summary
-from eval.methods import CHECKPOINT_ROOTS, DISTRIBUTIONAL_CHOICES, DISTRIBUTIONAL_METHODS, build_method
+from eval.methods import CHECKPOINT_ROOTS, build_method, method_options
+from eval.methods.registry import PluginError, describe_methods, entry, method_names
 
 BELIEF_K = (1, 5, 10)  # minFDE@K beside the protocol's 50
+# The default run: the distributional table's methods that need no server.
+DEFAULT_METHODS = tuple(name for name in method_names(tag="distributional") if name not in method_names(tag="llm"))
 
 
 def plot_query(path: Path, method_name: str, record, query, samples: np.ndarray) -> None:
@@ -174,11 +177,10 @@ def _setup_worker(
     plot_dir: Path | None,
     plots: int,
     plot_home: int | None,
-    flowmaps_config: str,
-    llm,
+    options: dict,
 ) -> dict:
     return dict(
-        method=build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm),
+        method=build_method(name, habit, data, checkpoints, options, "distributional"),
         habit=habit,
         data=data,
         seed=seed,
@@ -210,21 +212,22 @@ def run(
     limit_homes: int | None = None,
     workers: int = 1,
     plots: int = 0,
-    flowmaps_config: str = "cpu",
+    options: dict | None = None,
     loaded: list[Path] | None = None,
-    llm=None,
     backend: str = "local",
     address: str | None = None,
 ) -> dict:
     """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds).
-    The checkpoints and tables the methods load are appended to `loaded`."""
+    `options`: the methods' namespaced options (`eval.methods.method_options`). The checkpoints and tables
+    the methods load are appended to `loaded`."""
+    options = method_options() if options is None else options
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
     with open(out / "rows.jsonl", "w") as rows_file:
         for name in methods:
             per_habit, llm_rows = {}, []
             for habit in habits:
-                method = build_method(name, habit, data, checkpoints, flowmaps_config, DISTRIBUTIONAL_CHOICES, llm)
+                method = build_method(name, habit, data, checkpoints, options, "distributional")
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
                 seeds = ensure_minival(data, habit, workers)[:limit_homes]
@@ -233,7 +236,7 @@ def run(
                     if backend != "ray"
                     else shipped_inputs(data, [habit], checkpoints, method.checkpoints)
                 )  # with the settings, once
-                setup_args = (name, habit, *inputs, seed, out / "plots", plots, seeds[0], flowmaps_config, llm)
+                setup_args = (name, habit, *inputs, seed, out / "plots", plots, seeds[0], options)
                 per_home = list(
                     tqdm(
                         parallel_map(
@@ -261,9 +264,9 @@ def main(argv=None) -> int:
     parser.add_argument("--habit", default="1", help="1, 2, 3 or all (default 1; all averages the three)")
     parser.add_argument(
         "--methods",
-        default=",".join(DISTRIBUTIONAL_METHODS),
-        help=f"comma-separated, from {','.join(DISTRIBUTIONAL_CHOICES)} (default: all but the LLM's, "
-        f"{','.join(DISTRIBUTIONAL_METHODS)})",
+        default=",".join(DEFAULT_METHODS),
+        help=f"comma-separated, from {describe_methods('distributional')}, or your own as package.module:factory "
+        f"(default: the table's methods that need no server, {','.join(DEFAULT_METHODS)})",
     )
     add_data_option(parser)
     add_checkpoint_options(parser)
@@ -289,13 +292,14 @@ def main(argv=None) -> int:
             return 2
         habits = [int(args.habit)]
     methods = [m for m in args.methods.split(",") if m]
-    unknown = [m for m in methods if m not in DISTRIBUTIONAL_CHOICES]
-    if unknown or not methods:
-        print(
-            f"error: unknown method {unknown[0] if unknown else '(none)'!r}; choose from "
-            f"{', '.join(DISTRIBUTIONAL_CHOICES)}",
-            file=sys.stderr,
-        )
+    if not methods:
+        print(f"error: --methods names no method; choose from {', '.join(method_names())}", file=sys.stderr)
+        return 2
+    try:
+        for name in methods:
+            entry(name)
+    except PluginError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     out = args.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
     args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
@@ -311,9 +315,8 @@ def main(argv=None) -> int:
             args.homes,
             max(1, args.workers),
             max(0, args.plot),
-            args.flowmaps_config,
+            method_options(args.flowmaps_config, llm_settings(args)),
             loaded,
-            llm_settings(args),
             args.backend,
             args.ray_address,
         )

@@ -41,10 +41,12 @@ from eval.core.provenance import describe, provenance, shipped_inputs
 from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
 from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule
 from eval.env.episodes import episode_specs
+from eval.env.search import belief_refusal, search_for
 from eval.llm.client import LLMError
 from eval.llm.prompts import repair_summary
 from eval.logs.failure_figure import failure_figure
-from eval.methods import CHECKPOINT_ROOTS, EXPLORING_METHODS, LLM_METHODS, OBJNAV_METHODS, build_method
+from eval.methods import CHECKPOINT_ROOTS, REFERENCE_METHOD, build_method, method_options
+from eval.methods.registry import PluginError, describe_methods, entry
 
 DEFAULT_IMAGE_EVERY, VIDEO_IMAGE_EVERY = 25, 5  # head-camera frames logged every N control ticks
 VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibility renders at 160 x 120)
@@ -77,9 +79,7 @@ def _setup_worker(
     return them as bytes with the row, for a driver that alone writes the output folder (Ray)."""
     import tempfile
 
-    from eval.env.search import search_for
-
-    method = build_method(method_name, habit, data, checkpoints, flowmaps_config, OBJNAV_METHODS, llm)
+    method = build_method(method_name, habit, data, checkpoints, method_options(flowmaps_config, llm), "objnav")
     return dict(
         method=method,
         data=data,
@@ -171,7 +171,11 @@ def ticks_to_find(rows: list[dict]) -> dict:
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python eval/objnav.py", description=__doc__.split("\n")[0])
     parser.add_argument("--habit", type=int, default=2, help="1, 2 or 3 (default 2, the main job)")
-    parser.add_argument("--method", default="flowmaps", help=f"one of {', '.join(OBJNAV_METHODS)} (default flowmaps)")
+    parser.add_argument(
+        "--method",
+        default=REFERENCE_METHOD,
+        help=f"one of {describe_methods('objnav')} (default {REFERENCE_METHOD}), or your own as package.module:factory",
+    )
     parser.add_argument("--episodes", type=int, help="run only the first N episodes of the protocol")
     add_workers_option(parser)
     parser.add_argument(
@@ -235,10 +239,12 @@ def argument_error(args) -> str | None:
     """What is wrong with the options, in one line; None when they are fine."""
     if args.habit not in HABIT_IDS:
         return f"unknown habit {args.habit}; use 1, 2 or 3"
-    if args.method not in OBJNAV_METHODS:
-        return f"unknown method {args.method!r}; choose from {', '.join(OBJNAV_METHODS)}"
-    if args.search == "belief" and args.method in EXPLORING_METHODS:
-        return f"{args.method} explores by itself and has no belief over receptacles; use --search paper"
+    try:
+        method = entry(args.method)
+    except PluginError as exc:
+        return str(exc)
+    if args.search == "belief" and method.kinds and belief_refusal(args.method, method.kinds):
+        return belief_refusal(args.method, method.kinds)
     try:  # the rule checks its own ranges; its messages name the fields, the options use dashes
         trial = evidence_rule(args).trial()
     except ValueError as exc:
@@ -402,16 +408,14 @@ def main(argv=None) -> int:
     if args.backend == "local" and args.workers > 1:
         preload(
             WORKER_MODULES
-            + (("eval.methods.flowmaps_method",) if "flowmaps" in args.method else ())
+            + (entry(args.method).build.__module__,)
             + (() if minival_ready(args.data, args.habit) else ("sim.placement_kernel",))
         )  # generation first
     checkpoints = args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
-    label = (
-        args.method
-        if args.method != "flowmaps" or args.flowmaps_config == "cpu"
-        else f"flowmaps_{args.flowmaps_config}"
-    )
+    options = entry(args.method).options
+    label = args.method.rpartition(":")[2]
+    label += f"_{args.flowmaps_config}" if "flowmaps" in options and args.flowmaps_config != "cpu" else ""
     label += "" if args.search == "paper" else f"_belief_{args.planner}"
     label += evidence_rule(args).label()
     out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
@@ -419,8 +423,8 @@ def main(argv=None) -> int:
         "method": args.method,
         "habit": args.habit,
         "seed": args.seed,
-        "flowmaps_config": args.flowmaps_config if "flowmaps" in args.method else None,
-        **({"llm_model": args.llm_model} if args.method in LLM_METHODS else {}),
+        "flowmaps_config": args.flowmaps_config if "flowmaps" in options else None,
+        **({"llm_model": args.llm_model} if "llm" in options else {}),
         **(
             {"search": "belief", "planner": args.planner, "point_miss": args.point_miss, "spread": args.spread}
             if args.search == "belief"
@@ -429,8 +433,14 @@ def main(argv=None) -> int:
     }
     try:
         method = build_method(
-            args.method, args.habit, args.data, checkpoints, args.flowmaps_config, OBJNAV_METHODS, llm_settings(args)
+            args.method,
+            args.habit,
+            args.data,
+            checkpoints,
+            method_options(args.flowmaps_config, llm_settings(args)),
+            "objnav",
         )
+        search_for(method, args.search, planner=args.planner, rule=evidence_rule(args))
         specs = episode_specs(args.data, args.habit, args.seed, args.episodes, args.workers)
         done = rows_to_resume(out, run_key) if args.resume else {}
     except (FileNotFoundError, ValueError) as exc:

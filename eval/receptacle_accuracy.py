@@ -7,9 +7,9 @@ Queries: the distributional protocol's, every object of each of the 25 minival h
 pairs of `eval.core.protocol.query_pairs(T)` (8970 queries a habit); the method sees what a Query shows (the
 scene at tau and the history up to tau), the answer is the receptacle that holds the object at tau_f.
 
-Methods (`RECEPTACLE_METHODS`, built by the registry `eval.methods.build_method`): homer, sgm, freqprior,
-last_seen, oracle_posterior. The table and the JSON list the chosen method, then freqprior, last_seen and
-oracle_posterior (`REFERENCES`) measured on the same queries.
+Methods: those the registry tags `receptacle` (`RECEPTACLE_METHODS`: homer, sgm, freqprior, oracle_posterior,
+last_seen), or your own as package.module:factory. The table and the JSON list the chosen method, then the
+untrained ones (`REFERENCES`: freqprior, oracle_posterior, last_seen) measured on the same queries.
 
 Beside the ranks, each method's belief (`Method.belief`, floored as the belief search floors it) is scored
 on the true receptacle at tau_f: mean log-loss (nats) and Brier score over the queries whose object rests
@@ -52,10 +52,12 @@ from eval.core.tables import markdown_table
 from eval.env.belief_search import floored
 from eval.methods import CHECKPOINT_ROOTS, build_method
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals
+from eval.methods.registry import PluginError, describe_methods, entry, method_names
 
-RECEPTACLE_METHODS = ("homer", "sgm", "freqprior", "last_seen", "oracle_posterior")
-REFERENCES = ("freqprior", "last_seen", "oracle_posterior")
-TRAINED = ("homer", "sgm")  # the methods with a checkpoint <root>/habit<h>/<method>
+RECEPTACLE_METHODS = method_names(tag="receptacle", plugins=False)
+# The trained ones have a checkpoint <root>/habit<h>/<method>; the others are the references every run measures.
+TRAINED = tuple(name for name in RECEPTACLE_METHODS if name in method_names(tag="trained"))
+REFERENCES = tuple(name for name in RECEPTACLE_METHODS if name not in TRAINED)
 TOP_K = (1, 5)
 HORIZON_BUCKETS = (("<=24h", 1, 24), ("1-7d", 25, 168), (">7d", 169, 672))
 PROTOCOL = (
@@ -63,6 +65,16 @@ PROTOCOL = (
     "receptacle at tau_f is among the K first of the method's ranking (by probability, ties by receptacle "
     "index, probability 0 never ranked; methods without probabilities in their goal order)"
 )
+
+
+def receptacle_method(method: str) -> None:
+    """Check that `method` ranks receptacles: a shipped method tagged so, or a plug-in (checked when built);
+    else a PluginError (a ValueError) in one line."""
+    if entry(method).source == "eval" and method not in RECEPTACLE_METHODS:
+        raise PluginError(
+            f"{method} does not rank receptacles; choose from {', '.join(RECEPTACLE_METHODS)} "
+            "or your own as package.module:factory"
+        )
 
 
 def receptacle_answers(method: Method, queries: list[Query]) -> list[tuple[np.ndarray, np.ndarray]] | None:
@@ -116,7 +128,7 @@ def _checkpoint_record(method: str, habit: int, checkpoints) -> dict:
 
 def _setup_worker(names: tuple[str, ...], habit: int, data: Path, checkpoints) -> dict:
     return dict(
-        methods={name: build_method(name, habit, data, checkpoints, choices=RECEPTACLE_METHODS) for name in names},
+        methods={name: build_method(name, habit, data, checkpoints, protocol="receptacle") for name in names},
         habit=habit,
         data=data,
     )
@@ -174,8 +186,7 @@ def accuracy(
     """Top-K receptacle accuracy of `method` and of the references on the minival queries (the result
     file's layout: see the module docstring), home by home over `workers` (sim.parallel). Errors:
     FileNotFoundError / ValueError naming what is missing."""
-    if method not in RECEPTACLE_METHODS:
-        raise ValueError(f"unknown method {method!r}; choose from {', '.join(RECEPTACLE_METHODS)}")
+    receptacle_method(method)
     checkpoints = [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints)
     names = (method,) + tuple(name for name in REFERENCES if name != method)
     methods = _setup_worker(names, habit, data, checkpoints)["methods"]  # here first: a bad checkpoint is one line
@@ -257,7 +268,11 @@ def accuracy_table(result: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.receptacle_accuracy", description=__doc__.split("\n")[0])
     parser.add_argument("--habit", type=int, required=True, help="1, 2 or 3")
-    parser.add_argument("--method", required=True, help=f"one of {', '.join(RECEPTACLE_METHODS)}")
+    parser.add_argument(
+        "--method",
+        required=True,
+        help=f"one of {describe_methods('receptacle')}, or your own as package.module:factory",
+    )
     add_data_option(parser)
     parser.add_argument(
         "--checkpoints",
@@ -275,8 +290,10 @@ def main(argv=None) -> int:
     if args.habit not in HABIT_IDS:
         print(f"error: unknown habit {args.habit}; use 1, 2 or 3", file=sys.stderr)
         return 2
-    if args.method not in RECEPTACLE_METHODS:
-        print(f"error: unknown method {args.method!r}; choose from {', '.join(RECEPTACLE_METHODS)}", file=sys.stderr)
+    try:
+        receptacle_method(args.method)
+    except PluginError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.homes is not None and args.homes < 1:
         print("error: --homes must be positive", file=sys.stderr)
@@ -298,7 +315,8 @@ def main(argv=None) -> int:
     except (FileNotFoundError, ValueError) as exc:  # CheckpointError and DataError are ValueErrors
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = args.out or Path("benchmarks/results") / f"receptacle_accuracy_habit{args.habit}_{args.method}.json"
+    name = args.method.rpartition(":")[2]
+    out = args.out or Path("benchmarks/results") / f"receptacle_accuracy_habit{args.habit}_{name}.json"
     result["code"], result["options"], result["machine"] = code_version(), options(args), machine()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)

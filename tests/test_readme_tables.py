@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from eval.core import readme_tables
+from eval.results import readme_tables
 
 REPO = Path(__file__).resolve().parents[1]
 

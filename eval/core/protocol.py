@@ -153,3 +153,25 @@ def rank_goals(boxes: np.ndarray, agent_xy: np.ndarray, eps: float = 1.0, min_sa
     goals = [Goal(point=boxes[group, :3].mean(axis=0), mass=len(group) / len(boxes)) for group in groups]
     agent_xy = np.asarray(agent_xy, dtype=np.float64)[:2]
     return sorted(goals, key=lambda goal: (-goal.mass, float(np.linalg.norm(goal.point[:2] - agent_xy))))
+
+
+# What a method can answer, each kind by the method that answers it (eval.methods.base declares them on the
+# base classes); the protocols and the episode runner dispatch on these kinds, never on a method's name.
+ANSWERS = {
+    "samples": "sample",
+    "goals": "goals",
+    "online": "next_goal",
+    "explores": "explore",
+    "belief": "belief",
+    "receptacles": "receptacle_probabilities",
+}
+
+
+def answer_kinds(method) -> frozenset[str]:
+    """What a method (an instance or a class) answers: the kinds whose method it defines, not abstract."""
+    abstract = getattr(method, "__abstractmethods__", frozenset())
+    return frozenset(
+        kind
+        for kind, attribute in ANSWERS.items()
+        if callable(getattr(method, attribute, None)) and attribute not in abstract
+    )

@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from eval.core.protocol import MAX_GOALS, Goal
+from eval.core.protocol import MAX_GOALS, Goal, answer_kinds
 from eval.env.belief_search import (
     LOOKAHEAD,
     PLANNERS,
@@ -189,6 +189,16 @@ class BeliefSearch(Search):
         return top[keep[choose(self.planner, start[keep], pair[np.ix_(keep, keep)], weights, rest)]]
 
 
+def belief_refusal(name: str, kinds) -> str | None:
+    """Why a method with these answer kinds (`eval.methods.base.answer_kinds`) cannot run under the belief
+    search, in one line; None when it can."""
+    if "explores" in kinds:
+        return f"{name} explores by itself and has no belief over receptacles; use --search paper"
+    if "belief" not in kinds:
+        return f"{name} has no belief over receptacles; use --search paper"
+    return None
+
+
 def search_for(
     method,
     search: str = "paper",
@@ -197,15 +207,17 @@ def search_for(
     planner: str = "lookahead",
     rule: EvidenceRule = EvidenceRule(),
 ) -> Search:
-    """The search a run of `method` uses, chosen once: `search` "paper" (the method's goal list, or its own
-    exploration) or "belief" (its belief over receptacles, searched by `planner` under `rule`)."""
-    exploring = callable(getattr(method, "explore", None))
+    """The search a run of `method` uses, chosen once from what it answers: `search` "paper" (an exploring
+    method drives itself, an online one is asked goal by goal, else its ranked goals) or "belief" (its
+    belief over receptacles, searched by `planner` under `rule`)."""
+    kinds = answer_kinds(method)
     if search == "belief":
-        if exploring or not callable(getattr(method, "belief", None)):
-            raise ValueError(f"{method.name} has no belief over receptacles; it cannot run under --search belief")
+        refusal = belief_refusal(method.name, kinds)
+        if refusal:
+            raise ValueError(refusal)
         return BeliefSearch(planner, rule)
     if search != "paper":
         raise ValueError(f"unknown search {search!r}; use one of {', '.join(SEARCHES)}")
-    if exploring:
+    if "explores" in kinds:
         return ExploringSearch()
-    return GoalListSearch(online=callable(getattr(method, "next_goal", None)), max_goals=max_goals)
+    return GoalListSearch(online="online" in kinds, max_goals=max_goals)

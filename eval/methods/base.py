@@ -1,6 +1,17 @@
 """What every method is: a `Method` answers a `Query` (eval.core.protocol) with samples (distributional) or
 ranked goals (ObjNav); an `OnlineMethod` is asked for one goal at a time; an `ExploringMethod` drives
-the robot itself; a `ReceptacleMethod` scores receptacles."""
+the robot itself; a `ReceptacleMethod` scores receptacles.
+
+The answer kinds (`ANSWERS`) are declared once, as the methods a class defines; the protocols and the
+episode runner dispatch on them (`answer_kinds`), never on a method's name:
+
+    samples      sample(query, k, rng) -> [k, 3] centres              the distributional protocol
+    goals        goals(query, agent_xy, rng) -> Prediction            ObjNav's goal list
+    online       next_goal(query, visited, distance_to) -> Goal       ObjNav, one goal at a time
+    explores     explore(query, explorer, rng)                        ObjNav, driving the robot itself
+    belief       belief(query, rng) -> Belief                         the belief search
+    receptacles  receptacle_probabilities(query) -> (indices, p)      receptacle accuracy
+"""
 
 from __future__ import annotations
 

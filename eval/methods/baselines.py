@@ -9,7 +9,8 @@ import numpy as np
 
 from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Goal, Query
 from eval.methods.base import Method, OnlineMethod, Prediction, receptacle_goals, receptacle_point
-from eval.methods.priors import FreqPrior
+from eval.methods.priors import FreqPrior, build_freqprior
+from eval.methods.registry import BuildContext, register
 
 MAX_RECEPTACLES = 10
 MIN_DISTANCE = 0.25  # m, the CEG guard against dividing by a vanishing distance
@@ -122,3 +123,23 @@ class ScoredSearch(OnlineMethod):
         if best is None:
             return None
         return Goal(receptacle_point(query.home, best, query.target_size), float(p[best]), best)
+
+
+@register("last_seen", LastSeen, tags=("objnav", "belief", "receptacle"), loads="as freqprior")
+def build_last_seen(context: BuildContext) -> LastSeen:
+    return LastSeen(build_freqprior(context))
+
+
+@register("ceg_sp", ScoredSearch, tags=("objnav",), loads="as freqprior")
+def build_ceg_sp(context: BuildContext) -> ScoredSearch:
+    return ScoredSearch(build_freqprior(context), "ceg")
+
+
+@register("osg_sp", ScoredSearch, tags=("objnav",), loads="as freqprior")
+def build_osg_sp(context: BuildContext) -> ScoredSearch:
+    return ScoredSearch(build_freqprior(context), "osg")
+
+
+@register("random", RandomOrder, tags=("objnav", "belief"))
+def build_random(context: BuildContext) -> RandomOrder:
+    return RandomOrder()

@@ -12,6 +12,7 @@ import torch
 
 from eval.core.protocol import Query
 from eval.methods.base import Method
+from eval.methods.registry import BuildContext, register
 from flowmaps.checkpoints import read_checkpoint_config
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays
@@ -104,3 +105,23 @@ class MeanFlowMaps(Method):
 
     def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
         return [np.tile(s.mean(axis=0), (k, 1)) for s in self.flowmaps.sample_many(queries, self.n_samples, rng)]
+
+
+def _flowmaps_checkpoint(context: BuildContext) -> Path:
+    return find_checkpoint(context.checkpoints, context.habit, context.option("flowmaps", {}).get("config", "cpu"))
+
+
+@register(
+    "flowmaps",
+    FlowMaps,
+    tags=("distributional", "objnav", "belief", "trained"),
+    loads="<checkpoints>/habit<h>/<flowmaps config>",
+    options=("flowmaps",),
+)
+def build_flowmaps(context: BuildContext) -> FlowMaps:
+    return FlowMaps(_flowmaps_checkpoint(context))
+
+
+@register("mean_flowmaps", MeanFlowMaps, tags=("distributional", "trained"), loads="as flowmaps", options=("flowmaps",))
+def build_mean_flowmaps(context: BuildContext) -> MeanFlowMaps:
+    return MeanFlowMaps(build_flowmaps(context))

@@ -22,7 +22,8 @@ from eval.core.protocol import Query
 from eval.llm.client import LLMClient
 from eval.llm.prompts import choice_schema, lgx_prior_memory, lgx_prompt, lgx_step_memory, parse_choice
 from eval.methods.base import ExploringMethod, receptacle_point
-from eval.methods.priors import FreqPrior
+from eval.methods.priors import FreqPrior, build_freqprior
+from eval.methods.registry import BuildContext, register
 
 LGX_STEPS = 30
 MEMORY_ENTRIES = 30
@@ -129,3 +130,10 @@ class TapLGX(ExploringMethod):
         for _, name, kind, index in sorted(entries):
             named.setdefault(name, (kind, index))
         return named
+
+
+@register("tap_lgx", TapLGX, tags=("objnav", "llm"), loads="an LLM server (--llm-url)", options=("llm",))
+def build_tap_lgx(context: BuildContext) -> TapLGX:
+    from eval.methods.llm import llm_client
+
+    return TapLGX(llm_client(context), build_freqprior(context))

@@ -15,7 +15,8 @@ from eval.core.protocol import NUM_GOAL_SAMPLES, Query
 from eval.llm.client import LLMClient
 from eval.llm.prompts import parse_probabilities, parse_ranking, probability_prompt, ranking_prompt, receptacle_id
 from eval.methods.base import Prediction, ReceptacleMethod, receptacle_goals
-from eval.methods.priors import FreqPrior
+from eval.methods.priors import FreqPrior, build_freqprior
+from eval.methods.registry import BuildContext, register
 
 
 def rank_softmax(n: int, temperature: float = 1.0) -> np.ndarray:
@@ -109,3 +110,33 @@ class LLMProbabilities(ReceptacleMethod):
     def notes(self, query: Query) -> dict:
         """The episode's LLM exchange (asked once per query; re-plans reuse the reply)."""
         return {"llm": [self._answer(query)[2]]}
+
+
+def llm_client(context: BuildContext) -> LLMClient:
+    """The client of the run's LLM settings (the `llm` option; default: local Ollama)."""
+    from eval.llm.client import LLMSettings
+
+    return LLMClient(context.option("llm") or LLMSettings())
+
+
+@register("llm_prior", LLMRanking, tags=("distributional", "llm"), loads="an LLM server (--llm-url)", options=("llm",))
+def build_llm_prior(context: BuildContext) -> LLMRanking:
+    return LLMRanking(llm_client(context), build_freqprior(context))
+
+
+@register("naive_llm", NaiveLLM, tags=("objnav", "llm"), loads="an LLM server (--llm-url)", options=("llm",))
+def build_naive_llm(context: BuildContext) -> NaiveLLM:
+    return NaiveLLM(llm_client(context), build_freqprior(context))
+
+
+def _llm_scored_search(kind: str):
+    from eval.methods.baselines import ScoredSearch
+
+    @register(f"{kind}_llm", ScoredSearch, tags=("objnav", "llm"), loads="an LLM server (--llm-url)", options=("llm",))
+    def build(context: BuildContext) -> ScoredSearch:
+        return ScoredSearch(LLMProbabilities(llm_client(context), build_freqprior(context)), kind, "llm")
+
+    return build
+
+
+build_osg_llm, build_ceg_llm = _llm_scored_search("osg"), _llm_scored_search("ceg")

@@ -16,6 +16,7 @@ import numpy as np
 
 from eval.core.protocol import NUM_GOAL_SAMPLES, Belief, Query
 from eval.methods.base import Method, Prediction, ReceptacleMethod, receptacle_goals
+from eval.methods.registry import BuildContext, register
 
 
 class FreqPrior(ReceptacleMethod):
@@ -101,3 +102,23 @@ class EmpiricalMean(Method):
         )
         mean = sum(w * self.field_mean(query, int(r)) for r, w in zip(receptacles, p) if w > 0)
         return np.tile(mean, (k, 1))
+
+
+@register(
+    "freqprior",
+    FreqPrior,
+    tags=("distributional", "objnav", "belief", "receptacle"),
+    loads="<data>/habit<h>/freq_prior.json",
+)
+def build_freqprior(context: BuildContext) -> FreqPrior:
+    return FreqPrior(context.data, context.habit, list(context.checkpoints))
+
+
+@register("empirical_mean", EmpiricalMean, tags=("distributional",))
+def build_empirical_mean(context: BuildContext) -> EmpiricalMean:
+    return EmpiricalMean()
+
+
+@register("oracle_posterior", OraclePosterior, tags=("distributional", "objnav", "belief", "receptacle", "oracle"))
+def build_oracle_posterior(context: BuildContext) -> OraclePosterior:
+    return OraclePosterior()

@@ -9,7 +9,7 @@ import pytest
 
 from eval.core.metrics import per_episode_record
 from eval.core.provenance import write_result
-from eval.core.readme_tables import paired_note
+from eval.results.readme_tables import paired_note
 
 
 def write_belief_result(target: Path, run: Path) -> None:

@@ -65,7 +65,8 @@ def test_every_method_gives_the_same_results_on_two_workers(one_worker, data_roo
     "args, message",
     [
         (["--habit", "5"], "unknown habit '5'"),
-        (["--methods", "homer"], "unknown method 'homer'"),
+        (["--methods", "homer_v2"], "unknown method 'homer_v2'"),
+        (["--methods", "tap_lgx"], "'tap_lgx' cannot run the distributional protocol"),
         (["--methods", "flowmaps"], "no FlowMaps checkpoint"),
     ],
 )

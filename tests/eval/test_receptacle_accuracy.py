@@ -171,7 +171,7 @@ def test_errors_are_one_line(setup, tmp_path, capsys):
     root, checkpoints, _ = setup
     trained, none = ["--checkpoints", str(checkpoints)], ["--checkpoints", str(tmp_path / "none")]
     cases = [
-        (["--method", "flowmaps", *trained], "unknown method 'flowmaps'"),
+        (["--method", "flowmaps", *trained], "flowmaps does not rank receptacles"),
         (["--method", "homer", "--habit", "4", *trained], "unknown habit 4"),
         (["--method", "homer", *none], "no HOMER checkpoint for habit 1"),
         (["--method", "sgm", *none], "python -m eval.methods.sgm train --habit 1"),

@@ -15,6 +15,7 @@ from eval.methods.homer.config import HomerConfig
 from eval.methods.homer.graph import HomeTable, home_graph
 from eval.methods.homer.model import GraphTranslator, parent_probabilities
 from eval.methods.homer.train import find_homer_checkpoint, load_homer
+from eval.methods.registry import BuildContext, register
 
 
 class Homer(ReceptacleMethod):
@@ -66,3 +67,8 @@ class Homer(ReceptacleMethod):
     def receptacle_probabilities(self, query: Query) -> tuple[np.ndarray, np.ndarray]:
         probs = self.scene_probabilities(query.home, query.assignment, query.tau, query.tau_f)[query.target]
         return np.arange(len(query.home.receptacles)), probs / probs.sum()
+
+
+@register("homer", Homer, tags=("objnav", "belief", "receptacle", "trained"), loads="<checkpoints>/habit<h>/homer")
+def build_homer(context: BuildContext) -> Homer:
+    return Homer.for_habit(list(context.checkpoints), context.habit)

@@ -11,6 +11,7 @@ import torch
 
 from eval.core.protocol import Query
 from eval.methods.base import ReceptacleMethod
+from eval.methods.registry import BuildContext, register
 from eval.methods.sgm.graph import HomeLayout, SceneGraph, build_graph, home_layout
 from eval.methods.sgm.model import SGMNetwork, collate
 from eval.methods.sgm.train import load_network
@@ -82,3 +83,10 @@ class SGM(ReceptacleMethod):
 
     def sample_many(self, queries: list[Query], k: int, rng: np.random.Generator) -> list[np.ndarray]:
         return [self.draw(q, r, p, k, rng) for q, (r, p) in zip(queries, self.probabilities_many(queries))]
+
+
+@register("sgm", SGM, tags=("objnav", "belief", "receptacle", "trained"), loads="<checkpoints>/habit<h>/sgm")
+def build_sgm(context: BuildContext) -> SGM:
+    from eval.methods.sgm.train import find_checkpoint
+
+    return SGM.from_checkpoint(find_checkpoint(list(context.checkpoints), context.habit))

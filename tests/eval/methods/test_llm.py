@@ -59,7 +59,7 @@ def test_ceg_llm_searches_with_the_llms_probabilities(llm_server, data_root, que
 
     url, server = llm_server
     server.reply = lambda messages: f"{receptacle_id(query, 2)}\t0.7\n{receptacle_id(query, 5)}\t0.3"
-    method = build_method("ceg_llm", 1, data_root, [data_root], llm=Settings(url=url))
+    method = build_method("ceg_llm", 1, data_root, [data_root], {"llm": Settings(url=url)})
     assert method.name == "ceg_llm"
     first = method.next_goal(query, [], lambda point: 1.0)
     assert first.receptacle == 2 and first.mass == pytest.approx(0.7)

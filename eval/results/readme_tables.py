@@ -47,16 +47,22 @@ from eval.core.tables import (
     seed_noise_table,
     summary_tables,
 )
+from eval.methods.registry import method_names
 
 RESULTS = REPOSITORY / "benchmarks" / "results"
 README = REPOSITORY / "README.md"
 # The other files with generated blocks, relative to the README's folder: written and checked with it
 # (required beside the project's README.md, taken where present beside any other).
 PAGES = ("docs/results.md",)
-NAV_ORDER = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior")
-ORACLES = {"oracle_posterior"}
-# Rows that need an LLM server: listed with that note until their result files exist.
-LLM_DISTRIBUTIONAL, LLM_NAV = ("llm_prior",), ("naive_llm", "osg_llm", "ceg_llm", "tap_lgx")
+# The tables' rows, from the method registry's tags in its order (the oracles last); installed plug-ins
+# after the shipped methods. Rows that need an LLM server are listed with that note until their result
+# files exist.
+ORACLES = frozenset(method_names(tag="oracle"))
+_LLM = frozenset(method_names(tag="llm"))
+_PLUGINS = tuple(n for n in method_names() if n not in method_names(plugins=False))
+NAV_ORDER = tuple(n for n in method_names(tag="objnav") if n not in _LLM) + _PLUGINS
+LLM_DISTRIBUTIONAL = tuple(n for n in method_names(tag="distributional") if n in _LLM)
+LLM_NAV = tuple(n for n in method_names(tag="objnav") if n in _LLM)
 NEEDS_LLM = "needs an LLM server"
 
 
@@ -124,7 +130,7 @@ def nav_table(rows: dict[str, dict], habit: int) -> str:
     )
 
 
-BELIEF_METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "random", "oracle_posterior")
+BELIEF_METHODS = method_names(tag="belief") + _PLUGINS
 PLANNERS = ("lookahead", "greedy")
 
 

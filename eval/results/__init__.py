@@ -1,0 +1,1 @@
+"""Results across runs: the generated tables of README.md and docs/results.md."""
