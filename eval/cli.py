@@ -48,13 +48,31 @@ def flowmaps_config_name(value: str) -> str:
     return value
 
 
+def positive_int(option: str):
+    """An argparse type: a positive integer, refused with a message that names `option`."""
+
+    def parse(value: str) -> int:
+        try:
+            number = int(value)
+        except ValueError:
+            number = None
+        if number is None or number < 1:
+            raise argparse.ArgumentTypeError(f"{option} must be a positive integer, got {value!r}")
+        return number
+
+    parse.__name__ = "positive integer"
+    return parse
+
+
 def add_workers_option(parser: argparse.ArgumentParser) -> None:
-    """--workers, and where they run: --backend local|ray, --ray-address."""
+    """--workers (a positive integer; more than the homes or the cores start no more processes), and where
+    they run: --backend local|ray, --ray-address."""
     parser.add_argument(
         "--workers",
-        type=int,
+        type=positive_int("--workers"),
         default=min(2, os.cpu_count() or 1),
-        help="worker processes (default: 2, or 1 on a single core); results do not depend on it",
+        help="worker processes (default: 2, or 1 on a single core; at most one a home or core); "
+        "results do not depend on it",
     )
     parser.add_argument(
         "--backend",

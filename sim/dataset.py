@@ -223,10 +223,11 @@ def ensure_minival(root: Path, habit: int, workers: int = 1) -> list[int]:
 def _write_homes(jobs: list[tuple], workers: int, bar) -> None:
     """Write the homes of `jobs` ((root, habit, split, seed) each), on `workers` processes (sim.parallel)."""
     if workers > 1 and len(jobs) > 1:
-        from sim.parallel import worker_context
+        from sim.parallel import die_with_driver, driver_link, pool_size, worker_context
 
-        with worker_context().Pool(min(workers, len(jobs))) as pool:
-            for _ in pool.imap_unordered(_write_job, jobs, chunksize=max(1, min(4, len(jobs) // (4 * workers)))):
+        size = pool_size(workers, len(jobs))
+        with worker_context().Pool(size, initializer=die_with_driver, initargs=(driver_link(),)) as pool:
+            for _ in pool.imap_unordered(_write_job, jobs, chunksize=max(1, min(4, len(jobs) // (4 * size)))):
                 bar.update()
     else:
         for job in jobs:

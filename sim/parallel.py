@@ -2,8 +2,9 @@
 maps items (the evaluations, the data set's homes). Results do not depend on the worker count: every item
 draws from its own seeded generator.
 
-Two backends: `local` (processes on this machine, `workers` of them, forked from a server process where
-the platform has one, else spawned: `worker_context`, `preload`) and `ray` (one Ray task
+Two backends: `local` (processes on this machine, `workers` of them but never more than the items or the
+cores, `pool_size`, forked from a server process where the platform has one, else spawned: `worker_context`,
+`preload`; a worker ends with its driver, `die_with_driver`) and `ray` (one Ray task
 per group or item on a Ray cluster: a local one started for the run with `workers` CPUs, or the
 cluster at `address` / RAY_ADDRESS). A Ray task whose worker process dies is retried by Ray; its
 results reach the caller only when the task finishes, so nothing is yielded twice."""
@@ -11,7 +12,9 @@ results reach the caller only when the task finishes, so nothing is yielded twic
 from __future__ import annotations
 
 import hashlib
+import os
 import tempfile
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -87,6 +90,41 @@ def preload(modules: Iterable[str]) -> None:
     forkserver.ensure_running()
 
 
+def pool_size(workers: int, jobs: int) -> int:
+    """How many local worker processes a pool of `workers` gets for `jobs` items or groups: never more
+    than there are jobs or cores (`--workers 999` on two homes starts two processes, not 999)."""
+    return max(1, min(workers, jobs, os.cpu_count() or 1))
+
+
+_DRIVER_LINK: dict = {}  # this process's pid -> (reader, writer) of the pipe its workers watch
+
+
+def driver_link():
+    """The end of a pipe that this (driver) process holds open as long as it lives; give it to a worker's
+    `die_with_driver`. Neither the fork server nor a worker holds the other end, so it reads end-of-file
+    as soon as the driver is gone, even killed with SIGKILL. (The fork server itself is no signal: every
+    worker holds the pipe that keeps it alive, so it outlives the driver as long as they do.)"""
+    pid = os.getpid()
+    if pid not in _DRIVER_LINK:
+        _DRIVER_LINK.clear()  # a forked child's copy of its parent's pipe is not its own
+        _DRIVER_LINK[pid] = worker_context().Pipe(duplex=False)
+    return _DRIVER_LINK[pid][0]
+
+
+def die_with_driver(link) -> None:
+    """In a worker: end this process (at once, os._exit) when the driver that holds `link`'s other end is
+    gone, so that a killed driver leaves no worker behind, busy or idle."""
+
+    def watch() -> None:
+        try:
+            link.recv()
+        except (EOFError, OSError):
+            pass
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die_with_driver", daemon=True).start()
+
+
 def _unpacked(value):
     """A setup argument with every `Shipped` in it (or in a list or tuple) replaced by its local copy."""
     if isinstance(value, Shipped):
@@ -106,6 +144,11 @@ def _start(setup: Callable, setup_args: tuple, work: Callable) -> None:
     _WORKER.update(state=setup(*(_unpacked(arg) for arg in setup_args)), work=work)
 
 
+def _start_local(link, setup: Callable, setup_args: tuple, work: Callable) -> None:
+    die_with_driver(link)
+    _start(setup, setup_args, work)
+
+
 def _do(item):
     return _WORKER["work"](_WORKER["state"], item)
 
@@ -116,14 +159,13 @@ def _run_group(setup: Callable, setup_args: tuple, work: Callable, items: list) 
 
 
 def _ray(workers: int, address: str | None):
-    """Ray, connected: to `address` (or RAY_ADDRESS) when given, else to a local cluster of `workers` CPUs."""
-    import os
-
+    """Ray, connected: to `address` (or RAY_ADDRESS) when given, else to a local cluster of `workers` CPUs
+    (at most this machine's cores)."""
     import ray
 
     if not ray.is_initialized():
         address = address or os.environ.get("RAY_ADDRESS")
-        options = {} if address else {"num_cpus": max(1, workers)}
+        options = {} if address else {"num_cpus": max(1, min(workers, os.cpu_count() or 1))}
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False, **options)
     return ray
 
@@ -138,7 +180,7 @@ def _ray_tasks(
     ordered: bool,
 ) -> Iterator[list]:
     """One Ray task per group; yields each group's results (in `groups` order, or as tasks finish)."""
-    ray = _ray(workers, address)
+    ray = _ray(min(workers, max(1, len(groups))), address)
     remote = ray.remote(num_cpus=1, max_retries=TASK_RETRIES, retry_exceptions=False)(_run_group)
     shared = ray.put(setup_args)  # one copy in the object store, whatever the number of tasks
     refs = [remote.remote(setup, shared, work, group) for group in groups]
@@ -172,7 +214,10 @@ def parallel_map(
             yield from results
         return
     if workers > 1:
-        with worker_context().Pool(workers, initializer=_start, initargs=(setup, setup_args, work)) as pool:
+        size = pool_size(workers, len(items))
+        with worker_context().Pool(
+            size, initializer=_start_local, initargs=(driver_link(), setup, setup_args, work)
+        ) as pool:
             yield from (pool.imap(_do, items) if ordered else pool.imap_unordered(_do, items))
     else:
         _start(setup, setup_args, work)
@@ -207,8 +252,10 @@ def parallel_map_grouped(
         return
     context = worker_context()
     executors = [
-        ProcessPoolExecutor(1, mp_context=context, initializer=_start, initargs=(setup, setup_args, work))
-        for _ in range(min(workers, len(groups)))
+        ProcessPoolExecutor(
+            1, mp_context=context, initializer=_start_local, initargs=(driver_link(), setup, setup_args, work)
+        )
+        for _ in range(pool_size(workers, len(groups)))
     ]
     waiting = iter(groups)
     running: dict = {}  # future -> (executor index, the rest of its group)
