@@ -187,18 +187,46 @@ def freq_prior(root: Path, habit: int) -> np.ndarray:
     return np.divide(counts, totals, out=np.zeros_like(counts), where=totals > 0)
 
 
-def load_freq_prior(root: Path, habit: int) -> np.ndarray:
-    path = Path(root) / f"habit{habit}" / "freq_prior.json"
+def _read_json(path: Path, habit: int, key: str, remedy: str = ""):
+    """`key` of the JSON object in the data set's file `path`; a DataError that names the file and the
+    remedy when it is not readable JSON or lacks `key`."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing; run `python -m sim.dataset --habit {habit}`")
-    return np.array(json.loads(path.read_text())["table"])
+    remedy = remedy or f"regenerate it with `python -m sim.dataset --habit {habit}`"
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: corrupt JSON ({exc}); {remedy}") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot be read ({exc.strerror or exc}); {remedy}") from None
+    if not isinstance(data, dict) or key not in data:
+        raise DataError(f"{path}: not a data set file (no {key!r} in it); {remedy}")
+    return data[key]
+
+
+def load_freq_prior(root: Path, habit: int) -> np.ndarray:
+    path = Path(root) / f"habit{habit}" / "freq_prior.json"
+    table = _read_json(path, habit, "table")
+    shape = (len(catalog.OBJECT_CLASSES), len(catalog.RECEPTACLE_CLASSES))
+    try:
+        array = np.array(table, dtype=np.float64)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.shape != shape:
+        raise DataError(
+            f"{path}: 'table' is not a {shape[0]} x {shape[1]} table of numbers; "
+            f"regenerate it with `python -m sim.dataset --habit {habit}`"
+        )
+    return array
 
 
 def load_minival(root: Path, habit: int) -> list[int]:
     path = Path(root) / f"habit{habit}" / "minival.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing; run `python -m sim.dataset --habit {habit}`")
-    return json.loads(path.read_text())["seeds"]
+    remedy = f"delete it (evaluation writes it again) or regenerate it with `python -m sim.dataset --habit {habit}`"
+    seeds = _read_json(path, habit, "seeds", remedy)
+    if not isinstance(seeds, list) or not seeds or not all(type(seed) is int and seed >= 0 for seed in seeds):
+        raise DataError(f"{path}: 'seeds' is not a list of home seeds; {remedy}")
+    return seeds
 
 
 def minival_ready(root: Path, habit: int) -> bool:
@@ -351,8 +379,13 @@ def stream_samples(
         pool[int(rng.integers(len(pool)))] = load_home(files[int(rng.integers(len(files)))])
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not the usage block
+        self.exit(2, f"error: {message} (see --help)\n")
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim.dataset", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="python -m sim.dataset", description=__doc__.split("\n")[0])
     parser.add_argument("--habit", required=True, help="1, 2, 3 or all")
     parser.add_argument("--train", type=int, default=2706, help="train homes (default 2706)")
     parser.add_argument("--val", type=int, default=918, help="validation homes (default 918)")
@@ -375,8 +408,13 @@ def main(argv=None) -> int:
             print(f"error: unknown habit {args.habit!r}; use 1, 2, 3 or all", file=sys.stderr)
             return 2
         habits = (int(args.habit),)
-    if args.train < 1 or args.val < 1 or args.workers < 1:
-        print("error: --train, --val and --workers must be positive", file=sys.stderr)
+    for option in ("train", "val", "workers"):
+        if getattr(args, option) < 1:
+            print(f"error: --{option} must be a positive integer, got {getattr(args, option)}", file=sys.stderr)
+            return 2
+    blocked = next((p for p in (args.out, *args.out.parents) if p.exists() and not p.is_dir()), None)
+    if blocked is not None:
+        print(f"error: --out {args.out}: {blocked} is a file, not a folder; name a folder", file=sys.stderr)
         return 2
     try:
         for habit in habits:
@@ -384,6 +422,10 @@ def main(argv=None) -> int:
             print(f"habit {habit}: {args.train} train + {args.val} val homes under {args.out / f'habit{habit}'}")
     except (DataError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # read-only, disk full: the homes written so far stay, a rerun completes them
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"error: --out {args.out}: cannot write the data set: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     return 0
 

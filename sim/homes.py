@@ -149,8 +149,13 @@ def _print_stats(stats: dict) -> None:
     )
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not the usage block
+        self.exit(2, f"error: {message} (see --help)\n")
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim.homes", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="python -m sim.homes", description=__doc__.split("\n")[0])
     parser.add_argument("--seed", type=int, default=7, help="home seed (default 7)")
     parser.add_argument("--png", type=Path, help="write the labelled plan beside a MuJoCo top-down render")
     parser.add_argument("--no-render", action="store_true", help="with --png: draw the plan only")
@@ -158,6 +163,17 @@ def main(argv=None) -> int:
     parser.add_argument("--check", type=Path, metavar="FILE", help="validate a HomeSpec JSON file and exit")
     parser.add_argument("--stats", type=int, metavar="N", help="statistics over seeds 0..N-1")
     args = parser.parse_args(argv)
+    if args.seed < 0:
+        print(f"error: --seed must be a non-negative integer, got {args.seed}", file=sys.stderr)
+        return 2
+    if args.stats is not None and args.stats < 1:
+        print(f"error: --stats must be a positive number of seeds, got {args.stats}", file=sys.stderr)
+        return 2
+    for option in ("json", "png"):
+        out = getattr(args, option)
+        if out is not None and out.is_dir():
+            print(f"error: --{option} {out} is an existing folder; name a file", file=sys.stderr)
+            return 2
     try:
         if args.check:
             home = HomeSpec.load(args.check)
@@ -167,8 +183,6 @@ def main(argv=None) -> int:
             )
             return 0
         if args.stats:
-            if args.stats < 1:
-                parser.error("--stats needs a positive number of seeds")
             _print_stats(home_stats(range(args.stats)))
             return 0
         home = generate_home(args.seed)
@@ -191,6 +205,10 @@ def main(argv=None) -> int:
             print(f"wrote {args.png} (objects at hour 0 of habit 1)")
     except HomeSpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output that cannot be written (read-only, a file where a folder must be)
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"error: cannot write the output: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     return 0
 

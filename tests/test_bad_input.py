@@ -1,0 +1,134 @@
+"""Bad input to the commands: exit status 2, one line on stderr that names the option or the file, and
+nothing that was there before changed."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run_main(main, argv, capsys) -> tuple[int, str]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+def _snapshot(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None for p in sorted(folder.rglob("*"))}
+
+
+def _homes(argv):
+    from sim.homes import main
+
+    return main(argv)
+
+
+def _dataset(argv):
+    from sim.dataset import main
+
+    return main(argv)
+
+
+def _distributional(argv):
+    from eval.distributional import main
+
+    return main(argv)
+
+
+def _objnav(argv):
+    from eval.objnav import main
+
+    return main(argv)
+
+
+# (command, arguments with {tmp} for the test's folder, what the one line must hold)
+CASES = [
+    (_homes, ["--seed", "-1"], "--seed must be a non-negative integer, got -1"),
+    (_homes, ["--seed", "abc"], "--seed"),
+    (_homes, ["--stats", "0"], "--stats must be a positive number of seeds, got 0"),
+    (_homes, ["--json", "{tmp}/folder"], "--json {tmp}/folder is an existing folder"),
+    (_homes, ["--png", "{tmp}/folder", "--no-render"], "--png {tmp}/folder is an existing folder"),
+    (_dataset, ["--habit", "1", "--out", "{tmp}/a_file", "--train", "1", "--val", "1"], "--out {tmp}/a_file"),
+    (_dataset, ["--habit", "1", "--out", "{tmp}/a_file/sub", "--train", "1", "--val", "1"], "is a file, not a folder"),
+    (_dataset, ["--habit", "1", "--out", "{tmp}/new", "--workers", "0"], "--workers must be a positive integer"),
+    (_dataset, ["--habit", "1", "--out", "{tmp}/new", "--train", "-3"], "--train must be a positive integer"),
+    (_dataset, ["--habit", "7", "--out", "{tmp}/new"], "unknown habit '7'"),
+    (_dataset, ["--habit", "1", "--workers", "x"], "--workers"),
+]
+
+
+@pytest.mark.parametrize(("command", "argv", "expected"), CASES, ids=lambda v: getattr(v, "__name__", None))
+def test_bad_input_is_one_line_with_status_2_and_changes_nothing(command, argv, expected, tmp_path, capsys):
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "a_file").write_text("keep me\n")
+    before = _snapshot(tmp_path)
+    argv = [arg.replace("{tmp}", str(tmp_path)) for arg in argv]
+    code, err = _run_main(command, argv, capsys)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("error: "), err
+    assert expected.replace("{tmp}", str(tmp_path)) in err
+    assert _snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("command", [_objnav, _distributional])
+@pytest.mark.parametrize("workers", ["0", "-2", "two"])
+def test_workers_must_be_a_positive_integer(command, workers, tmp_path, capsys):
+    code, err = _run_main(command, ["--habit", "1", "--workers", workers, "--out", str(tmp_path / "out")], capsys)
+    assert code == 2
+    last = err.strip().splitlines()[-1]  # argparse prints these commands' usage first
+    assert f"--workers must be a positive integer, got '{workers}'" in last and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_homes_seed_minus_one_in_a_subprocess_has_no_traceback():
+    run = subprocess.run(
+        [sys.executable, "-m", "sim.homes", "--seed", "-1"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+    )
+    assert run.returncode == 2 and run.stderr == "error: --seed must be a non-negative integer, got -1\n"
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "expected"),
+    [
+        ("minival.json", '{"habit": 1, "seeds": [1000000,', "corrupt JSON"),
+        ("minival.json", '{"habit": 1}', "no 'seeds'"),
+        ("minival.json", '{"seeds": ["a"]}', "'seeds' is not a list of home seeds"),
+        ("freq_prior.json", "{", "corrupt JSON"),
+        ("freq_prior.json", '{"table": [[1, 2]]}', "'table' is not a 41 x 17 table"),
+    ],
+)
+def test_a_malformed_data_set_json_names_the_file_and_the_remedy(name, content, expected, tmp_path):
+    from sim.dataset import DataError, load_freq_prior, load_minival
+
+    path = tmp_path / "habit1" / name
+    path.parent.mkdir()
+    path.write_text(content)
+    load = load_minival if name == "minival.json" else load_freq_prior
+    with pytest.raises(DataError) as error:
+        load(tmp_path, 1)
+    text = str(error.value)
+    assert text.startswith(f"{path}: ") and expected in text and "\n" not in text
+    assert "python -m sim.dataset --habit 1" in text
+    assert path.read_text() == content
+
+
+def test_a_malformed_minival_json_stops_objnav_with_one_line(tmp_path, capsys):
+    path = tmp_path / "habit1" / "minival.json"
+    path.parent.mkdir()
+    path.write_text('{"habit": 1, "seeds": [1000000,')
+    out = tmp_path / "out"
+    argv = ["--habit", "1", "--method", "random", "--data", str(tmp_path), "--workers", "1", "--out", str(out)]
+    code, err = _run_main(_objnav, argv, capsys)
+    assert code == 2 and err.count("\n") == 1, err
+    assert str(path) in err and "python -m sim.dataset --habit 1" in err
+    assert path.read_text() == '{"habit": 1, "seeds": [1000000,'  # left as it was
