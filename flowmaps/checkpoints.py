@@ -10,7 +10,9 @@ The configuration is FlowMapsConfig by default; any dataclass with `to_dict` / `
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -148,11 +150,64 @@ def load_checkpoint(
 
 def _parse_config(directory: Path, metadata: dict, config_cls: type):
     try:
-        return config_cls.from_dict(metadata["config"])
+        config = config_cls.from_dict(metadata["config"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(
             f"{directory / METADATA_FILE}: not a {config_cls.__name__} checkpoint (bad config: {exc})"
         ) from None
+    problem = _type_problem(config, "config")
+    if problem:
+        raise CheckpointError(
+            f"{directory / METADATA_FILE}: {problem}; the file was edited or damaged: restore it or retrain"
+        )
+    return config
+
+
+_TYPE_NAMES = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+_PLURALS = {int: "integers", float: "numbers", bool: "booleans", str: "strings"}
+
+
+def _type_problem(config, where: str) -> str | None:
+    """The first field of the dataclass `config` (nested ones too) whose value is not of its annotated
+    type (int, float, bool, str, tuple[...]), as "config.network.width must be an integer, got 'abc'"."""
+    if not dataclasses.is_dataclass(config):
+        return None
+    hints = typing.get_type_hints(type(config))
+    for item in dataclasses.fields(config):
+        value, kind, name = getattr(config, item.name), hints.get(item.name), f"{where}.{item.name}"
+        if dataclasses.is_dataclass(kind):
+            problem = _type_problem(value, name)
+        elif typing.get_origin(kind) is tuple:
+            args = typing.get_args(kind)
+            any_length = len(args) == 2 and args[1] is Ellipsis
+            kinds = [args[0]] * len(value) if any_length and isinstance(value, tuple) else list(args)
+            if not (isinstance(value, tuple) and len(kinds) == len(value) and all(map(_is, value, kinds))):
+                count = "" if any_length else f"{len(args)} "
+                shown = list(value) if isinstance(value, tuple) else value
+                problem = f"{name} must be a list of {count}{_PLURALS.get(args[0], 'values')}, got {shown!r}"
+            else:
+                problem = None
+        elif kind in _TYPE_NAMES and not _is(value, kind):
+            problem = f"{name} must be {_TYPE_NAMES[kind]}, got {value!r}"
+        else:
+            problem = None
+        if problem:
+            return problem
+    return None
+
+
+def _is(value, kind) -> bool:
+    """Whether a value read from JSON is of the annotated scalar type (an int counts as a float, a bool as
+    neither an int nor a float)."""
+    if kind is bool:
+        return isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is str:
+        return isinstance(value, str)
+    return True
 
 
 def _read_metadata(directory: Path) -> dict:
@@ -194,9 +249,9 @@ def _load_module(directory: Path, name: str, module: nn.Module, tensors: dict[st
         if key in saved and saved[key].shape != value.shape
     ]
     problems = (
-        ([f"missing tensors {[prefix + key for key in missing]}"] if missing else [])
-        + ([f"unexpected tensors {[prefix + key for key in unexpected]}"] if unexpected else [])
-        + ([f"shape mismatch {shapes}"] if shapes else [])
+        ([f"missing tensors {_first([prefix + key for key in missing])}"] if missing else [])
+        + ([f"unexpected tensors {_first([prefix + key for key in unexpected])}"] if unexpected else [])
+        + ([f"shape mismatch {_first(shapes)}"] if shapes else [])
     )
     if problems:
         raise CheckpointError(
@@ -205,6 +260,20 @@ def _load_module(directory: Path, name: str, module: nn.Module, tensors: dict[st
             + ". Build the module from read_checkpoint_config(directory)."
         )
     module.load_state_dict(saved)
+
+
+def _first(names: list[str], shown: int = 3) -> str:
+    """At most `shown` of `names`, then how many more (a width mismatch touches every tensor). The names
+    shown come from different submodules where they can ("<module>.<submodule>...": the first of each, in
+    order), so the few lines tell how far the mismatch reaches."""
+    spread: dict[str, str] = {}
+    for name in names:
+        spread.setdefault(".".join(name.split(".")[:2]), name)
+    picked = list(spread.values())[:shown]
+    picked += [name for name in names if name not in picked][: shown - len(picked)]
+    picked.sort(key=names.index)
+    more = f" ... and {len(names) - len(picked)} more" if len(names) > len(picked) else ""
+    return "[" + ", ".join(map(repr, picked)) + more + "]"
 
 
 def _load_optimizer(
