@@ -6,7 +6,9 @@
 frame per camera message, played at the log's own rate unless --fps is given); with `--camera-only` it
 is the plain camera topic. `--plot` draws the top-down scene with the executed trajectory, the logged
 paths, the method's samples and its ranked goals. `--llm` prints an LLM method's exchanges (each prompt,
-reply and the repairs made to it). Unreadable input exits with status 2.
+reply and the repairs made to it). Unreadable input exits with status 2, with one line; so does an output
+that is the log itself (also through a link), an existing folder, or another output's file: the log and
+what is there stay as they were.
 """
 
 from __future__ import annotations
@@ -50,8 +52,40 @@ def format_llm(path: Path) -> str:
     return "llm:\n" + ("\n".join(lines) if lines else "  no LLM exchanges logged")
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, not the usage block
+        self.exit(2, f"error: {message} (see --help)\n")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether paths `a` and `b` name one file: equal once resolved (links followed) or the same inode."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
+def _output_problem(args: argparse.Namespace) -> str | None:
+    """Why the outputs asked for cannot be written without harm (None when they can)."""
+    outputs = [(option, getattr(args, option)) for option in ("salvage", "video", "plot") if getattr(args, option)]
+    for k, (option, out) in enumerate(outputs):
+        if _same_file(out, args.log):
+            return f"--{option} {out} is the log being read ({args.log}); name a new file"
+        if out.is_dir():
+            return f"--{option} {out} is an existing folder; name a file (--{option} {out / ('out' + _SUFFIX[option])})"
+        for other, earlier in outputs[:k]:
+            if _same_file(out, earlier):
+                return f"--{option} {out} and --{other} {earlier} are the same file; name two files"
+    return None
+
+
+_SUFFIX = {"salvage": ".mcap", "video": ".mp4", "plot": ".png"}
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _Parser(description=__doc__.splitlines()[0])
     parser.add_argument("log", type=Path, help="an episode's .mcap file")
     parser.add_argument(
         "--video", type=Path, metavar="OUT.mp4", help="write the episode video: camera view beside the top-down map"
@@ -76,6 +110,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--fps must be positive, got {args.fps}")
     if args.camera_only and not args.video:
         parser.error("--camera-only needs --video OUT.mp4")
+    problem = _output_problem(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     try:
         if args.salvage:
             kept = salvage(args.log, args.salvage)
