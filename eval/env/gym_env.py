@@ -8,8 +8,14 @@
 
 Observation and action spaces are `Dict`s of the dm_env specs. `reset()` draws the episode from the
 protocol's list with `np_random` (seeded by `reset(seed=s)`); `reset(options={"index": i})` takes the
-i-th, `reset(options={"spec": EpisodeSpec})` a given one. `render()` returns the head camera's RGB frame.
-`info` carries the episode spec, the steps and whether the target was seen.
+i-th (0 <= i < the number of episodes; else ValueError), `reset(options={"spec": EpisodeSpec})` a given one.
+`render()` returns the head camera's RGB frame. `info` carries the episode spec, the steps and whether the
+target was seen.
+
+As Gymnasium's API has it: `step` before the first `reset`, or after an episode ended (terminated or
+truncated), raises `gymnasium.error.ResetNeeded`; `close()` is final (`reset`, `step` and `render` then raise
+`gymnasium.error.ClosedEnvironmentError`). An action is a dict of the action space (arrays or lists), or one
+flat array or list of its five values in order (base v, omega; head pan, tilt; torso lift).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import gymnasium
 import numpy as np
 from dm_env import specs
 from gymnasium import spaces
+from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 
 from eval.env.objnav_env import ObjNavEnvironment
 
@@ -50,31 +57,59 @@ class ObjNavGymEnv(gymnasium.Env):
         self.render_mode = render_mode
         self.observation_space = _space(self.env.observation_spec())
         self.action_space = _space(self.env.action_spec())
+        self._needs_reset = "Cannot call env.step() before calling env.reset()"
+        self._closed = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._check_open("reset")
         super().reset(seed=seed)
         options = options or {}
         spec = options.get("spec")
         if spec is None:
-            index = options.get("index")
             episodes = self.env.episodes
-            spec = episodes[
-                int(self.np_random.integers(len(episodes))) if index is None else int(index) % len(episodes)
-            ]
+            index = options.get("index")
+            if index is None:
+                index = int(self.np_random.integers(len(episodes)))
+            elif isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < len(episodes):
+                raise ValueError(
+                    f"options['index'] must be an episode index in 0..{len(episodes) - 1} "
+                    f"({len(episodes)} episodes), got {index!r}"
+                )
+            spec = episodes[int(index)]
         timestep = self.env.reset(spec)
+        self._needs_reset = None
         return self._observation(timestep), self._info()
 
     def step(self, action):
-        timestep = self.env.step({name: np.asarray(value) for name, value in action.items()})
+        self._check_open("step")
+        if self._needs_reset:
+            raise ResetNeeded(self._needs_reset)
+        if isinstance(action, dict):
+            action = {name: np.asarray(value) for name, value in action.items()}
+        timestep = self.env.step(action)
         terminated = timestep.last() and timestep.discount == 0.0
         truncated = timestep.last() and not terminated
+        if terminated or truncated:
+            self._needs_reset = (
+                f"Cannot call env.step() after the episode {'terminated' if terminated else 'was truncated'}; "
+                "call env.reset() to start the next one"
+            )
         return self._observation(timestep), float(timestep.reward), bool(terminated), bool(truncated), self._info()
 
     def render(self):
+        self._check_open("render")
+        if self.env.world is None:
+            raise ResetNeeded("Cannot call env.render() before calling env.reset()")
         return self.env.world.render("rgb")
 
     def close(self):
+        """Final: `reset`, `step` and `render` then raise ClosedEnvironmentError. Closing twice is fine."""
         self.env.close()
+        self._closed = True
+
+    def _check_open(self, call: str) -> None:
+        if self._closed:
+            raise ClosedEnvironmentError(f"Cannot call env.{call}() on a closed environment; make a new one")
 
     def _observation(self, timestep) -> dict:
         observation = dict(timestep.observation)

@@ -14,8 +14,11 @@ given, a method's ranked goals. An episode ends on success (the target seen with
 protocol's rule: reward 1, discount 0) or after the 1000-tick budget (a truncation: discount 1).
 `shaped=True` adds the decrease of the geodesic distance to the target's viewing pose (metres, on the
 occupancy grid) to every reward. Stepping after the last step starts the next episode, as dm_env specifies.
+`close()` is final: a closed environment's `reset` and `step` raise `EnvironmentClosedError`.
 
-Actions: a NaN, an infinity or a wrong shape raises ValueError (nothing is applied); values outside
+Actions: a dict of the action spec's arrays (or lists), or one flat array or list of the five values in
+the spec's order (base v, omega; head pan, tilt; torso lift). A NaN, an infinity, a wrong shape or a
+wrong key raises ValueError (nothing is applied); values outside
 the bounds are clipped to them (base speeds to the PMB2 limits, head and torso to their joint ranges).
 The base's acceleration limits then apply as for the scripted agent.
 """
@@ -48,6 +51,13 @@ ACTION_BOUNDS = {
 }
 
 
+ACTION_SIZE = sum(len(low) for low, _ in ACTION_BOUNDS.values())
+
+
+class EnvironmentClosedError(RuntimeError):
+    """`reset` or `step` on an environment after its `close()`."""
+
+
 class ObjNavEnvironment(dm_env.Environment):
     def __init__(
         self,
@@ -74,17 +84,19 @@ class ObjNavEnvironment(dm_env.Environment):
         self.steps = 0
         self.seen = False
         self._done = True
+        self._closed = False
         self._observation_spec = self._make_observation_spec()
 
     # ------------------------------------------------------------------------------------ episodes
 
     def reset(self, spec: EpisodeSpec | None = None) -> dm_env.TimeStep:
         """Start the next episode of the list, or `spec`."""
+        self._check_open("reset")
         if spec is None:
             spec = self.episodes[self._next % len(self.episodes)]
             self._next += 1
         if self._home != (spec.habit, spec.home_seed):
-            self.close()
+            self._close_world()
             self.record = load_home(home_path(self.data_root, spec.habit, "val", spec.home_seed))
             self.world = World(self.record.home, (0.0, 0.0, 0.0))  # as the runner builds it: identical physics
             self.grid = OccupancyGrid.from_home(self.record.home)
@@ -117,7 +129,8 @@ class ObjNavEnvironment(dm_env.Environment):
             )
         return EpisodeSpec(-1, self.habit, home_seed, target, tau, tau_f, tuple(float(v) for v in start))
 
-    def step(self, action: dict) -> dm_env.TimeStep:
+    def step(self, action) -> dm_env.TimeStep:
+        self._check_open("step")
         if self._done:
             return self.reset()
         base, head, torso = self._check(action)
@@ -134,9 +147,20 @@ class ObjNavEnvironment(dm_env.Environment):
         return self.step({"base": [base.v, base.omega], "head": [pan, tilt], "torso": [robot.torso_ctrl(data)]})
 
     def close(self) -> None:
+        """Free the world (MuJoCo, renderer); final: `reset` and `step` then raise. Closing twice is fine."""
+        self._close_world()
+        self._closed, self._done = True, True
+
+    def _close_world(self) -> None:
         if self.world is not None:
             self.world.close()
             self.world, self._home = None, None
+
+    def _check_open(self, call: str) -> None:
+        if self._closed:
+            raise EnvironmentClosedError(
+                f"{call}() on a closed ObjNavEnvironment: close() is final; make a new environment"
+            )
 
     @property
     def target_centre(self) -> np.ndarray:
@@ -192,7 +216,9 @@ class ObjNavEnvironment(dm_env.Environment):
 
     # ----------------------------------------------------------------------------------- internals
 
-    def _check(self, action: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _check(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if isinstance(action, (np.ndarray, list, tuple)):
+            action = self._split(action)
         if not isinstance(action, dict) or set(action) != set(ACTION_BOUNDS):
             raise ValueError(
                 f"an action is a dict with keys {sorted(ACTION_BOUNDS)}, got "
@@ -207,6 +233,26 @@ class ObjNavEnvironment(dm_env.Environment):
                 raise ValueError(f"action {name!r} is not finite: {value.tolist()}")
             values.append(np.clip(value, low, high))
         return tuple(values)
+
+    @staticmethod
+    def _split(action) -> dict:
+        """A flat action (array, list or tuple of the five values in the spec's order) as the spec's dict."""
+        try:
+            flat = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"an action is a dict with keys {sorted(ACTION_BOUNDS)} or an array of {ACTION_SIZE} numbers, "
+                f"got {action!r}"
+            ) from None
+        if flat.shape != (ACTION_SIZE,):
+            raise ValueError(
+                f"an action is a dict with keys {sorted(ACTION_BOUNDS)} or an array of shape ({ACTION_SIZE},) "
+                f"(base v, omega; head pan, tilt; torso lift), got shape {flat.shape}"
+            )
+        parts, start = {}, 0
+        for name, (low, _) in ACTION_BOUNDS.items():
+            parts[name], start = flat[start : start + len(low)], start + len(low)
+        return parts
 
     def _after_tick(self) -> dm_env.TimeStep:
         self.steps += 1
