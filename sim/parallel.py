@@ -180,7 +180,7 @@ def _ray_tasks(
     ordered: bool,
 ) -> Iterator[list]:
     """One Ray task per group; yields each group's results (in `groups` order, or as tasks finish)."""
-    ray = _ray(min(workers, max(1, len(groups))), address)
+    ray = _ray(workers, address)
     remote = ray.remote(num_cpus=1, max_retries=TASK_RETRIES, retry_exceptions=False)(_run_group)
     shared = ray.put(setup_args)  # one copy in the object store, whatever the number of tasks
     refs = [remote.remote(setup, shared, work, group) for group in groups]
