@@ -95,8 +95,8 @@ def output_error(out: Path, exc: OSError) -> str:
 
 
 def add_llm_options(parser: argparse.ArgumentParser) -> None:
-    """The options every LLM method shares (llm_prior, naive_llm)."""
-    from eval.llm.client import DEFAULT_MODEL, DEFAULT_URL
+    """The options every LLM method shares (llm_prior, naive_llm, osg_llm, ceg_llm, tap_lgx)."""
+    from eval.llm.client import DEFAULT_MODEL, DEFAULT_TIMEOUT_S, DEFAULT_URL, RETRIES
 
     parser.add_argument(
         "--llm-url",
@@ -106,17 +106,50 @@ def add_llm_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--llm-model", default=DEFAULT_MODEL, help=f"the model the server runs (default {DEFAULT_MODEL})"
     )
-    parser.add_argument("--llm-concurrency", type=int, default=4, help="LLM requests in flight (default 4)")
+    parser.add_argument(
+        "--llm-concurrency",
+        type=_at_least_one,
+        default=4,
+        help="LLM requests in flight, >= 1 (default 4); batches the distributional ranking requests",
+    )
+    parser.add_argument(
+        "--llm-timeout",
+        type=_positive_seconds,
+        default=DEFAULT_TIMEOUT_S,
+        help=f"seconds an LLM request may take, > 0, each of its {1 + RETRIES} tries (default {DEFAULT_TIMEOUT_S:g})",
+    )
     parser.add_argument(
         "--llm-cache",
         type=Path,
         default=Path("outputs") / "llm_cache.jsonl",
-        help="every request and reply, for replay without a server and resuming (default outputs/llm_cache.jsonl)",
+        help="every request and reply, by server URL and model, for replay without a server and resuming "
+        "(default outputs/llm_cache.jsonl)",
     )
 
 
+def _at_least_one(value: str) -> int:
+    """argparse prefixes the option's name: `argument --llm-concurrency: must be >= 1, got 0`."""
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {value!r}") from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {number}")
+    return number
+
+
+def _positive_seconds(value: str) -> float:
+    try:
+        seconds = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {value!r}") from None
+    if not 0 < seconds < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {value}")
+    return seconds
+
+
 def llm_settings(args: argparse.Namespace):
-    from eval.llm.client import LLMSettings
+    from eval.llm.client import DEFAULT_TIMEOUT_S, LLMSettings
 
     return LLMSettings(
         url=args.llm_url,
@@ -124,4 +157,5 @@ def llm_settings(args: argparse.Namespace):
         concurrency=max(1, args.llm_concurrency),
         cache=str(args.llm_cache),
         seed=getattr(args, "seed", 0),
+        timeout_s=getattr(args, "llm_timeout", DEFAULT_TIMEOUT_S),
     )

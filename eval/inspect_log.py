@@ -36,15 +36,22 @@ def format_summary(summary: LogSummary) -> str:
 
 
 def format_llm(path: Path) -> str:
-    """The log's LLM exchanges in order: time, step, choices, the user prompt, the reply and its repairs."""
+    """The log's LLM exchanges in order: time, step, choices, the system prompt (TAP-LGX's memory is in
+    it), the user prompt, the reply and its repairs."""
     lines = []
     for _, t, exchange in read_messages(path, ["/llm"]):
         step = exchange.get("step")
-        lines.append(f"  [{t:.1f} s]" + (f" step {step}" if step is not None else ""))
+        lines.append(
+            f"  [{t:.1f} s]"
+            + (f" step {step}" if step is not None else "")
+            + ("" if exchange.get("asked", True) else " (no request)")
+        )
         if exchange.get("choices"):
             lines.append(f"    choices: {', '.join(exchange['choices'])}")
-        for key in ("prompt", "reply"):
-            lines.append(f"    {key}: " + exchange.get(key, "").replace("\n", "\n      "))
+        asked = exchange.get("asked", True)  # False: a search step's repairs only (TAP-LGX's nothing_visible)
+        for key in ("system", "prompt", "reply"):
+            if key in exchange or (asked and key != "system"):
+                lines.append(f"    {key}: " + exchange.get(key, "").replace("\n", "\n      "))
         repairs = {kind: n for kind, n in exchange.get("repairs", {}).items() if n}
         lines.append(f"    repairs: {repairs or 'none'}")
     return "llm:\n" + ("\n".join(lines) if lines else "  no LLM exchanges logged")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 from eval.core.protocol import Query
 
@@ -71,22 +72,95 @@ def ranking_prompt(query: Query, top: int) -> tuple[str, str]:
     )
 
 
+_BULLET = re.compile(r"^(?:[-•+>]|\*(?=\s))\s*")  # "- ", "• ", "* " (not the "**" of bold)
+_NUMBERING = re.compile(r"^(?:\(\d{1,3}\)|#?\d{1,3}[.):\]])\s*")  # "1. ", "1) ", "(1) ", "1: ", "#1."
+_TOKEN = re.compile(r"[A-Za-z0-9_]+")
+_MARKUP = "*_"  # bold / italics around an id, counted as a repair
+_QUOTES = "`'\""  # quotes around an id: accepted silently, as always
+
+
+def _entry(text: str, known: dict[str, str], ids: set[str]) -> tuple[str | None, str, dict[str, int]]:
+    """One list entry: (the id it names, the text after the id, the repairs it needed), or (None, the
+    entry's text, ...) when it names none. The id is the entry's first word, matched exactly, else
+    ignoring case."""
+    repairs: dict[str, int] = {}
+    text = text.strip()
+    while True:
+        bullet = _BULLET.match(text)
+        numbering = None if bullet else _NUMBERING.match(text)
+        if not (bullet or numbering):
+            break
+        if numbering:
+            repairs["numbered"] = 1
+        text = text[(bullet or numbering).end() :].lstrip()
+    lead = len(text) - len(text.lstrip(_MARKUP + _QUOTES))
+    if any(c in _MARKUP for c in text[:lead]):
+        repairs["markup"] = 1
+    match = _TOKEN.match(text, lead)
+    word = match.group().strip("_") if match else ""
+    rest = text[match.end() :] if match else text[lead:]
+    trail = len(rest) - len(rest.lstrip(_MARKUP + _QUOTES))
+    if any(c in _MARKUP for c in rest[:trail]) and "markup" not in repairs:
+        repairs["markup"] = 1
+    rest = rest[trail:].strip()
+    if word in ids:
+        return word, rest, repairs
+    if word.lower() in known:
+        repairs["case"] = 1
+        return known[word.lower()], rest, repairs
+    return None, text[lead:].strip(_MARKUP + _QUOTES + " "), repairs  # no id: the entry's text
+
+
+def _split_list(line: str, known: dict[str, str], ids: set[str]) -> list[str]:
+    """A line's entries: the line itself, or its comma- (semicolon-) separated parts where every part
+    starts with an id (`Sofa_1, Bed_2`; not `Sofa_1: on it, mostly`)."""
+    parts = [part for part in re.split(r"[,;]", line) if part.strip()]
+    if len(parts) > 1 and all(_entry(part, known, ids)[0] is not None for part in parts):
+        return parts
+    return [line]
+
+
 def parse_ranking(reply: str, ids: list[str], fallback: list[str], top: int) -> tuple[list[str], dict[str, int]]:
-    """The ranked ids of a reply, strictly but forgivingly: ids not in `ids` and repeats are dropped, a
+    """The ranked ids of a reply, forgivingly: the common list formats are read (`- X`, `1. X`, `1) X`,
+    `**X**`, `X:`, `X (most likely)`, `X - reason`, a lower-case id, `X, Y, Z`), each repair counted by
+    kind (numbered, markup, annotated, case, comma_separated); ids not in `ids` and repeats are dropped, a
     short list is completed in `fallback` order (FreqPrior's), a long one cut to `top`. Returns the
     ranking and the repairs made, counted by kind."""
-    known, ranked = set(ids), []
-    repairs = {"unknown_id": 0, "duplicate": 0, "completed": 0, "truncated": 0}
+    known_ids = set(ids)
+    known = {i.lower(): i for i in ids}
+    ranked: list[str] = []
+    repairs = {
+        "unknown_id": 0,
+        "duplicate": 0,
+        "completed": 0,
+        "truncated": 0,
+        "numbered": 0,
+        "markup": 0,
+        "annotated": 0,
+        "case": 0,
+        "comma_separated": 0,
+    }
     for line in reply.splitlines():
-        token = line.strip().lstrip("-*•").strip().strip("`'\".,")
-        if not token:
+        if not line.strip():
             continue
-        if token not in known:
-            repairs["unknown_id"] += 1
-        elif token in ranked:
-            repairs["duplicate"] += 1
-        else:
-            ranked.append(token)
+        parts = _split_list(line, known, known_ids)
+        if len(parts) > 1:
+            repairs["comma_separated"] += 1
+        for part in parts:
+            token, rest, fixes = _entry(part, known, known_ids)
+            if token is None and not rest:
+                continue  # a bare bullet, number, quotes or markup
+            if token is None:
+                repairs["unknown_id"] += 1
+                continue
+            for kind, n in fixes.items():
+                repairs[kind] += n
+            if rest.strip(".,"):  # a trailing period or comma is no annotation (a colon is)
+                repairs["annotated"] += 1
+            if token in ranked:
+                repairs["duplicate"] += 1
+            else:
+                ranked.append(token)
     if len(ranked) > top:
         repairs["truncated"] = len(ranked) - top
         ranked = ranked[:top]
@@ -125,10 +199,17 @@ def habit_hint(query: Query) -> str:
         return f"This {target} doesn't have a favorite spot. It is equally likely to be on any receptacle it can sit on"
     if query.habit == 3:
         recent = list(dict.fromkeys(reversed(history)))[:3]  # the last three distinct places, newest first
+        if not recent:
+            return (
+                f"This {target} moves between receptacles quickly without dwelling. Past placements aren't strong "
+                f"predictors of where it is now. It has not been seen on a listed receptacle before"
+            )
         return (
             f"This {target} moves between receptacles quickly without dwelling. Past placements aren't strong "
             f"predictors of where it is now. Recently seen at {', '.join(receptacle_id(query, r) for r in recent)}"
         )
+    if not history:  # never on a listed receptacle up to tau: no favourite to name
+        return f"This {target} has a few favorite places, but it has not been seen on a listed receptacle before"
     counts = sorted(((history.count(r), r) for r in set(history)), key=lambda c: (-c[0], c[1]))[:3]
     shares = [(receptacle_id(query, r), round(100 * n / len(history))) for n, r in counts]
     shares += [shares[-1]] * (3 - len(shares))  # fewer than three places: the last one repeats
@@ -157,26 +238,30 @@ def probability_prompt(query: Query) -> tuple[str, str]:
     )
 
 
+_NUMBER = re.compile(r"^[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?")
+
+
 def parse_probabilities(reply: str, ids: list[str]) -> tuple[dict[str, float], dict[str, int]]:
-    """id -> non-negative weight from `<id>\\t<p>` lines; unknown ids, repeats, unreadable or negative
-    numbers are dropped and counted; ids the reply leaves out get 0 (counted as missing)."""
-    known, weights = set(ids), {}
-    repairs = {"unknown_id": 0, "duplicate": 0, "bad_number": 0, "missing": 0}
+    """id -> non-negative weight from `<id>\\t<p>` lines (also `<id>: p`, `1. <id> p`, `**<id>**: p%`, a
+    lower-case id; those repairs counted as numbered, markup, case); unknown ids, repeats, unreadable or
+    negative numbers are dropped and counted; ids the reply leaves out get 0 (counted as missing)."""
+    known_ids, known, weights = set(ids), {i.lower(): i for i in ids}, {}
+    repairs = {"unknown_id": 0, "duplicate": 0, "bad_number": 0, "missing": 0, "numbered": 0, "markup": 0, "case": 0}
     for line in reply.splitlines():
-        parts = line.strip().lstrip("-*•").replace(":", "\t").split()
-        if not parts:
+        if not line.strip():
             continue
-        token = parts[0].strip("`'\".,")
-        if token not in known:
-            repairs["unknown_id"] += 1
+        token, rest, fixes = _entry(line, known, known_ids)
+        if token is None:
+            if rest:
+                repairs["unknown_id"] += 1
             continue
         if token in weights:
             repairs["duplicate"] += 1
             continue
-        try:
-            value = float(parts[1].rstrip("%")) if len(parts) > 1 else float("nan")
-        except ValueError:
-            value = float("nan")
+        for kind, n in fixes.items():
+            repairs[kind] += n
+        number = _NUMBER.match(rest.lstrip(" \t:=|,").lstrip(_MARKUP + _QUOTES))
+        value = float(number.group()) if number else float("nan")
         if not value >= 0 or value == float("inf"):
             repairs["bad_number"] += 1
             value = 0.0
@@ -250,16 +335,30 @@ def parse_choice(reply: str, choices: list[str], fallback: str) -> tuple[str, di
     return lowered[name.strip().lower()], repairs
 
 
+SEARCH_REPAIRS = ("nothing_visible",)  # repairs of a search step, not of a reply: no reply counts as repaired
+MOSTLY_REPAIRED = 0.5
+
+
+def _asked(exchange: dict) -> bool:
+    return exchange.get("asked", True)
+
+
+def _repaired(exchange: dict) -> bool:
+    return _asked(exchange) and any(n for kind, n in exchange["repairs"].items() if kind not in SEARCH_REPAIRS)
+
+
 def repair_summary(exchanges: list[dict]) -> dict:
-    """A run's LLM exchanges summed up: replies, replies that needed a repair, and the repairs by kind."""
+    """A run's LLM exchanges summed up: replies, replies that needed a repair, and the repairs by kind
+    (search repairs such as TAP-LGX's nothing_visible included; an entry with `asked: False` carries only
+    those and is no reply)."""
     total: dict[str, int] = {}
     for exchange in exchanges:
         for kind, count in exchange["repairs"].items():
             total[kind] = total.get(kind, 0) + count
     return {
-        "llm_replies": len(exchanges),
+        "llm_replies": sum(1 for e in exchanges if _asked(e)),
         "llm_repairs": total,
-        "llm_replies_repaired": sum(1 for e in exchanges if any(e["repairs"].values())),
+        "llm_replies_repaired": sum(1 for e in exchanges if _repaired(e)),
     }
 
 
@@ -274,3 +373,22 @@ def merge_repair_summaries(summaries: list[dict]) -> dict:
         "llm_repairs": total,
         "llm_replies_repaired": sum(s["llm_replies_repaired"] for s in summaries),
     }
+
+
+def repair_warning(summary: dict, share: float = MOSTLY_REPAIRED) -> str | None:
+    """The console line for a run whose LLM replies mostly needed a repair (a `repair_summary` or
+    `merge_repair_summaries` result; more than `share` of the replies), else None: how many, the most
+    frequent repairs, and where to look."""
+    replies, repaired = summary.get("llm_replies", 0), summary.get("llm_replies_repaired", 0)
+    if not replies or repaired <= share * replies:
+        return None
+    kinds = sorted(
+        ((n, kind) for kind, n in summary.get("llm_repairs", {}).items() if n and kind not in SEARCH_REPAIRS),
+        key=lambda c: (-c[0], c[1]),
+    )
+    return (
+        f"warning: {repaired} of {replies} LLM replies ({100 * repaired / replies:.0f}%) were not in the asked "
+        f"format and were repaired ({', '.join(f'{kind} {n}' for n, kind in kinds[:4])}); the results lean on "
+        "the repairs (FreqPrior's order fills what the replies leave out): check the model's replies "
+        "(python eval/inspect_log.py EPISODE.mcap --llm, or the LLM cache)"
+    )

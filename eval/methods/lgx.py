@@ -9,7 +9,10 @@ it. 30 steps at most; the episode's tick budget and success rule apply as for ev
 
 A reply that names nothing in the set takes the fallback (the visible receptacle FreqPrior ranks
 highest for the target, else the nearest visible thing); a scan that sees nothing sends the robot
-toward the nearest receptacle it has not headed for. Both are counted in `repairs`.
+toward the nearest receptacle it has not headed for. Both are counted in `repairs`; the run's repair
+summary gets the nothing_visible ones on the LLM exchange that follows them (the scans since the
+previous request that saw nothing; after the last request: on that one; an episode with no request: an
+entry `asked: False` of its own), so every exchange is still one request.
 """
 
 from __future__ import annotations
@@ -52,6 +55,8 @@ class TapLGX(ExploringMethod):
         prior = dict(zip((int(r) for r in receptacles), p))
         headed: set[int] = set()
         search = {"steps": 0, "lock_on": False, "nothing_visible": 0}
+        unreported = 0  # nothing_visible repairs not yet on an LLM exchange (the run's repair summary)
+        exchanges: list[dict] = []
         for step in range(1, self.steps + 1):
             if explorer.over:
                 break
@@ -69,6 +74,7 @@ class TapLGX(ExploringMethod):
             if not names:
                 search["nothing_visible"] += 1
                 self.repairs["nothing_visible"] += 1
+                unreported += 1
                 left = [r.index for r in home.receptacles if r.index not in headed] or [
                     r.index for r in home.receptacles
                 ]
@@ -94,10 +100,19 @@ class TapLGX(ExploringMethod):
             reply = self.client.ask(system, user, json_schema=choice_schema(names))
             choice, repairs = parse_choice(reply, names, fallback)
             self.repairs.update(repairs)
-            explorer.note(
-                "llm",
-                {"step": step, "system": system, "prompt": user, "reply": reply, "choices": names, "repairs": repairs},
-            )
+            if unreported:  # the scans since the last request that saw nothing
+                repairs = {**repairs, "nothing_visible": unreported}
+                unreported = 0
+            exchange = {
+                "step": step,
+                "system": system,
+                "prompt": user,
+                "reply": reply,
+                "choices": names,
+                "repairs": repairs,
+            }
+            exchanges.append(exchange)
+            explorer.note("llm", exchange)
             kind, index = visible[choice]
             if kind == "receptacle":
                 headed.add(index)
@@ -111,6 +126,14 @@ class TapLGX(ExploringMethod):
                     step, sighting.pose, names, f"went toward {choice}" + (" but could not move" if stuck else "")
                 )
             )
+        if unreported:  # scans after the last request saw nothing: onto that one, else an entry of their own
+            if exchanges:
+                last = exchanges[-1]["repairs"]
+                last["nothing_visible"] = last.get("nothing_visible", 0) + unreported
+            else:
+                explorer.note(
+                    "llm", {"step": None, "asked": False, "choices": [], "repairs": {"nothing_visible": unreported}}
+                )
         explorer.set_note("search", search)
 
     @staticmethod

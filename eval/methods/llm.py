@@ -24,10 +24,11 @@ def rank_softmax(n: int, temperature: float = 1.0) -> np.ndarray:
 
 
 class LLMRanking(ReceptacleMethod):
-    """The LLM's top-`top` receptacles as a distribution; FreqPrior fills a short reply."""
+    """The LLM's top-`top` receptacles as a distribution; FreqPrior's non-zero receptacles fill a short reply."""
 
     name = "llm_prior"
     top = 5
+    fill_to_top = False  # a short reply is completed with FreqPrior's non-zero receptacles only
 
     def __init__(self, client: LLMClient, prior: FreqPrior):
         self.client, self.prior = client, prior
@@ -42,9 +43,15 @@ class LLMRanking(ReceptacleMethod):
         fallback = [
             ids[int(receptacles[k])] for k in sorted(range(len(p)), key=lambda k: (-p[k], receptacles[k])) if p[k] > 0
         ]
+        prior_ids = set(fallback)
+        if self.fill_to_top:  # then every other receptacle, by index
+            fallback += [i for i in ids if i not in prior_ids]
         system, user = ranking_prompt(query, self.top)
         reply = self.client.ask(system, user)
         ranked, repairs = parse_ranking(reply, ids, fallback, self.top)
+        if self.fill_to_top:
+            completed = ranked[len(ranked) - repairs["completed"] :]
+            repairs["completed_beyond_prior"] = sum(1 for i in completed if i not in prior_ids)
         self.repairs.update(repairs)
         self.replies.append({"prompt": user, "reply": reply, "repairs": repairs})
         return [ids.index(token) for token in ranked]
@@ -60,10 +67,13 @@ class LLMRanking(ReceptacleMethod):
 
 
 class NaiveLLM(LLMRanking):
-    """ObjNav: the LLM's top 10 receptacles are the goal sequence."""
+    """ObjNav: the LLM's top 10 receptacles are the goal sequence; a short reply is completed in FreqPrior's
+    order, then with the receptacles FreqPrior gives no mass, by index (counted as completed, those also as
+    completed_beyond_prior), so there are always 10 goals where the home has 10 receptacles."""
 
     name = "naive_llm"
     top = 10
+    fill_to_top = True
 
     def goals(self, query, agent_xy, rng, n: int = NUM_GOAL_SAMPLES) -> Prediction:
         receptacles, p = self.receptacle_probabilities(query)

@@ -53,7 +53,17 @@ def test_timestamps_and_elapsed_time():
     "reply, ranked, repairs",
     [
         ("Sofa_1\nBed_2\nDesk_3", ["Sofa_1", "Bed_2", "Desk_3"], {}),
-        ("- Sofa_1\n2. Bed_2\n`Desk_3`", ["Sofa_1", "Desk_3", "Bed_2"], {"unknown_id": 1, "completed": 1}),
+        ("- Sofa_1\n2. Bed_2\n`Desk_3`", ["Sofa_1", "Bed_2", "Desk_3"], {"numbered": 1}),
+        ("1. Sofa_1\n2) Bed_2\n(3) Desk_3", ["Sofa_1", "Bed_2", "Desk_3"], {"numbered": 3}),
+        ("**Sofa_1**\n__Bed_2__\n* Desk_3", ["Sofa_1", "Bed_2", "Desk_3"], {"markup": 2}),
+        ("Sofa_1:\nBed_2 (most likely)\nDesk_3 - it is often there", ["Sofa_1", "Bed_2", "Desk_3"], {"annotated": 3}),
+        ("sofa_1\nBED_2\nDesk_3.", ["Sofa_1", "Bed_2", "Desk_3"], {"case": 2}),
+        ("Sofa_1, bed_2; Desk_3", ["Sofa_1", "Bed_2", "Desk_3"], {"comma_separated": 1, "case": 1}),
+        (
+            "Here are the top 3:\n1. **Sofa_1**: it sits there, mostly\n2. Bed_2",
+            ["Sofa_1", "Bed_2", "Desk_3"],
+            {"unknown_id": 1, "numbered": 2, "markup": 1, "annotated": 1, "completed": 1},
+        ),
         ("Sofa_1\nSofa_1\nBed_2\nDesk_3", ["Sofa_1", "Bed_2", "Desk_3"], {"duplicate": 1}),
         ("", ["Desk_3", "Bed_2", "Sofa_1"], {"completed": 3}),
         ("Sofa_1\nBed_2\nDesk_3\nTable_4", ["Sofa_1", "Bed_2", "Desk_3"], {"truncated": 1}),
@@ -94,7 +104,7 @@ def test_probability_replies_are_repaired_and_counted():
     ids = ["Sofa_1", "Bed_2", "Desk_3"]
     weights, repairs = parse_probabilities("Sofa_1\t0.5\nBed_2: 30%\nTable_9\t0.2\nSofa_1\t0.9\nDesk_3\t-1", ids)
     assert weights == {"Sofa_1": 0.5, "Bed_2": 30.0, "Desk_3": 0.0}
-    assert repairs == {"unknown_id": 1, "duplicate": 1, "bad_number": 1, "missing": 0}
+    assert {k: v for k, v in repairs.items() if v} == {"unknown_id": 1, "duplicate": 1, "bad_number": 1}
     weights, repairs = parse_probabilities("Bed_2 lots", ids)
     assert (
         weights == {"Sofa_1": 0.0, "Bed_2": 0.0, "Desk_3": 0.0}
@@ -117,3 +127,49 @@ def test_the_lgx_prompt_is_the_papers_template_filled_in(query):
     system, user = lgx_prompt(query, memory, ["CounterTop", "Chair"])
     assert f"{system}\n---\n{user}\n" == LGX_GOLDEN.read_text()
     assert len(lgx_prior_memory(query)) == query.tau + 1
+
+
+def test_probability_replies_in_list_formats_are_read_and_counted():
+    ids = ["Sofa_1", "Bed_2", "Desk_3"]
+    weights, repairs = parse_probabilities("1. **sofa_1**: 0.5\n2) Bed_2 = 1e-1\n- Desk_3\t0.4", ids)
+    assert weights == {"Sofa_1": 0.5, "Bed_2": 0.1, "Desk_3": 0.4}
+    assert {k: v for k, v in repairs.items() if v} == {"numbered": 2, "markup": 1, "case": 1}
+
+
+def test_a_target_never_on_a_receptacle_gets_a_hint_not_an_error(query):
+    never = dataclasses.replace(query, history_assignment=np.full_like(query.history_assignment, -1))
+    assert habit_hint(never) == (
+        "This Apple has a few favorite places, but it has not been seen on a listed receptacle before"
+    )
+    assert habit_hint(dataclasses.replace(never, habit=3)).endswith(
+        "It has not been seen on a listed receptacle before"
+    )
+    assert probability_prompt(never)[1].startswith("Behavioral context: This Apple has a few favorite places, but")
+
+
+def test_a_mostly_repaired_run_gets_a_console_warning_and_a_clean_one_none():
+    from eval.llm.prompts import merge_repair_summaries, repair_summary, repair_warning
+
+    clean = {"repairs": {"unknown_id": 0}}
+    numbered = {"repairs": {"numbered": 10, "unknown_id": 1}}
+    assert repair_warning(repair_summary([clean, clean, numbered])) is None
+    assert repair_warning({}) is None
+    line = repair_warning(merge_repair_summaries([repair_summary([numbered, numbered]), repair_summary([clean])]))
+    assert line.startswith("warning: 2 of 3 LLM replies (67%) were not in the asked format") and "\n" not in line
+    assert "numbered 20, unknown_id 2" in line and "inspect_log.py" in line
+
+
+def test_search_repairs_count_in_the_summary_but_repair_no_reply():
+    from eval.llm.prompts import repair_summary
+
+    summary = repair_summary(
+        [
+            {"repairs": {"not_json": 0, "nothing_visible": 2}},
+            {"asked": False, "repairs": {"nothing_visible": 1}},
+        ]
+    )
+    assert summary == {
+        "llm_replies": 1,
+        "llm_repairs": {"not_json": 0, "nothing_visible": 3},
+        "llm_replies_repaired": 0,
+    }

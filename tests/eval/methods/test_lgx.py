@@ -187,3 +187,38 @@ def test_the_real_body_scans_360_degrees_and_advances_2_m(data_root):
     expected = path[k - 1] + (2.0 - arcs[k - 1]) / (arcs[k] - arcs[k - 1]) * (path[k] - path[k - 1])
     assert np.linalg.norm(method.poses[2][:2] - expected) < 0.3, (method.poses[2], expected)
     assert result.goals_visited == 1 and result.goals[0]["visited"]
+
+
+def test_scans_that_see_nothing_reach_the_runs_repair_summary_on_the_next_exchange(lgx, minival_query):
+    """Steps 1-2 see nothing, step 3 asks, steps 4-5 see nothing: the exchange carries all four (two
+    before it, two after the last request), the summary counts them and no reply is counted repaired."""
+    from eval.llm.prompts import repair_summary
+
+    method, server = lgx
+    _, query = minival_query
+    server.reply = lambda messages: json.dumps({"object": query.home.receptacles[1].cls})
+    body = ScriptedBody(lambda s: _sighting(query, receptacles=(0, 1) if s == 2 else ()), over_after=6)
+    method.explore(query, body, np.random.default_rng(0))
+    assert body.values["search"]["nothing_visible"] == 4 and len(server.requests) == 1
+    [exchange] = body.notes
+    assert exchange["repairs"]["nothing_visible"] == 4 and exchange["system"].startswith("I am a smart robot")
+    summary = repair_summary(body.notes)
+    assert summary["llm_repairs"]["nothing_visible"] == 4
+    assert summary["llm_replies"] == 1 and summary["llm_replies_repaired"] == 0
+
+
+def test_an_episode_that_never_asks_still_reports_its_empty_scans(lgx, minival_query):
+    from eval.llm.prompts import repair_summary
+
+    method, server = lgx
+    _, query = minival_query
+    body = ScriptedBody(lambda s: _sighting(query, receptacles=()), over_after=4)
+    method.explore(query, body, np.random.default_rng(0))
+    assert not server.requests and body.notes == [
+        {"step": None, "asked": False, "choices": [], "repairs": {"nothing_visible": 3}}
+    ]
+    assert repair_summary(body.notes) == {
+        "llm_replies": 0,
+        "llm_repairs": {"nothing_visible": 3},
+        "llm_replies_repaired": 0,
+    }

@@ -38,8 +38,10 @@ def test_a_useless_reply_is_completed_in_freqprior_order_and_counted(llm_server,
     goals = method.goals(query, np.zeros(2), np.random.default_rng(0)).goals
     receptacles, p = prior.receptacle_probabilities(query)
     expected = [int(receptacles[k]) for k in sorted(range(len(p)), key=lambda k: (-p[k], receptacles[k])) if p[k] > 0]
-    assert [g.receptacle for g in goals] == expected[:10]
-    assert method.repairs["unknown_id"] == 1 and method.repairs["completed"] == len(goals)
+    rest = [r.index for r in query.home.receptacles if r.index not in expected]  # no FreqPrior mass: by index
+    assert len(query.home.receptacles) >= 10 and [g.receptacle for g in goals] == (expected + rest)[:10]
+    assert method.repairs["unknown_id"] == 1 and method.repairs["completed"] == len(goals) == 10
+    assert method.repairs["completed_beyond_prior"] == 10 - len(expected[:10])
     assert method.replies[-1]["reply"].startswith("I think")
 
 
