@@ -74,20 +74,15 @@ def main(argv=None) -> int:
     if args.home not in homes:
         parser.error(f"home {args.home} is not a minival home of habit {args.habit}")
     specs = [s for s in specs if s.home_seed == args.home]
-    worker = objnav._setup_worker(
-        args.method,
-        args.habit,
-        args.data,
-        [ROOT / "checkpoints"],
-        Path(tempfile.mkdtemp()),
-        0,
-        not args.no_mcap,
-        False,
-        objnav.DEFAULT_IMAGE_EVERY,
-        "cpu",
-        {},
-        None,
+    config = objnav.ObjNavConfig(
+        habit=args.habit,
+        method=args.method,
+        data=args.data,
+        checkpoints=(ROOT / "checkpoints",),
+        out=Path(tempfile.mkdtemp()),
+        mcap=not args.no_mcap,
     )
+    worker = objnav._setup_worker(config, args.data, config.checkpoints, {})
     objnav._run_spec(worker, specs[0])
     profile = cProfile.Profile()
     start = time.perf_counter()

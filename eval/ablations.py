@@ -78,7 +78,7 @@ def record(dist: list[dict], nav: list[dict], checkpoints: list[dict] | None = N
     return {
         **({"checkpoints": checkpoints} if checkpoints else {}),
         "distributional": distributional.summarise(dist),
-        "objnav": metrics.objnav_summary(objnav.outcomes_of(nav)),
+        "objnav": metrics.objnav_summary(metrics.outcomes_of(nav)),
         "minFDE": {f"{r['home']}/{r['object']}": round(float(r["minFDE"]), 6) for r in dist},
         "found_depth": {str(r["index"]): r["found_depth"] for r in nav},
     }

@@ -18,7 +18,7 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from sim.dataset import HABIT_IDS, home_path, load_home, minival_ready
@@ -35,15 +35,16 @@ from eval.cli import (
     llm_settings,
     output_error,
 )
-from eval.core import metrics
-from eval.core.protocol import STEP_BUDGET, protocol_values
+from eval.core import metrics, run_config
+from eval.core.protocol import protocol_values
 from eval.core.provenance import describe, provenance, shipped_inputs
-from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
+from eval.core.run_folder import rows_to_resume
+from eval.core.tables import objnav_table
 from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule
 from eval.env.episodes import episode_specs
 from eval.env.search import belief_refusal, search_for
-from eval.llm.client import LLMError
-from eval.llm.prompts import repair_summary
+from eval.llm.client import LLMError, LLMSettings
+from eval.llm.prompts import repair_warning, row_repairs
 from eval.logs.failure_figure import failure_figure
 from eval.methods import CHECKPOINT_ROOTS, REFERENCE_METHOD, build_method, method_options
 from eval.methods.registry import PluginError, describe_methods, entry
@@ -57,115 +58,133 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 WORKER_MODULES = ("eval.env.runner", "eval.logs.writer", "torch", "sklearn.cluster")
 
 
-def _setup_worker(
-    method_name,
-    habit,
-    data,
-    checkpoints,
-    out,
-    seed,
-    mcap,
-    video,
-    image_every,
-    flowmaps_config,
-    run_provenance,
-    llm,
-    search="paper",
-    planner="lookahead",
-    ship=False,
-    rule=EvidenceRule(),
-) -> dict:
-    """A worker's state. `ship`: write the episode files (MCAP, video) into a local scratch folder and
-    return them as bytes with the row, for a driver that alone writes the output folder (Ray)."""
-    import tempfile
+@dataclass
+class ObjNavConfig:
+    """One ObjNav run, as `python eval/objnav.py` runs it: written to run.json (`to_json`) and loadable from
+    it (`from_json`). `method`: a registered name, an installed plug-in's name, `package.module:factory`,
+    or (from Python) a method object itself."""
 
-    method = build_method(method_name, habit, data, checkpoints, method_options(flowmaps_config, llm), "objnav")
-    return dict(
-        method=method,
-        data=data,
-        out=Path(tempfile.mkdtemp(prefix="objnav_")) if ship else out,
-        destination=out,
-        seed=seed,
-        mcap=mcap,
-        video=video,
-        image_every=image_every,
-        provenance=run_provenance,
-        search=search_for(method, search, planner=planner, rule=rule),
-        ship=ship,
-    )
+    habit: int = 2
+    method: object = REFERENCE_METHOD
+    episodes: int | None = None  # the protocol's first N episodes; None: all 625
+    seed: int = 0
+    search: str = "paper"  # or "belief"
+    planner: str = "lookahead"
+    point_miss: float = POINT_MISS
+    spread: float = SPREAD
+    flowmaps_config: str = "cpu"
+    llm: LLMSettings | None = None
+    data: Path = Path("data")
+    checkpoints: tuple[Path, ...] = CHECKPOINT_ROOTS
+    out: Path | None = None
+    mcap: bool = True
+    video: bool = False
+    image_every: int | None = None  # default 25, with video 5
+    workers: int = 2
+    backend: str = "local"
+    ray_address: str | None = None
+    resume: bool = False
 
+    @property
+    def method_name(self) -> str:
+        return self.method if isinstance(self.method, str) else self.method.name
 
-def _run_spec(w: dict, spec) -> dict:
-    """One episode's row; the worker keeps its home's world and grid until the home changes."""
-    from eval.env.runner import EpisodeRunner
+    @property
+    def rule(self) -> EvidenceRule:
+        return EvidenceRule(point_miss=self.point_miss, spread=self.spread)
 
-    if w.get("home") != spec.home_seed:
-        if "runner" in w:
-            w.pop("runner").close()
-        w["runner"] = EpisodeRunner(
-            load_home(home_path(w["data"], spec.habit, "val", spec.home_seed)),
-            view_width=VIDEO_CAMERA_WIDTH if w["video"] else None,
-        )
-        w["home"] = spec.home_seed
-    row = _run_episode(w, w["runner"], spec).to_row()
-    if w["ship"]:  # the files travel with the row; the driver writes them where the row says
-        files = {}
-        for kind, suffix in (("mcap", "mcap"), ("videos", "mp4")):
-            path = Path(w["out"]) / kind / f"episode_{spec.index:04d}.{suffix}"
-            if path.is_file():
-                files[f"{kind}/{path.name}"] = path.read_bytes()
-                path.unlink()
-        row["_files"] = files
-    return row
+    @property
+    def frames_every(self) -> int:
+        return self.image_every or (VIDEO_IMAGE_EVERY if self.video else DEFAULT_IMAGE_EVERY)
+
+    def options(self) -> dict:
+        """The method's namespaced options (`eval.methods.method_options`)."""
+        return method_options(self.flowmaps_config, self.llm)
+
+    def to_json(self) -> dict:
+        return {**run_config.to_json(self), "method": self.method_name}
+
+    @classmethod
+    def from_json(cls, values: dict) -> ObjNavConfig:
+        return run_config.from_json(cls, values)
 
 
-def _run_episode(w: dict, runner, spec):
-    rng = np.random.default_rng([w["seed"], spec.habit, spec.index])
-    if not w["mcap"]:
-        return runner.run(spec, w["method"], rng, search=w["search"])
-    from eval.logs.writer import EpisodeLogger
+@dataclass
+class ObjNavResult:
+    """What a run returns: every episode's row (by index), the summary and the table it wrote into `out`."""
 
-    path = Path(w["out"]) / "mcap" / f"episode_{spec.index:04d}.mcap"
-    destination = Path(w["destination"]) / "mcap" / path.name
-    with EpisodeLogger(path, image_every=w["image_every"], overwrite=True, destination=destination) as logger:
-        result = runner.run(
-            spec, w["method"], rng, logger=logger, metadata={"provenance": w["provenance"]}, search=w["search"]
-        )
-    result.mcap = str(destination)
-    if w["video"]:
-        from eval.logs.episode_video import episode_video
-
-        episode_video(path, Path(w["out"]) / "videos" / f"episode_{spec.index:04d}.mp4")
-    return result
+    rows: list[dict]
+    summary: dict
+    table: str
+    out: Path
 
 
-def outcomes_of(rows) -> list[metrics.EpisodeOutcome]:
-    return [metrics.EpisodeOutcome(r["found_depth"], r["shortest_path"], r["path_length"], r["steps"]) for r in rows]
+class _Worker:
+    """A worker's state: the run's method and search, and the world of the home it is in. `ship`: write
+    the episode files (MCAP, video) into a local scratch folder and return them as bytes with the row,
+    for a driver that alone writes the output folder (Ray)."""
+
+    def __init__(self, config: ObjNavConfig, data: Path, checkpoints, run_provenance: dict, ship: bool = False):
+        import tempfile
+
+        self.config, self.data, self.provenance, self.ship = config, data, run_provenance, ship
+        self.method = config.method
+        if isinstance(self.method, str):
+            self.method = build_method(self.method, config.habit, data, checkpoints, config.options(), "objnav")
+        self.search = search_for(self.method, config.search, planner=config.planner, rule=config.rule)
+        self.destination = config.out
+        self.out = Path(tempfile.mkdtemp(prefix="objnav_")) if ship else config.out
+        self.home, self.runner = None, None
+
+    def run(self, spec) -> dict:
+        """One episode's row; the worker keeps its home's world and grid until the home changes."""
+        from eval.env.runner import EpisodeRunner
+
+        if self.home != spec.home_seed:
+            if self.runner is not None:
+                self.runner.close()
+            self.runner = EpisodeRunner(
+                load_home(home_path(self.data, spec.habit, "val", spec.home_seed)),
+                view_width=VIDEO_CAMERA_WIDTH if self.config.video else None,
+            )
+            self.home = spec.home_seed
+        row = self._episode(spec).to_row()
+        if self.ship:  # the files travel with the row; the driver writes them where the row says
+            files = {}
+            for kind, suffix in (("mcap", "mcap"), ("videos", "mp4")):
+                path = Path(self.out) / kind / f"episode_{spec.index:04d}.{suffix}"
+                if path.is_file():
+                    files[f"{kind}/{path.name}"] = path.read_bytes()
+                    path.unlink()
+            row["_files"] = files
+        return row
+
+    def _episode(self, spec):
+        rng = np.random.default_rng([self.config.seed, spec.habit, spec.index])
+        if not self.config.mcap:
+            return self.runner.run(spec, self.method, rng, search=self.search)
+        from eval.logs.writer import EpisodeLogger
+
+        path = Path(self.out) / "mcap" / f"episode_{spec.index:04d}.mcap"
+        destination = Path(self.destination) / "mcap" / path.name
+        with EpisodeLogger(path, image_every=self.config.frames_every, overwrite=True, destination=destination) as log:
+            result = self.runner.run(
+                spec, self.method, rng, logger=log, metadata={"provenance": self.provenance}, search=self.search
+            )
+        result.mcap = str(destination)
+        if self.config.video:
+            from eval.logs.episode_video import episode_video
+
+            episode_video(path, Path(self.out) / "videos" / f"episode_{spec.index:04d}.mp4")
+        return result
 
 
-def llm_repairs(rows: list[dict]) -> dict:
-    """The repairs made to the LLM's replies over the run, by kind (empty for other methods)."""
-    exchanges = [entry for row in rows for entry in row.get("notes", {}).get("llm", [])]
-    return repair_summary(exchanges) if exchanges else {}
+def _setup_worker(config: ObjNavConfig, data: Path, checkpoints, run_provenance: dict, ship: bool = False) -> _Worker:
+    return _Worker(config, data, checkpoints, run_provenance, ship)
 
 
-def objnav_table(summaries: dict[str, dict], title: str) -> str:
-    rows = ([name, str(s["episodes"]), *objnav_cells(s)] for name, s in summaries.items())
-    return (
-        f"### {title}\n\n"
-        + markdown_table(["method", "episodes", *OBJNAV_COLUMNS], rows)
-        + "\n\nSR and SPL in %, path in metres, steps = 0.2 s control ticks.\n"
-    )
-
-
-def ticks_to_find(rows: list[dict]) -> dict:
-    """Control ticks to find the target: the mean over the episodes that found it, and over all with a
-    failure counted at the step budget (a lower bound of the expected time to find)."""
-    found = [r["steps"] for r in rows if r["found_depth"] is not None]
-    return {
-        "found_mean": float(np.mean(found)) if found else None,
-        "censored_mean": float(np.mean([r["steps"] if r["found_depth"] is not None else STEP_BUDGET for r in rows])),
-    }
+def _run_spec(worker: _Worker, spec) -> dict:
+    return worker.run(spec)
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -260,60 +279,6 @@ def argument_error(args) -> str | None:
     return None
 
 
-def _episode_row(line: bytes) -> dict:
-    row = json.loads(line)
-    if not isinstance(row, dict) or "index" not in row:
-        raise ValueError("not an episode row")
-    return row
-
-
-def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
-    """The finished rows of an earlier run in `out`, by episode index; a ValueError when `out` holds
-    another run (another method, habit, seed or FlowMaps configuration). A torn last line (what a
-    kill or a full disk leaves) is cut off with a warning: its episode runs again."""
-    episodes_file, run_file = out / "episodes.jsonl", out / "run.json"
-    if not episodes_file.is_file():
-        return {}
-    lines = episodes_file.read_bytes().splitlines(keepends=True)
-    rows, intact = [], 0  # intact: bytes of the file up to the last complete row
-    for number, line in enumerate(lines, 1):
-        try:
-            rows += [_episode_row(line)] if line.strip() else []
-        except ValueError:
-            if number < len(lines):
-                raise ValueError(
-                    f"{episodes_file}: line {number} is not a JSON row; the file is damaged "
-                    f"(move it away to start over)"
-                ) from None
-            break
-        intact += len(line)
-    before = (
-        json.loads(run_file.read_text())
-        if run_file.is_file()
-        else {k: rows[0][k] for k in ("method", "habit")}
-        if rows
-        else {}
-    )
-    differs = [f"{k} {before[k]!r} (asked {run_key[k]!r})" for k in run_key if k in before and before[k] != run_key[k]]
-    if differs:
-        raise ValueError(
-            f"{out} holds another run ({', '.join(differs)}); --resume continues only the same "
-            f"method, habit, seed, FlowMaps configuration and search, so pick a new --out"
-        )
-    if intact < sum(map(len, lines)):
-        print(
-            f"warning: {episodes_file}: the last line is torn ({sum(map(len, lines)) - intact} bytes, no complete "
-            f"row); dropping it, its episode runs again",
-            file=sys.stderr,
-        )
-        with open(episodes_file, "r+b") as f:
-            f.truncate(intact)
-    elif lines and not lines[-1].endswith(b"\n"):  # a complete last row whose newline was lost
-        with open(episodes_file, "ab") as f:
-            f.write(b"\n")
-    return {row["index"]: row for row in rows}
-
-
 def _expected_cost(data: Path, group: list) -> float:
     """A home's episodes' relative cost: their number times the home's open floor (its rooms' floor less
     the receptacles' tops), which grows with the paths driven (benchmarks/README.md, "Speed")."""
@@ -365,38 +330,145 @@ def evidence_rule(args) -> EvidenceRule:
     return EvidenceRule(point_miss=args.point_miss, spread=args.spread)
 
 
-def write_results(out: Path, args, rows: list[dict], first_spec, seconds: float, run_provenance: dict) -> str:
-    """summary.json, table.md and failures.png; returns the table."""
-    summary = metrics.objnav_summary(outcomes_of(rows))
-    title = f"ObjNav, habit {args.habit}" + ("" if args.search == "paper" else f", belief search ({args.planner})")
-    (out / "summary.json").write_text(
-        json.dumps(
-            {
-                "method": args.method,
-                "flowmaps_config": args.flowmaps_config,
-                "habit": args.habit,
-                "seed": args.seed,
-                "search": args.search,
-                **({"planner": args.planner} if args.search == "belief" else {}),
-                **evidence_rule(args).trial(),
-                "summary": summary,
-                "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
-                "ticks_to_find": ticks_to_find(rows),
-                **llm_repairs(rows),
-                "wall_time_s": round(seconds, 1),
-                "workers": args.workers,
-                "protocol": protocol_values(),
-                "first_spec": asdict(first_spec),
-                "provenance": run_provenance,
-            },
-            indent=1,
-        )
-        + "\n"
+class RunError(ValueError):
+    """A run that cannot start or go on; the message is one line (the rows written so far stay)."""
+
+
+def write_results(
+    config: ObjNavConfig, out: Path, rows: list[dict], first_spec, seconds, run_provenance
+) -> ObjNavResult:
+    """summary.json, table.md and failures.png."""
+    summary = metrics.objnav_summary(metrics.outcomes_of(rows))
+    name = config.method_name
+    title = f"ObjNav, habit {config.habit}" + (
+        "" if config.search == "paper" else f", belief search ({config.planner})"
     )
-    table = objnav_table({args.method: summary}, title)
+    repairs = row_repairs(rows)
+    record = {
+        "method": name,
+        "flowmaps_config": config.flowmaps_config,
+        "habit": config.habit,
+        "seed": config.seed,
+        "search": config.search,
+        **({"planner": config.planner} if config.search == "belief" else {}),
+        **config.rule.trial(),
+        "summary": summary,
+        "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
+        "ticks_to_find": metrics.ticks_to_find(rows),
+        **repairs,
+        "wall_time_s": round(seconds, 1),
+        "workers": config.workers,
+        "protocol": protocol_values(),
+        "first_spec": asdict(first_spec),
+        "provenance": run_provenance,
+    }
+    (out / "summary.json").write_text(json.dumps(record, indent=1) + "\n")
+    table = objnav_table({name: summary}, title)
     (out / "table.md").write_text(table)
-    failure_figure(rows, out / "failures.png", f"{title}, {args.method}: where episodes end")
-    return table
+    failure_figure(rows, out / "failures.png", f"{title}, {name}: where episodes end")
+    if repairs and (warning := repair_warning(repairs)):
+        print(warning, file=sys.stderr)
+    return ObjNavResult(rows, record, table, out)
+
+
+def run_key(config: ObjNavConfig, options: tuple[str, ...]) -> dict:
+    """What a resumed run must share with the one it continues."""
+    return {
+        "method": config.method_name,
+        "habit": config.habit,
+        "seed": config.seed,
+        "flowmaps_config": config.flowmaps_config if "flowmaps" in options else None,
+        **({"llm_model": (config.llm or LLMSettings()).model} if "llm" in options else {}),
+        **(
+            {"search": "belief", "planner": config.planner, "point_miss": config.point_miss, "spread": config.spread}
+            if config.search == "belief"
+            else {}
+        ),
+    }
+
+
+def objnav(config: ObjNavConfig, recorded: argparse.Namespace | None = None) -> ObjNavResult:
+    """Run the ObjNav protocol as `config` says: the CLI's code path. `recorded`: the options to record in
+    the provenance (the command line's; default the configuration's fields). Errors: `RunError`, one line."""
+    options = () if not isinstance(config.method, str) else entry(config.method).options
+    if config.backend == "local" and config.workers > 1:
+        preload(
+            WORKER_MODULES
+            + ((entry(config.method).build.__module__,) if isinstance(config.method, str) else ())
+            + (() if minival_ready(config.data, config.habit) else ("sim.placement_kernel",))
+        )  # generation first
+    label = config.method_name.rpartition(":")[2]
+    label += f"_{config.flowmaps_config}" if "flowmaps" in options and config.flowmaps_config != "cpu" else ""
+    label += "" if config.search == "paper" else f"_belief_{config.planner}"
+    label += config.rule.label()
+    out = config.out = (
+        config.out or Path("outputs") / "objnav" / f"habit{config.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
+    )
+    key = run_key(config, options)
+    try:
+        method = config.method
+        if isinstance(method, str):
+            method = build_method(method, config.habit, config.data, config.checkpoints, config.options(), "objnav")
+        search_for(method, config.search, planner=config.planner, rule=config.rule)
+        specs = episode_specs(config.data, config.habit, config.seed, config.episodes, config.workers)
+        done = rows_to_resume(out, key) if config.resume else {}
+    except (FileNotFoundError, ValueError) as exc:
+        raise RunError(str(exc)) from None
+    recorded = recorded or argparse.Namespace(**config.to_json())
+    run_provenance = provenance(recorded, list(getattr(method, "checkpoints", ())))
+    for record in run_provenance["checkpoints"]:
+        print(f"{config.method_name} loads {describe(record)}")
+    data, roots = config.data, config.checkpoints
+    if config.backend == "ray":  # the workers get the minival homes and the loaded checkpoints with the settings
+        data, roots = shipped_inputs(config.data, [config.habit], config.checkpoints, method.checkpoints)
+    started = time.perf_counter()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "run.json").write_text(
+            json.dumps({**key, "config": config.to_json(), "provenance": run_provenance}, indent=1) + "\n"
+        )
+        rows = run_episodes(
+            specs,
+            done,
+            (config, data, roots, run_provenance, config.backend == "ray"),
+            config.workers,
+            out / "episodes.jsonl",
+            f"{config.method_name} habit {config.habit}",
+            config.backend,
+            config.ray_address,
+            config.data,
+        )
+        return write_results(config, out, rows, specs[0], time.perf_counter() - started, run_provenance)
+    except (LLMError, PluginError) as exc:  # the rows written so far stay, --resume continues
+        raise RunError(str(exc)) from None
+    except OSError as exc:  # read-only, not a folder, disk full: the rows written so far stay, --resume continues
+        raise RunError(output_error(out, exc).removeprefix("error: ")) from None
+
+
+def config_of(args: argparse.Namespace) -> ObjNavConfig:
+    """The run the command line asks for."""
+    return ObjNavConfig(
+        habit=args.habit,
+        method=args.method,
+        episodes=args.episodes,
+        seed=args.seed,
+        search=args.search,
+        planner=args.planner,
+        point_miss=args.point_miss,
+        spread=args.spread,
+        flowmaps_config=args.flowmaps_config,
+        llm=llm_settings(args),
+        data=args.data,
+        checkpoints=tuple(args.checkpoints),
+        out=args.out,
+        mcap=not args.no_mcap,
+        video=args.video,
+        image_every=args.image_every,
+        workers=args.workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        resume=args.resume,
+    )
 
 
 def main(argv=None) -> int:
@@ -405,93 +477,14 @@ def main(argv=None) -> int:
     if error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    if args.backend == "local" and args.workers > 1:
-        preload(
-            WORKER_MODULES
-            + (entry(args.method).build.__module__,)
-            + (() if minival_ready(args.data, args.habit) else ("sim.placement_kernel",))
-        )  # generation first
-    checkpoints = args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
-    image_every = args.image_every or (VIDEO_IMAGE_EVERY if args.video else DEFAULT_IMAGE_EVERY)
-    options = entry(args.method).options
-    label = args.method.rpartition(":")[2]
-    label += f"_{args.flowmaps_config}" if "flowmaps" in options and args.flowmaps_config != "cpu" else ""
-    label += "" if args.search == "paper" else f"_belief_{args.planner}"
-    label += evidence_rule(args).label()
-    out = args.out or Path("outputs") / "objnav" / f"habit{args.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
-    run_key = {
-        "method": args.method,
-        "habit": args.habit,
-        "seed": args.seed,
-        "flowmaps_config": args.flowmaps_config if "flowmaps" in options else None,
-        **({"llm_model": args.llm_model} if "llm" in options else {}),
-        **(
-            {"search": "belief", "planner": args.planner, "point_miss": args.point_miss, "spread": args.spread}
-            if args.search == "belief"
-            else {}
-        ),
-    }
+    args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
     try:
-        method = build_method(
-            args.method,
-            args.habit,
-            args.data,
-            checkpoints,
-            method_options(args.flowmaps_config, llm_settings(args)),
-            "objnav",
-        )
-        search_for(method, args.search, planner=args.planner, rule=evidence_rule(args))
-        specs = episode_specs(args.data, args.habit, args.seed, args.episodes, args.workers)
-        done = rows_to_resume(out, run_key) if args.resume else {}
-    except (FileNotFoundError, ValueError) as exc:
+        result = objnav(config_of(args), recorded=args)
+    except RunError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    run_provenance = provenance(args, list(method.checkpoints))
-    for record in run_provenance["checkpoints"]:
-        print(f"{args.method} loads {describe(record)}")
-    data, roots = args.data, checkpoints
-    if args.backend == "ray":  # the workers get the minival homes and the loaded checkpoints with the settings
-        data, roots = shipped_inputs(args.data, [args.habit], checkpoints, method.checkpoints)
-    setup_args = (
-        args.method,
-        args.habit,
-        data,
-        roots,
-        out,
-        args.seed,
-        not args.no_mcap,
-        args.video,
-        image_every,
-        args.flowmaps_config,
-        run_provenance,
-        llm_settings(args),
-        args.search,
-        args.planner,
-        args.backend == "ray",
-        evidence_rule(args),
-    )
-    started = time.perf_counter()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "run.json").write_text(json.dumps({**run_key, "provenance": run_provenance}, indent=1) + "\n")
-        rows = run_episodes(
-            specs,
-            done,
-            setup_args,
-            args.workers,
-            out / "episodes.jsonl",
-            f"{args.method} habit {args.habit}",
-            args.backend,
-            args.ray_address,
-            args.data,
-        )
-        print(write_results(out, args, rows, specs[0], time.perf_counter() - started, run_provenance))
-    except LLMError as exc:  # the rows written so far stay, --resume continues
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # read-only, not a folder, disk full: the rows written so far stay, --resume continues
-        print(output_error(out, exc), file=sys.stderr)
-        return 2
+    out = result.out
+    print(result.table)
     print(f"episodes, summary, table and failure figure in {out}")
     if args.video:
         print(f"episode videos in {out / 'videos'} (episode_<index>.mp4)")

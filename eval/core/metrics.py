@@ -11,6 +11,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.special import rel_entr
 
+from eval.core.protocol import STEP_BUDGET
+
 # A histogram's total mass may differ from 1 by rounding; more than this is a caller's mistake.
 _MASS_TOLERANCE = 1e-6
 
@@ -382,3 +384,18 @@ def objnav_summary(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
     summary["path_length_m"] = float(np.mean([o.path_length for o in outcomes]))
     summary["steps"] = float(np.mean([o.steps for o in outcomes]))
     return summary
+
+
+def outcomes_of(rows) -> list[EpisodeOutcome]:
+    """The outcomes of ObjNav episode rows (`eval.core.records.EpisodeResult.to_row`)."""
+    return [EpisodeOutcome(r["found_depth"], r["shortest_path"], r["path_length"], r["steps"]) for r in rows]
+
+
+def ticks_to_find(rows: list[dict]) -> dict:
+    """Control ticks to find the target: the mean over the episodes that found it, and over all with a
+    failure counted at the step budget (a lower bound of the expected time to find)."""
+    found = [r["steps"] for r in rows if r["found_depth"] is not None]
+    return {
+        "found_mean": float(np.mean(found)) if found else None,
+        "censored_mean": float(np.mean([r["steps"] if r["found_depth"] is not None else STEP_BUDGET for r in rows])),
+    }

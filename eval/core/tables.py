@@ -195,3 +195,12 @@ def _differences(d: dict) -> list[str]:
         delta({"minus_base": d}, "SR@1", 100, 1),
         delta({"minus_base": d}, "SR@10", 100, 1),
     ]
+
+
+def objnav_table(summaries: dict[str, dict], title: str) -> str:
+    rows = ([name, str(s["episodes"]), *objnav_cells(s)] for name, s in summaries.items())
+    return (
+        f"### {title}\n\n"
+        + markdown_table(["method", "episodes", *OBJNAV_COLUMNS], rows)
+        + "\n\nSR and SPL in %, path in metres, steps = 0.2 s control ticks.\n"
+    )

@@ -392,3 +392,9 @@ def repair_warning(summary: dict, share: float = MOSTLY_REPAIRED) -> str | None:
         "the repairs (FreqPrior's order fills what the replies leave out): check the model's replies "
         "(python eval/inspect_log.py EPISODE.mcap --llm, or the LLM cache)"
     )
+
+
+def row_repairs(rows: list[dict]) -> dict:
+    """The repairs made to the LLM's replies over the run, by kind (empty for other methods)."""
+    exchanges = [entry for row in rows for entry in row.get("notes", {}).get("llm", [])]
+    return repair_summary(exchanges) if exchanges else {}
