@@ -10,11 +10,15 @@ has one signature, `build(context: BuildContext)`; method options are namespaced
 A user's method needs no edit to the package: `--method package.module:factory` names any callable
 that takes a `BuildContext` and returns a method (or a `MethodEntry`), and an installed package lists its
 methods under the `flowmaps_suite.methods` entry-point group (name = "package.module:factory"), so they
-appear by name in `--help` and in the tables like the shipped ones.
+appear by name in `--help` and in the tables like the shipped ones. What goes wrong in a plug-in (it does
+not import, its factory is missing or raises, it answers nothing, an answer raises mid-run) is a
+`PluginError`: one line naming the plug-in, which the commands print before exiting with status 2.
+Worked example: docs/examples/hour_prior; the guide: docs/methods.md, "Adding a method".
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -37,6 +41,16 @@ PROTOCOL_ANSWERS = {
 
 class PluginError(ValueError):
     """A method that cannot be built or cannot answer a protocol; the message is one line naming it."""
+
+
+# Beside the answers (`ANSWERS`), the batch forms a plug-in may override: guarded the same way.
+BATCH_ANSWERS = ("sample_many", "probabilities_many")
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception as `Type: message`, its message folded onto one line."""
+    message = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {message}" if message else type(exc).__name__
 
 
 @dataclass(frozen=True)
@@ -130,7 +144,7 @@ def _load_reference(reference: str, label: str):
     try:
         module = importlib.import_module(module_name)
     except Exception as exc:  # an import error of any kind is the plug-in's: say so in one line
-        raise PluginError(f"plug-in {label}: cannot import {module_name} ({type(exc).__name__}: {exc})") from None
+        raise PluginError(f"plug-in {label}: cannot import {module_name} ({_one_line(exc)})") from None
     try:
         return getattr(module, attribute)
     except AttributeError:
@@ -172,7 +186,9 @@ def build(method: str, context: BuildContext, protocol: str | None = None):
         try:
             built = found.build(context)
         except Exception as exc:  # the plug-in's own failure: one line naming it
-            raise PluginError(f"plug-in {method!r}: building it raised {type(exc).__name__}: {exc}") from None
+            raise PluginError(f"plug-in {method!r}: building it raised {_one_line(exc)}") from None
+        if isinstance(built, type):
+            raise PluginError(f"plug-in {method!r}: the factory returned the class {built.__name__}, not an instance")
         if not isinstance(getattr(built, "name", None), str):
             raise PluginError(f"plug-in {method!r}: {type(built).__name__} has no name (a str attribute)")
     kinds = answer_kinds(built)
@@ -186,7 +202,42 @@ def build(method: str, context: BuildContext, protocol: str | None = None):
         raise PluginError(
             f"{method!r} cannot run the {protocol} protocol: it answers {', '.join(sorted(kinds))}, not {wanted}"
         )
+    if found.source != "eval":
+        guard(built, method)
     return built
+
+
+def guard(method, label: str):
+    """Make each answer of a plug-in's built method (the attributes of `ANSWERS`, and `BATCH_ANSWERS`
+    where it has them) turn an exception raised inside it into a one-line `PluginError` naming the
+    plug-in and the answer: the commands print it and exit 2 instead of a traceback from the middle of an
+    episode. Done by setting guarded bound functions as instance attributes, so the object keeps its class
+    (`isinstance`, `answer_kinds`, `exact_belief`) and the base classes' defaults that call `self.sample` or
+    `self.receptacle_probabilities` go through the guard too. An object without an instance `__dict__`
+    (`__slots__`) is left as it is. Returns `method`."""
+    for attribute in (*ANSWERS.values(), *BATCH_ANSWERS):
+        answer = getattr(method, attribute, None)
+        if not callable(answer) or getattr(answer, "__plugin_guarded__", False):
+            continue
+        try:
+            object.__setattr__(method, attribute, _guarded(answer, label, attribute))
+        except (AttributeError, TypeError):  # no instance dict: nothing to set it on
+            return method
+    return method
+
+
+def _guarded(answer: Callable, label: str, attribute: str) -> Callable:
+    @functools.wraps(answer)
+    def guarded(*args, **kwargs):
+        try:
+            return answer(*args, **kwargs)
+        except PluginError:  # raised by an inner guarded answer (sample -> receptacle_probabilities): it names it
+            raise
+        except Exception as exc:
+            raise PluginError(f"plug-in {label!r}: {attribute} raised {_one_line(exc)}") from exc
+
+    guarded.__plugin_guarded__ = True
+    return guarded
 
 
 def describe_methods(protocol: str) -> str:
