@@ -163,7 +163,6 @@ CASES = {
 }
 # eval/objnav.py's main catches LLMError and OSError around run_episodes, not PluginError: an answer that
 # raises mid-episode ends in a traceback until that `except LLMError` also names PluginError.
-OBJNAV_MID_RUN = pytest.mark.xfail(raises=PluginError, reason="objnav.main does not catch PluginError mid-run")
 
 
 @pytest.fixture(scope="module")
@@ -193,11 +192,7 @@ def _command(command: str, method: str, data_root: Path, out: Path) -> tuple[int
 
 @pytest.mark.parametrize(
     "command, case",
-    [
-        pytest.param(command, case, marks=OBJNAV_MID_RUN if (command, case) == ("objnav", "answer raises") else ())
-        for command in ("distributional", "objnav", "receptacle_accuracy")
-        for case in CASES
-    ],
+    [pytest.param(command, case) for command in ("distributional", "objnav", "receptacle_accuracy") for case in CASES],
 )
 def test_a_broken_plugin_is_one_line_and_no_results(broken, data_root, tmp_path, capsys, command, case):
     method, message = CASES[case]
