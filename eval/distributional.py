@@ -16,6 +16,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
@@ -32,13 +33,13 @@ from eval.cli import (
     llm_settings,
     output_error,
 )
-from eval.core import metrics
+from eval.core import metrics, run_config
 from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
 from eval.core.provenance import provenance, shipped_inputs
 from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table
 from eval.env.belief_search import floored
-from eval.llm.client import LLMError
-from eval.llm.prompts import merge_repair_summaries, repair_summary
+from eval.llm.client import LLMError, LLMSettings
+from eval.llm.prompts import merge_repair_summaries, repair_summary, repair_warning
 from eval.methods import CHECKPOINT_ROOTS, build_method, method_options
 from eval.methods.registry import PluginError, describe_methods, entry, method_names
 
@@ -168,24 +169,54 @@ def distributional_table(summary: dict[str, dict], title: str) -> str:
     )
 
 
-def _setup_worker(
-    name: str,
-    habit: int,
-    data: Path,
-    checkpoints,
-    seed: int,
-    plot_dir: Path | None,
-    plots: int,
-    plot_home: int | None,
-    options: dict,
-) -> dict:
+@dataclass
+class DistributionalConfig:
+    """One run of the distributional protocol, as `python eval/distributional.py` runs it: written to
+    summary.json (`to_json`) and loadable from it (`from_json`). `methods`: registered names, installed
+    plug-ins' names or `package.module:factory`."""
+
+    habits: tuple[int, ...] = (1,)
+    methods: tuple[str, ...] = DEFAULT_METHODS
+    seed: int = 0
+    homes: int | None = None  # the first N minival homes; None: all 25
+    plots: int = 0  # top-down figures of the first N queries of the first minival home, per method
+    flowmaps_config: str = "cpu"
+    llm: LLMSettings | None = None
+    data: Path = Path("data")
+    checkpoints: tuple[Path, ...] = CHECKPOINT_ROOTS
+    out: Path | None = None
+    workers: int = 1
+    backend: str = "local"
+    ray_address: str | None = None
+
+    def to_json(self) -> dict:
+        return run_config.to_json(self)
+
+    @classmethod
+    def from_json(cls, values: dict) -> DistributionalConfig:
+        return run_config.from_json(cls, values)
+
+
+@dataclass
+class DistributionalResult:
+    """What a run returns: per method its means (and per habit), the table and where they were written."""
+
+    summary: dict[str, dict]
+    table: str
+    out: Path
+    loaded: list[Path]
+    seconds: float
+
+
+def _setup_worker(config: DistributionalConfig, name: str, habit: int, data: Path, checkpoints, plot_home) -> dict:
+    options = method_options(config.flowmaps_config, config.llm)
     return dict(
         method=build_method(name, habit, data, checkpoints, options, "distributional"),
         habit=habit,
         data=data,
-        seed=seed,
-        plot_dir=plot_dir,
-        plots=plots,
+        seed=config.seed,
+        plot_dir=config.out / "plots",
+        plots=config.plots,
         plot_home=plot_home,
     )
 
@@ -202,45 +233,36 @@ def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
     )
 
 
-def run(
-    methods: list[str],
-    habits: list[int],
-    data: Path,
-    checkpoints,
-    out: Path,
-    seed: int,
-    limit_homes: int | None = None,
-    workers: int = 1,
-    plots: int = 0,
-    options: dict | None = None,
-    loaded: list[Path] | None = None,
-    backend: str = "local",
-    address: str | None = None,
-) -> dict:
-    """Every method on every habit's minival homes; results do not depend on `workers` (per-home seeds).
-    `options`: the methods' namespaced options (`eval.methods.method_options`). The checkpoints and tables
-    the methods load are appended to `loaded`."""
-    options = method_options() if options is None else options
+def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
+    """Every method on every habit's minival homes; results do not depend on the workers (per-home seeds).
+    The checkpoints and tables the methods load are appended to `loaded`."""
+    options, out = method_options(config.flowmaps_config, config.llm), config.out
+    data, checkpoints, habits = config.data, config.checkpoints, list(config.habits)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
     with open(out / "rows.jsonl", "w") as rows_file:
-        for name in methods:
+        for name in config.methods:
             per_habit, llm_rows = {}, []
             for habit in habits:
                 method = build_method(name, habit, data, checkpoints, options, "distributional")
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
-                seeds = ensure_minival(data, habit, workers)[:limit_homes]
+                seeds = ensure_minival(data, habit, config.workers)[: config.homes]
                 inputs = (
                     (data, checkpoints)
-                    if backend != "ray"
+                    if config.backend != "ray"
                     else shipped_inputs(data, [habit], checkpoints, method.checkpoints)
                 )  # with the settings, once
-                setup_args = (name, habit, *inputs, seed, out / "plots", plots, seeds[0], options)
                 per_home = list(
                     tqdm(
                         parallel_map(
-                            _evaluate_seed, seeds, workers, _setup_worker, setup_args, backend=backend, address=address
+                            _evaluate_seed,
+                            seeds,
+                            config.workers,
+                            _setup_worker,
+                            (config, name, habit, *inputs, seeds[0]),
+                            backend=config.backend,
+                            address=config.ray_address,
                         ),
                         total=len(seeds),
                         desc=f"{name} habit {habit}",
@@ -256,7 +278,38 @@ def run(
             summary[name]["per_habit"] = {str(h): v for h, v in per_habit.items()}
             if llm_rows:
                 summary[name]["llm"] = merge_repair_summaries(llm_rows)
+                if warning := repair_warning(summary[name]["llm"]):
+                    print(warning, file=sys.stderr)
     return summary
+
+
+def distributional(config: DistributionalConfig, recorded: argparse.Namespace | None = None) -> DistributionalResult:
+    """Run the distributional protocol as `config` says (the CLI's code path): rows.jsonl, summary.json and
+    table.md in `config.out`. `recorded`: the options the provenance records (default the configuration's).
+    Errors: FileNotFoundError / ValueError / LLMError naming what is wrong, OSError from writing."""
+    config.out = config.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
+    started, loaded = time.perf_counter(), []
+    summary = run(config, loaded)
+    seconds = time.perf_counter() - started
+    everything = tuple(config.habits) == tuple(HABIT_IDS) and len(config.habits) > 1
+    title = "habit " + ("all (mean over habits 1-3)" if everything else ", ".join(map(str, config.habits)))
+    table = distributional_table(
+        {m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")} for m, s in summary.items()}, title
+    )
+    record = {
+        "habits": list(config.habits),
+        "seed": config.seed,
+        "seconds": round(seconds, 1),
+        "workers": config.workers,
+        "flowmaps_config": config.flowmaps_config,
+        "homes": config.homes or MINIVAL_HOMES,
+        "methods": summary,
+        "config": config.to_json(),
+        "provenance": provenance(recorded or argparse.Namespace(**config.to_json()), list(dict.fromkeys(loaded))),
+    }
+    (config.out / "summary.json").write_text(json.dumps(record, indent=1) + "\n")
+    (config.out / "table.md").write_text(table)
+    return DistributionalResult(summary, table, config.out, loaded, seconds)
 
 
 def main(argv=None) -> int:
@@ -301,55 +354,32 @@ def main(argv=None) -> int:
     except PluginError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = args.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
     args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
-    started, loaded = time.perf_counter(), []
+    config = DistributionalConfig(
+        habits=tuple(habits),
+        methods=tuple(methods),
+        seed=args.seed,
+        homes=args.homes,
+        plots=max(0, args.plot),
+        flowmaps_config=args.flowmaps_config,
+        llm=llm_settings(args),
+        data=args.data,
+        checkpoints=tuple(args.checkpoints),
+        out=args.out,
+        workers=max(1, args.workers),
+        backend=args.backend,
+        ray_address=args.ray_address,
+    )
     try:
-        summary = run(
-            methods,
-            habits,
-            args.data,
-            args.checkpoints,
-            out,
-            args.seed,
-            args.homes,
-            max(1, args.workers),
-            max(0, args.plot),
-            method_options(args.flowmaps_config, llm_settings(args)),
-            loaded,
-            args.backend,
-            args.ray_address,
-        )
-        seconds = time.perf_counter() - started
-        title = f"habit {args.habit}" + (" (mean over habits 1-3)" if args.habit == "all" else "")
-        table = distributional_table(
-            {m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")} for m, s in summary.items()}, title
-        )
-        (out / "summary.json").write_text(
-            json.dumps(
-                {
-                    "habits": habits,
-                    "seed": args.seed,
-                    "seconds": round(seconds, 1),
-                    "workers": args.workers,
-                    "flowmaps_config": args.flowmaps_config,
-                    "homes": args.homes or MINIVAL_HOMES,
-                    "methods": summary,
-                    "provenance": provenance(args, list(dict.fromkeys(loaded))),
-                },
-                indent=1,
-            )
-            + "\n"
-        )
-        (out / "table.md").write_text(table)
+        result = distributional(config, recorded=args)
     except (FileNotFoundError, ValueError, LLMError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # read-only, not a folder, disk full
-        print(output_error(out, exc), file=sys.stderr)
+        print(output_error(config.out, exc), file=sys.stderr)
         return 2
-    print(table)
-    print(f"rows, summary and table in {out} ({seconds:.0f} s)")
+    print(result.table)
+    print(f"rows, summary and table in {result.out} ({result.seconds:.0f} s)")
     return 0
 
 
