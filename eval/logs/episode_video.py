@@ -2,14 +2,23 @@
 
     frames = episode_video("mcap/episode_0007.mcap", "videos/episode_0007.mp4")
 
-One H.264 frame per camera message: the egocentric view on the left, on the right the top-down map with
+Each frame: on the left the head camera, re-rendered for that frame; on the right the top-down map with
 the method's samples, its ranked goals numbered by rank, the target box at tau (dashed) and at tau_f
 (solid), the executed trajectory up to the frame's time coloured by attempt (attempt k runs from the
-event "goal k started" to "goal k+1 started") and the robot's current pose.
+event "goal k started" to "goal k+1 started"), the robot's current pose, receptacle labels placed
+without overlaps and a scale bar.
+
+The camera panel (`CameraReplay`) is rendered from the log, not taken from its few JPEG frames: the
+home is rebuilt from its seed (`sim.homes.generate_home`, checked against the logged scene), the
+objects put at their logged boxes (/scene, at tau_f), the robot's base at the frame's pose and a
+camera at the logged head-camera pose (/tf base -> camera; both interpolated between the ticks), so
+the view moves on every frame in which the robot does. Where the home cannot be rebuilt (no home seed
+in the metadata, another generator) the video falls back to the logged camera frames, with a warning.
 
 Matplotlib draws the map once per state of the predictions (once for a one-shot method, once per goal
 for an online planner); every frame then copies that image and draws the trajectory and the robot with
-OpenCV through the map's data-to-pixel transform, so a 1000-tick episode takes seconds.
+OpenCV through the map's data-to-pixel transform. A 200-tick episode (400 frames) takes about ten
+seconds on two cores with llvmpipe.
 """
 
 from __future__ import annotations
@@ -17,11 +26,18 @@ from __future__ import annotations
 import bisect
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import sim  # noqa: F401  (MUJOCO_GL before mujoco loads)
+from sim.homes import generate_home
+from sim.mjcf import home_spec
+from sim.render import CameraRenderer
+
 import cv2
 import matplotlib
+import mujoco
 import numpy as np
 
 matplotlib.use("Agg")
@@ -39,22 +55,34 @@ from eval.logs.episode_plot import (  # noqa: E402
     draw_samples,
     draw_scene,
     draw_target,
+    goal_discs,
+    marker_box,
+    path_lengths_text,
+    place_labels,
+    scene_extent,
+    target_marks,
 )
 from eval.logs.reader import LogReadError, read_messages  # noqa: E402
-from eval.logs.schemas import BASE, WORLD  # noqa: E402
+from eval.logs.schemas import BASE, CAMERA, WORLD  # noqa: E402
 from eval.logs.video import write_mp4  # noqa: E402
 from robots.stepping import TICK_S  # noqa: E402
+from robots.tiago import CAMERA_ASPECT, CAMERA_FOVY_DEG, attach_robot  # noqa: E402
 
 CAMERA_TOPIC = "/camera/image"
-HEIGHT = 480  # both panels, pixels
+HEIGHT = 600  # both panels, pixels (the camera panel is rendered at this height)
 DEFAULT_FPS = 10.0  # video frames per second of simulated time, played in real time
 _DPI = 100
-_TITLE_PX = 44  # the strip above the map with the title and the key
+_TITLE_PX = 62  # the strip above the map with the title, the key and the scale bar
 _MARGIN_M = 0.3
 _GOAL_STARTED = re.compile(r"goal (\d+) started")
 # Attempt k's colour (RGB): matplotlib's tab10 without its red, which marks the target.
 _ATTEMPT_COLORS = [tuple(int(255 * c) for c in plt.get_cmap("tab10")(i)[:3]) for i in (0, 1, 2, 4, 5, 6, 8, 9, 7)]
 _ROBOT = (20, 20, 20)
+# The head camera relative to the base where the log has no base -> camera transform: the drive posture
+# (torso up, head tilted 0.45 rad down; eval.env.episodes.DRIVE_POSTURE), MuJoCo camera axes.
+_DEFAULT_CAMERA_OFFSET = (0.12, 0.0, 1.37)
+_DEFAULT_CAMERA_TILT = -0.45
+_OPTICAL = np.diag([1.0, -1.0, -1.0])  # Foxglove's optical camera axes <-> MuJoCo's (writer.py)
 
 
 def camera_rate(times: list[float]) -> float:
@@ -102,6 +130,8 @@ class EpisodeTrack:
     # (time, samples, goals, belief states) after each change of /predictions/samples, /predictions/goals or /belief
     predictions: list[tuple[float, dict, dict, dict]] = field(default_factory=list)
     poses: list[tuple[float, float, float, float]] = field(default_factory=list)  # (t, x, y, yaw) world -> base
+    # (t, translation [3], quaternion (w, x, y, z)) base -> camera, optical axes (z forward, y down)
+    cameras: list[tuple[float, tuple, tuple]] = field(default_factory=list)
     goal_starts: list[tuple[float, int]] = field(default_factory=list)  # (t, k) of "goal k started"
     images: list[tuple[float, bytes]] = field(default_factory=list)  # (t, JPEG)
 
@@ -129,11 +159,11 @@ class EpisodeTrack:
                 track.images.append((t, message["data"]))
             elif topic == "/tf":
                 for tf in message["transforms"]:
+                    q, p = tf["rotation"], tf["translation"]
                     if tf["parent_frame_id"] == WORLD and tf["child_frame_id"] == BASE:
-                        q = tf["rotation"]
-                        track.poses.append(
-                            (t, tf["translation"]["x"], tf["translation"]["y"], 2 * math.atan2(q["z"], q["w"]))
-                        )
+                        track.poses.append((t, p["x"], p["y"], 2 * math.atan2(q["z"], q["w"])))
+                    elif tf["parent_frame_id"] == BASE and tf["child_frame_id"] == CAMERA:
+                        track.cameras.append(((t), (p["x"], p["y"], p["z"]), (q["w"], q["x"], q["y"], q["z"])))
             elif topic == "/events":
                 started = _GOAL_STARTED.fullmatch(message["message"])
                 if started:
@@ -153,8 +183,6 @@ class EpisodeTrack:
                     track.predictions[-1] = state  # samples and goals logged together: one state
                 else:
                     track.predictions.append(state)
-        if not track.images:
-            raise no_camera_error(track.path)
         if not track.scene:
             raise LogReadError(
                 f"{track.path}: no /scene message to draw the map from (log the scene with EpisodeLogger.scene)"
@@ -172,19 +200,18 @@ class MapCanvas:
     """The top-down map as RGB images at a fixed size and a fixed data-to-pixel transform."""
 
     def __init__(self, track: EpisodeTrack, height: int = HEIGHT):
-        (x0, y0), (x1, y1) = _extent(track.scene)
-        x0, y0, x1, y1 = x0 - _MARGIN_M, y0 - _MARGIN_M, x1 + _MARGIN_M, y1 + _MARGIN_M
+        x0, y0, x1, y1 = scene_extent(track.scene, _MARGIN_M)
         map_px = height - _TITLE_PX
-        width = int(np.clip(round(map_px * (x1 - x0) / (y1 - y0)), height, 2.0 * height)) // 2 * 2
+        width = int(np.clip(round(map_px * (x1 - x0) / (y1 - y0)), 0.8 * height, 2.0 * height)) // 2 * 2
         self.fig = plt.figure(figsize=(width / _DPI, height / _DPI), dpi=_DPI)
         self.ax = self.fig.add_axes((0.0, 0.0, 1.0, map_px / height))
         self.ax.set_axis_off()
-        draw_scene(self.ax, track.scene)
+        labels = draw_scene(self.ax, track.scene)
         target_handles = draw_target(self.ax, track.scene, track.metadata)
         self.ax.set_xlim(x0, x1)
         self.ax.set_ylim(y0, y1)
         self.ax.set_aspect("equal", adjustable="box")
-        self.fig.text(0.5, 1 - 4 / height, _title(track), ha="center", va="top", fontsize=8)
+        self.fig.text(0.5, 1 - 4 / height, _title(track), ha="center", va="top", fontsize=9)
         has_samples = any(e["spheres"] for _, samples, *_ in track.predictions for e in samples.values())
         has_belief = any(e["cubes"] for *_, belief in track.predictions for e in belief.values())
         key = (
@@ -194,13 +221,14 @@ class MapCanvas:
         )
         self.fig.legend(
             handles=key,
-            loc="upper center",
-            bbox_to_anchor=(0.5, 1 - 18 / height),
+            loc="upper left",
+            bbox_to_anchor=(0.0, 1 - 22 / height),
             ncol=len(key),
-            fontsize=7,
+            fontsize=8,
             frameon=False,
             handlelength=1.5,
-            columnspacing=1.0,
+            columnspacing=0.8,
+            handletextpad=0.4,
         )
         self.fig.canvas.draw()
         # x_px = a x + b, y_px = c y + d in image rows (down), from matplotlib's display (up) coordinates.
@@ -209,6 +237,34 @@ class MapCanvas:
         self.offset = np.array([px0, height - py0])
         self.height, self.width = height, width
         self.metres_to_px = float(px1 - px0)
+        self._scale_bar(height)
+        # Receptacle labels, placed once for the whole video: clear of every goal disc of every prediction
+        # state and of the target's rings; a label with no free spot is left out rather than overlapping.
+        obstacles = [
+            marker_box(self.ax, x, y, r) for _, _, goals, _ in track.predictions for x, y, r, *_ in goal_discs(goals)
+        ]
+        obstacles += [marker_box(self.ax, x, y, r) for x, y, r in target_marks(track.metadata, track.scene)]
+        place_labels(
+            self.ax,
+            labels,
+            obstacles,
+            fontsize=7.5,
+            drop=True,
+            zorder=11,
+            color="#4a2f12",
+            bbox=dict(boxstyle="square,pad=0.08", facecolor="white", edgecolor="none", alpha=0.75),
+        )
+        self.dropped_labels = place_labels.last_overlaps
+
+    def _scale_bar(self, height: int) -> None:
+        """A 1, 2 or 5 m bar at the top right of the strip above the map, labelled."""
+        metres = next(m for m in (1, 2, 5, 10, 20) if m * self.metres_to_px >= 40)
+        length = metres * self.metres_to_px / self.width  # figure fraction
+        right, y = 1 - 12 / self.width, 1 - 46 / height
+        self.fig.add_artist(Line2D([right - length, right], [y, y], color="black", linewidth=3, solid_capstyle="butt"))
+        for end in (right - length, right):
+            self.fig.add_artist(Line2D([end, end], [y - 4 / height, y + 4 / height], color="black", linewidth=1))
+        self.fig.text(right - length - 6 / self.width, y, f"{metres} m", ha="right", va="center", fontsize=8)
 
     def pixels(self, xy) -> np.ndarray:
         """World points [N, 2] (metres) as OpenCV pixel coordinates [N, 2] (int32)."""
@@ -218,8 +274,8 @@ class MapCanvas:
         """The map with these samples, goals and belief, HxWx3 uint8 RGB."""
         artists = (
             draw_belief(self.ax, belief or {})
-            + draw_samples(self.ax, samples, size=3)
-            + draw_goals(self.ax, goals, fontsize=6)
+            + draw_samples(self.ax, samples, size=4)
+            + draw_goals(self.ax, goals, fontsize=8)
         )
         self.fig.canvas.draw()
         image = np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3].copy()
@@ -231,19 +287,123 @@ class MapCanvas:
         plt.close(self.fig)
 
 
-def _extent(scene: dict[str, dict]) -> tuple[tuple[float, float], tuple[float, float]]:
-    """(min x, min y), (max x, max y) of the floor and walls."""
-    corners = []
-    for name in ("floor", "walls"):
-        for cube in scene.get(name, {}).get("cubes", []):
-            p, s = cube["pose"]["position"], cube["size"]
-            corners += [(p["x"] - s["x"] / 2, p["y"] - s["y"] / 2), (p["x"] + s["x"] / 2, p["y"] + s["y"] / 2)]
-    if not corners:
-        raise LogReadError(
-            "the /scene message has no floor or walls to size the map by; log the scene with EpisodeLogger.scene"
-        )
-    corners = np.array(corners)
-    return tuple(corners.min(axis=0)), tuple(corners.max(axis=0))
+def _quat_matrix(q) -> np.ndarray:
+    matrix = np.empty(9)
+    mujoco.mju_quat2Mat(matrix, np.asarray(q, dtype=float))
+    return matrix.reshape(3, 3)
+
+
+def _matrix_quat(matrix: np.ndarray) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(matrix, dtype=float).reshape(9))
+    return q
+
+
+def _default_camera() -> tuple[np.ndarray, np.ndarray]:
+    """(offset [3], quaternion) base -> camera of the drive posture, MuJoCo camera axes."""
+    c, s = math.cos(_DEFAULT_CAMERA_TILT), math.sin(_DEFAULT_CAMERA_TILT)
+    forward, up, right = np.array([c, 0.0, s]), np.array([-s, 0.0, c]), np.array([0.0, -1.0, 0.0])
+    return np.array(_DEFAULT_CAMERA_OFFSET), _matrix_quat(np.column_stack([right, up, -forward]))
+
+
+def logged_objects(scene: dict[str, dict], n_objects: int) -> np.ndarray:
+    """The objects' boxes [N_obj, 6] in `home.objects` order from a /scene state (the writer logs the
+    others in order under "objects" and the target, with its index, under "target")."""
+    target = scene.get("target", {})
+    index = {pair["key"]: pair["value"] for pair in target.get("metadata", [])}.get("index")
+    others = scene.get("objects", {}).get("cubes", [])
+    if index is None or not target.get("cubes") or len(others) != n_objects - 1:
+        raise LogReadError(f"the /scene message does not hold the {n_objects} objects of the home")
+
+    def box(cube):
+        p, size = cube["pose"]["position"], cube["size"]
+        return [p["x"], p["y"], p["z"], size["x"], size["y"], size["z"]]
+
+    order = [k for k in range(n_objects) if k != int(index)]
+    boxes = np.zeros((n_objects, 6))
+    boxes[order] = [box(c) for c in others]
+    boxes[int(index)] = box(target["cubes"][0])
+    return boxes
+
+
+class CameraReplay:
+    """The head camera re-rendered from a log: the home rebuilt from its seed, the objects at their
+    logged boxes, the robot's base at the frame's base pose and a camera (the head camera's field of
+    view) at the logged camera pose. The robot's torso and head are not drawn (the log holds the camera's
+    pose, not the posture; the camera sits inside the head); its base is."""
+
+    def __init__(self, track: EpisodeTrack, height: int = HEIGHT):
+        meta = track.metadata or {}
+        if meta.get("home_seed") is None:
+            raise LogReadError(f"{track.path}: the metadata has no home_seed to rebuild the home from")
+        if not track.poses:
+            raise LogReadError(f"{track.path}: no world -> base poses on /tf to place the camera by")
+        home = generate_home(int(meta["home_seed"]))
+        logged = track.scene.get("receptacles", {}).get("cubes", [])
+        rebuilt = [r.box for r in home.receptacles]
+        if len(logged) != len(rebuilt) or any(
+            abs(c["pose"]["position"]["x"] - b[0]) > 1e-3 or abs(c["pose"]["position"]["y"] - b[1]) > 1e-3
+            for c, b in zip(logged, rebuilt)
+        ):
+            raise LogReadError(
+                f"{track.path}: home {home.seed} as generated now differs from the logged scene (another generator?)"
+            )
+        spec = home_spec(home, logged_objects(track.scene, len(home.objects)))
+        _, x, y, yaw = track.poses[0]
+        names = attach_robot(spec, x, y, yaw)
+        body = spec.worldbody.add_body(name="replay/camera", mocap=True)
+        body.add_camera(name="replay/camera", fovy=CAMERA_FOVY_DEG)
+        self.model = spec.compile()
+        self.model.vis.quality.offsamples = 0  # on llvmpipe 4x MSAA quadruples a frame's cost
+        self.data = mujoco.MjData(self.model)
+        self.robot = names.bind(self.model)
+        upper = self.robot.geoms[self.model.geom_bodyid[self.robot.geoms] != self.robot.base_body]
+        self.model.geom_group[upper] = 4  # group 4: not drawn by default
+        self.camera = self.model.camera("replay/camera").id
+        self._mocap = self.model.body_mocapid[self.model.body("replay/camera").id]
+        self.height, self.width = height, int(round(height * CAMERA_ASPECT)) // 2 * 2
+        self.renderer = CameraRenderer(self.model, self.camera, self.height, self.width)
+        self.pose_times = [t for t, *_ in track.poses]
+        self.poses = track.poses
+        if track.cameras:
+            self.camera_times = [t for t, *_ in track.cameras]
+            self.offsets = np.array([p for _, p, _ in track.cameras])
+            # optical -> MuJoCo camera axes, as quaternions whose signs follow on (for interpolation)
+            quats = [_matrix_quat(_quat_matrix(q) @ _OPTICAL) for _, _, q in track.cameras]
+            for k in range(1, len(quats)):
+                if np.dot(quats[k], quats[k - 1]) < 0:
+                    quats[k] = -quats[k]
+            self.quats = np.array(quats)
+        else:
+            offset, quat = _default_camera()
+            self.camera_times, self.offsets, self.quats = [0.0], offset[None], quat[None]
+
+    def camera_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(offset [3], quaternion) base -> camera at t, interpolated between the logged ticks."""
+        k = bisect.bisect_right(self.camera_times, t)
+        if k == 0 or k == len(self.camera_times):
+            k = min(max(k, 1), len(self.camera_times)) - 1
+            return self.offsets[k], self.quats[k]
+        t0, t1 = self.camera_times[k - 1], self.camera_times[k]
+        w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+        q = (1 - w) * self.quats[k - 1] + w * self.quats[k]
+        return (1 - w) * self.offsets[k - 1] + w * self.offsets[k], q / np.linalg.norm(q)
+
+    def render(self, t: float) -> np.ndarray:
+        """The head camera's view at time t, HxWx3 uint8 RGB."""
+        x, y, yaw = pose_at(self.poses, self.pose_times, t)
+        offset, quat = self.camera_at(t)
+        c, s = math.cos(yaw), math.sin(yaw)
+        base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self.robot.set_base_pose(self.data, x, y, yaw)
+        self.data.mocap_pos[self._mocap] = np.array([x, y, 0.0]) + base @ offset
+        self.data.mocap_quat[self._mocap] = _matrix_quat(base @ _quat_matrix(quat))
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        return self.renderer.rgb(self.data)
+
+    def close(self) -> None:
+        self.renderer.close()
 
 
 def _title(track: EpisodeTrack) -> str:
@@ -288,22 +448,20 @@ def _label(image: np.ndarray, text: str, origin: tuple[int, int], color, scale: 
     cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
 
 
-def outcome_lines(outcome: dict | None) -> list[str]:
-    """The closing card's text: found or not, at which goal, time, steps and path."""
+def outcome_lines(outcome: dict | None, metadata: dict | None = None, end_xy=None) -> list[str]:
+    """The closing card's text: found or not, at which goal; steps and time; the path lengths (one
+    measure for both, `path_lengths_text`)."""
     if not outcome:
         return ["episode not finished", "(the log has no outcome)"]
     steps = outcome.get("steps", 0)
-    travelled = (
-        f"{steps} steps ({steps * TICK_S:.1f} s), {outcome.get('path_length', 0):.1f} m driven "
-        f"(shortest {outcome.get('shortest_path', 0):.1f} m)"
-    )
+    lines = [f"{steps} steps ({steps * TICK_S:.1f} s)", path_lengths_text(outcome, metadata, end_xy)]
     if outcome.get("failure") is None:
-        return [f"FOUND the {outcome.get('target_class', 'target')} at goal {outcome.get('found_depth')}", travelled]
+        return [f"FOUND the {outcome.get('target_class', 'target')} at goal {outcome.get('found_depth')}", *lines]
     why = {
         "mode_exhaustion": f"the {outcome.get('goals_visited')} goals ran out",
         "step_budget": "the step budget ran out",
     }.get(outcome["failure"], outcome["failure"])
-    return [f"NOT FOUND: {why}", travelled]
+    return [f"NOT FOUND: {why}", *lines]
 
 
 def _card(image: np.ndarray, lines: list[str], found: bool) -> np.ndarray:
@@ -311,9 +469,9 @@ def _card(image: np.ndarray, lines: list[str], found: bool) -> np.ndarray:
     card = (image * 0.3).astype(np.uint8)
     color = (120, 230, 120) if found else (255, 140, 110)
     for k, line in enumerate(lines):
-        scale = 1.0 if k == 0 else 0.6
+        scale = 1.0 if k == 0 else 0.55
         (width, _), _ = cv2.getTextSize(line, cv2.FONT_HERSHEY_SIMPLEX, scale, 2 if k == 0 else 1)
-        origin = ((card.shape[1] - width) // 2, card.shape[0] // 2 - 10 + 40 * k)
+        origin = ((card.shape[1] - width) // 2, card.shape[0] // 2 - 30 + 36 * k)
         cv2.putText(
             card,
             line,
@@ -349,11 +507,24 @@ def episode_video(
 ) -> int:
     """Write the episode video of `mcap_path` to `mp4_path` (H.264, both panels `height` px high) and
     return its frame count. Frames are `fps` per second of simulated time (default 10), played in
-    real time from the start to the episode's end: the map's robot moves between the logged ticks,
-    the camera panel shows the latest logged image; a card with the outcome closes it."""
+    real time from the start to the episode's end: the robot moves between the logged ticks on the map
+    and in the camera panel, which is re-rendered for every frame (`CameraReplay`; the logged camera
+    frames where the home cannot be rebuilt); a card with the outcome closes it."""
     track = EpisodeTrack.read(mcap_path)
+    try:
+        replay = CameraReplay(track, height)
+    except LogReadError as error:
+        if not track.images:
+            raise LogReadError(f"{error}; and {no_camera_error(track.path)}") from None
+        warnings.warn(f"{error}: the camera panel shows the logged frames instead", stacklevel=2)
+        replay = None
     fps = DEFAULT_FPS if fps is None else fps
-    canvas = MapCanvas(track, height)
+    try:
+        canvas = MapCanvas(track, height)
+    except BaseException:
+        if replay is not None:
+            replay.close()
+        raise
     try:
         bases: dict[int, tuple[np.ndarray, dict]] = {}  # prediction state -> (map image, goal pixels)
         pose_times = [t for t, *_ in track.poses]
@@ -368,10 +539,12 @@ def episode_video(
         prediction_times = [t for t, *_ in track.predictions]
         image_times = [t for t, _ in track.images]
         budget = (track.metadata or {}).get("budget")
-        end = max(pose_times[-1] if pose_times else 0.0, image_times[-1])
+        end = max(pose_times[-1] if pose_times else 0.0, image_times[-1] if image_times else 0.0)
         decoded: dict[int, np.ndarray] = {}
 
         def camera_at(t: float) -> np.ndarray:
+            if replay is not None:
+                return replay.render(t)
             index = max(bisect.bisect_right(image_times, t) - 1, 0)
             if index not in decoded:
                 decoded.clear()
@@ -423,8 +596,11 @@ def episode_video(
             for t in times:
                 last = frame(float(t))
                 yield last
+            end_xy = track.poses[-1][1:3] if track.poses else None
             card = _card(
-                last, outcome_lines(track.outcome), bool(track.outcome) and track.outcome.get("failure") is None
+                last,
+                outcome_lines(track.outcome, track.metadata, end_xy),
+                bool(track.outcome) and track.outcome.get("failure") is None,
             )
             for _ in range(max(1, round(card_seconds * fps))):
                 yield card
@@ -432,3 +608,5 @@ def episode_video(
         return write_mp4(mp4_path, frames(), fps)
     finally:
         canvas.close()
+        if replay is not None:
+            replay.close()

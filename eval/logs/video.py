@@ -33,8 +33,11 @@ def _checked(frame, index: int, size: tuple[int, int] | None) -> np.ndarray:
     return frame
 
 
-def write_mp4(path: str | Path, frames: Iterable[np.ndarray], fps: float, crf: int = 23) -> int:
+def write_mp4(
+    path: str | Path, frames: Iterable[np.ndarray], fps: float, crf: int = 23, preset: str = "veryfast"
+) -> int:
     """Encode RGB frames (HxWx3 uint8, all of one size) as an H.264 mp4 at `fps`; returns the frame count.
+    `preset`: x264's speed preset (veryfast: a third of the default's time for a slightly larger file).
     On an error no partial file is left behind."""
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
@@ -50,7 +53,7 @@ def write_mp4(path: str | Path, frames: Iterable[np.ndarray], fps: float, crf: i
         with av.open(str(path), mode="w", options={"movflags": "faststart"}) as container:
             stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
             stream.pix_fmt = "yuv420p"
-            stream.options = {"crf": str(crf)}
+            stream.options = {"crf": str(crf), "preset": preset}
             stream.height, stream.width = even_frame(first).shape[:2]
             count = 0
             for frame in itertools.chain([first], frames):

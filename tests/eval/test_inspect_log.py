@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from eval import inspect_log
+from eval.logs.episode_video import HEIGHT
 from eval.logs.reader import read_summary
 
 REPO = Path(__file__).resolve().parents[2]
@@ -38,7 +39,8 @@ def test_inspector_prints_summary_and_writes_video_and_plot(episode, tmp_path):
         assert line in run.stdout
     with av.open(str(video)) as container:
         frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
-    assert len(frames) == frames_expected and frames[0].shape[0] == 480 and frames[0].shape[1] > 640  # camera + map
+    height, width = frames[0].shape[:2]
+    assert len(frames) == frames_expected and height == HEIGHT and width > HEIGHT * 4 / 3  # camera + map
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -1,13 +1,23 @@
 """The composed episode video: camera view beside the top-down map, from a synthetic and a real episode log."""
 
 import json
+import math
 
 import av
 import numpy as np
 import pytest
 
 from eval import objnav
-from eval.logs.episode_video import EpisodeTrack, MapCanvas, decode_camera_frame, episode_video, outcome_lines, pose_at
+from eval.logs.episode_video import (
+    HEIGHT,
+    CameraReplay,
+    EpisodeTrack,
+    MapCanvas,
+    decode_camera_frame,
+    episode_video,
+    outcome_lines,
+    pose_at,
+)
 from eval.logs.reader import LogReadError, read_summary
 from eval.logs.writer import EpisodeLogger
 
@@ -22,13 +32,13 @@ def pose(k: int):
     return 1.0 + 0.08 * k, 2.0 + 0.04 * k, 0.05 * k
 
 
-def write_episode(path, home, boxes, camera_pose, camera: bool = True) -> None:
+def write_episode(path, home, boxes, camera_pose, camera: bool = True, seed: bool = True) -> None:
     with EpisodeLogger(path, image_every=IMAGE_EVERY) as log:
         log.metadata(
             {
                 "method": "flowmaps",
                 "habit": 1,
-                "home_seed": home.seed,
+                **({"home_seed": home.seed} if seed else {}),
                 "target": 1,
                 "tau": 3,
                 "tau_f": 9,
@@ -71,20 +81,64 @@ def frame_count(end: float, fps: float = 10.0, card_seconds: float = 2.5) -> int
     return len(np.arange(0.0, end, 1.0 / fps)) + 1 + round(card_seconds * fps)
 
 
+def base_moved(track, times, k: int) -> bool:
+    """Whether the base moved between video frames k and k + 1 (10 per second): 1 cm or 0.3 degrees."""
+    (x0, y0, a0), (x1, y1, a1) = (pose_at(track.poses, times, j / 10) for j in (k, k + 1))
+    return bool(np.hypot(x1 - x0, y1 - y0) > 0.01 or abs(math.remainder(a1 - a0, 2 * math.pi)) > 0.005)
+
+
+def panel_changed(a: np.ndarray, b: np.ndarray) -> bool:
+    """At least 0.1 % of the panel's pixels changed by more than the encoder's noise."""
+    return bool((np.abs(a.astype(int) - b).max(axis=2) > 12).mean() > 0.001)
+
+
+def camera_width(frames, track) -> int:
+    canvas = MapCanvas(track)
+    try:
+        return frames[0].shape[1] - canvas.width
+    finally:
+        canvas.close()
+
+
 def test_the_video_runs_to_the_episode_end_and_closes_on_the_outcome(synthetic, tmp_path):
     out = tmp_path / "episode.mp4"
     assert episode_video(synthetic, out) == frame_count(TICKS * TICK)
     frames = decoded(out)
     assert len(frames) == frame_count(TICKS * TICK)
     height, width = frames[0].shape[:2]
-    assert height == 480 and height % 2 == 0 and width % 2 == 0
-    camera_width = round(CAMERA[1] * height / CAMERA[0])
-    assert width > camera_width + 200  # the map beside the camera view
-    # The camera panel shows the latest logged frame, which brightens tick by tick.
+    assert height == HEIGHT >= 480 and height % 2 == 0 and width % 2 == 0
+    assert camera_width(frames, EpisodeTrack.read(synthetic)) == round(HEIGHT * 4 / 3)  # rendered, not upscaled
     last_episode_frame = frames[-round(2.5 * 10) - 1]
-    assert last_episode_frame[200:300, 100:500].mean() > frames[0][200:300, 100:500].mean() + 100
     card = frames[-1]  # the closing card: the last frame dimmed, the outcome written on it
     assert card.mean() < 0.5 * last_episode_frame.mean() and (card > 150).any()
+
+
+def test_the_camera_panel_changes_on_every_frame_the_robot_moves(synthetic, tmp_path):
+    """The head camera is re-rendered from the logged poses for every frame, not held between the few
+    logged images (one every IMAGE_EVERY ticks = 8 video frames here)."""
+    out = tmp_path / "episode.mp4"
+    episode_video(synthetic, out)
+    frames = decoded(out)
+    track = EpisodeTrack.read(synthetic)
+    panel = camera_width(frames, track)
+    times = [t for t, *_ in track.poses]
+    moved = [k for k in range(len(frames) - round(2.5 * 10) - 2) if base_moved(track, times, k)]
+    assert len(moved) > 70
+    assert all(panel_changed(frames[k][:, :panel], frames[k + 1][:, :panel]) for k in moved)
+
+
+def test_the_replayed_camera_sits_at_the_logged_camera_pose(synthetic, home, camera_pose):
+    track = EpisodeTrack.read(synthetic)
+    replay = CameraReplay(track)
+    try:
+        for k in (1, 17, 40):
+            t = k * TICK
+            replay.render(t)
+            position, rotation = camera_pose(*pose(k))
+            np.testing.assert_allclose(replay.data.cam_xpos[replay.camera], position, atol=1e-6)
+            np.testing.assert_allclose(replay.data.cam_xmat[replay.camera], rotation, atol=1e-6)
+    finally:
+        replay.close()
 
 
 def test_robot_is_drawn_at_its_pose_between_the_ticks(synthetic, tmp_path):
@@ -93,13 +147,13 @@ def test_robot_is_drawn_at_its_pose_between_the_ticks(synthetic, tmp_path):
     track = EpisodeTrack.read(synthetic)
     canvas = MapCanvas(track)
     frames = decoded(out)
-    camera_width = frames[0].shape[1] - canvas.width
+    panel = frames[0].shape[1] - canvas.width
     canvas.close()
     times = [t for t, *_ in track.poses]
     for k in range(3, 80, 7):  # frame k is at t = k / 10 s, mid-tick for odd k
         x, y, _ = pose_at(track.poses, times, k / 10)
         column, row = canvas.pixels([(x, y)])[0]
-        assert frames[k][row - 1 : row + 2, camera_width + column - 1 : camera_width + column + 2].max() < 80, k
+        assert frames[k][row - 1 : row + 2, panel + column - 1 : panel + column + 2].max() < 80, k
 
 
 def test_poses_are_interpolated_along_the_shorter_turn():
@@ -121,7 +175,8 @@ def test_the_card_says_how_the_episode_ended():
             "shortest_path": 9.8,
         }
     )
-    assert found[0] == "FOUND the Book at goal 2" and "171 steps (34.2 s)" in found[1] and "12.3 m" in found[1]
+    assert found[0] == "FOUND the Book at goal 2" and found[1] == "171 steps (34.2 s)"
+    assert "driven 12.3 m, shortest 9.8 m" in found[2]
     assert (
         outcome_lines({"failure": "mode_exhaustion", "goals_visited": 3, "steps": 300})[0]
         == "NOT FOUND: the 3 goals ran out"
@@ -141,9 +196,19 @@ def test_attempts_follow_the_goal_started_events(synthetic):
     assert len(track.predictions) == 1 and len(track.predictions[0][2]) == 3  # samples and goals: one state
 
 
-def test_a_log_without_camera_images_names_the_cause(tmp_path, home, object_boxes, camera_pose):
+def test_a_log_without_camera_images_still_makes_the_video(tmp_path, home, object_boxes, camera_pose):
     path = tmp_path / "blind.mcap"
     write_episode(path, home, object_boxes, camera_pose, camera=False)
+    assert episode_video(path, tmp_path / "blind.mp4") == frame_count(TICKS * TICK)
+
+
+def test_without_the_home_seed_the_logged_frames_are_shown(tmp_path, home, object_boxes, camera_pose):
+    path = tmp_path / "seedless.mcap"
+    write_episode(path, home, object_boxes, camera_pose, seed=False)
+    with pytest.warns(UserWarning, match="no home_seed"):
+        assert episode_video(path, tmp_path / "seedless.mp4") == frame_count(TICKS * TICK)
+    path = tmp_path / "seedless_blind.mcap"
+    write_episode(path, home, object_boxes, camera_pose, camera=False, seed=False)
     with pytest.raises(LogReadError, match="without camera images"):
         episode_video(path, tmp_path / "blind.mp4")
     assert not (tmp_path / "blind.mp4").exists()
@@ -176,7 +241,22 @@ def test_objnav_video_of_a_real_episode(tmp_path, data_root):
     frames = decoded(out / "videos" / "episode_0000.mp4")
     assert len(frames) == frame_count(row["steps"] * TICK) and summary.topics["/camera/image"][1] > 0
     height, width = frames[0].shape[:2]
-    assert height == 480 and width % 2 == 0 and width > height * 4 / 3 + 200
+    assert height == HEIGHT and width % 2 == 0 and width > height * 4 / 3 + 200
     track = EpisodeTrack.read(row["mcap"])
+    # The camera panel moves with the robot on every frame, between the logged images too.
+    panel, times = camera_width(frames, track), [t for t, *_ in track.poses]
+    # Rendered frames, before the encoder (which smooths away the few pixels a small step changes).
+    moved = [k for k in range(len(frames) - round(2.5 * 10) - 2) if base_moved(track, times, k)]
+    assert len(moved) > 20
+    replay = CameraReplay(track)
+    try:
+        renders = {k: replay.render(k / 10) for k in sorted({j + d for j in moved for d in (0, 1)})}
+    finally:
+        replay.close()
+    # A wall filling the whole view is one colour, the same a few centimetres closer; any other view changes.
+    uniform = {k for k, image in renders.items() if (image == image[0, 0]).all()}
+    assert all((renders[k] != renders[k + 1]).any() for k in moved if not {k, k + 1} <= uniform)
+    assert len([k for k in moved if k not in uniform]) > 20
+    assert renders[moved[0]].shape == (HEIGHT, panel, 3)
     camera = decode_camera_frame(track.path, 0, track.images[0][1])
     assert camera.shape == (360, 480, 3)  # rendered for viewing, not the 160 x 120 visibility render
