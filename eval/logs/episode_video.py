@@ -17,8 +17,9 @@ in the metadata, another generator) the video falls back to the logged camera fr
 
 Matplotlib draws the map once per state of the predictions (once for a one-shot method, once per goal
 for an online planner); every frame then copies that image and draws the trajectory and the robot with
-OpenCV through the map's data-to-pixel transform. A 200-tick episode (400 frames) takes about ten
-seconds on two cores with llvmpipe.
+OpenCV through the map's data-to-pixel transform, then puts the receptacle labels back over the path.
+A 170-tick episode (366 frames) takes 10-17 s on two shared cores with llvmpipe (about 12 ms a camera
+render at 800 x 600 without multisampling, 20 ms a frame's H.264 encoding), a 1000-tick one 75-100 s.
 """
 
 from __future__ import annotations
@@ -211,7 +212,7 @@ class MapCanvas:
         self.ax.set_xlim(x0, x1)
         self.ax.set_ylim(y0, y1)
         self.ax.set_aspect("equal", adjustable="box")
-        self.fig.text(0.5, 1 - 4 / height, _title(track), ha="center", va="top", fontsize=9)
+        title = self.fig.text(0.5, 1 - 4 / height, _title(track), ha="center", va="top", fontsize=9)
         has_samples = any(e["spheres"] for _, samples, *_ in track.predictions for e in samples.values())
         has_belief = any(e["cubes"] for *_, belief in track.predictions for e in belief.values())
         key = (
@@ -219,7 +220,7 @@ class MapCanvas:
             + [Patch(label="belief", color=BELIEF_COLOR, alpha=0.6)] * has_belief
             + [Patch(label="goals (rank)", **GOAL_STYLE), *target_handles]
         )
-        self.fig.legend(
+        legend = self.fig.legend(
             handles=key,
             loc="upper left",
             bbox_to_anchor=(0.0, 1 - 22 / height),
@@ -231,6 +232,13 @@ class MapCanvas:
             handletextpad=0.4,
         )
         self.fig.canvas.draw()
+        # Wide enough for the title and for the key beside the scale bar: a tall home's map is narrow.
+        renderer = self.fig.canvas.get_renderer()
+        needed = max(title.get_window_extent(renderer).width, legend.get_window_extent(renderer).width + 110) + 16
+        if needed > width:
+            width = int(math.ceil(needed / 2)) * 2
+            self.fig.set_size_inches(width / _DPI, height / _DPI)
+            self.fig.canvas.draw()
         # x_px = a x + b, y_px = c y + d in image rows (down), from matplotlib's display (up) coordinates.
         (px0, py0), (px1, py1) = self.ax.transData.transform([(0.0, 0.0), (1.0, 1.0)])
         self.scale = np.array([px1 - px0, py0 - py1])
@@ -244,7 +252,9 @@ class MapCanvas:
             marker_box(self.ax, x, y, r) for _, _, goals, _ in track.predictions for x, y, r, *_ in goal_discs(goals)
         ]
         obstacles += [marker_box(self.ax, x, y, r) for x, y, r in target_marks(track.metadata, track.scene)]
-        place_labels(
+        self.fig.canvas.draw()
+        unlabelled = np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3].copy()
+        placed = place_labels(
             self.ax,
             labels,
             obstacles,
@@ -252,9 +262,19 @@ class MapCanvas:
             drop=True,
             zorder=11,
             color="#4a2f12",
-            bbox=dict(boxstyle="square,pad=0.08", facecolor="white", edgecolor="none", alpha=0.75),
+            bbox=dict(boxstyle="square,pad=0.08", facecolor="white", edgecolor="none"),
         )
         self.dropped_labels = place_labels.last_overlaps
+        # The labels' pixels, to put back over the trajectory each frame (`overlay_labels`).
+        self.fig.canvas.draw()
+        labelled = np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3]
+        self._label_mask = (labelled != unlabelled).any(axis=2)
+        self._label_pixels = labelled[self._label_mask]
+        self.labels = [a for a in placed if hasattr(a, "get_text")]
+
+    def overlay_labels(self, image: np.ndarray) -> None:
+        """Put the receptacle labels (and their leaders) back on top of what was drawn over them."""
+        image[self._label_mask] = self._label_pixels
 
     def _scale_bar(self, height: int) -> None:
         """A 1, 2 or 5 m bar at the top right of the strip above the map, labelled."""
@@ -574,6 +594,7 @@ def episode_video(
                         2,
                         cv2.LINE_AA,
                     )
+            canvas.overlay_labels(image)  # labels over the trajectory, the robot over both
             attempt = track.attempt_at(t)
             if attempt in goal_px:  # ring the goal being visited
                 centre, radius = goal_px[attempt]
