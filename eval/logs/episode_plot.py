@@ -30,6 +30,7 @@ SCENE_STYLES = {
 TARGET_COLOR = "#e31a1c"
 SAMPLE_COLOR = "#7b2cbf"
 GOAL_STYLE = dict(facecolor="#ffd60a", edgecolor="#b35c00")
+PLOT_DPI = 120  # the episode figure's: 7 pt = 12 px
 BELIEF_COLOR = "#1a73f2"  # receptacle tops under the belief search, opacity by mass
 
 
@@ -48,7 +49,8 @@ class Label:
 
 
 _DIRECTIONS = [(0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)]
-_STEPS_PX = (0, 4, 10, 18, 28, 40, 54)  # distances beyond the keep-out box tried, in display pixels
+_DIRECTIONS += [(ux * a, uy * b) for a, b in ((0.5, 1), (1, 0.5)) for ux in (1, -1) for uy in (1, -1)]
+_STEPS_PX = (0, 4, 10, 18, 28, 40, 54, 70, 90, 115)  # distances beyond the keep-out box tried, in display pixels
 
 
 def _overlap(a, b) -> float:
@@ -74,7 +76,7 @@ def place_labels(
 ) -> list:
     """Place `labels` in order (the first get the best spots) so that no two overlap and none covers an
     obstacle (display boxes, see `marker_box`): each goes on its anchor's box if free, else beside it at
-    growing distances in eight directions, with a leader line when moved off; where nothing is free it
+    growing distances in sixteen directions, with a leader line when moved off; where nothing is free it
     takes the least-overlapping spot, or is left out with `drop`. The axes' limits must be final.
     Returns the artists; `place_labels.last_overlaps` counts the labels that overlap something."""
     fig = ax.figure
@@ -394,7 +396,8 @@ def plot_episode(path: Path, out: Path) -> None:
     scene = latest["/scene"]
     x0, y0, x1, y1 = scene_extent(scene)
     width_in = 7.5
-    fig = plt.figure(figsize=(width_in + 2.6, width_in * (y1 - y0) / (x1 - x0) + 1.4))
+    # Placed at the dpi it is saved at: text extents (hinted) do not scale exactly with the dpi.
+    fig = plt.figure(figsize=(width_in + 2.6, width_in * (y1 - y0) / (x1 - x0) + 1.4), dpi=PLOT_DPI)
     ax = fig.add_axes((0.07, 0.06, width_in / (width_in + 2.6) - 0.02, 1 - 0.06 - 1.2 / fig.get_figheight()))
     receptacle_labels = draw_scene(ax, scene)
     target_handles = draw_target(ax, scene, metadata)
@@ -466,5 +469,5 @@ def plot_episode(path: Path, out: Path) -> None:
     )
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120, bbox_inches="tight")
+    fig.savefig(out, dpi=PLOT_DPI, bbox_inches="tight")
     plt.close(fig)
