@@ -82,7 +82,7 @@ def main(argv=None) -> int:
         out=Path(tempfile.mkdtemp()),
         mcap=not args.no_mcap,
     )
-    worker = objnav._setup_worker(config, args.data, config.checkpoints, {})
+    worker = objnav._Worker(config, args.data, config.checkpoints, {})
     objnav._run_spec(worker, specs[0])
     profile = cProfile.Profile()
     start = time.perf_counter()

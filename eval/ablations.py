@@ -18,7 +18,6 @@ into docs/results.md.
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import sys
@@ -29,7 +28,7 @@ from sim.dataset import HABIT_IDS
 import numpy as np
 
 from eval import distributional, objnav
-from eval.cli import add_data_option, add_workers_option, output_error
+from eval.cli import CommandParser, add_data_option, add_workers_option, output_error, positive_int
 from eval.core import metrics
 from eval.core.metrics import paired_difference
 from eval.core.tables import habit_tables, summary_tables
@@ -50,7 +49,10 @@ def run_row(row: str, habit: int, args, out: Path) -> tuple[list[dict], list[dic
         extra = ["--homes", str(args.homes)] if args.homes else []
         if (
             distributional.main(
-                ["--habit", str(habit), "--methods", "flowmaps", "--out", str(dist_dir)] + common + roots + extra
+                ["--habit", str(habit), "--methods", "flowmaps", "--out", str(dist_dir), "--overwrite"]
+                + common
+                + roots
+                + extra
             )
             != 0
         ):
@@ -167,7 +169,7 @@ def load_records(directory: Path) -> dict[str, dict[str, dict]]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eval.ablations", description=__doc__.split("\n\n")[0])
+    parser = CommandParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--habits", type=int, nargs="+", default=list(HABIT_IDS), choices=HABIT_IDS)
     add_data_option(parser)
     parser.add_argument(
@@ -185,8 +187,12 @@ def main(argv=None) -> int:
         help=f"evaluate only these rows ({', '.join(ROW_NAMES)}; default all); they join the rows "
         "already recorded for the habit",
     )
-    parser.add_argument("--homes", type=int, help="distributional: only the first N minival homes (a quick look)")
-    parser.add_argument("--episodes", type=int, help="ObjNav: only the first N episodes (a quick look)")
+    parser.add_argument(
+        "--homes", type=positive_int("--homes"), help="distributional: only the first N minival homes (a quick look)"
+    )
+    parser.add_argument(
+        "--episodes", type=positive_int("--episodes"), help="ObjNav: only the first N episodes (a quick look)"
+    )
     parser.add_argument(
         "--out",
         type=Path,
@@ -199,7 +205,9 @@ def main(argv=None) -> int:
         help=f"also write each habit's records to {PER_HABIT.relative_to(RESULTS.parents[2])}/ and the tables "
         f"over every habit there to {RESULTS.relative_to(RESULTS.parents[2])} for docs/results.md",
     )
-    args = parser.parse_args(argv)
+    args = parser.parse_or_exit_code(argv)
+    if isinstance(args, int):
+        return args
     try:
         rows = [run_name(ablation_of(name)) for name in args.rows] if args.rows else list(ROWS)
         evaluated = {

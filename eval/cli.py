@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from sim.dataset import HABIT_IDS
@@ -48,20 +49,54 @@ def flowmaps_config_name(value: str) -> str:
     return value
 
 
-def positive_int(option: str):
-    """An argparse type: a positive integer, refused with a message that names `option`."""
+def command_name() -> str:
+    """How the running command was called, for its usage line: `python -m eval.objnav`, `python
+    eval/objnav.py` or a console script's name (`flowmaps-objnav`)."""
+    argv = getattr(sys, "orig_argv", sys.argv)
+    if len(argv) > 2 and argv[1] == "-m":
+        return f"python -m {argv[2]}"
+    script = Path(sys.argv[0])
+    return f"python {sys.argv[0]}" if script.suffix == ".py" else script.name
+
+
+class CommandParser(argparse.ArgumentParser):
+    """The commands' parser: its usage line names the command as it was called (`command_name`), and a bad
+    option is one line, `error: ... (see --help)`, exit 2."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**{"prog": command_name(), **kwargs})
+
+    def error(self, message: str):
+        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
+
+    def parse_or_exit_code(self, argv=None) -> argparse.Namespace | int:
+        """The options, or the exit code where parsing ended (--help: 0, a bad option: 2)."""
+        try:
+            return self.parse_args(argv)
+        except SystemExit as stop:
+            return stop.code if isinstance(stop.code, int) else 2
+
+
+def bounded_int(option: str, low: int = 1):
+    """An argparse type: an integer >= `low` (a positive one by default), refused with a message that names
+    `option`."""
+    kind = "a positive integer" if low == 1 else "a non-negative integer" if low == 0 else f"an integer >= {low}"
 
     def parse(value: str) -> int:
         try:
             number = int(value)
         except ValueError:
             number = None
-        if number is None or number < 1:
-            raise argparse.ArgumentTypeError(f"{option} must be a positive integer, got {value!r}")
+        if number is None or number < low:
+            raise argparse.ArgumentTypeError(f"{option} must be {kind}, got {value!r}")
         return number
 
-    parse.__name__ = "positive integer"
+    parse.__name__ = kind.removeprefix("a ").removeprefix("an ")
     return parse
+
+
+def positive_int(option: str):
+    return bounded_int(option, 1)
 
 
 def add_workers_option(parser: argparse.ArgumentParser) -> None:

@@ -26,16 +26,20 @@ import numpy as np
 from tqdm import tqdm
 
 from eval.cli import (
+    CommandParser,
     add_checkpoint_options,
     add_data_option,
     add_llm_options,
     add_workers_option,
+    bounded_int,
     llm_settings,
     output_error,
+    positive_int,
 )
 from eval.core import metrics, run_config
 from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
 from eval.core.provenance import provenance, shipped_inputs
+from eval.core.run_folder import claim
 from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table
 from eval.env.belief_search import floored
 from eval.llm.client import LLMError, LLMSettings
@@ -188,6 +192,7 @@ class DistributionalConfig:
     workers: int = 1
     backend: str = "local"
     ray_address: str | None = None
+    overwrite: bool = False  # replace a run already in `out`
 
     def to_json(self) -> dict:
         return run_config.to_json(self)
@@ -288,6 +293,7 @@ def distributional(config: DistributionalConfig, recorded: argparse.Namespace | 
     table.md in `config.out`. `recorded`: the options the provenance records (default the configuration's).
     Errors: FileNotFoundError / ValueError / LLMError naming what is wrong, OSError from writing."""
     config.out = config.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
+    claim(config.out, {}, resume=False, overwrite=config.overwrite, rows_name="rows.jsonl")  # or a ValueError
     started, loaded = time.perf_counter(), []
     summary = run(config, loaded)
     seconds = time.perf_counter() - started
@@ -313,7 +319,7 @@ def distributional(config: DistributionalConfig, recorded: argparse.Namespace | 
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python eval/distributional.py", description=__doc__.split("\n")[0])
+    parser = CommandParser(description=__doc__.split("\n")[0])
     parser.add_argument("--habit", default="1", help="1, 2, 3 or all (default 1; all averages the three)")
     parser.add_argument(
         "--methods",
@@ -325,19 +331,27 @@ def main(argv=None) -> int:
     add_checkpoint_options(parser)
     add_llm_options(parser)
     parser.add_argument("--out", type=Path, help="output folder (default outputs/distributional/<date-time>)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the run in --out (its rows and records)")
     parser.add_argument(
-        "--seed", type=int, default=0, help="seed of the methods' sampling (default 0, the shipped results)"
+        "--seed",
+        type=bounded_int("--seed", 0),
+        default=0,
+        help="seed of the methods' sampling (default 0, the shipped results)",
     )
-    parser.add_argument("--homes", type=int, help="evaluate only the first N minival homes (a quick look)")
+    parser.add_argument(
+        "--homes", type=positive_int("--homes"), help="evaluate only the first N minival homes (a quick look)"
+    )
     parser.add_argument(
         "--plot",
-        type=int,
+        type=bounded_int("--plot", 0),
         default=0,
         metavar="N",
         help="top-down figures of the first N queries (of the first minival home) per method",
     )
     add_workers_option(parser)
-    args = parser.parse_args(argv)
+    args = parser.parse_or_exit_code(argv)
+    if isinstance(args, int):
+        return args
     habits = list(HABIT_IDS) if args.habit == "all" else None
     if habits is None:
         if args.habit not in {str(h) for h in HABIT_IDS}:
@@ -369,6 +383,7 @@ def main(argv=None) -> int:
         workers=max(1, args.workers),
         backend=args.backend,
         ray_address=args.ray_address,
+        overwrite=args.overwrite,
     )
     try:
         result = distributional(config, recorded=args)

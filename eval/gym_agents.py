@@ -14,7 +14,6 @@ environment's steps, so its row equals `python eval/objnav.py --method freqprior
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 
@@ -25,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 import eval.env.gym_env  # noqa: F401  (registers FlowMapsSuite/ObjNav-v0)
-from eval.cli import add_data_option
+from eval.cli import CommandParser, add_data_option, bounded_int, positive_int
 from eval.core import metrics
 from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
 from eval.env.episodes import episode_specs
@@ -93,13 +92,19 @@ def scripted_agent(env: gymnasium.Env, method, episodes: int, seed: int) -> list
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eval.gym_agents", description=__doc__.split("\n")[0])
-    parser.add_argument("--habit", type=int, default=1, choices=HABIT_IDS)
-    parser.add_argument("--episodes", type=int, default=25, help="the protocol's first N episodes (default 25)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser = CommandParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--habit", type=int, default=1, choices=HABIT_IDS, help="the habit (default 1)")
+    parser.add_argument(
+        "--episodes", type=positive_int("--episodes"), default=25, help="the protocol's first N episodes (default 25)"
+    )
+    parser.add_argument(
+        "--seed", type=bounded_int("--seed", 0), default=0, help="seed of the agents and the episodes (default 0)"
+    )
     parser.add_argument("--agent", metavar="MODULE:FACTORY", help="your agent, evaluated beside the two (see above)")
     add_data_option(parser)
-    args = parser.parse_args(argv)
+    args = parser.parse_or_exit_code(argv)
+    if isinstance(args, int):
+        return args
     try:
         specs = episode_specs(args.data, args.habit, args.seed, args.episodes)
         method = build_method("freqprior", args.habit, args.data, list(CHECKPOINT_ROOTS))

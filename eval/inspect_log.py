@@ -17,6 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from eval.cli import CommandParser
 from eval.logs.episode_plot import plot_episode
 from eval.logs.episode_video import episode_video, write_camera_video
 from eval.logs.reader import LogReadError, LogSummary, read_messages, read_summary
@@ -59,11 +60,6 @@ def format_llm(path: Path) -> str:
     return "llm:\n" + ("\n".join(lines) if lines else "  no LLM exchanges logged")
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not the usage block
-        self.exit(2, f"error: {message} (see --help)\n")
-
-
 def _same_file(a: Path, b: Path) -> bool:
     """Whether paths `a` and `b` name one file: equal once resolved (links followed) or the same inode."""
     if a.resolve() == b.resolve():
@@ -92,7 +88,7 @@ _SUFFIX = {"salvage": ".mcap", "video": ".mp4", "plot": ".png"}
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _Parser(description=__doc__.splitlines()[0])
+    parser = CommandParser(description=__doc__.splitlines()[0])
     parser.add_argument("log", type=Path, help="an episode's .mcap file")
     parser.add_argument(
         "--video", type=Path, metavar="OUT.mp4", help="write the episode video: camera view beside the top-down map"

@@ -28,17 +28,20 @@ import numpy as np
 from tqdm import tqdm
 
 from eval.cli import (
+    CommandParser,
     add_checkpoint_options,
     add_data_option,
     add_llm_options,
     add_workers_option,
+    bounded_int,
     llm_settings,
     output_error,
+    positive_int,
 )
 from eval.core import metrics, run_config
 from eval.core.protocol import protocol_values
 from eval.core.provenance import describe, provenance, shipped_inputs
-from eval.core.run_folder import rows_to_resume
+from eval.core.run_folder import RunError, claim
 from eval.core.tables import objnav_table
 from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule
 from eval.env.episodes import episode_specs
@@ -84,6 +87,7 @@ class ObjNavConfig:
     backend: str = "local"
     ray_address: str | None = None
     resume: bool = False
+    overwrite: bool = False
 
     @property
     def method_name(self) -> str:
@@ -128,6 +132,7 @@ class _Worker:
         import tempfile
 
         self.config, self.data, self.provenance, self.ship = config, data, run_provenance, ship
+        self.hashes = [record["sha256"] for record in run_provenance.get("checkpoints", [])]  # in every row
         self.method = config.method
         if isinstance(self.method, str):
             self.method = build_method(self.method, config.habit, data, checkpoints, config.options(), "objnav")
@@ -148,7 +153,7 @@ class _Worker:
                 view_width=VIDEO_CAMERA_WIDTH if self.config.video else None,
             )
             self.home = spec.home_seed
-        row = self._episode(spec).to_row()
+        row = {**self._episode(spec).to_row(), "checkpoints": self.hashes}
         if self.ship:  # the files travel with the row; the driver writes them where the row says
             files = {}
             for kind, suffix in (("mcap", "mcap"), ("videos", "mp4")):
@@ -179,27 +184,25 @@ class _Worker:
         return result
 
 
-def _setup_worker(config: ObjNavConfig, data: Path, checkpoints, run_provenance: dict, ship: bool = False) -> _Worker:
-    return _Worker(config, data, checkpoints, run_provenance, ship)
-
-
 def _run_spec(worker: _Worker, spec) -> dict:
     return worker.run(spec)
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python eval/objnav.py", description=__doc__.split("\n")[0])
-    parser.add_argument("--habit", type=int, default=2, help="1, 2 or 3 (default 2, the main job)")
+    parser = CommandParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--habit", type=int, default=2, choices=HABIT_IDS, help="the habit (default 2, the main job)")
     parser.add_argument(
         "--method",
         default=REFERENCE_METHOD,
         help=f"one of {describe_methods('objnav')} (default {REFERENCE_METHOD}), or your own as package.module:factory",
     )
-    parser.add_argument("--episodes", type=int, help="run only the first N episodes of the protocol")
+    parser.add_argument(
+        "--episodes", type=positive_int("--episodes"), help="run only the first N episodes of the protocol"
+    )
     add_workers_option(parser)
     parser.add_argument(
         "--seed",
-        type=int,
+        type=bounded_int("--seed", 0),
         default=0,
         help="seed of the episodes (targets, (tau, tau_f) pairs, start poses) and of the methods' "
         "sampling (default 0, the shipped results)",
@@ -216,11 +219,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--no-mcap", action="store_true", help="do not write MCAP episode logs")
     parser.add_argument(
         "--image-every",
-        type=int,
+        type=positive_int("--image-every"),
         help="log a camera image every N ticks (default 25, or 5 with --video; an RGB render "
         "costs ~5 ms on llvmpipe, so dense images dominate the logging overhead)",
     )
-    parser.add_argument("--resume", action="store_true", help="skip episodes already in --out/episodes.jsonl")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue the run in --out: skip the episodes in its episodes.jsonl"
+    )
+    parser.add_argument("--overwrite", action="store_true", help="replace the run in --out (its rows and records)")
     parser.add_argument(
         "--search",
         choices=("paper", "belief"),
@@ -251,13 +257,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         f"last_seen's sighting) leave to a grid over the top, in [0, 1) (default {SPREAD}; 0: all on "
         "its points)",
     )
-    return parser.parse_args(argv)
+    return parser.parse_or_exit_code(argv)
 
 
 def argument_error(args) -> str | None:
     """What is wrong with the options, in one line; None when they are fine."""
-    if args.habit not in HABIT_IDS:
-        return f"unknown habit {args.habit}; use 1, 2 or 3"
     try:
         method = entry(args.method)
     except PluginError as exc:
@@ -265,7 +269,7 @@ def argument_error(args) -> str | None:
     if args.search == "belief" and method.kinds and belief_refusal(args.method, method.kinds):
         return belief_refusal(args.method, method.kinds)
     try:  # the rule checks its own ranges; its messages name the fields, the options use dashes
-        trial = evidence_rule(args).trial()
+        trial = EvidenceRule(point_miss=args.point_miss, spread=args.spread).trial()
     except ValueError as exc:
         return "--" + str(exc).replace("_", "-")
     if trial and args.search != "belief":
@@ -274,8 +278,6 @@ def argument_error(args) -> str | None:
         return "--video is made from the MCAP camera topic; drop --no-mcap"
     if args.resume and args.out is None:
         return "--resume needs the --out folder of the run to continue"
-    if (args.episodes is not None and args.episodes < 1) or args.workers < 1:
-        return "--episodes and --workers must be positive"
     return None
 
 
@@ -313,7 +315,7 @@ def run_episodes(
         sorted(by_home.values(), key=lambda group: -_expected_cost(data, group)) if data else list(by_home.values())
     )
     with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=desc, unit="episode") as bar:
-        for row in parallel_map_grouped(_run_spec, groups, workers, _setup_worker, setup_args, backend, address):
+        for row in parallel_map_grouped(_run_spec, groups, workers, _Worker, setup_args, backend, address):
             for name, content in row.pop("_files", {}).items():
                 target = episodes_file.parent / name
                 target.parent.mkdir(parents=True, exist_ok=True)
@@ -324,14 +326,6 @@ def run_episodes(
             bar.update()
             bar.set_postfix(SR=f"{np.mean([r['found_depth'] is not None for r in rows]):.2f}")
     return sorted(rows, key=lambda r: r["index"])
-
-
-def evidence_rule(args) -> EvidenceRule:
-    return EvidenceRule(point_miss=args.point_miss, spread=args.spread)
-
-
-class RunError(ValueError):
-    """A run that cannot start or go on; the message is one line (the rows written so far stay)."""
 
 
 def write_results(
@@ -371,16 +365,18 @@ def write_results(
     return ObjNavResult(rows, record, table, out)
 
 
-def run_key(config: ObjNavConfig, options: tuple[str, ...]) -> dict:
-    """What a resumed run must share with the one it continues."""
+def run_key(config: ObjNavConfig, options: tuple[str, ...], loaded: list[dict]) -> dict:
+    """What a resumed run must share with the one it continues (`loaded`: the checkpoint records)."""
     return {
         "method": config.method_name,
         "habit": config.habit,
         "seed": config.seed,
+        "checkpoints": [record["sha256"] for record in loaded],
         "flowmaps_config": config.flowmaps_config if "flowmaps" in options else None,
         **({"llm_model": (config.llm or LLMSettings()).model} if "llm" in options else {}),
+        "search": config.search,
         **(
-            {"search": "belief", "planner": config.planner, "point_miss": config.point_miss, "spread": config.spread}
+            {"planner": config.planner, "point_miss": config.point_miss, "spread": config.spread}
             if config.search == "belief"
             else {}
         ),
@@ -404,18 +400,18 @@ def objnav(config: ObjNavConfig, recorded: argparse.Namespace | None = None) -> 
     out = config.out = (
         config.out or Path("outputs") / "objnav" / f"habit{config.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     )
-    key = run_key(config, options)
     try:
         method = config.method
         if isinstance(method, str):
             method = build_method(method, config.habit, config.data, config.checkpoints, config.options(), "objnav")
         search_for(method, config.search, planner=config.planner, rule=config.rule)
         specs = episode_specs(config.data, config.habit, config.seed, config.episodes, config.workers)
-        done = rows_to_resume(out, key) if config.resume else {}
+        recorded = recorded or argparse.Namespace(**config.to_json())
+        run_provenance = provenance(recorded, list(getattr(method, "checkpoints", ())))
+        key = run_key(config, options, run_provenance["checkpoints"])
+        done = claim(out, key, config.resume, config.overwrite)
     except (FileNotFoundError, ValueError) as exc:
         raise RunError(str(exc)) from None
-    recorded = recorded or argparse.Namespace(**config.to_json())
-    run_provenance = provenance(recorded, list(getattr(method, "checkpoints", ())))
     for record in run_provenance["checkpoints"]:
         print(f"{config.method_name} loads {describe(record)}")
     data, roots = config.data, config.checkpoints
@@ -468,11 +464,14 @@ def config_of(args: argparse.Namespace) -> ObjNavConfig:
         backend=args.backend,
         ray_address=args.ray_address,
         resume=args.resume,
+        overwrite=args.overwrite,
     )
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if isinstance(args, int):  # --help, or a bad option (one line)
+        return args
     error = argument_error(args)
     if error:
         print(f"error: {error}", file=sys.stderr)

@@ -31,7 +31,6 @@ generated (as eval/objnav.py does); FreqPrior falls back to the table shipped be
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -44,7 +43,7 @@ from sim.parallel import parallel_map
 import numpy as np
 from tqdm import tqdm
 
-from eval.cli import add_data_option, add_workers_option
+from eval.cli import CommandParser, add_data_option, add_workers_option, positive_int
 from eval.core import metrics
 from eval.core.protocol import Belief, Query, query_at, query_pairs
 from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
@@ -266,7 +265,7 @@ def accuracy_table(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eval.receptacle_accuracy", description=__doc__.split("\n")[0])
+    parser = CommandParser(description=__doc__.split("\n")[0])
     parser.add_argument("--habit", type=int, required=True, help="1, 2 or 3")
     parser.add_argument(
         "--method",
@@ -281,12 +280,14 @@ def main(argv=None) -> int:
         help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
         "default: runs/, where training writes, then the shipped checkpoints/)",
     )
-    parser.add_argument("--homes", type=int, help="only the first N minival homes (a quick look)")
+    parser.add_argument("--homes", type=positive_int("--homes"), help="only the first N minival homes (a quick look)")
     add_workers_option(parser)
     parser.add_argument(
         "--out", type=Path, help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json)"
     )
-    args = parser.parse_args(argv)
+    args = parser.parse_or_exit_code(argv)
+    if isinstance(args, int):
+        return args
     if args.habit not in HABIT_IDS:
         print(f"error: unknown habit {args.habit}; use 1, 2 or 3", file=sys.stderr)
         return 2
@@ -294,9 +295,6 @@ def main(argv=None) -> int:
         receptacle_method(args.method)
     except PluginError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.homes is not None and args.homes < 1:
-        print("error: --homes must be positive", file=sys.stderr)
         return 2
     import torch
 

@@ -1,10 +1,16 @@
-"""A run's output folder: the rows an earlier run left in it, for `--resume`."""
+"""A run's output folder, one rule for every command that writes one: a folder that holds another run's
+rows is refused unless the run continues it (`--resume`, which refuses when anything that changes rows
+differs, naming the first difference) or replaces it (`--overwrite`)."""
 
 from __future__ import annotations
 
 import json
 import sys
 from pathlib import Path
+
+
+class RunError(ValueError):
+    """A run that cannot start or go on; the message is one line (the rows written so far stay)."""
 
 
 def _episode_row(line: bytes) -> dict:
@@ -44,8 +50,8 @@ def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
     differs = [f"{k} {before[k]!r} (asked {run_key[k]!r})" for k in run_key if k in before and before[k] != run_key[k]]
     if differs:
         raise ValueError(
-            f"{out} holds another run ({', '.join(differs)}); --resume continues only the same "
-            f"method, habit, seed, FlowMaps configuration and search, so pick a new --out"
+            f"{out} holds another run ({differs[0]}); --resume continues only the same run (method, "
+            f"habit, seed, checkpoints, search and options that change rows): pick another --out or pass --overwrite"
         )
     if intact < sum(map(len, lines)):
         print(
@@ -59,3 +65,24 @@ def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
         with open(episodes_file, "ab") as f:
             f.write(b"\n")
     return {row["index"]: row for row in rows}
+
+
+def claim(out: Path, run_key: dict, resume: bool, overwrite: bool, rows_name: str = "episodes.jsonl") -> dict:
+    """The rows a run into `out` starts from: those of the run it continues (`resume`), else none. A folder
+    that holds rows is refused (a ValueError in one line) unless `resume` or `overwrite`, which removes
+    the earlier run's rows and records first, so nothing of two runs is ever mixed."""
+    rows_file = out / rows_name
+    held = rows_file.is_file() and rows_file.stat().st_size > 0
+    if resume and overwrite:
+        raise ValueError("--resume continues a run and --overwrite replaces it: pass one of them")
+    if resume:
+        return rows_to_resume(out, run_key)
+    if held and not overwrite:
+        raise ValueError(
+            f"{out} holds another run's rows ({rows_name}); pass --resume to continue that run, --overwrite to "
+            "replace it, or choose another --out"
+        )
+    if held:
+        for name in (rows_name, "run.json", "summary.json", "table.md"):
+            (out / name).unlink(missing_ok=True)
+    return {}

@@ -38,7 +38,7 @@ def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
     "args, message",
     [
         (["--method", "homerr"], "unknown method 'homerr'"),
-        (["--habit", "4"], "unknown habit 4"),
+        (["--habit", "4"], "argument --habit: invalid choice: 4"),
         (["--method", "flowmaps"], "no FlowMaps checkpoint for habit 1"),
         (["--method", "flowmaps", "--flowmaps-config", "paper"], "python -m flowmaps.train --habit 1 --config paper"),
         (["--resume"], "--resume needs the --out folder"),

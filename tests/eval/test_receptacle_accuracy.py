@@ -176,7 +176,7 @@ def test_errors_are_one_line(setup, tmp_path, capsys):
         (["--method", "homer", *none], "no HOMER checkpoint for habit 1"),
         (["--method", "sgm", *none], "python -m eval.methods.sgm train --habit 1"),
         (["--method", "freqprior", "--data", str(tmp_path / "no_data"), *none], "freq_prior.json: missing"),
-        (["--method", "homer", "--homes", "0", *trained], "--homes must be positive"),
+        (["--method", "homer", "--homes", "0", *trained], "--homes must be a positive integer"),
     ]
     for extra, message in cases:
         args = ["--habit", "1", "--data", str(root), "--out", str(tmp_path / "r.json")]

@@ -62,8 +62,7 @@ def test_the_example_builds_by_factory_with_what_it_loads(example, data_root):
 def test_the_entry_point_lists_it_by_name(installed, data_root, capsys):
     assert method_names()[-2:] == ("hour_prior", "broken_plugin")
     assert "hour_prior" not in method_names(tag="objnav")  # the tags are the shipped tables'
-    with pytest.raises(SystemExit):
-        objnav.parse_args(["--help"])
+    assert objnav.parse_args(["--help"]) == 0
     assert "hour_prior (plug-in)" in " ".join(capsys.readouterr().out.split())
     assert build_method("hour_prior", 1, data_root, [REPOSITORY / "checkpoints"], protocol="receptacle").name == (
         "hour_prior"
