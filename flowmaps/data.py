@@ -149,14 +149,14 @@ def run_dir(out: Path, habit: int, config: FlowMapsConfig) -> Path:
 
 def parser(prog: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=description)
-    p.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
-    p.add_argument("--config", default="cpu", choices=sorted(CONFIGS))
+    p.add_argument("--habit", type=int, required=True, choices=HABIT_IDS, help="the habit whose data set trains it")
+    p.add_argument("--config", default="cpu", choices=sorted(CONFIGS), help="the named configuration (default cpu)")
     p.add_argument(
         "--ablation", action="append", default=[], choices=ABLATIONS, help="turn on an ablation switch (repeatable)"
     )
     p.add_argument("--data", type=Path, default=Path("data"), help="data set root (python -m sim.dataset)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="runs root; the run is <out>/habit<h>/<config>")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batches (default 0)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.add_argument(
         "--device",

@@ -15,7 +15,7 @@ from flowmaps.vae import VAE
 
 
 def main(argv=None) -> int:
-    args = parser("python -m flowmaps.train_vae", __doc__.split("\n")[1]).parse_args(argv)
+    args = parser("python -m flowmaps.train_vae", __doc__.split("\n")[0]).parse_args(argv)
     config, generator = setup(args)
     size = config.vae_training.batch_size
     try:

@@ -385,7 +385,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def main(argv=None) -> int:
-    parser = _Parser(prog="python -m sim.dataset", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="python -m sim.dataset", description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--habit", required=True, help="1, 2, 3 or all")
     parser.add_argument("--train", type=int, default=2706, help="train homes (default 2706)")
     parser.add_argument("--val", type=int, default=918, help="validation homes (default 918)")

@@ -18,15 +18,18 @@ from pathlib import Path
 from eval.methods import flowmaps_method, homer, sgm, priors, baselines, llm, lgx  # noqa: F401
 
 # isort: on
+from eval.core.provenance import REPOSITORY
 from eval.methods.base import ExploringMethod, Method, OnlineMethod
 from eval.methods.registry import BuildContext, build, method_names
 
 # Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
-# evaluation looks first; then the shipped checkpoints/. What you trained is what you evaluate.
+# evaluation looks first; then the shipped checkpoints/ (the repository's, from any other folder). What you
+# trained is what you evaluate.
 TRAINING_ROOT = Path("runs")
+SHIPPED_ROOT = Path("checkpoints") if Path("checkpoints").is_dir() else REPOSITORY / "checkpoints"
 # The suite's reference method: the commands' default.
 REFERENCE_METHOD = "flowmaps"
-CHECKPOINT_ROOTS = (TRAINING_ROOT, Path("checkpoints"))
+CHECKPOINT_ROOTS = (TRAINING_ROOT, SHIPPED_ROOT)
 
 
 def build_method(
