@@ -38,7 +38,7 @@ from eval.cli import (
 )
 from eval.core import metrics, run_config
 from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
-from eval.core.provenance import provenance, shipped_inputs
+from eval.core.provenance import checkpoint_record, describe, provenance, shipped_inputs
 from eval.core.run_folder import claim
 from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table
 from eval.env.belief_search import floored
@@ -250,6 +250,8 @@ def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
             per_habit, llm_rows = {}, []
             for habit in habits:
                 method = build_method(name, habit, data, checkpoints, options, "distributional")
+                for path in method.checkpoints:  # as every command does: what the numbers come from
+                    print(f"{name} loads {describe(checkpoint_record(path))}")
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
                 seeds = ensure_minival(data, habit, config.workers)[: config.homes]
