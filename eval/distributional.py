@@ -366,7 +366,9 @@ def main(argv=None) -> int:
         return 2
     try:
         for name in methods:
-            entry(name)
+            found = entry(name)
+            if found.kinds and not found.answers("distributional"):  # a plug-in's kinds are known once built
+                raise PluginError(f"{name!r} cannot run the distributional protocol: it answers no samples")
     except PluginError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

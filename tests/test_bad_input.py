@@ -46,6 +46,18 @@ def _objnav(argv):
     return main(argv)
 
 
+def _accuracy(argv):
+    from eval.receptacle_accuracy import main
+
+    return main(argv)
+
+
+def _gym_agents(argv):
+    from eval.gym_agents import main
+
+    return main(argv)
+
+
 # (command, arguments with {tmp} for the test's folder, what the one line must hold)
 CASES = [
     (_homes, ["--seed", "-1"], "--seed must be a non-negative integer, got -1"),
@@ -59,6 +71,24 @@ CASES = [
     (_dataset, ["--habit", "1", "--out", "{tmp}/new", "--train", "-3"], "--train must be a positive integer"),
     (_dataset, ["--habit", "7", "--out", "{tmp}/new"], "unknown habit '7'"),
     (_dataset, ["--habit", "1", "--workers", "x"], "--workers"),
+    (_objnav, ["--image-every", "0", "--out", "{tmp}/run"], "--image-every must be a positive integer, got '0'"),
+    (_objnav, ["--image-every", "-5", "--out", "{tmp}/run"], "--image-every must be a positive integer, got '-5'"),
+    (_objnav, ["--episodes", "0", "--out", "{tmp}/run"], "--episodes must be a positive integer"),
+    (_objnav, ["--seed", "-1", "--out", "{tmp}/run"], "--seed must be a non-negative integer, got '-1'"),
+    (_objnav, ["--habit", "4", "--out", "{tmp}/run"], "argument --habit: invalid choice: 4"),
+    (_objnav, ["--method", "homerr", "--out", "{tmp}/run"], "unknown method 'homerr'"),
+    (_objnav, ["--method", "tap_lgx", "--search", "belief", "--out", "{tmp}/run"], "tap_lgx explores by itself"),
+    (_objnav, ["--method", "no_such_module:build", "--out", "{tmp}/run"], "cannot import no_such_module"),
+    (_distributional, ["--homes", "0", "--out", "{tmp}/run"], "--homes must be a positive integer, got '0'"),
+    (_distributional, ["--homes", "-1", "--out", "{tmp}/run"], "--homes must be a positive integer, got '-1'"),
+    (_distributional, ["--plot", "-1", "--out", "{tmp}/run"], "--plot must be a non-negative integer"),
+    (_distributional, ["--seed", "-1", "--out", "{tmp}/run"], "--seed must be a non-negative integer"),
+    (_distributional, ["--habit", "5", "--out", "{tmp}/run"], "unknown habit '5'"),
+    (_distributional, ["--methods", "tap_lgx", "--out", "{tmp}/run"], "cannot run the distributional protocol"),
+    (_accuracy, ["--habit", "1", "--method", "homer", "--homes", "0"], "--homes must be a positive integer"),
+    (_accuracy, ["--habit", "1", "--method", "flowmaps"], "flowmaps does not rank receptacles"),
+    (_gym_agents, ["--episodes", "0"], "--episodes must be a positive integer"),
+    (_gym_agents, ["--seed", "-1"], "--seed must be a non-negative integer"),
 ]
 
 
