@@ -21,7 +21,8 @@ def add_data_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
+def add_checkpoint_options(parser: argparse.ArgumentParser, flowmaps: bool = True) -> None:
+    """--checkpoints (the roots), and with `flowmaps` FlowMaps' --flowmaps-config."""
     parser.add_argument(
         "--checkpoints",
         type=Path,
@@ -29,6 +30,8 @@ def add_checkpoint_options(parser: argparse.ArgumentParser) -> None:
         help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
         "default: runs/, where training writes, then the shipped checkpoints/)",
     )
+    if not flowmaps:
+        return
     parser.add_argument(
         "--flowmaps-config",
         default="cpu",

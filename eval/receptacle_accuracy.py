@@ -43,7 +43,7 @@ from sim.parallel import parallel_map
 import numpy as np
 from tqdm import tqdm
 
-from eval.cli import CommandParser, add_data_option, add_workers_option, positive_int
+from eval.cli import CommandParser, add_checkpoint_options, add_data_option, add_workers_option, positive_int
 from eval.core import metrics
 from eval.core.protocol import Belief, Query, query_at, query_pairs
 from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
@@ -273,13 +273,7 @@ def main(argv=None) -> int:
         help=f"one of {describe_methods('receptacle')}, or your own as package.module:factory",
     )
     add_data_option(parser)
-    parser.add_argument(
-        "--checkpoints",
-        type=Path,
-        action="append",
-        help="where trained checkpoints are read, <root>/habit<h>/<model> (repeatable; "
-        "default: runs/, where training writes, then the shipped checkpoints/)",
-    )
+    add_checkpoint_options(parser, flowmaps=False)
     parser.add_argument("--homes", type=positive_int("--homes"), help="only the first N minival homes (a quick look)")
     add_workers_option(parser)
     parser.add_argument(
