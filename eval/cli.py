@@ -143,6 +143,18 @@ def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, b
     parser.add_argument("--seed", type=int, default=0, help="seed of the initialisation and the batches (default 0)")
 
 
+def output_is_input(args: argparse.Namespace) -> str | None:
+    """Why --out cannot be written, in one line, when it is one of the run's inputs or inside one (--data,
+    a --checkpoints root); None otherwise."""
+    if args.out is None:
+        return None
+    out = Path(args.out).resolve()
+    for option, path in [("--data", args.data), *(("--checkpoints", root) for root in args.checkpoints or ())]:
+        if out == Path(path).resolve() or Path(path).resolve() in out.parents:
+            return f"--out {args.out} would write into the run's input ({option} {path}); choose another folder"
+    return None
+
+
 def output_error(out: Path, exc: OSError) -> str:
     """The one line for an output folder that cannot be written (read-only, not a folder, disk full)."""
     return f"error: cannot write the results under {out}: {exc.strerror or exc}" + (

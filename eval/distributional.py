@@ -34,6 +34,7 @@ from eval.cli import (
     bounded_int,
     llm_settings,
     output_error,
+    output_is_input,
     positive_int,
 )
 from eval.core import metrics, run_config
@@ -361,8 +362,11 @@ def main(argv=None) -> int:
             return 2
         habits = [int(args.habit)]
     methods = [m for m in args.methods.split(",") if m]
-    if not methods:
-        print(f"error: --methods names no method; choose from {', '.join(method_names())}", file=sys.stderr)
+    error = output_is_input(args) or (
+        not methods and f"--methods names no method; choose from {', '.join(method_names())}"
+    )
+    if error:
+        print(f"error: {error}", file=sys.stderr)
         return 2
     try:
         for name in methods:

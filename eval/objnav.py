@@ -36,6 +36,7 @@ from eval.cli import (
     bounded_int,
     llm_settings,
     output_error,
+    output_is_input,
     positive_int,
 )
 from eval.core import metrics, run_config
@@ -278,7 +279,7 @@ def argument_error(args) -> str | None:
         return "--video is made from the MCAP camera topic; drop --no-mcap"
     if args.resume and args.out is None:
         return "--resume needs the --out folder of the run to continue"
-    return None
+    return output_is_input(args)
 
 
 def _expected_cost(data: Path, group: list) -> float:
