@@ -144,14 +144,17 @@ def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, b
 
 
 def output_is_input(args: argparse.Namespace) -> str | None:
-    """Why --out cannot be written, in one line, when it is one of the run's inputs or inside one (--data,
-    a --checkpoints root); None otherwise."""
+    """Why --out cannot be written, in one line, when it is one of the run's inputs or inside one (the --data
+    root or one of its habit<h> folders, a --checkpoints root); None otherwise."""
     if args.out is None:
         return None
     out = Path(args.out).resolve()
-    for option, path in [("--data", args.data), *(("--checkpoints", root) for root in args.checkpoints or ())]:
-        if out == Path(path).resolve() or Path(path).resolve() in out.parents:
-            return f"--out {args.out} would write into the run's input ({option} {path}); choose another folder"
+    data, lineage = Path(args.data).resolve(), [out, *out.parents]
+    if out == data or any(p.parent == data and p.name.startswith("habit") for p in lineage):
+        return f"--out {args.out} would write into the run's input (--data {args.data}); choose another folder"
+    for root in args.checkpoints or ():
+        if Path(root).resolve() in lineage:
+            return f"--out {args.out} would write into the run's input (--checkpoints {root}); choose another folder"
     return None
 
 

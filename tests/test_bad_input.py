@@ -87,7 +87,11 @@ CASES = [
     (_distributional, ["--methods", "tap_lgx", "--out", "{tmp}/run"], "cannot run the distributional protocol"),
     (_accuracy, ["--habit", "1", "--method", "homer", "--homes", "0"], "--homes must be a positive integer"),
     (_accuracy, ["--habit", "1", "--method", "flowmaps"], "flowmaps does not rank receptacles"),
-    (_objnav, ["--data", "{tmp}/folder", "--out", "{tmp}/folder/run"], "would write into the run's input (--data"),
+    (
+        _objnav,
+        ["--data", "{tmp}/folder", "--out", "{tmp}/folder/habit2/run"],
+        "would write into the run's input (--data",
+    ),
     (_distributional, ["--data", "{tmp}/folder", "--out", "{tmp}/folder"], "would write into the run's input"),
     (_gym_agents, ["--episodes", "0"], "--episodes must be a positive integer"),
     (_gym_agents, ["--seed", "-1"], "--seed must be a non-negative integer"),
