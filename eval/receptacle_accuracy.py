@@ -35,6 +35,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
@@ -44,7 +45,7 @@ import numpy as np
 from tqdm import tqdm
 
 from eval.cli import CommandParser, add_checkpoint_options, add_data_option, add_workers_option, positive_int
-from eval.core import metrics
+from eval.core import metrics, run_config
 from eval.core.protocol import Belief, Query, query_at, query_pairs
 from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
 from eval.core.tables import markdown_table
@@ -244,6 +245,44 @@ def accuracy(
     }
 
 
+@dataclass
+class AccuracyConfig:
+    """One receptacle-accuracy run, as `python -m eval.receptacle_accuracy` runs it: written into the result
+    (`to_json`) and loadable from it (`from_json`)."""
+
+    habit: int
+    method: str  # a registered name, an installed plug-in's name or package.module:factory
+    data: Path = Path("data")
+    checkpoints: tuple[Path, ...] = CHECKPOINT_ROOTS
+    homes: int | None = None  # the first N minival homes; None: all 25
+    workers: int = 1
+    backend: str = "local"
+    ray_address: str | None = None
+
+    def to_json(self) -> dict:
+        return run_config.to_json(self)
+
+    @classmethod
+    def from_json(cls, values: dict) -> AccuracyConfig:
+        return run_config.from_json(cls, values)
+
+
+def evaluate(config: AccuracyConfig, progress: bool = True) -> dict:
+    """`accuracy` of the run `config` describes (the CLI's code path), with the configuration in the result."""
+    result = accuracy(
+        config.method,
+        config.habit,
+        config.data,
+        list(config.checkpoints),
+        config.homes,
+        progress,
+        config.workers,
+        config.backend,
+        config.ray_address,
+    )
+    return {**result, "run_config": config.to_json()}
+
+
 def accuracy_table(result: dict) -> str:
     """The result as a markdown table: top-1 / top-5 in %, top-1 per horizon bucket, seconds spent ranking."""
     header = (
@@ -294,16 +333,17 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)  # the shipped results were measured on one thread
     try:
-        result = accuracy(
-            args.method,
+        config = AccuracyConfig(
             args.habit,
+            args.method,
             args.data,
-            args.checkpoints or list(CHECKPOINT_ROOTS),
+            tuple(args.checkpoints or CHECKPOINT_ROOTS),
             args.homes,
-            workers=max(1, args.workers),
-            backend=args.backend,
-            address=args.ray_address,
+            args.workers,
+            args.backend,
+            args.ray_address,
         )
+        result = evaluate(config)
     except (FileNotFoundError, ValueError) as exc:  # CheckpointError and DataError are ValueErrors
         print(f"error: {exc}", file=sys.stderr)
         return 2
