@@ -29,7 +29,7 @@ from eval.core import metrics
 from eval.core.tables import OBJNAV_COLUMNS, markdown_table, objnav_cells
 from eval.env.episodes import episode_specs
 from eval.env.scripted_agent import ScriptedAgent
-from eval.methods import CHECKPOINT_ROOTS, build_method
+from eval.methods import CHECKPOINT_ROOTS, PRIOR_METHOD, build_method
 
 
 class RandomAgent:
@@ -100,6 +100,11 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--seed", type=bounded_int("--seed", 0), default=0, help="seed of the agents and the episodes (default 0)"
     )
+    parser.add_argument(
+        "--method",
+        default=PRIOR_METHOD,
+        help=f"the method whose goals the scripted agent follows (default {PRIOR_METHOD})",
+    )
     parser.add_argument("--agent", metavar="MODULE:FACTORY", help="your agent, evaluated beside the two (see above)")
     add_data_option(parser)
     args = parser.parse_or_exit_code(argv)
@@ -107,7 +112,7 @@ def main(argv=None) -> int:
         return args
     try:
         specs = episode_specs(args.data, args.habit, args.seed, args.episodes)
-        method = build_method("freqprior", args.habit, args.data, list(CHECKPOINT_ROOTS))
+        method = build_method(args.method, args.habit, args.data, list(CHECKPOINT_ROOTS), protocol="objnav")
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -117,7 +122,7 @@ def main(argv=None) -> int:
             "FlowMapsSuite/ObjNav-v0", data=args.data, habit=args.habit, episodes=specs, images=images
         )
 
-    agents = [("random", None, None), ("scripted (freqprior)", None, None)]  # (name, its env, the agent)
+    agents = [("random", None, None), (f"scripted ({args.method})", None, None)]  # (name, its env, the agent)
     if args.agent:  # built first, so a broken agent is refused before any episode runs
         env = make_env(True)
         try:

@@ -27,8 +27,8 @@ from eval.methods.registry import BuildContext, build, method_names
 # trained is what you evaluate.
 TRAINING_ROOT = Path("runs")
 SHIPPED_ROOT = Path("checkpoints") if Path("checkpoints").is_dir() else REPOSITORY / "checkpoints"
-# The suite's reference method: the commands' default.
-REFERENCE_METHOD = "flowmaps"
+# The suite's reference method: the commands' default; and the prior the scripted Gymnasium agent follows.
+REFERENCE_METHOD, PRIOR_METHOD = "flowmaps", "freqprior"
 CHECKPOINT_ROOTS = (TRAINING_ROOT, SHIPPED_ROOT)
 
 
@@ -55,6 +55,7 @@ def method_options(flowmaps_config: str = "cpu", llm_settings=None) -> dict[str,
 
 __all__ = [
     "CHECKPOINT_ROOTS",
+    "PRIOR_METHOD",
     "REFERENCE_METHOD",
     "TRAINING_ROOT",
     "BuildContext",
