@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m flowmaps.export", description=" ".join(__doc__.split("\n\n")[0].split())
     )
-    parser.add_argument("--habit", type=int, required=True, choices=HABIT_IDS)
+    parser.add_argument("--habit", type=int, required=True, choices=HABIT_IDS, help="the habit of the trained run")
     parser.add_argument("--config", default="cpu", help="the trained configuration (default cpu)")
     parser.add_argument(
         "--runs",
