@@ -8,15 +8,14 @@ import numpy as np
 import pytest
 
 from eval import objnav
+from eval.logs.camera_replay import CameraReplay, pose_at
 from eval.logs.episode_video import (
     HEIGHT,
-    CameraReplay,
     EpisodeTrack,
     MapCanvas,
     decode_camera_frame,
     episode_video,
     outcome_lines,
-    pose_at,
 )
 from eval.logs.reader import LogReadError, read_summary
 from eval.logs.writer import EpisodeLogger
@@ -129,7 +128,7 @@ def test_the_camera_panel_changes_on_every_frame_the_robot_moves(synthetic, tmp_
 
 def test_the_replayed_camera_sits_at_the_logged_camera_pose(synthetic, home, camera_pose):
     track = EpisodeTrack.read(synthetic)
-    replay = CameraReplay(track)
+    replay = CameraReplay(track, HEIGHT)
     try:
         for k in (1, 17, 40):
             t = k * TICK
@@ -248,7 +247,7 @@ def test_objnav_video_of_a_real_episode(tmp_path, data_root):
     # Rendered frames, before the encoder (which smooths away the few pixels a small step changes).
     moved = [k for k in range(len(frames) - round(2.5 * 10) - 2) if base_moved(track, times, k)]
     assert len(moved) > 20
-    replay = CameraReplay(track)
+    replay = CameraReplay(track, HEIGHT)
     try:
         renders = {k: replay.render(k / 10) for k in sorted({j + d for j in moved for d in (0, 1)})}
     finally:
