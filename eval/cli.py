@@ -144,17 +144,16 @@ def add_train_options(parser: argparse.ArgumentParser, model: str, steps: int, b
 
 
 def output_is_input(args: argparse.Namespace) -> str | None:
-    """Why --out cannot be written, in one line, when it is one of the run's inputs or inside one (the --data
-    root or one of its habit<h> folders, a --checkpoints root); None otherwise."""
+    """Why --out cannot be written, in one line, when it is one of the run's inputs (the --data root, a
+    --checkpoints root) or lies inside one's habit<h> folders, where their files are; None otherwise."""
     if args.out is None:
         return None
     out = Path(args.out).resolve()
-    data, lineage = Path(args.data).resolve(), [out, *out.parents]
-    if out == data or any(p.parent == data and p.name.startswith("habit") for p in lineage):
-        return f"--out {args.out} would write into the run's input (--data {args.data}); choose another folder"
-    for root in args.checkpoints or ():
-        if Path(root).resolve() in lineage:
-            return f"--out {args.out} would write into the run's input (--checkpoints {root}); choose another folder"
+    lineage = [out, *out.parents]
+    for option, root in [("--data", args.data), *(("--checkpoints", r) for r in args.checkpoints or ())]:
+        folder = Path(root).resolve()
+        if out == folder or any(p.parent == folder and p.name.startswith("habit") for p in lineage):
+            return f"--out {args.out} would write into the run's input ({option} {root}); choose another folder"
     return None
 
 
