@@ -8,14 +8,15 @@ SEED ?= 7
 EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml constraints.txt
 	@# MuJoCo's offscreen EGL rendering (Mesa's llvmpipe without a GPU): Debian packages, installed when missing
 	@if command -v dpkg >/dev/null && ! dpkg -s $(EGL_PACKAGES) >/dev/null 2>&1; then \
 	  echo "installing $(EGL_PACKAGES)"; \
 	  $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq $(EGL_PACKAGES); fi
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,cluster]'
+	@# constraints.txt: the exact versions the results are measured with (pyproject.toml has the ranges)
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,cluster]'
 	@# numba compiles data generation's placement loop once and caches it beside the source (sim/__pycache__)
 	$(PY) -c "import sim.placement_kernel"
 	touch $@

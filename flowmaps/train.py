@@ -5,6 +5,8 @@
 A command-line entry point only has to build the batch iterators from the data set and call
 `train_vae` then `train_flow`. Each run writes into its output directory:
     last/          checkpoint (see flowmaps.checkpoints), rewritten every `checkpoint_every` steps
+    snapshots/     with `snapshot_every`, the weights at every multiple of it (stepNNNNNN/, no optimiser):
+                   the points of a learning curve, each loadable like last/
     metrics.jsonl  one JSON object per logged training step and per validation
 Calling again with the same output directory resumes from last/ (the batch iterator restarts; the
 model, optimiser, EMA, step and generator continue). Dropout draws from torch's global generator:
@@ -45,6 +47,7 @@ from flowmaps.network import FlowMapsNetwork
 from flowmaps.vae import VAE, LatentStatistics, compute_latent_statistics, vae_loss
 
 CHECKPOINT_DIR = "last"
+SNAPSHOT_DIR = "snapshots"
 METRICS_FILE = "metrics.jsonl"
 
 
@@ -175,8 +178,10 @@ def train_flow(
     resume: bool = True,
     progress: bool = True,
     ranks: Ranks = SINGLE,
+    snapshot_every: int | None = None,
 ) -> FlowMapsNetwork:
-    """Train the flow on a frozen VAE; returns the EMA network (the one to sample from)."""
+    """Train the flow on a frozen VAE; returns the EMA network (the one to sample from). With
+    `snapshot_every`, the weights are also kept at every multiple of it under snapshots/."""
     vae.eval().requires_grad_(False)
 
     def loss(model: nn.Module, batch: TrainingBatch, step: int, noise: torch.Generator) -> dict[str, Tensor]:
@@ -201,6 +206,7 @@ def train_flow(
         frozen={"vae": vae},
         statistics=statistics,
         ranks=ranks,
+        snapshot_every=snapshot_every,
     )
     return ema_network
 
@@ -221,6 +227,7 @@ def _fit(
     frozen: dict[str, nn.Module] | None = None,
     statistics: LatentStatistics | None = None,
     ranks: Ranks = SINGLE,
+    snapshot_every: int | None = None,
 ) -> Checkpoint | None:
     """The loop both trainings share: AdamW + cosine, optional EMA, validation, checkpoints, metrics log.
     With several `ranks`, the gradients are averaged over them before every step (each rank feeds its own
@@ -302,6 +309,15 @@ def _fit(
                     statistics,
                     optimizer,
                     generator,
+                    info=_batch_info(schedule, ranks),
+                )
+            if snapshot_every and step % snapshot_every == 0 and ranks.main:
+                save_checkpoint(
+                    output_dir / SNAPSHOT_DIR / f"step{step:06d}",
+                    config,
+                    modules,
+                    step,
+                    statistics,
                     info=_batch_info(schedule, ranks),
                 )
     barrier(ranks)
@@ -403,6 +419,13 @@ def main(argv=None) -> int:
         help="when the run has no VAE yet, adopt this checkpoint's (e.g. the shipped checkpoints/habit1/cpu; "
         "it must have the configuration's VAE settings) instead of one trained by train_vae",
     )
+    cli.add_argument(
+        "--snapshots",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also keep the weights at N evenly spaced steps (flow/snapshots/, for learning curves; default none)",
+    )
     args = cli.parse_args(argv)
     config, generator = setup(args)
     run = run_dir(args.out, args.habit, config)
@@ -455,6 +478,7 @@ def main(argv=None) -> int:
         validation_batches=lambda: validation,
         resume=not args.no_resume,
         ranks=args.ranks,
+        snapshot_every=config.flow_training.iterations // args.snapshots if args.snapshots > 0 else None,
     )
     if args.ranks.main:
         print(f"flow checkpoint: {run / 'flow' / CHECKPOINT_DIR}")

@@ -119,21 +119,30 @@ class Belief:
     @classmethod
     def of_points(cls, home: HomeSpec, points: np.ndarray) -> Belief:
         """Each point assigned to the receptacle top nearest it; masses are the shares of the points."""
-        owners = np.array([nearest_receptacle(home, p) for p in points])
+        owners = nearest_receptacles(home, points)
         receptacles, counts = np.unique(owners, return_counts=True)
         return cls(receptacles, counts / counts.sum(), {int(r): points[owners == r] for r in receptacles})
 
 
+def nearest_receptacles(home: HomeSpec, points) -> np.ndarray:
+    """The receptacle whose top is nearest to each point [N, >= 3]: horizontal distance to the top's
+    rectangle, then height above it, then the layout order; where a point goal (FlowMaps) lies, in the
+    receptacles' terms. Returns receptacle indices [N]."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, np.shape(points)[-1])
+    surfaces = np.array([rec.surface for rec in home.receptacles], dtype=np.float64)  # [R, 5]
+    x, y, z = (points[:, None, k] for k in range(3))
+    horizontal = np.hypot(
+        np.maximum(np.maximum(surfaces[None, :, 0] - x, 0.0), x - surfaces[None, :, 2]),
+        np.maximum(np.maximum(surfaces[None, :, 1] - y, 0.0), y - surfaces[None, :, 3]),
+    )
+    height = np.where(horizontal == horizontal.min(axis=1, keepdims=True), np.abs(z - surfaces[None, :, 4]), np.inf)
+    indices = np.array([rec.index for rec in home.receptacles])
+    return indices[np.argmin(height, axis=1)]
+
+
 def nearest_receptacle(home: HomeSpec, point) -> int:
-    """The receptacle whose top is nearest to a point: horizontal distance to the top's rectangle,
-    then height above it; where a point goal (FlowMaps) lies, in the receptacles' terms."""
-    x, y, z = (float(v) for v in point[:3])
-
-    def distance(rec) -> tuple[float, float]:
-        x0, y0, x1, y1, top = rec.surface
-        return float(np.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1))), abs(z - top)
-
-    return min(home.receptacles, key=distance).index
+    """`nearest_receptacles` of one point."""
+    return int(nearest_receptacles(home, np.asarray(point, dtype=np.float64)[None, :3])[0])
 
 
 def rank_goals(boxes: np.ndarray, agent_xy: np.ndarray, eps: float = 1.0, min_samples: int = 2) -> list[Goal]:

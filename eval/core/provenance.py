@@ -15,6 +15,21 @@ from importlib import metadata
 from pathlib import Path
 
 REPOSITORY = Path(__file__).resolve().parents[2]
+# The packages whose versions a result depends on (physics, sampling, clustering, data generation,
+# rendering, the environments); constraints.txt pins each of them.
+MEASURED_STACK = (
+    "mujoco",
+    "dm-control",
+    "torch",
+    "numpy",
+    "scipy",
+    "scikit-learn",
+    "scikit-image",
+    "numba",
+    "opencv-python-headless",
+    "dm-env",
+    "gymnasium",
+)
 
 
 def content_hash(path: Path) -> str:
@@ -80,7 +95,7 @@ def machine() -> dict:
     """The CPU model (`cpu_model`), its core count, Python and the versions of the libraries whose
     arithmetic the results depend on."""
     versions = {}
-    for package in ("numpy", "scipy", "mujoco", "torch"):
+    for package in MEASURED_STACK:
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:

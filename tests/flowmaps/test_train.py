@@ -141,6 +141,7 @@ def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path, tiny
             torch.Generator().manual_seed(0),
             validation_batches=validation,
             progress=False,
+            snapshot_every=5,
         )
     assert load_checkpoint(tmp_path / "flow" / "last", {}).step == 10
     resumed = FlowMapsNetwork(config.network, config.latent_dim)
@@ -154,7 +155,13 @@ def test_train_vae_and_flow_write_logs_and_checkpoints_and_resume(tmp_path, tiny
         torch.Generator().manual_seed(0),
         validation_batches=validation,
         progress=False,
+        snapshot_every=5,
     )
+    # Snapshots at every multiple of 5, those of the interrupted run kept; each loads like last/.
+    snapshots = sorted(p.name for p in (tmp_path / "flow" / "snapshots").iterdir())
+    assert snapshots == ["step000005", "step000010", "step000015", "step000020"]
+    snapshot = load_checkpoint(tmp_path / "flow" / "snapshots" / "step000015", {})
+    assert snapshot.step == 15 and snapshot.latent_statistics is not None
     log = [json.loads(line) for line in (tmp_path / "flow" / "metrics.jsonl").read_text().splitlines()]
     # Steps 5, 10 from the first run; the resumed run starts after the checkpoint at 10 (no repeat of 15).
     assert [r["step"] for r in log if "loss" in r] == [5, 10, 15, 20]

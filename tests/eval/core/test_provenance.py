@@ -3,12 +3,14 @@ stamp on a benchmark's result file."""
 
 import argparse
 import json
+from importlib import metadata
 from pathlib import Path
 
 import mujoco
 import numpy
 
 from eval.core.provenance import (
+    MEASURED_STACK,
     REPOSITORY,
     checkpoint_record,
     code_version,
@@ -53,6 +55,13 @@ def test_a_run_records_its_options_and_code(tmp_path):
     machine = record["machine"]  # results agree to the last bit on one machine, not between CPUs: say which
     assert machine["cpu"] and machine["cores"] >= 1 and machine["numpy"] == numpy.__version__
     assert machine["mujoco"] == mujoco.__version__
+    # every package constraints.txt pins for the results is recorded with its version
+    pinned = dict(
+        line.split("==") for line in (REPOSITORY / "constraints.txt").read_text().splitlines() if "==" in line
+    )
+    for package in MEASURED_STACK:
+        assert package in pinned, f"constraints.txt does not pin {package}"
+        assert machine[package] == metadata.version(package)
     code = code_version()
     assert code["git_commit"] is None or len(code["git_commit"]) == 40
 
