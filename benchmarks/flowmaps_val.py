@@ -10,9 +10,10 @@ Two sets of queries per home, every object of it:
 Each method answers K = 50 samples per query (minFDE@50 and the belief the distributional protocol
 scores: the samples on the tops they rest on, with the belief search's floor); FreqPrior, HOMER and the
 oracle also give their exact beliefs. FlowMaps' belief is also scored from 100, 500 and 2000 samples on
-the horizon queries of the first `--large` homes, so a belief's sampling noise is not charged to the
-model. `--flowmaps` takes checkpoint folders (a shipped one, a run's flow/last or one of its snapshots);
-each is labelled by its path. Per-query rows are kept under `--cache` (a method's rows are reused when
+the horizon queries at tau = 0 of the first `--large` homes, so a belief's sampling noise is not charged
+to the model. `--flowmaps` takes checkpoint folders (a shipped one, a run's flow/last or one of its snapshots);
+each is labelled by its path. Per-query rows (with the receptacle each sample rests on, counted, so
+that another belief rule can be scored from them) are kept under `--cache` (a method's rows are reused when
 its file is complete), the summary goes to benchmarks/results/flowmaps_val_habit<h>.json (`--out`).
 
 Pairing: every figure is a mean over objects of the object's mean over its queries; a difference
@@ -91,7 +92,7 @@ def score_home(method, record, habit: int, large: bool) -> list[dict]:
     samples = method.sample_many(queries, K_SAMPLES, rng)
     extra = {}
     if large:
-        horizon = [i for i, (name, _) in enumerate(asked) if name == "horizons"]
+        horizon = [i for i, (name, query) in enumerate(asked) if name == "horizons" and query.tau == 0]
         drawn = method.sample_many([queries[i] for i in horizon], LARGE_COUNTS[-1], rng)
         extra = dict(zip(horizon, drawn))
     rows = []
@@ -110,13 +111,17 @@ def score_home(method, record, habit: int, large: bool) -> list[dict]:
             "minFDE": metrics.min_fde(cloud, truth_box),
         }
         if truth >= 0:
-            row["logloss"], row["top1"] = belief_row(home, query, Belief.of_points(home, cloud), truth)
+            row["receptacle"] = truth
+            belief = Belief.of_points(home, cloud)
+            row["counts"] = {int(r): int(round(m * len(cloud))) for r, m in zip(belief.receptacles, belief.mass)}
+            row["logloss"], row["top1"] = belief_row(home, query, belief, truth)
             if method.exact_belief:
                 row["logloss_exact"], row["top1_exact"] = belief_row(home, query, method.belief(query, None), truth)
             if i in extra:
                 for n in LARGE_COUNTS:
-                    loss, top = belief_row(home, query, Belief.of_points(home, extra[i][:n]), truth)
-                    row[f"logloss@{n}"], row[f"top1@{n}"] = loss, top
+                    belief = Belief.of_points(home, extra[i][:n])
+                    row[f"logloss@{n}"], row[f"top1@{n}"] = belief_row(home, query, belief, truth)
+                row["counts@2000"] = {int(r): int(round(m * n)) for r, m in zip(belief.receptacles, belief.mass)}
         rows.append(row)
     return rows
 
@@ -179,12 +184,12 @@ def summarise(runs: dict[str, list[dict]], models: list[str]) -> dict:
     out: dict = {"protocol": {}, "horizons": {}, "large_samples": {}, "classes": {}}
     for part, where in (("protocol", lambda r: r["set"] == "protocol"), ("horizons", lambda r: r["set"] == "horizons")):
         for bin_name in [None, *HORIZON_BINS] if part == "horizons" else [None]:
-            scope = (lambda r, w=where, b=bin_name: w(r) and (b is None or r["bin"] == b))
+            scope = lambda r, w=where, b=bin_name: w(r) and (b is None or r["bin"] == b)
             table = {}
             for name, (model_column, exact_column) in columns.items():
                 values = {}
                 for label, rows in runs.items():
-                    column = exact_column if label in BASELINES and exact_column in rows[0] else model_column
+                    column = exact_column if any(exact_column in r for r in rows) else model_column
                     values[label] = per_object(rows, column, scope)
                 entry = {label: mean_of(v) for label, v in values.items()}
                 for model in models:
@@ -202,7 +207,9 @@ def summarise(runs: dict[str, list[dict]], models: list[str]) -> dict:
         rows = [r for r in runs[model] if "logloss@50" in r]
         if rows:
             out["large_samples"][model] = {
-                f"{kind}@{n}": mean_of(per_object(rows, f"{kind}@{n}")) for kind in ("logloss", "top1") for n in LARGE_COUNTS
+                f"{kind}@{n}": mean_of(per_object(rows, f"{kind}@{n}"))
+                for kind in ("logloss", "top1")
+                for n in LARGE_COUNTS
             }
             out["large_samples"][model]["objects"] = len(per_object(rows, "logloss@50"))
     counts = defaultdict(int)
@@ -215,7 +222,7 @@ def summarise(runs: dict[str, list[dict]], models: list[str]) -> dict:
             label: {
                 "minFDE@50": mean_of(per_object(rows, "minFDE", scope)),
                 "logloss": mean_of(
-                    per_object(rows, "logloss_exact" if label in BASELINES and "logloss_exact" in rows[0] else "logloss", scope)
+                    per_object(rows, "logloss_exact" if any("logloss_exact" in r for r in rows) else "logloss", scope)
                 ),
             }
             for label, rows in runs.items()
@@ -232,34 +239,65 @@ def print_summary(summary: dict, models: list[str]) -> None:
             cells = "  ".join(f"{label} {entry[label]:.4f}" for label in labels if entry.get(label) is not None)
             print(f"  {name:42s} {cells}")
             for model in models:
-                pairs = [f"-{ref} {entry[k]['mean']:+.4f} ({entry[k]['se']:.4f})" for ref in BASELINES
-                         if (k := f"{model} - {ref}") in entry]
+                pairs = [
+                    f"-{ref} {entry[k]['mean']:+.4f} ({entry[k]['se']:.4f})"
+                    for ref in BASELINES
+                    if (k := f"{model} - {ref}") in entry
+                ]
                 gap = entry.get(f"{model} gap closed")
-                print(f"  {'':42s} {model}: {'  '.join(pairs)}" + (f"  gap closed {gap:.0%}" if gap is not None else ""))
+                print(
+                    f"  {'':42s} {model}: {'  '.join(pairs)}" + (f"  gap closed {gap:.0%}" if gap is not None else "")
+                )
     for model, values in summary["large_samples"].items():
-        print(f"\n{model}, belief from n samples ({values['objects']} objects): "
-              + "  ".join(f"{k} {v:.4f}" for k, v in values.items() if k != "objects"))
+        print(
+            f"\n{model}, belief from n samples ({values['objects']} objects): "
+            + "  ".join(f"{k} {v:.4f}" for k, v in values.items() if k != "objects")
+        )
 
 
 def main(argv=None) -> int:
     parser = benchmark_parser(__doc__, data=True)
     add_habit_option(parser, default=2)
-    parser.add_argument("--flowmaps", type=Path, nargs="*", default=None,
-                        help="FlowMaps checkpoint folders (default: the shipped cpu model of the habit)")
+    parser.add_argument(
+        "--flowmaps",
+        type=Path,
+        nargs="*",
+        default=None,
+        help="FlowMaps checkpoint folders (default: the shipped cpu model of the habit)",
+    )
     parser.add_argument("--homes", type=int, default=100, help="the first N homes of val100.json (default 100)")
-    parser.add_argument("--large", type=int, default=25, help="homes whose FlowMaps beliefs are also scored from "
-                        "100-2000 samples (default 25)")
-    parser.add_argument("--no-baselines", action="store_true", help="FlowMaps only (the references still load from the cache)")
+    parser.add_argument(
+        "--large",
+        type=int,
+        default=10,
+        help="homes whose FlowMaps beliefs are also scored from 100-2000 samples (default 10)",
+    )
+    parser.add_argument(
+        "--no-baselines", action="store_true", help="FlowMaps only (the references still load from the cache)"
+    )
+    parser.add_argument(
+        "--reference",
+        action="append",
+        default=[],
+        metavar="METHOD=ROOT",
+        help="also a registered method loaded from another checkpoints root (e.g. homer=runs/homer_norooms), "
+        "labelled METHOD@ROOT",
+    )
     parser.add_argument("--cache", type=Path, default=Path("outputs/flowmaps_val"), help="per-query rows")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    parser.add_argument("--out", type=Path, default=None, help="summary file (default results/flowmaps_val_habit<h>.json)")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="summary file (default results/flowmaps_val_habit<h>.json)"
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     seeds = json.loads(HOMES_FILE.read_text())["seeds"][: args.homes]
     missing = [s for s in seeds if not home_path(args.data, args.habit, "val", s).is_file()]
     if missing:
-        print(f"error: {len(missing)} development homes missing under {args.data} (first {missing[0]}); "
-              f"generate the validation split: python -m sim.dataset --habit {args.habit}", file=sys.stderr)
+        print(
+            f"error: {len(missing)} development homes missing under {args.data} (first {missing[0]}); "
+            f"generate the validation split: python -m sim.dataset --habit {args.habit}",
+            file=sys.stderr,
+        )
         return 2
     paths = args.flowmaps or [Path("checkpoints") / f"habit{args.habit}" / "cpu"]
     started = time.perf_counter()
@@ -272,11 +310,22 @@ def main(argv=None) -> int:
             continue
         method = build_method(name, args.habit, args.data)
         runs[name] = rows_of(name, method, args.habit, seeds, args.data, args.cache, 0)
-    models = [str(p) for p in paths]
+    for reference in args.reference:
+        name, _, root = reference.partition("=")
+        method = build_method(name, args.habit, args.data, checkpoints=[Path(root)])
+        runs[f"{name}@{root}"] = rows_of(f"{name}@{root}", method, args.habit, seeds, args.data, args.cache, 0)
+    models = [str(p) for p in paths] + [f"{r.partition('=')[0]}@{r.partition('=')[2]}" for r in args.reference]
     summary = summarise(runs, models)
     print_summary(summary, models)
-    result = {"habit": args.habit, "homes": len(seeds), "homes_file": HOMES_FILE.name, "large_homes": args.large,
-              "seconds": round(time.perf_counter() - started, 1), "models": models, **summary}
+    result = {
+        "habit": args.habit,
+        "homes": len(seeds),
+        "homes_file": HOMES_FILE.name,
+        "large_homes": args.large,
+        "seconds": round(time.perf_counter() - started, 1),
+        "models": models,
+        **summary,
+    }
     write_result(args.out or RESULTS / f"flowmaps_val_habit{args.habit}.json", result)
     return 0
 

@@ -88,16 +88,45 @@ def flowmaps_variants(kind: str, habit: int) -> list[tuple[str, Path]]:
     return [(path.stem[len(prefix) :], path) for path in sorted(RESULTS.glob(f"{prefix}flowmaps_*.json"))]
 
 
-def objnav(habit: int) -> dict[str, dict]:
-    rows = {}
+def objnav_records(habit: int) -> dict[str, dict]:
+    """The ObjNav result files of a habit (summary.json of eval/objnav.py), by row name."""
+    records = {}
     for name in NAV_ORDER + LLM_NAV:
         path = RESULTS / f"objnav_habit{habit}_{name}.json"
         if path.is_file():
-            rows[name] = json.loads(path.read_text())["summary"]
+            records[name] = json.loads(path.read_text())
         if name == "flowmaps":
             for variant, variant_path in flowmaps_variants("objnav", habit):
-                rows[variant] = json.loads(variant_path.read_text())["summary"]
-    return rows
+                records[variant] = json.loads(variant_path.read_text())
+    return records
+
+
+def objnav(habit: int) -> dict[str, dict]:
+    return {name: record["summary"] for name, record in objnav_records(habit).items()}
+
+
+# Result files that record no library versions predate that record; they were measured on this release.
+UNRECORDED_MUJOCO = "4.0.0"
+
+
+def mujoco_release(record: dict) -> str:
+    """The MuJoCo release a result file was measured on (its provenance or stamp records it)."""
+    machine = (record.get("provenance") or {}).get("machine") or (record.get("stamp") or {}).get("machine") or {}
+    return machine.get("mujoco") or UNRECORDED_MUJOCO
+
+
+def release_note(records: dict[str, dict]) -> str:
+    """ "Physics: MuJoCo R." under a table of episodes, each release with its rows where they differ."""
+    by_release: dict[str, list[str]] = {}
+    for name, record in records.items():
+        by_release.setdefault(mujoco_release(record), []).append(name)
+    if len(by_release) <= 1:
+        return "".join(f"Physics: MuJoCo {release}." for release in by_release)
+    return (
+        "Physics: "
+        + "; ".join(f"MuJoCo {release} ({', '.join(names)})" for release, names in sorted(by_release.items()))
+        + "."
+    )
 
 
 def _waiting(names, rows: dict, columns) -> list[list[str]]:
@@ -122,11 +151,17 @@ def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
     )
 
 
-def nav_table(rows: dict[str, dict], habit: int) -> str:
+def nav_table(records: dict[str, dict], habit: int) -> str:
+    """The ObjNav table of the result files `records`, with the MuJoCo release that measured them."""
+    rows = {name: record["summary"] for name, record in records.items()}
     header = [f"habit {habit}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
-    return markdown_table(
-        header,
-        [[name, *objnav_cells(values)] for name, values in rows.items()] + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS),
+    return (
+        markdown_table(
+            header,
+            [[name, *objnav_cells(values)] for name, values in rows.items()] + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS),
+        )
+        + "\n\n"
+        + release_note(records)
     )
 
 
@@ -167,7 +202,7 @@ def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, plan
                 str(result["failures"]["mode_exhaustion"]),
             ]
         )
-    return markdown_table(header, rows)
+    return markdown_table(header, rows) + "\n\n" + release_note(belief)
 
 
 def paired_note(a: dict, b: dict, column: str) -> str:
@@ -272,11 +307,12 @@ def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
 def habit_block(habit: int) -> str:
     """A habit's paper-protocol results: the distributional and ObjNav tables, receptacle accuracy,
     and FlowMaps against the best non-oracle method."""
-    dist, nav = distributional(habit), objnav(habit)
+    dist, records = distributional(habit), objnav_records(habit)
+    nav = {name: record["summary"] for name, record in records.items()}
     parts = [
         dist_table(dist, habit) if dist else "",
         belief_dist_table(dist, habit),
-        nav_table(nav, habit) if nav else "",
+        nav_table(records, habit) if nav else "",
         receptacle_accuracy(habit),
         "\n".join(verdict(nav, dist)),
     ]

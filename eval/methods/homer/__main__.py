@@ -1,7 +1,7 @@
 """HOMER command line: train a habit's model (receptacle accuracy: `python -m eval.receptacle_accuracy --method homer`).
 
     python -m eval.methods.homer train --habit 1 [--data data] [--out runs] [--steps 6000] [--batch 64]
-                                       [--seed 0] [--save-every 500] [--homes N] [--fresh]
+                                       [--seed 0] [--save-every 500] [--homes N] [--fresh] [--no-room-features]
 
 Writes <out>/habit<h>/homer/ and resumes from it when the configuration matches.
 """
@@ -26,6 +26,9 @@ def main(argv=None) -> int:
     tr.add_argument("--save-every", type=int, default=500, help="write the checkpoint every N steps (default 500)")
     tr.add_argument("--homes", type=int, default=None, help="use only the first N train homes")
     tr.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint and start over")
+    tr.add_argument(
+        "--no-room-features", action="store_true", help="leave the receptacles' room types out of the node features"
+    )
     args = parser.parse_args(argv)
     if args.steps < 1 or args.batch < 1 or args.save_every < 1:
         print("error: --steps, --batch and --save-every must be positive", file=sys.stderr)
@@ -35,7 +38,16 @@ def main(argv=None) -> int:
     try:
         began = time.perf_counter()
         directory = train(
-            args.data, args.habit, args.out, args.steps, args.batch, args.seed, args.fresh, args.save_every, args.homes
+            args.data,
+            args.habit,
+            args.out,
+            args.steps,
+            args.batch,
+            args.seed,
+            args.fresh,
+            args.save_every,
+            args.homes,
+            room_features=not args.no_room_features,
         )
     except (FileNotFoundError, CheckpointError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -117,15 +117,17 @@ def train(
     save_every: int = 500,
     limit_homes: int | None = None,
     progress: bool = True,
+    room_features: bool = True,
 ) -> Path:
     """Train one cross-home model on a habit's train split; deterministic given `seed`; resumes from `out`.
     Under torchrun, data-parallel (flowmaps.distributed): each rank its shard of the homes, gradients
-    averaged, rank 0 saves."""
+    averaged, rank 0 saves. `room_features=False` leaves the receptacles' room types out of the node
+    features (a diagnosis: what the room tells the model)."""
     from tqdm import tqdm
 
     torch.set_num_threads(1)
     ranks = init_ranks(torch.device("cpu"))
-    config = HomerConfig(habit=habit, steps=steps, batch_homes=batch_homes, seed=seed)
+    config = HomerConfig(habit=habit, steps=steps, batch_homes=batch_homes, seed=seed, room_features=room_features)
     directory = checkpoint_dir(out, habit)
     model = build_model(config)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
