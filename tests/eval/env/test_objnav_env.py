@@ -118,12 +118,12 @@ def test_success_terminates_with_reward_one_and_shaped_rewards_add_up(data_root,
     env.step = recording
     spec = specs[0]
     env.reset(spec)
-    start_distance = env._distance
+    start_distance = env.task.distance
     result = agent.run(env, spec)
     last = agent.last
     assert result.found_depth is not None and last.last() and last.discount == 0.0
     # Telescoping: the shaped terms sum to the geodesic progress; success adds 1.
-    assert sum(rewards) == pytest.approx(start_distance - env._distance + 1.0)
+    assert sum(rewards) == pytest.approx(start_distance - env.task.distance + 1.0)
     env.close()
 
 
