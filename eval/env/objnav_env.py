@@ -134,14 +134,18 @@ class ObjNavEnvironment(control.Environment):
             )
         return EpisodeSpec(-1, self.habit, home_seed, target, tau, tau_f, tuple(float(v) for v in start))
 
-    def tick(self, base: BaseCommand, head: HeadTarget | None) -> dm_env.TimeStep:
-        """One step from a scripted agent's command (`robots.stepping.Tick`): no head setpoint keeps
-        the current one, the torso holds its setpoint."""
+    def command_action(self, base: BaseCommand, head: HeadTarget | None) -> dict[str, list[float]]:
+        """A scripted agent's command (`robots.stepping.Tick`) as an action: no head setpoint keeps the
+        current one, the torso holds its setpoint."""
         physics = self.physics
         torso, pan, tilt = physics.named.data.ctrl[physics.joint_names(POSTURE_JOINTS)]
         if head is not None:
             pan, tilt = head.pan, head.tilt
-        return self.step({"base": [base.v, base.omega], "head": [pan, tilt], "torso": [torso]})
+        return {"base": [base.v, base.omega], "head": [pan, tilt], "torso": [torso]}
+
+    def tick(self, base: BaseCommand, head: HeadTarget | None) -> dm_env.TimeStep:
+        """One step from a scripted agent's command (`command_action`)."""
+        return self.step(self.command_action(base, head))
 
     def close(self) -> None:
         """Free the world (MuJoCo, renderers); final: `reset` and `step` then raise. Closing twice is fine."""

@@ -10,6 +10,7 @@ import numpy as np
 
 from eval.core.records import EpisodeResult, EpisodeSpec
 from eval.env.runner import EpisodeRunner
+from robots.stepping import Tick
 
 
 class ScriptedAgent:
@@ -22,10 +23,14 @@ class ScriptedAgent:
     def run(self, env, spec: EpisodeSpec | None = None, logger=None) -> EpisodeResult:
         """One episode of `env` (the next one, or `spec`): the row `eval/objnav.py` writes for it."""
         self.last = env.reset(spec)
+        return self.follow(env, lambda base, head: self._step(env, base, head), logger)
+
+    def follow(self, env, tick: Tick, logger=None) -> EpisodeResult:
+        """The episode `env` has just started, every control tick handed to `tick(base, head)` (which steps
+        `env`, at once or through whoever drives it: `eval.env.view.ScriptedPolicy`)."""
         if self._runner is None or self._runner.world is not env.world:
-            self._runner = EpisodeRunner(
-                env.record, world=env.world, grid=env.grid, tick=lambda base, head: self._step(env, base, head)
-            )
+            self._runner = EpisodeRunner(env.record, world=env.world, grid=env.grid)
+        self._runner.tick = tick
         rng = np.random.default_rng([self.seed, env.spec.habit, env.spec.index])
         return self._runner.run(env.spec, self.method, rng, logger=logger, budget=env.budget)
 
