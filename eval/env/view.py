@@ -3,11 +3,11 @@ episodes, the robot driven through the environment by the scripted agent of a me
 
     python -m eval.env.view --habit 2 --method flowmaps [--episode N]
 
-The viewer opens on the protocol's episode N (default 0); Backspace starts the next one, Space pauses,
-the mouse moves the free camera. An episode ends as its `eval/objnav.py` row does: the target seen, or
-the step budget spent; where the agent gives up first (its search has no goal left), the robot stands
-until the budget ends the episode. Needs a display (GLFW); without one the command says so in one line
-and exits 2.
+The viewer opens paused on the protocol's episode N (default 0): Space runs and pauses it, Backspace
+starts the next episode, the mouse moves the free camera. An episode ends as its `eval/objnav.py` row
+does: the target seen, or the step budget spent; where the agent gives up first (its search has no goal
+left), the robot stands until the budget ends the episode. Needs a display (GLFW); without one the
+command says so in one line and exits 2.
 
 `viewer_session` builds what `dm_control.viewer.launch` takes (an environment loader and a policy) and
 runs without a window: the tests drive its policy through its environment.
@@ -132,33 +132,9 @@ class ScriptedPolicy:
             raise _Stop
 
 
-class ViewerEnvironment(ObjNavEnvironment):
-    """`ObjNavEnvironment` beside dm-control's viewer: after every reset and step, the GL context the viewer
-    had current is current again (the suite's renderers make their own current, and dm-control's viewer
-    remembers which one it made current instead of asking)."""
-
-    def reset(self, spec=None) -> dm_env.TimeStep:
-        with _viewer_context():
-            return super().reset(spec)
-
-    def step(self, action) -> dm_env.TimeStep:
-        with _viewer_context():
-            return super().step(action)
-
-
-@contextlib.contextmanager
-def _viewer_context():
-    previous = glfw.get_current_context() if os.environ.get("MUJOCO_GL") == "glfw" else None
-    try:
-        yield
-    finally:
-        if previous:
-            glfw.make_context_current(previous)
-
-
 def viewer_session(
     data: Path, habit: int, method, episode: int = 0, seed: int = 0
-) -> tuple[Callable[[], ViewerEnvironment], ScriptedPolicy]:
+) -> tuple[Callable[[], ObjNavEnvironment], ScriptedPolicy]:
     """(environment loader, policy) for `dm_control.viewer.launch`: the protocol's episodes of `habit` from the
     `episode`-th on, the scripted agent of `method` acting through them. The loader makes the environment
     once and returns it on every call (the viewer calls it again on a restart, whose reset starts the next
@@ -166,7 +142,7 @@ def viewer_session(
     specs = episode_specs(data, habit, seed)
     if not 0 <= episode < len(specs):
         raise ValueError(f"--episode must be in 0..{len(specs) - 1} (habit {habit} has {len(specs)} episodes)")
-    env = ViewerEnvironment(data, habit, episodes=specs[episode:] + specs[:episode], images=False)
+    env = ObjNavEnvironment(data, habit, episodes=specs[episode:] + specs[:episode], images=False)
     policy = ScriptedPolicy(ScriptedAgent(method, seed), env)
     return (lambda: env), policy
 
