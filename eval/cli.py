@@ -102,13 +102,30 @@ def positive_int(option: str):
     return bounded_int(option, 1)
 
 
+def port_number(option: str):
+    """An argparse type: a TCP port, 0 (any free port) to 65535, refused with a message that names `option`."""
+    check = bounded_int(option, 0)
+
+    def parse(value: str) -> int:
+        number = check(value)
+        if number > 65535:
+            raise argparse.ArgumentTypeError(f"{option} must be a port number, 0 to 65535, got {value!r}")
+        return number
+
+    parse.__name__ = "port number"
+    return parse
+
+
+DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
+
+
 def add_workers_option(parser: argparse.ArgumentParser) -> None:
     """--workers (a positive integer; more than the homes or the cores start no more processes), and where
     they run: --backend local|ray, --ray-address."""
     parser.add_argument(
         "--workers",
         type=positive_int("--workers"),
-        default=min(2, os.cpu_count() or 1),
+        default=DEFAULT_WORKERS,
         help="worker processes (default: 2, or 1 on a single core; at most one a home or core); "
         "results do not depend on it",
     )

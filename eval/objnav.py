@@ -22,12 +22,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from sim.dataset import HABIT_IDS, home_path, load_home, minival_ready
-from sim.parallel import parallel_map_grouped, preload
+from sim.parallel import preload
 
 import numpy as np
-from tqdm import tqdm
 
 from eval.cli import (
+    DEFAULT_WORKERS,
     CommandParser,
     add_checkpoint_options,
     add_data_option,
@@ -37,12 +37,13 @@ from eval.cli import (
     llm_settings,
     output_error,
     output_is_input,
+    port_number,
     positive_int,
 )
 from eval.core import metrics, run_config
 from eval.core.protocol import protocol_values
 from eval.core.provenance import describe, provenance, shipped_inputs
-from eval.core.run_folder import RunError, claim
+from eval.core.run_folder import RunError, claim, run_episodes
 from eval.core.tables import objnav_table
 from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule
 from eval.env.episodes import episode_specs
@@ -50,6 +51,7 @@ from eval.env.search import belief_refusal, search_for
 from eval.llm.client import LLMError, LLMSettings
 from eval.llm.prompts import repair_warning, row_repairs
 from eval.logs.failure_figure import failure_figure
+from eval.logs.live import DEFAULT_PORT, LiveError, LiveStream
 from eval.methods import CHECKPOINT_ROOTS, REFERENCE_METHOD, build_method, method_options
 from eval.methods.registry import PluginError, describe_methods, entry
 
@@ -89,6 +91,7 @@ class ObjNavConfig:
     ray_address: str | None = None
     resume: bool = False
     overwrite: bool = False
+    live: int | None = None  # the port the episodes are streamed on to Foxglove (one worker); None: not streamed
 
     @property
     def method_name(self) -> str:
@@ -127,12 +130,12 @@ class ObjNavResult:
 class _Worker:
     """A worker's state: the run's method and search, and the world of the home it is in. `ship`: write
     the episode files (MCAP, video) into a local scratch folder and return them as bytes with the row,
-    for a driver that alone writes the output folder (Ray)."""
+    for a driver that alone writes the output folder (Ray). `live`: the stream the logs also go to."""
 
-    def __init__(self, config: ObjNavConfig, data: Path, checkpoints, run_provenance: dict, ship: bool = False):
+    def __init__(self, config: ObjNavConfig, data: Path, checkpoints, run_provenance: dict, ship=False, live=None):
         import tempfile
 
-        self.config, self.data, self.provenance, self.ship = config, data, run_provenance, ship
+        self.config, self.data, self.provenance, self.ship, self.live = config, data, run_provenance, ship, live
         self.hashes = [record["sha256"] for record in run_provenance.get("checkpoints", [])]  # in every row
         self.method = config.method
         if isinstance(self.method, str):
@@ -173,7 +176,9 @@ class _Worker:
 
         path = Path(self.out) / "mcap" / f"episode_{spec.index:04d}.mcap"
         destination = Path(self.destination) / "mcap" / path.name
-        with EpisodeLogger(path, image_every=self.config.frames_every, overwrite=True, destination=destination) as log:
+        with EpisodeLogger(
+            path, image_every=self.config.frames_every, overwrite=True, destination=destination, live=self.live
+        ) as log:
             result = self.runner.run(
                 spec, self.method, rng, logger=log, metadata={"provenance": self.provenance}, search=self.search
             )
@@ -201,6 +206,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--episodes", type=positive_int("--episodes"), help="run only the first N episodes of the protocol"
     )
     add_workers_option(parser)
+    parser.set_defaults(workers=None)  # DEFAULT_WORKERS, or 1 with --live (main)
     parser.add_argument(
         "--seed",
         type=bounded_int("--seed", 0),
@@ -218,6 +224,15 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="also write an mp4 per episode: camera view beside the top-down map (from the MCAP log)",
     )
     parser.add_argument("--no-mcap", action="store_true", help="do not write MCAP episode logs")
+    parser.add_argument(
+        "--live",
+        nargs="?",
+        const=DEFAULT_PORT,
+        type=port_number("--live"),
+        metavar="PORT",
+        help=f"also stream the episodes' log topics to Foxglove on ws://127.0.0.1:PORT (default {DEFAULT_PORT}; "
+        "0: any free port) as they run, with one worker (docs/logs.md)",
+    )
     parser.add_argument(
         "--image-every",
         type=positive_int("--image-every"),
@@ -282,53 +297,6 @@ def argument_error(args) -> str | None:
     return output_is_input(args)
 
 
-def _expected_cost(data: Path, group: list) -> float:
-    """A home's episodes' relative cost: their number times the home's open floor (its rooms' floor less
-    the receptacles' tops), which grows with the paths driven (benchmarks/README.md, "Speed")."""
-    home = load_home(home_path(data, group[0].habit, "val", group[0].home_seed)).home
-    tops = sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1, _ in (r.surface for r in home.receptacles))
-    return len(group) * (home.area - tops)
-
-
-def run_episodes(
-    specs,
-    done: dict[int, dict],
-    setup_args: tuple,
-    workers: int,
-    episodes_file: Path,
-    desc: str,
-    backend: str = "local",
-    address: str | None = None,
-    data: Path | None = None,
-) -> list[dict]:
-    """Every episode not in `done`, home by home over the workers (with the data set root `data`, the
-    homes expected to take longest first); each row is appended to
-    `episodes_file` and flushed as its episode finishes (on Ray, as its home's task finishes, with the
-    episode files the worker returned). All rows (done and new), by episode index."""
-    by_home: dict[int, list] = {}
-    for spec in specs:
-        if spec.index not in done:
-            by_home.setdefault(spec.home_seed, []).append(spec)
-    rows = list(done.values())
-    # The homes that take longest first, so that the last ones to run are short and no worker idles long
-    # at the end (a home's episodes always run in order on one worker, so the rows are the same).
-    groups = (
-        sorted(by_home.values(), key=lambda group: -_expected_cost(data, group)) if data else list(by_home.values())
-    )
-    with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=desc, unit="episode") as bar:
-        for row in parallel_map_grouped(_run_spec, groups, workers, _Worker, setup_args, backend, address):
-            for name, content in row.pop("_files", {}).items():
-                target = episodes_file.parent / name
-                target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_bytes(content)
-            sink.write(json.dumps(row) + "\n")
-            sink.flush()
-            rows.append(row)
-            bar.update()
-            bar.set_postfix(SR=f"{np.mean([r['found_depth'] is not None for r in rows]):.2f}")
-    return sorted(rows, key=lambda r: r["index"])
-
-
 def write_results(
     config: ObjNavConfig, out: Path, rows: list[dict], first_spec, seconds, run_provenance
 ) -> ObjNavResult:
@@ -387,6 +355,20 @@ def run_key(config: ObjNavConfig, options: tuple[str, ...], loaded: list[dict]) 
 def objnav(config: ObjNavConfig, recorded: argparse.Namespace | None = None) -> ObjNavResult:
     """Run the ObjNav protocol as `config` says: the CLI's code path. `recorded`: the options to record in
     the provenance (the command line's; default the configuration's fields). Errors: `RunError`, one line."""
+    if config.live is None:
+        return _run(config, recorded)
+    if config.workers != 1 or config.backend != "local" or not config.mcap:
+        raise RunError("--live streams the MCAP logs of one worker here: drop --workers, --backend ray and --no-mcap")
+    try:
+        stream = LiveStream(config.live)
+    except LiveError as exc:
+        raise RunError(f"--live: {exc}; choose another port (--live PORT)") from None
+    with stream:
+        print(f"live: {stream.url} (Foxglove: Open connection -> Foxglove WebSocket)", flush=True)
+        return _run(config, recorded, stream)
+
+
+def _run(config: ObjNavConfig, recorded: argparse.Namespace | None, stream: LiveStream | None = None) -> ObjNavResult:
     options = () if not isinstance(config.method, str) else entry(config.method).options
     if config.backend == "local" and config.workers > 1:
         preload(
@@ -425,9 +407,11 @@ def objnav(config: ObjNavConfig, recorded: argparse.Namespace | None = None) -> 
             json.dumps({**key, "config": config.to_json(), "provenance": run_provenance}, indent=1) + "\n"
         )
         rows = run_episodes(
+            _run_spec,
+            _Worker,
             specs,
             done,
-            (config, data, roots, run_provenance, config.backend == "ray"),
+            (config, data, roots, run_provenance, config.backend == "ray", stream),
             config.workers,
             out / "episodes.jsonl",
             f"{config.method_name} habit {config.habit}",
@@ -466,6 +450,7 @@ def config_of(args: argparse.Namespace) -> ObjNavConfig:
         ray_address=args.ray_address,
         resume=args.resume,
         overwrite=args.overwrite,
+        live=args.live,
     )
 
 
@@ -478,6 +463,7 @@ def main(argv=None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     args.checkpoints = args.checkpoints or list(CHECKPOINT_ROOTS)  # the options record the roots used
+    args.workers = args.workers or (1 if args.live is not None else DEFAULT_WORKERS)  # and the workers
     try:
         result = objnav(config_of(args), recorded=args)
     except RunError as exc:

@@ -1,12 +1,20 @@
 """A run's output folder, one rule for every command that writes one: a folder that holds another run's
 rows is refused unless the run continues it (`--resume`, which refuses when anything that changes rows
-differs, naming the first difference) or replaces it (`--overwrite`)."""
+differs, naming the first difference) or replaces it (`--overwrite`). `run_episodes` fills a claimed
+folder's episodes.jsonl: the episodes not yet in it, over the workers, each row written as it finishes."""
 
 from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
+
+from sim.dataset import home_path, load_home
+from sim.parallel import parallel_map_grouped
+
+import numpy as np
+from tqdm import tqdm
 
 
 class RunError(ValueError):
@@ -86,3 +94,50 @@ def claim(out: Path, run_key: dict, resume: bool, overwrite: bool, rows_name: st
         for name in (rows_name, "run.json", "summary.json", "table.md"):
             (out / name).unlink(missing_ok=True)
     return {}
+
+
+def expected_cost(data: Path, group: list) -> float:
+    """A home's episodes' relative cost: their number times the home's open floor (its rooms' floor less
+    the receptacles' tops), which grows with the paths driven (benchmarks/README.md, "Speed")."""
+    home = load_home(home_path(data, group[0].habit, "val", group[0].home_seed)).home
+    tops = sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1, _ in (r.surface for r in home.receptacles))
+    return len(group) * (home.area - tops)
+
+
+def run_episodes(
+    work: Callable,
+    setup: Callable,
+    specs,
+    done: dict[int, dict],
+    setup_args: tuple,
+    workers: int,
+    episodes_file: Path,
+    desc: str,
+    backend: str = "local",
+    address: str | None = None,
+    data: Path | None = None,
+) -> list[dict]:
+    """Every episode not in `done`, home by home over the workers (`work(setup(*setup_args), spec)` is an
+    episode's row; with the data set root `data`, the homes expected to take longest first); each row is
+    appended to `episodes_file` and flushed as its episode finishes (on Ray, as its home's task finishes,
+    with the episode files the worker returned). All rows (done and new), by episode index."""
+    by_home: dict[int, list] = {}
+    for spec in specs:
+        if spec.index not in done:
+            by_home.setdefault(spec.home_seed, []).append(spec)
+    rows = list(done.values())
+    # The homes that take longest first, so that the last ones to run are short and no worker idles long
+    # at the end (a home's episodes always run in order on one worker, so the rows are the same).
+    groups = sorted(by_home.values(), key=lambda group: -expected_cost(data, group)) if data else list(by_home.values())
+    with open(episodes_file, "a") as sink, tqdm(total=len(specs), initial=len(done), desc=desc, unit="episode") as bar:
+        for row in parallel_map_grouped(work, groups, workers, setup, setup_args, backend, address):
+            for name, content in row.pop("_files", {}).items():
+                target = episodes_file.parent / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(content)
+            sink.write(json.dumps(row) + "\n")
+            sink.flush()
+            rows.append(row)
+            bar.update()
+            bar.set_postfix(SR=f"{np.mean([r['found_depth'] is not None for r in rows]):.2f}")
+    return sorted(rows, key=lambda r: r["index"])

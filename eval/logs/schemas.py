@@ -10,6 +10,9 @@ import dataclasses
 import types
 import typing
 
+import foxglove
+from foxglove.channels import CompressedImageChannel, FrameTransformsChannel, LogChannel, SceneUpdateChannel
+
 from eval.core.records import EpisodeResult, EpisodeSpec
 
 WORLD, BASE, CAMERA = "world", "base", "camera"
@@ -126,3 +129,18 @@ LLM_SCHEMA = {
         },
     },
 }
+
+
+def episode_channels(context: foxglove.Context) -> dict[str, foxglove.Channel]:
+    """The channels of an episode's topics (`TOPICS`) in `context`, by topic, created in this order (the
+    order of their records in an MCAP file)."""
+    scenes = ("/scene", "/predictions/samples", "/predictions/goals", "/belief", "/paths")
+    return {
+        "/tf": FrameTransformsChannel("/tf", context=context),
+        "/camera/image": CompressedImageChannel("/camera/image", context=context),
+        **{topic: SceneUpdateChannel(topic, context=context) for topic in scenes},
+        "/events": LogChannel("/events", context=context),
+        "/episode/metadata": foxglove.Channel("/episode/metadata", context=context, schema=METADATA_SCHEMA),
+        "/episode/outcome": foxglove.Channel("/episode/outcome", context=context, schema=OUTCOME_SCHEMA),
+        "/llm": foxglove.Channel("/llm", context=context, schema=LLM_SCHEMA),
+    }

@@ -38,6 +38,7 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sim.homespec import HomeSpec
 from sim.raster import wall_rect
@@ -46,7 +47,6 @@ import cv2
 import foxglove
 import mujoco
 import numpy as np
-from foxglove.channels import CompressedImageChannel, FrameTransformsChannel, LogChannel, SceneUpdateChannel
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from foxglove.messages import (
     Color,
@@ -73,7 +73,10 @@ from foxglove.messages import (
 )
 
 from eval.logs.interface import EpisodeLog
-from eval.logs.schemas import BASE, CAMERA, LLM_SCHEMA, METADATA_SCHEMA, OUTCOME_SCHEMA, WORLD
+from eval.logs.schemas import BASE, CAMERA, WORLD, episode_channels
+
+if TYPE_CHECKING:
+    from eval.logs.live import LiveStream
 
 LOG_LEVELS = {
     "debug": LogLevel.Debug,
@@ -176,9 +179,11 @@ class EpisodeLogger(EpisodeLog):
         jpeg_quality: int = 85,
         overwrite: bool = False,
         destination: str | Path | None = None,
+        live: LiveStream | None = None,
     ):
         """`destination`: where the file will end up when it is written elsewhere first (a cluster worker
-        returns it as bytes): what the outcome names under "mcap" (default `path`)."""
+        returns it as bytes): what the outcome names under "mcap" (default `path`). `live`: a stream that
+        every message also goes to (`eval.logs.live`); the file is the same with or without one."""
         if image_every < 1:
             raise ValueError(f"image_every must be >= 1 (1 = every call), got {image_every}")
         self.file = Path(path)
@@ -200,17 +205,13 @@ class EpisodeLogger(EpisodeLog):
             context=context,
             writer_options=MCAPWriteOptions(compression=MCAPCompression.Lz4, profile="foxglove"),
         )
-        self._tf = FrameTransformsChannel("/tf", context=context)
-        self._camera = CompressedImageChannel("/camera/image", context=context)
-        self._scene = SceneUpdateChannel("/scene", context=context)
-        self._samples = SceneUpdateChannel("/predictions/samples", context=context)
-        self._goals = SceneUpdateChannel("/predictions/goals", context=context)
-        self._belief = SceneUpdateChannel("/belief", context=context)
-        self._paths = SceneUpdateChannel("/paths", context=context)
-        self._events = LogChannel("/events", context=context)
-        self._metadata = foxglove.Channel("/episode/metadata", context=context, schema=METADATA_SCHEMA)
-        self._outcome = foxglove.Channel("/episode/outcome", context=context, schema=OUTCOME_SCHEMA)
-        self._llm = foxglove.Channel("/llm", context=context, schema=LLM_SCHEMA)
+        c = episode_channels(context)
+        if live is not None:  # every message also to the stream's channel of its topic
+            c = live.episode(c)
+        self._tf, self._camera, self._events, self._llm = c["/tf"], c["/camera/image"], c["/events"], c["/llm"]
+        self._scene, self._samples, self._goals = c["/scene"], c["/predictions/samples"], c["/predictions/goals"]
+        self._belief, self._paths = c["/belief"], c["/paths"]
+        self._metadata, self._outcome = c["/episode/metadata"], c["/episode/outcome"]
 
     def __enter__(self) -> EpisodeLogger:
         return self

@@ -585,6 +585,8 @@ def test_the_homes_expected_to_take_longest_run_first(data_root, tmp_path, monke
     """run_episodes hands the homes to the workers by expected cost (episodes x open floor), largest first."""
     from sim.dataset import home_path, load_home
 
+    from eval.core import run_folder
+
     specs = episode_specs(data_root, 1, 0)
     handed = []
 
@@ -592,13 +594,13 @@ def test_the_homes_expected_to_take_longest_run_first(data_root, tmp_path, monke
         handed.extend(groups)
         return iter(())
 
-    monkeypatch.setattr(objnav, "parallel_map_grouped", record)
-    objnav.run_episodes(specs, {}, (), 2, tmp_path / "episodes.jsonl", "test", data=data_root)
-    costs = [objnav._expected_cost(data_root, group) for group in handed]
+    monkeypatch.setattr(run_folder, "parallel_map_grouped", record)
+    run_folder.run_episodes(None, None, specs, {}, (), 2, tmp_path / "episodes.jsonl", "test", data=data_root)
+    costs = [run_folder.expected_cost(data_root, group) for group in handed]
     assert len(handed) == len({s.home_seed for s in specs}) >= 2 and costs == sorted(costs, reverse=True)
     assert all(group == [s for s in specs if s.home_seed == group[0].home_seed] for group in handed)
     home = load_home(home_path(data_root, 1, "val", handed[0][0].home_seed)).home
     assert costs[0] < len(handed[0]) * home.area  # the receptacles' tops are taken off the floor
     handed.clear()
-    objnav.run_episodes(specs, {}, (), 2, tmp_path / "again.jsonl", "test")  # without the data root: protocol order
+    run_folder.run_episodes(None, None, specs, {}, (), 2, tmp_path / "again.jsonl", "test")  # no data root: in order
     assert [g[0].home_seed for g in handed] == list(dict.fromkeys(s.home_seed for s in specs))
