@@ -9,7 +9,7 @@ camera's 160x120 segmentation render; eval.env.world). The world is set to tau_f
 scene at tau (and the history up to tau where its definition allows).
 Writes into --out (default outputs/objnav/habit<h>_<method>_<date-time>/): episodes.jsonl,
 summary.json, table.md, failures.png, mcap/episode_<i>.mcap (one per episode) and, with --video,
-videos/episode_<i>.mp4.
+videos/episode_<i>.mp4. With --live [PORT] Foxglove shows the episodes as they run (eval/logs/live.py).
 """
 
 from __future__ import annotations

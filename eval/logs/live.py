@@ -10,13 +10,15 @@ MCAP file and to the stream, and the file is the same byte for byte as without o
                 ...
 
 Each episode is one session of the server: when the next begins, the last one's channels are closed, the
-viewers are told to reset (a new session ID) and the episode's channels (`eval.logs.schemas.TOPICS`) are
-advertised anew, so every episode starts on an empty timeline at simulated time 0. The last episode's
-channels stay advertised until the stream closes. A viewer receives what is logged after it subscribed;
-as the metadata, the scene and the first goals are logged before any viewer can have subscribed to an
-episode's channels, the latest message of each channel is sent again whenever a viewer subscribes to it
-(the viewers already subscribed receive it twice). The server sends only what its clients subscribe to;
-a stream that no one watches costs the encoding of each message a second time.
+viewers are told to reset (the server's session ID changes) and the episode's channels
+(`eval.logs.schemas.TOPICS`) are advertised, so every episode starts on an empty timeline at simulated time 0.
+The last episode's channels stay advertised until the stream closes. A viewer receives what is logged after it
+subscribed; as the metadata, the scene and the first goals are logged before any viewer can have subscribed to
+an episode's channels, the latest message of each channel is sent again whenever a viewer subscribes to it
+(the viewers already subscribed receive it twice). The server sends only what its clients subscribe to; a
+stream that no one watches costs the encoding of each message a second time. The server's own thread reports
+subscriptions (`_Subscriptions`); the latest messages are sent again from the logging thread, with the next
+message logged, as the SDK calls `on_subscribe` before the subscription takes effect.
 """
 
 from __future__ import annotations
@@ -92,7 +94,7 @@ class LiveStream:
         return f"ws://{self.host}:{self.port}"
 
     def episode(self, channels: dict) -> dict[str, _Paired]:
-        """A new episode with the file's `channels` (by topic): the viewers reset and the episode's channels
+        """The next episode, with the file's `channels` (by topic): the viewers reset and the episode's channels
         are advertised; each returned channel logs to the file's and to the stream's of its topic."""
         for channel in self._channels:
             channel.close()

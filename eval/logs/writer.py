@@ -27,7 +27,8 @@ Topics (`eval.logs.schemas`), all with Foxglove's standard schemas except the th
     /episode/metadata      JSON (flowmaps.EpisodeMetadata)
     /episode/outcome       JSON (flowmaps.EpisodeOutcome)
 
-The file is written in LZ4 chunks (the `mcap` reader has no zstd without the `zstandard` package) and
+Given a `LiveStream` (`eval.logs.live`), every message also goes to the stream's channel of its topic; the
+file is the same. The file is written in LZ4 chunks (the `mcap` reader has no zstd without the `zstandard` package) and
 flushed at every event; leaving the `with` block on an exception logs the exception on /events and closes
 the file, so a crashed episode still leaves a readable log. Reading: `eval.logs.reader`.
 """

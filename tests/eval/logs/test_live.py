@@ -29,7 +29,7 @@ def test_a_late_viewer_gets_each_channels_latest_message(tmp_path, home, object_
         log.scene(home, object_boxes, 1)
         log.pose(0.0, 1.0, 2.0, 0.0)
         log.pose(0.2, 1.1, 2.0, 0.0)
-        viewer = foxglove_viewer(stream.url)  # it subscribes after all of it was sent
+        viewer = foxglove_viewer(stream.url)  # it subscribes after all of it is sent
         assert viewer.wait(lambda: len(viewer.advertised) == len(TOPICS))
         assert {c["topic"]: c["schemaName"] for c in viewer.advertised} == TOPICS
         assert viewer.wait(lambda: len(stream._subscriptions.pending) == len(TOPICS))
