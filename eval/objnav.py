@@ -354,7 +354,8 @@ def run_key(config: ObjNavConfig, options: tuple[str, ...], loaded: list[dict]) 
 
 def objnav(config: ObjNavConfig, recorded: argparse.Namespace | None = None) -> ObjNavResult:
     """Run the ObjNav protocol as `config` says: the CLI's code path. `recorded`: the options to record in
-    the provenance (the command line's; default the configuration's fields). Errors: `RunError`, one line."""
+    the provenance (the command line's; default the configuration's fields). With `config.live`, the episodes are
+    streamed on that port while the run lasts (`eval.logs.live`). Errors: `RunError`, one line."""
     if config.live is None:
         return _run(config, recorded)
     if config.workers != 1 or config.backend != "local" or not config.mcap:

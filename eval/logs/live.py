@@ -18,7 +18,7 @@ an episode's channels, the latest message of each channel is sent again whenever
 (the viewers already subscribed receive it twice). The server sends only what its clients subscribe to; a
 stream that no one watches costs the encoding of each message a second time. The server's own thread reports
 subscriptions (`_Subscriptions`); the latest messages are sent again from the logging thread, with the next
-message logged, as the SDK calls `on_subscribe` before the subscription takes effect.
+message logged, so that all of a channel's messages leave from one thread, in order.
 """
 
 from __future__ import annotations
