@@ -16,9 +16,7 @@ The last episode's channels stay advertised until the stream closes. A viewer re
 subscribed; as the metadata, the scene and the first goals are logged before any viewer can have subscribed to
 an episode's channels, the latest message of each channel is sent again whenever a viewer subscribes to it
 (the viewers already subscribed receive it twice). The server sends only what its clients subscribe to; a
-stream that no one watches costs the encoding of each message a second time. The server's own thread reports
-subscriptions (`_Subscriptions`); the latest messages are sent again from the logging thread, with the next
-message logged, so that all of a channel's messages leave from one thread, in order.
+stream that no one watches costs the encoding of each message a second time.
 """
 
 from __future__ import annotations
@@ -38,20 +36,14 @@ class LiveError(RuntimeError):
 
 
 class _Subscriptions(ServerListener):
-    """Notes the channels viewers subscribe to; the server calls it from its own thread."""
+    """Sends a channel's latest message again when a viewer subscribes to it; the server calls it from its
+    own thread once the subscription is in place."""
 
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.pending: set[int] = set()
+    def __init__(self, stream: LiveStream) -> None:
+        self.stream = stream
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        with self.lock:
-            self.pending.add(channel.id)
-
-    def take(self) -> set[int]:
-        with self.lock:
-            taken, self.pending = self.pending, set()
-        return taken
+        self.stream.resend(channel.id)
 
 
 class _Paired:
@@ -74,12 +66,12 @@ class LiveStream:
     def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1"):
         self.host = host
         self.context = foxglove.Context()
-        self._subscriptions = _Subscriptions()
+        self._lock = threading.Lock()  # the logging thread and the server's: a channel's messages in order
         self._channels: list = []  # the current episode's channels
         self._latest: dict[int, tuple] = {}  # channel id -> (channel, message, log time): the last one sent
         try:
             self.server = foxglove.start_server(
-                name="flowmaps-suite", host=host, port=port, context=self.context, server_listener=self._subscriptions
+                name="flowmaps-suite", host=host, port=port, context=self.context, server_listener=_Subscriptions(self)
             )
         except RuntimeError as exc:  # FoxgloveError: Failed to bind port: Address already in use (os error 98)
             reason = str(exc).removeprefix("FoxgloveError: ")
@@ -96,23 +88,27 @@ class LiveStream:
     def episode(self, channels: dict) -> dict[str, _Paired]:
         """The next episode, with the file's `channels` (by topic): the viewers reset and the episode's channels
         are advertised; each returned channel logs to the file's and to the stream's of its topic."""
-        for channel in self._channels:
-            channel.close()
-        self._latest.clear()
-        self.server.clear_session()
-        twins = episode_channels(self.context)
-        self._channels = list(twins.values())
+        with self._lock:
+            for channel in self._channels:
+                channel.close()
+            self._latest.clear()
+            self.server.clear_session()
+            twins = episode_channels(self.context)
+            self._channels = list(twins.values())
         return {topic: _Paired(channels[topic], twins[topic], self) for topic in channels}
 
     def send(self, channel, message, log_time: int | None) -> None:
-        """Log `message` on the stream's `channel`, after sending again the latest message of each channel
-        a viewer subscribed to since the last call."""
-        for channel_id in self._subscriptions.take():
+        """Log `message` on the stream's `channel` (one of the episode's)."""
+        with self._lock:
+            channel.log(message, log_time=log_time)
+            self._latest[channel.id()] = (channel, message, log_time)
+
+    def resend(self, channel_id: int) -> None:
+        """Log the latest message of the episode's channel `channel_id` again, if it has one."""
+        with self._lock:
             if channel_id in self._latest:
-                again, latest, at = self._latest[channel_id]
-                again.log(latest, log_time=at)
-        channel.log(message, log_time=log_time)
-        self._latest[channel.id()] = (channel, message, log_time)
+                channel, message, log_time = self._latest[channel_id]
+                channel.log(message, log_time=log_time)
 
     def close(self) -> None:
         """Stop the server (the viewers keep what they received); safe to call twice."""

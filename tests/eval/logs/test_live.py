@@ -32,16 +32,17 @@ def test_a_late_viewer_gets_each_channels_latest_message(tmp_path, home, object_
         viewer = foxglove_viewer(stream.url)  # it subscribes after all of it is sent
         assert viewer.wait(lambda: len(viewer.advertised) == len(TOPICS))
         assert {c["topic"]: c["schemaName"] for c in viewer.advertised} == TOPICS
-        assert viewer.wait(lambda: len(stream._subscriptions.pending) == len(TOPICS))
-        log.pose(0.4, 1.2, 2.0, 0.0)  # the latest messages are sent again before it
-        assert viewer.wait(lambda: "/scene" in viewer.received() and viewer.received()["/tf"] == 2)
+        sent = {"/episode/metadata", "/scene", "/tf"}
+        assert viewer.wait(lambda: set(viewer.received()) == sent)  # sent again as the viewer subscribes
+        log.pose(0.4, 1.2, 2.0, 0.0)
+        assert viewer.wait(lambda: viewer.received().get("/tf") == 2)
         viewer.close()
     first = {}
     for topic, log_time, payload in viewer.messages:
         first.setdefault(topic, (log_time, payload))
     assert json.loads(first["/episode/metadata"][1]) == {"home": home.seed, "method": "random"}
     assert first["/scene"][0] == 0 and first["/tf"][0] == 200_000_000  # the latest pose, at its own log time
-    assert set(viewer.received()) == {"/episode/metadata", "/scene", "/tf"}
+    assert set(viewer.received()) == sent
 
 
 def test_each_episode_is_a_session_of_its_own(tmp_path, foxglove_viewer):
@@ -50,8 +51,7 @@ def test_each_episode_is_a_session_of_its_own(tmp_path, foxglove_viewer):
         for episode in range(2):
             with EpisodeLogger(tmp_path / f"episode_{episode}.mcap", live=stream) as log:
                 assert viewer.wait(lambda: len(viewer.advertised) == len(TOPICS) * (episode + 1))
-                assert viewer.wait(lambda: len(stream._subscriptions.pending) == len(TOPICS))
-                log.outcome({"episode": episode})
+                log.outcome({"episode": episode})  # perhaps before the viewer subscribed: sent again then
                 assert viewer.wait(lambda: "/episode/outcome" in viewer.received())
             if episode == 0:  # the episode's channels stay until the next one begins
                 assert viewer.unadvertised == []
