@@ -45,7 +45,7 @@ from eval.methods import CHECKPOINT_ROOTS, REFERENCE_METHOD, build_method, metho
 from eval.methods.registry import describe_methods  # noqa: E402
 from robots.stepping import BaseCommand  # noqa: E402
 
-NO_DISPLAY_REMEDY = "run it on a desktop, or record episodes as videos with eval/objnav.py --video"
+NO_DISPLAY_REMEDY = "run it on a desktop, or watch a run in Foxglove with eval/objnav.py --live"
 
 
 def display_problem(environ=os.environ) -> str | None:
