@@ -115,18 +115,15 @@ def mujoco_release(record: dict) -> str:
     return machine.get("mujoco") or UNRECORDED_MUJOCO
 
 
-def release_note(records: dict[str, dict]) -> str:
-    """ "Physics: MuJoCo R." under a table of episodes, each release with its rows where they differ."""
+def release_label(records: dict[str, dict]) -> tuple[str, str]:
+    """The MuJoCo release of a table of episodes: (for its first header cell, for a line under it). One
+    release goes into the header ("MuJoCo 4.2.0"); several are named with their rows under the table."""
     by_release: dict[str, list[str]] = {}
     for name, record in records.items():
         by_release.setdefault(mujoco_release(record), []).append(name)
-    if len(by_release) <= 1:
-        return "".join(f"Physics: MuJoCo {release}." for release in by_release)
-    return (
-        "Physics: "
-        + "; ".join(f"MuJoCo {release} ({', '.join(names)})" for release, names in sorted(by_release.items()))
-        + "."
-    )
+    if len(by_release) == 1:
+        return f", MuJoCo {next(iter(by_release))}", ""
+    return "", "Physics: " + "; ".join(f"MuJoCo {r} ({', '.join(names)})" for r, names in sorted(by_release.items()))
 
 
 def _waiting(names, rows: dict, columns) -> list[list[str]]:
@@ -154,15 +151,13 @@ def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
 def nav_table(records: dict[str, dict], habit: int) -> str:
     """The ObjNav table of the result files `records`, with the MuJoCo release that measured them."""
     rows = {name: record["summary"] for name, record in records.items()}
-    header = [f"habit {habit}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
-    return (
-        markdown_table(
-            header,
-            [[name, *objnav_cells(values)] for name, values in rows.items()] + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS),
-        )
-        + "\n\n"
-        + release_note(records)
+    release, note = release_label(records)
+    header = [f"habit {habit}{release}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
+    table = markdown_table(
+        header,
+        [[name, *objnav_cells(values)] for name, values in rows.items()] + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS),
     )
+    return table + (f"\n\n{note}" if note else "")
 
 
 BELIEF_METHODS = method_names(tag="belief") + _PLUGINS
@@ -181,8 +176,9 @@ def belief_search(habit: int, planner: str) -> dict[str, dict]:
 
 def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
     """Every method under the belief search beside its paper-protocol row, with the ticks to find."""
+    release, note = release_label(belief)
     header = [
-        f"habit {habit}",
+        f"habit {habit}{release}",
         "search",
         *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS),
         "ticks to find (found)",
@@ -202,7 +198,7 @@ def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, plan
                 str(result["failures"]["mode_exhaustion"]),
             ]
         )
-    return markdown_table(header, rows) + "\n\n" + release_note(belief)
+    return markdown_table(header, rows) + (f"\n\n{note}" if note else "")
 
 
 def paired_note(a: dict, b: dict, column: str) -> str:
