@@ -4,9 +4,10 @@ the oracle posterior: minFDE@50, the receptacle log-loss and top-1 of the belief
     python benchmarks/flowmaps_val.py --habit 2 [--flowmaps PATH [PATH ...]] [--homes 100] [--large 25]
 
 Two sets of queries per home, every object of it:
-  protocol  the distributional protocol's (tau, tau_f) pairs (`eval.core.protocol.query_pairs`, 30 a object)
-  horizons  at the protocol's N_TAU taus, one tau_f drawn from each horizon bin (1 h, 2-24 h, 25-168 h,
-            169 h and more; seeded by habit, home and tau), 16 a object
+  protocol  every third of the distributional protocol's (tau, tau_f) pairs (`eval.core.protocol.query_pairs`):
+            10 an object, spanning the protocol's taus and horizons
+  horizons  at the first and third of the protocol's taus, one tau_f drawn from each horizon bin (1 h, 2-24 h,
+            25-168 h, 169 h and more; seeded by habit, home and tau), 8 an object
 Each method answers K = 50 samples per query (minFDE@50 and the belief the distributional protocol
 scores: the samples on the tops they rest on, with the belief search's floor); FreqPrior, HOMER and the
 oracle also give their exact beliefs. FlowMaps' belief is also scored from 100, 500 and 2000 samples on
@@ -48,6 +49,8 @@ HOMES_FILE = Path(__file__).resolve().parent / "val100.json"
 BASELINES = ("freqprior", "homer", "oracle_posterior")
 HORIZON_BINS = {"1 h": (1, 1), "2-24 h": (2, 24), "1-7 days": (25, 168), "beyond": (169, 10_000)}
 LARGE_COUNTS = (50, 100, 500, 2000)
+PROTOCOL_STRIDE = 3  # every third of the protocol's 30 pairs an object: 10, spanning its taus and horizons
+HORIZON_TAU_STRIDE = 2  # the first and third of the protocol's taus: 8 horizon queries an object
 
 
 def horizon_bin(hours: int) -> str:
@@ -58,7 +61,7 @@ def horizon_pairs(T: int, habit: int, seed: int) -> list[tuple[int, int]]:
     """At the protocol's taus, one tau_f from each horizon bin that fits before T."""
     rng = np.random.default_rng([habit, seed, 17])
     pairs = []
-    for tau in np.linspace(0, T - 2, N_TAU).round().astype(int):
+    for tau in np.linspace(0, T - 2, N_TAU).round().astype(int)[::HORIZON_TAU_STRIDE]:
         for low, high in HORIZON_BINS.values():
             high = min(high, T - 1 - int(tau))
             if low <= high:
@@ -69,7 +72,8 @@ def horizon_pairs(T: int, habit: int, seed: int) -> list[tuple[int, int]]:
 def home_queries(record, habit: int) -> list[tuple[str, object]]:
     T = record.assignment.shape[0]
     out = []
-    for name, pairs in (("protocol", query_pairs(T)), ("horizons", horizon_pairs(T, habit, record.home.seed))):
+    protocol = query_pairs(T)[::PROTOCOL_STRIDE]
+    for name, pairs in (("protocol", protocol), ("horizons", horizon_pairs(T, habit, record.home.seed))):
         for target in range(len(record.home.objects)):
             for tau, tau_f in pairs:
                 out.append((name, query_at(record.home, habit, record.assignment, record.boxes, target, tau, tau_f)))

@@ -40,3 +40,25 @@ def test_check_fails_on_a_changed_number_and_names_the_block(tmp_path, capsys):
     assert "block habit1 differs" in capsys.readouterr().err
     assert module.main(["--readme", str(readme)]) == 0
     assert readme.read_text() == text
+
+
+def test_a_table_names_the_mujoco_release_of_its_result_files():
+    measured = {"provenance": {"machine": {"mujoco": "4.2.0"}}}
+    stamped = {"stamp": {"machine": {"mujoco": "4.2.0"}}}
+    assert readme_tables.mujoco_release(measured) == readme_tables.mujoco_release(stamped) == "4.2.0"
+    assert readme_tables.mujoco_release({}) == readme_tables.UNRECORDED_MUJOCO  # files that predate the record
+    assert readme_tables.release_label({"a": measured, "b": stamped}) == (", MuJoCo 4.2.0", "")
+    header, note = readme_tables.release_label({"a": measured, "b": {}, "c": stamped})
+    assert header == "" and note == "Physics: MuJoCo 4.0.0 (b); MuJoCo 4.2.0 (a, c)"
+    table = readme_tables.nav_table({"flowmaps": {"summary": _SUMMARY, **measured}}, 2)
+    assert table.startswith("| habit 2, MuJoCo 4.2.0 | SR@1 |")
+
+
+_SUMMARY = {
+    "episodes": 1,
+    **{f"{c}@{k}": 0.5 for c in ("SR", "SPL") for k in (1, 5, 10)},
+    "mSR": 0.5,
+    "mSPL": 0.5,
+    "path_length_m": 1.0,
+    "steps": 10.0,
+}

@@ -174,9 +174,17 @@ def belief_search(habit: int, planner: str) -> dict[str, dict]:
     return rows
 
 
-def belief_table(nav: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
+def belief_table(nav_records: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
     """Every method under the belief search beside its paper-protocol row, with the ticks to find."""
-    release, note = release_label(belief)
+    nav = {name: record["summary"] for name, record in nav_records.items()}
+    shown = {f"{name} (paper)": nav_records[name] for name in belief if name in nav_records}
+    release, note = release_label({**shown, **{f"{name} (belief)": record for name, record in belief.items()}})
+    if note:  # the two searches measured apart: name each search's release
+        paper, searched = (
+            {mujoco_release(record) for record in records} for records in (shown.values(), belief.values())
+        )
+        if len(paper) == len(searched) == 1:
+            note = f"Physics: the paper rows on MuJoCo {paper.pop()}, the belief-search rows on {searched.pop()}."
     header = [
         f"habit {habit}{release}",
         "search",
@@ -244,12 +252,13 @@ def planner_table(habit: int) -> str:
     names = [name for name in BELIEF_METHODS if all(name in both[p] for p in PLANNERS)]
     if not names:
         return ""
-    header = [f"habit {habit}", *(f"{c} {p}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
+    release, note = release_label({f"{name} {p}": both[p][name] for name in names for p in PLANNERS})
+    header = [f"habit {habit}{release}", *(f"{c} {p}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
     rows = [
         [name, *(f"{100 * both[p][name]['summary'][c]:.1f}" for c in ("SR@1", "mSR", "mSPL") for p in PLANNERS)]
         for name in names
     ]
-    return markdown_table(header, rows)
+    return markdown_table(header, rows) + (f"\n\n{note}" if note else "")
 
 
 def receptacle_accuracy(habit: int) -> str:
@@ -321,7 +330,7 @@ def blocks() -> dict[str, str]:
     for habit in HABIT_IDS:
         rendered[f"habit{habit}"] = habit_block(habit)
         rendered[f"planners-habit{habit}"] = planner_table(habit)
-        nav = objnav(habit)
+        nav = objnav_records(habit)
         for planner in PLANNERS:
             belief = belief_search(habit, planner)
             if belief:
