@@ -21,6 +21,7 @@ ADDED_FIELDS = {
     (None, "coupling"): "ot",
     ("network", "time_encoding"): "tables",
     (None, "rest_on_surfaces"): False,
+    ("network", "query_box"): False,
 }
 
 
@@ -40,6 +41,10 @@ class NetworkConfig:
     no_scene_encoder: bool = False
     linear_bbox_emb: bool = False
     time_encoding: str = "tables"  # one of TIME_ENCODINGS
+    # The queried object's own box at tau in the conditioning (`FlowMapsNetwork.conditioning`), beside its
+    # class: the paper names the query by class alone, so the network has to find the object among the
+    # scene's tokens by attention before it can read where the object is.
+    query_box: bool = False
 
     def __post_init__(self) -> None:
         if self.time_encoding not in TIME_ENCODINGS:
@@ -201,6 +206,13 @@ def cpu() -> FlowMapsConfig:
     )
 
 
+def cpu_query_box() -> FlowMapsConfig:
+    """`cpu` with the queried object's box at tau in the conditioning (`NetworkConfig.query_box`): a trial
+    against `cpu`, measured on the development homes (benchmarks/flowmaps_val.py)."""
+    base = cpu()
+    return dataclasses.replace(base, name="cpu_query_box", network=dataclasses.replace(base.network, query_box=True))
+
+
 def ablation() -> FlowMapsConfig:
     """The shared recipe of the ablation study: `cpu` with a quarter of the flow steps (4500, the
     cosine schedule shortened with it), so that one habit's base and five ablations train in about
@@ -212,4 +224,9 @@ def ablation() -> FlowMapsConfig:
     )
 
 
-CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {"paper": paper, "cpu": cpu, "ablation": ablation}
+CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {
+    "paper": paper,
+    "cpu": cpu,
+    "cpu_query_box": cpu_query_box,
+    "ablation": ablation,
+}

@@ -31,7 +31,8 @@ VALIDATION_BATCH_SIZE = 256
 
 @dataclass
 class TrainingBatch:
-    """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f.
+    """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f
+    (`target_boxes`) and, where given, at tau (`query_boxes`, what `NetworkConfig.query_box` conditions on).
 
     `scene` holds one scene per sample, or, with `scene_index` [B] (long), fewer scenes that the
     samples share: sample k's scene is row scene_index[k] (the map encoder then runs once per scene).
@@ -42,6 +43,7 @@ class TrainingBatch:
     tau_f: Tensor
     target_boxes: Tensor
     scene_index: Tensor | None = None
+    query_boxes: Tensor | None = None
 
     def __post_init__(self) -> None:
         batch = self.size
@@ -67,6 +69,11 @@ class TrainingBatch:
             raise ValueError(
                 f"TrainingBatch.target_boxes must have shape [B, 6] = [{batch}, 6] (normalised, "
                 f"see flowmaps.tokens.normalise_boxes); got {tuple(self.target_boxes.shape)}"
+            )
+        if self.query_boxes is not None and tuple(self.query_boxes.shape) != (batch, 6):
+            raise ValueError(
+                f"TrainingBatch.query_boxes must have shape [B, 6] = [{batch}, 6] (normalised); "
+                f"got {tuple(self.query_boxes.shape)}"
             )
         if batch and (int(self.query_class.min()) < 0 or int(self.query_class.max()) >= NUM_OBJECT_CLASSES):
             raise ValueError(f"TrainingBatch.query_class must be object class ids in [0, {NUM_OBJECT_CLASSES})")
@@ -108,6 +115,7 @@ def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
         if s.tau != shared.tau or not same_boxes:
             raise ValueError(f"sample {k} does not share the scene of sample {k - k % queries_per_scene}")
     targets = torch.from_numpy(np.stack([s.target_box for s in samples]).astype(np.float64))
+    current = torch.from_numpy(np.stack([s.object_boxes[s.query] for s in samples]).astype(np.float64))
     return TrainingBatch(
         scene=scenes_from_arrays(
             [(s.receptacle_boxes, s.receptacle_classes, s.object_boxes, s.object_classes, s.tau) for s in scenes]
@@ -116,6 +124,7 @@ def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
         tau_f=torch.tensor([s.tau_f for s in samples], dtype=torch.long),
         target_boxes=normalise_boxes(targets).float(),
         scene_index=(torch.arange(len(samples)) // queries_per_scene) if queries_per_scene > 1 else None,
+        query_boxes=normalise_boxes(current).float(),
     )
 
 

@@ -295,6 +295,7 @@ class FlowMapsNetwork(nn.Module):
         self.tau_f_embedding = hour_embedding(config)
         self.horizon_embedding = HorizonEmbedding(width) if config.time_encoding == "clock" else None
         self.query_class_embedding = None if config.no_query_class else LabelEmbedding(NUM_OBJECT_CLASSES, width)
+        self.query_box_embedding = BoxEmbedding(width) if config.query_box else None
         self.blocks = nn.ModuleList(CDiTBlock(width, config.heads, config.mlp_ratio) for _ in range(config.cdit_depth))
         self.final_layer = FinalLayer(width, latent_dim)
         self._frozen_graphs: dict[str, Callable] = {}  # `inference.frozen_graph`'s cache; a plain dict, not a submodule
@@ -322,14 +323,24 @@ class FlowMapsNetwork(nn.Module):
     def __getstate__(self) -> dict:
         return {**self.__dict__, "_frozen_graphs": {}}  # copies and pickles trace their own graphs
 
-    def conditioning(self, t: Tensor, tau_f: Tensor, query_class: Tensor, tau: Tensor) -> Tensor:
-        """c = emb(t) + emb(tau_f) + emb(l_q) [+ emb(tau_f - tau), the `clock` encoding], [B, d]; tau is
-        each row's scene hour."""
+    def conditioning(
+        self, t: Tensor, tau_f: Tensor, query_class: Tensor, tau: Tensor, query_box: Tensor | None = None
+    ) -> Tensor:
+        """c = emb(t) + emb(tau_f) + emb(l_q) [+ emb(tau_f - tau), the `clock` encoding] [+ emb(b_q), the
+        queried object's normalised box at tau [B, 6], with `query_box`], [B, d]; tau is each row's scene hour."""
         c = self.time_embedding(t) + self.tau_f_embedding(tau_f)
         if self.horizon_embedding is not None:
             c = c + self.horizon_embedding(tau_f - tau)
         if self.query_class_embedding is not None:
             c = c + self.query_class_embedding(query_class)
+        if self.query_box_embedding is not None:
+            if query_box is None or tuple(query_box.shape) != (c.shape[0], 6):
+                got = None if query_box is None else tuple(query_box.shape)
+                raise ValueError(
+                    f"this network is conditioned on the queried object's box at tau (query_box): pass it as a "
+                    f"normalised [B, 6] = [{c.shape[0]}, 6] tensor; got {got}"
+                )
+            c = c + self.query_box_embedding(query_box)
         return c
 
     def velocity(
@@ -341,9 +352,11 @@ class FlowMapsNetwork(nn.Module):
         context: SceneContext,
         fold: bool | None = None,
         rows_per_scene: int = 1,
+        query_box: Tensor | None = None,
     ) -> Tensor:
         """z_t [B, M, d_z]; t [B] in [0, 1]; tau_f, query_class [B] long; context of B / rows_per_scene
-        scenes, row b using scene b // rows_per_scene -> [B, M, d_z].
+        scenes, row b using scene b // rows_per_scene -> [B, M, d_z]; query_box [B, 6] where the
+        configuration conditions on it (`NetworkConfig.query_box`).
 
         fold: attend without projecting the context (`CDiTBlock.forward_folded`; the same function up
         to float rounding); None picks the cheaper path for M samples a row (folded in training, M = 1).
@@ -357,7 +370,7 @@ class FlowMapsNetwork(nn.Module):
         for name, value in (("t", t), ("tau_f", tau_f), ("query_class", query_class)):
             if tuple(value.shape) != (batch,):
                 raise ValueError(f"{name} must have shape [B] = [{batch}]; got {tuple(value.shape)}")
-        c = self.conditioning(t, tau_f, query_class, context.tau.repeat_interleave(rows_per_scene))
+        c = self.conditioning(t, tau_f, query_class, context.tau.repeat_interleave(rows_per_scene), query_box)
         x = self.latent_lift(z_t)
         if fold is None:
             fold = folding_pays(z_t.shape[1], context.tokens.shape[1], self.config.width, self.config.heads)
@@ -373,5 +386,13 @@ class FlowMapsNetwork(nn.Module):
                 x = block.forward_with(x, block.conditioning_terms(c, context), keep)
         return self.final_layer(x, c)
 
-    def forward(self, z_t: Tensor, t: Tensor, tau_f: Tensor, query_class: Tensor, scene: SceneTokens) -> Tensor:
-        return self.velocity(z_t, t, tau_f, query_class, self.encode_scene(scene))
+    def forward(
+        self,
+        z_t: Tensor,
+        t: Tensor,
+        tau_f: Tensor,
+        query_class: Tensor,
+        scene: SceneTokens,
+        query_box: Tensor | None = None,
+    ) -> Tensor:
+        return self.velocity(z_t, t, tau_f, query_class, self.encode_scene(scene), query_box=query_box)

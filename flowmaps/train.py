@@ -96,7 +96,13 @@ def flow_matching_loss(
             # Not runs of equal length (collate makes those): one context row per sample.
             context, rows_per_scene = context.index(batch.scene_index), 1
     predicted = network.velocity(
-        path.z_t[:, None], path.t, batch.tau_f, batch.query_class, context, rows_per_scene=rows_per_scene
+        path.z_t[:, None],
+        path.t,
+        batch.tau_f,
+        batch.query_class,
+        context,
+        rows_per_scene=rows_per_scene,
+        query_box=batch.query_boxes if network.config.query_box else None,
     )[:, 0]
     return (predicted - path.target_velocity).square().mean()
 
