@@ -119,23 +119,21 @@ def other_products(calls: list[tuple]) -> list[dict]:
 
 
 def compiled_steps(predictor, scene, classes, tau_f, samples: int) -> dict:
-    """The 20 Euler steps of the query through `torch.compile` (inductor) against the frozen graph:
-    time for the 20 and the largest difference of the result (the compiled kernels round otherwise)."""
+    """The predictor's solver steps (20 Euler steps by default) of the query through `torch.compile`
+    (inductor) against the frozen graph: time for them all and the largest difference of the result (the
+    compiled kernels round otherwise)."""
     from flowmaps import inference
-    from flowmaps.flow import euler_times
+    from flowmaps.flow import evaluation_times, ode_solve
 
-    network = predictor.network
+    network, solver, nfe = predictor.network, predictor.solver, predictor.nfe
     with torch.inference_mode():
         context = inference.encode_scene(network, scene, frozen=True)
-        plan = inference.plan(network, euler_times(predictor.step_size), tau_f, classes, context, frozen=True)
+        plan = inference.plan(network, evaluation_times(solver, nfe), tau_f, classes, context, frozen=True)
         z0 = torch.randn((1, samples, network.latent_dim), generator=torch.Generator().manual_seed(0))
         compiled = torch.compile(lambda z, terms: inference._planned_velocity(network, z, terms, None), dynamic=False)
 
         def solve(step):
-            z = z0
-            for terms in plan.per_time:
-                z = z + predictor.step_size * step(z, terms)
-            return z
+            return ode_solve(lambda z, t: step(z, plan.per_time[plan.times[float(t)]]), z0, solver, nfe)
 
         start = time.perf_counter()
         difference = float((solve(compiled) - solve(plan.step)).abs().max())

@@ -1,4 +1,4 @@
-"""Flow matching pieces: the CondOT path, exact mini-batch OT coupling, the t sampler, the Euler solver."""
+"""Flow matching pieces: the CondOT path, exact mini-batch OT coupling, the t sampler, the fixed-step ODE solvers."""
 
 from __future__ import annotations
 
@@ -55,20 +55,88 @@ def sample_logit_normal(batch_size: int, generator: torch.Generator, device: tor
     return torch.sigmoid(torch.randn(batch_size, generator=generator, device=device))
 
 
-def euler_times(step_size: float = 0.05, device: torch.device | str = "cpu", dtype=torch.float32) -> Tensor:
-    """The explicit-Euler step times t_k = k h, k = 0 .. n - 1, n = round(1 / h), as `euler_solve` uses them."""
-    steps = round(1.0 / step_size)
-    if abs(steps * step_size - 1.0) > 1e-9:
-        raise ValueError(f"step_size must divide 1 into whole steps; got {step_size}")
-    return torch.tensor([k * step_size for k in range(steps)], device=device, dtype=dtype)
+Velocity = Callable[[Tensor, Tensor], Tensor]
 
 
-def euler_solve(velocity: Callable[[Tensor, Tensor], Tensor], z0: Tensor, step_size: float = 0.05) -> Tensor:
-    """Integrate dz/dt = velocity(z, t) from t = 0 to 1 by explicit Euler: z_{k+1} = z_k + h v(z_k, t_k).
+def _euler_step(velocity: Velocity, z: Tensor, h: float, t: Tensor) -> Tensor:
+    """z + h v(z, t_k)."""
+    return z + h * velocity(z, t[0])
 
-    t_k = `euler_times(step_size)` (20 steps for h = 0.05); `velocity` gets t as a 0-d tensor.
+
+def _midpoint_step(velocity: Velocity, z: Tensor, h: float, t: Tensor) -> Tensor:
+    """z + h v(z + h/2 v(z, t_k), t_k + h/2)."""
+    return z + h * velocity(z + (h / 2) * velocity(z, t[0]), t[1])
+
+
+def _heun_step(velocity: Velocity, z: Tensor, h: float, t: Tensor) -> Tensor:
+    """The explicit trapezoid: k1 = v(z, t_k), k2 = v(z + h k1, t_k + h); z + h/2 (k1 + k2)."""
+    k1 = velocity(z, t[0])
+    return z + (h / 2) * (k1 + velocity(z + h * k1, t[1]))
+
+
+def _rk4_step(velocity: Velocity, z: Tensor, h: float, t: Tensor) -> Tensor:
+    """Classical Runge-Kutta: k1 at (z, t_k), k2 at (z + h/2 k1, t_k + h/2), k3 at (z + h/2 k2, t_k + h/2),
+    k4 at (z + h k3, t_k + h); z + h/6 (k1 + 2 k2 + 2 k3 + k4)."""
+    k1 = velocity(z, t[0])
+    k2 = velocity(z + (h / 2) * k1, t[1])
+    k3 = velocity(z + (h / 2) * k2, t[1])
+    k4 = velocity(z + h * k3, t[2])
+    return z + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+# Per solver: its step, the velocity evaluations a step makes, and the grid its times lie on: points a
+# step (its start, and its middle where it evaluates there) and whether a step also evaluates at the
+# next one's start (so the last at t = 1).
+_SCHEMES = {
+    "euler": (_euler_step, 1, 1, False),
+    "midpoint": (_midpoint_step, 2, 2, False),
+    "heun": (_heun_step, 2, 1, True),
+    "rk4": (_rk4_step, 4, 2, True),
+}
+SOLVERS = tuple(_SCHEMES)
+
+
+def solver_steps(solver: str, nfe: int) -> int:
+    """The whole steps `solver` takes on [0, 1] with `nfe` velocity evaluations; a ValueError naming the
+    solver where it cannot use nfe in whole steps (midpoint and heun: an even nfe, rk4: a multiple of 4)."""
+    if solver not in _SCHEMES:
+        raise ValueError(f"unknown ODE solver {solver!r}; choose from {', '.join(SOLVERS)}")
+    per_step = _SCHEMES[solver][1]
+    if isinstance(nfe, bool) or not isinstance(nfe, int) or nfe < per_step or nfe % per_step:
+        raise ValueError(
+            f"{solver} evaluates the velocity {per_step} time{'s' * (per_step > 1)} a step, so nfe must be a "
+            f"positive multiple of {per_step}; got {nfe!r}"
+        )
+    return nfe // per_step
+
+
+def evaluation_times(
+    solver: str = "euler", nfe: int = 20, device: torch.device | str = "cpu", dtype=torch.float32
+) -> Tensor:
+    """Every time at which `ode_solve(..., solver, nfe)` evaluates the velocity, in order, once each: the
+    tensor the solver takes its times from, so that a plan of these times (`inference.plan`) holds each of
+    them bit for bit.
+
+    With n steps of h = 1 / n and t_k = k h: euler t_0 .. t_{n-1}; heun t_0 .. t_n; midpoint the steps'
+    starts and middles, j h/2 for j = 0 .. 2n - 1; rk4 j h/2 for j = 0 .. 2n.
     """
-    z = z0
-    for t in euler_times(step_size, z0.device, z0.dtype):
-        z = z + step_size * velocity(z, t)
+    steps = solver_steps(solver, nfe)
+    _, _, per_step, to_next = _SCHEMES[solver]
+    spacing = 1.0 / (per_step * steps)  # (2k) (h / 2) is k h exactly: halving a float is exact
+    return torch.tensor([j * spacing for j in range(per_step * steps + to_next)], device=device, dtype=dtype)
+
+
+def ode_solve(velocity: Velocity, z0: Tensor, solver: str = "euler", nfe: int = 20) -> Tensor:
+    """Integrate dz/dt = velocity(z, t) from t = 0 to 1 in fixed steps, `nfe` velocity evaluations in all.
+
+    solver (`SOLVERS`): euler (1 evaluation a step, first order), midpoint or heun (2, second order), rk4
+    (4, fourth order); n = nfe / evaluations a step, h = 1 / n. `velocity` gets t as a 0-d tensor, one of
+    `evaluation_times(solver, nfe)`. Euler at nfe = 20: z_{k+1} = z_k + 0.05 v(z_k, 0.05 k).
+    """
+    steps = solver_steps(solver, nfe)
+    times = evaluation_times(solver, nfe, z0.device, z0.dtype)
+    step, _, per_step, to_next = _SCHEMES[solver]
+    h, z = 1.0 / steps, z0
+    for k in range(steps):
+        z = step(velocity, z, h, times[per_step * k : per_step * k + per_step + to_next])
     return z

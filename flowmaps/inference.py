@@ -54,7 +54,8 @@ def plan(
     context: SceneContext,
     frozen: bool = False,
 ) -> VelocityPlan:
-    """Everything of v(z, t) that does not depend on z, for all solver times [n] at once.
+    """Everything of v(z, t) that does not depend on z, for all solver times [n] at once
+    (`flowmaps.flow.evaluation_times`).
 
     For B rows and n times: the conditioning, every block's modulations and context keys/values,
     batched as n B rows (one matrix product per layer instead of n). The plan is then called as

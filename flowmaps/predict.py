@@ -10,7 +10,7 @@ from torch import Tensor
 
 from flowmaps import inference
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
-from flowmaps.flow import euler_solve, euler_times
+from flowmaps.flow import evaluation_times, ode_solve, solver_steps
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import SceneTokens, denormalise_boxes
 from flowmaps.vae import VAE, LatentStatistics
@@ -18,20 +18,25 @@ from flowmaps.vae import VAE, LatentStatistics
 
 @dataclass
 class FlowMapsPredictor:
-    """A trained network, its VAE and latent statistics, in eval mode."""
+    """A trained network, its VAE and latent statistics, in eval mode; samples integrate the flow by
+    `solver` with `nfe` velocity evaluations (`flowmaps.flow.ode_solve`; euler at 20: steps of 0.05)."""
 
     network: FlowMapsNetwork
     vae: VAE
     statistics: LatentStatistics
-    step_size: float = 0.05
+    solver: str = "euler"
+    nfe: int = 20
 
     def __post_init__(self) -> None:
+        solver_steps(self.solver, self.nfe)  # a ValueError naming the solver where nfe does not suit it
         self.network.eval()
         self.vae.eval()
 
     @staticmethod
-    def from_checkpoint(directory: str | Path, use_ema: bool = True) -> FlowMapsPredictor:
-        """Load a flow checkpoint written by `train_flow` (EMA weights by default)."""
+    def from_checkpoint(
+        directory: str | Path, use_ema: bool = True, solver: str = "euler", nfe: int = 20
+    ) -> FlowMapsPredictor:
+        """Load a flow checkpoint written by `train_flow` (EMA weights by default), to sample by `solver`."""
         config = read_checkpoint_config(directory)
         network = FlowMapsNetwork(config.network, config.latent_dim)
         vae = VAE(config.vae, config.latent_dim)
@@ -40,7 +45,7 @@ class FlowMapsPredictor:
             raise ValueError(
                 f"{directory}: the checkpoint holds no latent statistics; it is not a finished flow checkpoint"
             )
-        return FlowMapsPredictor(network, vae, checkpoint.latent_statistics)
+        return FlowMapsPredictor(network, vae, checkpoint.latent_statistics, solver, nfe)
 
     @torch.inference_mode()
     def sample_boxes(
@@ -49,9 +54,9 @@ class FlowMapsPredictor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each.
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
-        keys/values are computed for all Euler steps at once (`inference.plan`) and shared by its
-        N samples; on the CPU the map encoder and each step run as TorchScript-frozen graphs
-        (`inference.frozen_graph`).
+        keys/values are computed for all the solver's evaluation times at once (`inference.plan`) and
+        shared by its N samples; on the CPU the map encoder and each velocity evaluation run as
+        TorchScript-frozen graphs (`inference.frozen_graph`).
         """
         if scene.batch_size != 1:
             raise ValueError(
@@ -70,9 +75,8 @@ class FlowMapsPredictor:
         )
         query_classes, tau_f = query_classes.to(device), tau_f.to(device)
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
-        plan = inference.plan(
-            self.network, euler_times(self.step_size, device, z0.dtype), tau_f, query_classes, context, frozen=True
-        )
-        z1 = euler_solve(plan, z0, self.step_size)
+        times = evaluation_times(self.solver, self.nfe, device, z0.dtype)
+        plan = inference.plan(self.network, times, tau_f, query_classes, context, frozen=True)
+        z1 = ode_solve(plan, z0, self.solver, self.nfe)
         boxes, _ = self.vae.decode(self.statistics.destandardise(z1))
         return denormalise_boxes(boxes)

@@ -1,12 +1,13 @@
 import itertools
 import math
+import re
 
 import pytest
 import torch
 from torch import nn
 
 from flowmaps.configs import OptimiserConfig
-from flowmaps.flow import condot_path, euler_solve, ot_coupling, sample_logit_normal
+from flowmaps.flow import SOLVERS, condot_path, evaluation_times, ode_solve, ot_coupling, sample_logit_normal
 from flowmaps.train import learning_rate
 
 
@@ -56,19 +57,85 @@ def test_logit_normal_times_follow_the_generator_and_the_distribution():
 
 def test_euler_takes_twenty_steps_at_the_grid_times():
     times = []
-    euler_solve(lambda z, t: times.append(float(t)) or torch.zeros_like(z), torch.zeros(1), step_size=0.05)
-    assert times == pytest.approx([0.05 * k for k in range(20)])
-    with pytest.raises(ValueError, match="step_size must divide 1"):
-        euler_solve(lambda z, t: z, torch.zeros(1), step_size=0.3)
+    ode_solve(lambda z, t: times.append(float(t)) or torch.zeros_like(z), torch.zeros(1))
+    assert times == [float(torch.tensor(0.05 * k)) for k in range(20)]
+    assert torch.equal(evaluation_times("euler", 20), torch.tensor([k * 0.05 for k in range(20)]))
+
+
+@pytest.mark.parametrize("solver, h", [("euler", 0.125), ("midpoint", 0.25), ("heun", 0.25), ("rk4", 0.5)])
+def test_each_solver_evaluates_nfe_times_at_its_planned_times(solver, h):
+    """At nfe = 8 a solver evaluates the velocity 8 times, each at one of `evaluation_times` (the very
+    floats a plan looks up) and at every one of them, in steps of h: from 0 by h (by h / 2 where a step
+    evaluates at its middle) up to 1 where a step evaluates at its end, else to the last step's start."""
+    seen = []
+    ode_solve(lambda z, t: seen.append(float(t)) or torch.ones_like(z), torch.zeros(1), solver, 8)
+    times = [float(t) for t in evaluation_times(solver, 8)]
+    middles, ends = solver in ("midpoint", "rk4"), solver in ("heun", "rk4")
+    assert len(seen) == 8 and set(seen) == set(times)
+    assert times == [j * (h / 2 if middles else h) for j in range(len(times))]
+    assert times[-1] == (1.0 if ends else 1.0 - (h / 2 if middles else h))
+
+
+@pytest.mark.parametrize(
+    "solver, nfe, message",
+    [
+        (
+            "midpoint",
+            5,
+            "midpoint evaluates the velocity 2 times a step, so nfe must be a positive multiple of 2; got 5",
+        ),
+        ("heun", 7, "heun evaluates the velocity 2 times"),
+        ("rk4", 10, "rk4 evaluates the velocity 4 times a step, so nfe must be a positive multiple of 4; got 10"),
+        ("rk4", 2, "multiple of 4; got 2"),
+        ("euler", 0, "euler evaluates the velocity 1 time a step, so nfe must be a positive multiple of 1; got 0"),
+        ("euler", 2.0, "got 2.0"),
+        ("rk5", 4, "unknown ODE solver 'rk5'; choose from euler, midpoint, heun, rk4"),
+    ],
+)
+def test_an_nfe_a_solver_cannot_use_in_whole_steps_is_refused(solver, nfe, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        ode_solve(lambda z, t: z, torch.zeros(1), solver, nfe)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        evaluation_times(solver, nfe)
 
 
 def test_euler_integrates_straight_line_fields_exactly():
     """The CondOT field towards one point, v(z, t) = (z1 - z) / (1 - t), has straight trajectories."""
     generator = torch.Generator().manual_seed(0)
     z0, z1 = torch.randn(8, 3, generator=generator, dtype=torch.float64), torch.randn(3, dtype=torch.float64)
-    torch.testing.assert_close(euler_solve(lambda z, t: (z1 - z) / (1 - t), z0), z1.expand(8, 3), atol=1e-9, rtol=0)
-    shift = torch.tensor([1.0, -2.0, 0.5], dtype=torch.float64)
-    torch.testing.assert_close(euler_solve(lambda z, t: shift.expand_as(z), z0), z0 + shift, atol=1e-12, rtol=0)
+    torch.testing.assert_close(ode_solve(lambda z, t: (z1 - z) / (1 - t), z0), z1.expand(8, 3), atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_every_solver_integrates_a_time_linear_field_exactly(solver):
+    """v(z, t) = a + b t: z(1) = z0 + a + b / 2, which Euler misses by b h / 2 and the others hit."""
+    z0 = torch.randn(8, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    a, b = torch.tensor([1.0, -2.0, 0.5], dtype=torch.float64), torch.tensor([0.5, 1.0, -3.0], dtype=torch.float64)
+    solved = ode_solve(lambda z, t: (a + b * t).expand_as(z), z0, solver, 4)
+    exact = z0 + a + b / 2
+    miss = b * 0.25 / 2 if solver == "euler" else torch.zeros(3, dtype=torch.float64)
+    torch.testing.assert_close(exact - solved, miss.expand(8, 3), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("solver, order", [("euler", 1), ("midpoint", 2), ("heun", 2), ("rk4", 4)])
+def test_each_solver_converges_at_its_order(solver, order):
+    """dz/dt = sin(z) + t^2, a field that curves: the error at t = 1 against a fine RK4 solution shrinks by
+    about 2^order each time the steps halve (8, 16, 32 steps)."""
+    velocity = lambda z, t: torch.sin(z) + t * t
+    z0 = torch.tensor([0.7, -1.3], dtype=torch.float64)
+    exact = ode_solve(velocity, z0, "rk4", 8192)
+    per_step = {"euler": 1, "midpoint": 2, "heun": 2, "rk4": 4}[solver]
+    errors = [float((ode_solve(velocity, z0, solver, per_step * n) - exact).abs().max()) for n in (8, 16, 32)]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert all(2**order * 0.8 < r < 2**order * 1.25 for r in ratios), (errors, ratios)
+
+
+def test_rk4_of_an_exponential_matches_its_taylor_polynomial():
+    """One RK4 step of dz/dt = z is z0 (1 + h + h^2/2 + h^3/6 + h^4/24): the tableau's weights."""
+    z0 = torch.tensor([1.0, 2.0], dtype=torch.float64)
+    torch.testing.assert_close(ode_solve(lambda z, t: z, z0, "rk4", 4), z0 * (1 + 1 + 1 / 2 + 1 / 6 + 1 / 24))
+    torch.testing.assert_close(ode_solve(lambda z, t: z, z0, "heun", 2), z0 * (1 + 1 + 1 / 2))
+    torch.testing.assert_close(ode_solve(lambda z, t: z, z0, "midpoint", 2), z0 * (1 + 1 + 1 / 2))
 
 
 def eight_gaussians(n: int, generator: torch.Generator) -> torch.Tensor:
@@ -115,7 +182,7 @@ def test_flow_core_learns_eight_gaussians():
         optimizer.step()
     with torch.no_grad():
         noise = torch.randn(2000, 2, generator=generator)
-        samples = euler_solve(velocity, noise)
+        samples = ode_solve(velocity, noise)
     target = eight_gaussians(2000, generator)
     assert sliced_wasserstein(samples, target, generator) < 0.2
     assert sliced_wasserstein(noise, target, generator) > 0.4

@@ -17,7 +17,7 @@ def test_planned_velocity_equals_the_step_by_step_velocity(
 
     One query runs the fused LayerNorm modulation; rows of one scene drop the padded tokens' keys and
     attend without a mask; rows of two scenes (different padding) keep the mask."""
-    from flowmaps.flow import euler_solve, euler_times
+    from flowmaps.flow import evaluation_times, ode_solve
 
     network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
     queries, samples = len(rows), 4
@@ -25,15 +25,15 @@ def test_planned_velocity_equals_the_step_by_step_velocity(
     assert scenes.padding_mask[0].any() and not torch.equal(scenes.padding_mask[0], scenes.padding_mask[1])
     with torch.no_grad():
         context = network.encode_scene(scenes).index(torch.tensor(rows))
-        times = euler_times(0.05)
+        times = evaluation_times("euler", 20)
         plan = inference.plan(network, times, tau_f, query, context)
         assert (plan.keep is None) == (len(set(rows)) == 1)
         for t in times[[0, 7, 19]]:
             torch.testing.assert_close(
                 plan(z, t), network.velocity(z, t.expand(queries), tau_f, query, context), atol=1e-5, rtol=1e-5
             )
-        planned = euler_solve(plan, z, 0.05)
-        stepwise = euler_solve(lambda x, t: network.velocity(x, t.expand(queries), tau_f, query, context), z, 0.05)
+        planned = ode_solve(plan, z)
+        stepwise = ode_solve(lambda x, t: network.velocity(x, t.expand(queries), tau_f, query, context), z)
     torch.testing.assert_close(planned, stepwise, atol=1e-5, rtol=1e-5)
     assert float((planned - z).abs().mean()) > 1e-2
     with pytest.raises(ValueError, match="not one of the planned times"):
@@ -45,10 +45,10 @@ def test_frozen_plan_runs_the_same_arithmetic(scenes, time_encoding, tiny_config
     """The TorchScript-frozen step and map encoder equal the eager ones exactly, for one row and for
     several rows of one scene, at other sample, token and scene counts than the traced ones, and
     follow weights that load_state_dict replaced."""
-    from flowmaps.flow import euler_times
+    from flowmaps.flow import evaluation_times
 
     network = network_with_random_gates(tiny_config(time_encoding=time_encoding))
-    times = euler_times(0.05)
+    times = evaluation_times("euler", 20)
     with torch.inference_mode():
         encoded = network.encode_scene(scenes)
         for scene, queries, samples in ((0, 1, 4), (2, 1, 9), (0, 3, 4), (3, 3, 2)):

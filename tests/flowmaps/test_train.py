@@ -12,7 +12,7 @@ import flowmaps.train_vae
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.configs import OptimiserConfig
 from flowmaps.data import TrainingBatch
-from flowmaps.flow import condot_path, euler_solve, ot_coupling, sample_logit_normal
+from flowmaps.flow import condot_path, ode_solve, ot_coupling, sample_logit_normal
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import OBJECT, SceneTokens
 from flowmaps.train import flow_matching_loss, learning_rate, train_flow, train_vae
@@ -78,7 +78,7 @@ def test_cdit_learns_a_two_mode_target_per_query_class(rng, tiny_config, random_
         context = network.encode_scene(scene.index(torch.zeros(2, dtype=torch.long)))
         z0 = torch.randn(2, 400, 2, generator=generator)
         queries = torch.tensor([0, 1])
-        samples = euler_solve(lambda z, t: network.velocity(z, t.expand(2), tau_f[:2], queries, context), z0)
+        samples = ode_solve(lambda z, t: network.velocity(z, t.expand(2), tau_f[:2], queries, context), z0)
     for query in (0, 1):
         distances = torch.cdist(samples[query], modes[query])
         near = distances.min(dim=1).values < 0.5
