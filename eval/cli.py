@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from sim.dataset import HABIT_IDS
 
 from flowmaps.configs import ABLATIONS, CONFIGS
+from flowmaps.flow import SOLVERS, solver_steps
 
 
 def add_data_option(parser: argparse.ArgumentParser) -> None:
@@ -21,8 +25,9 @@ def add_data_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_checkpoint_options(parser: argparse.ArgumentParser, flowmaps: bool = True) -> None:
-    """--checkpoints (the roots), and with `flowmaps` FlowMaps' --flowmaps-config."""
+def add_checkpoint_options(parser: CommandParser, flowmaps: bool = True) -> None:
+    """--checkpoints (the roots), and with `flowmaps` FlowMaps' options (`FlowMapsOptions`): --flowmaps-config,
+    --flowmaps-solver and --flowmaps-nfe, the two checked together once parsed."""
     parser.add_argument(
         "--checkpoints",
         type=Path,
@@ -39,6 +44,48 @@ def add_checkpoint_options(parser: argparse.ArgumentParser, flowmaps: bool = Tru
         help=f"which trained FlowMaps configuration (<checkpoints>/habit<h>/<config>; default cpu): "
         f"{', '.join(sorted(CONFIGS))}, optionally with ablations (ablation+no_query_class)",
     )
+    parser.add_argument(
+        "--flowmaps-solver",
+        default="euler",
+        choices=SOLVERS,
+        help="the ODE solver FlowMaps integrates its samples with, from noise at t = 0 to t = 1: euler (default), "
+        "midpoint, heun (both second order) or rk4 (fourth order); quality per solver in docs/cpu_recipe.md",
+    )
+    parser.add_argument(
+        "--flowmaps-nfe",
+        default=20,
+        type=positive_int("--flowmaps-nfe"),
+        help="the velocity evaluations of a FlowMaps sample (default 20): a multiple of 2 for midpoint and heun, "
+        "of 4 for rk4",
+    )
+    parser.checks.append(flowmaps_sampling_error)
+
+
+@dataclass
+class FlowMapsOptions:
+    """FlowMaps' options in a run's configuration, as `add_checkpoint_options` parses them: the trained
+    configuration and the ODE solver its samples are integrated by, with its velocity evaluations
+    (`flowmaps.flow.ode_solve`). A command's configuration inherits the fields; `fields_of` reads them."""
+
+    flowmaps_config: str = "cpu"
+    flowmaps_solver: str = "euler"
+    flowmaps_nfe: int = 20
+
+    @staticmethod
+    def fields_of(source, used: bool = True) -> dict:
+        """The FlowMaps fields of `source` (a configuration or the parsed options) by name, as a configuration,
+        a run's record and `eval.methods.method_options` take them; each None where `used` is false (a run
+        whose method takes no FlowMaps options)."""
+        return {f.name: getattr(source, f.name) if used else None for f in dataclasses.fields(FlowMapsOptions)}
+
+
+def flowmaps_sampling_error(args: argparse.Namespace) -> str | None:
+    """Why --flowmaps-nfe does not suit --flowmaps-solver, in one line; None when it does."""
+    try:
+        solver_steps(args.flowmaps_solver, args.flowmaps_nfe)
+    except ValueError as exc:
+        return f"--flowmaps-solver {args.flowmaps_solver} with --flowmaps-nfe {args.flowmaps_nfe}: {exc}"
+    return None
 
 
 def flowmaps_config_name(value: str) -> str:
@@ -64,10 +111,19 @@ def command_name() -> str:
 
 class CommandParser(argparse.ArgumentParser):
     """The commands' parser: its usage line names the command as it was called (`command_name`), and a bad
-    option is one line, `error: ... (see --help)`, exit 2."""
+    option is one line, `error: ... (see --help)`, exit 2. `checks`: functions of the parsed options that say
+    in one line what is wrong with them together (None when nothing is), refused the same way."""
 
     def __init__(self, **kwargs):
         super().__init__(**{"prog": command_name(), **kwargs})
+        self.checks: list[Callable[[argparse.Namespace], str | None]] = []
+
+    def parse_known_args(self, args=None, namespace=None):
+        namespace, extras = super().parse_known_args(args, namespace)
+        for check in self.checks:
+            if problem := check(namespace):
+                self.error(problem)
+        return namespace, extras
 
     def error(self, message: str):
         self.exit(2, f"error: {message} (see {self.prog} --help)\n")

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from eval.cli import (
     CommandParser,
+    FlowMapsOptions,
     add_checkpoint_options,
     add_data_option,
     add_llm_options,
@@ -175,7 +176,7 @@ def distributional_table(summary: dict[str, dict], title: str) -> str:
 
 
 @dataclass
-class DistributionalConfig:
+class DistributionalConfig(FlowMapsOptions):
     """One run of the distributional protocol, as `python eval/distributional.py` runs it: written to
     summary.json (`to_json`) and loadable from it (`from_json`). `methods`: registered names, installed
     plug-ins' names or `package.module:factory`."""
@@ -185,7 +186,6 @@ class DistributionalConfig:
     seed: int = 0
     homes: int | None = None  # the first N minival homes; None: all 25
     plots: int = 0  # top-down figures of the first N queries of the first minival home, per method
-    flowmaps_config: str = "cpu"
     llm: LLMSettings | None = None
     data: Path = Path("data")
     checkpoints: tuple[Path, ...] = CHECKPOINT_ROOTS
@@ -215,7 +215,7 @@ class DistributionalResult:
 
 
 def _setup_worker(config: DistributionalConfig, name: str, habit: int, data: Path, checkpoints, plot_home) -> dict:
-    options = method_options(config.flowmaps_config, config.llm)
+    options = method_options(llm_settings=config.llm, **FlowMapsOptions.fields_of(config))
     return dict(
         method=build_method(name, habit, data, checkpoints, options, "distributional"),
         habit=habit,
@@ -242,7 +242,7 @@ def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
 def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
     """Every method on every habit's minival homes; results do not depend on the workers (per-home seeds).
     The checkpoints and tables the methods load are appended to `loaded`."""
-    options, out = method_options(config.flowmaps_config, config.llm), config.out
+    options, out = method_options(llm_settings=config.llm, **FlowMapsOptions.fields_of(config)), config.out
     data, checkpoints, habits = config.data, config.checkpoints, list(config.habits)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
@@ -310,7 +310,7 @@ def distributional(config: DistributionalConfig, recorded: argparse.Namespace | 
         "seed": config.seed,
         "seconds": round(seconds, 1),
         "workers": config.workers,
-        "flowmaps_config": config.flowmaps_config,
+        **FlowMapsOptions.fields_of(config),
         "homes": config.homes or MINIVAL_HOMES,
         "methods": summary,
         "config": config.to_json(),
@@ -383,7 +383,7 @@ def main(argv=None) -> int:
         seed=args.seed,
         homes=args.homes,
         plots=max(0, args.plot),
-        flowmaps_config=args.flowmaps_config,
+        **FlowMapsOptions.fields_of(args),
         llm=llm_settings(args),
         data=args.data,
         checkpoints=tuple(args.checkpoints),

@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from eval.cli import (
     CommandParser,
+    FlowMapsOptions,
     add_checkpoint_options,
     add_data_option,
     add_llm_options,
@@ -63,7 +64,7 @@ WORKER_MODULES = ("eval.env.runner", "eval.logs.writer", "torch", "sklearn.clust
 
 
 @dataclass
-class ObjNavConfig:
+class ObjNavConfig(FlowMapsOptions):
     """One ObjNav run, as `python eval/objnav.py` runs it: written to run.json (`to_json`) and loadable from
     it (`from_json`). `method`: a registered name, an installed plug-in's name, `package.module:factory`,
     or (from Python) a method object itself."""
@@ -76,7 +77,6 @@ class ObjNavConfig:
     planner: str = "lookahead"
     point_miss: float = POINT_MISS
     spread: float = SPREAD
-    flowmaps_config: str = "cpu"
     llm: LLMSettings | None = None
     data: Path = Path("data")
     checkpoints: tuple[Path, ...] = CHECKPOINT_ROOTS
@@ -104,7 +104,7 @@ class ObjNavConfig:
 
     def options(self) -> dict:
         """The method's namespaced options (`eval.methods.method_options`)."""
-        return method_options(self.flowmaps_config, self.llm)
+        return method_options(llm_settings=self.llm, **FlowMapsOptions.fields_of(self))
 
     def to_json(self) -> dict:
         return {**run_config.to_json(self), "method": self.method_name}
@@ -341,7 +341,7 @@ def write_results(
     repairs = row_repairs(rows)
     record = {
         "method": name,
-        "flowmaps_config": config.flowmaps_config,
+        **FlowMapsOptions.fields_of(config),
         "habit": config.habit,
         "seed": config.seed,
         "search": config.search,
@@ -373,7 +373,7 @@ def run_key(config: ObjNavConfig, options: tuple[str, ...], loaded: list[dict]) 
         "habit": config.habit,
         "seed": config.seed,
         "checkpoints": [record["sha256"] for record in loaded],
-        "flowmaps_config": config.flowmaps_config if "flowmaps" in options else None,
+        **FlowMapsOptions.fields_of(config, "flowmaps" in options),
         **({"llm_model": (config.llm or LLMSettings()).model} if "llm" in options else {}),
         "search": config.search,
         **(
@@ -453,7 +453,7 @@ def config_of(args: argparse.Namespace) -> ObjNavConfig:
         planner=args.planner,
         point_miss=args.point_miss,
         spread=args.spread,
-        flowmaps_config=args.flowmaps_config,
+        **FlowMapsOptions.fields_of(args),
         llm=llm_settings(args),
         data=args.data,
         checkpoints=tuple(args.checkpoints),

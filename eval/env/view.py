@@ -36,7 +36,7 @@ from sim.dataset import HABIT_IDS  # noqa: E402
 import dm_env  # noqa: E402
 import glfw  # noqa: E402
 
-from eval.cli import CommandParser, add_checkpoint_options, add_data_option, bounded_int  # noqa: E402
+from eval.cli import CommandParser, FlowMapsOptions, add_checkpoint_options, add_data_option, bounded_int  # noqa: E402
 from eval.core.records import EpisodeResult  # noqa: E402
 from eval.env.episodes import episode_specs  # noqa: E402
 from eval.env.objnav_env import ObjNavEnvironment  # noqa: E402
@@ -178,7 +178,7 @@ def main(argv=None) -> int:
             args.habit,
             args.data,
             args.checkpoints or list(CHECKPOINT_ROOTS),
-            method_options(args.flowmaps_config),
+            method_options(**FlowMapsOptions.fields_of(args)),
             protocol="objnav",
         )
         loader, policy = viewer_session(args.data, args.habit, method, args.episode, args.seed)

@@ -4,7 +4,8 @@ the tables, the Makefile targets, the benchmarks) derives from the registry's ta
 
 Methods answer a `eval.core.protocol.Query`; `build_method` makes one for a habit from the data set root
 (FreqPrior's table), the checkpoint roots (the trained models: FlowMaps, HOMER, SGM) and the method
-options, namespaced by family (`{"flowmaps": {"config": "cpu"}, "llm": LLMSettings(...)}`). A name of the
+options, namespaced by family (`{"flowmaps": {"config": "cpu", "solver": "euler", "nfe": 20}, "llm":
+LLMSettings(...)}`). A name of the
 form `package.module:factory`, or an installed plug-in's name, builds a user's method the same way.
 """
 
@@ -48,9 +49,13 @@ def build_method(
     return build(name, context, protocol)
 
 
-def method_options(flowmaps_config: str = "cpu", llm_settings=None) -> dict[str, object]:
-    """The namespaced options of the shipped method families: FlowMaps' configuration, the LLM settings."""
-    return {"flowmaps": {"config": flowmaps_config}, **({"llm": llm_settings} if llm_settings is not None else {})}
+def method_options(
+    flowmaps_config: str = "cpu", llm_settings=None, flowmaps_solver: str = "euler", flowmaps_nfe: int = 20
+) -> dict[str, object]:
+    """The namespaced options of the shipped method families: FlowMaps' configuration and the ODE solver its
+    samples are integrated by, with its velocity evaluations (`eval.cli.FlowMapsOptions`); the LLM settings."""
+    flowmaps = {"config": flowmaps_config, "solver": flowmaps_solver, "nfe": flowmaps_nfe}
+    return {"flowmaps": flowmaps, **({"llm": llm_settings} if llm_settings is not None else {})}
 
 
 __all__ = [

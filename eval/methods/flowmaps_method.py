@@ -43,8 +43,9 @@ def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
 class FlowMaps(Method):
     name = "flowmaps"
 
-    def __init__(self, checkpoint: Path):
-        self.predictor = FlowMapsPredictor.from_checkpoint(checkpoint)
+    def __init__(self, checkpoint: Path, solver: str = "euler", nfe: int = 20):
+        """The flow checkpoint's model, its samples integrated by `solver` with `nfe` velocity evaluations."""
+        self.predictor = FlowMapsPredictor.from_checkpoint(checkpoint, solver=solver, nfe=nfe)
         self.checkpoints = (Path(checkpoint),)
         # the configuration's sampling switch: decoded centres moved onto the nearest receptacle top
         self.rest_on_surfaces = read_checkpoint_config(checkpoint).rest_on_surfaces
@@ -119,7 +120,8 @@ def _flowmaps_checkpoint(context: BuildContext) -> Path:
     options=("flowmaps",),
 )
 def build_flowmaps(context: BuildContext) -> FlowMaps:
-    return FlowMaps(_flowmaps_checkpoint(context))
+    options = context.option("flowmaps", {})
+    return FlowMaps(_flowmaps_checkpoint(context), options.get("solver", "euler"), options.get("nfe", 20))
 
 
 @register("mean_flowmaps", MeanFlowMaps, tags=("distributional", "trained"), loads="as flowmaps", options=("flowmaps",))

@@ -5,7 +5,7 @@ answer kinds, `eval.methods.base.answer_kinds`, say which protocols can ask it),
 every list derives from, as dm_control's suite tags: the protocols' default tables, `llm` for the
 methods that need an LLM server, `oracle` for those that see the truth) and what it loads. Every builder
 has one signature, `build(context: BuildContext)`; method options are namespaced in
-`BuildContext.options` (`{"flowmaps": {"config": "cpu"}, "llm": LLMSettings(...)}`).
+`BuildContext.options` (`{"flowmaps": {"config": "cpu", "solver": "euler", "nfe": 20}, "llm": LLMSettings(...)}`).
 
 A user's method needs no edit to the package: `--method package.module:factory` names any callable
 that takes a `BuildContext` and returns a method (or a `MethodEntry`), and an installed package lists its

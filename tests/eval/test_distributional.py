@@ -179,3 +179,11 @@ def test_the_belief_columns_rank_the_oracle_first_and_fewer_samples_miss_more(on
         assert values["minFDE@1"] >= values["minFDE@5"] >= values["minFDE@10"] >= values["minFDE"]
     assert "| LogLoss | Brier |" in (out / "table.md").read_text()
     assert all(0 <= r["Brier"] <= 2 and r["LogLoss"] >= 0 for r in rows)
+
+
+def test_a_flowmaps_nfe_its_solver_cannot_use_is_one_line(data_root, tmp_path, capsys):
+    args = ["--data", str(data_root), "--out", str(tmp_path / "o"), "--flowmaps-solver", "midpoint"]
+    assert distributional.main(args + ["--flowmaps-nfe", "7"]) == 2
+    err = capsys.readouterr().err
+    assert "--flowmaps-solver midpoint with --flowmaps-nfe 7" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()

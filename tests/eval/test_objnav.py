@@ -42,6 +42,13 @@ def test_cli_runs_writes_logs_and_resumes(data_root, tmp_path, capsys):
         (["--method", "flowmaps"], "no FlowMaps checkpoint for habit 1"),
         (["--method", "flowmaps", "--flowmaps-config", "paper"], "python -m flowmaps.train --habit 1 --config paper"),
         (["--resume"], "--resume needs the --out folder"),
+        (["--flowmaps-solver", "rk5"], "argument --flowmaps-solver: invalid choice: 'rk5'"),
+        (["--flowmaps-nfe", "0"], "--flowmaps-nfe must be a positive integer, got '0'"),
+        (
+            ["--flowmaps-solver", "rk4", "--flowmaps-nfe", "10"],
+            "--flowmaps-solver rk4 with --flowmaps-nfe 10: rk4 evaluates the velocity 4 times a step",
+        ),
+        (["--flowmaps-nfe", "5", "--flowmaps-solver", "heun"], "so nfe must be a positive multiple of 2; got 5"),
     ],
 )
 def test_bad_input_is_one_line(data_root, tmp_path, capsys, args, message):
@@ -602,3 +609,34 @@ def test_the_homes_expected_to_take_longest_run_first(data_root, tmp_path, monke
     handed.clear()
     objnav.run_episodes(specs, {}, (), 2, tmp_path / "again.jsonl", "test")  # without the data root: protocol order
     assert [g[0].home_seed for g in handed] == list(dict.fromkeys(s.home_seed for s in specs))
+
+
+def test_the_flowmaps_solver_reaches_the_method_and_is_recorded_as_a_row_changing_option():
+    """--flowmaps-solver / --flowmaps-nfe go into the configuration (and back from run.json), the method's
+    options and the key a --resume must match; a method without FlowMaps options keys None."""
+    args = objnav.parse_args(["--method", "flowmaps", "--flowmaps-solver", "midpoint", "--flowmaps-nfe", "10"])
+    args.checkpoints = []
+    config = objnav.config_of(args)
+    assert (config.flowmaps_config, config.flowmaps_solver, config.flowmaps_nfe) == ("cpu", "midpoint", 10)
+    assert config.options()["flowmaps"] == {"config": "cpu", "solver": "midpoint", "nfe": 10}
+    assert objnav.ObjNavConfig.from_json(config.to_json()) == config
+    key = objnav.run_key(config, ("flowmaps",), [])
+    assert key["flowmaps_solver"] == "midpoint" and key["flowmaps_nfe"] == 10
+    other = objnav.run_key(config, (), [])
+    assert other["flowmaps_config"] is other["flowmaps_solver"] is other["flowmaps_nfe"] is None
+    default = objnav.parse_args(["--method", "flowmaps"])
+    assert (default.flowmaps_solver, default.flowmaps_nfe) == ("euler", 20)
+
+
+def test_resuming_a_flowmaps_run_with_another_solver_is_refused(tmp_path):
+    from eval.core.run_folder import rows_to_resume
+
+    args = objnav.parse_args(["--method", "flowmaps", "--flowmaps-solver", "heun", "--flowmaps-nfe", "8"])
+    args.checkpoints = []
+    config = objnav.config_of(args)
+    (tmp_path / "episodes.jsonl").write_text(json.dumps({"index": 0}) + "\n")
+    (tmp_path / "run.json").write_text(json.dumps(objnav.run_key(config, ("flowmaps",), [])))
+    assert list(rows_to_resume(tmp_path, objnav.run_key(config, ("flowmaps",), []))) == [0]
+    config.flowmaps_solver = "rk4"
+    with pytest.raises(ValueError, match=r"flowmaps_solver 'heun' \(asked 'rk4'\)"):
+        rows_to_resume(tmp_path, objnav.run_key(config, ("flowmaps",), []))

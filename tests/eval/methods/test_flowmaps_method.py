@@ -38,3 +38,18 @@ def test_flowmaps_checkpoint_of_a_named_configuration(tmp_path):
     assert find_checkpoint([tmp_path / "a", tmp_path / "b"], 1, "paper") == shipped
     with pytest.raises(FileNotFoundError, match="--config paper"):
         find_checkpoint([tmp_path / "a"], 2, "paper")
+
+
+def test_the_flowmaps_options_pick_the_solver_and_refuse_an_nfe_it_cannot_use(data_root, minival_query):
+    """`{"flowmaps": {"solver": ..., "nfe": ...}}` reaches the sampler: the same noise, other samples."""
+    from eval.methods import build_method, method_options
+
+    _, query = minival_query
+    build = lambda **sampling: build_method("flowmaps", 1, data_root, REPO / "checkpoints", method_options(**sampling))
+    default, midpoint = build(), build(flowmaps_solver="midpoint", flowmaps_nfe=10)
+    assert (default.predictor.solver, default.predictor.nfe) == ("euler", 20)
+    assert (midpoint.predictor.solver, midpoint.predictor.nfe) == ("midpoint", 10)
+    ours, theirs = (m.sample(query, 20, np.random.default_rng(3)) for m in (default, midpoint))
+    assert not np.array_equal(ours, theirs) and np.median(np.linalg.norm(ours - theirs, axis=1)) < 0.2
+    with pytest.raises(ValueError, match="rk4 evaluates the velocity 4 times a step"):
+        build(flowmaps_solver="rk4", flowmaps_nfe=6)
