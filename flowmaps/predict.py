@@ -51,7 +51,16 @@ class FlowMapsPredictor:
     def sample_boxes(
         self, scene: SceneTokens, query_classes: Tensor, tau_f: Tensor, num_samples: int, generator: torch.Generator
     ) -> Tensor:
-        """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each.
+        """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each: the
+        decoded `sample_latents`."""
+        return self.decode_boxes(self.sample_latents(scene, query_classes, tau_f, num_samples, generator))
+
+    @torch.inference_mode()
+    def sample_latents(
+        self, scene: SceneTokens, query_classes: Tensor, tau_f: Tensor, num_samples: int, generator: torch.Generator
+    ) -> Tensor:
+        """Standardised latents z1 [Q, N, d_z] for Q queries of one scene, N samples each, integrated from
+        noise z0 [Q, N, d_z] drawn from `generator`.
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
         keys/values are computed for all the solver's evaluation times at once (`inference.plan`) and
@@ -60,7 +69,7 @@ class FlowMapsPredictor:
         """
         if scene.batch_size != 1:
             raise ValueError(
-                f"sample_boxes takes one scene (B = 1); got B = {scene.batch_size}. "
+                f"sampling takes one scene (B = 1); got B = {scene.batch_size}. "
                 "Call it once per scene so the map encoder is reused across its queries."
             )
         if query_classes.dim() != 1 or tuple(tau_f.shape) != tuple(query_classes.shape):
@@ -77,6 +86,10 @@ class FlowMapsPredictor:
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
         times = evaluation_times(self.solver, self.nfe, device, z0.dtype)
         plan = inference.plan(self.network, times, tau_f, query_classes, context, frozen=True)
-        z1 = ode_solve(plan, z0, self.solver, self.nfe)
+        return ode_solve(plan, z0, self.solver, self.nfe)
+
+    @torch.inference_mode()
+    def decode_boxes(self, z1: Tensor) -> Tensor:
+        """Metric boxes [..., 6] of standardised latents [..., d_z]."""
         boxes, _ = self.vae.decode(self.statistics.destandardise(z1))
         return denormalise_boxes(boxes)
