@@ -53,6 +53,7 @@ def plan(
     query_class: Tensor,
     context: SceneContext,
     frozen: bool = False,
+    query_box: Tensor | None = None,
 ) -> VelocityPlan:
     """Everything of v(z, t) that does not depend on z, for all solver times [n] at once
     (`flowmaps.flow.evaluation_times`).
@@ -65,7 +66,11 @@ def plan(
     """
     n, batch = times.shape[0], context.tokens.shape[0]
     c = network.conditioning(
-        times.repeat_interleave(batch), tau_f.repeat(n), query_class.repeat(n), context.tau.repeat(n)
+        times.repeat_interleave(batch),
+        tau_f.repeat(n),
+        query_class.repeat(n),
+        context.tau.repeat(n),
+        None if query_box is None else query_box.repeat(n, 1),
     )
     keep = CrossAttention.attention_mask(context.padding_mask)
     if bool((context.padding_mask == context.padding_mask[:1]).all()):

@@ -12,7 +12,7 @@ from flowmaps import inference
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.flow import evaluation_times, ode_solve, solver_steps
 from flowmaps.network import FlowMapsNetwork
-from flowmaps.tokens import SceneTokens, denormalise_boxes
+from flowmaps.tokens import SceneTokens, denormalise_boxes, normalise_boxes
 from flowmaps.vae import VAE, LatentStatistics
 
 
@@ -49,18 +49,33 @@ class FlowMapsPredictor:
 
     @torch.inference_mode()
     def sample_boxes(
-        self, scene: SceneTokens, query_classes: Tensor, tau_f: Tensor, num_samples: int, generator: torch.Generator
+        self,
+        scene: SceneTokens,
+        query_classes: Tensor,
+        tau_f: Tensor,
+        num_samples: int,
+        generator: torch.Generator,
+        query_boxes: Tensor | None = None,
     ) -> Tensor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each: the
         decoded `sample_latents`."""
-        return self.decode_boxes(self.sample_latents(scene, query_classes, tau_f, num_samples, generator))
+        return self.decode_boxes(
+            self.sample_latents(scene, query_classes, tau_f, num_samples, generator, query_boxes)
+        )
 
     @torch.inference_mode()
     def sample_latents(
-        self, scene: SceneTokens, query_classes: Tensor, tau_f: Tensor, num_samples: int, generator: torch.Generator
+        self,
+        scene: SceneTokens,
+        query_classes: Tensor,
+        tau_f: Tensor,
+        num_samples: int,
+        generator: torch.Generator,
+        query_boxes: Tensor | None = None,
     ) -> Tensor:
         """Standardised latents z1 [Q, N, d_z] for Q queries of one scene, N samples each, integrated from
-        noise z0 [Q, N, d_z] drawn from `generator`.
+        noise z0 [Q, N, d_z] drawn from `generator`. `query_boxes` [Q, 6]: the queried objects' metric
+        boxes at tau, which a network with `NetworkConfig.query_box` is conditioned on (ignored otherwise).
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
         keys/values are computed for all the solver's evaluation times at once (`inference.plan`) and
@@ -85,7 +100,16 @@ class FlowMapsPredictor:
         query_classes, tau_f = query_classes.to(device), tau_f.to(device)
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
         times = evaluation_times(self.solver, self.nfe, device, z0.dtype)
-        plan = inference.plan(self.network, times, tau_f, query_classes, context, frozen=True)
+        if self.network.config.query_box:
+            if query_boxes is None or tuple(query_boxes.shape) != (queries, 6):
+                raise ValueError(
+                    f"this model is conditioned on the queried objects' boxes at tau: pass query_boxes [Q, 6] = "
+                    f"[{queries}, 6] (metric); got {None if query_boxes is None else tuple(query_boxes.shape)}"
+                )
+            query_boxes = normalise_boxes(query_boxes.to(device, torch.float64)).float()
+        else:
+            query_boxes = None
+        plan = inference.plan(self.network, times, tau_f, query_classes, context, frozen=True, query_box=query_boxes)
         return ode_solve(plan, z0, self.solver, self.nfe)
 
     @torch.inference_mode()

@@ -10,8 +10,9 @@ import pytest
 import torch
 
 from flowmaps.configs import FlowMapsConfig, NetworkConfig, OptimiserConfig, VAEConfig
+from flowmaps.data import TrainingBatch
 from flowmaps.network import FlowMapsNetwork
-from flowmaps.tokens import SceneTokens, scene_from_arrays
+from flowmaps.tokens import OBJECT, SceneTokens, scene_from_arrays
 
 
 def _tiny_config(**network_overrides) -> FlowMapsConfig:
@@ -111,3 +112,28 @@ def config(tiny_config) -> FlowMapsConfig:
 def scenes(rng, random_scene) -> SceneTokens:
     """Four scenes with different numbers of tokens, so padding is exercised."""
     return SceneTokens.cat([random_scene(rng, n_receptacles=3 + i, n_objects=2 + i) for i in range(4)])
+
+
+@pytest.fixture(scope="session")
+def synthetic_batches(random_scene):
+    """synthetic_batches(seed, batch_size=16, limit=None): an iterator of batches whose target is the queried
+    object's own box in the scene (enough to exercise training)."""
+
+    def batches(seed: int, batch_size: int = 16, limit: int | None = None):
+        rng = np.random.default_rng(seed)
+        produced = 0
+        while limit is None or produced < limit:
+            scenes = [random_scene(rng, tau=int(rng.integers(0, 600))) for _ in range(batch_size)]
+            picks = [int(rng.choice(np.flatnonzero(s.type_flags[0].numpy() == OBJECT))) for s in scenes]
+            scene = SceneTokens.cat(scenes)
+            rows = torch.arange(batch_size)
+            yield TrainingBatch(
+                scene=scene,
+                query_class=scene.class_ids[rows, picks],
+                tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
+                target_boxes=scene.boxes[rows, picks],
+                query_boxes=scene.boxes[rows, picks],
+            )
+            produced += 1
+
+    return batches

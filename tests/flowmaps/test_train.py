@@ -2,7 +2,6 @@ import dataclasses
 import json
 import math
 
-import numpy as np
 import pytest
 import torch
 
@@ -14,33 +13,9 @@ from flowmaps.configs import OptimiserConfig
 from flowmaps.data import TrainingBatch
 from flowmaps.flow import condot_path, ode_solve, ot_coupling, sample_logit_normal
 from flowmaps.network import FlowMapsNetwork
-from flowmaps.tokens import OBJECT, SceneTokens
+from flowmaps.tokens import SceneTokens
 from flowmaps.train import flow_matching_loss, learning_rate, train_flow, train_vae
 from flowmaps.vae import VAE, compute_latent_statistics
-
-
-@pytest.fixture(scope="session")
-def synthetic_batches(random_scene):
-    """synthetic_batches(seed, batch_size=16, limit=None): an iterator of batches whose target is the queried
-    object's own box in the scene (enough to exercise training)."""
-
-    def batches(seed: int, batch_size: int = 16, limit: int | None = None):
-        rng = np.random.default_rng(seed)
-        produced = 0
-        while limit is None or produced < limit:
-            scenes = [random_scene(rng, tau=int(rng.integers(0, 600))) for _ in range(batch_size)]
-            picks = [int(rng.choice(np.flatnonzero(s.type_flags[0].numpy() == OBJECT))) for s in scenes]
-            scene = SceneTokens.cat(scenes)
-            rows = torch.arange(batch_size)
-            yield TrainingBatch(
-                scene=scene,
-                query_class=scene.class_ids[rows, picks],
-                tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
-                target_boxes=scene.boxes[rows, picks],
-            )
-            produced += 1
-
-    return batches
 
 
 def test_learning_rate_warms_up_linearly_then_decays_by_cosine_to_zero():
