@@ -59,9 +59,7 @@ class FlowMapsPredictor:
     ) -> Tensor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each: the
         decoded `sample_latents`."""
-        return self.decode_boxes(
-            self.sample_latents(scene, query_classes, tau_f, num_samples, generator, query_boxes)
-        )
+        return self.decode_boxes(self.sample_latents(scene, query_classes, tau_f, num_samples, generator, query_boxes))
 
     @torch.inference_mode()
     def sample_latents(
