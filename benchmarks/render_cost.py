@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 import time
 
 import sim  # noqa: F401  (MUJOCO_GL before mujoco)
@@ -30,6 +29,7 @@ from harness import add_habit_option, write_result
 from harness import parser as benchmark_parser
 from tqdm import tqdm
 
+from eval.env.visibility_cases import random_view
 from eval.env.world import World
 from robots.planner import OccupancyGrid
 
@@ -94,14 +94,7 @@ def main() -> None:
         world.set_time(record, int(rng.integers(record.boxes.shape[0])))
         free = grid.raster.centres(np.argwhere(grid.components == grid.main_component))
         for _ in range(args.views):
-            k = int(rng.integers(len(object_geoms)))
-            centre = world.object_boxes[k, :2]
-            near = free[np.linalg.norm(free - centre, axis=1) <= world.visibility.distance]
-            x, y = near[rng.integers(len(near))] if len(near) else free[rng.integers(len(free))]
-            yaw = math.atan2(centre[1] - y, centre[0] - x) + rng.uniform(-0.5, 0.5)
-            world.robot.set_base_pose(world.data, x, y, yaw)
-            world.robot.set_posture(world.data, rng.uniform(0.0, 0.35), 0.0, rng.uniform(-0.9, 0.0))
-            mujoco.mj_forward(model, world.data)
+            random_view(world, free, rng)
             ours, theirs = (
                 timed("segmentation_new", lambda: world.render("segmentation")),
                 timed("segmentation_old", lambda: segmentation(old, world)),

@@ -22,7 +22,6 @@ of a view run in a rotating order. Writes benchmarks/results/segmentation_render
 from __future__ import annotations
 
 import json
-import math
 import time
 
 import sim  # noqa: F401  (MUJOCO_GL before mujoco)
@@ -36,6 +35,7 @@ from harness import parser as benchmark_parser
 from tqdm import tqdm
 
 from eval.env.objnav_env import ObjNavPhysics
+from eval.env.visibility_cases import random_view
 from eval.env.world import World
 from robots.planner import OccupancyGrid
 
@@ -45,17 +45,6 @@ RENDERERS = ("suite", "dm_control_physics_render", "dm_control_camera")
 def geom_ids(labels: np.ndarray) -> np.ndarray:
     """dm-control's [H, W, 2] (object id, object type) segmentation as [H, W] geom ids, -1 elsewhere."""
     return np.where(labels[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), labels[..., 0], -1)
-
-
-def random_view(world: World, free: np.ndarray, rng: np.random.Generator) -> None:
-    k = int(rng.integers(len(world.object_bodies)))
-    centre = world.object_boxes[k, :2]
-    near = free[np.linalg.norm(free - centre, axis=1) <= world.visibility.distance]
-    x, y = near[rng.integers(len(near))] if len(near) else free[rng.integers(len(free))]
-    yaw = math.atan2(centre[1] - y, centre[0] - x) + rng.uniform(-0.5, 0.5)
-    world.robot.set_base_pose(world.data, x, y, yaw)
-    world.robot.set_posture(world.data, rng.uniform(0.0, 0.35), 0.0, rng.uniform(-0.9, 0.0))
-    mujoco.mj_forward(world.model, world.data)
 
 
 def decisions(world: World, segmentation: np.ndarray) -> tuple[list[bool], tuple[list[int], list[int]]]:

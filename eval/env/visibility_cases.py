@@ -119,3 +119,17 @@ def constructed_cases(world: World, grid: OccupancyGrid) -> dict[str, dict]:
         (*wall_stand, wall_yaw),
     )
     return cases
+
+
+def random_view(world: World, free: np.ndarray, rng: np.random.Generator) -> None:
+    """Put the robot at a random free cell (`free` [N, 2]) within the visibility distance of a random object,
+    facing it to within 0.5 rad, with a random torso lift and head tilt: the random views the render
+    benchmarks time and compare."""
+    k = int(rng.integers(len(world.object_bodies)))
+    centre = world.object_boxes[k, :2]
+    near = free[np.linalg.norm(free - centre, axis=1) <= world.visibility.distance]
+    x, y = near[rng.integers(len(near))] if len(near) else free[rng.integers(len(free))]
+    yaw = math.atan2(centre[1] - y, centre[0] - x) + rng.uniform(-0.5, 0.5)
+    world.robot.set_base_pose(world.data, x, y, yaw)
+    world.robot.set_posture(world.data, rng.uniform(0.0, 0.35), 0.0, rng.uniform(-0.9, 0.0))
+    mujoco.mj_forward(world.model, world.data)
