@@ -101,10 +101,6 @@ def objnav_records(habit: int) -> dict[str, dict]:
     return records
 
 
-def objnav(habit: int) -> dict[str, dict]:
-    return {name: record["summary"] for name, record in objnav_records(habit).items()}
-
-
 # Result files that record no library versions predate that record; they were measured on this release.
 UNRECORDED_MUJOCO = "4.0.0"
 
