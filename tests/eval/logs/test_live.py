@@ -18,9 +18,10 @@ def test_the_log_file_is_the_same_byte_for_byte_with_a_stream(tmp_path, write_sy
     with LiveStream(port=0) as stream, foxglove_viewer(stream.url) as viewer:
         for _ in range(2):  # the second episode through the same stream too
             write_synthetic(streamed, live=stream, overwrite=True, destination="episode.mcap")
-        assert viewer.wait(lambda: "/episode/outcome" in viewer.received())
+        # The synthetic episode logs on every topic; a subscription the server refused at first (see
+        # FoxgloveViewer) is asked again and then given the channel's latest message.
+        assert viewer.wait(lambda: set(viewer.received()) == set(TOPICS)), sorted(viewer.received())
     assert streamed.read_bytes() == alone.read_bytes()
-    assert set(viewer.received()) == set(TOPICS)  # the synthetic episode logs on every topic
 
 
 def test_a_late_viewer_gets_each_channels_latest_message(tmp_path, home, object_boxes, foxglove_viewer):
