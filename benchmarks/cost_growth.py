@@ -79,7 +79,7 @@ def episodes(run: Path, data: Path) -> dict:
 
 
 def sampling(data: Path) -> dict:
-    from sim.dataset import ensure_minival, home_path, load_home
+    from sim.dataset import ensure_split, home_path, load_home
 
     import torch
 
@@ -88,7 +88,7 @@ def sampling(data: Path) -> dict:
 
     torch.set_num_threads(1)
     predictor = FlowMapsPredictor.from_checkpoint(ROOT / "checkpoints" / "habit2" / "cpu")
-    record = load_home(home_path(data, 2, "val", ensure_minival(data, 2)[0]))
+    record = load_home(home_path(data, 2, "val", ensure_split(data, 2)[0]))
     tau = 100
     scene = scene_from_arrays(
         record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes, tau

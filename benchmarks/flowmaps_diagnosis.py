@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
-from sim.dataset import ensure_minival, home_path, load_home
+from sim.dataset import ensure_split, home_path, load_home
 
 import numpy as np
 import torch
@@ -75,7 +75,7 @@ def main() -> None:
     }
     rows = {name: [] for name in methods}
     rng = np.random.default_rng(0)
-    for seed in ensure_minival(args.data, args.habit)[: args.homes]:
+    for seed in ensure_split(args.data, args.habit, homes=args.homes):
         record = load_home(home_path(args.data, args.habit, "val", seed))
         surfaces = np.array([r.surface for r in record.home.receptacles])
         pairs = query_pairs(record.assignment.shape[0])[: args.pairs]

@@ -159,13 +159,13 @@ def main() -> int:
     )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    from sim.dataset import ensure_minival, home_path, load_home
+    from sim.dataset import ensure_split, home_path, load_home
 
     from flowmaps.predict import FlowMapsPredictor
     from flowmaps.tokens import scene_from_arrays
 
     predictor = FlowMapsPredictor.from_checkpoint(ROOT / "checkpoints" / f"habit{args.habit}" / "cpu")
-    record = load_home(home_path(args.data, args.habit, "val", ensure_minival(args.data, args.habit)[0]))
+    record = load_home(home_path(args.data, args.habit, "val", ensure_split(args.data, args.habit)[0]))
     tau = 100
     scene = scene_from_arrays(
         record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes, tau

@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
+from sim.dataset import HABIT_IDS, ensure_split, home_path, load_home
 from sim.parallel import parallel_map
 
 import numpy as np
@@ -255,7 +255,7 @@ def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
                     print(f"{name} loads {describe(checkpoint_record(path))}")
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
-                seeds = ensure_minival(data, habit, config.workers)[: config.homes]
+                seeds = ensure_split(data, habit, "minival", config.workers)[: config.homes]
                 inputs = (
                     (data, checkpoints)
                     if config.backend != "ray"

@@ -38,7 +38,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.dataset import HABIT_IDS, ensure_minival, home_path, load_home
+from sim.dataset import HABIT_IDS, ensure_split, home_path, load_home
 from sim.parallel import parallel_map
 
 import numpy as np
@@ -195,7 +195,7 @@ def accuracy(
         checkpoint_record(path)
         for path in dict.fromkeys(path for built in methods.values() for path in built.checkpoints)
     ]
-    seeds = ensure_minival(data, habit, workers)[:homes]
+    seeds = ensure_split(data, habit, "minival", workers)[:homes]
     ranks: dict[str, list[float]] = {name: [] for name in names}
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []

@@ -1,18 +1,21 @@
 """The data set: per habit, train and validation homes with their trajectories, the minival list,
-the FreqPrior table, and a loader that streams training samples.
+the FreqPrior table, the test homes, and a loader that streams training samples.
 
     python -m sim.dataset --habit 1 --train 2706 --val 918 [--out data] [--workers 2]
+    python -m sim.dataset --habit 1 --split test [--workers 2]     # only the 100 test homes
 
 Layout under `--out` (default `data/`), one compressed NumPy file per home and habit:
     habit<h>/<split>/<seed:07d>.npz   home_json (str), assignment int16 [T, N_obj] (receptacle index),
                                       boxes float32 [T, N_obj, 6], receptacle_boxes float32 [N_rec, 6],
                                       receptacle_classes / object_classes int16, activity int8 [T]
                                       (latent; never shown to a method), habit, seed
-    habit<h>/minival.json             the 25 validation seeds every evaluation uses
+    habit<h>/minival.json             the 25 validation seeds every evaluation uses by default
     habit<h>/freq_prior.json          P(receptacle class | object class) over the train split's hours
-Train seeds are 0..n-1, validation seeds VAL_SEED_BASE + 0..m-1 (disjoint). A home's trajectory is
-drawn from numpy's Generator seeded by (habit, home seed), so any worker count gives the same files.
-A rerun skips the files that exist (writes are atomic), so generation resumes after an interruption.
+Train seeds are 0..n-1, validation seeds VAL_SEED_BASE + 0..m-1, test seeds TEST_SEED_BASE + 0..99
+(disjoint). The test split's seeds are committed beside this module (splits/test.json), the same 100
+homes for every habit; its homes go under habit<h>/test/. A home's trajectory is drawn from numpy's
+Generator seeded by (habit, home seed), so any worker count gives the same files. A rerun skips the
+files that exist (writes are atomic), so generation resumes after an interruption.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 VAL_SEED_BASE = 1_000_000
+TEST_SEED_BASE = 2_000_000
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed member timestamps: same data -> byte-identical files
 
 
@@ -41,17 +45,28 @@ class DataError(ValueError):
 
 
 MINIVAL_SIZE = 25
+TEST_SIZE = 100
 HABIT_IDS = (1, 2, 3)
+# The splits an evaluation runs on: minival (validation homes) and test.
+EVALUATION_SPLITS = ("minival", "test")
+TEST_SEEDS_FILE = Path(__file__).resolve().parent / "splits" / "test.json"
+_SEED_BASES = {"train": 0, "val": VAL_SEED_BASE, "test": TEST_SEED_BASE}
+_SEED_ROOMS = {"train": VAL_SEED_BASE, "val": TEST_SEED_BASE - VAL_SEED_BASE}  # seeds before the next base
 
 
 def split_seeds(split: str, n: int) -> list[int]:
-    if split not in ("train", "val"):
-        raise ValueError(f"unknown split {split!r}; use 'train' or 'val'")
-    return list(range(n)) if split == "train" else [VAL_SEED_BASE + k for k in range(n)]
+    """The first n seeds of the train, val or test split (each split's seeds lie below the next one's)."""
+    if split not in _SEED_BASES:
+        raise ValueError(f"unknown split {split!r}; use 'train', 'val' or 'test'")
+    if n > _SEED_ROOMS.get(split, n):
+        raise ValueError(f"{n} {split} homes would reach the next split's seeds; at most {_SEED_ROOMS[split]}")
+    return [_SEED_BASES[split] + k for k in range(n)]
 
 
 def home_path(root: Path, habit: int, split: str, seed: int) -> Path:
-    return Path(root) / f"habit{habit}" / split / f"{seed:07d}.npz"
+    """A home's file; `split` train, val, test or minival (whose homes are validation homes, under val/)."""
+    folder = "val" if split == "minival" else split
+    return Path(root) / f"habit{habit}" / folder / f"{seed:07d}.npz"
 
 
 def trajectory_rng(habit: int, seed: int) -> np.random.Generator:
@@ -187,18 +202,23 @@ def freq_prior(root: Path, habit: int) -> np.ndarray:
     return np.divide(counts, totals, out=np.zeros_like(counts), where=totals > 0)
 
 
+def _json_of(path: Path, remedy: str):
+    """The JSON in `path`; a DataError that names the file and `remedy` when it is not readable JSON."""
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: corrupt JSON ({exc}); {remedy}") from None
+    except OSError as exc:
+        raise DataError(f"{path}: cannot be read ({exc.strerror or exc}); {remedy}") from None
+
+
 def _read_json(path: Path, habit: int, key: str, remedy: str = ""):
     """`key` of the JSON object in the data set's file `path`; a DataError that names the file and the
     remedy when it is not readable JSON or lacks `key`."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing; run `python -m sim.dataset --habit {habit}`")
     remedy = remedy or f"regenerate it with `python -m sim.dataset --habit {habit}`"
-    try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: corrupt JSON ({exc}); {remedy}") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot be read ({exc.strerror or exc}); {remedy}") from None
+    data = _json_of(path, remedy)
     if not isinstance(data, dict) or key not in data:
         raise DataError(f"{path}: not a data set file (no {key!r} in it); {remedy}")
     return data[key]
@@ -220,13 +240,31 @@ def load_freq_prior(root: Path, habit: int) -> np.ndarray:
     return array
 
 
+def _seed_list(path: Path, seeds, remedy: str) -> list[int]:
+    """`seeds` read from `path`, checked: a non-empty list of distinct non-negative integers."""
+    if not isinstance(seeds, list) or not seeds or not all(type(seed) is int and seed >= 0 for seed in seeds):
+        raise DataError(f"{path}: 'seeds' is not a list of home seeds; {remedy}")
+    twice = next((seed for k, seed in enumerate(seeds) if seed in seeds[:k]), None)
+    if twice is not None:
+        raise DataError(f"{path}: home seed {twice} is listed twice; {remedy}")
+    return seeds
+
+
+def load_seeds(path: Path) -> list[int]:
+    """The home seeds of a seed file: a JSON list of seeds, or an object with one under "seeds" (as
+    splits/test.json and benchmarks/val100.json are); a DataError in one line that names the file."""
+    path = Path(path)
+    remedy = 'name a JSON list of home seeds, or an object with the list under "seeds"'
+    if not path.is_file():
+        raise DataError(f"{path}: no such file; {remedy}")
+    data = _json_of(path, remedy)
+    return _seed_list(path, data.get("seeds") if isinstance(data, dict) else data, remedy)
+
+
 def load_minival(root: Path, habit: int) -> list[int]:
     path = Path(root) / f"habit{habit}" / "minival.json"
     remedy = f"delete it (evaluation writes it again) or regenerate it with `python -m sim.dataset --habit {habit}`"
-    seeds = _read_json(path, habit, "seeds", remedy)
-    if not isinstance(seeds, list) or not seeds or not all(type(seed) is int and seed >= 0 for seed in seeds):
-        raise DataError(f"{path}: 'seeds' is not a list of home seeds; {remedy}")
-    return seeds
+    return _seed_list(path, _read_json(path, habit, "seeds", remedy), remedy)
 
 
 def minival_ready(root: Path, habit: int) -> bool:
@@ -234,18 +272,88 @@ def minival_ready(root: Path, habit: int) -> bool:
     return (Path(root) / f"habit{habit}" / "minival.json").is_file()
 
 
-def ensure_minival(root: Path, habit: int, workers: int = 1) -> list[int]:
-    """The minival seeds of a habit, generating those homes (a fraction of a second each, on `workers`
-    processes) when the data set is not there: evaluation runs on a fresh clone without the full data set."""
-    if not minival_ready(root, habit):
-        seeds = split_seeds("val", MINIVAL_SIZE)
-        jobs = [(root, habit, "val", seed) for seed in seeds if not home_path(root, habit, "val", seed).exists()]
-        with tqdm(
-            total=len(seeds), initial=len(seeds) - len(jobs), desc=f"habit {habit} minival homes", unit="home"
-        ) as bar:
+def home_split(seed: int) -> str:
+    """Which split's seed range `seed` lies in: train, val or test."""
+    return "train" if seed < VAL_SEED_BASE else "val" if seed < TEST_SEED_BASE else "test"
+
+
+def evaluation_seeds(root: Path, habit: int, split: str = "minival", seeds=None) -> list[int]:
+    """The homes an evaluation on `split` (minival or test) runs on: `seeds` when given, each a home of the
+    split (minival: a validation home; test: one of the test list's), else the split's own list: the habit's
+    minival.json (the first MINIVAL_SIZE validation homes while it is not written) or the committed test
+    list (TEST_SEEDS_FILE, the same for every habit). A DataError (a ValueError) names a seed off the split."""
+    if split not in EVALUATION_SPLITS:
+        raise ValueError(f"unknown split {split!r}; use {' or '.join(EVALUATION_SPLITS)}")
+    if seeds is None:
+        if split == "test":
+            return load_seeds(TEST_SEEDS_FILE)
+        return load_minival(root, habit) if minival_ready(root, habit) else split_seeds("val", MINIVAL_SIZE)
+    test = set(load_seeds(TEST_SEEDS_FILE)) if split == "test" else None
+    for seed in seeds:
+        if test is not None and seed not in test:
+            raise DataError(f"home {seed} is not one of the test split's homes (sim/splits/test.json)")
+        if test is None and home_split(seed) != "val":
+            raise DataError(
+                f"home {seed} is not a validation home (seeds {VAL_SEED_BASE}..{TEST_SEED_BASE - 1}), as the minival "
+                f"split's homes are; it is a {home_split(seed)} home"
+            )
+    return list(seeds)
+
+
+def missing_homes(root: Path, habit: int, split: str = "minival", seeds=None, homes: int | None = None) -> list[int]:
+    """The homes of `evaluation_seeds` (the first `homes` of them) whose files are not written yet."""
+    chosen = evaluation_seeds(root, habit, split, seeds)[:homes]
+    return [seed for seed in chosen if not home_path(root, habit, split, seed).exists()]
+
+
+def ensure_split(
+    root: Path,
+    habit: int,
+    split: str = "minival",
+    workers: int = 1,
+    seeds=None,
+    homes: int | None = None,
+    backend: str = "local",
+    address: str | None = None,
+) -> list[int]:
+    """The homes of an evaluation on `split` (`evaluation_seeds`; the first `homes` of them when given),
+    generating those missing first (a fraction of a second each, on `workers` processes or Ray tasks):
+    evaluation runs on a fresh clone without the full data set. The habit's minival.json is written once
+    every home of the default minival list is there."""
+    chosen = evaluation_seeds(root, habit, split, seeds)[:homes]
+    if missing_homes(root, habit, split, seeds, homes):
+        homes_of = [(split, seed) for seed in chosen]
+        write_homes(root, habit, homes_of, f"habit {habit} {split} homes", workers, backend, address)
+    if split == "minival" and seeds is None and not minival_ready(root, habit):
+        if chosen == split_seeds("val", MINIVAL_SIZE):
+            minival = json.dumps({"habit": habit, "seeds": chosen})
+            (Path(root) / f"habit{habit}" / "minival.json").write_text(minival + "\n")
+    return chosen
+
+
+def write_homes(
+    root: Path,
+    habit: int,
+    homes: list[tuple[str, int]],
+    desc: str,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+) -> None:
+    """Write the missing ones of `homes` ((split, seed) each) with a progress bar over all of them, on
+    `workers` processes (sim.parallel), or with `backend="ray"` made by Ray tasks and written here."""
+    jobs = [(root, habit, split, seed) for split, seed in homes if not home_path(root, habit, split, seed).exists()]
+    with tqdm(total=len(homes), initial=len(homes) - len(jobs), desc=desc, unit="home") as bar:
+        if backend == "ray":
+            from sim.parallel import parallel_map
+
+            for (_, _, split, seed), data in parallel_map(
+                _file_job, jobs, workers, _no_state, backend="ray", address=address, ordered=False
+            ):
+                _write_atomic(home_path(root, habit, split, seed), data)
+                bar.update()
+        else:
             _write_homes(jobs, workers, bar)
-        (Path(root) / f"habit{habit}" / "minival.json").write_text(json.dumps({"habit": habit, "seeds": seeds}) + "\n")
-    return load_minival(root, habit)
 
 
 def _write_homes(jobs: list[tuple], workers: int, bar) -> None:
@@ -272,26 +380,10 @@ def build(
     backend: str = "local",
     address: str | None = None,
 ) -> None:
-    """Generate (or complete) a habit's data set, then its minival list and FreqPrior table. With
-    `backend="ray"` the homes are made by Ray tasks and written here (sim.parallel)."""
-    jobs = [
-        (root, habit, split, seed)
-        for split, n in (("train", n_train), ("val", n_val))
-        for seed in split_seeds(split, n)
-        if not home_path(root, habit, split, seed).exists()
-    ]
-    done = n_train + n_val - len(jobs)
-    with tqdm(total=n_train + n_val, initial=done, desc=f"habit {habit} homes", unit="home") as bar:
-        if backend == "ray":
-            from sim.parallel import parallel_map
-
-            for (_, _, split, seed), data in parallel_map(
-                _file_job, jobs, workers, _no_state, backend="ray", address=address, ordered=False
-            ):
-                _write_atomic(home_path(root, habit, split, seed), data)
-                bar.update()
-        else:
-            _write_homes(jobs, workers, bar)
+    """Generate (or complete) a habit's train and validation homes, then its minival list and FreqPrior
+    table. With `backend="ray"` the homes are made by Ray tasks and written here (sim.parallel)."""
+    homes = [(split, seed) for split, n in (("train", n_train), ("val", n_val)) for seed in split_seeds(split, n)]
+    write_homes(root, habit, homes, f"habit {habit} homes", workers, backend, address)
     folder = Path(root) / f"habit{habit}"
     minival = split_seeds("val", min(MINIVAL_SIZE, n_val))
     (folder / "minival.json").write_text(json.dumps({"habit": habit, "seeds": minival}) + "\n")
@@ -387,8 +479,15 @@ class _Parser(argparse.ArgumentParser):
 def main(argv=None) -> int:
     parser = _Parser(prog="python -m sim.dataset", description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--habit", required=True, help="1, 2, 3 or all")
-    parser.add_argument("--train", type=int, default=2706, help="train homes (default 2706)")
-    parser.add_argument("--val", type=int, default=918, help="validation homes (default 918)")
+    parser.add_argument("--train", type=int, help="train homes (default 2706)")
+    parser.add_argument("--val", type=int, help="validation homes (default 918)")
+    parser.add_argument(
+        "--split",
+        choices=EVALUATION_SPLITS,
+        help="generate only the homes of one evaluation split: minival (the first 25 validation homes) or test "
+        f"(the {TEST_SIZE} homes of sim/splits/test.json); default: the train and validation homes, the minival "
+        "list and the FreqPrior table",
+    )
     parser.add_argument("--out", type=Path, default=Path("data"), help="output folder (default data/)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument(
@@ -408,6 +507,11 @@ def main(argv=None) -> int:
             print(f"error: unknown habit {args.habit!r}; use 1, 2, 3 or all", file=sys.stderr)
             return 2
         habits = (int(args.habit),)
+    if args.split and (args.train is not None or args.val is not None):
+        print("error: --train and --val size the train and validation splits; drop them with --split", file=sys.stderr)
+        return 2
+    args.train = 2706 if args.train is None else args.train
+    args.val = 918 if args.val is None else args.val
     for option in ("train", "val", "workers"):
         if getattr(args, option) < 1:
             print(f"error: --{option} must be a positive integer, got {getattr(args, option)}", file=sys.stderr)
@@ -418,9 +522,16 @@ def main(argv=None) -> int:
         return 2
     try:
         for habit in habits:
+            if args.split:
+                seeds = ensure_split(
+                    args.out, habit, args.split, args.workers, backend=args.backend, address=args.ray_address
+                )
+                folder = home_path(args.out, habit, args.split, seeds[0]).parent
+                print(f"habit {habit}: {len(seeds)} {args.split} homes under {folder}")
+                continue
             build(args.out, habit, args.train, args.val, args.workers, args.backend, args.ray_address)
             print(f"habit {habit}: {args.train} train + {args.val} val homes under {args.out / f'habit{habit}'}")
-    except (DataError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError) as exc:  # DataError is a ValueError
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # read-only, disk full: the homes written so far stay, a rerun completes them

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sim.dataset import ensure_minival, home_path, load_home
+from sim.dataset import ensure_split, home_path, load_home
 
 import mujoco
 import numpy as np
@@ -35,7 +35,7 @@ def episode_specs(
     (tau, tau_f) pairs and a random free start pose each; the first `episodes` of them when given.
     Missing minival homes are generated first, on `workers` processes."""
     specs = []
-    for home_seed in ensure_minival(data, habit, workers):
+    for home_seed in ensure_split(data, habit, "minival", workers):
         record = load_home(home_path(data, habit, "val", home_seed))
         rng = np.random.default_rng([seed, habit, home_seed])
         grid = OccupancyGrid.from_home(record.home)
