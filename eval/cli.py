@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.dataset import HABIT_IDS
+from sim.dataset import EVALUATION_SPLITS, HABIT_IDS, DataError, load_seeds
 
 from flowmaps.configs import ABLATIONS, CONFIGS
 from flowmaps.flow import SOLVERS, solver_steps
@@ -21,8 +21,38 @@ def add_data_option(parser: argparse.ArgumentParser) -> None:
         "--data",
         type=Path,
         default=Path("data"),
-        help="data set root (python -m sim.dataset; default data/, where the minival homes are generated when missing)",
+        help="data set root (python -m sim.dataset; default data/, where the run's homes are generated when missing)",
     )
+
+
+def add_homes_options(parser: argparse.ArgumentParser) -> None:
+    """Which homes an evaluation runs on: --split (minival, the default, or test), --seeds FILE (the homes a
+    seed file lists instead, each a home of the split) and --homes N (the first N of them)."""
+    parser.add_argument(
+        "--split",
+        choices=EVALUATION_SPLITS,
+        default="minival",
+        help="minival: the 25 validation homes (default), which options may be chosen on; test: the 100 homes "
+        "of sim/splits/test.json, for the reported tables only, never for choosing (docs/protocols.md#splits)",
+    )
+    parser.add_argument(
+        "--seeds",
+        type=seed_file,
+        metavar="FILE",
+        help="the homes FILE lists instead of the split's own: a JSON list of home seeds or an object with one under "
+        '"seeds" (as benchmarks/val100.json), validation homes with --split minival, test homes with --split test',
+    )
+    parser.add_argument(
+        "--homes", type=positive_int("--homes"), metavar="N", help="only the first N homes of the split (a quick look)"
+    )
+
+
+def seed_file(value: str) -> tuple[int, ...]:
+    """An argparse type: the home seeds of a seed file (`sim.dataset.load_seeds`), refused in one line."""
+    try:
+        return tuple(load_seeds(Path(value)))
+    except DataError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_checkpoint_options(parser: CommandParser, flowmaps: bool = True) -> None:

@@ -1,13 +1,15 @@
-"""Distributional evaluation: the FlowMaps appendix protocol on the 25 minival homes.
+"""Distributional evaluation: the FlowMaps appendix protocol on the 25 minival homes (or the 100 test homes).
 
     python eval/distributional.py --habit 1 --methods flowmaps,freqprior,empirical_mean,mean_flowmaps,oracle_posterior
     python eval/distributional.py --habit all            # averaged over the three habits
     python -m eval.distributional --habit 1              # the same as a module; or flowmaps-distributional
+    python eval/distributional.py --habit all --split test   # on the test split (the reported tables only)
 
 Per (home, object): N_TAU evenly spaced tau in [0, T-2], up to 10 evenly spaced tau_f in (tau, T-1],
 at most 30 pairs; K = 50 samples per pair. minFDE@50 and Rec@1 are averaged over pairs; density,
 coverage, TV and JS once per (home, object) on the pooled clouds (all pairs' samples vs all pairs'
-ground truth), left blank for point predictors. Writes <out>/rows.jsonl, summary.json, table.md.
+ground truth), left blank for point predictors. Writes <out>/rows.jsonl, summary.json, table.md (default
+outputs/distributional/<date-time>[_test]/).
 """
 
 from __future__ import annotations
@@ -30,18 +32,19 @@ from eval.cli import (
     FlowMapsOptions,
     add_checkpoint_options,
     add_data_option,
+    add_homes_options,
     add_llm_options,
     add_workers_option,
     bounded_int,
     llm_settings,
     output_error,
     output_is_input,
-    positive_int,
 )
 from eval.core import metrics, run_config
-from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
+from eval.core.protocol import K_SAMPLES, Belief, query_at, query_pairs
 from eval.core.provenance import checkpoint_record, describe, provenance, shipped_inputs
-from eval.core.run_folder import claim
+from eval.core.records import split_entry
+from eval.core.run_folder import claim, homes_label
 from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, belief_cells, distributional_cells, markdown_table
 from eval.env.belief_search import floored
 from eval.llm.client import LLMError, LLMSettings
@@ -184,8 +187,10 @@ class DistributionalConfig(FlowMapsOptions):
     habits: tuple[int, ...] = (1,)
     methods: tuple[str, ...] = DEFAULT_METHODS
     seed: int = 0
-    homes: int | None = None  # the first N minival homes; None: all 25
-    plots: int = 0  # top-down figures of the first N queries of the first minival home, per method
+    split: str = "minival"  # or "test" (sim.dataset.EVALUATION_SPLITS)
+    seeds: tuple[int, ...] | None = None  # homes of the split to run on instead of its own list
+    homes: int | None = None  # the first N homes; None: all
+    plots: int = 0  # top-down figures of the first N queries of the first home, per method
     llm: LLMSettings | None = None
     data: Path = Path("data")
     checkpoints: tuple[Path, ...] = CHECKPOINT_ROOTS
@@ -220,6 +225,7 @@ def _setup_worker(config: DistributionalConfig, name: str, habit: int, data: Pat
         method=build_method(name, habit, data, checkpoints, options, "distributional"),
         habit=habit,
         data=data,
+        split=config.split,
         seed=config.seed,
         plot_dir=config.out / "plots",
         plots=config.plots,
@@ -228,10 +234,10 @@ def _setup_worker(config: DistributionalConfig, name: str, habit: int, data: Pat
 
 
 def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
-    plots = w["plots"] if home_seed == w["plot_home"] else 0  # figures of the first minival home's queries
+    plots = w["plots"] if home_seed == w["plot_home"] else 0  # figures of the first home's queries
     return evaluate_home(
         w["method"],
-        load_home(home_path(w["data"], w["habit"], "val", home_seed)),
+        load_home(home_path(w["data"], w["habit"], w["split"], home_seed)),
         w["habit"],
         w["seed"],
         w["plot_dir"],
@@ -239,11 +245,17 @@ def _evaluate_seed(w: dict, home_seed: int) -> list[dict]:
     )
 
 
-def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
-    """Every method on every habit's minival homes; results do not depend on the workers (per-home seeds).
-    The checkpoints and tables the methods load are appended to `loaded`."""
+def run(config: DistributionalConfig, loaded: list[Path] | None = None, homes: dict | None = None) -> dict:
+    """Every method on every habit's homes of the split; results do not depend on the workers (per-home
+    seeds). The checkpoints and tables the methods load are appended to `loaded`; each habit's home seeds
+    go into `homes`."""
     options, out = method_options(llm_settings=config.llm, **FlowMapsOptions.fields_of(config)), config.out
     data, checkpoints, habits = config.data, config.checkpoints, list(config.habits)
+    seeds_of = {
+        habit: ensure_split(data, habit, config.split, config.workers, config.seeds, config.homes) for habit in habits
+    }
+    if homes is not None:
+        homes.update(seeds_of)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, dict] = {}
     with open(out / "rows.jsonl", "w") as rows_file:
@@ -255,11 +267,11 @@ def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
                     print(f"{name} loads {describe(checkpoint_record(path))}")
                 if loaded is not None:
                     loaded.extend(method.checkpoints)
-                seeds = ensure_split(data, habit, "minival", config.workers)[: config.homes]
+                seeds = seeds_of[habit]
                 inputs = (
                     (data, checkpoints)
                     if config.backend != "ray"
-                    else shipped_inputs(data, [habit], checkpoints, method.checkpoints)
+                    else shipped_inputs(data, habit, config.split, seeds, checkpoints, method.checkpoints)
                 )  # with the settings, once
                 per_home = list(
                     tqdm(
@@ -273,13 +285,13 @@ def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
                             address=config.ray_address,
                         ),
                         total=len(seeds),
-                        desc=f"{name} habit {habit}",
+                        desc=f"{name} habit {habit}" + ("" if config.split == "minival" else f" {config.split}"),
                         unit="home",
                     )
                 )
                 rows = [row for home_rows in per_home for row in home_rows]
                 for row in rows:
-                    rows_file.write(json.dumps({"method": name, **row}) + "\n")
+                    rows_file.write(json.dumps({"method": name, **split_entry(config.split), **row}) + "\n")
                 per_habit[habit] = summarise(rows)
                 llm_rows += [row["llm"] for row in rows if "llm" in row]
             summary[name] = {c: float(np.mean([v[c] for v in per_habit.values()])) for c in per_habit[habits[0]]}
@@ -295,13 +307,15 @@ def distributional(config: DistributionalConfig, recorded: argparse.Namespace | 
     """Run the distributional protocol as `config` says (the CLI's code path): rows.jsonl, summary.json and
     table.md in `config.out`. `recorded`: the options the provenance records (default the configuration's).
     Errors: FileNotFoundError / ValueError / LLMError naming what is wrong, OSError from writing."""
-    config.out = config.out or Path("outputs") / "distributional" / time.strftime("%Y%m%d-%H%M%S")
+    name = time.strftime("%Y%m%d-%H%M%S") + homes_label(config.split, config.seeds)
+    config.out = config.out or Path("outputs") / "distributional" / name
     claim(config.out, {}, resume=False, overwrite=config.overwrite, rows_name="rows.jsonl")  # or a ValueError
-    started, loaded = time.perf_counter(), []
-    summary = run(config, loaded)
+    started, loaded, homes = time.perf_counter(), [], {}
+    summary = run(config, loaded, homes)
     seconds = time.perf_counter() - started
     everything = tuple(config.habits) == tuple(HABIT_IDS) and len(config.habits) > 1
     title = "habit " + ("all (mean over habits 1-3)" if everything else ", ".join(map(str, config.habits)))
+    title += "" if config.split == "minival" else f", {config.split} split"
     table = distributional_table(
         {m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")} for m, s in summary.items()}, title
     )
@@ -311,7 +325,9 @@ def distributional(config: DistributionalConfig, recorded: argparse.Namespace | 
         "seconds": round(seconds, 1),
         "workers": config.workers,
         **FlowMapsOptions.fields_of(config),
-        "homes": config.homes or MINIVAL_HOMES,
+        "split": config.split,
+        "homes": len(homes[config.habits[0]]),
+        "home_seeds": {str(habit): seeds for habit, seeds in homes.items()},
         "methods": summary,
         "config": config.to_json(),
         "provenance": provenance(recorded or argparse.Namespace(**config.to_json()), list(dict.fromkeys(loaded))),
@@ -341,15 +357,13 @@ def main(argv=None) -> int:
         default=0,
         help="seed of the methods' sampling (default 0, the shipped results)",
     )
-    parser.add_argument(
-        "--homes", type=positive_int("--homes"), help="evaluate only the first N minival homes (a quick look)"
-    )
+    add_homes_options(parser)
     parser.add_argument(
         "--plot",
         type=bounded_int("--plot", 0),
         default=0,
         metavar="N",
-        help="top-down figures of the first N queries (of the first minival home) per method",
+        help="top-down figures of the first N queries (of the first home) per method",
     )
     add_workers_option(parser)
     args = parser.parse_or_exit_code(argv)
@@ -381,6 +395,8 @@ def main(argv=None) -> int:
         habits=tuple(habits),
         methods=tuple(methods),
         seed=args.seed,
+        split=args.split,
+        seeds=args.seeds,
         homes=args.homes,
         plots=max(0, args.plot),
         **FlowMapsOptions.fields_of(args),

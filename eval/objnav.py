@@ -3,11 +3,11 @@
     python eval/objnav.py --habit 2 --method flowmaps      # or: python -m eval.objnav, flowmaps-objnav
 
 Defaults reproduce the paper's protocol (eval.core.protocol): the 25 minival homes x 5 target objects x 5
-(tau, tau_f) pairs (625 episodes), K = 10 ranked goals, a 1000-step budget (one step = one 0.2 s
-control tick), success when the target is seen within 1.25 m (at least 10 of its pixels in the head
-camera's 160x120 segmentation render; eval.env.world). The world is set to tau_f; the method sees the
-scene at tau (and the history up to tau where its definition allows).
-Writes into --out (default outputs/objnav/habit<h>_<method>_<date-time>/): episodes.jsonl,
+(tau, tau_f) pairs (625 episodes; --split test: the 100 test homes, 2500 episodes), K = 10 ranked goals,
+a 1000-step budget (one step = one 0.2 s control tick), success when the target is seen within 1.25 m
+(at least 10 of its pixels in the head camera's 160x120 segmentation render; eval.env.world). The world
+is set to tau_f; the method sees the scene at tau (and the history up to tau where its definition allows).
+Writes into --out (default outputs/objnav/habit<h>_<method>[_test]_<date-time>/): episodes.jsonl,
 summary.json, table.md, failures.png, mcap/episode_<i>.mcap (one per episode) and, with --video,
 videos/episode_<i>.mp4. With --live [PORT] Foxglove shows the episodes as they run (eval/logs/live.py).
 """
@@ -21,7 +21,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from sim.dataset import HABIT_IDS, home_path, load_home, minival_ready
+from sim.dataset import HABIT_IDS, home_path, load_home, missing_homes
 from sim.parallel import preload
 
 import numpy as np
@@ -32,6 +32,7 @@ from eval.cli import (
     FlowMapsOptions,
     add_checkpoint_options,
     add_data_option,
+    add_homes_options,
     add_llm_options,
     add_workers_option,
     bounded_int,
@@ -44,7 +45,7 @@ from eval.cli import (
 from eval.core import metrics, run_config
 from eval.core.protocol import protocol_values
 from eval.core.provenance import describe, provenance, shipped_inputs
-from eval.core.run_folder import RunError, claim, run_episodes
+from eval.core.run_folder import RunError, claim, homes_label, run_episodes
 from eval.core.tables import objnav_table
 from eval.env.belief_search import PLANNERS, POINT_MISS, SPREAD, EvidenceRule
 from eval.env.episodes import episode_specs
@@ -61,7 +62,7 @@ VIDEO_CAMERA_WIDTH = 480  # px of the logged camera images with --video (visibil
 # What the local workers import for their episodes (about 3 s: torch, which every worker sets up, and
 # scikit-learn, which clusters sampled goals), made once in the fork server while this process loads
 # the method and the episodes (sim.parallel.preload); FlowMaps' code is added for FlowMaps runs, and
-# the compiled placement loop when the workers first generate missing minival homes.
+# the compiled placement loop when the workers first generate missing homes.
 WORKER_MODULES = ("eval.env.runner", "eval.logs.writer", "torch", "sklearn.cluster")
 
 
@@ -74,6 +75,9 @@ class ObjNavConfig(FlowMapsOptions):
     habit: int = 2
     method: object = REFERENCE_METHOD
     episodes: int | None = None  # the protocol's first N episodes; None: all 625
+    split: str = "minival"  # or "test" (sim.dataset.EVALUATION_SPLITS)
+    seeds: tuple[int, ...] | None = None  # homes of the split to run on instead of its own list
+    homes: int | None = None  # the first N homes; None: all
     seed: int = 0
     search: str = "paper"  # or "belief"
     planner: str = "lookahead"
@@ -153,7 +157,7 @@ class _Worker:
             if self.runner is not None:
                 self.runner.close()
             self.runner = EpisodeRunner(
-                load_home(home_path(self.data, spec.habit, "val", spec.home_seed)),
+                load_home(home_path(self.data, spec.habit, spec.split, spec.home_seed)),
                 view_width=VIDEO_CAMERA_WIDTH if self.config.video else None,
             )
             self.home = spec.home_seed
@@ -205,6 +209,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--episodes", type=positive_int("--episodes"), help="run only the first N episodes of the protocol"
     )
+    add_homes_options(parser)
     add_workers_option(parser)
     parser.set_defaults(workers=None)  # DEFAULT_WORKERS, or 1 with --live (main)
     parser.add_argument(
@@ -306,12 +311,15 @@ def write_results(
     title = f"ObjNav, habit {config.habit}" + (
         "" if config.search == "paper" else f", belief search ({config.planner})"
     )
+    title += "" if config.split == "minival" else f", {config.split} split"
     repairs = row_repairs(rows)
     record = {
         "method": name,
         **FlowMapsOptions.fields_of(config),
         "habit": config.habit,
         "seed": config.seed,
+        "split": config.split,
+        **({"seeds": list(config.seeds)} if config.seeds is not None else {}),
         "search": config.search,
         **({"planner": config.planner} if config.search == "belief" else {}),
         **config.rule.trial(),
@@ -340,6 +348,8 @@ def run_key(config: ObjNavConfig, options: tuple[str, ...], loaded: list[dict]) 
         "method": config.method_name,
         "habit": config.habit,
         "seed": config.seed,
+        "split": config.split,
+        "seeds": None if config.seeds is None else list(config.seeds),
         "checkpoints": [record["sha256"] for record in loaded],
         **FlowMapsOptions.fields_of(config, "flowmaps" in options),
         **({"llm_model": (config.llm or LLMSettings()).model} if "llm" in options else {}),
@@ -371,25 +381,35 @@ def objnav(config: ObjNavConfig, recorded: argparse.Namespace | None = None) -> 
 
 def _run(config: ObjNavConfig, recorded: argparse.Namespace | None, stream: LiveStream | None = None) -> ObjNavResult:
     options = () if not isinstance(config.method, str) else entry(config.method).options
-    if config.backend == "local" and config.workers > 1:
-        preload(
-            WORKER_MODULES
-            + ((entry(config.method).build.__module__,) if isinstance(config.method, str) else ())
-            + (() if minival_ready(config.data, config.habit) else ("sim.placement_kernel",))
-        )  # generation first
     label = config.method_name.rpartition(":")[2]
     label += f"_{config.flowmaps_config}" if "flowmaps" in options and config.flowmaps_config != "cpu" else ""
     label += "" if config.search == "paper" else f"_belief_{config.planner}"
-    label += config.rule.label()
+    label += config.rule.label() + homes_label(config.split, config.seeds)
     out = config.out = (
         config.out or Path("outputs") / "objnav" / f"habit{config.habit}_{label}_{time.strftime('%Y%m%d-%H%M%S')}"
     )
     try:
+        if config.backend == "local" and config.workers > 1:
+            missing = missing_homes(config.data, config.habit, config.split, config.seeds, config.homes)
+            preload(
+                WORKER_MODULES
+                + ((entry(config.method).build.__module__,) if isinstance(config.method, str) else ())
+                + (("sim.placement_kernel",) if missing else ())
+            )  # generation first
         method = config.method
         if isinstance(method, str):
             method = build_method(method, config.habit, config.data, config.checkpoints, config.options(), "objnav")
         search_for(method, config.search, planner=config.planner, rule=config.rule)
-        specs = episode_specs(config.data, config.habit, config.seed, config.episodes, config.workers)
+        specs = episode_specs(
+            config.data,
+            config.habit,
+            config.seed,
+            config.episodes,
+            config.workers,
+            split=config.split,
+            seeds=config.seeds,
+            homes=config.homes,
+        )
         recorded = recorded or argparse.Namespace(**config.to_json())
         run_provenance = provenance(recorded, list(getattr(method, "checkpoints", ())))
         key = run_key(config, options, run_provenance["checkpoints"])
@@ -399,8 +419,11 @@ def _run(config: ObjNavConfig, recorded: argparse.Namespace | None, stream: Live
     for record in run_provenance["checkpoints"]:
         print(f"{config.method_name} loads {describe(record)}")
     data, roots = config.data, config.checkpoints
-    if config.backend == "ray":  # the workers get the minival homes and the loaded checkpoints with the settings
-        data, roots = shipped_inputs(config.data, [config.habit], config.checkpoints, method.checkpoints)
+    if config.backend == "ray":  # the workers get the run's homes and the loaded checkpoints with the settings
+        homes = list(dict.fromkeys(spec.home_seed for spec in specs))
+        data, roots = shipped_inputs(
+            config.data, config.habit, config.split, homes, config.checkpoints, method.checkpoints
+        )
     started = time.perf_counter()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -415,7 +438,7 @@ def _run(config: ObjNavConfig, recorded: argparse.Namespace | None, stream: Live
             (config, data, roots, run_provenance, config.backend == "ray", stream),
             config.workers,
             out / "episodes.jsonl",
-            f"{config.method_name} habit {config.habit}",
+            f"{config.method_name} habit {config.habit}" + ("" if config.split == "minival" else f" {config.split}"),
             config.backend,
             config.ray_address,
             config.data,
@@ -433,6 +456,9 @@ def config_of(args: argparse.Namespace) -> ObjNavConfig:
         habit=args.habit,
         method=args.method,
         episodes=args.episodes,
+        split=args.split,
+        seeds=args.seeds,
+        homes=args.homes,
         seed=args.seed,
         search=args.search,
         planner=args.planner,

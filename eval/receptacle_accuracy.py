@@ -1,10 +1,12 @@
 """Receptacle accuracy at tau_f of a receptacle-ranking method, beside FreqPrior, LastSeen and the oracle.
 
     python -m eval.receptacle_accuracy --habit 1 --method homer      # or: flowmaps-accuracy --habit 1 --method sgm
-        [--data data] [--checkpoints DIR ...] [--homes N] [--out FILE] [--workers 2] [--backend local|ray]
+        [--data data] [--checkpoints DIR ...] [--split minival|test] [--seeds FILE] [--homes N] [--out FILE]
+        [--workers 2] [--backend local|ray]
 
-Queries: the distributional protocol's, every object of each of the 25 minival homes at the (tau, tau_f)
-pairs of `eval.core.protocol.query_pairs(T)` (8970 queries a habit); the method sees what a Query shows (the
+Queries: the distributional protocol's, every object of each of the 25 minival homes (or the 100 test homes
+of --split test) at the (tau, tau_f) pairs of `eval.core.protocol.query_pairs(T)` (8970 queries a habit on
+minival); the method sees what a Query shows (the
 scene at tau and the history up to tau), the answer is the receptacle that holds the object at tau_f.
 
 Methods: those the registry tags `receptacle` (`RECEPTACLE_METHODS`: homer, sgm, freqprior, oracle_posterior,
@@ -22,11 +24,12 @@ receptacle it gives probability 0; any other method is taken in the order of its
 (last_seen: where the object was at tau, then earlier places by recency, then FreqPrior;
 oracle_posterior: its posterior by the same rule). Top-K: the true receptacle is among the first K.
 
-Writes --out (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json): habit, method,
-homes, queries, checkpoint (the trained method's directory, else null), checkpoint_step, training (the
-checkpoint's training record), config, protocol, methods {name: {top1, top5, LogLoss, Brier, seconds}} and by_horizon
-{"<=24h" | "1-7d" | ">7d": {queries, name: {top1, top5}}}. Minival homes missing from --data are
-generated (as eval/objnav.py does); FreqPrior falls back to the table shipped beside the checkpoints.
+Writes --out (default benchmarks/results/receptacle_accuracy_habit<h>_<method>[_test].json): habit,
+method, split, homes, home_seeds, queries, checkpoint (the trained method's directory, else null),
+checkpoint_step, training (the checkpoint's training record), config, protocol, methods {name: {top1, top5,
+LogLoss, Brier, seconds}} and by_horizon {"<=24h" | "1-7d" | ">7d": {queries, name: {top1, top5}}}. Homes
+missing from --data are generated (as eval/objnav.py does); FreqPrior falls back to the table shipped
+beside the checkpoints.
 """
 
 from __future__ import annotations
@@ -44,10 +47,11 @@ from sim.parallel import parallel_map
 import numpy as np
 from tqdm import tqdm
 
-from eval.cli import CommandParser, add_checkpoint_options, add_data_option, add_workers_option, positive_int
+from eval.cli import CommandParser, add_checkpoint_options, add_data_option, add_homes_options, add_workers_option
 from eval.core import metrics, run_config
 from eval.core.protocol import Belief, Query, query_at, query_pairs
 from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
+from eval.core.run_folder import homes_label
 from eval.core.tables import markdown_table
 from eval.env.belief_search import floored
 from eval.methods import CHECKPOINT_ROOTS, build_method
@@ -61,7 +65,7 @@ REFERENCES = tuple(name for name in RECEPTACLE_METHODS if name not in TRAINED)
 TOP_K = (1, 5)
 HORIZON_BUCKETS = (("<=24h", 1, 24), ("1-7d", 25, 168), (">7d", 169, 672))
 PROTOCOL = (
-    "eval.core.protocol.query_pairs(T) queries: minival homes x every object x (tau, tau_f); top-K when the "
+    "eval.core.protocol.query_pairs(T) queries: the split's homes x every object x (tau, tau_f); top-K when the "
     "receptacle at tau_f is among the K first of the method's ranking (by probability, ties by receptacle "
     "index, probability 0 never ranked; methods without probabilities in their goal order)"
 )
@@ -126,10 +130,11 @@ def _checkpoint_record(method: str, habit: int, checkpoints) -> dict:
     }
 
 
-def _setup_worker(names: tuple[str, ...], habit: int, data: Path, checkpoints) -> dict:
+def _setup_worker(names: tuple[str, ...], habit: int, split: str, data: Path, checkpoints) -> dict:
     return dict(
         methods={name: build_method(name, habit, data, checkpoints, protocol="receptacle") for name in names},
         habit=habit,
+        split=split,
         data=data,
     )
 
@@ -149,10 +154,10 @@ def belief_pairs(
 
 
 def _home_ranks(w: dict, seed: int) -> tuple[dict, dict, list[int], dict]:
-    """One minival home: the true receptacle's rank under each method, the seconds each spent, the horizons,
-    and each method's (belief, truth) pairs."""
+    """One home: the true receptacle's rank under each method, the seconds each spent, the horizons, and
+    each method's (belief, truth) pairs."""
     habit, data = w["habit"], w["data"]
-    home_record = load_home(home_path(data, habit, "val", seed))
+    home_record = load_home(home_path(data, habit, w["split"], seed))
     home, assignment = home_record.home, home_record.assignment  # `.home` parses the JSON: once, shared
     queries = [
         query_at(home, habit, assignment, home_record.boxes, target, tau, tau_f)
@@ -182,20 +187,24 @@ def accuracy(
     workers: int = 1,
     backend: str = "local",
     address: str | None = None,
+    split: str = "minival",
+    seeds=None,
 ) -> dict:
-    """Top-K receptacle accuracy of `method` and of the references on the minival queries (the result
-    file's layout: see the module docstring), home by home over `workers` (sim.parallel). Errors:
-    FileNotFoundError / ValueError naming what is missing."""
+    """Top-K receptacle accuracy of `method` and of the references on the queries of the split's homes (or
+    of `seeds`, homes of the split; the first `homes` of them) (the result file's layout: see the module
+    docstring), home by home over `workers` (sim.parallel). Errors: FileNotFoundError / ValueError naming
+    what is missing."""
     receptacle_method(method)
     checkpoints = [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints)
     names = (method,) + tuple(name for name in REFERENCES if name != method)
-    methods = _setup_worker(names, habit, data, checkpoints)["methods"]  # here first: a bad checkpoint is one line
+    # here first: a bad checkpoint is one line
+    methods = _setup_worker(names, habit, split, data, checkpoints)["methods"]
     record = _checkpoint_record(method, habit, checkpoints)  # after loading, which names a bad checkpoint
     record["loaded"] = [
         checkpoint_record(path)
         for path in dict.fromkeys(path for built in methods.values() for path in built.checkpoints)
     ]
-    seeds = ensure_split(data, habit, "minival", workers)[:homes]
+    seeds = ensure_split(data, habit, split, workers, seeds, homes)
     ranks: dict[str, list[float]] = {name: [] for name in names}
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []
@@ -204,14 +213,14 @@ def accuracy(
         (data, checkpoints)
         if backend != "ray"
         else shipped_inputs(
-            data, [habit], checkpoints, [path for built in methods.values() for path in built.checkpoints]
+            data, habit, split, seeds, checkpoints, [path for built in methods.values() for path in built.checkpoints]
         )
     )
     per_home = parallel_map(
-        _home_ranks, seeds, workers, _setup_worker, (names, habit, *inputs), backend=backend, address=address
+        _home_ranks, seeds, workers, _setup_worker, (names, habit, split, *inputs), backend=backend, address=address
     )
     for home_ranks, home_seconds, home_horizons, home_beliefs in tqdm(
-        per_home, total=len(seeds), desc=f"{method} habit {habit} minival", unit="home", disable=not progress
+        per_home, total=len(seeds), desc=f"{method} habit {habit} {split}", unit="home", disable=not progress
     ):
         for name in names:
             ranks[name] += home_ranks[name]
@@ -227,7 +236,9 @@ def accuracy(
     return {
         "habit": habit,
         "method": method,
+        "split": split,
         "homes": len(seeds),
+        "home_seeds": seeds,
         "queries": len(horizon),
         **record,
         "protocol": PROTOCOL,
@@ -254,10 +265,12 @@ class AccuracyConfig:
     method: str  # a registered name, an installed plug-in's name or package.module:factory
     data: Path = Path("data")
     checkpoints: tuple[Path, ...] = CHECKPOINT_ROOTS
-    homes: int | None = None  # the first N minival homes; None: all 25
+    homes: int | None = None  # the first N homes; None: all
     workers: int = 1
     backend: str = "local"
     ray_address: str | None = None
+    split: str = "minival"  # or "test" (sim.dataset.EVALUATION_SPLITS)
+    seeds: tuple[int, ...] | None = None  # homes of the split to run on instead of its own list
 
     def to_json(self) -> dict:
         return run_config.to_json(self)
@@ -279,6 +292,8 @@ def evaluate(config: AccuracyConfig, progress: bool = True) -> dict:
         config.workers,
         config.backend,
         config.ray_address,
+        config.split,
+        config.seeds,
     )
     return {**result, "run_config": config.to_json()}
 
@@ -299,7 +314,7 @@ def accuracy_table(result: dict) -> str:
     )
     return (
         f"### Receptacle accuracy at tau_f, habit {result['habit']} ({result['queries']} queries, "
-        f"{result['homes']} minival homes)\n\n" + markdown_table(header, rows) + "\n"
+        f"{result['homes']} {result.get('split', 'minival')} homes)\n\n" + markdown_table(header, rows) + "\n"
     )
 
 
@@ -313,10 +328,12 @@ def main(argv=None) -> int:
     )
     add_data_option(parser)
     add_checkpoint_options(parser, flowmaps=False)
-    parser.add_argument("--homes", type=positive_int("--homes"), help="only the first N minival homes (a quick look)")
+    add_homes_options(parser)
     add_workers_option(parser)
     parser.add_argument(
-        "--out", type=Path, help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json)"
+        "--out",
+        type=Path,
+        help="result JSON (default benchmarks/results/receptacle_accuracy_habit<h>_<method>[_test].json)",
     )
     args = parser.parse_or_exit_code(argv)
     if isinstance(args, int):
@@ -342,12 +359,15 @@ def main(argv=None) -> int:
             args.workers,
             args.backend,
             args.ray_address,
+            args.split,
+            args.seeds,
         )
         result = evaluate(config)
     except (FileNotFoundError, ValueError) as exc:  # CheckpointError and DataError are ValueErrors
         print(f"error: {exc}", file=sys.stderr)
         return 2
     name = args.method.rpartition(":")[2]
+    name += homes_label(args.split, args.seeds)
     out = args.out or Path("benchmarks/results") / f"receptacle_accuracy_habit{args.habit}_{name}.json"
     result["code"], result["options"], result["machine"] = code_version(), options(args), machine()
     try:

@@ -93,6 +93,13 @@ CASES = [
         "would write into the run's input (--data",
     ),
     (_distributional, ["--data", "{tmp}/folder", "--out", "{tmp}/folder"], "would write into the run's input"),
+    (_objnav, ["--seeds", "{tmp}/a_file", "--out", "{tmp}/run"], "argument --seeds: {tmp}/a_file: corrupt JSON"),
+    (_objnav, ["--seeds", "{tmp}/none.json", "--out", "{tmp}/run"], "{tmp}/none.json: no such file"),
+    (_objnav, ["--split", "val", "--out", "{tmp}/run"], "argument --split: invalid choice: 'val'"),
+    (_distributional, ["--seeds", "{tmp}/a_file", "--out", "{tmp}/run"], "{tmp}/a_file: corrupt JSON"),
+    (_distributional, ["--seeds", "{tmp}/folder", "--out", "{tmp}/run"], "{tmp}/folder: no such file"),
+    (_accuracy, ["--habit", "1", "--method", "homer", "--seeds", "{tmp}/a_file"], "{tmp}/a_file: corrupt JSON"),
+    (_dataset, ["--habit", "1", "--split", "test", "--val", "3", "--out", "{tmp}/new"], "drop them with --split"),
     (_gym_agents, ["--episodes", "0"], "--episodes must be a positive integer"),
     (_gym_agents, ["--seed", "-1"], "--seed must be a non-negative integer"),
 ]
@@ -119,6 +126,29 @@ def test_workers_must_be_a_positive_integer(command, workers, tmp_path, capsys):
     last = err.strip().splitlines()[-1]  # argparse prints these commands' usage first
     assert f"--workers must be a positive integer, got '{workers}'" in last and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("command", "argv"),
+    [
+        (_objnav, ["--method", "freqprior", "--workers", "1", "--out", "{tmp}/run"]),
+        (_distributional, ["--methods", "freqprior", "--workers", "1", "--out", "{tmp}/run"]),
+        (_accuracy, ["--method", "freqprior", "--out", "{tmp}/run.json"]),
+    ],
+    ids=lambda v: getattr(v, "__name__", None),
+)
+def test_a_seed_file_of_homes_off_the_split_is_one_line_and_generates_nothing(command, argv, tmp_path, capsys):
+    """Test homes under the default minival split, and validation homes under --split test."""
+    (tmp_path / "test_homes.json").write_text('{"split": "test", "seeds": [2000000]}')
+    (tmp_path / "val_homes.json").write_text("[1000030]")
+    argv = ["--habit", "1", "--data", "{tmp}/data", *argv]
+    for extra, expected in (
+        (["--seeds", "{tmp}/test_homes.json"], "home 2000000 is not a validation home"),
+        (["--seeds", "{tmp}/val_homes.json", "--split", "test"], "home 1000030 is not one of the test split's homes"),
+    ):
+        code, err = _run_main(command, [arg.replace("{tmp}", str(tmp_path)) for arg in argv + extra], capsys)
+        assert code == 2 and err.count("\n") == 1 and err.startswith("error: ") and expected in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["test_homes.json", "val_homes.json"]
 
 
 def test_homes_seed_minus_one_in_a_subprocess_has_no_traceback():

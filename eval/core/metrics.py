@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 from scipy.special import rel_entr
 
 from eval.core.protocol import STEP_BUDGET
+from eval.core.records import DEFAULT_SPLIT, split_of
 
 # A histogram's total mass may differ from 1 by rounding; more than this is a caller's mistake.
 _MASS_TOLERANCE = 1e-6
@@ -341,22 +342,38 @@ def episode_scores(found_depth: int | None, spl_found: float, max_depth: int = 1
     return {"SR@1": float(d == 1), "mSR": share, "mSPL": share * spl_found}
 
 
-def per_episode_record(rows: Iterable[Mapping]) -> dict[str, list]:
-    """A run's episodes (episodes.jsonl rows, any order) as what pairs them with another run's: index,
-    found depth (None: not found) and SPL at the find (rounded to 4 decimals), in episode order."""
+def per_episode_record(rows: Iterable[Mapping]) -> dict:
+    """A run's episodes (episodes.jsonl rows, any order) as what pairs them with another run's: the split,
+    and in episode order the index, the home, the found depth (None: not found) and SPL at the find
+    (rounded to 4 decimals). A ValueError when the rows are of more than one split."""
     rows = sorted(rows, key=lambda r: r["index"])
+    splits = sorted({split_of(r) for r in rows})
+    if len(splits) > 1:
+        raise ValueError(f"the rows are of the {' and '.join(splits)} splits; one run's rows are of one")
     return {
+        "split": splits[0] if splits else DEFAULT_SPLIT,
         "index": [r["index"] for r in rows],
+        "home_seed": [r["home_seed"] for r in rows],
         "found_depth": [r["found_depth"] for r in rows],
         "spl_found": [round(spl(True, r["shortest_path"], r["path_length"]), 4) for r in rows],
     }
 
 
-def paired_episodes(
-    a: Mapping[str, Sequence], b: Mapping[str, Sequence], column: str
-) -> tuple[np.ndarray, float, float]:
+def paired_episodes(a: Mapping, b: Mapping, column: str) -> tuple[np.ndarray, float, float]:
     """Two runs' `per_episode_record`s paired by episode index on one of `episode_scores`' columns
-    (SR@1, mSR, mSPL): `paired_difference` of their per-episode scores, a minus b."""
+    (SR@1, mSR, mSPL): `paired_difference` of their per-episode scores, a minus b. Runs of two splits, or
+    whose episodes of one index are in two homes (runs on other homes), do not pair: a ValueError says
+    so (a record without a split is minival's; one without homes is not checked for them)."""
+    if split_of(a) != split_of(b):
+        raise ValueError(f"a run on the {split_of(a)} split and one on the {split_of(b)} split do not pair")
+    if "home_seed" in a and "home_seed" in b:
+        homes_a, homes_b = dict(zip(a["index"], a["home_seed"])), dict(zip(b["index"], b["home_seed"]))
+        clash = next((i for i in sorted(homes_a.keys() & homes_b.keys()) if homes_a[i] != homes_b[i]), None)
+        if clash is not None:
+            raise ValueError(
+                f"episode {clash} is in home {homes_a[clash]} of one run and {homes_b[clash]} of the other: "
+                "runs on other homes do not pair"
+            )
 
     def scores(record: Mapping[str, Sequence]) -> dict:
         return {

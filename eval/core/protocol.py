@@ -14,7 +14,7 @@ from sim.homespec import HomeSpec
 
 import numpy as np
 
-# Both protocols run on the 25 minival homes of a habit.
+# Both protocols run on the 25 minival homes of a habit by default (sim.dataset.EVALUATION_SPLITS).
 MINIVAL_HOMES = 25
 # ObjNav: 5 target objects x 5 (tau, tau_f) pairs per home; up to K ranked goals from N_preds samples;
 # success when the target is seen within the success distance before the step budget is spent.

@@ -146,18 +146,16 @@ def provenance(args: argparse.Namespace, checkpoints: list[Path]) -> dict:
     }
 
 
-def shipped_inputs(data: Path, habits, checkpoints, loaded) -> tuple:
+def shipped_inputs(data: Path, habit: int, split: str, homes, checkpoints, loaded) -> tuple:
     """What Ray workers read, packed to travel with the run's settings (`sim.parallel.ship`): the data set's
-    minival homes, minival lists and FreqPrior tables of `habits`, and under each checkpoint root the
-    files the methods loaded (`loaded`, their `checkpoints`). Returns (data, [checkpoint roots]) to pass
-    in place of the paths."""
-    from sim.dataset import home_path, load_minival
+    files of the homes the run uses (`homes`, seeds of `split`), the habit's FreqPrior table and, on minival,
+    its minival list; and under each checkpoint root the files the methods loaded (`loaded`, their
+    `checkpoints`). Returns (data, [checkpoint roots]) to pass in place of the paths."""
+    from sim.dataset import home_path
     from sim.parallel import ship
 
-    wanted = []
-    for habit in habits:
-        folder = Path(data) / f"habit{habit}"
-        wanted += [folder / "minival.json", folder / "freq_prior.json"]
-        wanted += [home_path(data, habit, "val", seed) for seed in load_minival(data, habit)]
+    folder = Path(data) / f"habit{habit}"
+    wanted = [folder / "freq_prior.json", *([folder / "minival.json"] if split == "minival" else [])]
+    wanted += [home_path(data, habit, split, seed) for seed in homes]
     roots = [checkpoints] if isinstance(checkpoints, (str, Path)) else list(checkpoints)
     return ship(data, wanted), [ship(root, loaded) for root in roots]

@@ -1,9 +1,24 @@
 """An ObjNav episode as data: `EpisodeSpec` (what is run) and `EpisodeResult` (its outcome), whose
-`to_row` is the episode's line in `episodes.jsonl` and its log's /episode/outcome message."""
+`to_row` is the episode's line in `episodes.jsonl` and its log's /episode/outcome message; and the rule
+by which a row or record names its split (`split_entry`, `split_of`)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
+
+DEFAULT_SPLIT = "minival"
+
+
+def split_entry(split: str) -> dict:
+    """What a row records of its split: {"split": split}, and nothing for minival, so that a row without a
+    split is minival's (the default run's rows keep their bytes)."""
+    return {} if split == DEFAULT_SPLIT else {"split": split}
+
+
+def split_of(record: Mapping) -> str:
+    """The split of a row, a run's key or a record: its "split", minival where it names none."""
+    return record.get("split", DEFAULT_SPLIT)
 
 
 @dataclass(frozen=True)
@@ -15,6 +30,7 @@ class EpisodeSpec:
     tau: int
     tau_f: int
     start: tuple[float, float, float]
+    split: str = DEFAULT_SPLIT  # the split the home is of (sim.dataset.EVALUATION_SPLITS)
 
 
 @dataclass
@@ -37,5 +53,6 @@ class EpisodeResult:
 
     def to_row(self) -> dict:
         row = asdict(self)
-        row.update(row.pop("spec"))
+        spec = row.pop("spec")
+        row.update({k: v for k, v in spec.items() if k != "split"}, **split_entry(spec["split"]))
         return row

@@ -5,6 +5,7 @@ folder's episodes.jsonl: the episodes not yet in it, over the workers, each row 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 from collections.abc import Callable
@@ -16,9 +17,25 @@ from sim.parallel import parallel_map_grouped
 import numpy as np
 from tqdm import tqdm
 
+from eval.core.records import DEFAULT_SPLIT
+
 
 class RunError(ValueError):
     """A run that cannot start or go on; the message is one line (the rows written so far stay)."""
+
+
+# What a run's key holds for the entries a run.json may lack: runs that record no split ran on minival's homes.
+KEY_DEFAULTS = {"split": DEFAULT_SPLIT, "seeds": None}
+
+
+def homes_label(split: str, seeds=None) -> str:
+    """The part of a run's default output name that says which homes it ran on: nothing for minival's, "_test"
+    for the test split's, and for the homes of a seed file "_seeds" and 8 hex digits of their list's SHA-256,
+    so that runs on other homes never share a default output."""
+    label = "" if split == DEFAULT_SPLIT else f"_{split}"
+    if seeds is not None:
+        label += "_seeds" + hashlib.sha256(json.dumps(list(seeds)).encode()).hexdigest()[:8]
+    return label
 
 
 def _episode_row(line: bytes) -> dict:
@@ -30,8 +47,8 @@ def _episode_row(line: bytes) -> dict:
 
 def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
     """The finished rows of an earlier run in `out`, by episode index; a ValueError when `out` holds
-    another run (another method, habit, seed or FlowMaps configuration). A torn last line (what a
-    kill or a full disk leaves) is cut off with a warning: its episode runs again."""
+    another run (another method, habit, seed, split, homes or FlowMaps configuration). A torn last line
+    (what a kill or a full disk leaves) is cut off with a warning: its episode runs again."""
     episodes_file, run_file = out / "episodes.jsonl", out / "run.json"
     if not episodes_file.is_file():
         return {}
@@ -51,15 +68,17 @@ def rows_to_resume(out: Path, run_key: dict) -> dict[int, dict]:
     before = (
         json.loads(run_file.read_text())
         if run_file.is_file()
-        else {k: rows[0][k] for k in ("method", "habit")}
+        else {k: rows[0][k] for k in ("method", "habit", "split") if k in rows[0]}
         if rows
         else {}
     )
+    before = {**KEY_DEFAULTS, **before} if before else {}
     differs = [f"{k} {before[k]!r} (asked {run_key[k]!r})" for k in run_key if k in before and before[k] != run_key[k]]
     if differs:
         raise ValueError(
-            f"{out} holds another run ({differs[0]}); --resume continues only the same run (method, "
-            f"habit, seed, checkpoints, search and options that change rows): pick another --out or pass --overwrite"
+            f"{out} holds another run ({differs[0]}); --resume continues only the same run (method, habit, seed, "
+            f"split and homes, checkpoints, search and options that change rows): pick another --out or pass "
+            "--overwrite"
         )
     if intact < sum(map(len, lines)):
         print(
@@ -99,7 +118,7 @@ def claim(out: Path, run_key: dict, resume: bool, overwrite: bool, rows_name: st
 def expected_cost(data: Path, group: list) -> float:
     """A home's episodes' relative cost: their number times the home's open floor (its rooms' floor less
     the receptacles' tops), which grows with the paths driven (benchmarks/README.md, "Speed")."""
-    home = load_home(home_path(data, group[0].habit, "val", group[0].home_seed)).home
+    home = load_home(home_path(data, group[0].habit, group[0].split, group[0].home_seed)).home
     tops = sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1, _ in (r.surface for r in home.receptacles))
     return len(group) * (home.area - tops)
 

@@ -29,14 +29,22 @@ def shortest_to_target(grid: OccupancyGrid, start_xy, target_centre) -> float:
 
 
 def episode_specs(
-    data: Path, habit: int, seed: int, episodes: int | None = None, workers: int = 1
+    data: Path,
+    habit: int,
+    seed: int,
+    episodes: int | None = None,
+    workers: int = 1,
+    split: str = "minival",
+    seeds=None,
+    homes: int | None = None,
 ) -> list[EpisodeSpec]:
-    """The ObjNav protocol's episodes, a pure function of (habit, seed): per minival home, 5 targets x 5
-    (tau, tau_f) pairs and a random free start pose each; the first `episodes` of them when given.
-    Missing minival homes are generated first, on `workers` processes."""
+    """The ObjNav protocol's episodes, a pure function of (habit, seed) and the homes: per home of `split`
+    (or of `seeds`, homes of the split; the first `homes` of them when given), 5 targets x 5 (tau, tau_f)
+    pairs and a random free start pose each, drawn from (seed, habit, home); the first `episodes` of them
+    when given. Missing homes are generated first, on `workers` processes (`sim.dataset.ensure_split`)."""
     specs = []
-    for home_seed in ensure_split(data, habit, "minival", workers):
-        record = load_home(home_path(data, habit, "val", home_seed))
+    for home_seed in ensure_split(data, habit, split, workers, seeds, homes):
+        record = load_home(home_path(data, habit, split, home_seed))
         rng = np.random.default_rng([seed, habit, home_seed])
         grid = OccupancyGrid.from_home(record.home)
         T, n_objects = record.assignment.shape
@@ -45,7 +53,8 @@ def episode_specs(
             for _ in range(PAIRS_PER_TARGET):
                 tau = int(rng.integers(0, T - 1))
                 tau_f = int(rng.integers(tau + 1, T))
-                specs.append(EpisodeSpec(len(specs), habit, home_seed, target, tau, tau_f, random_start(grid, rng)))
+                start = random_start(grid, rng)
+                specs.append(EpisodeSpec(len(specs), habit, home_seed, target, tau, tau_f, start, split))
                 if episodes is not None and len(specs) >= episodes:
                     return specs
     return specs

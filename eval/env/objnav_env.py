@@ -156,7 +156,7 @@ class ObjNavEnvironment(control.Environment):
 
     def _load(self, spec: EpisodeSpec, physics: ObjNavPhysics | None) -> ObjNavPhysics:
         """The spec's home: its record and grid, and its world in `physics` (a new physics when None)."""
-        record = load_home(home_path(self.data_root, spec.habit, "val", spec.home_seed))
+        record = load_home(home_path(self.data_root, spec.habit, spec.split, spec.home_seed))
         world = World(record.home, (0.0, 0.0, 0.0))  # as the runner builds it: identical physics
         if physics is None:
             physics = ObjNavPhysics.of_world(world)

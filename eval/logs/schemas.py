@@ -66,7 +66,10 @@ def _properties(cls, details: dict[str, dict], skip: tuple[str, ...] = ()) -> di
     }
 
 
-_SPEC_DETAILS = {"start": {"description": "(x, y, yaw) of the start pose"}}
+_SPEC_DETAILS = {
+    "start": {"description": "(x, y, yaw) of the start pose"},
+    "split": {"description": "the split of the home; an outcome without one is minival's"},
+}
 _OUTCOME_DETAILS = {
     "found_depth": {"description": "rank of the goal at which the target was seen; null: not found"},
     "failure": {"enum": [None, "mode_exhaustion", "step_budget"]},

@@ -187,3 +187,31 @@ def test_a_flowmaps_nfe_its_solver_cannot_use_is_one_line(data_root, tmp_path, c
     err = capsys.readouterr().err
     assert "--flowmaps-solver midpoint with --flowmaps-nfe 7" in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_a_test_split_run_records_its_split(tmp_path, monkeypatch):
+    """--split test --homes 1: the first test home alone is generated; the rows, the summary, its configuration,
+    the table and the default output's name say test; a configuration without a split is minival's."""
+    from eval.core.provenance import REPOSITORY
+
+    monkeypatch.chdir(tmp_path)
+    args = ["--habit", "1", "--methods", "freqprior", "--split", "test", "--homes", "1", "--data", "data"]
+    assert distributional.main(args + ["--workers", "1", "--checkpoints", str(REPOSITORY / "checkpoints")]) == 0
+    assert [p.name for p in (tmp_path / "data").rglob("*.npz")] == ["2000000.npz"]
+    (out,) = (tmp_path / "outputs" / "distributional").iterdir()
+    assert out.name.endswith("_test")
+    rows = [json.loads(r) for r in (out / "rows.jsonl").read_text().splitlines()]
+    assert rows and {(r["split"], r["home"]) for r in rows} == {("test", 2_000_000)}
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["split"], summary["homes"], summary["home_seeds"]) == ("test", 1, {"1": [2_000_000]})
+    assert distributional.DistributionalConfig.from_json(summary["config"]).split == "test"
+    older = {k: v for k, v in summary["config"].items() if k not in ("split", "seeds")}
+    assert distributional.DistributionalConfig.from_json(older).split == "minival"
+    assert "### habit 1, test split" in (out / "table.md").read_text()
+
+
+def test_a_minival_run_records_its_split_and_its_rows_name_none(one_worker, data_root):
+    out, _, rows = one_worker
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["split"] == "minival" and summary["home_seeds"] == {"1": [1_000_000, 1_000_001]}
+    assert summary["homes"] == 2 and not any("split" in r for r in rows)

@@ -100,7 +100,7 @@ def test_results_do_not_depend_on_workers(data_root, tmp_path, monkeypatch):
     second home's episode follows the first home's in the same process; the rows are the same."""
     specs = episode_specs(data_root, 1, seed=0)
     other = next(s for s in specs if s.home_seed != specs[0].home_seed)
-    monkeypatch.setattr(objnav, "episode_specs", lambda *args: [specs[0], specs[1], other])
+    monkeypatch.setattr(objnav, "episode_specs", lambda *args, **homes: [specs[0], specs[1], other])
     one, two = _rows_on(1, tmp_path / "w1", data_root), _rows_on(2, tmp_path / "w2", data_root)
     assert [r["index"] for r in one] == [0, 1, other.index] and one == two
 
@@ -642,3 +642,61 @@ def test_resuming_a_flowmaps_run_with_another_solver_is_refused(tmp_path):
     config.flowmaps_solver = "rk4"
     with pytest.raises(ValueError, match=r"flowmaps_solver 'heun' \(asked 'rk4'\)"):
         rows_to_resume(tmp_path, objnav.run_key(config, ("flowmaps",), []))
+
+
+def test_a_test_split_run_records_its_split_and_never_continues_a_minival_run(data_root, tmp_path, monkeypatch, capsys):
+    """--split test --homes 1: the first test home alone is generated, every row, run.json and the summary name
+    the split, the default output is named by it; a minival run's rows name none, and a run.json without a
+    split (older runs) is minival's: a test run does not continue it."""
+    from eval.core.provenance import REPOSITORY
+
+    monkeypatch.chdir(tmp_path)
+    base = ["--habit", "1", "--method", "freqprior", "--episodes", "2", "--no-mcap", "--workers", "1"]
+    base += ["--checkpoints", str(REPOSITORY / "checkpoints")]
+    assert objnav.main(base + ["--split", "test", "--homes", "1", "--data", "data"]) == 0
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in (tmp_path / "data").rglob("*.npz")) == [
+        "data/habit1/test/2000000.npz"
+    ]
+    (out,) = (tmp_path / "outputs" / "objnav").iterdir()
+    assert out.name.startswith("habit1_freqprior_test_")
+    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert [(r["split"], r["home_seed"]) for r in rows] == [("test", 2_000_000)] * 2
+    run = json.loads((out / "run.json").read_text())
+    assert run["split"] == "test" and objnav.ObjNavConfig.from_json(run["config"]).split == "test"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["split"] == "test" and summary["first_spec"]["split"] == "test"
+    assert "ObjNav, habit 1, test split" in (out / "table.md").read_text()
+
+    minival = tmp_path / "minival"
+    assert objnav.main(base + ["--data", str(data_root), "--out", str(minival)]) == 0
+    assert not any("split" in json.loads(line) for line in (minival / "episodes.jsonl").read_text().splitlines())
+    older = json.loads((minival / "run.json").read_text())
+    for record in (older, older["config"]):
+        del record["split"], record["seeds"]
+    (minival / "run.json").write_text(json.dumps(older))
+    assert objnav.ObjNavConfig.from_json(older["config"]).split == "minival"
+    resumed = base + ["--out", str(minival), "--resume", "--episodes", "3"]
+    capsys.readouterr()
+    assert objnav.main(resumed + ["--split", "test", "--homes", "1", "--data", "data"]) == 2
+    assert "split 'minival' (asked 'test')" in capsys.readouterr().err
+    assert objnav.main(resumed + ["--data", str(data_root)]) == 0
+    assert len((minival / "episodes.jsonl").read_text().splitlines()) == 3
+
+
+def test_a_seed_file_picks_the_homes_and_is_part_of_the_run(data_root, tmp_path, capsys):
+    """--seeds FILE: the episodes of the listed homes of the split, the same as those homes' in the split's
+    own run; the seeds are in the run's key (a resume on other homes is refused) and its record."""
+    seeds = tmp_path / "seeds.json"
+    seeds.write_text(json.dumps({"seeds": [1_000_001]}))
+    out = tmp_path / "run"
+    base = ["--habit", "1", "--method", "freqprior", "--no-mcap", "--workers", "1", "--data", str(data_root)]
+    assert objnav.main(base + ["--seeds", str(seeds), "--episodes", "2", "--out", str(out)]) == 0
+    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    own = [s for s in episode_specs(data_root, 1, 0) if s.home_seed == 1_000_001][:2]
+    assert [(r["home_seed"], r["target"], r["tau"], r["tau_f"]) for r in rows] == [
+        (s.home_seed, s.target, s.tau, s.tau_f) for s in own
+    ]
+    assert json.loads((out / "summary.json").read_text())["seeds"] == [1_000_001]
+    capsys.readouterr()
+    assert objnav.main(base + ["--episodes", "3", "--out", str(out), "--resume"]) == 2
+    assert "seeds [1000001] (asked None)" in capsys.readouterr().err

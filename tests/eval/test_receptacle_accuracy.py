@@ -167,6 +167,22 @@ def test_default_out_and_checkpoint_roots(setup, tmp_path, monkeypatch):
     assert result["checkpoint"] == "checkpoints/habit1/homer"
 
 
+def test_a_test_split_run_records_its_split_and_has_a_file_of_its_own(setup, tmp_path, monkeypatch):
+    """--split test --homes 1: the first test home alone, the split and the homes in the result and its
+    configuration, and a default result file that is not the minival run's."""
+    from eval.core.provenance import REPOSITORY
+
+    monkeypatch.chdir(tmp_path)
+    args = ["--habit", "1", "--method", "freqprior", "--split", "test", "--homes", "1", "--data", "data"]
+    assert main(args + ["--checkpoints", str(REPOSITORY / "checkpoints")]) == 0
+    assert [p.name for p in (tmp_path / "data").rglob("*.npz")] == ["2000000.npz"]
+    (written,) = (tmp_path / "benchmarks" / "results").iterdir()
+    assert written.name == "receptacle_accuracy_habit1_freqprior_test.json"
+    result = json.loads(written.read_text())
+    assert (result["split"], result["homes"], result["home_seeds"]) == ("test", 1, [2_000_000])
+    assert result["run_config"]["split"] == "test" and result["queries"] > 0
+
+
 def test_errors_are_one_line(setup, tmp_path, capsys):
     root, checkpoints, _ = setup
     trained, none = ["--checkpoints", str(checkpoints)], ["--checkpoints", str(tmp_path / "none")]

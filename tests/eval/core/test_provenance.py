@@ -19,6 +19,7 @@ from eval.core.provenance import (
     describe,
     machine,
     provenance,
+    shipped_inputs,
     write_result,
 )
 
@@ -82,3 +83,24 @@ def test_a_result_file_is_stamped_with_the_commit_and_the_machine(tmp_path):
 
 def test_the_code_version_is_read_in_the_repository():
     assert (REPOSITORY / "pyproject.toml").is_file()
+
+
+def test_ray_workers_get_the_files_of_the_homes_the_run_uses(tmp_path):
+    """The split's homes that the run uses, the FreqPrior table, and on minival the minival list."""
+    from sim.dataset import home_path
+
+    for split, seed in (("minival", 1_000_003), ("minival", 1_000_004), ("test", 2_000_001), ("test", 2_000_002)):
+        home_path(tmp_path, 1, split, seed).parent.mkdir(parents=True, exist_ok=True)
+        home_path(tmp_path, 1, split, seed).write_bytes(b"a home")
+    (tmp_path / "habit1" / "minival.json").write_text("{}")
+    (tmp_path / "habit1" / "freq_prior.json").write_text("{}")
+    shipped = {
+        split: shipped_inputs(tmp_path, 1, split, [seed], [], [])[0]
+        for split, seed in (("minival", 1_000_003), ("test", 2_000_001))
+    }
+    assert [name for name, _ in shipped["test"].files] == ["habit1/freq_prior.json", "habit1/test/2000001.npz"]
+    assert [name for name, _ in shipped["minival"].files] == [
+        "habit1/freq_prior.json",
+        "habit1/minival.json",
+        "habit1/val/1000003.npz",
+    ]

@@ -46,9 +46,14 @@ def test_both_loggers_are_episode_logs(tmp_path):
 
 
 def test_the_outcome_schema_has_exactly_the_rows_fields():
-    spec = EpisodeSpec(0, 2, 1_000_000, 0, 1, 2, (0.0, 0.0, 0.0))
+    """A test-split row has every field; a minival row names no split (rows without one are minival's)."""
+    spec = EpisodeSpec(0, 2, 2_000_000, 0, 1, 2, (0.0, 0.0, 0.0), "test")
     row = EpisodeResult(spec, "random", "Apple", None, 3, 1.0, 2.0, "step_budget", 1, 0.1).to_row()
-    assert set(OUTCOME_SCHEMA["properties"]) == set(row)
+    assert set(OUTCOME_SCHEMA["properties"]) == set(row) and row["split"] == "test"
+    minival = EpisodeResult(
+        EpisodeSpec(0, 2, 1_000_000, 0, 1, 2, (0.0, 0.0, 0.0)), "random", "Apple", 1, 3, 1.0, 2.0, None, 1, 0.1
+    )
+    assert set(OUTCOME_SCHEMA["properties"]) - set(minival.to_row()) == {"split"}
     assert OUTCOME_SCHEMA["properties"]["found_depth"]["type"] == ["integer", "null"]
 
 
