@@ -386,6 +386,27 @@ def objnav_summary(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
     return summary
 
 
+def episode_columns(
+    outcomes: Sequence[EpisodeOutcome], depths: Iterable[int] = (1, 5, 10), max_depth: int = 10
+) -> dict[str, np.ndarray]:
+    """Each episode's share of the `objnav_summary` columns (SR@K and SPL@K for K in `depths`): a column's
+    mean over the episodes is the run's value, so the episodes can be resampled (eval.core.bootstrap) or
+    paired with another run's. Found at depth d, an episode counts 1 in SR@K for K >= d and spl_found in
+    SPL@K, (K_max - d + 1) / K_max in mSR (`episode_scores`) and that times spl_found in mSPL."""
+    _check_nonempty("outcomes", outcomes)
+    depth = np.array([np.inf if o.found_depth is None else o.found_depth for o in outcomes], dtype=float)
+    spl_found = np.array([spl(True, o.shortest_path, o.path_length) for o in outcomes])
+    within = depth[:, None] <= np.arange(1, max_depth + 1)  # [episodes, K_max]: found within the first K goals
+    depths = list(depths)
+    columns = {f"SR@{k}": (depth <= k).astype(float) for k in depths}
+    columns["mSR"] = within.mean(axis=1)
+    columns |= {f"SPL@{k}": (depth <= k) * spl_found for k in depths}
+    columns["mSPL"] = within.mean(axis=1) * spl_found
+    columns["path_length_m"] = np.array([o.path_length for o in outcomes], dtype=float)
+    columns["steps"] = np.array([o.steps for o in outcomes], dtype=float)
+    return columns
+
+
 def outcomes_of(rows) -> list[EpisodeOutcome]:
     """The outcomes of ObjNav episode rows (`eval.core.records.EpisodeResult.to_row`)."""
     return [EpisodeOutcome(r["found_depth"], r["shortest_path"], r["path_length"], r["steps"]) for r in rows]

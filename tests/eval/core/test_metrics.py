@@ -10,6 +10,7 @@ from scipy.spatial.distance import cdist, cityblock, jensenshannon
 from eval.core.metrics import (
     EpisodeOutcome,
     density_coverage,
+    episode_columns,
     episode_scores,
     floor_histograms,
     jensen_shannon,
@@ -279,6 +280,19 @@ def test_episode_scores_average_to_the_run_rates():
     # found at the last counted depth: one depth of ten, at its SPL; deeper than ten: nothing
     assert scores[-1] == pytest.approx({"SR@1": 0.0, "mSR": 0.1, "mSPL": 0.025})
     assert scores[-2] == {"SR@1": 0.0, "mSR": 0.0, "mSPL": 0.0}
+
+
+def test_episode_columns_average_to_every_summary_column():
+    episodes = [*four_episodes(), EpisodeOutcome(found_depth=12, shortest_path=3.0, path_length=30.0, steps=900)]
+    columns = episode_columns(episodes)
+    summary = objnav_summary(episodes)
+    assert list(columns) == [c for c in summary if c != "episodes"]
+    means = {c: float(np.mean(v)) for c, v in columns.items()}
+    assert means == pytest.approx({c: v for c, v in summary.items() if c != "episodes"})
+    # the third episode (never found) and the fifth (deeper than ten) count nowhere; the second from SR@3 on
+    assert columns["mSR"].tolist() == pytest.approx([1.0, 0.8, 0.0, 0.1, 0.0])
+    curves = episode_columns(episodes, depths=range(1, 11))
+    assert [float(np.mean(curves[f"SR@{k}"])) for k in (1, 3, 10)] == pytest.approx([0.2, 0.4, 0.6])
 
 
 def test_episode_outcome_is_frozen_and_validated():
