@@ -7,7 +7,8 @@
 Per (home, object): N_TAU evenly spaced tau in [0, T-2], up to 10 evenly spaced tau_f in (tau, T-1],
 at most 30 pairs; K = 50 samples per pair. minFDE@50 and Rec@1 are averaged over pairs; density,
 coverage, TV and JS once per (home, object) on the pooled clouds (all pairs' samples vs all pairs'
-ground truth), left blank for point predictors. Writes <out>/rows.jsonl, summary.json, table.md.
+ground truth), left blank for point predictors. Each mean has its 95 % interval by the bootstrap over homes
+(eval.core.bootstrap: a home's objects resampled together). Writes <out>/rows.jsonl, summary.json, table.md.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from eval.cli import (
     output_is_input,
     positive_int,
 )
-from eval.core import metrics, run_config
+from eval.core import bootstrap, metrics, run_config
 from eval.core.protocol import K_SAMPLES, MINIVAL_HOMES, Belief, query_at, query_pairs
 from eval.core.provenance import checkpoint_record, describe, provenance, shipped_inputs
 from eval.core.run_folder import claim
@@ -162,9 +163,21 @@ def summarise(rows: list[dict]) -> dict:
     }
 
 
+def intervals(rows: list[dict]) -> dict:
+    """The bootstrap intervals over homes of `summarise`'s means (eval.core.bootstrap): the (home, object) rows
+    resampled with their home, within each habit."""
+    columns = {c: [r[c] for r in rows] for c in summarise(rows)}
+    return bootstrap.interval_record(columns, [(r["habit"], r["home"]) for r in rows], [r["habit"] for r in rows])
+
+
 def distributional_table(summary: dict[str, dict], title: str) -> str:
-    rows = ([name, *distributional_cells(values)] for name, values in summary.items())
-    beliefs = ([name, *belief_cells(values)] for name, values in summary.items())
+    """The two tables, each mean with its interval where the summary holds them."""
+
+    def bounds(values: dict) -> dict | None:
+        return (values.get("intervals") or {}).get("bounds")
+
+    rows = ([name, *distributional_cells(values, bounds(values))] for name, values in summary.items())
+    beliefs = ([name, *belief_cells(values, bounds(values))] for name, values in summary.items())
     return (
         f"### {title}\n\n"
         + markdown_table(["method", *DISTRIBUTIONAL_COLUMNS], rows)
@@ -248,7 +261,7 @@ def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
     summary: dict[str, dict] = {}
     with open(out / "rows.jsonl", "w") as rows_file:
         for name in config.methods:
-            per_habit, llm_rows = {}, []
+            per_habit, method_rows = {}, []
             for habit in habits:
                 method = build_method(name, habit, data, checkpoints, options, "distributional")
                 for path in method.checkpoints:  # as every command does: what the numbers come from
@@ -280,10 +293,12 @@ def run(config: DistributionalConfig, loaded: list[Path] | None = None) -> dict:
                 rows = [row for home_rows in per_home for row in home_rows]
                 for row in rows:
                     rows_file.write(json.dumps({"method": name, **row}) + "\n")
-                per_habit[habit] = summarise(rows)
-                llm_rows += [row["llm"] for row in rows if "llm" in row]
-            summary[name] = {c: float(np.mean([v[c] for v in per_habit.values()])) for c in per_habit[habits[0]]}
+                per_habit[habit] = {**summarise(rows), "intervals": intervals(rows)}
+                method_rows += rows
+            means = {c: float(np.mean([v[c] for v in per_habit.values()])) for c in summarise(method_rows)}
+            summary[name] = {**means, "intervals": intervals(method_rows)}
             summary[name]["per_habit"] = {str(h): v for h, v in per_habit.items()}
+            llm_rows = [row["llm"] for row in method_rows if "llm" in row]
             if llm_rows:
                 summary[name]["llm"] = merge_repair_summaries(llm_rows)
                 if warning := repair_warning(summary[name]["llm"]):
@@ -302,9 +317,7 @@ def distributional(config: DistributionalConfig, recorded: argparse.Namespace | 
     seconds = time.perf_counter() - started
     everything = tuple(config.habits) == tuple(HABIT_IDS) and len(config.habits) > 1
     title = "habit " + ("all (mean over habits 1-3)" if everything else ", ".join(map(str, config.habits)))
-    table = distributional_table(
-        {m: {k: v for k, v in s.items() if k not in ("per_habit", "llm")} for m, s in summary.items()}, title
-    )
+    table = distributional_table(summary, title)
     record = {
         "habits": list(config.habits),
         "seed": config.seed,

@@ -7,9 +7,10 @@ Defaults reproduce the paper's protocol (eval.core.protocol): the 25 minival hom
 control tick), success when the target is seen within 1.25 m (at least 10 of its pixels in the head
 camera's 160x120 segmentation render; eval.env.world). The world is set to tau_f; the method sees the
 scene at tau (and the history up to tau where its definition allows).
-Writes into --out (default outputs/objnav/habit<h>_<method>_<date-time>/): episodes.jsonl,
-summary.json, table.md, failures.png, mcap/episode_<i>.mcap (one per episode) and, with --video,
-videos/episode_<i>.mp4. With --live [PORT] Foxglove shows the episodes as they run (eval/logs/live.py).
+Writes into --out (default outputs/objnav/habit<h>_<method>_<date-time>/): episodes.jsonl, summary.json
+(each mean with its 95 % interval by the bootstrap over homes, eval.core.bootstrap), table.md, failures.png,
+mcap/episode_<i>.mcap (one per episode) and, with --video, videos/episode_<i>.mp4. With --live [PORT]
+Foxglove shows the episodes as they run (eval/logs/live.py).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from eval.cli import (
     port_number,
     positive_int,
 )
-from eval.core import metrics, run_config
+from eval.core import bootstrap, metrics, run_config
 from eval.core.protocol import protocol_values
 from eval.core.provenance import describe, provenance, shipped_inputs
 from eval.core.run_folder import RunError, claim, run_episodes
@@ -301,7 +302,9 @@ def write_results(
     config: ObjNavConfig, out: Path, rows: list[dict], first_spec, seconds, run_provenance
 ) -> ObjNavResult:
     """summary.json, table.md and failures.png."""
-    summary = metrics.objnav_summary(metrics.outcomes_of(rows))
+    outcomes = metrics.outcomes_of(rows)
+    summary = metrics.objnav_summary(outcomes)
+    intervals = bootstrap.interval_record(metrics.episode_columns(outcomes), [r["home_seed"] for r in rows])
     name = config.method_name
     title = f"ObjNav, habit {config.habit}" + (
         "" if config.search == "paper" else f", belief search ({config.planner})"
@@ -316,6 +319,7 @@ def write_results(
         **({"planner": config.planner} if config.search == "belief" else {}),
         **config.rule.trial(),
         "summary": summary,
+        "intervals": intervals,
         "failures": {k: sum(r["failure"] == k for r in rows) for k in ("mode_exhaustion", "step_budget")},
         "ticks_to_find": metrics.ticks_to_find(rows),
         **repairs,
@@ -326,7 +330,7 @@ def write_results(
         "provenance": run_provenance,
     }
     (out / "summary.json").write_text(json.dumps(record, indent=1) + "\n")
-    table = objnav_table({name: summary}, title)
+    table = objnav_table({name: summary}, title, {name: intervals["bounds"]})
     (out / "table.md").write_text(table)
     failure_figure(rows, out / "failures.png", f"{title}, {name}: where episodes end")
     if repairs and (warning := repair_warning(repairs)):

@@ -24,7 +24,8 @@ oracle_posterior: its posterior by the same rule). Top-K: the true receptacle is
 
 Writes --out (default benchmarks/results/receptacle_accuracy_habit<h>_<method>.json): habit, method,
 homes, queries, checkpoint (the trained method's directory, else null), checkpoint_step, training (the
-checkpoint's training record), config, protocol, methods {name: {top1, top5, LogLoss, Brier, seconds}} and by_horizon
+checkpoint's training record), config, protocol, methods {name: {top1, top5, LogLoss, Brier, intervals, seconds}}
+(intervals: the 95 % bootstrap intervals over homes of the four, eval.core.bootstrap) and by_horizon
 {"<=24h" | "1-7d" | ">7d": {queries, name: {top1, top5}}}. Minival homes missing from --data are
 generated (as eval/objnav.py does); FreqPrior falls back to the table shipped beside the checkpoints.
 """
@@ -45,10 +46,10 @@ import numpy as np
 from tqdm import tqdm
 
 from eval.cli import CommandParser, add_checkpoint_options, add_data_option, add_workers_option, positive_int
-from eval.core import metrics, run_config
+from eval.core import bootstrap, metrics, run_config
 from eval.core.protocol import Belief, Query, query_at, query_pairs
 from eval.core.provenance import checkpoint_record, code_version, machine, options, shipped_inputs
-from eval.core.tables import markdown_table
+from eval.core.tables import markdown_table, with_interval
 from eval.env.belief_search import floored
 from eval.methods import CHECKPOINT_ROOTS, build_method
 from eval.methods.base import Method, ReceptacleMethod, find_method_checkpoint, receptacle_goals
@@ -200,6 +201,8 @@ def accuracy(
     seconds = dict.fromkeys(names, 0.0)
     horizons: list[int] = []
     beliefs: dict[str, list] = {name: [] for name in names}
+    query_homes: list[int] = []  # each query's home, and each belief pair's: what the bootstrap resamples
+    belief_homes: dict[str, list[int]] = {name: [] for name in names}
     inputs = (
         (data, checkpoints)
         if backend != "ray"
@@ -210,18 +213,33 @@ def accuracy(
     per_home = parallel_map(
         _home_ranks, seeds, workers, _setup_worker, (names, habit, *inputs), backend=backend, address=address
     )
-    for home_ranks, home_seconds, home_horizons, home_beliefs in tqdm(
-        per_home, total=len(seeds), desc=f"{method} habit {habit} minival", unit="home", disable=not progress
+    for seed, (home_ranks, home_seconds, home_horizons, home_beliefs) in zip(
+        seeds,
+        tqdm(per_home, total=len(seeds), desc=f"{method} habit {habit} minival", unit="home", disable=not progress),
     ):
         for name in names:
             ranks[name] += home_ranks[name]
             seconds[name] += home_seconds[name]
             beliefs[name] += home_beliefs[name]
+            belief_homes[name] += [seed] * len(home_beliefs[name])
         horizons += home_horizons
+        query_homes += [seed] * len(home_horizons)
     horizon = np.array(horizons)
 
     def scores(mask: np.ndarray) -> dict:
         return {name: {f"top{k}": float(np.mean(np.array(ranks[name])[mask] < k)) for k in TOP_K} for name in names}
+
+    def intervals(name: str) -> dict:
+        """The bootstrap intervals over homes of the method's top-K accuracies and belief scores."""
+        record = bootstrap.interval_record({f"top{k}": np.array(ranks[name]) < k for k in TOP_K}, query_homes)
+        if beliefs[name] and record["bounds"] is not None:
+            pairs = beliefs[name]
+            scored = {
+                "LogLoss": [metrics.receptacle_log_loss(m, t) for m, t in pairs],
+                "Brier": [metrics.receptacle_brier(m, t) for m, t in pairs],
+            }
+            record["bounds"] |= bootstrap.interval_record(scored, belief_homes[name])["bounds"]
+        return record
 
     overall = scores(np.ones(len(horizon), dtype=bool))
     return {
@@ -232,7 +250,9 @@ def accuracy(
         **record,
         "protocol": PROTOCOL,
         "methods": {
-            name: overall[name] | metrics.belief_scores(beliefs[name]) | {"seconds": round(seconds[name], 1)}
+            name: overall[name]
+            | metrics.belief_scores(beliefs[name])
+            | {"intervals": intervals(name), "seconds": round(seconds[name], 1)}
             for name in names
         },
         "by_horizon": {
@@ -284,16 +304,21 @@ def evaluate(config: AccuracyConfig, progress: bool = True) -> dict:
 
 
 def accuracy_table(result: dict) -> str:
-    """The result as a markdown table: top-1 / top-5 in %, top-1 per horizon bucket, seconds spent ranking."""
+    """The result as a markdown table: top-1 / top-5 in %, top-1 per horizon bucket, seconds spent ranking; the
+    overall columns with their intervals over homes where the result holds them."""
     header = (
         ["method", "top-1", "top-5"]
         + [f"top-1 {label}" for label, _, _ in HORIZON_BUCKETS]
         + ["log-loss", "Brier", "seconds"]
     )
+
+    def bounds(s: dict) -> dict:
+        return (s.get("intervals") or {}).get("bounds") or {}
+
     rows = (
-        [name, f"{100 * s['top1']:.1f}", f"{100 * s['top5']:.1f}"]
+        [name, *(with_interval(s[c], bounds(s).get(c), 100, 1) for c in ("top1", "top5"))]
         + [f"{100 * result['by_horizon'][label][name]['top1']:.1f}" for label, _, _ in HORIZON_BUCKETS]
-        + [f"{s[c]:.3f}" if c in s else "" for c in ("LogLoss", "Brier")]
+        + [with_interval(s[c], bounds(s).get(c)) if c in s else "" for c in ("LogLoss", "Brier")]
         + [f"{s['seconds']:.1f}"]
         for name, s in result["methods"].items()
     )

@@ -62,3 +62,14 @@ _SUMMARY = {
     "path_length_m": 1.0,
     "steps": 10.0,
 }
+
+
+def test_a_cell_shows_its_interval_where_the_result_file_records_one():
+    bounds = {c: [0.4, 0.6] for c in _SUMMARY if c != "episodes"}
+    measured = {"summary": _SUMMARY, "intervals": {"interval": "95% percentile bootstrap over homes", "bounds": bounds}}
+    table = readme_tables.nav_table({"flowmaps": measured, "random": {"summary": _SUMMARY}}, 2)
+    assert "| flowmaps | 50.0 [40.0, 60.0] | 50.0 [40.0, 60.0] |" in table and "| 1.0 [0.4, 0.6] |" in table
+    assert "| random | 50.0 | 50.0 |" in table  # a file of means only: its cells carry no interval
+    values = {"minFDE": 0.15, "Rec@1": 0.9, "intervals": {"bounds": {"minFDE": [0.12, 0.19]}}}
+    row = readme_tables.dist_table({"flowmaps": values}, 2).splitlines()[2]
+    assert row.startswith("| flowmaps | 0.150 [0.120, 0.190] | 0.900 |")

@@ -22,18 +22,34 @@ def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
-def distributional_cells(values: dict) -> list[str]:
-    """minFDE ... JS to three decimals; blank where a method has no value (point predictors' shape metrics)."""
-    return [f"{values[c]:.3f}" if c in values else "" for c in DISTRIBUTIONAL_COLUMNS]
+def with_interval(value: float, bounds=None, scale: float = 1.0, digits: int = 3, signed: bool = False) -> str:
+    """`value` (times `scale`) to `digits` decimals, followed by its interval `[low, high]` when `bounds` is given."""
+    sign = "+" if signed else ""
+    text = f"{scale * value:{sign}.{digits}f}"
+    return (
+        text
+        if bounds is None
+        else f"{text} [{scale * bounds[0]:{sign}.{digits}f}, {scale * bounds[1]:{sign}.{digits}f}]"
+    )
 
 
-def belief_cells(values: dict) -> list[str]:
-    return [f"{values[c]:.3f}" if c in values else "" for c in BELIEF_COLUMNS]
+def distributional_cells(values: dict, bounds: dict | None = None) -> list[str]:
+    """minFDE ... JS to three decimals, each with its interval where `bounds` holds one; blank where a method has
+    no value (point predictors' shape metrics)."""
+    return [with_interval(values[c], (bounds or {}).get(c)) if c in values else "" for c in DISTRIBUTIONAL_COLUMNS]
 
 
-def objnav_cells(summary: dict) -> list[str]:
-    """SR and SPL in %, path length in metres and steps, to one decimal."""
-    return [f"{100 * summary[c]:.1f}" if c.startswith(_OBJNAV_RATES) else f"{summary[c]:.1f}" for c in OBJNAV_COLUMNS]
+def belief_cells(values: dict, bounds: dict | None = None) -> list[str]:
+    return [with_interval(values[c], (bounds or {}).get(c)) if c in values else "" for c in BELIEF_COLUMNS]
+
+
+def objnav_cells(summary: dict, bounds: dict | None = None) -> list[str]:
+    """SR and SPL in %, path length in metres and steps, to one decimal; each with its interval where `bounds`
+    (column -> [low, high], as fractions for the rates) holds one."""
+    return [
+        with_interval(summary[c], (bounds or {}).get(c), 100 if c.startswith(_OBJNAV_RATES) else 1, 1)
+        for c in OBJNAV_COLUMNS
+    ]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -197,10 +213,15 @@ def _differences(d: dict) -> list[str]:
     ]
 
 
-def objnav_table(summaries: dict[str, dict], title: str) -> str:
-    rows = ([name, str(s["episodes"]), *objnav_cells(s)] for name, s in summaries.items())
+def objnav_table(summaries: dict[str, dict], title: str, bounds: dict[str, dict | None] | None = None) -> str:
+    """One row a run; `bounds`: per run, its intervals (`eval.core.bootstrap.interval_record`'s bounds)."""
+    bounds = bounds or {}
+    rows = ([name, str(s["episodes"]), *objnav_cells(s, bounds.get(name))] for name, s in summaries.items())
+    shown = any(bounds.values())
     return (
         f"### {title}\n\n"
         + markdown_table(["method", "episodes", *OBJNAV_COLUMNS], rows)
-        + "\n\nSR and SPL in %, path in metres, steps = 0.2 s control ticks.\n"
+        + "\n\nSR and SPL in %, path in metres, steps = 0.2 s control ticks"
+        + ("; [95 % interval, bootstrap over homes]" if shown else "")
+        + ".\n"
     )

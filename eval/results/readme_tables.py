@@ -20,7 +20,9 @@ and results/objnav_habit<h>_flowmaps_C.json.
 
 Per habit: the distributional table, the ObjNav table of every method with a
 results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
-and FlowMaps' share of the FreqPrior -> OraclePosterior gap on minFDE@50.
+and FlowMaps' share of the FreqPrior -> OraclePosterior gap on minFDE@50. A cell shows its mean's 95 %
+interval, `mean [low, high]`, where the result file records one (`intervals`, eval.core.bootstrap), and
+the mean alone where the file holds means only.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from eval.core.tables import (
     objnav_cells,
     seed_noise_table,
     summary_tables,
+    with_interval,
 )
 from eval.methods.registry import method_names
 
@@ -122,6 +125,11 @@ def release_label(records: dict[str, dict]) -> tuple[str, str]:
     return "", "Physics: " + "; ".join(f"MuJoCo {r} ({', '.join(names)})" for r, names in sorted(by_release.items()))
 
 
+def bounds_of(record: dict) -> dict | None:
+    """A result's bootstrap intervals over homes (column -> [low, high]); None where the file holds none."""
+    return (record.get("intervals") or {}).get("bounds")
+
+
 def _waiting(names, rows: dict, columns) -> list[list[str]]:
     return [[name, NEEDS_LLM, *[""] * (len(columns) - 1)] for name in names if name not in rows]
 
@@ -129,7 +137,7 @@ def _waiting(names, rows: dict, columns) -> list[list[str]]:
 def dist_table(rows: dict[str, dict], habit: int) -> str:
     return markdown_table(
         [f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
-        [[name, *distributional_cells(values)] for name, values in rows.items()]
+        [[name, *distributional_cells(values, bounds_of(values))] for name, values in rows.items()]
         + _waiting(LLM_DISTRIBUTIONAL, rows, DISTRIBUTIONAL_COLUMNS),
     )
 
@@ -140,7 +148,7 @@ def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
     if not measured:
         return ""
     return markdown_table(
-        [f"habit {habit}", *BELIEF_COLUMNS], [[name, *belief_cells(v)] for name, v in measured.items()]
+        [f"habit {habit}", *BELIEF_COLUMNS], [[name, *belief_cells(v, bounds_of(v))] for name, v in measured.items()]
     )
 
 
@@ -151,7 +159,8 @@ def nav_table(records: dict[str, dict], habit: int) -> str:
     header = [f"habit {habit}{release}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
     table = markdown_table(
         header,
-        [[name, *objnav_cells(values)] for name, values in rows.items()] + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS),
+        [[name, *objnav_cells(rows[name], bounds_of(record))] for name, record in records.items()]
+        + _waiting(LLM_NAV, rows, OBJNAV_COLUMNS),
     )
     return table + (f"\n\n{note}" if note else "")
 
@@ -191,13 +200,13 @@ def belief_table(nav_records: dict[str, dict], belief: dict[str, dict], habit: i
     rows = []
     for name, result in belief.items():
         if name in nav:
-            rows.append([name, "paper", *objnav_cells(nav[name]), "", ""])
+            rows.append([name, "paper", *objnav_cells(nav[name], bounds_of(nav_records[name])), "", ""])
         ticks = result.get("ticks_to_find", {}).get("found_mean")
         rows.append(
             [
                 name if name not in nav else "",
                 f"belief ({planner})",
-                *objnav_cells(result["summary"]),
+                *objnav_cells(result["summary"], bounds_of(result)),
                 "" if ticks is None else f"{ticks:.0f}",
                 str(result["failures"]["mode_exhaustion"]),
             ]
@@ -269,17 +278,15 @@ def receptacle_accuracy(habit: int) -> str:
     if not merged:
         return ""
     scored = any("LogLoss" in v for v in merged.values())  # the belief's scores, in files written since they exist
+
+    def cells(v: dict) -> list[str]:
+        bounds = bounds_of(v) or {}
+        rates = [with_interval(v[c], bounds.get(c), 100, 1) for c in ("top1", "top5")]
+        return rates + [with_interval(v[c], bounds.get(c)) if c in v else "" for c in ("LogLoss", "Brier")] * scored
+
     return markdown_table(
         [f"habit {habit}", "top-1 receptacle", "top-5 receptacle", *(["log-loss", "Brier"] * scored)],
-        (
-            [
-                name,
-                f"{100 * v['top1']:.1f}",
-                f"{100 * v['top5']:.1f}",
-                *([f"{v[c]:.3f}" if c in v else "" for c in ("LogLoss", "Brier")] * scored),
-            ]
-            for name, v in merged.items()
-        ),
+        ([name, *cells(v)] for name, v in merged.items()),
     )
 
 
