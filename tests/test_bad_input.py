@@ -58,6 +58,12 @@ def _gym_agents(argv):
     return main(argv)
 
 
+def _compare(argv):
+    from eval.compare import main
+
+    return main(argv)
+
+
 # (command, arguments with {tmp} for the test's folder, what the one line must hold)
 CASES = [
     (_homes, ["--seed", "-1"], "--seed must be a non-negative integer, got -1"),
@@ -95,6 +101,9 @@ CASES = [
     (_distributional, ["--data", "{tmp}/folder", "--out", "{tmp}/folder"], "would write into the run's input"),
     (_gym_agents, ["--episodes", "0"], "--episodes must be a positive integer"),
     (_gym_agents, ["--seed", "-1"], "--seed must be a non-negative integer"),
+    (_compare, ["{tmp}/folder", "{tmp}/a_file"], "{tmp}/folder holds no per-unit rows"),
+    (_compare, ["{tmp}/missing", "{tmp}/folder"], "{tmp}/missing does not exist"),
+    (_compare, ["{tmp}/a", "{tmp}/b", "--resamples", "10"], "--resamples must be an integer >= 100, got '10'"),
 ]
 
 

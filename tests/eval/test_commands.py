@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-COMMANDS = ("objnav", "distributional", "inspect_log", "receptacle_accuracy", "ablations", "gym_agents")
+COMMANDS = ("objnav", "distributional", "inspect_log", "receptacle_accuracy", "ablations", "gym_agents", "compare")
 
 
 @pytest.mark.parametrize("form", ["file", "module"])

@@ -1,0 +1,377 @@
+"""Runs compared unit by unit: each metric's paired difference to the first run, with its interval by the
+bootstrap over homes and a verdict.
+
+    python -m eval.compare RUN_A RUN_B [RUN_C ...] [--plot PATH] [--resamples 2000] [--seed 0]
+
+RUN: a run's output folder (eval/objnav.py's, eval/distributional.py's) or a file in it (summary.json,
+run.json, episodes.jsonl, rows.jsonl); a distributional run of several methods names one after a colon,
+`outputs/distributional/D:freqprior`. ObjNav runs are paired episode by episode (habit, split, home,
+target, tau, tau_f), distributional runs object by object (habit, split, home, object); a row without a
+split is a minival one. Runs of another protocol, habit or split, or of other episodes or objects, are
+refused in one line (exit 2).
+
+For each metric: every run's mean and, for B, C, ... the paired difference to A (B - A) with its 95 %
+interval (eval.core.bootstrap: homes resampled with all their units, the same resamples for every
+metric). The verdict: better or worse when the interval excludes 0, in the metric's direction (higher
+SR, SPL, Rec@1, coverage; lower minFDE, TV, JS, log-loss, Brier, path and steps), else not
+distinguishable at 95 %. The figure (--plot, default outputs/compare/<A>_vs_<B>_<date-time>.png): the
+runs' SR@K curves (K = 1..10; minFDE@K for the distributional protocol) with their bands, beside each
+difference to A with its band.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from eval.cli import CommandParser, bounded_int, output_error
+from eval.core import bootstrap, metrics
+from eval.core.protocol import MINIVAL_HOMES
+from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, markdown_table, with_interval
+
+PROTOCOLS = {"objnav": "ObjNav", "distributional": "distributional"}
+ROWS_FILES = {"episodes.jsonl": "objnav", "rows.jsonl": "distributional"}
+DEFAULT_SPLIT = "minival"
+# The metric each protocol's curve draws, by K: SR@K over the goals; minFDE with the first K samples.
+CURVES = {
+    "objnav": {k: f"SR@{k}" for k in range(1, 11)},
+    "distributional": {1: "minFDE@1", 5: "minFDE@5", 10: "minFDE@10", 50: "minFDE"},
+}
+LOWER_IS_BETTER = ("minFDE", "TV", "JS", "LogLoss", "Brier", "path_length_m", "steps")
+HIGHER_IS_BETTER = ("SR@", "mSR", "SPL@", "mSPL", "Rec@1", "Coverage")
+_PERCENT = ("SR@", "mSR", "SPL@", "mSPL")  # shares, shown in % (differences in points)
+# Under this many homes a habit the percentile bootstrap's intervals are too narrow (few clusters): warned.
+FEW_HOMES = 10
+
+
+class CompareError(ValueError):
+    """Runs that cannot be read or paired; the message is one line."""
+
+
+@dataclass
+class Run:
+    """A run's units as compare pairs them: key -> metric values, and each unit's home and habit."""
+
+    label: str
+    path: Path
+    protocol: str
+    units: dict[tuple, dict[str, float]]
+    homes: dict[tuple, tuple]  # key -> (habit, home): the cluster the bootstrap resamples
+
+    @property
+    def habits(self) -> list[int]:
+        return sorted({key[0] for key in self.units})
+
+    @property
+    def splits(self) -> list[str]:
+        return sorted({key[1] for key in self.units})
+
+
+def _rows(path: Path) -> list[dict]:
+    try:
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    except (OSError, ValueError) as exc:
+        raise CompareError(f"cannot read {path}: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+def _record(folder: Path, name: str) -> dict:
+    path = folder / name
+    try:
+        return json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _objnav_units(rows: list[dict], split: str) -> tuple[str, dict]:
+    keys = [(r["habit"], r.get("split", split), r["home_seed"], r["target"], r["tau"], r["tau_f"]) for r in rows]
+    columns = metrics.episode_columns(metrics.outcomes_of(rows), depths=CURVES["objnav"])
+    return rows[0]["method"], {key: {c: float(v[i]) for c, v in columns.items()} for i, key in enumerate(keys)}
+
+
+def _distributional_units(rows: list[dict], split: str) -> dict:
+    keys = [(r["habit"], r.get("split", split), r["home"], r["object"]) for r in rows]
+    names = [c for c in DISTRIBUTIONAL_COLUMNS + BELIEF_COLUMNS if all(c in r for r in rows)]
+    return {key: {c: float(r[c]) for c in names} for key, r in zip(keys, rows)}
+
+
+def read_run(spec: str) -> Run:
+    """The run `spec` names: a folder, a file in it, or a distributional folder with `:METHOD`."""
+    path, method = Path(spec), None
+    if not path.exists() and ":" in spec:
+        path, method = Path(spec.rpartition(":")[0]), spec.rpartition(":")[2]
+    folder = path if path.is_dir() else path.parent
+    if not path.exists():
+        raise CompareError(f"{path} does not exist; give a run's output folder")
+    found = [name for name in ROWS_FILES if (folder / name).is_file()]
+    if not found:
+        raise CompareError(
+            f"{path} holds no per-unit rows (episodes.jsonl or rows.jsonl beside it); give the output folder of "
+            "an eval/objnav.py or eval/distributional.py run"
+        )
+    rows_file, protocol = folder / found[0], ROWS_FILES[found[0]]
+    rows = _rows(rows_file)
+    if not rows:
+        raise CompareError(f"{rows_file} holds no rows")
+    config = _record(folder, "run.json").get("config") or _record(folder, "summary.json").get("config") or {}
+    split = config.get("split", DEFAULT_SPLIT)
+    try:
+        if protocol == "objnav":
+            if method is not None:
+                raise CompareError(f"{spec}: an ObjNav run holds one method; drop ':{method}'")
+            label, units = _objnav_units(rows, split)
+        else:
+            methods = list(dict.fromkeys(r["method"] for r in rows))
+            if method is None and len(methods) > 1:
+                raise CompareError(f"{folder} holds the methods {', '.join(methods)}; name one: {folder}:{methods[0]}")
+            label = method or methods[0]
+            if label not in methods:
+                raise CompareError(f"{folder} holds no rows of {label!r}; it holds {', '.join(methods)}")
+            rows = [r for r in rows if r["method"] == label]
+            units = _distributional_units(rows, split)
+    except CompareError:
+        raise
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CompareError(f"{rows_file} is not a run's rows ({type(exc).__name__}: {exc})") from None
+    if len(units) != len(rows):
+        raise CompareError(f"{rows_file} holds the same unit twice; it mixes runs (rerun into a new --out)")
+    return Run(label, folder, protocol, units, {key: (key[0], key[2]) for key in units})
+
+
+def pairing_error(a: Run, b: Run) -> str | None:
+    """What keeps two runs from being paired unit by unit, in one line; None when they pair."""
+    if a.protocol != b.protocol:
+        return f"{a.label} is an {PROTOCOLS[a.protocol]} run, {b.label} a {PROTOCOLS[b.protocol]} one"
+    for what, ours, theirs in (("habit", a.habits, b.habits), ("split", a.splits, b.splits)):
+        if ours != theirs:
+            return f"{a.label} is {what} {', '.join(map(str, ours))}, {b.label} {what} {', '.join(map(str, theirs))}"
+    if a.units.keys() != b.units.keys():
+        unit = "episodes" if a.protocol == "objnav" else "objects"
+        common = len(a.units.keys() & b.units.keys())
+        return f"{a.label} and {b.label} hold different {unit} ({len(a.units)} and {len(b.units)}, {common} in common)"
+    return None
+
+
+def direction(metric: str) -> int:
+    """+1 where higher is better, -1 where lower is, 0 where neither (density)."""
+    if metric.startswith(LOWER_IS_BETTER):
+        return -1
+    return 1 if metric.startswith(HIGHER_IS_BETTER) else 0
+
+
+def verdict(metric: str, bounds: tuple[float, float]) -> str:
+    """better / worse when the interval of B - A excludes 0 (in the metric's direction), else not distinguishable."""
+    low, high = bounds
+    if low <= 0 <= high:
+        return "not distinguishable at 95 %"
+    sign = direction(metric) * (1 if low > 0 else -1)
+    return {1: "better", -1: "worse", 0: "higher" if low > 0 else "lower"}[sign]
+
+
+@dataclass
+class Comparison:
+    """The runs' means and intervals per metric, and each later run's paired difference to the first."""
+
+    runs: list[Run]
+    metrics: list[str]
+    means: list[dict[str, float]]  # per run
+    bounds: list[dict[str, tuple[float, float]]]
+    differences: list[dict[str, float]]  # per later run: B - A
+    difference_bounds: list[dict[str, tuple[float, float]]]
+    method: dict  # bootstrap.describe
+    homes: int
+    fewest_homes: int  # in a habit
+
+
+def compare(runs: list[Run], resamples: int = bootstrap.RESAMPLES, seed: int = bootstrap.SEED) -> Comparison:
+    """Every run against the first, unit by unit; a CompareError (one line) for runs that do not pair."""
+    if len(runs) < 2:
+        raise CompareError("give at least two runs: RUN_A RUN_B [RUN_C ...]")
+    first = runs[0]
+    for other in runs[1:]:
+        if problem := pairing_error(first, other):
+            raise CompareError(f"cannot pair the runs: {problem}")
+    keys = sorted(first.units)
+    names = [c for c in first.units[keys[0]] if all(c in run.units[keys[0]] for run in runs)]
+    homes = [first.homes[k] for k in keys]
+    strata = [first.homes[k][0] for k in keys]
+    fewest = min(Counter(habit for habit, _ in set(homes)).values())
+    if fewest < 2:
+        raise CompareError(f"a habit of the runs has {fewest} home; a bootstrap over homes needs at least 2 a habit")
+
+    def columns(values) -> dict[str, np.ndarray]:
+        return {c: np.array([values(k, c) for k in keys]) for c in names}
+
+    def summary(cols):
+        return bootstrap.home_means(cols, homes, strata), bootstrap.home_intervals(cols, homes, strata, resamples, seed)
+
+    means, bounds, differences, difference_bounds = [], [], [], []
+    for run in runs:
+        mean, bound = summary(columns(lambda k, c: run.units[k][c]))
+        means.append(mean)
+        bounds.append(bound)
+    for run in runs[1:]:
+        mean, bound = summary(columns(lambda k, c: run.units[k][c] - first.units[k][c]))
+        differences.append(mean)
+        difference_bounds.append(bound)
+    return Comparison(
+        runs,
+        names,
+        means,
+        bounds,
+        differences,
+        difference_bounds,
+        bootstrap.describe(resamples, seed),
+        len(set(homes)),
+        fewest,
+    )
+
+
+def _cell(metric: str, value: float, bounds, signed: bool = False) -> str:
+    percent = metric.startswith(_PERCENT)
+    digits = 1 if percent or metric in ("path_length_m", "steps") else 3
+    return with_interval(value, bounds, 100 if percent else 1, digits, signed)
+
+
+def table(result: Comparison) -> str:
+    """The comparison as markdown: a title line, then one row a metric (the table's columns in order)."""
+    first, runs = result.runs[0], result.runs
+    shown = OBJNAV_COLUMNS if first.protocol == "objnav" else DISTRIBUTIONAL_COLUMNS + BELIEF_COLUMNS
+    header = ["metric", first.label]
+    for run in runs[1:]:
+        header += [run.label, f"{run.label} - {first.label}", "verdict"]
+    rows = []
+    for metric in (m for m in shown if m in result.metrics):
+        row = [
+            metric.replace("path_length_m", "path (m)"),
+            _cell(metric, result.means[0][metric], result.bounds[0][metric]),
+        ]
+        for i in range(1, len(runs)):
+            d, bounds = result.differences[i - 1][metric], result.difference_bounds[i - 1][metric]
+            row += [
+                _cell(metric, result.means[i][metric], result.bounds[i][metric]),
+                _cell(metric, d, bounds, signed=True),
+                verdict(metric, bounds),
+            ]
+        rows.append(row)
+    unit = "episodes" if first.protocol == "objnav" else "objects"
+    habits = ", ".join(map(str, first.habits))
+    title = (
+        f"{PROTOCOLS[first.protocol]}, habit {habits} ({', '.join(first.splits)}): {len(first.units)} {unit} of "
+        f"{result.homes} homes, paired; [{result.method['interval']}, {result.method['resamples']} resamples, "
+        f"seed {result.method['seed']}]"
+    )
+    note = "SR and SPL in %, their differences in points." if first.protocol == "objnav" else "minFDE in metres."
+    return f"{title}\n\n{markdown_table(header, rows)}\n\n{note}"
+
+
+def plot(result: Comparison, path: Path) -> None:
+    """The runs' curves (SR@K or minFDE@K) with their bands, beside each difference to the first run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    first = result.runs[0]
+    curve = {k: c for k, c in CURVES[first.protocol].items() if c in result.metrics}
+    ks = np.array(list(curve))
+    scale = 100 if first.protocol == "objnav" else 1
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, run in enumerate(result.runs):
+        mean = scale * np.array([result.means[i][c] for c in curve.values()])
+        low, high = (scale * np.array([result.bounds[i][c][j] for c in curve.values()]) for j in (0, 1))
+        left.plot(ks, mean, "o-", color=colours[i % len(colours)], label=run.label, ms=4)
+        left.fill_between(ks, low, high, color=colours[i % len(colours)], alpha=0.2, lw=0)
+        if i:
+            d = scale * np.array([result.differences[i - 1][c] for c in curve.values()])
+            dl, dh = (scale * np.array([result.difference_bounds[i - 1][c][j] for c in curve.values()]) for j in (0, 1))
+            right.plot(ks, d, "o-", color=colours[i % len(colours)], label=f"{run.label} - {first.label}", ms=4)
+            right.fill_between(ks, dl, dh, color=colours[i % len(colours)], alpha=0.2, lw=0)
+    right.axhline(0, color="0.3", lw=0.8)
+    name = "SR@K (%)" if first.protocol == "objnav" else "minFDE@K (m)"
+    for ax, ylabel in (
+        (left, name),
+        (right, f"difference to {first.label}" + (" (points)" if scale == 100 else " (m)")),
+    ):
+        ax.set_xlabel("K (goals)" if first.protocol == "objnav" else "K (samples)")
+        ax.set_ylabel(ylabel)
+        ax.set_xticks(ks)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    if first.protocol == "distributional":
+        for ax in (left, right):
+            ax.set_xscale("log")
+            ax.set_xticks(ks, [str(k) for k in ks])
+    fig.suptitle(
+        f"{PROTOCOLS[first.protocol]}, habit {', '.join(map(str, first.habits))} ({', '.join(first.splits)}): "
+        f"bands are {result.method['interval']} ({result.homes} homes, {result.method['resamples']} resamples)",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def default_plot(runs: list[Run]) -> Path:
+    names = "_vs_".join(run.label.replace(" ", "_").replace("/", "_") for run in runs[:2])
+    return Path("outputs") / "compare" / f"{names}_{time.strftime('%Y%m%d-%H%M%S')}.png"
+
+
+def main(argv=None) -> int:
+    parser = CommandParser(description=__doc__.split("\n")[0])
+    parser.add_argument("runs", nargs="+", metavar="RUN", help="run output folders (or a file in one); A first")
+    parser.add_argument(
+        "--plot", type=Path, metavar="PATH", help="the figure (default outputs/compare/<A>_vs_<B>_<date-time>.png)"
+    )
+    parser.add_argument(
+        "--resamples",
+        type=bounded_int("--resamples", 100),
+        default=bootstrap.RESAMPLES,
+        help=f"bootstrap resamples of the homes (default {bootstrap.RESAMPLES})",
+    )
+    parser.add_argument(
+        "--seed",
+        type=bounded_int("--seed", 0),
+        default=bootstrap.SEED,
+        help=f"seed of the bootstrap's generator (default {bootstrap.SEED}): the same runs give the same intervals",
+    )
+    args = parser.parse_or_exit_code(argv)
+    if isinstance(args, int):
+        return args
+    try:
+        runs = [read_run(spec) for spec in args.runs]
+        labels = [run.label for run in runs]
+        for run in runs:  # the same method twice: told apart by its folder
+            if labels.count(run.label) > 1:
+                run.label = f"{run.label} ({run.path.name})"
+        result = compare(runs, args.resamples, args.seed)
+    except CompareError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(table(result))
+    if result.fewest_homes < FEW_HOMES:
+        print(
+            f"warning: {result.fewest_homes} homes a habit; a percentile bootstrap over so few homes gives intervals "
+            f"too narrow to cite (the protocols run {MINIVAL_HOMES} minival homes)",
+            file=sys.stderr,
+        )
+    path = args.plot or default_plot(runs)
+    try:
+        plot(result, path)
+    except OSError as exc:
+        print(output_error(path, exc), file=sys.stderr)
+        return 2
+    curve = "SR@K" if runs[0].protocol == "objnav" else "minFDE@K"
+    print(f"{curve} curves with their bands in {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
