@@ -1,5 +1,4 @@
-"""Runs compared unit by unit: each metric's paired difference to the first run, with its interval by the
-bootstrap over homes and a verdict.
+"""Runs compared unit by unit: paired differences to the first run, their intervals over homes, verdicts.
 
     python -m eval.compare RUN_A RUN_B [RUN_C ...] [--plot PATH] [--resamples 2000] [--seed 0]
 
