@@ -9,7 +9,8 @@ validation loss is the trainer's (metrics.jsonl: the flow-matching loss on valid
 steps); minFDE@50 and the log-loss are `benchmarks/flowmaps_val.py`'s, on its protocol queries (10 an
 object) of the first --homes homes, with the same per-query cache (outputs/flowmaps_val), so a snapshot
 scored once is not scored again and a later full run reuses its homes. The references are scored on the
-same homes (from the cache when present). `--every K` scores every K-th snapshot (the last always).
+same homes (from the cache when present). `--every K` scores every K-th snapshot (the last always);
+`--checkpoint PATH` adds a finished model (by default the habit's shipped one) as a star at its step.
 Writes benchmarks/results/flowmaps_curves_habit<h>.json (`--out`) and the figure flowmaps_curves_habit<h>.png
 beside it.
 """
@@ -72,6 +73,9 @@ def plot(result: dict, path: Path) -> None:
             label, colour = REFERENCE_STYLE[name]
             ax.axhline(value, color=colour, linestyle="--", linewidth=1, label=label)
         ax.set_title(f"{title}, {result['homes']} development homes")
+    for point in result["checkpoints"]:
+        for ax, metric in zip(axes[1:], METRICS):
+            ax.plot(point["step"], point[metric], marker="*", markersize=12, linestyle="", label=point["label"])
     axes[0].set_title("validation loss (flow matching)")
     for ax in axes:
         ax.set_xlabel("training step")
@@ -88,6 +92,13 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=Path, nargs="+", required=True, help="training folders (OUT/habit<h>/<config>)")
     parser.add_argument("--homes", type=int, default=15, help="the first N homes of val100.json (default 15)")
     parser.add_argument("--every", type=int, default=1, help="score every K-th snapshot (default every one)")
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        nargs="*",
+        default=None,
+        help="finished models drawn at their step (default: the habit's shipped checkpoints/habit<h>/cpu)",
+    )
     parser.add_argument("--cache", type=Path, default=Path("outputs/flowmaps_val"), help="per-query rows")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument(
@@ -116,6 +127,14 @@ def main(argv=None) -> int:
         runs.append(
             {"label": run.name, "folder": str(run), "validation_loss": validation_losses(run), "snapshots": scored}
         )
+    checkpoints = []
+    for folder in (
+        args.checkpoint if args.checkpoint is not None else [Path("checkpoints") / f"habit{args.habit}" / "cpu"]
+    ):
+        rows = rows_of(str(folder), FlowMaps(folder), args.habit, seeds, args.data, args.cache, 0)
+        table = summarise({str(folder): rows, **references}, [str(folder)])["protocol"]
+        step = json.loads((folder / "checkpoint.json").read_text())["step"]
+        checkpoints.append({"label": str(folder), "step": step, **{m: table[m][str(folder)] for m in METRICS}})
     table = summarise(references, [])["protocol"]
     result = {
         "habit": args.habit,
@@ -124,6 +143,7 @@ def main(argv=None) -> int:
         "queries": "flowmaps_val's protocol queries",
         "references": {m: {name: table[m][name] for name in BASELINES} for m in METRICS},
         "runs": runs,
+        "checkpoints": checkpoints,
     }
     out = args.out or RESULTS / f"flowmaps_curves_habit{args.habit}.json"
     write_result(out, result)
@@ -134,6 +154,11 @@ def main(argv=None) -> int:
                 f"{run['label']:16s} step {s['step']:6d}  "
                 + "  ".join(f"{m.split(' ')[0]} {s[m]:.4f}" for m in METRICS)
             )
+    for point in checkpoints:
+        print(
+            f"{point['label']}  step {point['step']:6d}  "
+            + "  ".join(f"{m.split(' ')[0]} {point[m]:.4f}" for m in METRICS)
+        )
     print(f"wrote {out} and {out.with_suffix('.png')}")
     return 0
 
