@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import shutil
 from pathlib import Path
 
 from eval.results import readme_tables
@@ -73,3 +75,60 @@ def test_a_cell_shows_its_interval_where_the_result_file_records_one():
     values = {"minFDE": 0.15, "Rec@1": 0.9, "intervals": {"bounds": {"minFDE": [0.12, 0.19]}}}
     row = readme_tables.dist_table({"flowmaps": values}, 2).splitlines()[2]
     assert row.startswith("| flowmaps | 0.150 [0.120, 0.190] | 0.900 |")
+
+
+def _pages(folder: Path) -> tuple[Path, Path]:
+    """Copies of README.md and docs/results.md in `folder`, as the tables command writes them."""
+    readme, page = folder / "README.md", folder / "docs" / "results.md"
+    page.parent.mkdir(parents=True)
+    readme.write_text((REPO / "README.md").read_text())
+    page.write_text((REPO / "docs" / "results.md").read_text())
+    return readme, page
+
+
+def _block(text: str, name: str) -> str:
+    return next(m["body"] for m in readme_tables.BLOCK.finditer(text) if m["name"] == name)
+
+
+def _test_split_run(summary_value: float, homes: int = 100) -> dict:
+    """A synthetic ObjNav result of the test split: every rate `summary_value`, intervals over `homes` homes."""
+    summary = {**_SUMMARY, **{c: summary_value for c in _SUMMARY if "SR" in c or "SPL" in c}}
+    return {"split": "test", "summary": summary, "intervals": {"homes": homes, "bounds": None}, "failures": {}}
+
+
+def test_without_test_split_files_the_readme_and_results_page_stay_as_they_are(tmp_path):
+    readme, page = _pages(tmp_path)
+    before = readme.read_bytes(), page.read_bytes()
+    assert readme_tables.main(["--readme", str(readme), "--results", str(readme_tables.RESULTS)]) == 0
+    assert (readme.read_bytes(), page.read_bytes()) == before
+    assert "dev-habit" not in page.read_text()
+
+
+def test_test_split_files_take_the_headline_and_move_minival_to_the_development_block(tmp_path, capsys):
+    results = tmp_path / "results"
+    shutil.copytree(readme_tables.RESULTS, results, ignore=shutil.ignore_patterns("*.png", "ablations", "trials"))
+    for method, rate in (("flowmaps", 0.123), ("random", 0.045)):
+        (results / f"objnav_habit2_{method}_test.json").write_text(json.dumps(_test_split_run(rate)))
+    readme, page = _pages(tmp_path / "pages")
+    original = readme.read_text()
+    assert readme_tables.main(["--readme", str(readme), "--results", str(results), "--check"]) == 1
+    assert "block dev-habit2 is missing" in capsys.readouterr().err
+    assert readme_tables.main(["--readme", str(readme), "--results", str(results)]) == 0
+
+    headline = _block(readme.read_text(), "habit2")
+    assert "| habit 2, test split, 100 homes, MuJoCo 4.0.0 | SR@1 |" in headline
+    assert "| flowmaps | 12.3 |" in headline and "| random | 4.5 |" in headline
+    assert "| homer |" not in headline and "50.7" not in headline  # no minival row
+    assert "| habit 2 |" not in headline  # the distributional and receptacle tables have no test files yet
+    development = _block(page.read_text(), "dev-habit2")
+    assert "| habit 2, minival split, 25 homes, MuJoCo 4.2.0 | SR@1 |" in development
+    assert "| flowmaps | 50.7 |" in development and "| habit 2, minival split, 25 homes | minFDE |" in development
+    assert page.read_text().count("## The development split (minival)") == 1
+    for habit in (1, 3):  # the habits without test files keep their minival blocks, unlabelled
+        assert _block(readme.read_text(), f"habit{habit}") == _block(original, f"habit{habit}")
+        assert f"dev-habit{habit}" not in page.read_text()
+
+    written = readme.read_text(), page.read_text()
+    assert readme_tables.main(["--readme", str(readme), "--results", str(results), "--check"]) == 0
+    assert readme_tables.main(["--readme", str(readme), "--results", str(results)]) == 0
+    assert (readme.read_text(), page.read_text()) == written  # rendering again changes nothing

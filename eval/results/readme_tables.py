@@ -13,16 +13,24 @@ the paper protocol), planners-habit<h> (lookahead against greedy), ablations (th
 tables and the paper's claims), ablations-habits (one table per habit) and ablations-seed-noise (the
 base retrained with another seed beside the ablations).
 
-Distributional numbers of habit h come from results/distributional_habit<h>.json, else from
-results/distributional_all.json (`eval/distributional.py --habit all`). FlowMaps trained under another
-configuration (`--flowmaps-config C`) adds a row flowmaps_C from results/distributional_habit<h>_flowmaps_C.json
-and results/objnav_habit<h>_flowmaps_C.json.
+Distributional numbers of habit h come from results/distributional_habit<h>.json (`eval.results.make`
+adds each method's run to it), over those of results/distributional_all.json (`eval/distributional.py
+--habit all`). FlowMaps trained under another configuration (`--flowmaps-config C`) adds a row flowmaps_C
+from results/distributional_habit<h>_flowmaps_C.json and results/objnav_habit<h>_flowmaps_C.json. The file
+names: `eval.results.result_files`.
 
 Per habit: the distributional table, the ObjNav table of every method with a
 results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
 and FlowMaps' share of the FreqPrior -> OraclePosterior gap on minFDE@50. A cell shows its mean's 95 %
 interval, `mean [low, high]`, where the result file records one (`intervals`, eval.core.bootstrap), and
 the mean alone where the file holds means only.
+
+Splits: a habit's headline block (habit<h>) shows the test split's result files (`..._test.json`) once
+any of its tables has one, each table's header naming the split and its homes ("habit 2, test split, 100
+homes"); the minival tables then go to docs/results.md as the development split, block dev-habit<h>, in a
+section this script writes there when a block is missing from it. A belief-search block
+(belief-<planner>-habit<h>) does the same with the test split's belief-search files, its minival table
+going into dev-habit<h> too. Until the test split is measured the blocks show minival, unlabelled.
 """
 
 from __future__ import annotations
@@ -33,10 +41,11 @@ import re
 import sys
 from pathlib import Path
 
-from sim.dataset import HABIT_IDS
+from sim.dataset import HABIT_IDS, MINIVAL_SIZE, TEST_SIZE
 
 from eval.core.metrics import paired_episodes
 from eval.core.provenance import REPOSITORY
+from eval.core.records import DEFAULT_SPLIT
 from eval.core.tables import (
     BELIEF_COLUMNS,
     DISTRIBUTIONAL_COLUMNS,
@@ -51,12 +60,17 @@ from eval.core.tables import (
     with_interval,
 )
 from eval.methods.registry import method_names
+from eval.results import result_files
+from eval.results.result_files import RESULTS, table_methods
 
-RESULTS = REPOSITORY / "benchmarks" / "results"
 README = REPOSITORY / "README.md"
 # The other files with generated blocks, relative to the README's folder: written and checked with it
 # (required beside the project's README.md, taken where present beside any other).
 PAGES = ("docs/results.md",)
+# The split the headline tables show once its result files exist, and the page the minival tables then go to.
+HEADLINE_SPLIT = "test"
+DEVELOPMENT_PAGE = "docs/results.md"
+SPLIT_HOMES = {DEFAULT_SPLIT: MINIVAL_SIZE, "test": TEST_SIZE}
 # The tables' rows, from the method registry's tags in its order (the oracles last); installed plug-ins
 # after the shipped methods. Rows that need an LLM server are listed with that note until their result
 # files exist.
@@ -69,37 +83,33 @@ LLM_NAV = tuple(n for n in method_names(tag="objnav") if n in _LLM)
 NEEDS_LLM = "needs an LLM server"
 
 
-def distributional(habit: int) -> dict[str, dict]:
-    path = RESULTS / f"distributional_habit{habit}.json"
-    path = path if path.is_file() else RESULTS / "distributional_all.json"
-    if not path.is_file():
+def distributional(results: Path, habit: int, split: str = DEFAULT_SPLIT) -> dict[str, dict]:
+    """A habit's distributional rows on `split`: the `--habit all` run's, each replaced by the habit's own file's."""
+    rows = {}
+    for path in (result_files.distributional_all(results, split), result_files.distributional(results, habit, split)):
+        if path.is_file():
+            methods = json.loads(path.read_text())["methods"]
+            rows.update(
+                (name, values["per_habit"][str(habit)])
+                for name, values in methods.items()
+                if str(habit) in values.get("per_habit", {})
+            )
+    if not rows:
         return {}
-    methods = json.loads(path.read_text())["methods"]
-    rows = {
-        name: values["per_habit"][str(habit)]
-        for name, values in methods.items()
-        if str(habit) in values.get("per_habit", {})
-    }
-    for variant, path in flowmaps_variants("distributional", habit):
+    for variant, path in result_files.flowmaps_variants(results, "distributional", habit, split):
         rows[variant] = json.loads(path.read_text())["methods"]["flowmaps"]["per_habit"][str(habit)]
     return dict(sorted(rows.items(), key=lambda item: not item[0].startswith("flowmaps")))
 
 
-def flowmaps_variants(kind: str, habit: int) -> list[tuple[str, Path]]:
-    """(flowmaps_<config>, results file) of FlowMaps under configurations other than the default."""
-    prefix = f"{kind}_habit{habit}_"
-    return [(path.stem[len(prefix) :], path) for path in sorted(RESULTS.glob(f"{prefix}flowmaps_*.json"))]
-
-
-def objnav_records(habit: int) -> dict[str, dict]:
-    """The ObjNav result files of a habit (summary.json of eval/objnav.py), by row name."""
+def objnav_records(results: Path, habit: int, split: str = DEFAULT_SPLIT) -> dict[str, dict]:
+    """The ObjNav result files of a habit on `split` (summary.json of eval/objnav.py), by row name."""
     records = {}
     for name in NAV_ORDER + LLM_NAV:
-        path = RESULTS / f"objnav_habit{habit}_{name}.json"
+        path = result_files.objnav(results, habit, name, split)
         if path.is_file():
             records[name] = json.loads(path.read_text())
         if name == "flowmaps":
-            for variant, variant_path in flowmaps_variants("objnav", habit):
+            for variant, variant_path in result_files.flowmaps_variants(results, "objnav", habit, split):
                 records[variant] = json.loads(variant_path.read_text())
     return records
 
@@ -125,6 +135,13 @@ def release_label(records: dict[str, dict]) -> tuple[str, str]:
     return "", "Physics: " + "; ".join(f"MuJoCo {r} ({', '.join(names)})" for r, names in sorted(by_release.items()))
 
 
+def split_label(split: str, records) -> str:
+    """What a table's first header cell says of its homes: ", <split> split, <N> homes", N from the result
+    files' intervals (several counts: each, "2/100"), else the split's size."""
+    counts = sorted({(record.get("intervals") or {}).get("homes") for record in records} - {None})
+    return f", {split} split, {'/'.join(map(str, counts or [SPLIT_HOMES[split]]))} homes"
+
+
 def bounds_of(record: dict) -> dict | None:
     """A result's bootstrap intervals over homes (column -> [low, high]); None where the file holds none."""
     return (record.get("intervals") or {}).get("bounds")
@@ -134,29 +151,30 @@ def _waiting(names, rows: dict, columns) -> list[list[str]]:
     return [[name, NEEDS_LLM, *[""] * (len(columns) - 1)] for name in names if name not in rows]
 
 
-def dist_table(rows: dict[str, dict], habit: int) -> str:
+def dist_table(rows: dict[str, dict], habit: int, label: str = "") -> str:
     return markdown_table(
-        [f"habit {habit}", *DISTRIBUTIONAL_COLUMNS],
+        [f"habit {habit}{label}", *DISTRIBUTIONAL_COLUMNS],
         [[name, *distributional_cells(values, bounds_of(values))] for name, values in rows.items()]
         + _waiting(LLM_DISTRIBUTIONAL, rows, DISTRIBUTIONAL_COLUMNS),
     )
 
 
-def belief_dist_table(rows: dict[str, dict], habit: int) -> str:
+def belief_dist_table(rows: dict[str, dict], habit: int, label: str = "") -> str:
     """minFDE with fewer samples and the belief on the true receptacle at tau_f, for the methods measured so."""
     measured = {name: values for name, values in rows.items() if any(c in values for c in BELIEF_COLUMNS)}
     if not measured:
         return ""
     return markdown_table(
-        [f"habit {habit}", *BELIEF_COLUMNS], [[name, *belief_cells(v, bounds_of(v))] for name, v in measured.items()]
+        [f"habit {habit}{label}", *BELIEF_COLUMNS],
+        [[name, *belief_cells(v, bounds_of(v))] for name, v in measured.items()],
     )
 
 
-def nav_table(records: dict[str, dict], habit: int) -> str:
+def nav_table(records: dict[str, dict], habit: int, label: str = "") -> str:
     """The ObjNav table of the result files `records`, with the MuJoCo release that measured them."""
     rows = {name: record["summary"] for name, record in records.items()}
     release, note = release_label(records)
-    header = [f"habit {habit}{release}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
+    header = [f"habit {habit}{label}{release}", *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS)]
     table = markdown_table(
         header,
         [[name, *objnav_cells(rows[name], bounds_of(record))] for name, record in records.items()]
@@ -169,17 +187,20 @@ BELIEF_METHODS = method_names(tag="belief") + _PLUGINS
 PLANNERS = ("lookahead", "greedy")
 
 
-def belief_search(habit: int, planner: str) -> dict[str, dict]:
-    """results/objnav_belief_<planner>_habit<h>_<method>.json (benchmarks/belief_search.py): method -> summary.json."""
+def belief_search(results: Path, habit: int, planner: str, split: str = DEFAULT_SPLIT) -> dict[str, dict]:
+    """results/objnav_belief_<planner>_habit<h>_<method>[_<split>].json (benchmarks/belief_search.py,
+    eval.results.make): method -> summary.json."""
     rows = {}
     for name in BELIEF_METHODS:
-        path = RESULTS / f"objnav_belief_{planner}_habit{habit}_{name}.json"
+        path = result_files.belief(results, planner, habit, name, split)
         if path.is_file():
             rows[name] = json.loads(path.read_text())
     return rows
 
 
-def belief_table(nav_records: dict[str, dict], belief: dict[str, dict], habit: int, planner: str) -> str:
+def belief_table(
+    nav_records: dict[str, dict], belief: dict[str, dict], habit: int, planner: str, label: str = ""
+) -> str:
     """Every method under the belief search beside its paper-protocol row, with the ticks to find."""
     nav = {name: record["summary"] for name, record in nav_records.items()}
     shown = {f"{name} (paper)": nav_records[name] for name in belief if name in nav_records}
@@ -191,7 +212,7 @@ def belief_table(nav_records: dict[str, dict], belief: dict[str, dict], habit: i
         if len(paper) == len(searched) == 1:
             note = f"Physics: the paper rows on MuJoCo {paper.pop()}, the belief-search rows on {searched.pop()}."
     header = [
-        f"habit {habit}{release}",
+        f"habit {habit}{label}{release}",
         "search",
         *(c.replace("path_length_m", "path (m)") for c in OBJNAV_COLUMNS),
         "ticks to find (found)",
@@ -251,9 +272,9 @@ def belief_verdict(belief: dict[str, dict]) -> list[str]:
     return lines
 
 
-def planner_table(habit: int) -> str:
-    """Lookahead against greedy on the methods measured under both: SR@1, mSR and mSPL."""
-    both = {planner: belief_search(habit, planner) for planner in PLANNERS}
+def planner_table(results: Path, habit: int) -> str:
+    """Lookahead against greedy on the methods measured under both on minival: SR@1, mSR and mSPL."""
+    both = {planner: belief_search(results, habit, planner) for planner in PLANNERS}
     names = [name for name in BELIEF_METHODS if all(name in both[p] for p in PLANNERS)]
     if not names:
         return ""
@@ -266,15 +287,23 @@ def planner_table(habit: int) -> str:
     return markdown_table(header, rows) + (f"\n\n{note}" if note else "")
 
 
-def receptacle_accuracy(habit: int) -> str:
-    """Top-1 / top-5 receptacle at tau_f on the minival queries (the learned baselines' accuracy commands),
-    and the log-loss and Brier score of each method's belief where the files hold them."""
+RECEPTACLE_MODELS = table_methods("receptacle")  # each one's file holds it beside the untrained references
+
+
+def receptacle_rows(results: Path, habit: int, split: str = DEFAULT_SPLIT) -> dict[str, dict]:
+    """The receptacle-accuracy rows of a habit on `split`, from every trained ranker's file (the references once)."""
     merged: dict[str, dict] = {}
-    for model in ("homer", "sgm"):
-        path = RESULTS / f"receptacle_accuracy_habit{habit}_{model}.json"
+    for model in RECEPTACLE_MODELS:
+        path = result_files.receptacle(results, habit, model, split)
         if path.is_file():
             for name, values in json.loads(path.read_text())["methods"].items():
                 merged.setdefault(name, values)
+    return merged
+
+
+def receptacle_table(merged: dict[str, dict], habit: int, label: str = "") -> str:
+    """Top-1 / top-5 receptacle at tau_f on the protocol's queries (the learned baselines' accuracy commands),
+    and the log-loss and Brier score of each method's belief where the files hold them."""
     if not merged:
         return ""
     scored = any("LogLoss" in v for v in merged.values())  # the belief's scores, in files written since they exist
@@ -285,7 +314,7 @@ def receptacle_accuracy(habit: int) -> str:
         return rates + [with_interval(v[c], bounds.get(c)) if c in v else "" for c in ("LogLoss", "Brier")] * scored
 
     return markdown_table(
-        [f"habit {habit}", "top-1 receptacle", "top-5 receptacle", *(["log-loss", "Brier"] * scored)],
+        [f"habit {habit}{label}", "top-1 receptacle", "top-5 receptacle", *(["log-loss", "Brier"] * scored)],
         ([name, *cells(v)] for name, v in merged.items()),
     )
 
@@ -312,39 +341,71 @@ def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
     return lines
 
 
-def habit_block(habit: int) -> str:
-    """A habit's paper-protocol results: the distributional and ObjNav tables, receptacle accuracy,
-    and FlowMaps against the best non-oracle method."""
-    dist, records = distributional(habit), objnav_records(habit)
+def measured(results: Path, habit: int, split: str) -> bool:
+    """Whether a headline table of the habit has a result file of `split`."""
+    return any(
+        (
+            distributional(results, habit, split),
+            objnav_records(results, habit, split),
+            receptacle_rows(results, habit, split),
+        )
+    )
+
+
+def habit_block(results: Path, habit: int, split: str = DEFAULT_SPLIT, labelled: bool = False) -> str:
+    """A habit's paper-protocol results on `split`: the distributional and ObjNav tables, receptacle
+    accuracy, and FlowMaps against the best non-oracle method; `labelled`: each header names the split."""
+    dist, records = distributional(results, habit, split), objnav_records(results, habit, split)
+    receptacles = receptacle_rows(results, habit, split)
     nav = {name: record["summary"] for name, record in records.items()}
+
+    def label(rows) -> str:
+        return split_label(split, rows) if labelled else ""
+
     parts = [
-        dist_table(dist, habit) if dist else "",
-        belief_dist_table(dist, habit),
-        nav_table(records, habit) if nav else "",
-        receptacle_accuracy(habit),
+        dist_table(dist, habit, label(dist.values())) if dist else "",
+        belief_dist_table(dist, habit, label(dist.values())),
+        nav_table(records, habit, label(records.values())) if nav else "",
+        receptacle_table(receptacles, habit, label(receptacles.values())),
         "\n".join(verdict(nav, dist)),
     ]
     return "\n\n".join(part for part in parts if part)
 
 
-def blocks() -> dict[str, str]:
-    """Every table the README shows, by the name of its generated block, from the result files there are."""
+def belief_block(results: Path, habit: int, planner: str, split: str = DEFAULT_SPLIT, labelled: bool = False) -> str:
+    """Every method under the belief search with `planner` on `split`, beside its paper-protocol row, and
+    FlowMaps' standing; "" where nothing is measured so."""
+    belief = belief_search(results, habit, planner, split)
+    if not belief:
+        return ""
+    label = split_label(split, belief.values()) if labelled else ""
+    table = belief_table(objnav_records(results, habit, split), belief, habit, planner, label)
+    return table + "\n\n" + "\n".join(belief_verdict(belief))
+
+
+def blocks(results: Path = RESULTS) -> dict[str, str]:
+    """Every table the README and its pages show, by the name of its generated block, from the result files
+    in `results`: a habit's headline and belief-search blocks on the test split where it is measured (the
+    minival ones then in dev-habit<h>), else on minival."""
     rendered = {}
     for habit in HABIT_IDS:
-        rendered[f"habit{habit}"] = habit_block(habit)
-        rendered[f"planners-habit{habit}"] = planner_table(habit)
-        nav = objnav_records(habit)
+        headline = HEADLINE_SPLIT if measured(results, habit, HEADLINE_SPLIT) else DEFAULT_SPLIT
+        rendered[f"habit{habit}"] = habit_block(results, habit, headline, labelled=headline != DEFAULT_SPLIT)
+        development = [habit_block(results, habit, labelled=True)] if headline != DEFAULT_SPLIT else []
+        rendered[f"planners-habit{habit}"] = planner_table(results, habit)
         for planner in PLANNERS:
-            belief = belief_search(habit, planner)
-            if belief:
-                rendered[f"belief-{planner}-habit{habit}"] = (
-                    belief_table(nav, belief, habit, planner) + "\n\n" + "\n".join(belief_verdict(belief))
-                )
-    ablation_results = RESULTS / "ablations.json"  # python -m eval.ablations --results
+            split = HEADLINE_SPLIT if belief_search(results, habit, planner, HEADLINE_SPLIT) else DEFAULT_SPLIT
+            rendered[f"belief-{planner}-habit{habit}"] = belief_block(
+                results, habit, planner, split, labelled=split != DEFAULT_SPLIT
+            )
+            if split != DEFAULT_SPLIT:
+                development.append(belief_block(results, habit, planner, labelled=True))
+        rendered[f"dev-habit{habit}"] = "\n\n".join(part for part in development if part)
+    ablation_results = results / "ablations.json"  # python -m eval.ablations --results
     if ablation_results.is_file():
         result = json.loads(ablation_results.read_text())
         rendered["ablations"], rendered["ablations-habits"] = summary_tables(result, "####"), habit_tables(result)
-    noise = sorted(RESULTS.glob("ablation_seed_noise_habit*.json"))  # benchmarks/ablation_seed_noise.py
+    noise = sorted(results.glob("ablation_seed_noise_habit*.json"))  # benchmarks/ablation_seed_noise.py
     if noise:
         rendered["ablations-seed-noise"] = "\n".join(seed_noise_table(json.loads(p.read_text())) for p in noise)
     return {name: text.strip() for name, text in rendered.items() if text.strip()}
@@ -379,9 +440,48 @@ def targets(readme: Path) -> list[Path]:
     return [readme, *(page for page in pages if required or page.is_file())]
 
 
-def update(path: Path, rendered: dict[str, str], check: bool) -> int:
-    """Write (or with `check`, compare) one file's generated blocks: 0, 1 if a block is stale or has
-    nothing to render it from (check only), 2 if the file cannot be read."""
+DEVELOPMENT_HEADING = "## The development split (minival)"
+DEVELOPMENT_INTRO = (
+    "The README's headline tables show the test split for the habits measured on it; these are the same\n"
+    "tables on the 25 minival homes, the development split on which recipes and options are chosen\n"
+    "([protocols.md](protocols.md#splits)). `python benchmarks/tables.py --readme` writes this section."
+)
+
+
+def development_section(rendered: dict[str, str]) -> str:
+    """The development split's section of docs/results.md: every dev-habit<h> block, in habit order."""
+    parts = [DEVELOPMENT_HEADING, DEVELOPMENT_INTRO]
+    for habit in HABIT_IDS:
+        name = f"dev-habit{habit}"
+        if name in rendered:
+            parts.append(f"Habit {habit}:")
+            parts.append(
+                f"<!-- begin generated: {name} (python benchmarks/tables.py --readme) -->\n\n"
+                f"{rendered[name]}\n\n<!-- end generated: {name} -->"
+            )
+    return "\n\n".join(parts) + "\n"
+
+
+def place_development(text: str, rendered: dict[str, str]) -> tuple[str, list[str]]:
+    """`text` (docs/results.md) with its development section written whole (appended where it has none)
+    when a dev-habit<h> block that has a rendering is missing from it; and the names of those blocks."""
+    held = {match["name"] for match in BLOCK.finditer(text)}
+    absent = [name for name in rendered if name.startswith("dev-habit") and name not in held]
+    if not absent:
+        return text, []
+    start = text.find(f"\n{DEVELOPMENT_HEADING}\n")
+    if start < 0:
+        before, after = text.rstrip("\n") + "\n\n", ""
+    else:
+        end = text.find("\n## ", start + len(DEVELOPMENT_HEADING) + 2)
+        before, after = text[: start + 1], "" if end < 0 else "\n" + text[end + 1 :]
+    return before + development_section(rendered) + after, absent
+
+
+def update(path: Path, rendered: dict[str, str], check: bool, development: bool = False) -> int:
+    """Write (or with `check`, compare) one file's generated blocks: 0, 1 if a block is stale, missing or
+    has nothing to render it from (check only), 2 if the file cannot be read. `development`: the page that
+    holds the development split's blocks (`place_development`)."""
     try:
         text = path.read_text()
     except OSError as exc:
@@ -390,17 +490,22 @@ def update(path: Path, rendered: dict[str, str], check: bool) -> int:
     new, missing = rewrite(text, rendered)
     for name in missing:
         print(f"{path}: block {name} has no result files to render it from; left as it is", file=sys.stderr)
+    new, absent = place_development(new, rendered) if development else (new, [])
     if check:
-        stale = [m["name"] for m, n in zip(BLOCK.finditer(text), BLOCK.finditer(new)) if m[0] != n[0]]
+        stale = [
+            m["name"] for m, n in zip(BLOCK.finditer(text), BLOCK.finditer(rewrite(text, rendered)[0])) if m[0] != n[0]
+        ]
         for name in stale:
             print(
                 f"{path}: block {name} differs from the result files (python benchmarks/tables.py --readme)",
                 file=sys.stderr,
             )
-        return 1 if stale or missing else 0
+        for name in absent:
+            print(f"{path}: block {name} is missing (python benchmarks/tables.py --readme writes it)", file=sys.stderr)
+        return 1 if stale or missing or absent else 0
     if new != text:
         path.write_text(new)
-    print(f"{path}: {len(BLOCK.findall(text)) - len(missing)} generated blocks written")
+    print(f"{path}: {len(BLOCK.findall(new)) - len(missing)} generated blocks written")
     return 0
 
 
@@ -420,10 +525,18 @@ def main(argv=None) -> int:
         action="store_true",
         help="with --readme: change nothing, exit 1 if a block differs from its rendering",
     )
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=RESULTS,
+        metavar="DIR",
+        help="the folder of the result files (default benchmarks/results)",
+    )
     args = parser.parse_args(argv)
-    rendered = blocks()
+    rendered = blocks(args.results)
     if args.readme is None:
         for name, text in rendered.items():
             print(f"<!-- {name} -->\n\n{text}\n")
         return 0
-    return max(update(path, rendered, args.check) for path in targets(args.readme))
+    development = args.readme.parent / DEVELOPMENT_PAGE
+    return max(update(path, rendered, args.check, path == development) for path in targets(args.readme))
