@@ -111,8 +111,9 @@ def stamp() -> dict:
 def write_result(path: Path, result: dict, *, one_line: tuple[str, ...] = ()) -> Path:
     """Write a benchmark's result as JSON (indent 1, a final newline), with `stamp()` under the key
     "stamp" (beside whatever the result holds, a run's own "provenance" included); the folder is made
-    if missing. Each key in `one_line` holds a dict whose entries are written one a line (long
-    per-episode lists stay readable). Returns the path."""
+    if missing, and the file replaced whole (written beside it, then renamed), so a reader never sees half
+    of it. Each key in `one_line` holds a dict whose entries are written one a line (long per-episode
+    lists stay readable). Returns the path."""
     path = Path(path)
     result = {**result, "stamp": stamp()}
     text = json.dumps({k: None if k in one_line else v for k, v in result.items()}, indent=1)
@@ -120,7 +121,9 @@ def write_result(path: Path, result: dict, *, one_line: tuple[str, ...] = ()) ->
         entries = ",\n  ".join(f"{json.dumps(k)}: {json.dumps(v)}" for k, v in result[key].items())
         text = text.replace(f"{json.dumps(key)}: null", f"{json.dumps(key)}: {{\n  {entries}\n }}", 1)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text + "\n")
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text + "\n")
+    os.replace(partial, path)
     return path
 
 
