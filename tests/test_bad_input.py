@@ -64,6 +64,12 @@ def _compare(argv):
     return main(argv)
 
 
+def _make_results(argv):
+    from eval.results.make import main
+
+    return main([*argv, "--list"])
+
+
 # (command, arguments with {tmp} for the test's folder, what the one line must hold)
 CASES = [
     (_homes, ["--seed", "-1"], "--seed must be a non-negative integer, got -1"),
@@ -111,6 +117,13 @@ CASES = [
     (_compare, ["{tmp}/folder", "{tmp}/a_file"], "{tmp}/folder holds no per-unit rows"),
     (_compare, ["{tmp}/missing", "{tmp}/folder"], "{tmp}/missing does not exist"),
     (_compare, ["{tmp}/a", "{tmp}/b", "--resamples", "10"], "--resamples must be an integer >= 100, got '10'"),
+    (_make_results, ["--tables", "objnav", "nav"], "argument --tables: invalid choice: 'nav'"),
+    (_make_results, ["--split", "val"], "argument --split: invalid choice: 'val'"),
+    (_make_results, ["--methods", "homerr"], "unknown method 'homerr' for the tables"),
+    (_make_results, ["--methods", "naive_llm"], "naive_llm needs an LLM server: run its protocol's command"),
+    (_make_results, ["--tables", "receptacle", "--methods", "random"], "has no run in --tables receptacle"),
+    (_make_results, ["--homes", "1"], "--homes and --episodes make partial runs: give them a --results folder"),
+    (_make_results, ["--workers", "0", "--results", "{tmp}/folder"], "--workers must be a positive integer"),
 ]
 
 

@@ -41,7 +41,7 @@ import re
 import sys
 from pathlib import Path
 
-from sim.dataset import HABIT_IDS, MINIVAL_SIZE, TEST_SIZE
+from sim.dataset import HABIT_IDS
 
 from eval.core.metrics import paired_episodes
 from eval.core.provenance import REPOSITORY
@@ -61,7 +61,7 @@ from eval.core.tables import (
 )
 from eval.methods.registry import method_names
 from eval.results import result_files
-from eval.results.result_files import RESULTS, table_methods
+from eval.results.result_files import RESULTS, SPLIT_HOMES, table_methods
 
 README = REPOSITORY / "README.md"
 # The other files with generated blocks, relative to the README's folder: written and checked with it
@@ -70,7 +70,6 @@ PAGES = ("docs/results.md",)
 # The split the headline tables show once its result files exist, and the page the minival tables then go to.
 HEADLINE_SPLIT = "test"
 DEVELOPMENT_PAGE = "docs/results.md"
-SPLIT_HOMES = {DEFAULT_SPLIT: MINIVAL_SIZE, "test": TEST_SIZE}
 # The tables' rows, from the method registry's tags in its order (the oracles last); installed plug-ins
 # after the shipped methods. Rows that need an LLM server are listed with that note until their result
 # files exist.

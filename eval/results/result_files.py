@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sim.dataset import EVALUATION_SPLITS
+from sim.dataset import EVALUATION_SPLITS, MINIVAL_SIZE, TEST_SIZE
 
 from eval.core.provenance import REPOSITORY
 from eval.core.records import DEFAULT_SPLIT
@@ -18,6 +18,7 @@ from eval.methods.registry import method_names
 RESULTS = REPOSITORY / "benchmarks" / "results"
 BELIEF_PLANNER = "lookahead"  # the planner of the belief-search tables every method is measured under
 TABLES = ("distributional", "objnav", "belief", "receptacle")
+SPLIT_HOMES = {DEFAULT_SPLIT: MINIVAL_SIZE, "test": TEST_SIZE}  # the homes of a split's full run
 
 
 def table_methods(table: str) -> tuple[str, ...]:

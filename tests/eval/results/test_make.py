@@ -1,0 +1,165 @@
+"""The README's tables' driver: its plan lists every table's runs, a run whose result is of the same run is
+skipped, an ObjNav run continues in its output folder, and each finished run's compute is recorded."""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import time
+
+import pytest
+
+from eval.core.provenance import content_hash
+from eval.results import make, readme_tables, result_files, runs
+from eval.results.runs import ComputeRecord, Run, Settings
+
+
+def test_the_plan_holds_every_tables_runs_of_the_methods_that_need_no_server(tmp_path, capsys):
+    planned = runs.plan(result_files.TABLES, (1, 2, 3), split="test")
+    by_table = {table: sorted({run.method for run in planned if run.table == table}) for table in result_files.TABLES}
+    assert by_table == {
+        "distributional": sorted(["flowmaps", "mean_flowmaps", "freqprior", "empirical_mean", "oracle_posterior"]),
+        "objnav": sorted(
+            ["flowmaps", "homer", "sgm", "freqprior", "last_seen", "ceg_sp", "osg_sp", "random", "oracle_posterior"]
+        ),
+        "belief": sorted(["flowmaps", "homer", "sgm", "freqprior", "last_seen", "random", "oracle_posterior"]),
+        "receptacle": ["homer", "sgm"],
+    }
+    assert len(planned) == 3 * (5 + 9 + 7 + 2) and {run.split for run in planned} == {"test"}
+
+    assert make.main(["--split", "test", "--list", "--results", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "69 runs, 0 done, 69 to run" in out and out.count("\n  to do ") == 69
+    for name in (
+        "distributional_habit3_test.json",
+        "objnav_habit2_flowmaps_test.json",
+        "objnav_belief_lookahead_habit1_sgm_test.json",
+        "receptacle_accuracy_habit2_homer_test.json",
+    ):
+        assert name in out
+    assert "python -m eval.objnav --habit 2 --method homer --split test --workers 2" in out
+    assert "--search belief --planner lookahead --no-mcap --out outputs/results/test/objnav_belief_lookahead_" in out
+    assert not list(tmp_path.iterdir())  # --list runs and writes nothing
+
+
+def test_the_shipped_minival_results_are_recognised_as_done(capsys):
+    assert make.main(["--split", "minival", "--list"]) == 0
+    assert "69 runs, 69 done, 0 to run" in capsys.readouterr().out
+
+
+def test_a_run_is_measured_once_recorded_and_continued_in_its_folder(data_root, tmp_path, capsys):
+    results, outputs = tmp_path / "results", tmp_path / "outputs"
+    argv = ["--split", "minival", "--habits", "1", "--tables", "objnav", "--methods", "random", "--homes", "1"]
+    argv += ["--episodes", "1", "--workers", "1", "--data", str(data_root)]
+    argv += ["--results", str(results), "--outputs", str(outputs)]
+    assert make.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "[1/1] objnav habit 1 random: started" in out and "[1/1] objnav habit 1 random: finished in" in out
+    result = results / "objnav_habit1_random.json"
+    record = json.loads(result.read_text())
+    assert record["summary"]["episodes"] == 1 and record["per_episode"]["index"] == [0]
+    compute = json.loads((results / "make_results_minival.json").read_text())
+    entry = compute["runs"]["objnav_habit1_random"]
+    assert entry["finished"] and entry["wall_s"] > 0 and entry["cpu_s"] > 0 and entry["homes"] == 1
+    assert compute["tables"]["objnav"] == {"runs": 1, "wall_s": entry["wall_s"], "cpu_s": entry["cpu_s"]}
+    assert compute["stamp"]["machine"]["cores"] >= 1
+
+    written = result.read_bytes()
+    assert make.main(argv) == 0  # the second call: the run is done
+    out = capsys.readouterr().out
+    assert "1 runs, 1 done, 0 to run" in out and "started" not in out and result.read_bytes() == written
+
+    result.unlink()  # as if stopped before its result was written: its folder holds its row
+    assert make.main([*argv, "--list"]) == 0
+    out = capsys.readouterr().out
+    assert (
+        "resume  objnav habit 1 random" in out
+        and "--out " + str(outputs / "minival" / "objnav_habit1_random") + " --resume" in out
+    )
+    assert (
+        make.main([*argv[:-6], "--episodes", "2", *argv[-6:], "--list"]) == 0
+    )  # more episodes: the same run, continued
+    assert "--resume" in capsys.readouterr().out
+    argv[argv.index("--homes") + 1] = "2"  # other homes: another run, which replaces the one in the folder
+    assert make.main([*argv, "--list"]) == 0
+    out = capsys.readouterr().out
+    assert "holds another run (homes 1 (asked 2)), replaced" in out and out.rstrip().endswith("--overwrite")
+
+
+def _summary(method: str, habit: int, homes, minfde: float) -> dict:
+    """A distributional summary.json of one method on one habit (the fields the driver reads)."""
+    values = {"minFDE": minfde, "Rec@1": 0.9, "intervals": {"homes": 25, "bounds": None}}
+    return {
+        "habits": [habit],
+        "seed": 0,
+        "flowmaps_config": "cpu",
+        "split": "minival",
+        "homes": 25 if homes is None else homes,
+        "methods": {method: {**values, "per_habit": {str(habit): values}}},
+        "config": {"habits": [habit], "methods": [method], "split": "minival", "seeds": None, "homes": homes},
+    }
+
+
+def test_each_distributional_run_joins_its_habits_result_file_in_the_tables_order(tmp_path):
+    settings = Settings(results=tmp_path / "results", outputs=tmp_path / "outputs")
+    for method, minfde in (("freqprior", 0.2), ("flowmaps", 0.1)):
+        run = Run("distributional", 2, method)
+        run.out(settings).mkdir(parents=True)
+        (run.out(settings) / "summary.json").write_text(json.dumps(_summary(method, 2, None, minfde)))
+        assert runs.state(run, settings).status == "to do"
+        runs.finish(run, settings)
+        assert runs.state(run, settings).status == "done"
+    held = json.loads(result_files.distributional(settings.results, 2).read_text())
+    assert list(held["methods"]) == list(held["runs"]) == ["flowmaps", "freqprior"]
+    assert readme_tables.distributional(settings.results, 2)["freqprior"]["minFDE"] == 0.2
+    assert runs.state(Run("distributional", 2, "freqprior", homes=3), settings).detail.endswith("homes all (asked 3)")
+    assert runs.state(Run("distributional", 1, "freqprior"), settings).status == "to do"
+
+
+def test_an_unfinished_attempt_adds_its_time_to_the_next_and_only_finished_runs_count(tmp_path):
+    record, run = ComputeRecord(tmp_path, "test"), Run("objnav", 2, "random", "test")
+    record.add(run, ["python", "-m", "eval.objnav"], 10.0, 8.0, False, 2)
+    assert record.totals() == ({}, {"runs": 0, "wall_s": 0, "cpu_s": 0})
+    record.add(run, ["python", "-m", "eval.objnav"], 5.0, 4.0, True, 2)
+    record.write()
+    held = json.loads((tmp_path / "make_results_test.json").read_text())
+    assert (
+        held["runs"]["objnav_habit2_random"] | {"attempts": 2, "wall_s": 15.0, "cpu_s": 12.0}
+        == held["runs"]["objnav_habit2_random"]
+    )
+    assert held["tables"] == {"objnav": {"runs": 1, "wall_s": 15.0, "cpu_s": 12.0}} and held["split"] == "test"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the child subreaper is Linux's")
+def test_the_cpu_time_of_processes_a_command_leaves_behind_is_counted():
+    """The command starts a process that outlives it and spins for 0.5 s: through eval.results.reap its
+    time is among this process's children's; without, it is lost to the orphan's reaper."""
+    spin = "import time; t = time.process_time(); exec('while time.process_time() - t < 0.5: pass')"
+    command = [sys.executable, "-c", f"import subprocess, sys; subprocess.Popen([sys.executable, '-c', {spin!r}])"]
+
+    def cpu_of(argv) -> float:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run(argv, check=True)
+        time.sleep(1.0)  # the orphan ends meanwhile
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+
+    assert cpu_of([sys.executable, "-m", "eval.results.reap", *command]) >= 0.45
+    assert cpu_of(command) < 0.45
+
+
+def test_a_result_is_done_only_while_what_it_loaded_is_unchanged(tmp_path):
+    table = tmp_path / "freq_prior.json"
+    table.write_text('{"prior": 1}')
+    record = {"method": "freqprior", "habit": 1, "search": "paper", "summary": {}}
+    record["provenance"] = {"options": {}, "checkpoints": [{"path": str(table), "sha256": content_hash(table)}]}
+    settings = Settings(results=tmp_path / "results", outputs=tmp_path / "outputs")
+    settings.results.mkdir()
+    (settings.results / "objnav_habit1_freqprior.json").write_text(json.dumps(record))
+    run = Run("objnav", 1, "freqprior")
+    assert runs.state(run, settings) == runs.State("done", "in objnav_habit1_freqprior.json")
+    table.write_text('{"prior": 22}')
+    assert runs.state(run, settings) == runs.State("to do", f"its result is of another run: {table} changed since")
+    assert runs.state(Run("objnav", 1, "freqprior", "test"), settings).detail == "no result yet"
