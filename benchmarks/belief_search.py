@@ -26,30 +26,20 @@ import sys
 import tempfile
 from pathlib import Path
 
-from harness import RESULTS, add_habits_option, write_result
+from harness import RESULTS, add_habits_option
 from harness import parser as benchmark_parser
 
-from eval.core.metrics import per_episode_record
 from eval.env.belief_search import POINT_MISS, SPREAD, EvidenceRule
+from eval.results import result_files
+from eval.results.runs import write_objnav_result
 
-METHODS = ("flowmaps", "homer", "sgm", "freqprior", "last_seen", "oracle_posterior", "random")
+METHODS = result_files.table_methods("belief")
 
 
 def result_path(planner: str, habit: int, method: str, rule: EvidenceRule = EvidenceRule()) -> Path:
     if rule.trial():
         return RESULTS / "trials" / f"objnav_belief_{planner}{rule.label()}_habit{habit}_{method}.json"
-    return RESULTS / f"objnav_belief_{planner}_habit{habit}_{method}.json"
-
-
-def write_run(target: Path, run: Path) -> None:
-    """The run's summary.json, one key a line, with its per-episode record (`per_episode_record`: found
-    depth and SPL at the find, for paired comparisons), one line a list."""
-    rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()]
-    write_result(
-        target,
-        {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
-        one_line=("per_episode",),
-    )
+    return result_files.belief(RESULTS, planner, habit, method)
 
 
 def measured(target: Path) -> bool:
@@ -116,7 +106,7 @@ def main() -> int:
                         flush=True,
                     )
                     if args.episodes is None:
-                        write_run(target, Path(out))
+                        write_objnav_result(target, Path(out))
                         if planner == "lookahead" and not rule.trial():
                             subprocess.run(
                                 [

@@ -8,18 +8,8 @@ import numpy as np
 import pytest
 
 from eval.core.metrics import per_episode_record
-from eval.core.provenance import write_result
 from eval.results.readme_tables import paired_note
-
-
-def write_belief_result(target: Path, run: Path) -> None:
-    """As benchmarks/belief_search.py writes a run's result file: its summary.json with the per-episode record."""
-    rows = [json.loads(line) for line in (run / "episodes.jsonl").read_text().splitlines() if line.strip()]
-    write_result(
-        target,
-        {**json.loads((run / "summary.json").read_text()), "per_episode": per_episode_record(rows)},
-        one_line=("per_episode",),
-    )
+from eval.results.runs import write_objnav_result
 
 
 def fake_run(folder: Path, depths: list, paths: list, split: str | None = None, first_home: int = 1_000_000) -> Path:
@@ -39,7 +29,7 @@ def fake_run(folder: Path, depths: list, paths: list, split: str | None = None, 
 def test_result_file_holds_the_summary_and_every_episode(tmp_path):
     run = fake_run(tmp_path / "a", [1, None, 3, 12], [2.0, 9.0, 4.0, 3.0])
     target = tmp_path / "result.json"
-    write_belief_result(target, run)
+    write_objnav_result(target, run)
     text = target.read_text()
     result = json.loads(text)
     assert result["summary"] == {"episodes": 4}
@@ -57,7 +47,7 @@ def test_result_file_holds_the_summary_and_every_episode(tmp_path):
 def test_paired_note_is_the_per_episode_difference(tmp_path):
     runs = {}
     for name, depths in (("a", [1, 1, 2, None, 1]), ("b", [2, 1, 1, 4, None])):
-        write_belief_result(tmp_path / f"{name}.json", fake_run(tmp_path / name, depths, [2.0] * 5))
+        write_objnav_result(tmp_path / f"{name}.json", fake_run(tmp_path / name, depths, [2.0] * 5))
         runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
     difference = np.array([1, 0, -1, 0, 1], dtype=float)  # SR@1 of a minus b, episode by episode
     note = paired_note(runs["a"], runs["b"], "SR@1")
@@ -72,7 +62,7 @@ def test_paired_note_is_the_per_episode_difference(tmp_path):
 
 @pytest.mark.parametrize("column", ["SR@1", "mSR", "mSPL"])
 def test_paired_note_of_a_run_against_itself_is_zero(tmp_path, column):
-    write_belief_result(tmp_path / "a.json", fake_run(tmp_path / "a", [1, 3, None], [2.0, 5.0, 1.0]))
+    write_objnav_result(tmp_path / "a.json", fake_run(tmp_path / "a", [1, 3, None], [2.0, 5.0, 1.0]))
     run = json.loads((tmp_path / "a.json").read_text())
     assert paired_note(run, run, column) == " (difference +0.0 ± 0.0 pts, paired over 3 episodes)"
 
@@ -86,7 +76,7 @@ def test_runs_on_other_splits_or_other_homes_do_not_pair(tmp_path):
         ("test", "test", 2_000_000),
         ("val100", None, 1_000_025),
     ):
-        write_belief_result(
+        write_objnav_result(
             tmp_path / f"{name}.json", fake_run(tmp_path / name, [1, 2, None], [2.0] * 3, split, first_home)
         )
         runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
