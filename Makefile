@@ -45,8 +45,7 @@ benchmarks: $(VENV)/.installed
 
 HABITS ?= 1 2 3
 WORKERS ?= 2
-# The ObjNav table's methods that need no LLM server, from the method registry (python -m eval.methods).
-OBJNAV_METHODS ?= $(shell $(PY) -m eval.methods --tag objnav --exclude llm)
+SPLIT ?= test
 
 # The paper-scale data sets (about 4 min a habit on 2 idle cores).
 data: $(VENV)/.installed
@@ -59,12 +58,12 @@ checkpoints: data
 	  && $(PY) -m flowmaps.export --habit $$h && $(PY) -m eval.methods.homer train --habit $$h --out checkpoints \
 	  && $(PY) -m eval.methods.sgm train --habit $$h --out checkpoints || exit 1; done
 
-# The README's tables: the distributional protocol and ObjNav for every habit and method.
+# The README's tables on SPLIT (test: the reported tables; minival: the development split), table by table:
+# every run without its result yet (python -m eval.results.make --list), each run's wall and CPU time in
+# benchmarks/results/make_results_$(SPLIT).json; then the tables are written into README.md and docs/results.md.
 results: data
-	$(PY) eval/distributional.py --habit all --out outputs/results/distributional
-	for h in $(HABITS); do for m in $(OBJNAV_METHODS); do \
-	  $(PY) eval/objnav.py --habit $$h --method $$m --workers $(WORKERS) --out outputs/results/objnav_habit$${h}_$$m \
-	  || exit 1; done; done
+	$(PY) -m eval.results.make --split $(SPLIT) --habits $(HABITS) --workers $(WORKERS)
+	$(PY) benchmarks/tables.py --readme
 
 clean:
 	rm -rf $(VENV) outputs
