@@ -1,1 +1,1 @@
-"""Results across runs: the generated tables of README.md and docs/results.md."""
+"""Results across runs: the runs behind the tables of README.md and docs/results.md, and the tables."""
