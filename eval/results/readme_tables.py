@@ -235,8 +235,9 @@ def belief_table(
 
 
 def paired_note(a: dict, b: dict, column: str) -> str:
-    """ ", difference <d> ± <SE> pts paired over <n> episodes" where both runs hold per-episode records."""
-    if "per_episode" not in a or "per_episode" not in b:
+    """ ", difference <d> ± <SE> pts paired over <n> episodes" where both runs hold per-episode records of
+    two episodes or more."""
+    if any(len(run.get("per_episode", {}).get("index", ())) < 2 for run in (a, b)):
         return ""
     differences, mean, error = paired_episodes(a["per_episode"], b["per_episode"], column)
     return f" (difference {100 * mean:+.1f} ± {100 * error:.1f} pts, paired over {len(differences)} episodes)"

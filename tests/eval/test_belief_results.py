@@ -58,6 +58,8 @@ def test_paired_note_is_the_per_episode_difference(tmp_path):
     msr = np.array([1.0 - 0.9, 0.0, 0.9 - 1.0, 0.0 - 0.7, 1.0 - 0.0])
     assert f"{100 * msr.mean():+.1f}" in paired_note(runs["a"], runs["b"], "mSR")
     assert paired_note({"summary": {}}, runs["b"], "SR@1") == ""
+    write_objnav_result(tmp_path / "one.json", fake_run(tmp_path / "one", [1], [2.0]))  # a quick look's one episode
+    assert paired_note(json.loads((tmp_path / "one.json").read_text()), runs["b"], "SR@1") == ""
 
 
 @pytest.mark.parametrize("column", ["SR@1", "mSR", "mSPL"])
