@@ -227,22 +227,30 @@ def _receptacle_key(record: dict) -> dict:
     )
 
 
+def _read(path: Path) -> dict | None:
+    """A result file's record; None where there is none or it cannot be read (its run is then to do)."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
 def recorded_key(run: Run, results: Path) -> tuple[dict, list[dict], Path] | None:
     """The key of the result of `run`'s table, habit and method, the checkpoint records of what that result
     loaded, and the file that holds it; None when there is none (no file, or none of this method)."""
     path = run.result(results)
     if run.table == "distributional":
-        sources = [path, result_files.distributional_all(results, run.split)]
-        for source in (p for p in sources if p.is_file()):
-            record = json.loads(source.read_text())
+        for source in (path, result_files.distributional_all(results, run.split)):
+            record = _read(source) or {}
             entry = record.get("runs", {}).get(run.method, record)
-            key = _distributional_key(entry, run.method, run.habit) if run.method in record["methods"] else None
+            key = _distributional_key(entry, run.method, run.habit) if run.method in record.get("methods", {}) else None
             if key is not None:
                 return key, (entry.get("provenance") or {}).get("checkpoints", []), source
         return None
-    if not path.is_file():
+    record = _read(path)
+    if record is None:
         return None
-    record = json.loads(path.read_text())
     if run.table == "receptacle":
         return _receptacle_key(record), record.get("loaded", []), path
     return _objnav_key(record), (record.get("provenance") or {}).get("checkpoints", []), path
@@ -376,7 +384,7 @@ class ComputeRecord:
 
     def __init__(self, results: Path, split: str):
         self.path = results / f"make_results_{split}.json"
-        held = json.loads(self.path.read_text()) if self.path.is_file() else {}
+        held = _read(self.path) or {}
         self.split, self.runs = split, held.get("runs", {})
 
     def add(self, run: Run, command: list[str], wall_s: float, cpu_s: float, finished: bool, workers: int) -> None:
