@@ -331,7 +331,8 @@ def _folder_state(run: Run, settings: Settings, detail: str) -> State:
     config = held.get("config", {})
     record = {**config, "provenance": {"options": config}}  # run.json's config has a record's fields
     why = difference({**_objnav_key(record), "episodes": run.key()["episodes"]}, run.key())
-    why = why or changed_input((held.get("provenance") or {}).get("checkpoints", []))
+    changed = None if why else changed_input((held.get("provenance") or {}).get("checkpoints", []))
+    why = why or (changed and f"{changed} changed since")
     if why:
         return State("to do", f"{detail}; {out} holds another run ({why}), replaced", "--overwrite")
     return State("resume", f"{rows} episodes in {out}", "--resume")
