@@ -22,6 +22,7 @@ ADDED_FIELDS = {
     ("network", "time_encoding"): "tables",
     (None, "rest_on_surfaces"): False,
     ("network", "query_box"): False,
+    ("network", "query_token"): False,
 }
 
 
@@ -45,6 +46,10 @@ class NetworkConfig:
     # class: the paper names the query by class alone, so the network has to find the object among the
     # scene's tokens by attention before it can read where the object is.
     query_box: bool = False
+    # The map encoder's output token of the queried object, projected and added to the conditioning
+    # (`FlowMapsNetwork.conditioning`): the object's contextualised state picked by its index, where the
+    # class alone leaves the network to find the object by attention.
+    query_token: bool = False
 
     def __post_init__(self) -> None:
         if self.time_encoding not in TIME_ENCODINGS:
@@ -213,6 +218,16 @@ def cpu_query_box() -> FlowMapsConfig:
     return dataclasses.replace(base, name="cpu_query_box", network=dataclasses.replace(base.network, query_box=True))
 
 
+def cpu_query_token() -> FlowMapsConfig:
+    """`cpu` with the map encoder's output token of the queried object in the conditioning
+    (`NetworkConfig.query_token`): a trial against `cpu`, measured on the development homes
+    (benchmarks/flowmaps_val.py)."""
+    base = cpu()
+    return dataclasses.replace(
+        base, name="cpu_query_token", network=dataclasses.replace(base.network, query_token=True)
+    )
+
+
 def ablation() -> FlowMapsConfig:
     """The shared recipe of the ablation study: `cpu` with a quarter of the flow steps (4500, the
     cosine schedule shortened with it), so that one habit's base and five ablations train in about
@@ -228,5 +243,6 @@ CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {
     "paper": paper,
     "cpu": cpu,
     "cpu_query_box": cpu_query_box,
+    "cpu_query_token": cpu_query_token,
     "ablation": ablation,
 }

@@ -18,6 +18,7 @@ from torch import Tensor
 from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig
 from flowmaps.tokens import (
     NUM_OBJECT_CLASSES,
+    OBJECT,
     T_MAX,
     SceneTokens,
     normalise_boxes,
@@ -32,7 +33,9 @@ VALIDATION_BATCH_SIZE = 256
 @dataclass
 class TrainingBatch:
     """B training samples: the scene at tau, the queried object's class, tau_f, its normalised box at tau_f
-    (`target_boxes`) and, where given, at tau (`query_boxes`, what `NetworkConfig.query_box` conditions on).
+    (`target_boxes`) and, where given, at tau (`query_boxes`, what `NetworkConfig.query_box` conditions on)
+    and its index among its scene's tokens (`query_tokens`, whose context token `NetworkConfig.query_token`
+    conditions on).
 
     `scene` holds one scene per sample, or, with `scene_index` [B] (long), fewer scenes that the
     samples share: sample k's scene is row scene_index[k] (the map encoder then runs once per scene).
@@ -44,10 +47,12 @@ class TrainingBatch:
     target_boxes: Tensor
     scene_index: Tensor | None = None
     query_boxes: Tensor | None = None
+    query_tokens: Tensor | None = None
 
     def __post_init__(self) -> None:
         batch = self.size
-        for name in ("query_class", "tau_f") + (("scene_index",) if self.scene_index is not None else ()):
+        given = tuple(name for name in ("scene_index", "query_tokens") if getattr(self, name) is not None)
+        for name in ("query_class", "tau_f") + given:
             value = getattr(self, name)
             if tuple(value.shape) != (batch,) or value.dtype != torch.long:
                 raise ValueError(
@@ -75,6 +80,17 @@ class TrainingBatch:
                 f"TrainingBatch.query_boxes must have shape [B, 6] = [{batch}, 6] (normalised); "
                 f"got {tuple(self.query_boxes.shape)}"
             )
+        if self.query_tokens is not None and batch:
+            rows = self.scene_index if self.scene_index is not None else torch.arange(batch, device=self.tau_f.device)
+            tokens = self.query_tokens.clamp(0, self.scene.boxes.shape[1] - 1)
+            valid = (tokens == self.query_tokens) & (self.scene.type_flags[rows, tokens] == OBJECT)
+            valid &= ~self.scene.padding_mask[rows, tokens]
+            if not bool(valid.all()):
+                bad = (~valid).nonzero().flatten().tolist()
+                raise ValueError(
+                    f"TrainingBatch.query_tokens must index an unpadded object token of each sample's scene "
+                    f"(receptacles first, then objects); samples {bad} do not"
+                )
         if batch and (int(self.query_class.min()) < 0 or int(self.query_class.max()) >= NUM_OBJECT_CLASSES):
             raise ValueError(f"TrainingBatch.query_class must be object class ids in [0, {NUM_OBJECT_CLASSES})")
         if batch and (int(self.tau_f.min()) < 0 or int(self.tau_f.max()) >= T_MAX):
@@ -101,7 +117,8 @@ def scene_of(sample: Sample) -> SceneTokens:
 
 
 def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
-    """Stack samples: scene tokens at tau, the query's class, tau_f and its normalised box at tau_f.
+    """Stack samples: scene tokens at tau, the query's class, tau_f, its normalised boxes at tau_f and at
+    tau, and its token's index (after the scene's receptacles).
 
     With `queries_per_scene` = Q > 1, samples come in runs of Q that share a scene (as
     `stream_samples(..., queries_per_scene=Q)` yields them): each scene is tokenised once and the
@@ -125,6 +142,7 @@ def collate(samples: list[Sample], queries_per_scene: int = 1) -> TrainingBatch:
         target_boxes=normalise_boxes(targets).float(),
         scene_index=(torch.arange(len(samples)) // queries_per_scene) if queries_per_scene > 1 else None,
         query_boxes=normalise_boxes(current).float(),
+        query_tokens=torch.tensor([len(s.receptacle_classes) + s.query for s in samples], dtype=torch.long),
     )
 
 

@@ -54,6 +54,7 @@ def plan(
     context: SceneContext,
     frozen: bool = False,
     query_box: Tensor | None = None,
+    query_token: Tensor | None = None,
 ) -> VelocityPlan:
     """Everything of v(z, t) that does not depend on z, for all solver times [n] at once
     (`flowmaps.flow.evaluation_times`).
@@ -63,14 +64,18 @@ def plan(
     v(z, t) for each t in `times`; it equals `FlowMapsNetwork.velocity` at those times up to float rounding.
     frozen: where the rows share one scene, an eval-mode network on the CPU runs each step as a
     TorchScript-frozen graph (`frozen_graph`; the same arithmetic without Python's per-call cost).
+    query_box [B, 6], query_token [B] long: what `FlowMapsNetwork.velocity` takes of them; the queried
+    objects' context tokens are picked once, for all times.
     """
     n, batch = times.shape[0], context.tokens.shape[0]
+    object_token = None if query_token is None else context.gather(query_token)
     c = network.conditioning(
         times.repeat_interleave(batch),
         tau_f.repeat(n),
         query_class.repeat(n),
         context.tau.repeat(n),
         None if query_box is None else query_box.repeat(n, 1),
+        None if object_token is None else object_token.repeat(n, 1),
     )
     keep = CrossAttention.attention_mask(context.padding_mask)
     if bool((context.padding_mask == context.padding_mask[:1]).all()):

@@ -2,7 +2,8 @@
 
 Shapes: B conditioning rows (one per (scene, query, t)), M latent samples per row, S scene tokens,
 d width, d_z latent size. The M samples of a row share its scene context, its conditioning
-c = emb(t) + emb(tau_f) + emb(l_q) (+ emb(tau_f - tau) with the `clock` time encoding), hence its
+c = emb(t) + emb(tau_f) + emb(l_q) (+ emb(tau_f - tau) with the `clock` time encoding, + the queried
+object's box or context token with `query_box` or `query_token`), hence its
 context modulation and cross-attention keys/values: those are computed once per row, not per sample
 (training uses M = 1; sampling uses M = N samples).
 """
@@ -69,6 +70,18 @@ class SceneContext:
     def index(self, indices: Tensor) -> SceneContext:
         """The contexts at `indices` (repeats allowed): reuse one encoded scene for many queries."""
         return SceneContext(self.tokens[indices], self.padding_mask[indices], self.tau[indices])
+
+    def gather(self, token_index: Tensor, rows_per_scene: int = 1) -> Tensor:
+        """Row b's token at token_index[b] [B] (long) of scene b // rows_per_scene -> [B, d]: a queried
+        object's context token, picked from scenes shared by several rows without copying them."""
+        rows = self.tokens.shape[0] * rows_per_scene
+        if tuple(token_index.shape) != (rows,) or token_index.dtype != torch.long:
+            raise ValueError(
+                f"token indices must be a torch.long tensor of shape [B] = [{rows}] ({self.tokens.shape[0]} "
+                f"scenes x {rows_per_scene} rows); got {token_index.dtype} {tuple(token_index.shape)}"
+            )
+        scene = torch.arange(rows, device=token_index.device) // rows_per_scene
+        return self.tokens[scene, token_index]
 
 
 class MapEncoder(nn.Module):
@@ -296,6 +309,9 @@ class FlowMapsNetwork(nn.Module):
         self.horizon_embedding = HorizonEmbedding(width) if config.time_encoding == "clock" else None
         self.query_class_embedding = None if config.no_query_class else LabelEmbedding(NUM_OBJECT_CLASSES, width)
         self.query_box_embedding = BoxEmbedding(width) if config.query_box else None
+        # Standard init, like the other terms of c: adaLN-Zero already makes the untrained field v = 0,
+        # and a zero last layer would leave the first one without a gradient until the last has grown.
+        self.query_token_projection = mlp(width, width) if config.query_token else None
         self.blocks = nn.ModuleList(CDiTBlock(width, config.heads, config.mlp_ratio) for _ in range(config.cdit_depth))
         self.final_layer = FinalLayer(width, latent_dim)
         self._frozen_graphs: dict[str, Callable] = {}  # `inference.frozen_graph`'s cache; a plain dict, not a submodule
@@ -324,10 +340,17 @@ class FlowMapsNetwork(nn.Module):
         return {**self.__dict__, "_frozen_graphs": {}}  # copies and pickles trace their own graphs
 
     def conditioning(
-        self, t: Tensor, tau_f: Tensor, query_class: Tensor, tau: Tensor, query_box: Tensor | None = None
+        self,
+        t: Tensor,
+        tau_f: Tensor,
+        query_class: Tensor,
+        tau: Tensor,
+        query_box: Tensor | None = None,
+        object_token: Tensor | None = None,
     ) -> Tensor:
         """c = emb(t) + emb(tau_f) + emb(l_q) [+ emb(tau_f - tau), the `clock` encoding] [+ emb(b_q), the
-        queried object's normalised box at tau [B, 6], with `query_box`], [B, d]; tau is each row's scene hour."""
+        queried object's normalised box at tau [B, 6], with `query_box`] [+ MLP(h_q), the queried object's
+        context token [B, d] (`SceneContext.gather`), with `query_token`], [B, d]; tau is each row's scene hour."""
         c = self.time_embedding(t) + self.tau_f_embedding(tau_f)
         if self.horizon_embedding is not None:
             c = c + self.horizon_embedding(tau_f - tau)
@@ -341,6 +364,15 @@ class FlowMapsNetwork(nn.Module):
                     f"normalised [B, 6] = [{c.shape[0]}, 6] tensor; got {got}"
                 )
             c = c + self.query_box_embedding(query_box)
+        if self.query_token_projection is not None:
+            if object_token is None or tuple(object_token.shape) != tuple(c.shape):
+                got = None if object_token is None else tuple(object_token.shape)
+                raise ValueError(
+                    f"this network is conditioned on the queried object's context token (query_token): pass "
+                    f"query_token, each row's index of the queried object among its scene's tokens [B] = "
+                    f"[{c.shape[0]}] (long), or to `conditioning` the tokens [B, d] = {list(c.shape)}; got {got}"
+                )
+            c = c + self.query_token_projection(object_token)
         return c
 
     def velocity(
@@ -353,10 +385,12 @@ class FlowMapsNetwork(nn.Module):
         fold: bool | None = None,
         rows_per_scene: int = 1,
         query_box: Tensor | None = None,
+        query_token: Tensor | None = None,
     ) -> Tensor:
         """z_t [B, M, d_z]; t [B] in [0, 1]; tau_f, query_class [B] long; context of B / rows_per_scene
-        scenes, row b using scene b // rows_per_scene -> [B, M, d_z]; query_box [B, 6] where the
-        configuration conditions on it (`NetworkConfig.query_box`).
+        scenes, row b using scene b // rows_per_scene -> [B, M, d_z]; query_box [B, 6] and query_token
+        [B] long (the queried object's index among its scene's tokens: receptacles first, then objects)
+        where the configuration conditions on them (`NetworkConfig.query_box`, `NetworkConfig.query_token`).
 
         fold: attend without projecting the context (`CDiTBlock.forward_folded`; the same function up
         to float rounding); None picks the cheaper path for M samples a row (folded in training, M = 1).
@@ -370,7 +404,9 @@ class FlowMapsNetwork(nn.Module):
         for name, value in (("t", t), ("tau_f", tau_f), ("query_class", query_class)):
             if tuple(value.shape) != (batch,):
                 raise ValueError(f"{name} must have shape [B] = [{batch}]; got {tuple(value.shape)}")
-        c = self.conditioning(t, tau_f, query_class, context.tau.repeat_interleave(rows_per_scene), query_box)
+        object_token = None if query_token is None else context.gather(query_token, rows_per_scene)
+        tau = context.tau.repeat_interleave(rows_per_scene)
+        c = self.conditioning(t, tau_f, query_class, tau, query_box, object_token)
         x = self.latent_lift(z_t)
         if fold is None:
             fold = folding_pays(z_t.shape[1], context.tokens.shape[1], self.config.width, self.config.heads)
@@ -394,5 +430,7 @@ class FlowMapsNetwork(nn.Module):
         query_class: Tensor,
         scene: SceneTokens,
         query_box: Tensor | None = None,
+        query_token: Tensor | None = None,
     ) -> Tensor:
-        return self.velocity(z_t, t, tau_f, query_class, self.encode_scene(scene), query_box=query_box)
+        context = self.encode_scene(scene)
+        return self.velocity(z_t, t, tau_f, query_class, context, query_box=query_box, query_token=query_token)

@@ -12,7 +12,7 @@ from flowmaps import inference
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.flow import evaluation_times, ode_solve, solver_steps
 from flowmaps.network import FlowMapsNetwork
-from flowmaps.tokens import SceneTokens, denormalise_boxes, normalise_boxes
+from flowmaps.tokens import SceneTokens, denormalise_boxes, normalise_boxes, object_token_indices
 from flowmaps.vae import VAE, LatentStatistics
 
 
@@ -56,10 +56,13 @@ class FlowMapsPredictor:
         num_samples: int,
         generator: torch.Generator,
         query_boxes: Tensor | None = None,
+        query_objects: Tensor | None = None,
     ) -> Tensor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each: the
         decoded `sample_latents`."""
-        return self.decode_boxes(self.sample_latents(scene, query_classes, tau_f, num_samples, generator, query_boxes))
+        return self.decode_boxes(
+            self.sample_latents(scene, query_classes, tau_f, num_samples, generator, query_boxes, query_objects)
+        )
 
     @torch.inference_mode()
     def sample_latents(
@@ -70,10 +73,13 @@ class FlowMapsPredictor:
         num_samples: int,
         generator: torch.Generator,
         query_boxes: Tensor | None = None,
+        query_objects: Tensor | None = None,
     ) -> Tensor:
         """Standardised latents z1 [Q, N, d_z] for Q queries of one scene, N samples each, integrated from
         noise z0 [Q, N, d_z] drawn from `generator`. `query_boxes` [Q, 6]: the queried objects' metric
-        boxes at tau, which a network with `NetworkConfig.query_box` is conditioned on (ignored otherwise).
+        boxes at tau, which a network with `NetworkConfig.query_box` is conditioned on; `query_objects` [Q]:
+        the queried objects' indices among the scene's objects (as given to `scene_from_arrays`), whose
+        context tokens a network with `NetworkConfig.query_token` is conditioned on (each ignored otherwise).
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
         keys/values are computed for all the solver's evaluation times at once (`inference.plan`) and
@@ -107,7 +113,25 @@ class FlowMapsPredictor:
             query_boxes = normalise_boxes(query_boxes.to(device, torch.float64)).float()
         else:
             query_boxes = None
-        plan = inference.plan(self.network, times, tau_f, query_classes, context, frozen=True, query_box=query_boxes)
+        query_tokens = None
+        if self.network.config.query_token:
+            if query_objects is None or tuple(query_objects.shape) != (queries,):
+                raise ValueError(
+                    f"this model is conditioned on the queried objects' context tokens: pass query_objects [Q] = "
+                    f"[{queries}], their indices among the scene's objects; got "
+                    f"{None if query_objects is None else tuple(query_objects.shape)}"
+                )
+            query_tokens = object_token_indices(scene, query_objects).to(device)
+        plan = inference.plan(
+            self.network,
+            times,
+            tau_f,
+            query_classes,
+            context,
+            frozen=True,
+            query_box=query_boxes,
+            query_token=query_tokens,
+        )
         return ode_solve(plan, z0, self.solver, self.nfe)
 
     @torch.inference_mode()

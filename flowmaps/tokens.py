@@ -128,6 +128,23 @@ class SceneTokens:
         return SceneTokens(**{f.name: torch.cat([getattr(s, f.name) for s in scenes]) for f in fields(SceneTokens)})
 
 
+def object_token_indices(scene: SceneTokens, objects: Tensor) -> Tensor:
+    """Token indices [Q] (long) of objects [Q], indices among a one-scene batch's objects in the order
+    `scene_from_arrays` was given them; a ValueError for an index the scene has no object at."""
+    if scene.batch_size != 1 or objects.dim() != 1:
+        raise ValueError(
+            f"object_token_indices takes one scene and objects [Q]; got {scene.batch_size} scenes and objects "
+            f"{tuple(objects.shape)}"
+        )
+    positions = ((scene.type_flags[0] == OBJECT) & ~scene.padding_mask[0]).nonzero().flatten()
+    objects = objects.to(positions.device, torch.long)
+    if objects.numel() and (int(objects.min()) < 0 or int(objects.max()) >= positions.numel()):
+        raise ValueError(
+            f"object indices must lie in [0, {positions.numel()}), the scene's objects; got {objects.tolist()}"
+        )
+    return positions[objects]
+
+
 def _check_range(values: Tensor, upper: int, name: str) -> None:
     if values.numel() and (int(values.min()) < 0 or int(values.max()) >= upper):
         raise ValueError(f"{name} must lie in [0, {upper}); got values in [{int(values.min())}, {int(values.max())}]")

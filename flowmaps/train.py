@@ -103,6 +103,7 @@ def flow_matching_loss(
         context,
         rows_per_scene=rows_per_scene,
         query_box=batch.query_boxes if network.config.query_box else None,
+        query_token=batch.query_tokens if network.config.query_token else None,
     )[:, 0]
     return (predicted - path.target_velocity).square().mean()
 

@@ -133,6 +133,7 @@ def synthetic_batches(random_scene):
                 tau_f=scene.tau + torch.from_numpy(rng.integers(1, 72, batch_size)),
                 target_boxes=scene.boxes[rows, picks],
                 query_boxes=scene.boxes[rows, picks],
+                query_tokens=torch.tensor(picks),
             )
             produced += 1
 

@@ -174,12 +174,14 @@ def test_resuming_with_a_different_config_names_the_field(tmp_path, tiny_config,
         )
 
 
+@pytest.mark.parametrize("option", [None, "query_box", "query_token"], ids=["class", "query_box", "query_token"])
 @pytest.mark.parametrize("order", [[0, 0, 1, 1, 2, 2], [2, 0, 1, 1, 0, 2]], ids=["runs", "shuffled"])
-def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order, tiny_config, random_scene):
+def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order, option, tiny_config, random_scene):
     """scene_index encodes each scene once; the loss (and its gradient) equals that of a batch
     that repeats the scene per sample. Runs of equal length (what collate makes) attend to the
-    scenes without copying them per row; any other index copies them."""
-    config = tiny_config()
+    scenes without copying them per row; any other index copies them. With query_token, each sample's
+    queried object token is picked from its shared scene."""
+    config = tiny_config(**({option: True} if option else {}))
     network = FlowMapsNetwork(config.network, config.latent_dim).eval()  # no dropout draws
     for block in network.blocks:  # live gates, so the context reaches the loss
         torch.nn.init.normal_(block.modulation[-1].weight, std=0.1)
@@ -194,6 +196,8 @@ def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order, tiny_config,
         query_class=torch.tensor([1, 2, 3, 4, 5, 6]),
         tau_f=torch.tensor([600, 610, 620, 630, 640, 650]),
         target_boxes=torch.rand(6, 6),
+        query_boxes=torch.rand(6, 6),
+        query_tokens=torch.tensor([6, 9, 7, 6, 8, 9]),  # objects of scenes of 6 receptacles and 4 objects
     )
     shared = TrainingBatch(scene=scenes, scene_index=index, **common)
     repeated = TrainingBatch(scene=scenes.index(index), **common)
@@ -203,9 +207,13 @@ def test_shared_scenes_give_the_loss_of_repeated_scenes(rng, order, tiny_config,
         loss = flow_matching_loss(network, vae, statistics, batch, torch.Generator().manual_seed(3))
         loss.backward()
         losses.append(float(loss.detach()))
-        gradients.append(network.map_encoder.box_embedding.output_norm.weight.grad.clone())
-    assert losses[0] == pytest.approx(losses[1], rel=1e-5) and float(gradients[1].abs().max()) > 0
-    assert torch.allclose(gradients[0], gradients[1], atol=1e-6)
+        gradients.append({name: p.grad.clone() for name, p in network.named_parameters() if p.grad is not None})
+    assert losses[0] == pytest.approx(losses[1], rel=1e-5)
+    assert float(gradients[1]["map_encoder.box_embedding.output_norm.weight"].abs().max()) > 0
+    if option == "query_token":  # the loss reaches the encoder's tokens through c too
+        assert float(gradients[1]["query_token_projection.0.weight"].abs().max()) > 0
+    assert gradients[0].keys() == gradients[1].keys()
+    assert all(torch.allclose(gradients[0][name], gradients[1][name], atol=1e-6) for name in gradients[0])
     assert shared.size == 6 and scenes.batch_size == 3
     with pytest.raises(ValueError, match=r"3 scenes for 6 samples; give scene_index"):
         TrainingBatch(scene=scenes, **common)
