@@ -80,10 +80,12 @@ class FlowMaps(Method):
             scene = self.scene(queries[members[0]])
             classes = torch.tensor([catalog.OBJECT_ID[queries[i].target_class] for i in members])
             tau_f = torch.tensor([queries[i].tau_f for i in members])
-            current = None  # the queried objects' boxes at tau, for a model conditioned on them
-            if self.predictor.network.config.query_box:
-                current = torch.from_numpy(np.stack([queries[i].object_boxes[queries[i].target] for i in members]))
-            boxes = self.predictor.sample_boxes(scene, classes, tau_f, k, generator, query_boxes=current)
+            # the queried objects' boxes at tau and indices, for a model conditioned on them (ignored otherwise)
+            current = torch.from_numpy(np.stack([queries[i].object_boxes[queries[i].target] for i in members]))
+            targets = torch.tensor([queries[i].target for i in members])
+            boxes = self.predictor.sample_boxes(
+                scene, classes, tau_f, k, generator, query_boxes=current, query_objects=targets
+            )
             for row, i in enumerate(members):
                 out[i] = boxes[row, :, :3].double().numpy()
                 if self.rest_on_surfaces:

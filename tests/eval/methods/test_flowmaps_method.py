@@ -2,12 +2,18 @@
 
 from pathlib import Path
 
+from sim import catalog
 from sim.placement import rest_on_nearest_surface
 
 import numpy as np
 import pytest
+import torch
 
 from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
+from flowmaps.checkpoints import save_checkpoint
+from flowmaps.configs import CONFIGS
+from flowmaps.network import FlowMapsNetwork
+from flowmaps.vae import VAE, LatentStatistics
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -53,3 +59,40 @@ def test_the_flowmaps_options_pick_the_solver_and_refuse_an_nfe_it_cannot_use(da
     assert not np.array_equal(ours, theirs) and np.median(np.linalg.norm(ours - theirs, axis=1)) < 0.2
     with pytest.raises(ValueError, match="rk4 evaluates the velocity 4 times a step"):
         build(flowmaps_solver="rk4", flowmaps_nfe=6)
+
+
+def test_flowmaps_answers_with_a_model_conditioned_on_the_queried_objects_token(tmp_path, minival_query):
+    """A `cpu_query_token` checkpoint (fresh weights, the zero-initialised ones randomised so that every
+    input counts) answers a query, conditioned on the token of the query's own object (`Query.target`)."""
+    config = CONFIGS["cpu_query_token"]()
+    torch.manual_seed(0)
+    network = FlowMapsNetwork(config.network, config.latent_dim).eval()
+    with torch.no_grad():
+        for parameter in network.parameters():
+            if bool((parameter == 0).all()):
+                parameter.normal_(0, 0.3)
+    vae = VAE(config.vae, config.latent_dim).eval()
+    statistics = LatentStatistics(torch.zeros(config.latent_dim), torch.ones(config.latent_dim))
+    save_checkpoint(tmp_path, config, {"network": network, "ema": network, "vae": vae}, 1, statistics)
+    _, query = minival_query
+    method = FlowMaps(tmp_path)
+    rested = method.sample(query, 6, np.random.default_rng(0))
+    assert rested.shape == (6, 3) and np.isfinite(rested).all()
+    method.rest_on_surfaces = False
+    decoded = method.sample(query, 6, np.random.default_rng(0))
+    seed = int(np.random.default_rng(0).integers(2**62))  # the method's draw of its generator
+
+    def sampled(target: int) -> np.ndarray:
+        classes, tau_f = torch.tensor([catalog.OBJECT_ID[query.target_class]]), torch.tensor([query.tau_f])
+        boxes = method.predictor.sample_boxes(
+            method.scene(query),
+            classes,
+            tau_f,
+            6,
+            torch.Generator().manual_seed(seed),
+            query_objects=torch.tensor([target]),
+        )
+        return boxes[0, :, :3].double().numpy()
+
+    np.testing.assert_array_equal(decoded, sampled(query.target))
+    assert not np.allclose(decoded, sampled(query.target + 1))  # another object of the scene, another answer
