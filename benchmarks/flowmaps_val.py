@@ -18,7 +18,8 @@ that another belief rule can be scored from them) are kept under `--cache` (a me
 its file is complete), the summary goes to benchmarks/results/flowmaps_val_habit<h>.json (`--out`).
 
 Pairing: every figure is a mean over objects of the object's mean over its queries; a difference
-between two methods is taken object by object, with its standard error over objects. The gap closed is
+between two methods is taken object by object, with its standard error over objects (each model against
+the references, and every further --flowmaps model against the first). The gap closed is
 (FreqPrior - FlowMaps) / (FreqPrior - oracle).
 """
 
@@ -200,6 +201,8 @@ def summarise(runs: dict[str, list[dict]], models: list[str]) -> dict:
                     for ref in BASELINES:
                         if ref in values and values[model] and values[ref]:
                             entry[f"{model} - {ref}"] = paired(values[model], values[ref])
+                    if model != models[0] and values[model] and values[models[0]]:  # each model against the first
+                        entry[f"{model} - {models[0]}"] = paired(values[model], values[models[0]])
                     if name.startswith(("minFDE", "logloss")) and {"freqprior", "oracle_posterior"} <= set(values):
                         fp, oracle = entry["freqprior"], entry["oracle_posterior"]
                         entry[f"{model} gap closed"] = (fp - entry[model]) / (fp - oracle) if fp != oracle else None
