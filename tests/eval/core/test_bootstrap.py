@@ -42,7 +42,10 @@ def test_the_statistic_is_the_mean_over_units_and_with_strata_the_mean_of_their_
     values, homes, habits = [1.0, 1.0, 1.0, 3.0, 5.0, 7.0], ["a", "a", "b", "b", "c", "d"], [1, 1, 1, 1, 2, 2]
     assert home_means({"x": values}, homes, habits) == {"x": (6.0 / 4 + 12.0 / 2) / 2}
     low, high = home_intervals({"x": values}, homes, habits)["x"]
-    assert 1.0 <= low <= (6.0 / 4 + 12.0 / 2) / 2 <= high <= 5.0  # habit 1 resamples within 1..2, habit 2 within 5..7
+    # Homes resampled within each habit: habit 1's mean is 1, 1.5 or 2 (aa, ab, bb), habit 2's 5, 6 or 7; each
+    # extreme pair (aa with cc, bb with dd) is 1/16 > 2.5 % likely, so the 95 % bounds are (1 + 5) / 2 and (2 + 7) / 2.
+    # Resampling across habits, or units instead of homes, gives other bounds.
+    assert (low, high) == (3.0, 4.5)
 
 
 def test_the_same_seed_gives_the_same_interval_and_every_column_one_interval():
