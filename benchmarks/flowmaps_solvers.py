@@ -45,12 +45,12 @@ from eval.core.provenance import checkpoint_record, options
 from eval.env.belief_search import floored
 from eval.methods import SHIPPED_ROOT
 from eval.methods.flowmaps_method import FlowMaps, find_checkpoint
-from flowmaps.flow import SOLVERS, solver_steps
+from flowmaps.flow import DEFAULT_NFE, DEFAULT_SOLVER, SOLVERS, solver_steps
 
 HOMES_FILE = Path(__file__).resolve().parent / "val100.json"
 NFES = (2, 4, 6, 8, 10, 12, 16, 20)
 REFERENCE = ("rk4", 80)
-DEFAULT = ("euler", 20)
+DEFAULT = (DEFAULT_SOLVER, DEFAULT_NFE)
 COLUMNS = ("minFDE@50", "log_loss", "latent_distance", "centre_distance_m")
 
 

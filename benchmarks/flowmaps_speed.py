@@ -3,26 +3,36 @@ OT coupling and frozen-VAE encode included) for the `cpu` and `paper` configurat
 batches, and inference latency (one query x 25 samples; all objects of a scene x 25 samples).
 
     python benchmarks/flowmaps_speed.py [--data data] [--threads 2] [--latency-only] [--configs cpu,paper]
+    python benchmarks/flowmaps_speed.py --models CHECKPOINT[@SOLVER:NFE] ... [--habit 2] [--rounds 8]
 
 Writes benchmarks/results/flowmaps_speed.json (`--latency-only` re-measures only the latencies and
 keeps the file's training figures). Timings are the fastest of several steps (the machine may be
 shared; the minimum is the cost).
+
+`--models` times trained models side by side instead, each sampled by its solver (euler at NFE 20 where
+none is given): one query x 25 samples on one thread, `benchmarks/speed.py`'s query (the habit's first
+minival home at hour 100, its first object, 30 hours ahead), the fastest of 30 calls, the models taken
+in turns for --rounds rounds (the fastest round counts). Writes benchmarks/results/flowmaps_speed_models.json
+(`--out`); the samples' quality at each solver is `benchmarks/flowmaps_solvers.py`'s.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
+from pathlib import Path
 
-from sim.dataset import stream_samples
+from sim.dataset import ensure_split, home_path, load_home, stream_samples
 
 import numpy as np
 import torch
+from harness import RESULTS, add_habit_option, write_result
 from harness import parser as benchmark_parser
-from harness import write_result
+from tqdm import tqdm
 
 from flowmaps.configs import CONFIGS
-from flowmaps.data import batches, scene_of
+from flowmaps.data import batches, scene_from_arrays, scene_of
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.train import flow_matching_loss, make_optimizer
@@ -39,12 +49,86 @@ def fastest(step, repeats: int) -> float:
     return min(times)
 
 
+def model_setting(text: str) -> tuple[Path, str, int]:
+    """CHECKPOINT[@SOLVER:NFE] -> (checkpoint, solver, nfe)."""
+    path, _, sampling = text.partition("@")
+    solver, _, nfe = (sampling or "euler:20").partition(":")
+    if not nfe.isdigit():
+        raise argparse.ArgumentTypeError(f"{text!r}: give the sampling as @SOLVER:NFE, e.g. @midpoint:8")
+    return Path(path), solver, int(nfe)
+
+
+def model_latencies(args) -> dict:
+    """One query x 25 samples of each --models setting, on one thread, the settings in turns."""
+    torch.set_num_threads(1)
+    record = load_home(home_path(args.data, args.habit, "val", ensure_split(args.data, args.habit)[0]))
+    tau, target = 100, 0
+    scene = scene_from_arrays(
+        record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes, tau
+    )
+    classes = torch.tensor([int(record.object_classes[target])])
+    tau_f = torch.full((1,), tau + 30)
+    current = torch.from_numpy(record.boxes[tau, [target]])
+    objects = torch.tensor([target])
+    predictors = []
+    for path, solver, nfe in args.models:
+        try:
+            predictors.append(FlowMapsPredictor.from_checkpoint(path, solver=solver, nfe=nfe))
+        except (OSError, ValueError) as error:
+            raise SystemExit(f"error: {path}@{solver}:{nfe}: {error}") from None
+
+    def query(predictor):
+        predictor.sample_boxes(
+            scene, classes, tau_f, 25, torch.Generator().manual_seed(0), query_boxes=current, query_objects=objects
+        )
+
+    best = [float("inf")] * len(predictors)
+    for _ in tqdm(range(args.rounds), desc="rounds", unit="round"):
+        for i, predictor in enumerate(predictors):
+            best[i] = min(best[i], fastest(lambda p=predictor: query(p), 30))
+    rows = []
+    for (path, solver, nfe), seconds in zip(args.models, best):
+        rows.append({"checkpoint": str(path), "solver": solver, "nfe": nfe, "ms": round(1000 * seconds, 2)})
+        print(f"{str(path):60s} {solver:>8s} NFE {nfe:2d}  {1000 * seconds:6.2f} ms", flush=True)
+    return {
+        "command": "python benchmarks/flowmaps_speed.py --models "
+        + " ".join(f"{p}@{s}:{n}" for p, s, n in args.models),
+        "date": time.strftime("%Y-%m-%d"),
+        "habit": args.habit,
+        "query": {
+            "home": "first minival validation home",
+            "tau": tau,
+            "tau_f": tau + 30,
+            "object": target,
+            "samples": 25,
+            "threads": 1,
+            "calls": 30,
+            "rounds": args.rounds,
+        },
+        "models": rows,
+    }
+
+
 def main() -> None:
     parser = benchmark_parser(__doc__, out="flowmaps_speed.json", data=True)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--latency-only", action="store_true", help="skip the training steps; keep their figures")
     parser.add_argument("--configs", default="cpu,paper", help=f"comma-separated, of {', '.join(sorted(CONFIGS))}")
+    parser.add_argument(
+        "--models",
+        nargs="+",
+        type=model_setting,
+        metavar="CHECKPOINT[@SOLVER:NFE]",
+        help="time these trained models side by side (one query x 25 samples, one thread)",
+    )
+    add_habit_option(parser, default=2)
+    parser.add_argument("--rounds", type=int, default=8, help="--models: rounds of the models in turns (default 8)")
     args = parser.parse_args()
+    if args.models:
+        out = args.out if args.out != RESULTS / "flowmaps_speed.json" else RESULTS / "flowmaps_speed_models.json"
+        write_result(out, model_latencies(args))
+        print(f"wrote {out}")
+        return
     torch.set_num_threads(args.threads)
     generator = torch.Generator().manual_seed(0)
     results = {

@@ -13,7 +13,7 @@ from pathlib import Path
 from sim.dataset import EVALUATION_SPLITS, HABIT_IDS, DataError, load_seeds
 
 from flowmaps.configs import ABLATIONS, CONFIGS
-from flowmaps.flow import SOLVERS, solver_steps
+from flowmaps.flow import DEFAULT_NFE, DEFAULT_SOLVER, SOLVERS, solver_steps
 
 
 def add_data_option(parser: argparse.ArgumentParser) -> None:
@@ -76,17 +76,18 @@ def add_checkpoint_options(parser: CommandParser, flowmaps: bool = True) -> None
     )
     parser.add_argument(
         "--flowmaps-solver",
-        default="euler",
+        default=DEFAULT_SOLVER,
         choices=SOLVERS,
-        help="the ODE solver FlowMaps integrates its samples with, from noise at t = 0 to t = 1: euler (default), "
-        "midpoint, heun (both second order) or rk4 (fourth order); quality per solver in docs/cpu_recipe.md",
+        help="the ODE solver FlowMaps integrates its samples with, from noise at t = 0 to t = 1: euler, "
+        f"midpoint, heun (both second order) or rk4 (fourth order); default {DEFAULT_SOLVER}; quality per solver in "
+        "docs/cpu_recipe.md",
     )
     parser.add_argument(
         "--flowmaps-nfe",
-        default=20,
+        default=DEFAULT_NFE,
         type=positive_int("--flowmaps-nfe"),
-        help="the velocity evaluations of a FlowMaps sample (default 20): a multiple of 2 for midpoint and heun, "
-        "of 4 for rk4",
+        help=f"the velocity evaluations of a FlowMaps sample (default {DEFAULT_NFE}): a multiple of 2 for midpoint "
+        "and heun, of 4 for rk4",
     )
     parser.checks.append(flowmaps_sampling_error)
 
@@ -98,8 +99,8 @@ class FlowMapsOptions:
     (`flowmaps.flow.ode_solve`). A command's configuration inherits the fields; `fields_of` reads them."""
 
     flowmaps_config: str = "cpu"
-    flowmaps_solver: str = "euler"
-    flowmaps_nfe: int = 20
+    flowmaps_solver: str = DEFAULT_SOLVER
+    flowmaps_nfe: int = DEFAULT_NFE
 
     @staticmethod
     def fields_of(source, used: bool = True) -> dict:

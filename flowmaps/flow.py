@@ -94,6 +94,8 @@ _SCHEMES = {
     "rk4": (_rk4_step, 4, 2, True),
 }
 SOLVERS = tuple(_SCHEMES)
+# How a sample is integrated unless a command or method is told otherwise (the paper: euler, steps of 0.05).
+DEFAULT_SOLVER, DEFAULT_NFE = "euler", 20
 
 
 def solver_steps(solver: str, nfe: int) -> int:
@@ -111,7 +113,7 @@ def solver_steps(solver: str, nfe: int) -> int:
 
 
 def evaluation_times(
-    solver: str = "euler", nfe: int = 20, device: torch.device | str = "cpu", dtype=torch.float32
+    solver: str = DEFAULT_SOLVER, nfe: int = DEFAULT_NFE, device: torch.device | str = "cpu", dtype=torch.float32
 ) -> Tensor:
     """Every time at which `ode_solve(..., solver, nfe)` evaluates the velocity, in order, once each: the
     tensor the solver takes its times from, so that a plan of these times (`inference.plan`) holds each of
@@ -126,7 +128,7 @@ def evaluation_times(
     return torch.tensor([j * spacing for j in range(per_step * steps + to_next)], device=device, dtype=dtype)
 
 
-def ode_solve(velocity: Velocity, z0: Tensor, solver: str = "euler", nfe: int = 20) -> Tensor:
+def ode_solve(velocity: Velocity, z0: Tensor, solver: str = DEFAULT_SOLVER, nfe: int = DEFAULT_NFE) -> Tensor:
     """Integrate dz/dt = velocity(z, t) from t = 0 to 1 in fixed steps, `nfe` velocity evaluations in all.
 
     solver (`SOLVERS`): euler (1 evaluation a step, first order), midpoint or heun (2, second order), rk4

@@ -10,7 +10,7 @@ from torch import Tensor
 
 from flowmaps import inference
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
-from flowmaps.flow import evaluation_times, ode_solve, solver_steps
+from flowmaps.flow import DEFAULT_NFE, DEFAULT_SOLVER, evaluation_times, ode_solve, solver_steps
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.tokens import SceneTokens, denormalise_boxes, normalise_boxes, object_token_indices
 from flowmaps.vae import VAE, LatentStatistics
@@ -24,8 +24,8 @@ class FlowMapsPredictor:
     network: FlowMapsNetwork
     vae: VAE
     statistics: LatentStatistics
-    solver: str = "euler"
-    nfe: int = 20
+    solver: str = DEFAULT_SOLVER
+    nfe: int = DEFAULT_NFE
 
     def __post_init__(self) -> None:
         solver_steps(self.solver, self.nfe)  # a ValueError naming the solver where nfe does not suit it
@@ -34,7 +34,7 @@ class FlowMapsPredictor:
 
     @staticmethod
     def from_checkpoint(
-        directory: str | Path, use_ema: bool = True, solver: str = "euler", nfe: int = 20
+        directory: str | Path, use_ema: bool = True, solver: str = DEFAULT_SOLVER, nfe: int = DEFAULT_NFE
     ) -> FlowMapsPredictor:
         """Load a flow checkpoint written by `train_flow` (EMA weights by default), to sample by `solver`."""
         config = read_checkpoint_config(directory)

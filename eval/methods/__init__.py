@@ -22,6 +22,7 @@ from eval.methods import flowmaps_method, homer, sgm, priors, baselines, llm, lg
 from eval.core.provenance import REPOSITORY
 from eval.methods.base import ExploringMethod, Method, OnlineMethod
 from eval.methods.registry import BuildContext, build, method_names
+from flowmaps.flow import DEFAULT_NFE, DEFAULT_SOLVER
 
 # Where training writes (FlowMaps runs/habit<h>/<config>/, HOMER and SGM runs/habit<h>/<model>/) and so where
 # evaluation looks first; then the shipped checkpoints/ (the repository's, from any other folder). What you
@@ -50,7 +51,10 @@ def build_method(
 
 
 def method_options(
-    flowmaps_config: str = "cpu", llm_settings=None, flowmaps_solver: str = "euler", flowmaps_nfe: int = 20
+    flowmaps_config: str = "cpu",
+    llm_settings=None,
+    flowmaps_solver: str = DEFAULT_SOLVER,
+    flowmaps_nfe: int = DEFAULT_NFE,
 ) -> dict[str, object]:
     """The namespaced options of the shipped method families: FlowMaps' configuration and the ODE solver its
     samples are integrated by, with its velocity evaluations (`eval.cli.FlowMapsOptions`); the LLM settings."""

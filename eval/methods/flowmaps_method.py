@@ -14,6 +14,7 @@ from eval.core.protocol import Query
 from eval.methods.base import Method
 from eval.methods.registry import BuildContext, register
 from flowmaps.checkpoints import read_checkpoint_config
+from flowmaps.flow import DEFAULT_NFE, DEFAULT_SOLVER
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays
 
@@ -43,7 +44,7 @@ def find_checkpoint(roots, habit: int, config: str = "cpu") -> Path:
 class FlowMaps(Method):
     name = "flowmaps"
 
-    def __init__(self, checkpoint: Path, solver: str = "euler", nfe: int = 20):
+    def __init__(self, checkpoint: Path, solver: str = DEFAULT_SOLVER, nfe: int = DEFAULT_NFE):
         """The flow checkpoint's model, its samples integrated by `solver` with `nfe` velocity evaluations."""
         self.predictor = FlowMapsPredictor.from_checkpoint(checkpoint, solver=solver, nfe=nfe)
         self.checkpoints = (Path(checkpoint),)
@@ -126,7 +127,8 @@ def _flowmaps_checkpoint(context: BuildContext) -> Path:
 )
 def build_flowmaps(context: BuildContext) -> FlowMaps:
     options = context.option("flowmaps", {})
-    return FlowMaps(_flowmaps_checkpoint(context), options.get("solver", "euler"), options.get("nfe", 20))
+    solver, nfe = options.get("solver", DEFAULT_SOLVER), options.get("nfe", DEFAULT_NFE)
+    return FlowMaps(_flowmaps_checkpoint(context), solver, nfe)
 
 
 @register("mean_flowmaps", MeanFlowMaps, tags=("distributional", "trained"), loads="as flowmaps", options=("flowmaps",))
