@@ -1,15 +1,19 @@
 """Export a trained habit for shipping: the EMA network and the VAE in float16, the latent
 statistics, and provenance (data set, training steps, code version, validation losses).
 
-    python -m flowmaps.export --habit 1 [--config cpu] [--runs runs] [--data data] [--out checkpoints]
+    python -m flowmaps.export --habit 1 [--config cpu] [--runs runs] [--data data] [--out checkpoints] [--as NAME]
 
 Writes <out>/habit<h>/<config>/ (a checkpoint `FlowMapsPredictor.from_checkpoint` loads) and
-<out>/habit<h>/freq_prior.json (the FreqPrior table of the same train split).
+<out>/habit<h>/freq_prior.json (the FreqPrior table of the same train split). `--as NAME` ships a run of a
+trial configuration under the name of the configuration it now equals, value for value (`--config
+cpu_query_token --as cpu` once `cpu` is that recipe): written to <out>/habit<h>/<NAME>/, the name the
+trial was trained as kept in the provenance.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -22,6 +26,7 @@ from sim.dataset import HABIT_IDS, split_files
 import torch
 
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config, save_checkpoint
+from flowmaps.configs import CONFIGS
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.train import CHECKPOINT_DIR
 from flowmaps.vae import VAE
@@ -37,10 +42,22 @@ def _last_validation(metrics_file: Path) -> dict:
     return last
 
 
-def export(habit: int, config_name: str, runs: Path, data: Path, out: Path) -> Path:
+def export(habit: int, config_name: str, runs: Path, data: Path, out: Path, name: str | None = None) -> Path:
     run = Path(runs) / f"habit{habit}" / config_name
     source = run / "flow" / CHECKPOINT_DIR
     config = read_checkpoint_config(source)
+    trained_as = config.name
+    if name is not None and name != trained_as:
+        if name not in CONFIGS:
+            raise ValueError(f"--as {name}: no such configuration; choose from {', '.join(sorted(CONFIGS))}")
+        renamed = dataclasses.replace(config, name=name)
+        differing = sorted(k for k, v in renamed.to_dict().items() if CONFIGS[name]().to_dict()[k] != v)
+        if differing:
+            raise ValueError(
+                f"--as {name}: the run's {trained_as} recipe is not the {name} recipe (they differ in "
+                f"{', '.join(differing)})"
+            )
+        config = renamed
     network, vae = FlowMapsNetwork(config.network, config.latent_dim), VAE(config.vae, config.latent_dim)
     checkpoint = load_checkpoint(source, {"ema": network, "vae": vae})
     vae_steps = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": VAE(config.vae, config.latent_dim)}).step
@@ -58,12 +75,13 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path) -> P
         },
         "training_steps": {"vae": vae_steps, "flow": checkpoint.step},
         "training_seed": 0,
+        "trained_as": trained_as,
         "validation": {
             **_last_validation(run / "vae" / "metrics.jsonl"),
             **_last_validation(run / "flow" / "metrics.jsonl"),
         },
     }
-    target = Path(out) / f"habit{habit}" / config_name
+    target = Path(out) / f"habit{habit}" / config.name
     save_checkpoint(
         target,
         config,
@@ -101,9 +119,15 @@ def main(argv=None) -> int:
         default=Path("checkpoints"),
         help="checkpoint root written as <out>/habit<h>/<config> (default checkpoints/)",
     )
+    parser.add_argument(
+        "--as",
+        dest="name",
+        metavar="NAME",
+        help="ship under this configuration's name: the run's recipe must equal it value for value",
+    )
     args = parser.parse_args(argv)
     try:
-        target = export(args.habit, args.config, args.runs, args.data, args.out)
+        target = export(args.habit, args.config, args.runs, args.data, args.out, args.name)
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

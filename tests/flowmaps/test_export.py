@@ -72,3 +72,19 @@ def test_train_vae_train_and_export_end_to_end(data_root, tmp_path, monkeypatch,
         torch.Generator().manual_seed(0),
     )
     assert boxes.shape == (1, 8, 6) and torch.isfinite(boxes).all()
+    # A trial shipped under the name of the recipe it equals; refused where the recipes differ.
+    monkeypatch.setitem(flowmaps.data.CONFIGS, "equal", lambda: dataclasses.replace(tiny_config(), name="equal"))
+    monkeypatch.setitem(
+        flowmaps.data.CONFIGS,
+        "other",
+        lambda: dataclasses.replace(tiny_config(), name="other", rest_on_surfaces=not tiny_config().rest_on_surfaces),
+    )
+    ship = ["--habit", "1", "--config", "tiny", "--runs", str(tmp_path), "--data", str(data_root)]
+    assert export.main([*ship, "--out", str(tmp_path / "as"), "--as", "equal"]) == 0
+    renamed = tmp_path / "as" / "habit1" / "equal"
+    assert read_checkpoint_config(renamed).name == "equal" and not (tmp_path / "as" / "habit1" / "tiny").exists()
+    assert json.loads((renamed / "checkpoint.json").read_text())["info"]["trained_as"] == "tiny"
+    capsys.readouterr()
+    assert export.main([*ship, "--out", str(tmp_path / "refused"), "--as", "other"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "differ in rest_on_surfaces" in error and not (tmp_path / "refused").exists()
