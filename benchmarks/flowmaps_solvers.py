@@ -1,12 +1,14 @@
 """FlowMaps' ODE solvers at a given number of velocity evaluations (NFE): sample quality on the development
 homes, and each sample's distance to the same noise integrated finely, paired on the same noise.
 
-    python benchmarks/flowmaps_solvers.py --habit 2 [--homes 5] [--samples 50]
+    python benchmarks/flowmaps_solvers.py --habit 2 [--homes 5] [--samples 50] [--checkpoint DIR]
+                                          [--settings SOLVER:NFE ...]
 
-The habit's shipped model (checkpoints/habit<h>/cpu) on the first --homes homes of benchmarks/val100.json
-(the validation split), the distributional protocol's queries (`eval.core.protocol.query_pairs`, every
-object of a home), K = 50 samples a query. For each solver (`flowmaps.flow.SOLVERS`) at NFE 2, 4, 6, 8,
-10, 12, 16 and 20, where it takes that NFE in whole steps:
+The habit's shipped model (checkpoints/habit<h>/cpu, or --checkpoint) on the first --homes homes of
+benchmarks/val100.json (the validation split), the distributional protocol's queries
+(`eval.core.protocol.query_pairs`, every object of a home), K = 50 samples a query. For each solver
+(`flowmaps.flow.SOLVERS`) at NFE 2, 4, 6, 8, 10, 12, 16 and 20, where it takes that NFE in whole steps (or
+the --settings given, euler at 20 always among them):
   minFDE@50   of the samples as the protocols get them (resting on the tops, as the `flowmaps` method
               gives them; `eval.core.metrics.min_fde`)
   log-loss    of the belief made from them (`Belief.of_points`, floored as the protocols floor it,
@@ -17,7 +19,7 @@ Every solver starts from the same noise (one generator per home and tau, for all
 differences are paired; each figure is a mean over objects of the object's mean over its queries, and
 minFDE@50 and the log-loss also as the difference from euler at NFE 20 (the default) with its standard
 error over objects. Writes benchmarks/results/flowmaps_solvers_habit<h>.json (`--out`) and the figure
-flowmaps_solvers_habit<h>.png beside it. Speed is not measured here (benchmarks/flowmaps_speed.py).
+flowmaps_solvers_habit<h>.png beside it. Speed: `benchmarks/flowmaps_speed.py --models`.
 """
 
 from __future__ import annotations
@@ -82,7 +84,12 @@ def sample(method: FlowMaps, setting: tuple[str, int], queries: list, samples: i
     generator = torch.Generator().manual_seed(int(np.random.default_rng(seed).integers(2**62)))
     classes = torch.tensor([catalog.OBJECT_ID[q.target_class] for q in queries])
     tau_f = torch.tensor([q.tau_f for q in queries])
-    z1 = predictor.sample_latents(method.scene(queries[0]), classes, tau_f, samples, generator)
+    # the queried objects' boxes at tau and indices, for a model conditioned on them (ignored otherwise)
+    current = torch.from_numpy(np.stack([q.object_boxes[q.target] for q in queries]))
+    objects = torch.tensor([q.target for q in queries])
+    z1 = predictor.sample_latents(
+        method.scene(queries[0]), classes, tau_f, samples, generator, query_boxes=current, query_objects=objects
+    )
     return z1, predictor.decode_boxes(z1)[..., :3].double()
 
 
@@ -102,18 +109,20 @@ def scores(method: FlowMaps, record, queries: list, centres: np.ndarray) -> tupl
     return fde, losses
 
 
-def evaluate(method: FlowMaps, data: Path, habit: int, seeds: list[int], samples: int) -> tuple[dict, int]:
+def evaluate(
+    method: FlowMaps, data: Path, habit: int, seeds: list[int], samples: int, settings: list[tuple[str, int]] = SETTINGS
+) -> tuple[dict, int]:
     """Per setting (and the reference), per column: object -> the object's mean over its queries; and the
     number of queries."""
-    per_object = {s: {c: defaultdict(list) for c in COLUMNS} for s in [*SETTINGS, REFERENCE]}
+    per_object = {s: {c: defaultdict(list) for c in COLUMNS} for s in [*settings, REFERENCE]}
     count = 0
-    progress = tqdm(total=len(seeds) * (len(SETTINGS) + 1), desc=f"habit {habit}", unit="setting")
+    progress = tqdm(total=len(seeds) * (len(settings) + 1), desc=f"habit {habit}", unit="setting")
     for seed in seeds:
         record = load_home(home_path(data, habit, "val", seed))
         for tau, queries in queries_by_tau(record, habit).items():
             noise, count = [habit, seed, tau], count + len(queries)
             reference_z, reference_centres = sample(method, REFERENCE, queries, samples, noise)
-            for setting in [*SETTINGS, REFERENCE]:
+            for setting in [*settings, REFERENCE]:
                 z1, centres = (reference_z, reference_centres)
                 if setting != REFERENCE:
                     z1, centres = sample(method, setting, queries, samples, noise)
@@ -129,7 +138,7 @@ def evaluate(method: FlowMaps, data: Path, habit: int, seeds: list[int], samples
                 truths = [q for q in queries if record.assignment[q.tau_f, q.target] >= 0]
                 for query, loss in zip(truths, losses):
                     columns["log_loss"][f"{seed}/{query.target}"].append(loss)
-        progress.update(len(SETTINGS) + 1)
+        progress.update(len(settings) + 1)
     progress.close()
     means = {
         s: {c: {k: float(np.mean(v)) for k, v in t.items()} for c, t in cols.items()} for s, cols in per_object.items()
@@ -139,7 +148,7 @@ def evaluate(method: FlowMaps, data: Path, habit: int, seeds: list[int], samples
 
 def summary_rows(per_object: dict) -> list[dict]:
     rows = []
-    for setting in [*SETTINGS, REFERENCE]:
+    for setting in per_object:
         columns = per_object[setting]
         row = {"solver": setting[0], "nfe": setting[1], "reference": setting == REFERENCE}
         row.update({c: round(float(np.mean(list(columns[c].values()))), 4) for c in COLUMNS})
@@ -205,8 +214,31 @@ def main(argv=None) -> int:
     add_habit_option(parser, default=2)
     parser.add_argument("--homes", type=int, default=5, help="the first N homes of benchmarks/val100.json (default 5)")
     parser.add_argument("--samples", type=int, default=K_SAMPLES, help=f"samples a query (default {K_SAMPLES})")
+    parser.add_argument(
+        "--checkpoint", type=Path, help="the FlowMaps checkpoint (default the habit's shipped cpu model)"
+    )
+    parser.add_argument(
+        "--settings",
+        nargs="+",
+        metavar="SOLVER:NFE",
+        help="only these solvers at these NFEs (default every solver at 2-20; euler at 20 is always measured)",
+    )
     add_out_option(parser, None, "the result file (default benchmarks/results/flowmaps_solvers_habit<h>.json)")
     args = parser.parse_args(argv)
+    settings = SETTINGS
+    if args.settings:
+        settings = [DEFAULT]
+        for text in args.settings:
+            solver, _, nfe = text.partition(":")
+            if not nfe.isdigit() or not takes(solver, int(nfe)):
+                print(
+                    f"error: --settings {text}: give SOLVER:NFE, a solver of {', '.join(SOLVERS)} at an NFE it "
+                    "takes in whole steps",
+                    file=sys.stderr,
+                )
+                return 2
+            if (solver, int(nfe)) not in settings:
+                settings.append((solver, int(nfe)))
     if not 1 <= args.homes <= 100 or args.samples < 1:
         print("error: --homes must be in 1..100 and --samples positive", file=sys.stderr)
         return 2
@@ -219,9 +251,9 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return 2
-    checkpoint = find_checkpoint(SHIPPED_ROOT, args.habit, "cpu")
+    checkpoint = args.checkpoint or find_checkpoint(SHIPPED_ROOT, args.habit, "cpu")
     method = FlowMaps(checkpoint)
-    per_object, queries = evaluate(method, args.data, args.habit, seeds, args.samples)
+    per_object, queries = evaluate(method, args.data, args.habit, seeds, args.samples, settings)
     rows = summary_rows(per_object)
     out = args.out or RESULTS / f"flowmaps_solvers_habit{args.habit}.json"
     result = {
