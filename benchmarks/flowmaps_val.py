@@ -14,8 +14,9 @@ oracle also give their exact beliefs. FlowMaps' belief is also scored from 100, 
 the horizon queries at tau = 0 of the first `--large` homes, so a belief's sampling noise is not charged
 to the model. `--flowmaps` takes checkpoint folders (a shipped one, a run's flow/last or one of its snapshots);
 each is labelled by its path. Per-query rows (with the receptacle each sample rests on, counted, so
-that another belief rule can be scored from them) are kept under `--cache` (a method's rows are reused when
-its file is complete), the summary goes to benchmarks/results/flowmaps_val_habit<h>.json (`--out`).
+that another belief rule can be scored from them) are kept under `--cache`, a file a method and the content of
+what it loaded (rows are reused when the file is complete; a checkpoint replaced in place is scored
+afresh); the summary goes to benchmarks/results/flowmaps_val_habit<h>.json (`--out`).
 
 Pairing: every figure is a mean over objects of the object's mean over its queries; a difference
 between two methods is taken object by object, with its standard error over objects (each model against
@@ -25,6 +26,7 @@ the references, and every further --flowmaps model against the first). The gap c
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -42,6 +44,7 @@ from tqdm import tqdm
 
 from eval.core import metrics
 from eval.core.protocol import K_SAMPLES, N_TAU, Belief, query_at, query_pairs
+from eval.core.provenance import content_hash
 from eval.env.belief_search import floored
 from eval.methods import build_method
 from eval.methods.flowmaps_method import FlowMaps
@@ -131,9 +134,19 @@ def score_home(method, record, habit: int, large: bool) -> list[dict]:
     return rows
 
 
+def cache_file(cache: Path, habit: int, label: str, method) -> Path:
+    """Where the method's rows are kept: named by its label and by what it loaded (the checkpoints' content
+    hash), so that a checkpoint replaced at the same path is scored afresh."""
+    name = label.replace("/", "_").strip("_")
+    if method.checkpoints:
+        digest = hashlib.sha256("".join(content_hash(p) for p in method.checkpoints).encode()).hexdigest()
+        name += f"@{digest[:12]}"
+    return cache / f"habit{habit}" / f"{name}.jsonl"
+
+
 def rows_of(label: str, method, habit: int, seeds: list[int], data: Path, cache: Path, large: int) -> list[dict]:
     """The method's rows on the homes, from the cache when it holds them all."""
-    path = cache / f"habit{habit}" / (label.replace("/", "_").strip("_") + ".jsonl")
+    path = cache_file(cache, habit, label, method)
     if path.is_file():
         rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
         if {r["home"] for r in rows} >= set(seeds):
