@@ -94,13 +94,15 @@ def sampling(data: Path) -> dict:
         record.receptacle_boxes, record.receptacle_classes, record.boxes[tau], record.object_classes, tau
     )
     query, tau_f = torch.tensor([int(record.object_classes[0])]), torch.tensor([tau + 30])
+    # the queried object itself, for a network conditioned on it (ignored otherwise)
+    given = {"query_boxes": torch.from_numpy(record.boxes[tau, [0]]), "query_objects": torch.tensor([0])}
     out = {}
     for n in SAMPLE_COUNTS:
         times = []
         for _ in range(11):
             generator = torch.Generator().manual_seed(0)
             start = time.perf_counter()
-            predictor.sample_boxes(scene, query, tau_f, n, generator)
+            predictor.sample_boxes(scene, query, tau_f, n, generator, **given)
             times.append(time.perf_counter() - start)
         out[str(n)] = 1000 * min(times[1:])
     counts = np.array(SAMPLE_COUNTS, dtype=float)

@@ -198,7 +198,12 @@ def main() -> None:
         for queries in (1, n_objects):
             classes = torch.tensor(sample.object_classes[:queries].astype(np.int64))
             tau_f = torch.full((queries,), sample.tau_f)
-            seconds = fastest(lambda: predictor.sample_boxes(scene, classes, tau_f, 25, generator), 10)
+            # the queried objects themselves, for a network conditioned on them (ignored otherwise)
+            given = {
+                "query_boxes": torch.from_numpy(sample.object_boxes[:queries]),
+                "query_objects": torch.arange(queries),
+            }
+            seconds = fastest(lambda: predictor.sample_boxes(scene, classes, tau_f, 25, generator, **given), 10)
             entry[f"latency_{'one_query' if queries == 1 else 'all_objects'}"] = {
                 "queries": queries,
                 "samples": 25,

@@ -49,12 +49,17 @@ record = load_home(home_path(data, 2, "val", ensure_split(data, 2)[0]))
 tau = 100
 scene = scene_from_arrays(record.receptacle_boxes, record.receptacle_classes, record.boxes[tau],
                           record.object_classes, tau)
+config = predictor.network.config
 def fastest(classes, samples, repeats):
     times, out = [], None
+    # the queried objects, for a model conditioned on them (older trees take no such arguments)
+    n = classes.shape[0]
+    given = ({"query_boxes": torch.from_numpy(record.boxes[tau, :n]), "query_objects": torch.arange(n)}
+             if getattr(config, "query_box", False) or getattr(config, "query_token", False) else {})
     for _ in range(repeats + 1):
         generator = torch.Generator().manual_seed(0)
         start = time.perf_counter()
-        out = predictor.sample_boxes(scene, classes, torch.full(classes.shape, tau + 30), samples, generator)
+        out = predictor.sample_boxes(scene, classes, torch.full(classes.shape, tau + 30), samples, generator, **given)
         times.append(time.perf_counter() - start)
     return min(times[1:]), hashlib.sha256(out.numpy().tobytes()).hexdigest()[:16]
 one = fastest(torch.tensor([int(record.object_classes[0])]), 25, 30)

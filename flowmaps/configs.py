@@ -175,21 +175,31 @@ def paper() -> FlowMapsConfig:
 
 
 def cpu() -> FlowMapsConfig:
-    """A recipe that trains on a 2-core CPU in about 70 minutes a habit (VAE ~8 min, flow ~63 min).
+    """A recipe that trains on a 2-core CPU in about 70 minutes a habit (VAE ~8 min, flow ~63 min; the flow
+    takes about two hours on one thread of a 2-core AMD EPYC beside a second training).
 
     Network: d = 128, N_T = N_C = 4, 4 heads, every FFN (map encoder and CDiT) 2d wide
     (`mlp_ratio=2`), no dropout. VAE: width 128, 8000 steps of 256 at lr 1e-3, KL warm-up 2400
     steps, centre smooth-L1 linear above 1 cm (`centre_l1_beta=0.01`). Flow: 18000 steps of 512
     samples in 64 scenes of 8 queries (`queries_per_scene`), lr 5e-4, 200 warm-up steps.
 
-    It departs from the paper's appendix in three places, each a switch that `paper` leaves off:
+    It departs from the paper's appendix in four places, each a switch that `paper` leaves off:
     unpaired noise (`coupling="independent"` instead of mini-batch OT), Fourier clock features plus
-    a horizon embedding (`time_encoding="clock"` instead of the two learned hour tables), and
-    samples that rest on receptacle tops (`rest_on_surfaces`). The measured reasons for each, for
-    the run length and for the FFN width: docs/cpu_recipe.md.
+    a horizon embedding (`time_encoding="clock"` instead of the two learned hour tables), samples
+    that rest on receptacle tops (`rest_on_surfaces`), and the queried object's box at tau in the
+    conditioning beside its class (`NetworkConfig.query_box`). The measured reasons for each, for the
+    run length and for the FFN width: docs/cpu_recipe.md and docs/flowmaps_development.md.
     """
+    return dataclasses.replace(
+        cpu_without_box(), name="cpu", network=dataclasses.replace(cpu_without_box().network, query_box=True)
+    )
+
+
+def cpu_without_box() -> FlowMapsConfig:
+    """The `cpu` recipe before the queried object's box (`query_box` off): the recipe of the shipped
+    models that predate it and of the ablation study, the base the trials were measured against."""
     return FlowMapsConfig(
-        name="cpu",
+        name="cpu_without_box",
         network=NetworkConfig(
             width=128, encoder_depth=4, cdit_depth=4, heads=4, mlp_ratio=2, dropout=0.0, time_encoding="clock"
         ),
@@ -211,29 +221,22 @@ def cpu() -> FlowMapsConfig:
     )
 
 
-def cpu_query_box() -> FlowMapsConfig:
-    """`cpu` with the queried object's box at tau in the conditioning (`NetworkConfig.query_box`): a trial
-    against `cpu`, measured on the development homes (benchmarks/flowmaps_val.py)."""
-    base = cpu()
-    return dataclasses.replace(base, name="cpu_query_box", network=dataclasses.replace(base.network, query_box=True))
-
-
 def cpu_query_token() -> FlowMapsConfig:
-    """`cpu` with the map encoder's output token of the queried object in the conditioning
-    (`NetworkConfig.query_token`): a trial against `cpu`, measured on the development homes
-    (benchmarks/flowmaps_val.py)."""
-    base = cpu()
+    """`cpu_without_box` with the map encoder's output token of the queried object in the conditioning
+    (`NetworkConfig.query_token`) instead: a trial, measured against the box on the development homes
+    (docs/flowmaps_development.md)."""
+    base = cpu_without_box()
     return dataclasses.replace(
         base, name="cpu_query_token", network=dataclasses.replace(base.network, query_token=True)
     )
 
 
 def ablation() -> FlowMapsConfig:
-    """The shared recipe of the ablation study: `cpu` with a quarter of the flow steps (4500, the
-    cosine schedule shortened with it), so that one habit's base and five ablations train in about
+    """The shared recipe of the ablation study: `cpu_without_box` with a quarter of the flow steps (4500,
+    the cosine schedule shortened with it), so that one habit's base and five ablations train in about
     90 minutes (two runs side by side, one thread each, ~25 min a flow). Every
     ablated row differs from this base by the ablated part alone (`python -m flowmaps.ablations`)."""
-    base = cpu()
+    base = cpu_without_box()
     return dataclasses.replace(
         base, name="ablation", flow_training=dataclasses.replace(base.flow_training, iterations=4500)
     )
@@ -242,7 +245,19 @@ def ablation() -> FlowMapsConfig:
 CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {
     "paper": paper,
     "cpu": cpu,
-    "cpu_query_box": cpu_query_box,
+    "cpu_without_box": cpu_without_box,
     "cpu_query_token": cpu_query_token,
     "ablation": ablation,
 }
+# The earlier recipes a shipped checkpoint of a configuration may still hold (under that configuration's name)
+# until its habit's model is retrained: each habit's model is replaced only where the new recipe measured better.
+EARLIER_RECIPES: dict[str, tuple[str, ...]] = {"cpu": ("cpu_without_box",)}
+
+
+def recipe_of(config: FlowMapsConfig) -> str:
+    """The configuration a saved config is, value for value: its own name's, or an earlier recipe shipped under
+    that name (`EARLIER_RECIPES`); a ValueError where it is neither."""
+    for name in (config.name, *EARLIER_RECIPES.get(config.name, ())):
+        if name in CONFIGS and dataclasses.replace(CONFIGS[name](), name=config.name) == config:
+            return name
+    raise ValueError(f"the saved {config.name} config is neither the {config.name} recipe nor an earlier one")

@@ -60,7 +60,17 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path, name
         config = renamed
     network, vae = FlowMapsNetwork(config.network, config.latent_dim), VAE(config.vae, config.latent_dim)
     checkpoint = load_checkpoint(source, {"ema": network, "vae": vae})
-    vae_steps = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": VAE(config.vae, config.latent_dim)}).step
+    vae_checkpoint = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": VAE(config.vae, config.latent_dim)})
+    vae_steps = vae_checkpoint.step
+    # A VAE adopted from a shipped checkpoint (`python -m flowmaps.train --vae-from`) was validated there: its
+    # record comes from that checkpoint (read before this export may write over it), the adoption beside it.
+    adopted = vae_checkpoint.info.get("adopted_from")
+    vae_validation = {}
+    if adopted is not None:
+        adopted_info = json.loads((Path(adopted) / "checkpoint.json").read_text()).get("info", {})
+        vae_validation = {k: v for k, v in adopted_info.get("validation", {}).items() if k == "vae"}
+    else:
+        vae_validation = _last_validation(run / "vae" / "metrics.jsonl")
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
     info = {
         "habit": habit,
@@ -76,8 +86,9 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path, name
         "training_steps": {"vae": vae_steps, "flow": checkpoint.step},
         "training_seed": 0,
         "trained_as": trained_as,
+        **({"vae_adopted_from": vae_checkpoint.info} if adopted is not None else {}),
         "validation": {
-            **_last_validation(run / "vae" / "metrics.jsonl"),
+            **vae_validation,
             **_last_validation(run / "flow" / "metrics.jsonl"),
         },
     }

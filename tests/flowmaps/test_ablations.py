@@ -22,8 +22,8 @@ def test_some_rows_train_with_the_vaes_they_need_only(tmp_path):
     assert len(jobs([1], tmp_path / "data", tmp_path / "runs", ["base"])) == 2
 
 
-def test_the_recipe_is_cpu_with_a_quarter_of_the_flow_steps():
-    cpu, recipe = CONFIGS["cpu"](), CONFIGS["ablation"]()
+def test_the_recipe_is_cpu_without_the_box_with_a_quarter_of_the_flow_steps():
+    cpu, recipe = CONFIGS["cpu_without_box"](), CONFIGS["ablation"]()
     assert recipe.flow_training.iterations * 4 == cpu.flow_training.iterations
     assert recipe.vae == cpu.vae and recipe.network == cpu.network
 

@@ -13,7 +13,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from flowmaps.checkpoints import MODEL_FILE, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
-from flowmaps.configs import CONFIGS
+from flowmaps.configs import CONFIGS, EARLIER_RECIPES, recipe_of
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays
@@ -129,7 +129,8 @@ def test_checkpoints_are_shipped():
 def test_shipped_checkpoint_matches_its_config_and_samples(metadata):
     directory = metadata.parent
     config = read_checkpoint_config(directory)
-    assert config == CONFIGS[directory.name](), (
+    assert config.name == directory.name
+    assert recipe_of(config) in (directory.name, *EARLIER_RECIPES.get(directory.name, ())), (
         f"{directory}: retrain or re-export; the {directory.name} config changed"
     )
     assert (directory.parent / "freq_prior.json").is_file()
@@ -147,6 +148,9 @@ def test_shipped_checkpoint_matches_its_config_and_samples(metadata):
         10,
     )
     classes = torch.tensor([catalog.OBJECT_ID[o.cls] for o in home.objects[: len(boxes)]])
-    samples = predictor.sample_boxes(scene, classes, torch.full_like(classes, 200), 8, torch.Generator().manual_seed(0))
+    given = {"query_boxes": torch.from_numpy(boxes), "query_objects": torch.arange(len(boxes))}
+    samples = predictor.sample_boxes(
+        scene, classes, torch.full_like(classes, 200), 8, torch.Generator().manual_seed(0), **given
+    )
     assert samples.shape == (len(classes), 8, 6) and torch.isfinite(samples).all()
     assert (samples[..., 3:] > 0).all()

@@ -1,8 +1,9 @@
+import dataclasses
 import json
 
 import pytest
 
-from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig, NetworkConfig
+from flowmaps.configs import ABLATIONS, CONFIGS, FlowMapsConfig, NetworkConfig, recipe_of
 
 
 def test_paper_config_holds_the_appendix_values():
@@ -77,3 +78,14 @@ def test_time_encoding_is_one_of_the_known_ones():
     assert not CONFIGS["paper"]().rest_on_surfaces and CONFIGS["cpu"]().rest_on_surfaces
     with pytest.raises(ValueError, match=r"time_encoding must be one of \['tables', 'clock'\]; got 'sinusoid'"):
         NetworkConfig(time_encoding="sinusoid")
+
+
+def test_a_saved_config_is_its_recipe_or_an_earlier_one_shipped_under_its_name():
+    assert recipe_of(CONFIGS["cpu"]()) == "cpu"
+    earlier = dataclasses.replace(CONFIGS["cpu_without_box"](), name="cpu")
+    assert recipe_of(earlier) == "cpu_without_box"
+    changed = dataclasses.replace(earlier, latent_dim=16)
+    with pytest.raises(ValueError, match="neither the cpu recipe nor an earlier one"):
+        recipe_of(changed)
+    with pytest.raises(ValueError):
+        recipe_of(dataclasses.replace(CONFIGS["cpu_without_box"](), name="paper"))

@@ -125,14 +125,21 @@ def test_training_and_sampling_carry_the_queried_object(option, tmp_path, tiny_c
 
 
 @pytest.mark.parametrize("option", OPTIONS)
-def test_checkpoints_without_the_field_load_as_the_paper_network_and_the_trial_is_cpu_with_it(option):
-    stored = CONFIGS["cpu"]().to_dict()
+def test_checkpoints_without_the_field_load_with_it_off(option):
+    stored = CONFIGS["cpu_without_box"]().to_dict()
     del stored["network"][option]
-    assert FlowMapsConfig.from_dict(stored) == CONFIGS["cpu"]()
-    trial = CONFIGS[f"cpu_{option}"]()
-    assert getattr(trial.network, option) and not getattr(CONFIGS["paper"]().network, option)
-    switched_off = dataclasses.replace(trial.network, **{option: False})
-    assert dataclasses.replace(trial, name="cpu", network=switched_off) == CONFIGS["cpu"]()
+    assert FlowMapsConfig.from_dict(stored) == CONFIGS["cpu_without_box"]()
+    assert not getattr(CONFIGS["paper"]().network, option)
+
+
+def test_cpu_is_the_recipe_without_the_box_with_it_and_the_token_trial_the_same_with_the_token():
+    base = CONFIGS["cpu_without_box"]()
+    assert not base.network.query_box and not base.network.query_token
+    for name, option in (("cpu", "query_box"), ("cpu_query_token", "query_token")):
+        trial = CONFIGS[name]()
+        assert getattr(trial.network, option)
+        switched_off = dataclasses.replace(trial.network, **{option: False})
+        assert dataclasses.replace(trial, name=base.name, network=switched_off) == base
 
 
 def test_a_checkpoint_saved_without_the_fields_loads_and_samples_without_the_queried_object(random_scene):
