@@ -11,6 +11,7 @@ import dataclasses
 import functools
 import json
 import os
+import re
 import shlex
 import shutil
 import sys
@@ -267,11 +268,16 @@ def _fingerprint(path: Path) -> tuple:
     return tuple((str(f), f.stat().st_size, f.stat().st_mtime_ns) for f in files)
 
 
-def changed_input(checkpoints: list[dict]) -> str | None:
+def changed_input(checkpoints: list[dict], habit: int | None = None) -> str | None:
     """The first checkpoint (or table) a result loaded whose content differs now; None when none does. A
-    recorded path that is not there (another machine's) is not compared."""
+    recorded path that is not there (another machine's) is not compared, nor, given the run's `habit`, one of
+    another habit (<root>/habit<k>/...: a run of several habits loaded them all, and one habit's result does
+    not depend on another's models)."""
     for record in checkpoints:
         path = Path(record.get("path", "")).resolve()
+        habits = {part for part in Path(record.get("path", "")).parts if re.fullmatch(r"habit\d+", part)}
+        if habit is not None and habits and f"habit{habit}" not in habits:
+            continue
         if record.get("sha256") and path.exists() and _hash(path, _fingerprint(path)) != record["sha256"]:
             return record["path"]
     return None
@@ -305,7 +311,7 @@ def state(run: Run, settings: Settings) -> State:
     if found is not None:
         key, loaded, source = found
         why = difference(key, run.key())
-        changed = None if why else changed_input(loaded)
+        changed = None if why else changed_input(loaded, run.habit)
         if not why and not changed:
             return State("done", f"in {source.name}")
         why = why or f"{changed} changed since"
@@ -331,7 +337,7 @@ def _folder_state(run: Run, settings: Settings, detail: str) -> State:
     config = held.get("config", {})
     record = {**config, "provenance": {"options": config}}  # run.json's config has a record's fields
     why = difference({**_objnav_key(record), "episodes": run.key()["episodes"]}, run.key())
-    changed = None if why else changed_input((held.get("provenance") or {}).get("checkpoints", []))
+    changed = None if why else changed_input((held.get("provenance") or {}).get("checkpoints", []), run.habit)
     why = why or (changed and f"{changed} changed since")
     if why:
         return State("to do", f"{detail}; {out} holds another run ({why}), replaced", "--overwrite")

@@ -163,3 +163,17 @@ def test_a_result_is_done_only_while_what_it_loaded_is_unchanged(tmp_path):
     table.write_text('{"prior": 22}')
     assert runs.state(run, settings) == runs.State("to do", f"its result is of another run: {table} changed since")
     assert runs.state(Run("objnav", 1, "freqprior", "test"), settings).detail == "no result yet"
+
+
+def test_a_result_of_one_habit_does_not_wait_on_another_habits_checkpoints(tmp_path):
+    """A run of several habits records every habit's models; a changed habit-2 model leaves habit 1's result done."""
+    tables = {}
+    for habit in (1, 2):
+        tables[habit] = tmp_path / "checkpoints" / f"habit{habit}" / "freq_prior.json"
+        tables[habit].parent.mkdir(parents=True)
+        tables[habit].write_text('{"prior": 1}')
+    loaded = [{"path": str(t), "sha256": content_hash(t)} for t in tables.values()]
+    tables[2].write_text('{"prior": 2}')
+    assert runs.changed_input(loaded, habit=1) is None
+    assert runs.changed_input(loaded, habit=2) == str(tables[2])
+    assert runs.changed_input(loaded) == str(tables[2])
