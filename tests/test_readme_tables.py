@@ -111,6 +111,7 @@ def test_test_split_files_take_the_headline_and_move_minival_to_the_development_
         (results / f"objnav_habit2_{method}_test.json").write_text(json.dumps(_test_split_run(rate)))
     readme, page = _pages(tmp_path / "pages")
     original = readme.read_text()
+    minival = f"{100 * json.loads((results / 'objnav_habit2_flowmaps.json').read_text())['summary']['SR@1']:.1f}"
     assert readme_tables.main(["--readme", str(readme), "--results", str(results), "--check"]) == 1
     assert "block dev-habit2 is missing" in capsys.readouterr().err
     assert readme_tables.main(["--readme", str(readme), "--results", str(results)]) == 0
@@ -118,11 +119,11 @@ def test_test_split_files_take_the_headline_and_move_minival_to_the_development_
     headline = _block(readme.read_text(), "habit2")
     assert "| habit 2, test split, 100 homes, MuJoCo 4.0.0 | SR@1 |" in headline
     assert "| flowmaps | 12.3 |" in headline and "| random | 4.5 |" in headline
-    assert "| homer |" not in headline and "50.7" not in headline  # no minival row
+    assert "| homer |" not in headline and f"| flowmaps | {minival}" not in headline  # no minival row
     assert "| habit 2 |" not in headline  # the distributional and receptacle tables have no test files yet
     development = _block(page.read_text(), "dev-habit2")
     assert "| habit 2, minival split, 25 homes, MuJoCo 4.2.0 | SR@1 |" in development
-    assert "| flowmaps | 50.7 |" in development and "| habit 2, minival split, 25 homes | minFDE |" in development
+    assert f"| flowmaps | {minival} [" in development and "| habit 2, minival split, 25 homes | minFDE |" in development
     assert page.read_text().count("## The development split (minival)") == 1
     for habit in (1, 3):  # the habits without test files keep their minival blocks, unlabelled
         assert _block(readme.read_text(), f"habit{habit}") == _block(original, f"habit{habit}")
