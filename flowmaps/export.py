@@ -65,7 +65,6 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path, name
     # A VAE adopted from a shipped checkpoint (`python -m flowmaps.train --vae-from`) was validated there: its
     # record comes from that checkpoint (read before this export may write over it), the adoption beside it.
     adopted = vae_checkpoint.info.get("adopted_from")
-    vae_validation = {}
     if adopted is not None:
         adopted_info = json.loads((Path(adopted) / "checkpoint.json").read_text()).get("info", {})
         vae_validation = {k: v for k, v in adopted_info.get("validation", {}).items() if k == "vae"}
