@@ -31,7 +31,6 @@ from collections import defaultdict
 from pathlib import Path
 
 import sim  # noqa: F401  (MUJOCO_GL before anything imports mujoco)
-from sim import catalog
 from sim.dataset import home_path, load_home
 from sim.placement import rest_on_nearest_surface
 
@@ -82,13 +81,8 @@ def sample(method: FlowMaps, setting: tuple[str, int], queries: list, samples: i
     solver, nfe = setting
     predictor = dataclasses.replace(method.predictor, solver=solver, nfe=nfe)
     generator = torch.Generator().manual_seed(int(np.random.default_rng(seed).integers(2**62)))
-    classes = torch.tensor([catalog.OBJECT_ID[q.target_class] for q in queries])
-    tau_f = torch.tensor([q.tau_f for q in queries])
-    # the queried objects' boxes at tau and indices, for a model conditioned on them (ignored otherwise)
-    current = torch.from_numpy(np.stack([q.object_boxes[q.target] for q in queries]))
-    objects = torch.tensor([q.target for q in queries])
     z1 = predictor.sample_latents(
-        method.scene(queries[0]), classes, tau_f, samples, generator, query_boxes=current, query_objects=objects
+        method.scene(queries[0]), num_samples=samples, generator=generator, **method.conditioning(queries)
     )
     return z1, predictor.decode_boxes(z1)[..., :3].double()
 

@@ -67,6 +67,17 @@ class FlowMaps(Method):
             self._scene_key = key
         return self._scene
 
+    @staticmethod
+    def conditioning(queries: list[Query]) -> dict[str, torch.Tensor]:
+        """What the network is asked, for queries of one scene: the queried classes and tau_f, and the queried
+        objects' boxes at tau and their indices (for a model conditioned on them; ignored otherwise)."""
+        return {
+            "query_classes": torch.tensor([catalog.OBJECT_ID[q.target_class] for q in queries]),
+            "tau_f": torch.tensor([q.tau_f for q in queries]),
+            "query_boxes": torch.from_numpy(np.stack([q.object_boxes[q.target] for q in queries])),
+            "query_objects": torch.tensor([q.target for q in queries]),
+        }
+
     def sample(self, query: Query, k: int, rng: np.random.Generator) -> np.ndarray:
         return self.sample_many([query], k, rng)[0]
 
@@ -78,14 +89,9 @@ class FlowMaps(Method):
         for i, query in enumerate(queries):
             groups.setdefault((query.home.seed, query.tau, query.object_boxes.tobytes()), []).append(i)
         for members in groups.values():
-            scene = self.scene(queries[members[0]])
-            classes = torch.tensor([catalog.OBJECT_ID[queries[i].target_class] for i in members])
-            tau_f = torch.tensor([queries[i].tau_f for i in members])
-            # the queried objects' boxes at tau and indices, for a model conditioned on them (ignored otherwise)
-            current = torch.from_numpy(np.stack([queries[i].object_boxes[queries[i].target] for i in members]))
-            targets = torch.tensor([queries[i].target for i in members])
+            group = [queries[i] for i in members]
             boxes = self.predictor.sample_boxes(
-                scene, classes, tau_f, k, generator, query_boxes=current, query_objects=targets
+                self.scene(group[0]), num_samples=k, generator=generator, **self.conditioning(group)
             )
             for row, i in enumerate(members):
                 out[i] = boxes[row, :, :3].double().numpy()
