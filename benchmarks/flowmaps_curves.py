@@ -1,7 +1,7 @@
 """Learning curves of FlowMaps trainings on the development homes (benchmarks/val100.json): validation loss,
 minFDE@50 and the receptacle log-loss at each snapshot, beside FreqPrior, HOMER and the oracle.
 
-    python benchmarks/flowmaps_curves.py --habit 2 --runs RUN [RUN ...] [--homes 15] [--every 1]
+    python benchmarks/flowmaps_curves.py --habit 2 --runs RUN [RUN ...] [--labels NAME ...] [--homes 15] [--every 1]
 
 A RUN is a training's output folder for one habit and configuration (`python -m flowmaps.train --out OUT
 --snapshots N` writes OUT/habit<h>/<config>/flow/ with metrics.jsonl and snapshots/stepNNNNNN/). The
@@ -90,6 +90,9 @@ def main(argv=None) -> int:
     parser = benchmark_parser(__doc__, data=True)
     add_habit_option(parser, default=2)
     parser.add_argument("--runs", type=Path, nargs="+", required=True, help="training folders (OUT/habit<h>/<config>)")
+    parser.add_argument(
+        "--labels", nargs="+", metavar="NAME", help="the runs' names in the figure (default each folder's name)"
+    )
     parser.add_argument("--homes", type=int, default=15, help="the first N homes of val100.json (default 15)")
     parser.add_argument("--every", type=int, default=1, help="score every K-th snapshot (default every one)")
     parser.add_argument(
@@ -113,19 +116,23 @@ def main(argv=None) -> int:
         what = f"{bad[0]} is not a training folder (no flow/)" if bad else f"development home {missing[0]} missing"
         print(f"error: {what}", file=sys.stderr)
         return 2
+    if args.labels is not None and len(args.labels) != len(args.runs):
+        print(f"error: --labels names {len(args.labels)} runs, --runs gives {len(args.runs)}", file=sys.stderr)
+        return 2
+    labels = args.labels or [run.name for run in args.runs]
     references = {
         name: rows_of(name, build_method(name, args.habit, args.data), args.habit, seeds, args.data, args.cache, 0)
         for name in BASELINES
     }
     runs = []
-    for run in args.runs:
+    for run, label in zip(args.runs, labels):
         scored = []
         for step, folder in snapshots(run, args.every):
             rows = rows_of(str(folder), FlowMaps(folder), args.habit, seeds, args.data, args.cache, 0)
             table = summarise({str(folder): rows, **references}, [str(folder)])["protocol"]
             scored.append({"step": step, **{m: table[m][str(folder)] for m in METRICS}})
         runs.append(
-            {"label": run.name, "folder": str(run), "validation_loss": validation_losses(run), "snapshots": scored}
+            {"label": label, "folder": str(run), "validation_loss": validation_losses(run), "snapshots": scored}
         )
     checkpoints = []
     for folder in (
