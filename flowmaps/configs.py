@@ -231,6 +231,24 @@ def cpu_query_token() -> FlowMapsConfig:
     )
 
 
+def cpu_long() -> FlowMapsConfig:
+    """`cpu` with 27000 flow steps instead of 18000 (the cosine schedule stretched with it): the run length that
+    fills 3 hours of a habit on the 2-core machine beside a second training. A trial (docs/flowmaps_development.md)."""
+    base = cpu()
+    return dataclasses.replace(
+        base, name="cpu_long", flow_training=dataclasses.replace(base.flow_training, iterations=27_000)
+    )
+
+
+def cpu_deep() -> FlowMapsConfig:
+    """`cpu` with 6 map-encoder and 6 CDiT blocks instead of 4 and 4 (about 1.5 times the compute of a step, so
+    its 18000 steps fill about 3 hours beside a second training). A trial (docs/flowmaps_development.md)."""
+    base = cpu()
+    return dataclasses.replace(
+        base, name="cpu_deep", network=dataclasses.replace(base.network, encoder_depth=6, cdit_depth=6)
+    )
+
+
 def ablation() -> FlowMapsConfig:
     """The shared recipe of the ablation study: `cpu_without_box` with a quarter of the flow steps (4500,
     the cosine schedule shortened with it), so that one habit's base and five ablations train in about
@@ -247,6 +265,8 @@ CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {
     "cpu": cpu,
     "cpu_without_box": cpu_without_box,
     "cpu_query_token": cpu_query_token,
+    "cpu_long": cpu_long,
+    "cpu_deep": cpu_deep,
     "ablation": ablation,
 }
 # The earlier recipes a shipped checkpoint of a configuration may still hold (under that configuration's name)
