@@ -240,15 +240,6 @@ def cpu_long() -> FlowMapsConfig:
     )
 
 
-def cpu_deep() -> FlowMapsConfig:
-    """`cpu` with 6 map-encoder and 6 CDiT blocks instead of 4 and 4 (about 1.5 times the compute of a step, so
-    its 18000 steps fill about 3 hours beside a second training). A trial (docs/flowmaps_development.md)."""
-    base = cpu()
-    return dataclasses.replace(
-        base, name="cpu_deep", network=dataclasses.replace(base.network, encoder_depth=6, cdit_depth=6)
-    )
-
-
 def ablation() -> FlowMapsConfig:
     """The shared recipe of the ablation study: `cpu_without_box` with a quarter of the flow steps (4500,
     the cosine schedule shortened with it), so that one habit's base and five ablations train in about
@@ -266,7 +257,6 @@ CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {
     "cpu_without_box": cpu_without_box,
     "cpu_query_token": cpu_query_token,
     "cpu_long": cpu_long,
-    "cpu_deep": cpu_deep,
     "ablation": ablation,
 }
 # The earlier recipes a shipped checkpoint of a configuration may still hold (under that configuration's name)

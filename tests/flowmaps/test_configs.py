@@ -91,10 +91,7 @@ def test_a_saved_config_is_its_recipe_or_an_earlier_one_shipped_under_its_name()
         recipe_of(dataclasses.replace(CONFIGS["cpu_without_box"](), name="paper"))
 
 
-def test_the_length_and_depth_trials_differ_from_cpu_only_where_they_say():
-    base = CONFIGS["cpu"]()
-    long, deep = CONFIGS["cpu_long"](), CONFIGS["cpu_deep"]()
+def test_the_length_trial_differs_from_cpu_only_in_its_steps():
+    base, long = CONFIGS["cpu"](), CONFIGS["cpu_long"]()
     assert long.flow_training.iterations == 27_000 and base.flow_training.iterations == 18_000
     assert dataclasses.replace(long, name="cpu", flow_training=base.flow_training) == base
-    assert (deep.network.encoder_depth, deep.network.cdit_depth) == (6, 6)
-    assert dataclasses.replace(deep, name="cpu", network=base.network) == base
