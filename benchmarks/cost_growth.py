@@ -95,7 +95,7 @@ def sampling(data: Path) -> dict:
     )
     query, tau_f = torch.tensor([int(record.object_classes[0])]), torch.tensor([tau + 30])
     # the queried object itself, for a network conditioned on it (ignored otherwise)
-    given = {"query_boxes": torch.from_numpy(record.boxes[tau, [0]]), "query_objects": torch.tensor([0])}
+    given = {"query_objects": torch.tensor([0])}
     out = {}
     for n in SAMPLE_COUNTS:
         times = []

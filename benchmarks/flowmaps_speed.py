@@ -68,7 +68,6 @@ def model_latencies(args) -> dict:
     )
     classes = torch.tensor([int(record.object_classes[target])])
     tau_f = torch.full((1,), tau + 30)
-    current = torch.from_numpy(record.boxes[tau, [target]])
     objects = torch.tensor([target])
     predictors = []
     for path, solver, nfe in args.models:
@@ -78,9 +77,7 @@ def model_latencies(args) -> dict:
             raise SystemExit(f"error: {path}@{solver}:{nfe}: {error}") from None
 
     def query(predictor):
-        predictor.sample_boxes(
-            scene, classes, tau_f, 25, torch.Generator().manual_seed(0), query_boxes=current, query_objects=objects
-        )
+        predictor.sample_boxes(scene, classes, tau_f, 25, torch.Generator().manual_seed(0), query_objects=objects)
 
     best = [float("inf")] * len(predictors)
     for _ in tqdm(range(args.rounds), desc="rounds", unit="round"):
@@ -199,11 +196,8 @@ def main() -> None:
             classes = torch.tensor(sample.object_classes[:queries].astype(np.int64))
             tau_f = torch.full((queries,), sample.tau_f)
             # the queried objects themselves, for a network conditioned on them (ignored otherwise)
-            given = {
-                "query_boxes": torch.from_numpy(sample.object_boxes[:queries]),
-                "query_objects": torch.arange(queries),
-            }
-            seconds = fastest(lambda: predictor.sample_boxes(scene, classes, tau_f, 25, generator, **given), 10)
+            objects = torch.arange(queries)
+            seconds = fastest(lambda: predictor.sample_boxes(scene, classes, tau_f, 25, generator, objects), 10)
             entry[f"latency_{'one_query' if queries == 1 else 'all_objects'}"] = {
                 "queries": queries,
                 "samples": 25,

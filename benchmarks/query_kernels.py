@@ -177,8 +177,7 @@ def main() -> int:
         torch.full((1,), tau + 30),
         args.samples,  # noqa: E731
         torch.Generator().manual_seed(0),
-        query_boxes=torch.from_numpy(record.boxes[tau, [0]]),  # the queried object, for a model conditioned on it
-        query_objects=torch.tensor([0]),
+        query_objects=torch.tensor([0]),  # the queried object, for a model conditioned on it
     )
     query_s = per_call(query, calls=1, runs=args.repeats)
     with Recorder() as recorder:

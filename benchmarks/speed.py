@@ -37,7 +37,7 @@ VOLATILE = ("wall_time_s", "mcap")  # per-run fields of an episode row
 QUERY_PROCESSES = 4  # query processes per tree and repeat, alternating between the trees (the fastest counts)
 
 QUERY = r"""
-import hashlib, json, sys, time
+import hashlib, inspect, json, sys, time
 import torch
 torch.set_num_threads(1)
 from flowmaps.data import scene_from_arrays
@@ -52,10 +52,14 @@ scene = scene_from_arrays(record.receptacle_boxes, record.receptacle_classes, re
 config = predictor.network.config
 def fastest(classes, samples, repeats):
     times, out = [], None
-    # the queried objects, for a model conditioned on them (older trees take no such arguments)
+    # the queried objects, for a model conditioned on them (older trees take no such arguments, or their
+    # boxes as well)
     n = classes.shape[0]
-    given = ({"query_boxes": torch.from_numpy(record.boxes[tau, :n]), "query_objects": torch.arange(n)}
-             if getattr(config, "query_box", False) or getattr(config, "query_token", False) else {})
+    given = {}
+    if getattr(config, "query_box", False) or getattr(config, "query_token", False):
+        given["query_objects"] = torch.arange(n)
+        if "query_boxes" in inspect.signature(predictor.sample_boxes).parameters:
+            given["query_boxes"] = torch.from_numpy(record.boxes[tau, :n])
     for _ in range(repeats + 1):
         generator = torch.Generator().manual_seed(0)
         start = time.perf_counter()

@@ -12,7 +12,7 @@ from flowmaps import inference
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config
 from flowmaps.flow import DEFAULT_NFE, DEFAULT_SOLVER, evaluation_times, ode_solve, solver_steps
 from flowmaps.network import FlowMapsNetwork
-from flowmaps.tokens import SceneTokens, denormalise_boxes, normalise_boxes, object_token_indices
+from flowmaps.tokens import SceneTokens, denormalise_boxes, object_token_indices
 from flowmaps.vae import VAE, LatentStatistics
 
 
@@ -55,13 +55,12 @@ class FlowMapsPredictor:
         tau_f: Tensor,
         num_samples: int,
         generator: torch.Generator,
-        query_boxes: Tensor | None = None,
         query_objects: Tensor | None = None,
     ) -> Tensor:
         """Metric boxes [Q, N, 6] for Q queries (object class, tau_f) of one scene, N samples each: the
         decoded `sample_latents`."""
         return self.decode_boxes(
-            self.sample_latents(scene, query_classes, tau_f, num_samples, generator, query_boxes, query_objects)
+            self.sample_latents(scene, query_classes, tau_f, num_samples, generator, query_objects)
         )
 
     @torch.inference_mode()
@@ -72,14 +71,13 @@ class FlowMapsPredictor:
         tau_f: Tensor,
         num_samples: int,
         generator: torch.Generator,
-        query_boxes: Tensor | None = None,
         query_objects: Tensor | None = None,
     ) -> Tensor:
         """Standardised latents z1 [Q, N, d_z] for Q queries of one scene, N samples each, integrated from
-        noise z0 [Q, N, d_z] drawn from `generator`. `query_boxes` [Q, 6]: the queried objects' metric
-        boxes at tau, which a network with `NetworkConfig.query_box` is conditioned on; `query_objects` [Q]:
-        the queried objects' indices among the scene's objects (as given to `scene_from_arrays`), whose
-        context tokens a network with `NetworkConfig.query_token` is conditioned on (each ignored otherwise).
+        noise z0 [Q, N, d_z] drawn from `generator`. `query_objects` [Q]: the queried objects' indices among
+        the scene's objects (as given to `scene_from_arrays`); a network with `NetworkConfig.query_box` is
+        conditioned on their boxes at tau (the scene's tokens of them), one with `NetworkConfig.query_token`
+        on their context tokens (ignored by a network with neither).
 
         The map encoder runs once for the scene; each query's conditioning, context modulation and
         keys/values are computed for all the solver's evaluation times at once (`inference.plan`) and
@@ -104,24 +102,19 @@ class FlowMapsPredictor:
         query_classes, tau_f = query_classes.to(device), tau_f.to(device)
         z0 = torch.randn((queries, num_samples, self.network.latent_dim), generator=generator, device=device)
         times = evaluation_times(self.solver, self.nfe, device, z0.dtype)
-        if self.network.config.query_box:
-            if query_boxes is None or tuple(query_boxes.shape) != (queries, 6):
-                raise ValueError(
-                    f"this model is conditioned on the queried objects' boxes at tau: pass query_boxes [Q, 6] = "
-                    f"[{queries}, 6] (metric); got {None if query_boxes is None else tuple(query_boxes.shape)}"
-                )
-            query_boxes = normalise_boxes(query_boxes.to(device, torch.float64)).float()
-        else:
-            query_boxes = None
-        query_tokens = None
-        if self.network.config.query_token:
+        query_boxes = query_tokens = None
+        if self.network.config.query_box or self.network.config.query_token:
             if query_objects is None or tuple(query_objects.shape) != (queries,):
                 raise ValueError(
-                    f"this model is conditioned on the queried objects' context tokens: pass query_objects [Q] = "
-                    f"[{queries}], their indices among the scene's objects; got "
+                    f"this model is conditioned on the queried objects: pass query_objects [Q] = [{queries}], "
+                    f"their indices among the scene's objects; got "
                     f"{None if query_objects is None else tuple(query_objects.shape)}"
                 )
-            query_tokens = object_token_indices(scene, query_objects).to(device)
+            tokens = object_token_indices(scene, query_objects)
+            if self.network.config.query_box:
+                query_boxes = scene.boxes[0, tokens].to(device)  # normalised, as the scene's tokens are
+            if self.network.config.query_token:
+                query_tokens = tokens.to(device)
         plan = inference.plan(
             self.network,
             times,

@@ -70,11 +70,10 @@ class FlowMaps(Method):
     @staticmethod
     def conditioning(queries: list[Query]) -> dict[str, torch.Tensor]:
         """What the network is asked, for queries of one scene: the queried classes and tau_f, and the queried
-        objects' boxes at tau and their indices (for a model conditioned on them; ignored otherwise)."""
+        objects' indices among the scene's (for a model conditioned on them; ignored otherwise)."""
         return {
             "query_classes": torch.tensor([catalog.OBJECT_ID[q.target_class] for q in queries]),
             "tau_f": torch.tensor([q.tau_f for q in queries]),
-            "query_boxes": torch.from_numpy(np.stack([q.object_boxes[q.target] for q in queries])),
             "query_objects": torch.tensor([q.target for q in queries]),
         }
 

@@ -148,7 +148,7 @@ def test_shipped_checkpoint_matches_its_config_and_samples(metadata):
         10,
     )
     classes = torch.tensor([catalog.OBJECT_ID[o.cls] for o in home.objects[: len(boxes)]])
-    given = {"query_boxes": torch.from_numpy(boxes), "query_objects": torch.arange(len(boxes))}
+    given = {"query_objects": torch.arange(len(boxes))}
     samples = predictor.sample_boxes(
         scene, classes, torch.full_like(classes, 200), 8, torch.Generator().manual_seed(0), **given
     )

@@ -15,16 +15,16 @@ from flowmaps.configs import CONFIGS, FlowMapsConfig
 from flowmaps.flow import evaluation_times, ode_solve
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
-from flowmaps.tokens import RECEPTACLE, object_token_indices
+from flowmaps.tokens import RECEPTACLE, SceneTokens, object_token_indices
 from flowmaps.train import flow_matching_loss, train_flow
 from flowmaps.vae import VAE, LatentStatistics
 from tests.flowmaps.test_network import velocity_inputs
 
 REPO = Path(__file__).resolve().parents[2]
-# each option: the network's module that reads the queried object, and the predictor's argument that carries it
+# each option: the network's module that reads the queried object, and the plan's argument that carries it
 OPTIONS = {
-    "query_box": ("query_box_embedding", "query_boxes"),
-    "query_token": ("query_token_projection", "query_objects"),
+    "query_box": ("query_box_embedding", "query_box"),
+    "query_token": ("query_token_projection", "query_token"),
 }
 
 
@@ -116,11 +116,22 @@ def test_training_and_sampling_carry_the_queried_object(option, tmp_path, tiny_c
     predictor = FlowMapsPredictor(ema, vae, statistics)
     scene = random_scene(np.random.default_rng(0))
     classes, tau_f = torch.tensor([3, 5]), torch.tensor([300, 400])
-    current = torch.tensor([[2.0, 3.0, 0.8, 0.1, 0.1, 0.2], [5.0, 1.0, 0.4, 0.2, 0.2, 0.1]], dtype=torch.float64)
-    given = {"query_boxes": current, "query_objects": torch.tensor([0, 2])}
-    boxes = predictor.sample_boxes(scene, classes, tau_f, 5, torch.Generator().manual_seed(1), **given)
+    objects = torch.tensor([0, 2])
+    planned = {}
+    plan = inference.plan
+
+    def recording_plan(*args, **kwargs):
+        planned.update(kwargs)
+        return plan(*args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(inference, "plan", recording_plan)
+        boxes = predictor.sample_boxes(scene, classes, tau_f, 5, torch.Generator().manual_seed(1), objects)
     assert boxes.shape == (2, 5, 6) and bool(torch.isfinite(boxes).all())
-    with pytest.raises(ValueError, match=argument):
+    # the queried objects' boxes at tau (normalised) or token indices, read from the scene's tokens of them
+    expected = query_inputs(option, SceneTokens.cat([scene, scene]), objects)[argument]
+    assert torch.equal(planned[argument], expected)
+    with pytest.raises(ValueError, match="pass query_objects"):
         predictor.sample_boxes(scene, classes, tau_f, 5, torch.Generator().manual_seed(1))
 
 
@@ -153,7 +164,6 @@ def test_a_checkpoint_saved_without_the_fields_loads_and_samples_without_the_que
     scene = random_scene(np.random.default_rng(1))
     classes, tau_f = torch.tensor([3, 5]), torch.tensor([300, 400])
     plain = predictor.sample_boxes(scene, classes, tau_f, 6, torch.Generator().manual_seed(2))
-    given = {"query_boxes": torch.ones(2, 6, dtype=torch.float64), "query_objects": torch.tensor([1, 3])}
     assert torch.equal(
-        plain, predictor.sample_boxes(scene, classes, tau_f, 6, torch.Generator().manual_seed(2), **given)
+        plain, predictor.sample_boxes(scene, classes, tau_f, 6, torch.Generator().manual_seed(2), torch.tensor([1, 3]))
     )
