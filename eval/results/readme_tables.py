@@ -20,7 +20,9 @@ from results/distributional_habit<h>_flowmaps_C.json and results/objnav_habit<h>
 names: `eval.results.result_files`.
 
 Per habit: the distributional table, the ObjNav table of every method with a
-results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR,
+results/objnav_habit<h>_<method>.json, FlowMaps against the best non-oracle method on SR@1 and mSR
+(its rank, and where both files hold their episodes' homes the paired difference with its 95 % interval
+over homes and the verdict of `python -m eval.compare`: better, worse or not distinguishable at 95 %),
 and FlowMaps' share of the FreqPrior -> OraclePosterior gap on minFDE@50. A cell shows its mean's 95 %
 interval, `mean [low, high]`, where the result file records one (`intervals`, eval.core.bootstrap), and
 the mean alone where the file holds means only.
@@ -43,7 +45,7 @@ from pathlib import Path
 
 from sim.dataset import HABIT_IDS
 
-from eval.core.metrics import paired_episodes
+from eval.core import comparison
 from eval.core.provenance import REPOSITORY
 from eval.core.records import DEFAULT_SPLIT
 from eval.core.tables import (
@@ -234,13 +236,35 @@ def belief_table(
     return markdown_table(header, rows) + (f"\n\n{note}" if note else "")
 
 
-def paired_note(a: dict, b: dict, column: str) -> str:
-    """ ", difference <d> ± <SE> pts paired over <n> episodes" where both runs hold per-episode records of
-    two episodes or more."""
-    if any(len(run.get("per_episode", {}).get("index", ())) < 2 for run in (a, b)):
+def paired_verdict(name: str, record: dict, best: str, other: dict, column: str) -> str:
+    """ ", difference <d> [<low>, <high>] pts over <H> homes: <verdict>": `record` against `other` on `column`
+    paired episode by episode, the interval a bootstrap over homes and the verdict eval.compare's
+    (eval.core.comparison); "" where a file holds no per-home record of its episodes (files written before
+    they held the homes). Records that do not pair (other splits, homes or episodes) raise a CompareError."""
+    if not all("home_seed" in (r.get("per_episode") or {}) for r in (record, other)):
         return ""
-    differences, mean, error = paired_episodes(a["per_episode"], b["per_episode"], column)
-    return f" (difference {100 * mean:+.1f} ± {100 * error:.1f} pts, paired over {len(differences)} episodes)"
+    result = comparison.compare([comparison.record_run(other, best), comparison.record_run(record, name)])
+    d, bounds = result.differences[0][column], result.difference_bounds[0][column]
+    return (
+        f", difference {with_interval(d, bounds, 100, 1, signed=True)} pts over {result.homes} homes: "
+        f"{comparison.verdict(column, bounds)}"
+    )
+
+
+def standing(records: dict[str, dict], name: str, column: str, prefix: str = "") -> str:
+    """The row `name` against the best non-oracle, non-FlowMaps row on `column`: its rank by mean among the
+    non-oracle rows, then `paired_verdict` against that best row; "" without other rows."""
+    summary = {k: v["summary"] for k, v in records.items()}
+    others = {k: v for k, v in summary.items() if k not in ORACLES and not k.startswith("flowmaps")}
+    if not others:
+        return ""
+    best = max(others, key=lambda k: others[k][column])
+    rank = 1 + sum(v[column] > summary[name][column] for v in others.values())
+    return (
+        f"- {prefix}{column}: {name} {100 * summary[name][column]:.1f} vs best non-oracle {best} "
+        f"{100 * others[best][column]:.1f} -> ranks {rank} of {len(others) + 1} non-oracle methods"
+        + paired_verdict(name, records[name], best, records[best], column)
+    )
 
 
 def belief_verdict(belief: dict[str, dict]) -> list[str]:
@@ -248,19 +272,8 @@ def belief_verdict(belief: dict[str, dict]) -> list[str]:
     FreqPrior -> oracle gap on mSR and mSPL."""
     if "flowmaps" not in belief:
         return []
+    lines = [standing(belief, "flowmaps", column, "belief search, ") for column in ("SR@1", "mSR", "mSPL")]
     summary = {k: v["summary"] for k, v in belief.items()}
-    others = {k: v for k, v in summary.items() if k not in ORACLES and k != "flowmaps"}
-    lines = []
-    for column in ("SR@1", "mSR", "mSPL"):
-        if others:
-            best = max(others, key=lambda k: others[k][column])
-            fm, bv = 100 * summary["flowmaps"][column], 100 * others[best][column]
-            rank = 1 + sum(v[column] > summary["flowmaps"][column] for v in others.values())
-            lines.append(
-                f"- belief search, {column}: flowmaps {fm:.1f} vs best non-oracle {best} {bv:.1f} -> "
-                f"FlowMaps ranks {rank} of {len(others) + 1} non-oracle methods"
-                + paired_note(belief["flowmaps"], belief[best], column)
-            )
     if {"freqprior", "oracle_posterior"} <= set(summary):
         for column in ("mSR", "mSPL"):
             f, p, o = (summary[k][column] for k in ("flowmaps", "freqprior", "oracle_posterior"))
@@ -269,7 +282,7 @@ def belief_verdict(belief: dict[str, dict]) -> list[str]:
                     f"- belief search, {column}: FlowMaps closes {100 * (f - p) / (o - p):.0f} % of the "
                     f"FreqPrior -> OraclePosterior gap"
                 )
-    return lines
+    return [line for line in lines if line]
 
 
 def planner_table(results: Path, habit: int) -> str:
@@ -319,17 +332,13 @@ def receptacle_table(merged: dict[str, dict], habit: int, label: str = "") -> st
     )
 
 
-def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
+def verdict(records: dict[str, dict], dist: dict[str, dict]) -> list[str]:
+    """Each FlowMaps row of the ObjNav table against the best non-oracle method on SR@1 and mSR (`standing`),
+    and its share of the FreqPrior -> OraclePosterior gap on minFDE@50."""
     lines = []
-    flowmaps = [k for k in {**nav, **dist} if k.startswith("flowmaps")]
-    for fm_name in (k for k in flowmaps if k in nav):
-        others = {k: v for k, v in nav.items() if k not in ORACLES and not k.startswith("flowmaps")}
-        for column in ("SR@1", "mSR"):
-            if others:
-                best = max(others, key=lambda k: others[k][column])
-                fm, bv = 100 * nav[fm_name][column], 100 * others[best][column]
-                word = "best" if fm >= bv else "NOT the best"
-                lines.append(f"- {column}: {fm_name} {fm:.1f} vs best non-oracle {best} {bv:.1f} -> FlowMaps is {word}")
+    flowmaps = [k for k in {**records, **dist} if k.startswith("flowmaps")]
+    for fm_name in (k for k in flowmaps if k in records):
+        lines += [standing(records, fm_name, column) for column in ("SR@1", "mSR")]
     for fm_name in (k for k in flowmaps if k in dist):
         if {"freqprior", "oracle_posterior"} <= set(dist):
             f, p, o = (dist[k]["minFDE"] for k in (fm_name, "freqprior", "oracle_posterior"))
@@ -338,7 +347,7 @@ def verdict(nav: dict[str, dict], dist: dict[str, dict]) -> list[str]:
                 f"- minFDE@50: freqprior {p:.3f}, {fm_name} {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
                 f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap"
             )
-    return lines
+    return [line for line in lines if line]
 
 
 def measured(results: Path, habit: int, split: str) -> bool:
@@ -367,7 +376,7 @@ def habit_block(results: Path, habit: int, split: str = DEFAULT_SPLIT, labelled:
         belief_dist_table(dist, habit, label(dist.values())),
         nav_table(records, habit, label(records.values())) if nav else "",
         receptacle_table(receptacles, habit, label(receptacles.values())),
-        "\n".join(verdict(nav, dist)),
+        "\n".join(verdict(records, dist)),
     ]
     return "\n\n".join(part for part in parts if part)
 

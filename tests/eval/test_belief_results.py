@@ -1,14 +1,15 @@
 """The belief sweep's result files: the per-episode record round-trips, and the README's paired
-comparison of two methods is the mean and standard error of their per-episode differences."""
+comparison of two methods is eval.compare's (the difference episode by episode, its interval over homes,
+the verdict)."""
 
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
+from eval.core.comparison import CompareError
 from eval.core.metrics import per_episode_record
-from eval.results.readme_tables import paired_note
+from eval.results.readme_tables import paired_verdict, standing
 from eval.results.runs import write_objnav_result
 
 
@@ -44,53 +45,80 @@ def test_result_file_holds_the_summary_and_every_episode(tmp_path):
     assert set(result["stamp"]) == {"code", "machine"} and result["stamp"]["machine"]["cpu"]
 
 
-def test_paired_note_is_the_per_episode_difference(tmp_path):
-    runs = {}
-    for name, depths in (("a", [1, 1, 2, None, 1]), ("b", [2, 1, 1, 4, None])):
-        write_objnav_result(tmp_path / f"{name}.json", fake_run(tmp_path / name, depths, [2.0] * 5))
-        runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
-    difference = np.array([1, 0, -1, 0, 1], dtype=float)  # SR@1 of a minus b, episode by episode
-    note = paired_note(runs["a"], runs["b"], "SR@1")
-    assert note == (
-        f" (difference {100 * difference.mean():+.1f} ± "
-        f"{100 * difference.std(ddof=1) / np.sqrt(5):.1f} pts, paired over 5 episodes)"
+def _results(tmp_path: Path, runs: dict) -> dict:
+    """Result files of fake runs: name -> (found depths, split, first home); two episodes a home."""
+    records = {}
+    for name, (depths, split, first_home) in runs.items():
+        folder = fake_run(tmp_path / name, depths, [2.0] * len(depths), split, first_home)
+        write_objnav_result(tmp_path / f"{name}.json", folder)
+        records[name] = json.loads((tmp_path / f"{name}.json").read_text())
+    return records
+
+
+def test_paired_verdict_of_a_run_against_itself_is_zero_and_not_distinguishable(tmp_path):
+    run = _results(tmp_path, {"a": ([1, 3, None, 1, 2, 1], None, 1_000_000)})["a"]
+    for column in ("SR@1", "mSR", "mSPL"):
+        assert paired_verdict("a", run, "a", run, column) == (
+            ", difference +0.0 [+0.0, +0.0] pts over 3 homes: not distinguishable at 95 %"
+        )
+
+
+def test_paired_verdict_tells_a_better_run_from_a_worse_one_by_homes(tmp_path):
+    """Found at the first goal in every episode against never: better (and the reverse worse), the difference
+    the per-episode mean, the interval over the 10 homes."""
+    runs = _results(tmp_path, {"good": ([1] * 20, None, 1_000_000), "poor": ([None] * 20, None, 1_000_000)})
+    assert paired_verdict("good", runs["good"], "poor", runs["poor"], "SR@1") == (
+        ", difference +100.0 [+100.0, +100.0] pts over 10 homes: better"
     )
-    msr = np.array([1.0 - 0.9, 0.0, 0.9 - 1.0, 0.0 - 0.7, 1.0 - 0.0])
-    assert f"{100 * msr.mean():+.1f}" in paired_note(runs["a"], runs["b"], "mSR")
-    assert paired_note({"summary": {}}, runs["b"], "SR@1") == ""
-    write_objnav_result(tmp_path / "one.json", fake_run(tmp_path / "one", [1], [2.0]))  # a quick look's one episode
-    assert paired_note(json.loads((tmp_path / "one.json").read_text()), runs["b"], "SR@1") == ""
+    assert paired_verdict("poor", runs["poor"], "good", runs["good"], "mSR").endswith("pts over 10 homes: worse")
+    mixed = _results(tmp_path, {"mixed": ([1, None] * 10, None, 1_000_000)})["mixed"]  # half found, in every home
+    assert paired_verdict("mixed", mixed, "poor", runs["poor"], "SR@1") == (
+        ", difference +50.0 [+50.0, +50.0] pts over 10 homes: better"
+    )
 
 
-@pytest.mark.parametrize("column", ["SR@1", "mSR", "mSPL"])
-def test_paired_note_of_a_run_against_itself_is_zero(tmp_path, column):
-    write_objnav_result(tmp_path / "a.json", fake_run(tmp_path / "a", [1, 3, None], [2.0, 5.0, 1.0]))
-    run = json.loads((tmp_path / "a.json").read_text())
-    assert paired_note(run, run, column) == " (difference +0.0 ± 0.0 pts, paired over 3 episodes)"
+def test_standing_ranks_flowmaps_and_pairs_it_with_the_best_other_row(tmp_path):
+    runs = _results(
+        tmp_path,
+        {
+            "flowmaps": ([1, 2] * 6, None, 1_000_000),
+            "homer": ([1, 1] * 6, None, 1_000_000),
+            "random": ([None, 4] * 6, None, 1_000_000),
+            "oracle_posterior": ([1, 1] * 6, None, 1_000_000),
+        },
+    )
+    for record in runs.values():  # the summary's SR@1, as eval/objnav.py writes it
+        depths = record["per_episode"]["found_depth"]
+        record["summary"] = {"SR@1": sum(d == 1 for d in depths) / len(depths)}
+    line = standing(runs, "flowmaps", "SR@1")
+    assert line.startswith("- SR@1: flowmaps 50.0 vs best non-oracle homer 100.0 -> ranks 2 of 3 non-oracle methods")
+    assert line.endswith(", difference -50.0 [-50.0, -50.0] pts over 6 homes: worse")
+
+
+def test_files_without_their_homes_get_the_rank_alone(tmp_path):
+    runs = _results(tmp_path, {"a": ([1, 2, None, 1], None, 1_000_000), "b": ([2, 1, 1, 4], None, 1_000_000)})
+    older = {"summary": runs["a"]["summary"], "per_episode": dict(runs["a"]["per_episode"])}
+    del older["per_episode"]["home_seed"]
+    assert paired_verdict("a", older, "b", runs["b"], "SR@1") == ""
+    assert paired_verdict("a", {"summary": {}}, "b", runs["b"], "SR@1") == ""
 
 
 def test_runs_on_other_splits_or_other_homes_do_not_pair(tmp_path):
-    """A minival run and a test run, or two runs whose episode of one index is in two homes (one on a seed
-    file's homes), are refused; a record written without a split or homes is minival's and pairs by index."""
-    runs = {}
-    for name, split, first_home in (
-        ("minival", None, 1_000_000),
-        ("test", "test", 2_000_000),
-        ("val100", None, 1_000_025),
-    ):
-        write_objnav_result(
-            tmp_path / f"{name}.json", fake_run(tmp_path / name, [1, 2, None], [2.0] * 3, split, first_home)
-        )
-        runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
+    """A minival run and a test run, or two runs on other homes (one on a seed file's homes), are refused in one
+    line; a record written without a split is minival's."""
+    runs = _results(
+        tmp_path,
+        {
+            "minival": ([1, 2, None, 1], None, 1_000_000),
+            "test": ([1, 2, None, 1], "test", 2_000_000),
+            "val100": ([1, 2, None, 1], None, 1_000_025),
+        },
+    )
     assert runs["test"]["per_episode"]["split"] == "test"
-    with pytest.raises(ValueError, match="the minival split and one on the test split do not pair"):
-        paired_note(runs["minival"], runs["test"], "SR@1")
-    with pytest.raises(ValueError, match="episode 0 is in home 1000000 of one run and 1000025 of the other"):
-        paired_note(runs["minival"], runs["val100"], "SR@1")
-    older = {
-        "per_episode": {k: v for k, v in runs["minival"]["per_episode"].items() if k not in ("split", "home_seed")}
-    }
-    assert "paired over 3 episodes" in paired_note(older, runs["minival"], "SR@1")
+    with pytest.raises(CompareError, match="test is split test, minival split minival"):
+        paired_verdict("minival", runs["minival"], "test", runs["test"], "SR@1")
+    with pytest.raises(CompareError, match="hold different episodes"):
+        paired_verdict("minival", runs["minival"], "val100", runs["val100"], "SR@1")
     with pytest.raises(ValueError, match="rows are of the minival and test splits"):
         per_episode_record(
             [

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from eval import compare, distributional, objnav
+from eval.core import comparison
 from eval.env.episodes import episode_specs
 
 HOMES, EPISODES = 25, 25  # the protocol's numbers: 25 homes, 25 episodes a home
@@ -83,10 +84,10 @@ def test_a_method_against_itself_is_told_apart_in_about_5_percent_of_seeds(tmp_p
             )
             for seed in (0, 1)
         ]
-        result = compare.compare(runs, resamples=1000)
+        result = comparison.compare(runs, resamples=1000)
         for metric in told_apart:
             told_apart[metric] += (
-                compare.verdict(metric, result.difference_bounds[0][metric]) != "not distinguishable at 95 %"
+                comparison.verdict(metric, result.difference_bounds[0][metric]) != "not distinguishable at 95 %"
             )
     assert all(n <= 7 for n in told_apart.values()), told_apart
 
