@@ -68,6 +68,17 @@ def record_run(record: Mapping, label: str | None = None) -> Run:
     return Run(label or record["method"], Path(), "objnav", units, {key: (key[0], key[2]) for key in units})
 
 
+def object_run(per_object: Mapping, habit: int, split: str, label: str) -> Run:
+    """The distributional run a result file holds of one method (its `per_object` record: each object's home,
+    name and values, eval.results.runs.per_object_record), keyed by (habit, split, home, object)."""
+    names = [c for c in per_object if c not in ("home", "object")]
+    keys = [(habit, split, home, name) for home, name in zip(per_object["home"], per_object["object"])]
+    units = {key: {c: float(per_object[c][i]) for c in names} for i, key in enumerate(keys)}
+    if len(units) != len(keys):
+        raise CompareError(f"the result of {label} holds the same object twice")
+    return Run(label, Path(), "distributional", units, {key: (key[0], key[2]) for key in units})
+
+
 def pairing_error(a: Run, b: Run) -> str | None:
     """What keeps two runs from being paired unit by unit, in one line; None when they pair."""
     if a.protocol != b.protocol:

@@ -89,10 +89,11 @@ def distributional(results: Path, habit: int, split: str = DEFAULT_SPLIT) -> dic
     rows = {}
     for path in (result_files.distributional_all(results, split), result_files.distributional(results, habit, split)):
         if path.is_file():
-            methods = json.loads(path.read_text())["methods"]
+            held = json.loads(path.read_text())
+            objects = held.get("per_object", {})  # the habit's own file: each method's objects, for pairing
             rows.update(
-                (name, values["per_habit"][str(habit)])
-                for name, values in methods.items()
+                (name, values["per_habit"][str(habit)] | ({"per_object": objects[name]} if name in objects else {}))
+                for name, values in held["methods"].items()
                 if str(habit) in values.get("per_habit", {})
             )
     if not rows:
@@ -237,18 +238,35 @@ def belief_table(
 
 
 def paired_verdict(name: str, record: dict, best: str, other: dict, column: str) -> str:
-    """ ", difference <d> [<low>, <high>] pts over <H> homes: <verdict>": `record` against `other` on `column`
+    """ ", difference to <best> <d> [<low>, <high>] pts over <H> homes: <verdict>": `record` against `other` on `column`
     paired episode by episode, the interval a bootstrap over homes and the verdict eval.compare's
     (eval.core.comparison); "" where a file holds no per-home record of its episodes (files written before
     they held the homes). Records that do not pair (other splits, homes or episodes) raise a CompareError."""
     if not all("home_seed" in (r.get("per_episode") or {}) for r in (record, other)):
         return ""
-    result = comparison.compare([comparison.record_run(other, best), comparison.record_run(record, name)])
+    return _difference([comparison.record_run(other, best), comparison.record_run(record, name)], column, 100, 1, "pts")
+
+
+def _difference(runs: list, column: str, scale: float, digits: int, unit: str) -> str:
+    """ ", difference <d> [<low>, <high>] <unit> over <H> homes: <verdict>" of runs[1] - runs[0]."""
+    result = comparison.compare(runs)
     d, bounds = result.differences[0][column], result.difference_bounds[0][column]
     return (
-        f", difference {with_interval(d, bounds, 100, 1, signed=True)} pts over {result.homes} homes: "
+        f", difference to {runs[0].label} {with_interval(d, bounds, scale, digits, signed=True)} {unit} over "
+        f"{result.homes} homes: "
         f"{comparison.verdict(column, bounds)}"
     )
+
+
+def object_verdict(name: str, row: dict, other_name: str, other: dict, column: str, habit: int, split: str) -> str:
+    """`paired_verdict` of two distributional rows, object by object, where both hold their objects
+    (`per_object`: the files `eval.results.make` writes); "" where one does not."""
+    if not all(column in r.get("per_object", {}) for r in (row, other)):
+        return ""
+    runs = [
+        comparison.object_run(r["per_object"], habit, split, label) for label, r in ((other_name, other), (name, row))
+    ]
+    return _difference(runs, column, 1, 3, "m" if column.startswith("minFDE") else "nats")
 
 
 def standing(records: dict[str, dict], name: str, column: str, prefix: str = "") -> str:
@@ -332,9 +350,10 @@ def receptacle_table(merged: dict[str, dict], habit: int, label: str = "") -> st
     )
 
 
-def verdict(records: dict[str, dict], dist: dict[str, dict]) -> list[str]:
+def verdict(records: dict[str, dict], dist: dict[str, dict], habit: int, split: str = DEFAULT_SPLIT) -> list[str]:
     """Each FlowMaps row of the ObjNav table against the best non-oracle method on SR@1 and mSR (`standing`),
-    and its share of the FreqPrior -> OraclePosterior gap on minFDE@50."""
+    and its share of the FreqPrior -> OraclePosterior gap on minFDE@50 with its paired difference to
+    FreqPrior (`object_verdict`)."""
     lines = []
     flowmaps = [k for k in {**records, **dist} if k.startswith("flowmaps")]
     for fm_name in (k for k in flowmaps if k in records):
@@ -346,6 +365,7 @@ def verdict(records: dict[str, dict], dist: dict[str, dict]) -> list[str]:
             lines.append(
                 f"- minFDE@50: freqprior {p:.3f}, {fm_name} {f:.3f}, oracle {o:.3f} m -> FlowMaps closes "
                 f"{100 * share:.0f} % of the FreqPrior -> OraclePosterior gap"
+                + object_verdict(fm_name, dist[fm_name], "freqprior", dist["freqprior"], "minFDE", habit, split)
             )
     return [line for line in lines if line]
 
@@ -376,7 +396,7 @@ def habit_block(results: Path, habit: int, split: str = DEFAULT_SPLIT, labelled:
         belief_dist_table(dist, habit, label(dist.values())),
         nav_table(records, habit, label(records.values())) if nav else "",
         receptacle_table(receptacles, habit, label(receptacles.values())),
-        "\n".join(verdict(records, dist)),
+        "\n".join(verdict(records, dist, habit, split)),
     ]
     return "\n\n".join(part for part in parts if part)
 

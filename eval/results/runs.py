@@ -355,20 +355,37 @@ def write_objnav_result(target: Path, run: Path) -> Path:
     )
 
 
+# The per-object values a distributional result file keeps of each method, for paired comparisons.
+PER_OBJECT = ("minFDE", "LogLoss")
+
+
+def per_object_record(rows: list[dict]) -> dict:
+    """A distributional run's objects (rows.jsonl of one method and habit) as what pairs them with another
+    run's (eval.core.comparison.object_run): in row order each object's home and name, and its `PER_OBJECT`
+    values (5 decimals) where every row has them."""
+    record = {"home": [r["home"] for r in rows], "object": [r["object"] for r in rows]}
+    return record | {c: [round(r[c], 5) for r in rows] for c in PER_OBJECT if all(c in r for r in rows)}
+
+
 def add_distributional_result(target: Path, run: Path, method: str, habit: int) -> Path:
     """Add `method`'s run of the distributional protocol on `habit` (its output folder `run`) to the habit's
-    result file: its means under "methods" (in the table's order), the rest of its summary under "runs"."""
+    result file: its means under "methods" (in the table's order), the rest of its summary under "runs", its
+    objects under "per_object" (`per_object_record`, one line a method)."""
     summary = json.loads((run / "summary.json").read_text())
     held = json.loads(target.read_text()) if target.is_file() else {}
     methods = {**held.get("methods", {}), method: summary["methods"][method]}
     runs = {**held.get("runs", {}), method: {k: v for k, v in summary.items() if k != "methods"}}
+    rows = [json.loads(line) for line in (run / "rows.jsonl").read_text().splitlines() if line.strip()]
+    rows = [r for r in rows if r["method"] == method and r["habit"] == habit]
+    per_object = {**held.get("per_object", {}), **({method: per_object_record(rows)} if rows else {})}
     order = {name: i for i, name in enumerate(table_methods("distributional"))}
 
     def ordered(entries: dict) -> dict:
         return dict(sorted(entries.items(), key=lambda item: order.get(item[0], len(order))))
 
     record = {"habits": [habit], "split": summary.get("split", DEFAULT_SPLIT), "methods": ordered(methods)}
-    return write_result(target, {**record, "runs": ordered(runs)})
+    extra = {"per_object": ordered(per_object)} if per_object else {}
+    return write_result(target, {**record, "runs": ordered(runs), **extra}, one_line=tuple(extra))
 
 
 def finish(run: Run, settings: Settings) -> Path:

@@ -59,7 +59,7 @@ def test_paired_verdict_of_a_run_against_itself_is_zero_and_not_distinguishable(
     run = _results(tmp_path, {"a": ([1, 3, None, 1, 2, 1], None, 1_000_000)})["a"]
     for column in ("SR@1", "mSR", "mSPL"):
         assert paired_verdict("a", run, "a", run, column) == (
-            ", difference +0.0 [+0.0, +0.0] pts over 3 homes: not distinguishable at 95 %"
+            ", difference to a +0.0 [+0.0, +0.0] pts over 3 homes: not distinguishable at 95 %"
         )
 
 
@@ -68,12 +68,12 @@ def test_paired_verdict_tells_a_better_run_from_a_worse_one_by_homes(tmp_path):
     the per-episode mean, the interval over the 10 homes."""
     runs = _results(tmp_path, {"good": ([1] * 20, None, 1_000_000), "poor": ([None] * 20, None, 1_000_000)})
     assert paired_verdict("good", runs["good"], "poor", runs["poor"], "SR@1") == (
-        ", difference +100.0 [+100.0, +100.0] pts over 10 homes: better"
+        ", difference to poor +100.0 [+100.0, +100.0] pts over 10 homes: better"
     )
     assert paired_verdict("poor", runs["poor"], "good", runs["good"], "mSR").endswith("pts over 10 homes: worse")
     mixed = _results(tmp_path, {"mixed": ([1, None] * 10, None, 1_000_000)})["mixed"]  # half found, in every home
     assert paired_verdict("mixed", mixed, "poor", runs["poor"], "SR@1") == (
-        ", difference +50.0 [+50.0, +50.0] pts over 10 homes: better"
+        ", difference to poor +50.0 [+50.0, +50.0] pts over 10 homes: better"
     )
 
 
@@ -92,7 +92,7 @@ def test_standing_ranks_flowmaps_and_pairs_it_with_the_best_other_row(tmp_path):
         record["summary"] = {"SR@1": sum(d == 1 for d in depths) / len(depths)}
     line = standing(runs, "flowmaps", "SR@1")
     assert line.startswith("- SR@1: flowmaps 50.0 vs best non-oracle homer 100.0 -> ranks 2 of 3 non-oracle methods")
-    assert line.endswith(", difference -50.0 [-50.0, -50.0] pts over 6 homes: worse")
+    assert line.endswith(", difference to homer -50.0 [-50.0, -50.0] pts over 6 homes: worse")
 
 
 def test_files_without_their_homes_get_the_rank_alone(tmp_path):

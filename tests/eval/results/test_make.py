@@ -108,12 +108,33 @@ def test_each_distributional_run_joins_its_habits_result_file_in_the_tables_orde
         run = Run("distributional", 2, method)
         run.out(settings).mkdir(parents=True)
         (run.out(settings) / "summary.json").write_text(json.dumps(_summary(method, 2, None, minfde)))
+        rows = [  # two objects in each of four homes, the first home's a little worse
+            {"method": method, "habit": 2, "home": home, "object": name, "minFDE": minfde + 0.01 * (home == 10)}
+            for home in range(10, 14)
+            for name in ("Apple", "Book")
+        ]
+        (run.out(settings) / "rows.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         assert runs.state(run, settings).status == "to do"
         runs.finish(run, settings)
         assert runs.state(run, settings).status == "done"
     held = json.loads(result_files.distributional(settings.results, 2).read_text())
     assert list(held["methods"]) == list(held["runs"]) == ["flowmaps", "freqprior"]
-    assert readme_tables.distributional(settings.results, 2)["freqprior"]["minFDE"] == 0.2
+    rows = readme_tables.distributional(settings.results, 2)
+    assert rows["freqprior"]["minFDE"] == 0.2
+    assert rows["flowmaps"]["per_object"] == {
+        "home": [10, 10, 11, 11, 12, 12, 13, 13],
+        "object": ["Apple", "Book"] * 4,
+        "minFDE": [0.11] * 2 + [0.1] * 6,
+    }  # no LogLoss: the rows hold none
+    assert readme_tables.object_verdict(
+        "flowmaps", rows["flowmaps"], "freqprior", rows["freqprior"], "minFDE", 2, "minival"
+    ) == (", difference to freqprior -0.100 [-0.100, -0.100] m over 4 homes: better")
+    assert (
+        readme_tables.object_verdict(
+            "flowmaps", rows["flowmaps"], "freqprior", rows["freqprior"], "LogLoss", 2, "minival"
+        )
+        == ""
+    )
     assert runs.state(Run("distributional", 2, "freqprior", homes=3), settings).detail.endswith("homes all (asked 3)")
     assert runs.state(Run("distributional", 1, "freqprior"), settings).status == "to do"
 
