@@ -90,10 +90,25 @@ def _block(text: str, name: str) -> str:
     return next(m["body"] for m in readme_tables.BLOCK.finditer(text) if m["name"] == name)
 
 
-def _test_split_run(summary_value: float, homes: int = 100) -> dict:
-    """A synthetic ObjNav result of the test split: every rate `summary_value`, intervals over `homes` homes."""
+def _test_split_run(summary_value: float, homes: int = 100, found: int | None = None) -> dict:
+    """A synthetic ObjNav result of the test split: every rate `summary_value`, intervals over `homes` homes,
+    and two episodes a home, the first found at goal `found` (None: neither found)."""
     summary = {**_SUMMARY, **{c: summary_value for c in _SUMMARY if "SR" in c or "SPL" in c}}
-    return {"split": "test", "summary": summary, "intervals": {"homes": homes, "bounds": None}, "failures": {}}
+    per_episode = {
+        "split": "test",
+        "index": list(range(2 * homes)),
+        "home_seed": [2_000_000 + i // 2 for i in range(2 * homes)],
+        "found_depth": [found, None] * homes,
+        "spl_found": [1.0] * (2 * homes),
+    }
+    return {
+        "habit": 2,
+        "split": "test",
+        "summary": summary,
+        "intervals": {"homes": homes, "bounds": None},
+        "failures": {},
+        "per_episode": per_episode,
+    }
 
 
 def test_without_test_split_files_the_readme_and_results_page_stay_as_they_are(tmp_path):
@@ -107,8 +122,8 @@ def test_without_test_split_files_the_readme_and_results_page_stay_as_they_are(t
 def test_test_split_files_take_the_headline_and_move_minival_to_the_development_block(tmp_path, capsys):
     results = tmp_path / "results"
     shutil.copytree(readme_tables.RESULTS, results, ignore=shutil.ignore_patterns("*.png", "ablations", "trials"))
-    for method, rate in (("flowmaps", 0.123), ("random", 0.045)):
-        (results / f"objnav_habit2_{method}_test.json").write_text(json.dumps(_test_split_run(rate)))
+    for method, rate, found in (("flowmaps", 0.123, 1), ("random", 0.045, None)):
+        (results / f"objnav_habit2_{method}_test.json").write_text(json.dumps(_test_split_run(rate, found=found)))
     readme, page = _pages(tmp_path / "pages")
     original = readme.read_text()
     minival = f"{100 * json.loads((results / 'objnav_habit2_flowmaps.json').read_text())['summary']['SR@1']:.1f}"
@@ -121,6 +136,10 @@ def test_test_split_files_take_the_headline_and_move_minival_to_the_development_
     assert "| flowmaps | 12.3 |" in headline and "| random | 4.5 |" in headline
     assert "| homer |" not in headline and f"| flowmaps | {minival}" not in headline  # no minival row
     assert "| habit 2 |" not in headline  # the distributional and receptacle tables have no test files yet
+    assert (  # the claim is the comparison's: the paired difference, its interval over homes, the verdict
+        "- SR@1: flowmaps 12.3 vs best non-oracle random 4.5 -> ranks 1 of 2 non-oracle methods, difference to "
+        "random +50.0 [+50.0, +50.0] pts over 100 homes: better"
+    ) in headline
     development = _block(page.read_text(), "dev-habit2")
     assert "| habit 2, minival split, 25 homes, MuJoCo 4.2.0 | SR@1 |" in development
     assert f"| flowmaps | {minival} [" in development and "| habit 2, minival split, 25 homes | minFDE |" in development
