@@ -248,13 +248,15 @@ def paired_verdict(name: str, record: dict, best: str, other: dict, column: str)
 
 
 def _difference(runs: list, column: str, scale: float, digits: int, unit: str) -> str:
-    """ ", difference <d> [<low>, <high>] <unit> over <H> homes: <verdict>" of runs[1] - runs[0]."""
+    """ ", difference to <A> <d> [<low>, <high>] <unit> over <H> homes: <verdict>" of runs[1] - runs[0] (A);
+    "" under two homes (a quick look), where a bootstrap over homes says nothing."""
+    if len(set(runs[0].homes.values())) < 2:
+        return ""
     result = comparison.compare(runs)
     d, bounds = result.differences[0][column], result.difference_bounds[0][column]
     return (
         f", difference to {runs[0].label} {with_interval(d, bounds, scale, digits, signed=True)} {unit} over "
-        f"{result.homes} homes: "
-        f"{comparison.verdict(column, bounds)}"
+        f"{result.homes} homes: {comparison.verdict(column, bounds)}"
     )
 
 

@@ -95,12 +95,14 @@ def test_standing_ranks_flowmaps_and_pairs_it_with_the_best_other_row(tmp_path):
     assert line.endswith(", difference to homer -50.0 [-50.0, -50.0] pts over 6 homes: worse")
 
 
-def test_files_without_their_homes_get_the_rank_alone(tmp_path):
+def test_files_without_their_homes_or_of_one_home_get_the_rank_alone(tmp_path):
     runs = _results(tmp_path, {"a": ([1, 2, None, 1], None, 1_000_000), "b": ([2, 1, 1, 4], None, 1_000_000)})
     older = {"summary": runs["a"]["summary"], "per_episode": dict(runs["a"]["per_episode"])}
     del older["per_episode"]["home_seed"]
     assert paired_verdict("a", older, "b", runs["b"], "SR@1") == ""
     assert paired_verdict("a", {"summary": {}}, "b", runs["b"], "SR@1") == ""
+    one_home = _results(tmp_path, {"c": ([1, 2], None, 1_000_000), "d": ([2, 1], None, 1_000_000)})  # a quick look
+    assert paired_verdict("c", one_home["c"], "d", one_home["d"], "SR@1") == ""
 
 
 def test_runs_on_other_splits_or_other_homes_do_not_pair(tmp_path):
