@@ -4,10 +4,12 @@
 
 RUN: a run's output folder (eval/objnav.py's, eval/distributional.py's) or a file in it (summary.json,
 run.json, episodes.jsonl, rows.jsonl); a distributional run of several methods names one after a colon,
-`outputs/distributional/D:freqprior`. ObjNav runs are paired episode by episode (habit, split, home,
-target, tau, tau_f), distributional runs object by object (habit, split, home, object); a row without a
-split is a minival one. Runs of another protocol, habit or split, or of other episodes or objects, are
-refused in one line (exit 2).
+`outputs/distributional/D:freqprior`. Or a result file of benchmarks/results that holds its units (the test
+split's: `objnav_habit2_homer_test.json`, `distributional_habit2_test.json:freqprior`), paired with another
+result file (its episodes are keyed by index, not by target and times). ObjNav runs are paired episode
+by episode (habit, split, home, target, tau, tau_f), distributional runs object by object (habit, split,
+home, object); a row without a split is a minival one. Runs of another protocol, habit or split, or of
+other episodes or objects, are refused in one line (exit 2).
 
 For each metric: every run's mean and, for B, C, ... the paired difference to A (B - A) with its 95 %
 interval (eval.core.bootstrap: homes resampled with all their units, the same resamples for every
@@ -29,7 +31,7 @@ import numpy as np
 
 from eval.cli import CommandParser, bounded_int, output_error
 from eval.core import bootstrap, metrics
-from eval.core.comparison import PROTOCOLS, CompareError, Comparison, Run, compare, verdict
+from eval.core.comparison import PROTOCOLS, CompareError, Comparison, Run, compare, object_run, record_run, verdict
 from eval.core.protocol import MINIVAL_HOMES
 from eval.core.records import DEFAULT_SPLIT
 from eval.core.tables import BELIEF_COLUMNS, DISTRIBUTIONAL_COLUMNS, OBJNAV_COLUMNS, markdown_table, with_interval
@@ -72,14 +74,45 @@ def _distributional_units(rows: list[dict], split: str) -> dict:
     return {key: {c: float(r[c]) for c in names} for key, r in zip(keys, rows)}
 
 
+def _result_run(path: Path, method: str | None) -> Run | None:
+    """The run a result file of benchmarks/results holds (`python -m eval.results.make`'s): an ObjNav file's
+    episodes (`per_episode`), or a distributional file's objects of `method` (`per_object`); None where
+    `path` is no such file."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict):
+        return None
+    if "per_episode" in record:
+        if method is not None:
+            raise CompareError(f"{path}: an ObjNav result holds one method; drop ':{method}'")
+        if "home_seed" not in record["per_episode"]:
+            raise CompareError(f"{path} holds no homes of its episodes; compare the run's output folder instead")
+        return record_run(record)
+    if "per_object" in record:
+        objects = record["per_object"]
+        if method is None and len(objects) > 1:
+            raise CompareError(f"{path} holds the methods {', '.join(objects)}; name one: {path}:{next(iter(objects))}")
+        label = method or next(iter(objects))
+        if label not in objects:
+            raise CompareError(f"{path} holds no objects of {label!r}; it holds {', '.join(objects)}")
+        return object_run(objects[label], record["habits"][0], record.get("split", DEFAULT_SPLIT), label)
+    return None
+
+
 def read_run(spec: str) -> Run:
-    """The run `spec` names: a folder, a file in it, or a distributional folder with `:METHOD`."""
+    """The run `spec` names: a folder, a file in it, a distributional folder with `:METHOD`, or a result file
+    of benchmarks/results (a distributional one with `:METHOD`)."""
     path, method = Path(spec), None
     if not path.exists() and ":" in spec:
         path, method = Path(spec.rpartition(":")[0]), spec.rpartition(":")[2]
     folder = path if path.is_dir() else path.parent
     if not path.exists():
         raise CompareError(f"{path} does not exist; give a run's output folder")
+    if path.is_file() and path.suffix == ".json" and path.name not in ("summary.json", "run.json"):
+        if (result := _result_run(path, method)) is not None:
+            return result
     found = [name for name in ROWS_FILES if (folder / name).is_file()]
     if not found:
         raise CompareError(

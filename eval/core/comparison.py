@@ -54,17 +54,22 @@ class Run:
 
 def record_run(record: Mapping, label: str | None = None) -> Run:
     """The ObjNav run a result file holds (its `per_episode` record, `metrics.per_episode_record`), keyed by
-    (habit, split, home, episode index): SR@1, mSR and mSPL of each episode (`metrics.episode_scores`). A
-    CompareError when the record holds no episodes."""
+    (habit, split, home, episode index): each episode's SR@K (K = 1..10), SPL@1/5/10, mSR and mSPL, from its
+    found depth and its SPL at the find (`metrics.episode_scores`). A CompareError when the record holds no
+    episodes."""
     episodes = record.get("per_episode") or {}
     if not episodes.get("index"):
         raise CompareError(f"the result of {label or record.get('method')} holds no per-episode record")
     habit, split = record.get("habit"), episodes.get("split", DEFAULT_SPLIT)
     keys = [(habit, split, home, i) for i, home in zip(episodes["index"], episodes["home_seed"])]
-    units = {
-        key: metrics.episode_scores(depth, spl_found)
-        for key, depth, spl_found in zip(keys, episodes["found_depth"], episodes["spl_found"])
-    }
+    units = {}
+    for key, depth, spl_found in zip(keys, episodes["found_depth"], episodes["spl_found"]):
+        within = {k: float(depth is not None and depth <= k) for k in range(1, 11)}
+        units[key] = {
+            **{f"SR@{k}": v for k, v in within.items()},
+            **{f"SPL@{k}": within[k] * spl_found for k in (1, 5, 10)},
+            **{c: v for c, v in metrics.episode_scores(depth, spl_found).items() if c != "SR@1"},
+        }
     return Run(label or record["method"], Path(), "objnav", units, {key: (key[0], key[2]) for key in units})
 
 

@@ -10,6 +10,7 @@ import pytest
 from eval import compare, distributional, objnav
 from eval.core import comparison
 from eval.env.episodes import episode_specs
+from eval.results.runs import add_distributional_result, write_objnav_result
 
 HOMES, EPISODES = 25, 25  # the protocol's numbers: 25 homes, 25 episodes a home
 
@@ -164,6 +165,48 @@ def test_a_file_without_rows_and_a_run_of_the_other_protocol_are_one_line(tmp_pa
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "random is an ObjNav run, freqprior a distributional one" in err
     assert compare.main([str(a)]) == 2 and "at least two runs" in capsys.readouterr().err
+
+
+def test_result_files_compare_as_their_runs_do(tmp_path, capsys):
+    """benchmarks/results files: an ObjNav result pairs episode by episode with the same differences as its run
+    folders; a distributional file names its method after a colon; files without what pairing needs are
+    refused in one line."""
+    runs = {
+        name: write_objnav_run(tmp_path / name, name, depths_of(seed, rate))
+        for name, seed, rate in (("weak", 3, 0.15), ("good", 4, 0.6))
+    }
+    files = {name: write_objnav_result(tmp_path / f"{name}.json", folder) for name, folder in runs.items()}
+    assert compare.main([str(runs["weak"]), str(runs["good"]), "--plot", str(tmp_path / "a.png")]) == 0
+    from_folders = verdicts(capsys.readouterr().out)
+    assert compare.main([str(files["weak"]), str(files["good"]), "--plot", str(tmp_path / "b.png")]) == 0
+    from_files = verdicts(capsys.readouterr().out)
+    assert from_files["SR@1"] == from_folders["SR@1"] == ["better"]
+    assert all(from_files[m] == from_folders[m] for m in ("SR@5", "SR@10", "mSR", "mSPL"))
+    assert compare.main([f"{files['weak']}:weak", str(files["good"])]) == 2
+    assert "an ObjNav result holds one method" in capsys.readouterr().err
+    older = json.loads(files["weak"].read_text())
+    del older["per_episode"]["home_seed"]
+    (tmp_path / "older.json").write_text(json.dumps(older))
+    assert compare.main([str(tmp_path / "older.json"), str(files["good"])]) == 2
+    assert "holds no homes of its episodes" in capsys.readouterr().err
+
+    target = tmp_path / "distributional_habit1.json"
+    for method, minfde in (("freqprior", 0.2), ("flowmaps", 0.1)):
+        folder = tmp_path / f"d_{method}"
+        folder.mkdir()
+        (folder / "summary.json").write_text(
+            json.dumps({"habits": [1], "split": "minival", "methods": {method: {"minFDE": minfde}}})
+        )
+        rows = [
+            {"method": method, "habit": 1, "home": home, "object": "Apple", "minFDE": minfde + 0.01 * home}
+            for home in range(HOMES)
+        ]
+        (folder / "rows.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        add_distributional_result(target, folder, method, 1)
+    assert compare.main([f"{target}:freqprior", f"{target}:flowmaps", "--plot", str(tmp_path / "c.png")]) == 0
+    assert verdicts(capsys.readouterr().out)["minFDE"] == ["better"]
+    assert compare.main([str(target), f"{target}:flowmaps"]) == 2
+    assert "holds the methods flowmaps, freqprior; name one" in capsys.readouterr().err
 
 
 def test_distributional_runs_pair_object_by_object_and_lower_minfde_is_better(data_root, tmp_path, capsys):
