@@ -29,8 +29,11 @@ from sim.dataset import EVALUATION_SPLITS, HABIT_IDS
 from eval.cli import DEFAULT_WORKERS, CommandParser, add_data_option, positive_int
 from eval.methods.registry import method_names
 from eval.results import runs as runs_module
+from eval.results.reap import tree_cpu_s
 from eval.results.result_files import RESULTS, TABLES, table_methods
 from eval.results.runs import ComputeRecord, Run, Settings, State, short, shown
+
+PROGRESS_S = 60.0  # how often a running command's times so far are written to the compute record
 
 
 def parse_args(argv=None):
@@ -106,12 +109,28 @@ def print_plan(planned: list[tuple[Run, State]], settings: Settings) -> None:
             print(f"          {shown(run.command(settings, st.continues))}")
 
 
+def wait_recording(process: subprocess.Popen, progress, every_s: float = PROGRESS_S) -> int:
+    """Wait for `process`, calling progress(wall_s, cpu_s) with its time so far every `every_s` seconds."""
+    started = time.perf_counter()
+    while True:
+        try:
+            return process.wait(timeout=every_s)
+        except subprocess.TimeoutExpired:
+            progress(time.perf_counter() - started, tree_cpu_s(process.pid))
+
+
 def execute(run: Run, st: State, settings: Settings, record: ComputeRecord, label: str) -> int:
     """Run one command, its output into its log; record its times; write its result. 0, or its exit status."""
     command, log = run.command(settings, st.continues), run.log(settings)
     log.parent.mkdir(parents=True, exist_ok=True)
     print(f"{label} {run.name}: started ({st.detail}; log {short(log)})", flush=True)
     before, started = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+    carried = record.carried(run)
+
+    def progress(wall: float, cpu: float) -> None:  # a killed attempt leaves its times up to the last of these
+        record.add(run, command, wall, cpu, False, settings.workers, carried)
+        record.write()
+
     with open(log, "a") as sink:
         sink.write(f"$ {shown(command)}\n")
         sink.flush()
@@ -120,7 +139,7 @@ def execute(run: Run, st: State, settings: Settings, record: ComputeRecord, labe
             [sys.executable, "-m", "eval.results.reap", *command], stdout=sink, stderr=subprocess.STDOUT
         )
         try:
-            code = process.wait()
+            code = wait_recording(process, progress)
         except KeyboardInterrupt:  # the command got the interrupt too: let it stop, keep its time
             try:
                 process.wait(timeout=60)
@@ -136,7 +155,7 @@ def execute(run: Run, st: State, settings: Settings, record: ComputeRecord, labe
             result = runs_module.finish(run, settings)
         except (OSError, ValueError, KeyError) as exc:  # the command wrote no usable output
             problem = f"its output cannot be read ({exc})"
-    record.add(run, command, wall, cpu, result is not None, settings.workers)
+    record.add(run, command, wall, cpu, result is not None, settings.workers, carried)
     record.write()
     if code is None:
         print(f"{label} {run.name}: interrupted after {wall:.0f} s; run the same command again to go on", flush=True)

@@ -15,6 +15,8 @@ import subprocess
 import sys
 import time
 
+import psutil
+
 PR_SET_CHILD_SUBREAPER = 36  # linux/prctl.h
 ORPHANS_WAIT_S = 60.0  # how long the processes the command left behind are waited for
 
@@ -24,6 +26,24 @@ def become_subreaper() -> bool:
     if not sys.platform.startswith("linux"):
         return False
     return ctypes.CDLL(None, use_errno=True).prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) == 0
+
+
+def tree_cpu_s(pid: int) -> float:
+    """CPU seconds spent so far by process `pid` and its descendants, live ones and the ones waited for:
+    a running command's time, for a record kept while it runs. 0 for a process that has gone."""
+    try:
+        tree = [psutil.Process(pid)]
+        tree += tree[0].children(recursive=True)
+    except psutil.Error:
+        return 0.0
+    total = 0.0
+    for process in tree:
+        try:
+            times = process.cpu_times()
+        except psutil.Error:  # ended between the listing and the reading: its parent counts it once waited for
+            continue
+        total += times.user + times.system + times.children_user + times.children_system
+    return total
 
 
 def reap_orphans(deadline: float) -> None:

@@ -411,10 +411,27 @@ class ComputeRecord:
         held = _read(self.path) or {}
         self.split, self.runs = split, held.get("runs", {})
 
-    def add(self, run: Run, command: list[str], wall_s: float, cpu_s: float, finished: bool, workers: int) -> None:
-        """Record an attempt at `run`: an unfinished entry (an interrupted attempt) adds its times to the next."""
+    def carried(self, run: Run) -> tuple[float, float, int]:
+        """(wall_s, cpu_s, attempts) of `run`'s earlier unfinished attempts, which the next attempt adds to."""
         before = self.runs.get(run.stem, {})
-        carried = not before.get("finished", True)
+        if before.get("finished", True):
+            return 0.0, 0.0, 0
+        return before.get("wall_s", 0.0), before.get("cpu_s", 0.0), before.get("attempts", 0)
+
+    def add(
+        self,
+        run: Run,
+        command: list[str],
+        wall_s: float,
+        cpu_s: float,
+        finished: bool,
+        workers: int,
+        carried: tuple[float, float, int] | None = None,
+    ) -> None:
+        """Record an attempt at `run`: an unfinished entry (an interrupted attempt) adds its times to the next.
+        `carried` is what the earlier attempts spent (`carried(run)` taken when this attempt began), for an
+        attempt recorded while it runs; by default the entry held now."""
+        carried_wall, carried_cpu, attempts = self.carried(run) if carried is None else carried
         self.runs[run.stem] = {
             "table": run.table,
             "habit": run.habit,
@@ -422,9 +439,9 @@ class ComputeRecord:
             "homes": run.homes,
             "episodes": run.episodes,
             "workers": workers,
-            "wall_s": round(wall_s + carried * before.get("wall_s", 0.0), 1),
-            "cpu_s": round(cpu_s + carried * before.get("cpu_s", 0.0), 1),
-            "attempts": 1 + carried * before.get("attempts", 0),
+            "wall_s": round(wall_s + carried_wall, 1),
+            "cpu_s": round(cpu_s + carried_cpu, 1),
+            "attempts": 1 + attempts,
             "finished": finished,
             "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
             "cpu": cpu_model(),

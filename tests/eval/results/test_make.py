@@ -153,6 +153,31 @@ def test_an_unfinished_attempt_adds_its_time_to_the_next_and_only_finished_runs_
     assert held["tables"] == {"objnav": {"runs": 1, "wall_s": 15.0, "cpu_s": 12.0}} and held["split"] == "test"
 
 
+def test_a_running_attempt_is_recorded_as_it_goes_so_a_killed_one_leaves_its_time(tmp_path):
+    """While a command runs, its times so far (its child's CPU among them) are written as an unfinished
+    entry; an attempt killed then (no last write) leaves them, and the next attempt adds its own once."""
+    record, run = ComputeRecord(tmp_path, "test"), Run("objnav", 2, "random", "test")
+    spin = "import time; t = time.process_time(); exec('while time.process_time() - t < 0.6: pass')"
+    command = [sys.executable, "-c", f"import subprocess, sys; subprocess.run([sys.executable, '-c', {spin!r}])"]
+    carried, seen = record.carried(run), []
+
+    def progress(wall: float, cpu: float) -> None:
+        seen.append((wall, cpu))
+        record.add(run, command, wall, cpu, False, 1, carried)
+
+    assert make.wait_recording(subprocess.Popen(command), progress, every_s=0.25) == 0
+    assert len(seen) >= 2 and seen[-1][1] > seen[0][1] > 0 and seen[-1][1] >= 0.3  # the grandchild's CPU
+    record.write()  # the attempt is killed here: its last progress is what stays
+    held = ComputeRecord(tmp_path, "test")
+    assert held.carried(run) == (round(seen[-1][0], 1), round(seen[-1][1], 1), 1)
+    again = held.carried(run)
+    held.add(run, command, 2.0, 1.0, False, 1, again)  # the next attempt's own progress, twice
+    held.add(run, command, 3.0, 2.0, True, 1, again)
+    entry = held.runs[run.stem]
+    assert entry["attempts"] == 2 and entry["finished"]
+    assert entry["cpu_s"] == round(round(seen[-1][1], 1) + 2.0, 1)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the child subreaper is Linux's")
 def test_the_cpu_time_of_processes_a_command_leaves_behind_is_counted():
     """The command starts a process that outlives it and spins for 0.5 s: through eval.results.reap its
