@@ -240,6 +240,17 @@ def cpu_long() -> FlowMapsConfig:
     )
 
 
+def cpu_deep() -> FlowMapsConfig:
+    """`cpu_without_box` (the recipe of habit 3's shipped model) with six map-encoder and six CDiT blocks
+    instead of four each (N_T = N_C = 6; width, heads and run length kept): about 1.5 times the compute a
+    step, what 3 hours a habit allow beside a second training. A trial on habit 3, whose learning curve is
+    flat from 10800 steps and on which the box did not help (docs/flowmaps_development.md)."""
+    base = cpu_without_box()
+    return dataclasses.replace(
+        base, name="cpu_deep", network=dataclasses.replace(base.network, encoder_depth=6, cdit_depth=6)
+    )
+
+
 def ablation() -> FlowMapsConfig:
     """The shared recipe of the ablation study: `cpu_without_box` with a quarter of the flow steps (4500,
     the cosine schedule shortened with it), so that one habit's base and five ablations train in about
@@ -257,6 +268,7 @@ CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {
     "cpu_without_box": cpu_without_box,
     "cpu_query_token": cpu_query_token,
     "cpu_long": cpu_long,
+    "cpu_deep": cpu_deep,
     "ablation": ablation,
 }
 # The earlier recipes a shipped checkpoint of a configuration may still hold (under that configuration's name)

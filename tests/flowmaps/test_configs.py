@@ -95,3 +95,10 @@ def test_the_length_trial_differs_from_cpu_only_in_its_steps():
     base, long = CONFIGS["cpu"](), CONFIGS["cpu_long"]()
     assert long.flow_training.iterations == 27_000 and base.flow_training.iterations == 18_000
     assert dataclasses.replace(long, name="cpu", flow_training=base.flow_training) == base
+
+
+def test_the_depth_trial_differs_from_its_base_only_in_its_blocks():
+    base, deep = CONFIGS["cpu_without_box"](), CONFIGS["cpu_deep"]()
+    assert (deep.network.encoder_depth, deep.network.cdit_depth) == (6, 6)
+    assert (base.network.encoder_depth, base.network.cdit_depth) == (4, 4)
+    assert dataclasses.replace(deep, name="cpu_without_box", network=base.network) == base
