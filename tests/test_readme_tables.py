@@ -152,3 +152,28 @@ def test_test_split_files_take_the_headline_and_move_minival_to_the_development_
     assert readme_tables.main(["--readme", str(readme), "--results", str(results), "--check"]) == 0
     assert readme_tables.main(["--readme", str(readme), "--results", str(results)]) == 0
     assert (readme.read_text(), page.read_text()) == written  # rendering again changes nothing
+
+
+def test_the_compute_table_counts_finished_runs_by_table_against_the_plan(tmp_path):
+    record = {
+        "split": "test",
+        "runs": {
+            "objnav_habit2_homer": {"table": "objnav", "wall_s": 3600.0, "cpu_s": 1800.0, "finished": True},
+            "objnav_habit2_sgm": {"table": "objnav", "wall_s": 360.0, "cpu_s": 300.0, "finished": False},
+            "distributional_habit2_flowmaps": {
+                "table": "distributional",
+                "wall_s": 720.0,
+                "cpu_s": 720.0,
+                "finished": True,
+            },
+        },
+    }
+    for entry in record["runs"].values():
+        entry |= {"cpu": "AMD EPYC", "cores": 2, "workers": 1}
+    assert readme_tables.compute_table(tmp_path) == ""  # no record, no table
+    (tmp_path / "make_results_test.json").write_text(json.dumps(record))
+    lines = readme_tables.compute_table(tmp_path).splitlines()
+    assert "| objnav | 1 of 27 | 1.00 | 0.50 |" in lines  # the unfinished attempt does not count
+    assert "| distributional | 1 of 15 | 0.20 | 0.20 |" in lines and "| receptacle | 0 of 6 | 0.00 | 0.00 |" in lines
+    assert "| all | 2 of 69 | 1.20 | 0.70 |" in lines
+    assert "AMD EPYC, 2 cores; workers: 2 runs on 1" in lines[-1]

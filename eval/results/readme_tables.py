@@ -41,6 +41,7 @@ import argparse
 import json
 import re
 import sys
+from collections import Counter
 from pathlib import Path
 
 from sim.dataset import HABIT_IDS
@@ -64,11 +65,12 @@ from eval.core.tables import (
 from eval.methods.registry import method_names
 from eval.results import result_files
 from eval.results.result_files import RESULTS, SPLIT_HOMES, table_methods
+from eval.results.runs import plan
 
 README = REPOSITORY / "README.md"
 # The other files with generated blocks, relative to the README's folder: written and checked with it
 # (required beside the project's README.md, taken where present beside any other).
-PAGES = ("docs/results.md",)
+PAGES = ("docs/results.md", "benchmarks/README.md")
 # The split the headline tables show once its result files exist, and the page the minival tables then go to.
 HEADLINE_SPLIT = "test"
 DEVELOPMENT_PAGE = "docs/results.md"
@@ -414,6 +416,33 @@ def belief_block(results: Path, habit: int, planner: str, split: str = DEFAULT_S
     return table + "\n\n" + "\n".join(belief_verdict(belief))
 
 
+def compute_table(results: Path, split: str = HEADLINE_SPLIT) -> str:
+    """What measuring `split`'s tables took (`make results`, its record make_results_<split>.json): per table
+    the runs finished of those planned and their wall and CPU hours, then the machine and the workers."""
+    path = results / f"make_results_{split}.json"
+    if not path.is_file():
+        return ""
+    held = json.loads(path.read_text())
+    finished = [entry for entry in held["runs"].values() if entry["finished"]]
+    planned = Counter(run.table for run in plan(result_files.TABLES, HABIT_IDS, split=split))
+    rows = []
+    for table in result_files.TABLES:
+        mine = [entry for entry in finished if entry["table"] == table]
+        wall, cpu = (sum(entry[key] for entry in mine) / 3600 for key in ("wall_s", "cpu_s"))
+        rows.append([table, f"{len(mine)} of {planned[table]}", f"{wall:.2f}", f"{cpu:.2f}"])
+    wall, cpu = (sum(entry[key] for entry in finished) / 3600 for key in ("wall_s", "cpu_s"))
+    rows.append(["all", f"{len(finished)} of {sum(planned.values())}", f"{wall:.2f}", f"{cpu:.2f}"])
+    machines = sorted({f"{entry['cpu']}, {entry['cores']} cores" for entry in finished})
+    workers = Counter(entry["workers"] for entry in finished)
+    shown = ", ".join(f"{count} runs on {n}" for n, count in sorted(workers.items()))
+    header = [f"{split} split, `make results`", "runs finished", "wall (h)", "CPU (h)"]
+    return (
+        markdown_table(header, rows)
+        + f"\n\nMachine: {'; '.join(machines) or 'none recorded'}; workers: {shown or 'none'} "
+        + f"(`benchmarks/results/{path.name}`, each run's command and attempts)."
+    )
+
+
 def blocks(results: Path = RESULTS) -> dict[str, str]:
     """Every table the README and its pages show, by the name of its generated block, from the result files
     in `results`: a habit's headline and belief-search blocks on the test split where it is measured (the
@@ -436,6 +465,7 @@ def blocks(results: Path = RESULTS) -> dict[str, str]:
     if ablation_results.is_file():
         result = json.loads(ablation_results.read_text())
         rendered["ablations"], rendered["ablations-habits"] = summary_tables(result, "####"), habit_tables(result)
+    rendered[f"compute-{HEADLINE_SPLIT}"] = compute_table(results)
     noise = sorted(results.glob("ablation_seed_noise_habit*.json"))  # benchmarks/ablation_seed_noise.py
     if noise:
         rendered["ablations-seed-noise"] = "\n".join(seed_noise_table(json.loads(p.read_text())) for p in noise)
