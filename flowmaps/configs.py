@@ -271,15 +271,18 @@ CONFIGS: dict[str, Callable[[], FlowMapsConfig]] = {
     "cpu_deep": cpu_deep,
     "ablation": ablation,
 }
-# The earlier recipes a shipped checkpoint of a configuration may still hold (under that configuration's name)
-# until its habit's model is retrained: each habit's model is replaced only where the new recipe measured better.
-EARLIER_RECIPES: dict[str, tuple[str, ...]] = {"cpu": ("cpu_without_box",)}
+# The other recipes a shipped checkpoint of a configuration may hold (under that configuration's name): each
+# habit's model is replaced only where a recipe measured better on that habit's development homes, so the
+# habits' `cpu` models differ (docs/flowmaps_development.md#where-the-shipped-models-stand).
+SHIPPED_RECIPES: dict[str, tuple[str, ...]] = {"cpu": ("cpu_without_box", "cpu_long")}
 
 
 def recipe_of(config: FlowMapsConfig) -> str:
-    """The configuration a saved config is, value for value: its own name's, or an earlier recipe shipped under
-    that name (`EARLIER_RECIPES`); a ValueError where it is neither."""
-    for name in (config.name, *EARLIER_RECIPES.get(config.name, ())):
+    """The configuration a saved config is, value for value: its own name's, or another recipe shipped under
+    that name (`SHIPPED_RECIPES`); a ValueError where it is neither."""
+    for name in (config.name, *SHIPPED_RECIPES.get(config.name, ())):
         if name in CONFIGS and dataclasses.replace(CONFIGS[name](), name=config.name) == config:
             return name
-    raise ValueError(f"the saved {config.name} config is neither the {config.name} recipe nor an earlier one")
+    raise ValueError(
+        f"the saved {config.name} config is neither the {config.name} recipe nor one shipped under its name"
+    )

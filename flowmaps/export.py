@@ -6,8 +6,9 @@ statistics, and provenance (data set, training steps, code version, validation l
 Writes <out>/habit<h>/<config>/ (a checkpoint `FlowMapsPredictor.from_checkpoint` loads) and
 <out>/habit<h>/freq_prior.json (the FreqPrior table of the same train split). `--as NAME` ships a run of a
 trial configuration under the name of the configuration it now equals, value for value (`--config
-cpu_query_token --as cpu` once `cpu` is that recipe): written to <out>/habit<h>/<NAME>/, the name the
-trial was trained as kept in the provenance.
+cpu_query_token --as cpu` once `cpu` is that recipe), or of one of the recipes shipped under that name
+(`flowmaps.configs.SHIPPED_RECIPES`: `--config cpu_long --as cpu`): written to <out>/habit<h>/<NAME>/, the
+name the trial was trained as kept in the provenance.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from sim.dataset import HABIT_IDS, split_files
 import torch
 
 from flowmaps.checkpoints import load_checkpoint, read_checkpoint_config, save_checkpoint
-from flowmaps.configs import CONFIGS
+from flowmaps.configs import CONFIGS, SHIPPED_RECIPES, recipe_of
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.train import CHECKPOINT_DIR
 from flowmaps.vae import VAE
@@ -52,12 +53,14 @@ def export(habit: int, config_name: str, runs: Path, data: Path, out: Path, name
             raise ValueError(f"--as {name}: no such configuration; choose from {', '.join(sorted(CONFIGS))}")
         renamed = dataclasses.replace(config, name=name)
         differing = sorted(k for k, v in renamed.to_dict().items() if CONFIGS[name]().to_dict()[k] != v)
-        if differing:
+        if differing and trained_as not in SHIPPED_RECIPES.get(name, ()):
+            shipped = ", ".join(SHIPPED_RECIPES.get(name, ()))
             raise ValueError(
                 f"--as {name}: the run's {trained_as} recipe is not the {name} recipe (they differ in "
-                f"{', '.join(differing)})"
+                f"{', '.join(differing)})" + (f" nor one shipped under its name ({shipped})" if shipped else "")
             )
         config = renamed
+        recipe_of(config)  # a recipe shipped under the name is its own, value for value
     network, vae = FlowMapsNetwork(config.network, config.latent_dim), VAE(config.vae, config.latent_dim)
     checkpoint = load_checkpoint(source, {"ema": network, "vae": vae})
     vae_checkpoint = load_checkpoint(run / "vae" / CHECKPOINT_DIR, {"vae": VAE(config.vae, config.latent_dim)})

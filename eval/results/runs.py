@@ -239,7 +239,8 @@ def _read(path: Path) -> dict | None:
 
 def recorded_key(run: Run, results: Path) -> tuple[dict, list[dict], Path] | None:
     """The key of the result of `run`'s table, habit and method, the checkpoint records of what that result
-    loaded, and the file that holds it; None when there is none (no file, or none of this method)."""
+    loaded (None for an ObjNav result that records no provenance), and the file that holds it; None when
+    there is none (no file, or none of this method)."""
     path = run.result(results)
     if run.table == "distributional":
         for source in (path, result_files.distributional_all(results, run.split)):
@@ -254,7 +255,8 @@ def recorded_key(run: Run, results: Path) -> tuple[dict, list[dict], Path] | Non
         return None
     if run.table == "receptacle":
         return _receptacle_key(record), record.get("loaded", []), path
-    return _objnav_key(record), (record.get("provenance") or {}).get("checkpoints", []), path
+    provenance = record.get("provenance")
+    return _objnav_key(record), None if provenance is None else provenance.get("checkpoints", []), path
 
 
 @functools.cache
@@ -311,7 +313,9 @@ def state(run: Run, settings: Settings) -> State:
     if found is not None:
         key, loaded, source = found
         why = difference(key, run.key())
-        changed = None if why else changed_input(loaded, run.habit)
+        if loaded is None and not why:  # an older result: what it loaded, and on which release, is unknown
+            why = "it records no provenance (the checkpoints it loaded and the MuJoCo release are unknown)"
+        changed = None if why or loaded is None else changed_input(loaded, run.habit)
         if not why and not changed:
             return State("done", f"in {source.name}")
         why = why or f"{changed} changed since"

@@ -13,7 +13,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from flowmaps.checkpoints import MODEL_FILE, CheckpointError, load_checkpoint, read_checkpoint_config, save_checkpoint
-from flowmaps.configs import CONFIGS, EARLIER_RECIPES, recipe_of
+from flowmaps.configs import CONFIGS, SHIPPED_RECIPES, recipe_of
 from flowmaps.network import FlowMapsNetwork
 from flowmaps.predict import FlowMapsPredictor
 from flowmaps.tokens import scene_from_arrays
@@ -130,7 +130,7 @@ def test_shipped_checkpoint_matches_its_config_and_samples(metadata):
     directory = metadata.parent
     config = read_checkpoint_config(directory)
     assert config.name == directory.name
-    assert recipe_of(config) in (directory.name, *EARLIER_RECIPES.get(directory.name, ())), (
+    assert recipe_of(config) in (directory.name, *SHIPPED_RECIPES.get(directory.name, ())), (
         f"{directory}: retrain or re-export; the {directory.name} config changed"
     )
     assert (directory.parent / "freq_prior.json").is_file()

@@ -85,7 +85,7 @@ def test_a_saved_config_is_its_recipe_or_an_earlier_one_shipped_under_its_name()
     earlier = dataclasses.replace(CONFIGS["cpu_without_box"](), name="cpu")
     assert recipe_of(earlier) == "cpu_without_box"
     changed = dataclasses.replace(earlier, latent_dim=16)
-    with pytest.raises(ValueError, match="neither the cpu recipe nor an earlier one"):
+    with pytest.raises(ValueError, match="neither the cpu recipe nor one shipped under its name"):
         recipe_of(changed)
     with pytest.raises(ValueError):
         recipe_of(dataclasses.replace(CONFIGS["cpu_without_box"](), name="paper"))

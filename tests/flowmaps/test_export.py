@@ -9,10 +9,12 @@ from sim.dataset import stream_samples
 import numpy as np
 import torch
 
+import flowmaps.configs
 import flowmaps.data
 from flowmaps import export, train_vae
 from flowmaps import train as train_module
 from flowmaps.checkpoints import read_checkpoint_config
+from flowmaps.configs import recipe_of
 from flowmaps.predict import FlowMapsPredictor
 
 
@@ -88,3 +90,8 @@ def test_train_vae_train_and_export_end_to_end(data_root, tmp_path, monkeypatch,
     assert export.main([*ship, "--out", str(tmp_path / "refused"), "--as", "other"]) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and "differ in rest_on_surfaces" in error and not (tmp_path / "refused").exists()
+    # A recipe shipped under another configuration's name (as habit 1's `cpu_long` is under `cpu`) goes as it.
+    monkeypatch.setitem(flowmaps.configs.SHIPPED_RECIPES, "other", ("tiny",))
+    assert export.main([*ship, "--out", str(tmp_path / "shipped_as"), "--as", "other"]) == 0
+    held = read_checkpoint_config(tmp_path / "shipped_as" / "habit1" / "other")
+    assert held.name == "other" and recipe_of(held) == "tiny"
