@@ -45,8 +45,25 @@ def test_the_plan_holds_every_tables_runs_of_the_methods_that_need_no_server(tmp
 
 
 def test_the_shipped_minival_results_are_recognised_as_done(capsys):
+    """Every shipped minival result is done but those that record no provenance (older ObjNav files, whose
+    checkpoints and MuJoCo release are unknown): those are to do, and say why."""
     assert make.main(["--split", "minival", "--list"]) == 0
-    assert "69 runs, 69 done, 0 to run" in capsys.readouterr().out
+    lines = capsys.readouterr().out.splitlines()
+    assert "69 runs" in lines[0]
+    planned = [line for line in lines if line.startswith(("  done ", "  to do ", "  resume "))]
+    assert len(planned) == 69
+    for line in planned:
+        if not line.startswith("  done "):
+            assert " objnav habit " in line and "it records no provenance" in line, line
+
+
+def test_a_result_without_provenance_is_to_do(tmp_path):
+    run = Run("objnav", 1, "random", "minival")
+    record = {"method": "random", "habit": 1, "seed": 0, "summary": {}}
+    run.result(tmp_path).write_text(json.dumps(record))
+    settings = Settings(results=tmp_path, outputs=tmp_path / "outputs", workers=1, data=tmp_path / "data")
+    held = runs.state(run, settings)
+    assert held.status == "to do" and "records no provenance" in held.detail
 
 
 def test_a_run_is_measured_once_recorded_and_continued_in_its_folder(data_root, tmp_path, capsys):
