@@ -78,12 +78,22 @@ def test_a_cell_shows_its_interval_where_the_result_file_records_one():
 
 
 def _pages(folder: Path) -> tuple[Path, Path]:
-    """Copies of README.md and docs/results.md in `folder`, as the tables command writes them."""
+    """Copies of README.md and docs/results.md in `folder`, as the tables command writes them, the results
+    page without its development split's section (which the command writes where a block is missing)."""
     readme, page = folder / "README.md", folder / "docs" / "results.md"
     page.parent.mkdir(parents=True)
     readme.write_text((REPO / "README.md").read_text())
-    page.write_text((REPO / "docs" / "results.md").read_text())
+    text = (REPO / "docs" / "results.md").read_text()
+    page.write_text(text.split("\n" + readme_tables.DEVELOPMENT_HEADING)[0])
     return readme, page
+
+
+def _minival_results(folder: Path) -> Path:
+    """A copy of benchmarks/results without the test split's files (and without figures and trials)."""
+    shutil.copytree(
+        readme_tables.RESULTS, folder, ignore=shutil.ignore_patterns("*.png", "ablations", "trials", "*_test.json")
+    )
+    return folder
 
 
 def _block(text: str, name: str) -> str:
@@ -111,17 +121,21 @@ def _test_split_run(summary_value: float, homes: int = 100, found: int | None = 
     }
 
 
-def test_without_test_split_files_the_readme_and_results_page_stay_as_they_are(tmp_path):
-    readme, page = _pages(tmp_path)
-    before = readme.read_bytes(), page.read_bytes()
-    assert readme_tables.main(["--readme", str(readme), "--results", str(readme_tables.RESULTS)]) == 0
-    assert (readme.read_bytes(), page.read_bytes()) == before
+def test_without_test_split_files_the_headline_is_minival_unlabelled_and_no_development_block(tmp_path):
+    results = _minival_results(tmp_path / "results")
+    readme, page = _pages(tmp_path / "pages")
+    assert readme_tables.main(["--readme", str(readme), "--results", str(results)]) == 0
     assert "dev-habit" not in page.read_text()
+    for habit in (1, 2, 3):
+        headline = _block(readme.read_text(), f"habit{habit}")
+        assert f"| habit {habit} | minFDE |" in headline and "test split" not in headline
+    written = readme.read_bytes(), page.read_bytes()
+    assert readme_tables.main(["--readme", str(readme), "--results", str(results)]) == 0
+    assert (readme.read_bytes(), page.read_bytes()) == written
 
 
 def test_test_split_files_take_the_headline_and_move_minival_to_the_development_block(tmp_path, capsys):
-    results = tmp_path / "results"
-    shutil.copytree(readme_tables.RESULTS, results, ignore=shutil.ignore_patterns("*.png", "ablations", "trials"))
+    results = _minival_results(tmp_path / "results")
     for method, rate, found in (("flowmaps", 0.123, 1), ("random", 0.045, None)):
         (results / f"objnav_habit2_{method}_test.json").write_text(json.dumps(_test_split_run(rate, found=found)))
     readme, page = _pages(tmp_path / "pages")
