@@ -7,7 +7,7 @@ import torch
 from flowmaps import inference
 from flowmaps.flow import SOLVERS, ode_solve
 from flowmaps.predict import FlowMapsPredictor
-from flowmaps.tokens import CENTRE_MAX, CENTRE_MIN, denormalise_boxes
+from flowmaps.tokens import CENTRE_MAX, CENTRE_MIN, denormalise_boxes, object_token_indices
 from flowmaps.vae import VAE, LatentStatistics
 
 REPO = Path(__file__).resolve().parents[2]
@@ -56,27 +56,30 @@ def test_sample_boxes_wants_one_scene(predictor, scenes):
 
 
 def test_euler_at_20_evaluations_gives_the_samples_of_20_steps_of_0_05_bit_for_bit(random_scene):
-    """The shipped habit-1 model: the default sampler (euler, nfe 20) equals, bit for bit, 20 explicit
-    Euler steps z <- z + 0.05 v(z, 0.05 k) through the same plan and frozen graphs, written out here."""
+    """The shipped habit-1 model (conditioned on the queried objects' boxes): the default sampler (euler,
+    nfe 20) equals, bit for bit, 20 explicit Euler steps z <- z + 0.05 v(z, 0.05 k) through the same plan
+    and frozen graphs, written out here."""
     predictor = FlowMapsPredictor.from_checkpoint(REPO / "checkpoints" / "habit1" / "cpu")
-    assert (predictor.solver, predictor.nfe) == ("euler", 20)
-    scene, queries, tau_f = (
+    assert (predictor.solver, predictor.nfe) == ("euler", 20) and predictor.network.config.query_box
+    scene, queries, tau_f, objects = (
         random_scene(np.random.default_rng(5)),
         torch.tensor([4, 11, 30]),
         torch.tensor([3, 90, 400]),
+        torch.tensor([0, 2, 3]),
     )
-    samples = predictor.sample_boxes(scene, queries, tau_f, 25, torch.Generator().manual_seed(7))
+    samples = predictor.sample_boxes(scene, queries, tau_f, 25, torch.Generator().manual_seed(7), objects)
     network, steps = predictor.network, torch.tensor([k * 0.05 for k in range(20)])
     with torch.inference_mode():
         context = inference.encode_scene(network, scene, frozen=True).index(torch.zeros(3, dtype=torch.long))
         z = torch.randn((3, 25, network.latent_dim), generator=torch.Generator().manual_seed(7))
-        plan = inference.plan(network, steps, tau_f, queries, context, frozen=True)
+        boxes_at_tau = scene.boxes[0, object_token_indices(scene, objects)]
+        plan = inference.plan(network, steps, tau_f, queries, context, frozen=True, query_box=boxes_at_tau)
         for t in steps:
             z = z + 0.05 * plan(z, t)
         boxes = denormalise_boxes(predictor.vae.decode(predictor.statistics.destandardise(z))[0])
     assert torch.equal(samples, boxes)
     midpoint = FlowMapsPredictor(predictor.network, predictor.vae, predictor.statistics, "midpoint", 20)
-    other = midpoint.sample_boxes(scene, queries, tau_f, 25, torch.Generator().manual_seed(7))
+    other = midpoint.sample_boxes(scene, queries, tau_f, 25, torch.Generator().manual_seed(7), objects)
     assert not torch.equal(other, samples)
     assert float((other[..., :3] - samples[..., :3]).norm(dim=-1).median()) < 0.1  # the same noise, near
 

@@ -154,9 +154,9 @@ def test_cpu_is_the_recipe_without_the_box_with_it_and_the_token_trial_the_same_
 
 
 def test_a_checkpoint_saved_without_the_fields_loads_and_samples_without_the_queried_object(random_scene):
-    """The shipped habit 1 model predates both fields: it loads strictly (no tensor missing or left over)
+    """The shipped habit 3 model predates both fields: it loads strictly (no tensor missing or left over)
     and its samples do not depend on the boxes or indices a caller passes."""
-    directory = REPO / "checkpoints" / "habit1" / "cpu"
+    directory = REPO / "checkpoints" / "habit3" / "cpu"
     network_fields = json.loads((directory / "checkpoint.json").read_text())["config"]["network"]
     assert not set(OPTIONS) & set(network_fields)
     predictor = FlowMapsPredictor.from_checkpoint(directory)
