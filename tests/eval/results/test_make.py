@@ -29,7 +29,8 @@ def test_the_plan_holds_every_tables_runs_of_the_methods_that_need_no_server(tmp
     }
     assert len(planned) == 3 * (5 + 9 + 7 + 2) and {run.split for run in planned} == {"test"}
 
-    assert make.main(["--split", "test", "--list", "--results", str(tmp_path)]) == 0
+    argv = ["--split", "test", "--list", "--results", str(tmp_path / "results"), "--outputs", str(tmp_path / "outputs")]
+    assert make.main(argv) == 0
     out = capsys.readouterr().out
     assert "69 runs, 0 done, 69 to run" in out and out.count("\n  to do ") == 69
     for name in (
@@ -40,7 +41,7 @@ def test_the_plan_holds_every_tables_runs_of_the_methods_that_need_no_server(tmp
     ):
         assert name in out
     assert "python -m eval.objnav --habit 2 --method homer --split test --workers 2" in out
-    assert "--search belief --planner lookahead --no-mcap --out outputs/results/test/objnav_belief_lookahead_" in out
+    assert f"--search belief --planner lookahead --no-mcap --out {tmp_path}/outputs/test/objnav_belief_lookahead_" in out
     assert not list(tmp_path.iterdir())  # --list runs and writes nothing
 
 
