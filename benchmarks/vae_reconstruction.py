@@ -1,7 +1,7 @@
 """VAE reconstruction of held-out boxes (the validation split): mean centre and size errors (m) and
 class accuracy, from the posterior mean (mu) and from a reparameterised sample (what the flow targets).
 
-    python benchmarks/vae_reconstruction.py --habit 1 [--run runs/habit1/cpu/vae/last] [--data data]
+    python benchmarks/vae_reconstruction.py --habit 1 [--run CHECKPOINT] [--data data]
 
 Writes benchmarks/results/vae_habit<h>.json.
 """
@@ -26,12 +26,14 @@ from flowmaps.vae import VAE
 def main() -> None:
     parser = benchmark_parser(__doc__)
     add_habit_option(parser, default=1)
-    parser.add_argument("--run", type=Path)
+    parser.add_argument(
+        "--run", type=Path, help="a checkpoint holding a VAE (default: the shipped checkpoints/habit<h>/cpu)"
+    )
     add_data_option(parser)
     parser.add_argument("--batches", type=int, default=20)
     add_out_option(parser, None, "the result file (default benchmarks/results/vae_habit<h>.json)")
     args = parser.parse_args()
-    run = args.run or Path("runs") / f"habit{args.habit}" / "cpu" / "vae" / "last"
+    run = args.run or Path("checkpoints") / f"habit{args.habit}" / "cpu"
     config = read_checkpoint_config(run)
     vae = VAE(config.vae, config.latent_dim)
     load_checkpoint(run, {"vae": vae})

@@ -106,6 +106,13 @@ def read_checkpoint_config(directory: str | Path, config_cls: type = FlowMapsCon
     return _parse_config(directory, _read_metadata(directory), config_cls)
 
 
+def read_checkpoint_summary(directory: str | Path, config_cls: type = FlowMapsConfig) -> tuple[Any, int, dict]:
+    """A checkpoint's configuration, step and free-form provenance (`info`), without reading its tensors."""
+    directory = Path(directory)
+    metadata = _read_metadata(directory)
+    return _parse_config(directory, metadata, config_cls), int(metadata["step"]), metadata.get("info") or {}
+
+
 def checkpoint_tensors(directory: str | Path) -> dict[str, Tensor]:
     """The stored weights by "<module>.<key>", e.g. to size a data-dependent buffer before loading."""
     return _load_tensors(Path(directory) / MODEL_FILE)

@@ -191,3 +191,24 @@ def test_the_compute_table_counts_finished_runs_by_table_against_the_plan(tmp_pa
     assert "| distributional | 1 of 15 | 0.20 | 0.20 |" in lines and "| receptacle | 0 of 6 | 0.00 | 0.00 |" in lines
     assert "| all | 2 of 69 | 1.20 | 0.70 |" in lines
     assert "AMD EPYC, 2 cores; workers: 2 runs on 1" in lines[-1]
+
+
+def test_the_shipped_models_table_reads_each_habits_checkpoint(tmp_path):
+    """Each habit's row names the recipe its checkpoint holds, value for value, and its steps and losses; a habit
+    without a shipped checkpoint has no row."""
+    for habit in (1, 3):
+        (tmp_path / f"habit{habit}" / "cpu").mkdir(parents=True)
+        shutil.copy(
+            REPO / "checkpoints" / f"habit{habit}" / "cpu" / "checkpoint.json", tmp_path / f"habit{habit}" / "cpu"
+        )
+    held = tmp_path / "habit3" / "cpu" / "checkpoint.json"
+    metadata = json.loads(held.read_text())
+    metadata["step"] = 1234
+    metadata["config"]["network"]["query_box"] = True  # habit 3's recipe with the box: the `cpu` recipe
+    metadata["info"]["validation"]["network"]["validation_loss"] = 0.5
+    metadata["info"]["exported"] = "2030-01-01"
+    held.write_text(json.dumps(metadata))
+    rows = readme_tables.shipped_models_table(tmp_path).splitlines()[2:]
+    assert [row.split(" | ")[0] for row in rows] == ["| 1", "| 3"]
+    assert rows[0].startswith("| 1 | `cpu_long` | 27000 | 8000 | ")
+    assert rows[1].startswith("| 3 | `cpu` | 1234 | 8000 | 0.5000 | ") and rows[1].endswith(" | 2030-01-01 |")

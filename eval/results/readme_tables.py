@@ -10,8 +10,9 @@ shows as a generated block, `<!-- begin generated: NAME ... -->` to
 `<!-- end generated: NAME -->`; the text between is this script's rendering of NAME and nothing else:
 habit<h> (the paper-protocol tables of habit h), belief-<planner>-habit<h> (the belief search beside
 the paper protocol), planners-habit<h> (lookahead against greedy), ablations (the study's summary
-tables and the paper's claims), ablations-habits (one table per habit) and ablations-seed-noise (the
-base retrained with another seed beside the ablations).
+tables and the paper's claims), ablations-habits (one table per habit), ablations-seed-noise (the
+base retrained with another seed beside the ablations), compute-test (what `make results` took on the test
+split) and shipped-models (each habit's shipped FlowMaps checkpoint: its recipe, steps and validation losses).
 
 Distributional numbers of habit h come from results/distributional_habit<h>.json (`eval.results.make`
 adds each method's run to it), over those of results/distributional_all.json (`eval/distributional.py
@@ -66,6 +67,8 @@ from eval.methods.registry import method_names
 from eval.results import result_files
 from eval.results.result_files import RESULTS, SPLIT_HOMES, table_methods
 from eval.results.runs import plan
+from flowmaps.checkpoints import read_checkpoint_summary
+from flowmaps.configs import recipe_of
 
 README = REPOSITORY / "README.md"
 # The other files with generated blocks, relative to the README's folder: written and checked with it
@@ -443,6 +446,34 @@ def compute_table(results: Path, split: str = HEADLINE_SPLIT) -> str:
     )
 
 
+def shipped_models_table(checkpoints: Path = REPOSITORY / "checkpoints", configuration: str = "cpu") -> str:
+    """Each habit's shipped FlowMaps model of `configuration` (checkpoints/habit<h>/<configuration>): the recipe
+    it holds (`flowmaps.configs.recipe_of`), its training steps and validation losses, and when it was
+    exported, from its checkpoint.json."""
+    rows = []
+    for habit in HABIT_IDS:
+        directory = checkpoints / f"habit{habit}" / configuration
+        if not directory.is_dir():
+            continue
+        config, step, info = read_checkpoint_summary(directory)
+        validation = info.get("validation", {})
+        losses = [validation.get(part, {}).get("validation_loss") for part in ("network", "vae")]
+        rows.append(
+            [
+                str(habit),
+                f"`{recipe_of(config)}`",
+                str(step),
+                str(info.get("training_steps", {}).get("vae", "")),
+                *("" if loss is None else f"{loss:.4f}" for loss in losses),
+                info.get("exported", ""),
+            ]
+        )
+    if not rows:
+        return ""
+    header = ["habit", "recipe", "flow steps", "VAE steps", "flow validation loss", "VAE validation loss", "exported"]
+    return markdown_table(header, rows)
+
+
 def blocks(results: Path = RESULTS) -> dict[str, str]:
     """Every table the README and its pages show, by the name of its generated block, from the result files
     in `results`: a habit's headline and belief-search blocks on the test split where it is measured (the
@@ -466,6 +497,7 @@ def blocks(results: Path = RESULTS) -> dict[str, str]:
         result = json.loads(ablation_results.read_text())
         rendered["ablations"], rendered["ablations-habits"] = summary_tables(result, "####"), habit_tables(result)
     rendered[f"compute-{HEADLINE_SPLIT}"] = compute_table(results)
+    rendered["shipped-models"] = shipped_models_table()
     noise = sorted(results.glob("ablation_seed_noise_habit*.json"))  # benchmarks/ablation_seed_noise.py
     if noise:
         rendered["ablations-seed-noise"] = "\n".join(seed_noise_table(json.loads(p.read_text())) for p in noise)

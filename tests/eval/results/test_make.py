@@ -41,7 +41,8 @@ def test_the_plan_holds_every_tables_runs_of_the_methods_that_need_no_server(tmp
     ):
         assert name in out
     assert "python -m eval.objnav --habit 2 --method homer --split test --workers 2" in out
-    assert f"--search belief --planner lookahead --no-mcap --out {tmp_path}/outputs/test/objnav_belief_lookahead_" in out
+    belief_out = f"--out {tmp_path}/outputs/test/objnav_belief_lookahead_"
+    assert f"--search belief --planner lookahead --no-mcap {belief_out}" in out
     assert not list(tmp_path.iterdir())  # --list runs and writes nothing
 
 
