@@ -8,6 +8,7 @@ run whose output folder holds rows of the same run continues there (`--resume`);
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import functools
 import json
 import os
@@ -408,12 +409,15 @@ def finish(run: Run, settings: Settings) -> Path:
 
 class ComputeRecord:
     """make_results_<split>.json: each run's wall and CPU time (its command and every process it started),
-    summed by table and in all over the finished runs, with the machine's stamp; written whole after each run."""
+    summed by table and in all over the finished runs, with the machine's stamp; written whole after each run.
+    Two `make results` of one split may run at once (other habits): each write takes the file's lock and
+    merges this record's runs into those the file holds, so neither loses the other's."""
 
     def __init__(self, results: Path, split: str):
         self.path = results / f"make_results_{split}.json"
         held = _read(self.path) or {}
         self.split, self.runs = split, held.get("runs", {})
+        self._mine: set[str] = set()  # the runs this record added, which its writes merge in
 
     def carried(self, run: Run) -> tuple[float, float, int]:
         """(wall_s, cpu_s, attempts) of `run`'s earlier unfinished attempts, which the next attempt adds to."""
@@ -436,6 +440,7 @@ class ComputeRecord:
         `carried` is what the earlier attempts spent (`carried(run)` taken when this attempt began), for an
         attempt recorded while it runs; by default the entry held now."""
         carried_wall, carried_cpu, attempts = self.carried(run) if carried is None else carried
+        self._mine.add(run.stem)
         self.runs[run.stem] = {
             "table": run.table,
             "habit": run.habit,
@@ -465,5 +470,10 @@ class ComputeRecord:
         return tables, {"runs": sum(t["runs"] for t in tables.values()), **every}
 
     def write(self) -> Path:
-        tables, total = self.totals()
-        return write_result(self.path, {"split": self.split, "tables": tables, "total": total, "runs": self.runs})
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path.with_name(f".{self.path.name}.lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            held = (_read(self.path) or {}).get("runs", {})
+            self.runs = {**held, **{stem: self.runs[stem] for stem in self._mine}}
+            tables, total = self.totals()
+            return write_result(self.path, {"split": self.split, "tables": tables, "total": total, "runs": self.runs})

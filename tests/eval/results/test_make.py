@@ -172,6 +172,23 @@ def test_an_unfinished_attempt_adds_its_time_to_the_next_and_only_finished_runs_
     assert held["tables"] == {"objnav": {"runs": 1, "wall_s": 15.0, "cpu_s": 12.0}} and held["split"] == "test"
 
 
+def test_two_makes_of_one_split_at_once_keep_each_others_runs(tmp_path):
+    """Each write merges its own runs into the file's, so a second `make results` (another habit) writing between
+    the first's writes loses nothing of either."""
+    first, second = ComputeRecord(tmp_path, "test"), ComputeRecord(tmp_path, "test")
+    habit3, habit1 = Run("objnav", 3, "homer", "test"), Run("objnav", 1, "homer", "test")
+    first.add(habit3, ["python", "-m", "eval.objnav"], 10.0, 9.0, False, 1)
+    first.write()
+    second.add(habit1, ["python", "-m", "eval.objnav"], 4.0, 3.0, True, 1)
+    second.write()
+    first.add(habit3, ["python", "-m", "eval.objnav"], 20.0, 18.0, True, 1, (0.0, 0.0, 0))
+    first.write()
+    held = json.loads((tmp_path / "make_results_test.json").read_text())
+    assert sorted(held["runs"]) == ["objnav_habit1_homer", "objnav_habit3_homer"]
+    assert held["tables"] == {"objnav": {"runs": 2, "wall_s": 24.0, "cpu_s": 21.0}}
+    assert [path.name for path in tmp_path.iterdir() if not path.name.startswith(".")] == ["make_results_test.json"]
+
+
 def test_a_running_attempt_is_recorded_as_it_goes_so_a_killed_one_leaves_its_time(tmp_path):
     """While a command runs, its times so far (its child's CPU among them) are written as an unfinished
     entry; an attempt killed then (no last write) leaves them, and the next attempt adds its own once."""
