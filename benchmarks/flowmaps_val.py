@@ -2,6 +2,7 @@
 the oracle posterior: minFDE@50, the receptacle log-loss and top-1 of the belief, by horizon and by class.
 
     python benchmarks/flowmaps_val.py --habit 2 [--flowmaps PATH [PATH ...]] [--homes 100] [--large 25]
+    python benchmarks/flowmaps_val.py --figure PNG --results RESULT [RESULT ...]
 
 Two sets of queries per home, every object of it:
   protocol  every third of the distributional protocol's (tau, tau_f) pairs (`eval.core.protocol.query_pairs`):
@@ -17,6 +18,10 @@ each is labelled by its path. Per-query rows (with the receptacle each sample re
 that another belief rule can be scored from them) are kept under `--cache`, a file a method and the content of
 what it loaded (rows are reused when the file is complete; a checkpoint replaced in place is scored
 afresh); the summary goes to benchmarks/results/flowmaps_val_habit<h>.json (`--out`).
+
+`--figure` draws result files (one a habit; of each, its last --flowmaps model) by horizon, beside the references:
+the receptacle log-loss and minFDE@50, FlowMaps' bars the 95 % interval of its paired difference to HOMER
+(log-loss) and to FreqPrior (minFDE@50).
 
 Pairing: every figure is a mean over objects of the object's mean over its queries; a difference
 between two methods is taken object by object, with its standard error over objects (each model against
@@ -275,6 +280,69 @@ def print_summary(summary: dict, models: list[str]) -> None:
         )
 
 
+FIGURE_PANELS = (
+    ("logloss@50", "receptacle log-loss (nats)", "homer"),
+    ("minFDE@50", "minFDE@50 (m)", "freqprior"),
+)
+FIGURE_STYLE = {
+    "freqprior": ("FreqPrior", "tab:gray", "-"),
+    "homer": ("HOMER", "tab:green", "-"),
+    "oracle_posterior": ("oracle", "k", "--"),
+}
+
+
+def horizon_figure(results: list[dict], out: Path) -> Path:
+    """One column a habit: each row's metric by horizon for the result's last FlowMaps model and the references,
+    FlowMaps' bars the 95 % interval (1.96 SE over objects) of its paired difference to the row's reference."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    bins = list(HORIZON_BINS)
+    x = np.arange(len(bins))
+    fig, axes = plt.subplots(
+        len(FIGURE_PANELS), len(results), figsize=(4.2 * len(results), 6.4), squeeze=False, sharex=True
+    )
+    for column, result in enumerate(results):
+        model = result["models"][-1]
+        for row, (metric, label, reference) in enumerate(FIGURE_PANELS):
+            ax = axes[row][column]
+            parts = [result[f"horizons {b}"][metric] for b in bins]
+            for name, (shown, colour, style) in FIGURE_STYLE.items():
+                ax.plot(x, [part[name] for part in parts], style, color=colour, marker="o", ms=4, label=shown)
+            half = [1.96 * part[f"{model} - {reference}"]["se"] for part in parts]
+            ax.errorbar(
+                x,
+                [part[model] for part in parts],
+                yerr=half,
+                color="tab:blue",
+                marker="o",
+                ms=5,
+                capsize=3,
+                lw=2,
+                label="FlowMaps",
+            )
+            ax.grid(alpha=0.3)
+            if column == 0:
+                ax.set_ylabel(label)
+            if row == 0:
+                ax.set_title(f"habit {result['habit']} ({result['homes']} development homes)")
+            if row == len(FIGURE_PANELS) - 1:
+                ax.set_xticks(x, bins)
+                ax.set_xlabel("horizon tau_f - tau")
+    axes[0][0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(
+        "FlowMaps by horizon; bars: 95 % interval of the paired difference to HOMER (log-loss) or FreqPrior (minFDE)",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None) -> int:
     parser = benchmark_parser(__doc__, data=True)
     add_habit_option(parser, default=2)
@@ -308,7 +376,19 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--out", type=Path, default=None, help="summary file (default results/flowmaps_val_habit<h>.json)"
     )
+    parser.add_argument("--figure", type=Path, help="draw --results files by horizon into this PNG (no measuring)")
+    parser.add_argument("--results", type=Path, nargs="+", default=[], help="--figure: result files, one a habit")
     args = parser.parse_args(argv)
+    if args.figure:
+        if not args.results:
+            print("error: --figure draws result files: give them with --results", file=sys.stderr)
+            return 2
+        unreadable = [str(p) for p in args.results if not p.is_file()]
+        if unreadable:
+            print(f"error: no result file {unreadable[0]}", file=sys.stderr)
+            return 2
+        print(f"wrote {horizon_figure([json.loads(p.read_text()) for p in args.results], args.figure)}")
+        return 0
     torch.set_num_threads(args.threads)
     seeds = json.loads(HOMES_FILE.read_text())["seeds"][: args.homes]
     missing = [s for s in seeds if not home_path(args.data, args.habit, "val", s).is_file()]
