@@ -136,10 +136,11 @@ def test_without_test_split_files_the_headline_is_minival_unlabelled_and_no_deve
 
 def test_test_split_files_take_the_headline_and_move_minival_to_the_development_block(tmp_path, capsys):
     results = _minival_results(tmp_path / "results")
+    readme, page = _pages(tmp_path / "pages")
+    assert readme_tables.main(["--readme", str(readme), "--results", str(results)]) == 0
+    original = readme.read_text()  # every headline block on minival, whichever habits the checkout has on test
     for method, rate, found in (("flowmaps", 0.123, 1), ("random", 0.045, None)):
         (results / f"objnav_habit2_{method}_test.json").write_text(json.dumps(_test_split_run(rate, found=found)))
-    readme, page = _pages(tmp_path / "pages")
-    original = readme.read_text()
     minival = f"{100 * json.loads((results / 'objnav_habit2_flowmaps.json').read_text())['summary']['SR@1']:.1f}"
     assert readme_tables.main(["--readme", str(readme), "--results", str(results), "--check"]) == 1
     assert "block dev-habit2 is missing" in capsys.readouterr().err
